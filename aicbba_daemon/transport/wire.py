@@ -61,7 +61,7 @@ def _unpack(data: bytes, kind: str, cap: int) -> dict[str, Any]:
     if len(data) > cap:
         raise WireError(f"size: message of {len(data)} bytes exceeds the cap of {cap}")
     try:
-        obj = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True, max_buffer_size=cap)
+        obj = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises a zoo of exception types
         raise WireError(f"payload: not valid msgpack ({type(exc).__name__})") from None
     if not isinstance(obj, dict):
