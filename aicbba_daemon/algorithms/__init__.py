@@ -1,0 +1,1 @@
+"""Allocation algorithms: the ``solve`` entry point and the baselines (greedy, icba, prim, exact)."""
