@@ -1,0 +1,84 @@
+"""The one entry point every interface calls: ``solve(scenario, algorithm, heuristic) -> result``.
+
+Algorithms: ``cbba`` (the simulator, one heuristic), ``ai-cbba`` (the learned selector picks the
+heuristic, then CBBA), ``oracle`` (CBBA with each heuristic, keep the best score), ``icba``,
+``greedy`` (SGA), ``prim`` and ``exact``. The result is the contract's document with metrics.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from ..core.heuristics import HEURISTICS, check_heuristic
+from ..core.model import Scenario
+from ..core.scoring import make_result
+from ..sim.simulator import SimConfig, simulate
+from .exact import solve_exact
+from .greedy import solve_greedy
+from .icba import improve
+from .prim import solve_prim
+
+ALGORITHMS = ("cbba", "ai-cbba", "oracle", "icba", "greedy", "prim", "exact")
+
+
+def check_algorithm(name: str) -> str:
+    """Return ``name`` if it is an algorithm, else raise ValueError naming the field."""
+    if name not in ALGORITHMS:
+        raise ValueError(f"algorithm: unknown '{name}' (choose from {', '.join(ALGORITHMS)})")
+    return name
+
+
+def solve(scn: Scenario, algorithm: str = "cbba", heuristic: str = "H1", **sim: Any) -> dict[str, Any]:
+    """Allocate ``scn``'s tasks with ``algorithm``; ``sim`` holds SimConfig fields (topology, drop, ...).
+
+    ``heuristic="auto"`` with ``cbba`` means ``ai-cbba``.
+    """
+    check_algorithm(algorithm)
+    if heuristic == "auto":
+        algorithm = "ai-cbba" if algorithm in ("cbba", "ai-cbba") else algorithm
+    elif algorithm not in ("prim", "exact", "ai-cbba", "oracle"):
+        check_heuristic(heuristic)
+    config = SimConfig(**sim)
+    t0 = time.perf_counter()
+    if algorithm == "cbba":
+        return _cbba(scn, heuristic, config, "cbba")
+    if algorithm == "ai-cbba":
+        from ..learned import select_heuristic
+
+        chosen, predictions = select_heuristic(scn)
+        res = _cbba(scn, chosen, config, "ai-cbba")
+        res["predictions"] = predictions
+        res["metrics"]["wall_s"] = time.perf_counter() - t0
+        return res
+    if algorithm == "oracle":
+        runs = [_cbba(scn, h, config, "oracle") for h in HEURISTICS]
+        best = max(runs, key=lambda r: (r["converged"], r["score"]))
+        best["scores"] = {h: r["score"] for h, r in zip(HEURISTICS, runs)}
+        best["metrics"]["wall_s"] = time.perf_counter() - t0
+        return best
+    if algorithm == "icba":
+        return _icba(scn, heuristic, config, t0)
+    paths = {"greedy": lambda: solve_greedy(scn.problem, heuristic),
+             "prim": lambda: solve_prim(scn), "exact": lambda: solve_exact(scn)}[algorithm]()
+    return make_result(scn, algorithm, heuristic if algorithm == "greedy" else None, paths,
+                       metrics={"wall_s": time.perf_counter() - t0})
+
+
+def _cbba(scn: Scenario, heuristic: str, config: SimConfig, name: str) -> dict[str, Any]:
+    out = simulate(scn.problem, heuristic, config, mission=scn.name)
+    extra = {} if out.connected else {"components": [[scn.agent_ids[i] for i in c] for c in out.components]}
+    return make_result(scn, name, heuristic, out.paths, converged=out.converged, conflicts=out.conflicts,
+                       metrics=out.metrics(), extra=extra)
+
+
+def _icba(scn: Scenario, heuristic: str, config: SimConfig, t0: float) -> dict[str, Any]:
+    first = simulate(scn.problem, heuristic, config, mission=scn.name)
+    paths, kept, runs = improve(scn.problem, first, config)
+    metrics = first.metrics()
+    for r in runs:
+        for key in ("rounds", "messages_sent", "messages_dropped", "bytes_sent"):
+            metrics[key] += getattr(r, key)
+    metrics.update(wall_s=time.perf_counter() - t0, improvement_rounds=kept)
+    return make_result(scn, "icba", heuristic, paths, converged=first.converged, conflicts=first.conflicts,
+                       metrics=metrics)

@@ -1,0 +1,137 @@
+"""One CBBA agent as a pure step: agent state + received messages -> new state + message to send.
+
+The same :class:`CbbaEngine` drives the in-process simulator and the Zenoh daemons. It holds no
+clock and does no I/O: the caller passes ``now`` (rounds in the simulator, milliseconds in the
+daemons) and carries the messages. The engine keeps a :class:`~.bundle.Planner` as a cache of
+the current path's insertion costs; results depend only on the state and the inbox.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from .bundle import NONE, BuildStats, Planner, build_bundle
+from .consensus import apply_message, release_outbid
+from .heuristics import HEURISTICS, check_heuristic
+from .model import Problem
+
+__all__ = ["HEURISTICS", "NONE", "AgentState", "BidMessage", "CbbaEngine", "changed", "digest"]
+
+
+@dataclass(frozen=True, eq=False)
+class BidMessage:
+    """What an agent broadcasts: its view of every task's winning bid and winner, and its clock vector."""
+
+    sender: int
+    y: np.ndarray  # (M,) float64 winning bids
+    z: np.ndarray  # (M,) int32 winners, NONE = -1
+    s: np.ndarray  # (N,) int64 newest stamp of each agent's clock known to the sender
+    heuristic: str
+
+
+@dataclass(frozen=True, eq=False)
+class AgentState:
+    """An agent's CBBA state. ``bundle`` is in the order tasks were added, ``path`` in execution order."""
+
+    index: int
+    y: np.ndarray
+    z: np.ndarray
+    s: np.ndarray
+    bundle: tuple[int, ...] = ()
+    path: tuple[int, ...] = ()
+    bids: tuple[float, ...] = ()
+    steps: int = 0
+    dmg_violations: int = 0
+    warped: int = 0
+    heuristic_mismatches: int = 0
+
+
+def digest(state: AgentState | BidMessage) -> str:
+    """A short hash of the winners and bids: equal digests mean the agents agree."""
+    h = hashlib.blake2b(digest_size=8)
+    h.update(np.ascontiguousarray(state.z, dtype=np.int32).tobytes())
+    h.update(np.ascontiguousarray(state.y, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def changed(a: AgentState, b: AgentState) -> bool:
+    """Whether the winners, bids or bundle differ between two states."""
+    return a.bundle != b.bundle or not np.array_equal(a.z, b.z) or not np.array_equal(a.y, b.y)
+
+
+class CbbaEngine:
+    """CBBA for agent ``index`` of ``problem`` with bidding heuristic ``heuristic`` (H1..H4).
+
+    ``base_path`` holds tasks the agent already does outside the auction (used by ICBA's
+    re-auction): they stay in its path, cost energy and capacity, and are never bid on by it.
+    ``allowed`` (a boolean mask over tasks) restricts which tasks the agent may bid on.
+    """
+
+    def __init__(
+        self, problem: Problem, index: int, heuristic: str, *,
+        base_path: Sequence[int] = (), allowed: np.ndarray | None = None,
+    ) -> None:
+        if not 0 <= index < problem.n_agents:
+            raise ValueError(f"index: agent index {index} out of range 0..{problem.n_agents - 1}")
+        self.problem = problem
+        self.index = index
+        self.heuristic = check_heuristic(heuristic)
+        self.base_path = tuple(int(j) for j in base_path)
+        self._planner = Planner(problem, index, allowed)
+
+    def initial_state(self) -> AgentState:
+        """No bids, no winners, all clocks at zero."""
+        m, n = self.problem.n_tasks, self.problem.n_agents
+        return AgentState(self.index, np.zeros(m), np.full(m, NONE, dtype=np.int32), np.zeros(n, dtype=np.int64),
+                          path=self.base_path)
+
+    def message(self, state: AgentState) -> BidMessage:
+        """The state as a broadcast message (arrays are shared, never mutated afterwards)."""
+        return BidMessage(self.index, state.y, state.z, state.s, self.heuristic)
+
+    def step(self, state: AgentState, inbox: Sequence[BidMessage], now: int) -> tuple[AgentState, BidMessage]:
+        """Consensus on every inbox message in order, release outbid tasks, rebuild, stamp the clock."""
+        i = self.index
+        y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
+        mismatches = state.heuristic_mismatches
+        touched = state.steps == 0
+        for msg in inbox:
+            if msg.sender == i:
+                continue
+            if msg.heuristic != self.heuristic:
+                mismatches += 1
+                continue
+            touched |= apply_message(i, y, z, s, msg.sender, msg.y, msg.z, msg.s)
+        stats = BuildStats()
+        bundle, bids, path = list(state.bundle), list(state.bids), state.path
+        if touched:  # an unchanged view cannot change the bundle: the last build found nothing to win
+            cut = release_outbid(i, y, z, bundle)
+            kept = set(bundle[:cut])
+            bundle, bids = bundle[:cut], bids[:cut]
+            self._planner.set_path([j for j in state.path if j in kept or j in self.base_path])
+            stats = build_bundle(self._planner, self.heuristic, y, z, bundle, bids)
+            path = tuple(self._planner.path)
+        s[i] = max(int(s[i]) + 1, int(now))
+        new = AgentState(
+            i, y, z, s, tuple(bundle), path, tuple(bids), state.steps + 1,
+            state.dmg_violations + stats.dmg_violations, state.warped + stats.warped, mismatches,
+        )
+        return new, self.message(new)
+
+    def release_agent(self, state: AgentState, k: int, now: int = 0) -> AgentState:
+        """Agent k departed: reset the tasks it held and tombstone its clock entry.
+
+        ``s[k]`` jumps past every stamp of k's previous life (at least ``now``), so relayed stale
+        information about k is never adopted again, while a rejoining k, whose clock has moved on,
+        is heard once more. The freed tasks are re-auctioned at the next :meth:`step`.
+        """
+        y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
+        gone = z == k
+        y[gone] = 0.0
+        z[gone] = NONE
+        s[k] = max(int(s[k]) + 1, int(now))
+        return replace(state, y=y, z=z, s=s)

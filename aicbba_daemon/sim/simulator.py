@@ -1,0 +1,169 @@
+"""The in-process network simulator: N engine agents in synchronous rounds over a communication graph.
+
+Each round every agent steps on the messages that reached it, then broadcasts its state to its
+neighbours. Every link delivery passes the seeded :class:`~aicbba_daemon.transport.faults.FaultInjector`
+(drop, extra delay in rounds, duplicates). The run stops at convergence (every agent holds the
+same winners and bids and no state changed for D+1 rounds, D the graph's diameter) or at a
+round cap, reported as not converged. A disconnected graph is run per component until it is
+quiet and reported (``connected: false``), never waited on forever.
+
+Counting: ``messages_sent`` counts link transmissions (one broadcast to k neighbours is k
+messages), ``bytes_sent`` their msgpack-encoded sizes, ``messages_dropped`` those the injector
+dropped.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed
+from ..core.model import Problem
+from ..transport.faults import FaultConfig, FaultInjector
+from ..transport.topology import adjacency, components, diameter
+from ..transport.wire import encode_bid
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Network and stopping parameters of a simulated run (delays in rounds)."""
+
+    topology: str = "full"
+    drop: float = 0.0
+    delay: int = 0
+    duplicate: float = 0.0
+    seed: int = 0
+    max_rounds: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.delay < 0:
+            raise ValueError(f"delay: must be >= 0 rounds (got {self.delay})")
+        if self.max_rounds is not None and self.max_rounds < 1:
+            raise ValueError(f"max_rounds: must be >= 1 (got {self.max_rounds})")
+        FaultConfig(drop=self.drop, duplicate=self.duplicate)  # validates the probabilities
+
+
+@dataclass
+class SimOutcome:
+    """What a simulated run produced: final states, paths and convergence metrics."""
+
+    states: list[AgentState]
+    paths: list[list[int]]
+    converged: bool
+    agree: bool
+    connected: bool
+    rounds: int
+    messages_sent: int
+    messages_dropped: int
+    bytes_sent: int
+    conflicts: int
+    wall_s: float
+    time_to_converge_s: float | None
+    dmg_violations: int
+    warped: int
+    heuristic_mismatches: int
+    components: list[list[int]] = field(default_factory=list)
+
+    def metrics(self) -> dict:
+        """The result document's ``metrics`` section."""
+        return {
+            "rounds": self.rounds, "messages_sent": self.messages_sent,
+            "messages_dropped": self.messages_dropped, "bytes_sent": self.bytes_sent,
+            "wall_s": self.wall_s, "time_to_converge_s": self.time_to_converge_s,
+            "agree": self.agree, "connected": self.connected,
+            "dmg": self.dmg_violations == 0, "dmg_violations": self.dmg_violations,
+            "warped_bids": self.warped, "heuristic_mismatches": self.heuristic_mismatches,
+        }
+
+
+def default_round_cap(problem: Problem, diam: int, delay: int) -> int:
+    """Rounds allowed before a run is declared not converged (Theorem 1's bound, with slack)."""
+    return max(100, 2 * (problem.n_tasks + 5) * (diam + 1) * (delay + 1))
+
+
+def all_agree(states: Sequence[AgentState], group: Sequence[int] | None = None) -> bool:
+    """Whether the agents (of ``group``) hold identical winners and bids."""
+    idx = list(range(len(states))) if group is None else list(group)
+    ref = states[idx[0]]
+    return all(np.array_equal(states[g].z, ref.z) and np.array_equal(states[g].y, ref.y) for g in idx[1:])
+
+
+def simulate(
+    problem: Problem,
+    heuristic: str | Sequence[str],
+    config: SimConfig = SimConfig(),
+    *,
+    engines: Sequence[CbbaEngine] | None = None,
+    mission: str = "sim",
+) -> SimOutcome:
+    """Run CBBA for every agent of ``problem`` until convergence or the round cap."""
+    t0 = time.perf_counter()
+    n = problem.n_agents
+    heur = [heuristic] * n if isinstance(heuristic, str) else list(heuristic)
+    engines = list(engines) if engines is not None else [CbbaEngine(problem, i, heur[i]) for i in range(n)]
+    adj = adjacency(config.topology, n, problem.start)
+    comps = components(adj)
+    diam = max(diameter(adj[np.ix_(c, c)]) or 0 for c in comps)
+    cap = config.max_rounds or default_round_cap(problem, diam, config.delay)
+    nbrs = [np.flatnonzero(adj[i]).tolist() for i in range(n)]
+    faults = FaultConfig(drop=config.drop, latency=config.delay, duplicate=config.duplicate)
+    links = [FaultInjector(faults, config.seed, stream=i) for i in range(n)]
+
+    states = [e.initial_state() for e in engines]
+    pending: dict[int, list[list[BidMessage]]] = {}
+    sent = nbytes = 0
+    quiet = 0
+    rounds = 0
+    converged_at: float | None = None
+    for rnd in range(cap):
+        rounds = rnd + 1
+        inboxes = pending.pop(rnd, [[] for _ in range(n)])
+        any_change = False
+        for i, eng in enumerate(engines):
+            new, msg = eng.step(states[i], inboxes[i], rnd + 1)
+            any_change |= changed(states[i], new)
+            states[i] = new
+            size = len(encode_bid(msg, mission)) if nbrs[i] else 0
+            for k in nbrs[i]:
+                sent += 1
+                nbytes += size
+                for d in links[k].round_deliveries():
+                    pending.setdefault(rnd + 1 + d, [[] for _ in range(n)])[k].append(msg)
+        quiet = 0 if any_change else quiet + 1
+        if quiet >= diam + 1 and all(all_agree(states, c) for c in comps):
+            converged_at = time.perf_counter() - t0
+            break
+    return _outcome(problem, states, comps, rounds, converged_at, sent, links, nbytes, t0)
+
+
+def _outcome(problem, states, comps, rounds, converged_at, sent, links, nbytes, t0) -> SimOutcome:
+    agree = all_agree(states)
+    paths, conflicts = resolve_conflicts(states)
+    return SimOutcome(
+        states=states, paths=paths, converged=converged_at is not None and agree, agree=agree,
+        connected=len(comps) == 1, rounds=rounds, messages_sent=sent,
+        messages_dropped=sum(link.dropped for link in links), bytes_sent=nbytes, conflicts=conflicts,
+        wall_s=time.perf_counter() - t0, time_to_converge_s=converged_at,
+        dmg_violations=sum(s.dmg_violations for s in states), warped=sum(s.warped for s in states),
+        heuristic_mismatches=sum(s.heuristic_mismatches for s in states), components=comps,
+    )
+
+
+def resolve_conflicts(states: Sequence[AgentState]) -> tuple[list[list[int]], int]:
+    """Each agent's path, with any task claimed by several agents kept only by its highest bidder.
+
+    Returns the paths and the number of tasks that were claimed more than once (0 at convergence).
+    Dropping a task from a path never breaks its feasibility (triangle inequality).
+    """
+    owner: dict[int, tuple[float, int]] = {}
+    claims: dict[int, int] = {}
+    for st in states:
+        for j, b in zip(st.bundle, st.bids):
+            claims[j] = claims.get(j, 0) + 1
+            if j not in owner or (b, -st.index) > (owner[j][0], -owner[j][1]):
+                owner[j] = (b, st.index)
+    paths = [[j for j in st.path if j not in owner or owner[j][1] == st.index] for st in states]
+    return paths, sum(1 for c in claims.values() if c > 1)
