@@ -99,6 +99,10 @@ def _index(obj: dict[str, Any], key: str, n: int) -> int:
     return val
 
 
+def _is_index(v: Any, n: int) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and 0 <= v < n
+
+
 def _check_mission(obj: dict[str, Any], mission: str) -> None:
     got = _get_str(obj, "mission")
     if got != mission:
@@ -171,15 +175,16 @@ class Mission:
     heuristic: str = "H2"
     seed: int = 0
     fault: dict[str, Any] = field(default_factory=dict)
-    settle_ms: float = 150.0
+    settle_ms: float = 100.0
     period_ms: float = 100.0
+    dead_ms: float = 1000.0
 
 
 def encode_mission(m: Mission) -> bytes:
     """The msgpack form of a mission."""
     obj = {"v": SCHEMA_VERSION, "kind": "mission", "mission": m.mission_id, "scenario": m.scenario,
            "algorithm": m.algorithm, "heuristic": m.heuristic, "seed": int(m.seed), "fault": m.fault,
-           "settle_ms": float(m.settle_ms), "period_ms": float(m.period_ms)}
+           "settle_ms": float(m.settle_ms), "period_ms": float(m.period_ms), "dead_ms": float(m.dead_ms)}
     return _pack(obj, MAX_MISSION_BYTES)
 
 
@@ -202,7 +207,7 @@ def decode_mission(data: bytes) -> Mission:
     return Mission(mission_id=_get_str(obj, "mission"), scenario=_get(obj, "scenario", dict),
                    algorithm=algorithm, heuristic=heuristic, seed=_get(obj, "seed", int),
                    fault=_get(obj, "fault", dict), settle_ms=_pos_float(obj, "settle_ms"),
-                   period_ms=_pos_float(obj, "period_ms"))
+                   period_ms=_pos_float(obj, "period_ms"), dead_ms=_pos_float(obj, "dead_ms"))
 
 
 # ----------------------------------------------------------------------------- status
@@ -213,7 +218,9 @@ class Status:
     """An agent's progress report: digest of (y, z), rounds, settlement, counters and its path.
 
     ``path`` is the agent's tasks (indices) in execution order; once every live agent is settled
-    on the same digest the paths together are the final assignment.
+    on the same digest the paths together are the final assignment. ``quiet_ms`` is how long ago
+    (on the sender's clock, so no clock sync is needed) its state last changed; ``live`` the
+    agents it believes alive.
     """
 
     mission_id: str
@@ -225,7 +232,8 @@ class Status:
     heuristic: str
     path: tuple[int, ...] = ()
     counters: dict[str, int] = field(default_factory=dict)
-    alive_ms: int = 0
+    quiet_ms: int = 0
+    live: tuple[int, ...] = ()
 
 
 def encode_status(st: Status) -> bytes:
@@ -233,7 +241,8 @@ def encode_status(st: Status) -> bytes:
     obj = {"v": SCHEMA_VERSION, "kind": "status", "mission": st.mission_id, "agent": st.agent,
            "index": int(st.index), "digest": st.digest, "rounds": int(st.rounds),
            "settled": bool(st.settled), "h": st.heuristic, "path": [int(j) for j in st.path],
-           "counters": {k: int(v) for k, v in st.counters.items()}, "alive_ms": int(st.alive_ms)}
+           "counters": {k: int(v) for k, v in st.counters.items()}, "quiet_ms": int(st.quiet_ms),
+           "live": [int(i) for i in st.live]}
     return _pack(obj, MAX_MESSAGE_BYTES)
 
 
@@ -242,8 +251,7 @@ def decode_status(data: bytes, *, mission: str, n_agents: int, n_tasks: int) -> 
     obj = _unpack(data, "status", MAX_MESSAGE_BYTES)
     _check_mission(obj, mission)
     path = _get(obj, "path", list)
-    if len(path) > n_tasks or not all(isinstance(j, int) and not isinstance(j, bool) and 0 <= j < n_tasks
-                                      for j in path) or len(set(path)) != len(path):
+    if len(path) > n_tasks or not all(_is_index(j, n_tasks) for j in path) or len(set(path)) != len(path):
         raise WireError("path: must be distinct task indices in range")
     counters = _get(obj, "counters", dict)
     if len(counters) > 64 or not all(isinstance(k, str) and isinstance(v, int) for k, v in counters.items()):
@@ -251,10 +259,13 @@ def decode_status(data: bytes, *, mission: str, n_agents: int, n_tasks: int) -> 
     rounds = _get(obj, "rounds", int)
     if rounds < 0:
         raise WireError("rounds: must be >= 0")
+    live = _get(obj, "live", list)
+    if len(live) > n_agents or not all(_is_index(i, n_agents) for i in live):
+        raise WireError("live: must be agent indices in range")
     return Status(mission_id=mission, agent=_get_str(obj, "agent"), index=_index(obj, "index", n_agents),
                   digest=_get_str(obj, "digest"), rounds=rounds, settled=_get(obj, "settled", bool),
                   heuristic=_get_str(obj, "h"), path=tuple(path), counters=dict(counters),
-                  alive_ms=_get(obj, "alive_ms", int))
+                  quiet_ms=_get(obj, "quiet_ms", int), live=tuple(live))
 
 
 # ----------------------------------------------------------------------------- assignment

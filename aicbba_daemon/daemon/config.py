@@ -1,0 +1,195 @@
+"""Validated settings of the agent daemon and the swarm run; the agent's loadable from TOML.
+
+Every check raises ``ValueError("<field>: <problem>")`` so the CLI can print one line and exit 2.
+An agent TOML file (``aicbba agent --settings FILE``) looks like::
+
+    id = "a0"
+    swarm = "demo"
+    [zenoh]
+    mode = "client"
+    connect = ["tcp/10.0.0.1:7447"]
+    no_multicast_scouting = true
+    [faults]            # optional: overrides the mission's fault injection on this receiver
+    drop = 0.1
+    latency_ms = 20.0
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..transport.keys import check_chunk
+from ..transport.zenoh_transport import ZenohOptions
+
+FAULT_KEYS = ("drop", "latency_ms", "jitter_ms", "duplicate", "seed")
+
+
+def check_probability(value: float, name: str) -> float:
+    """``value`` if it is a probability in [0, 1)."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0.0 <= value < 1.0:
+        raise ValueError(f"{name}: must be a probability in [0, 1) (got {value!r})")
+    return float(value)
+
+
+def check_nonneg(value: float, name: str) -> float:
+    """``value`` if it is a finite number >= 0."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not (math.isfinite(value) and value >= 0):
+        raise ValueError(f"{name}: must be a finite number >= 0 (got {value!r})")
+    return float(value)
+
+
+def check_faults(faults: Mapping[str, Any], where: str = "faults") -> dict[str, Any]:
+    """A validated fault dict (keys of :data:`FAULT_KEYS`, plus ``topology`` and ``neighbors``)."""
+    out: dict[str, Any] = {}
+    for key, value in faults.items():
+        name = f"{where}.{key}"
+        if key in ("drop", "duplicate"):
+            out[key] = check_probability(value, name)
+        elif key in ("latency_ms", "jitter_ms"):
+            out[key] = check_nonneg(value, name)
+        elif key == "seed":
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"{name}: must be an integer >= 0 (got {value!r})")
+            out[key] = value
+        elif key in ("topology", "neighbors"):
+            out[key] = value
+        else:
+            raise ValueError(f"{name}: unknown setting (known: {', '.join(FAULT_KEYS)})")
+    return out
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """One agent daemon: its id (a scenario agent id), the swarm prefix, zenoh options, overrides.
+
+    ``faults`` overrides the mission's fault injection on this receiver (for a daemon on a lossy
+    host, say); ``once`` makes the daemon exit after the first final assignment it receives.
+    """
+
+    id: str
+    swarm: str = "default"
+    zenoh: ZenohOptions = field(default_factory=ZenohOptions)
+    faults: dict[str, Any] = field(default_factory=dict)
+    once: bool = False
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        check_chunk(self.id, "id")
+        check_chunk(self.swarm, "swarm")
+        object.__setattr__(self, "faults", check_faults(self.faults))
+
+
+def _zenoh_from(raw: Mapping[str, Any]) -> dict[str, Any]:
+    known = {f.name for f in fields(ZenohOptions)}
+    for key in raw:
+        if key not in known:
+            raise ValueError(f"zenoh.{key}: unknown setting (known: {', '.join(sorted(known))})")
+    out = dict(raw)
+    for key in ("connect", "listen", "cfg"):
+        if key in out:
+            if not isinstance(out[key], list) or not all(isinstance(v, str) for v in out[key]):
+                raise ValueError(f"zenoh.{key}: must be a list of strings")
+            out[key] = tuple(out[key])
+    return out
+
+
+def load_agent_settings(path: str | Path) -> dict[str, Any]:
+    """The raw settings of an agent TOML file, checked for unknown keys (flags then override them)."""
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"settings: cannot read '{path}' ({exc})") from None
+    known = ("id", "swarm", "zenoh", "faults", "once", "verbose")
+    for key in raw:
+        if key not in known:
+            raise ValueError(f"settings.{key}: unknown setting (known: {', '.join(known)})")
+    if "zenoh" in raw:
+        raw["zenoh"] = _zenoh_from(raw["zenoh"])
+    return raw
+
+
+def merge_agent_config(file_settings: Mapping[str, Any], flags: Mapping[str, Any]) -> AgentConfig:
+    """File settings overridden by the flags that were given (``None`` = not given)."""
+    z = {**file_settings.get("zenoh", {}), **{k: v for k, v in flags.get("zenoh", {}).items() if v not in (None, ())}}
+    faults = {**file_settings.get("faults", {}), **{k: v for k, v in flags.get("faults", {}).items() if v is not None}}
+    top = {k: v for k, v in file_settings.items() if k not in ("zenoh", "faults")}
+    top.update({k: v for k, v in flags.items() if k not in ("zenoh", "faults") and v is not None})
+    if not top.get("id"):
+        raise ValueError("id: missing (give --id or set id in the settings file)")
+    return AgentConfig(zenoh=ZenohOptions(**z), faults=faults, **top)
+
+
+ALGORITHMS = ("cbba", "ai-cbba")
+HEURISTIC_CHOICES = ("H1", "H2", "H3", "H4", "auto")
+
+
+def parse_event(spec: str, field: str) -> tuple[str, float]:
+    """``ID@SECONDS`` (seconds after the mission is published) as ``(id, seconds)``."""
+    aid, sep, when = spec.rpartition("@")
+    try:
+        t = float(when)
+    except ValueError:
+        t = -1.0
+    if not sep or not aid or not (math.isfinite(t) and t >= 0):
+        raise ValueError(f"{field}: expected ID@SECONDS with SECONDS >= 0 (got '{spec}')")
+    return aid, t
+
+
+@dataclass(frozen=True)
+class SwarmOptions:
+    """Settings of one ``swarm run``. Times: ``timeout_s`` from the mission's publication;
+    ``settle_ms`` (quiet period), ``period_ms`` (rebroadcast and heartbeat) and ``dead_ms``
+    (heartbeat timeout) travel in the mission so every agent uses the same."""
+
+    algorithm: str = "cbba"
+    heuristic: str = "H1"
+    seed: int = 0
+    drop: float = 0.0
+    latency_ms: float = 0.0
+    jitter_ms: float = 0.0
+    duplicate: float = 0.0
+    topology: str = "full"
+    timeout_s: float = 60.0
+    startup_timeout_s: float = 30.0
+    settle_ms: float = 100.0
+    period_ms: float = 100.0
+    dead_ms: float = 1500.0
+    kills: tuple[tuple[str, float], ...] = ()
+    restarts: tuple[tuple[str, float], ...] = ()
+    swarm: str | None = None
+    connect: tuple[str, ...] = ()
+    spawn: bool = True
+    progress: bool = True
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm: unknown '{self.algorithm}' (choose from {', '.join(ALGORITHMS)})")
+        if self.heuristic not in HEURISTIC_CHOICES:
+            raise ValueError(f"heuristic: unknown '{self.heuristic}' (choose from {', '.join(HEURISTIC_CHOICES)})")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed: must be an integer >= 0 (got {self.seed!r})")
+        check_probability(self.drop, "drop")
+        check_probability(self.duplicate, "duplicate")
+        for name in ("latency_ms", "jitter_ms"):
+            check_nonneg(getattr(self, name), name)
+        for name in ("timeout_s", "startup_timeout_s", "settle_ms", "period_ms", "dead_ms"):
+            if not check_nonneg(getattr(self, name), name) > 0:
+                raise ValueError(f"{name}: must be > 0")
+        from ..transport.topology import parse_topology
+
+        parse_topology(self.topology)
+        if self.swarm is not None:
+            check_chunk(self.swarm, "swarm")
+        if (self.kills or self.restarts) and not self.spawn:
+            raise ValueError("kill: only agents this run spawned can be killed or restarted")
+
+    @property
+    def fault(self) -> dict[str, Any]:
+        """The fault part of the mission (the neighbour lists are added from the scenario)."""
+        return {"drop": self.drop, "latency_ms": self.latency_ms, "jitter_ms": self.jitter_ms,
+                "duplicate": self.duplicate, "seed": self.seed, "topology": self.topology}

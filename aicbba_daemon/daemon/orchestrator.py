@@ -1,0 +1,208 @@
+"""``swarm run``: router, agent processes, mission, convergence, assignment, clean shutdown.
+
+The orchestrator embeds a router on a free loopback port (or joins ``--connect`` routers), spawns
+one OS process per agent, waits until all are alive, publishes the mission (and serves it to late
+joiners), applies the kill/restart schedule, detects global convergence with a
+:class:`~.monitor.SwarmMonitor`, publishes the final assignment and stops every process it
+started: on success, on timeout and on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from ..core.model import Scenario
+from ..transport.keys import SwarmKeys, check_chunk
+from ..transport.topology import adjacency
+from ..transport.wire import Mission, encode_assignment, encode_mission
+from ..transport.zenoh_transport import ZenohOptions, ZenohTransport
+from .config import SwarmOptions
+from .monitor import Snapshot, SwarmMonitor
+from .report import collect_result
+from .router import loopback_router
+
+ROOT = Path(__file__).resolve().parents[2]
+POLL_S = 0.005
+
+
+class AgentProcesses:
+    """The agent processes of one run, each ``python -m cli.daemon agent --id ID ...``; all reaped."""
+
+    def __init__(self, endpoint: str, swarm: str, *, verbose: bool = False) -> None:
+        self.endpoint, self.swarm, self.verbose = endpoint, swarm, verbose
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logdir = tempfile.TemporaryDirectory(prefix="aicbba-swarm-")
+        self.env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+
+    def command(self, aid: str) -> list[str]:
+        cmd = [sys.executable, "-m", "cli.daemon", "agent", "--id", aid, "--swarm", self.swarm,
+               "-m", "client", "-e", self.endpoint, "--no-multicast-scouting"]
+        return cmd + (["--verbose"] if self.verbose else [])
+
+    def spawn(self, aid: str) -> subprocess.Popen:
+        """Start (or restart) agent ``aid``; its stderr goes to a log file (or ours when verbose)."""
+        check_chunk(aid, "agents.id")
+        err = None if self.verbose else open(Path(self.logdir.name) / f"{aid}.log", "ab")
+        try:
+            proc = subprocess.Popen(self.command(aid), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                    stderr=err, env=self.env, cwd=str(ROOT))
+        finally:
+            if err is not None:
+                err.close()
+        self.procs[aid] = proc
+        return proc
+
+    def kill(self, aid: str) -> None:
+        """SIGKILL agent ``aid`` and reap it."""
+        proc = self.procs.get(aid)
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(timeout=10)
+
+    def log_tail(self, aid: str, lines: int = 3) -> str:
+        path = Path(self.logdir.name) / f"{aid}.log"
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:]) if path.exists() else ""
+
+    def stop_all(self, grace_s: float = 5.0) -> None:
+        """SIGTERM every process, wait up to ``grace_s``, SIGKILL the rest; reap them all."""
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        for proc in self.procs.values():
+            try:
+                proc.wait(timeout=max(0.05, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=10)
+        self.logdir.cleanup()
+
+
+def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
+    """The mission of ``scn`` under ``opts``, with the topology as neighbour lists."""
+    adj = adjacency(opts.topology, scn.n_agents, scn.problem.start)
+    fault = {**opts.fault, "neighbors": [sorted(int(j) for j in row.nonzero()[0]) for row in adj]}
+    mission_id = f"{scn.name[:40]}-{secrets.token_hex(4)}"
+    heuristic = "auto" if opts.algorithm == "ai-cbba" else opts.heuristic
+    return Mission(mission_id, scn.to_json(), opts.algorithm, heuristic, opts.seed, fault,
+                   settle_ms=opts.settle_ms, period_ms=opts.period_ms, dead_ms=opts.dead_ms)
+
+
+@dataclass
+class RunState:
+    """Times (monitor clock) and events of one mission run."""
+
+    t_spawn: float = 0.0
+    t_alive: float = 0.0
+    t_publish: float = 0.0
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    awaiting: set[str] = field(default_factory=set)
+    snapshot: Snapshot | None = None
+    interrupted: bool = False
+
+
+def wait_alive(monitor: SwarmMonitor, ids: set[str], timeout_s: float, procs: AgentProcesses | None) -> None:
+    """Block until every id in ``ids`` holds a liveliness token; raise TimeoutError naming the missing."""
+    deadline = time.monotonic() + timeout_s
+    while not ids <= monitor.alive_ids():
+        if procs is not None:
+            dead = [a for a in ids if a in procs.procs and procs.procs[a].poll() is not None]
+            if dead:
+                raise RuntimeError(f"agent {dead[0]} exited at startup: {procs.log_tail(dead[0])}")
+        if time.monotonic() > deadline:
+            missing = sorted(ids - monitor.alive_ids())
+            raise TimeoutError(f"startup: agents not alive after {timeout_s:g} s: {', '.join(missing[:10])}")
+        time.sleep(POLL_S)
+
+
+def watch(monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState, opts: SwarmOptions,
+          on_tick: Callable[[RunState], None] | None = None) -> bool:
+    """Apply the kill/restart schedule until the swarm converges or the timeout passes."""
+    schedule = sorted([(t, "kill", a) for a, t in opts.kills] + [(t, "restart", a) for a, t in opts.restarts])
+    while True:
+        now = time.monotonic()
+        while schedule and now - run.t_publish >= schedule[0][0]:
+            _, what, aid = schedule.pop(0)
+            _apply(what, aid, monitor, procs, run, now)
+        run.awaiting -= monitor.alive_ids()
+        run.snapshot = snap = monitor.snapshot()
+        if on_tick is not None:
+            on_tick(run)
+        if snap.converged and not schedule and not run.awaiting:
+            return True
+        if now - run.t_publish > opts.timeout_s:
+            return False
+        time.sleep(POLL_S)
+
+
+def _apply(what: str, aid: str, monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState,
+           now: float) -> None:
+    if procs is None or aid not in procs.procs:
+        raise ValueError(f"{what}: unknown agent '{aid}'")
+    if what == "kill":
+        procs.kill(aid)
+        monitor.forget(monitor.index[aid])
+    else:
+        procs.kill(aid)
+        procs.spawn(aid)
+        run.awaiting.add(aid)
+    run.events.append((now, what, aid))
+
+
+def run_swarm(scn: Scenario, opts: SwarmOptions,
+              on_tick: Callable[[RunState], None] | None = None) -> tuple[dict[str, Any], int]:
+    """One swarm run of ``scn``: the contract's result with metrics, and the exit code (0, 1, 130)."""
+    for a in scn.agent_ids:
+        check_chunk(a, "agents.id")
+    for aid, _ in (*opts.kills, *opts.restarts):
+        if aid not in scn.agent_index:
+            raise ValueError(f"kill: unknown agent '{aid}'")
+    keys = SwarmKeys(opts.swarm or f"swarm-{secrets.token_hex(4)}")
+    if opts.connect:
+        transport = ZenohTransport.open(ZenohOptions(mode="client", connect=opts.connect,
+                                                     no_multicast_scouting=True))
+        endpoint = opts.connect[0]
+    else:
+        transport, endpoint = loopback_router()
+    procs = AgentProcesses(endpoint, keys.swarm, verbose=opts.verbose) if opts.spawn else None
+    run = RunState()
+    try:
+        return _run(scn, opts, keys, transport, procs, run, on_tick)
+    finally:
+        if procs is not None:
+            procs.stop_all()
+        transport.close()
+
+
+def _run(scn: Scenario, opts: SwarmOptions, keys: SwarmKeys, transport: ZenohTransport,
+         procs: AgentProcesses | None, run: RunState,
+         on_tick: Callable[[RunState], None] | None) -> tuple[dict[str, Any], int]:
+    monitor = SwarmMonitor(transport, keys, scn.agent_ids)
+    run.t_spawn = time.monotonic()
+    if procs is not None:
+        for aid in scn.agent_ids:
+            procs.spawn(aid)
+    wait_alive(monitor, set(scn.agent_ids), opts.startup_timeout_s, procs)
+    run.t_alive = time.monotonic()
+    mission = make_mission(scn, opts)
+    payload = encode_mission(mission)
+    monitor.begin(scn, mission)
+    transport.serve(keys.mission, lambda: payload)
+    run.t_publish = time.monotonic()
+    transport.put(keys.mission, payload)
+    try:
+        converged = watch(monitor, procs, run, opts, on_tick)
+    except KeyboardInterrupt:
+        converged, run.interrupted = False, True
+    result = collect_result(scn, opts, monitor, run, converged, time.monotonic())
+    transport.put(keys.assignment, encode_assignment(mission.mission_id, result))
+    return result, 0 if converged else (130 if run.interrupted else 1)

@@ -1,0 +1,50 @@
+"""A Zenoh router as a Python session in router mode (no ``zenohd`` ships from the registries here).
+
+``aicbba router`` serves swarms across hosts; ``swarm run`` embeds one on a free loopback port.
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import threading
+
+from ..transport.zenoh_transport import ZenohOptions, ZenohTransport
+
+log = logging.getLogger("aicbba.router")
+DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port free right now on ``host`` (bind to port 0 and read it back)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def loopback_router(port: int | None = None) -> tuple[ZenohTransport, str]:
+    """A router on ``tcp/127.0.0.1:PORT`` (a free port by default), multicast off; and its endpoint."""
+    endpoint = f"tcp/127.0.0.1:{port or free_port()}"
+    opts = ZenohOptions(mode="router", listen=(endpoint,), no_multicast_scouting=True)
+    return ZenohTransport.open(opts, default_mode="router"), endpoint
+
+
+def router_options(opts: ZenohOptions) -> ZenohOptions:
+    """``opts`` for a router: mode router unless the config file or ``-m`` says otherwise; a listen
+    endpoint (``tcp/0.0.0.0:7447``, zenoh's port) when none is given by flag or file."""
+    listen = opts.listen or (() if opts.config else (DEFAULT_LISTEN,))
+    return ZenohOptions(mode=opts.mode, connect=opts.connect, listen=listen, config=opts.config,
+                        no_multicast_scouting=opts.no_multicast_scouting, cfg=opts.cfg)
+
+
+def serve_router(opts: ZenohOptions, stop: threading.Event, ready: threading.Event | None = None) -> None:
+    """Open a router with ``opts`` and keep it up until ``stop`` is set; then close it."""
+    transport = ZenohTransport.open(router_options(opts), default_mode="router")
+    try:
+        log.info("router %s listening on %s", transport.session.zid(), ", ".join(router_options(opts).listen))
+        if ready is not None:
+            ready.set()
+        while not stop.wait(0.2):
+            pass
+    finally:
+        transport.close()

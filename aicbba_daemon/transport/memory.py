@@ -1,0 +1,134 @@
+"""The transport seam (:class:`Transport`) and an in-memory implementation for tests.
+
+A :class:`MemoryBus` stands for the Zenoh network: every :class:`MemoryTransport` opened on it is
+one session. Puts are delivered synchronously to the matching subscribers, liveliness tokens
+appear and vanish with their session, and queryables answer fetches; key expressions match as
+in Zenoh for ``*`` (one chunk) and ``**`` (any number of chunks).
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Callable, Protocol
+
+Callback = Callable[[str, bytes], None]
+TokenCallback = Callable[[str, bool], None]
+Handler = Callable[[], "bytes | None"]
+
+
+class Transport(Protocol):
+    """What the daemon and the orchestrator need from the network.
+
+    Callbacks may run on transport threads: they must be quick and thread-safe (the daemon only
+    enqueues). ``watch_tokens`` reports the tokens already present, then every change.
+    """
+
+    def put(self, key: str, payload: bytes) -> None: ...
+    def subscribe(self, key_expr: str, callback: Callback) -> None: ...
+    def declare_token(self, key: str) -> None: ...
+    def watch_tokens(self, key_expr: str, callback: TokenCallback) -> None: ...
+    def serve(self, key: str, handler: Handler) -> None: ...
+    def fetch(self, key_expr: str, timeout_s: float) -> list[bytes]: ...
+    def close(self) -> None: ...
+
+
+def key_matches(expr: str, key: str) -> bool:
+    """Whether the concrete ``key`` matches the key expression ``expr`` (``*`` and ``**``)."""
+    return _match(expr.split("/"), key.split("/"))
+
+
+def _match(pat: list[str], parts: list[str]) -> bool:
+    if not pat:
+        return not parts
+    if pat[0] == "**":
+        return any(_match(pat[1:], parts[i:]) for i in range(len(parts) + 1))
+    if not parts:
+        return False
+    return (pat[0] == "*" or pat[0] == parts[0]) and _match(pat[1:], parts[1:])
+
+
+class MemoryBus:
+    """The shared medium of in-memory sessions (thread-safe)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.RLock()
+        self.sessions: list[MemoryTransport] = []
+        self.puts = 0
+
+    def open(self) -> "MemoryTransport":
+        """A new session on this bus."""
+        t = MemoryTransport(self)
+        with self.lock:
+            self.sessions.append(t)
+        return t
+
+    def _live(self) -> list["MemoryTransport"]:
+        with self.lock:
+            return [s for s in self.sessions if not s.closed]
+
+    def deliver(self, key: str, payload: bytes) -> None:
+        with self.lock:
+            self.puts += 1
+        for s in self._live():
+            for expr, cb in list(s.subs):
+                if key_matches(expr, key):
+                    cb(key, payload)
+
+    def tokens(self) -> list[str]:
+        return [k for s in self._live() for k in s.tokens]
+
+    def token_event(self, key: str, alive: bool) -> None:
+        for s in self._live():
+            for expr, cb in list(s.watchers):
+                if key_matches(expr, key):
+                    cb(key, alive)
+
+
+class MemoryTransport:
+    """One in-memory session; :meth:`close` withdraws its tokens, as a dying process would."""
+
+    def __init__(self, bus: MemoryBus) -> None:
+        self.bus = bus
+        self.subs: list[tuple[str, Callback]] = []
+        self.watchers: list[tuple[str, TokenCallback]] = []
+        self.tokens: list[str] = []
+        self.queryables: list[tuple[str, Handler]] = []
+        self.closed = False
+
+    def put(self, key: str, payload: bytes) -> None:
+        if not self.closed:
+            self.bus.deliver(key, bytes(payload))
+
+    def subscribe(self, key_expr: str, callback: Callback) -> None:
+        self.subs.append((key_expr, callback))
+
+    def declare_token(self, key: str) -> None:
+        self.tokens.append(key)
+        self.bus.token_event(key, True)
+
+    def watch_tokens(self, key_expr: str, callback: TokenCallback) -> None:
+        for key in self.bus.tokens():
+            if key_matches(key_expr, key):
+                callback(key, True)
+        self.watchers.append((key_expr, callback))
+
+    def serve(self, key: str, handler: Handler) -> None:
+        self.queryables.append((key, handler))
+
+    def fetch(self, key_expr: str, timeout_s: float = 1.0) -> list[bytes]:
+        out = []
+        for s in self.bus._live():
+            for key, handler in list(s.queryables):
+                if key_matches(key_expr, key):
+                    reply = handler()
+                    if reply is not None:
+                        out.append(reply)
+        return out
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        for key in self.tokens:
+            self.bus.token_event(key, False)
+        self.tokens.clear()

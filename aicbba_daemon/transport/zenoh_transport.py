@@ -1,0 +1,157 @@
+"""Zenoh sessions from zenoh's own flags, and the :class:`Transport` over a Zenoh session.
+
+Configuration follows the precedence of zenoh's programs: the ``-c`` config file first, then the
+flags (``-m``, ``-e``, ``-l``, ``--no-multicast-scouting``), then each ``--cfg KEY:VALUE``
+(VALUE is JSON5). A client waits for its router (``connect/timeout_ms`` and a fast
+``connect/retry``) unless the config file or ``--cfg`` says otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from .memory import Callback, Handler, TokenCallback
+
+MODES = ("client", "peer", "router")
+#: How long a client waits for its router when opening (ms), and the retry schedule.
+DEFAULT_CONNECT_TIMEOUT_MS = 10_000
+DEFAULT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """Zenoh's common flags. ``mode`` None = the config file's mode, else the program's default."""
+
+    mode: str | None = None
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config: str | None = None
+    no_multicast_scouting: bool = False
+    cfg: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.mode is not None and self.mode not in MODES:
+            raise ValueError(f"mode: must be one of {', '.join(MODES)} (got '{self.mode}')")
+        for item in self.cfg:
+            key, sep, _ = item.partition(":")
+            if not sep or not key:
+                raise ValueError(f"cfg: expected KEY:VALUE (got '{item}')")
+
+    def with_defaults(self, **kw: Any) -> "ZenohOptions":
+        """A copy with unset fields filled from ``kw``."""
+        vals = {k: (getattr(self, k) or v) for k, v in kw.items()}
+        return ZenohOptions(**{**self.__dict__, **vals})
+
+
+def _insert(conf: zenoh.Config, key: str, value: Any, field: str, *, raw: bool = False) -> None:
+    """Set ``key``: ``value`` JSON-encoded, or as given JSON5 text when ``raw``."""
+    try:
+        conf.insert_json5(key, value if raw else json.dumps(value))
+    except Exception as exc:  # zenoh raises ZError with the reason
+        raise ValueError(f"{field}: cannot set '{key}' ({exc})") from None
+
+
+def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Config:
+    """The session config: file, then flags, then ``--cfg`` (zenoh's precedence)."""
+    if opts.config:
+        try:
+            conf = zenoh.Config.from_file(opts.config)
+        except Exception as exc:
+            raise ValueError(f"config: cannot load '{opts.config}' ({exc})") from None
+    else:
+        conf = zenoh.Config()
+    if opts.mode or not opts.config or conf.get_json("mode") is None:
+        _insert(conf, "mode", opts.mode or default_mode, "mode")
+    if conf.get_json("connect/timeout_ms") is None:
+        _insert(conf, "connect/timeout_ms", DEFAULT_CONNECT_TIMEOUT_MS, "connect")
+    if conf.get_json("connect/retry") is None:
+        _insert(conf, "connect/retry", DEFAULT_RETRY, "connect")
+    if opts.connect:
+        _insert(conf, "connect/endpoints", list(opts.connect), "connect")
+    if opts.listen:
+        _insert(conf, "listen/endpoints", list(opts.listen), "listen")
+    if opts.no_multicast_scouting:
+        _insert(conf, "scouting/multicast/enabled", False, "no-multicast-scouting")
+    for item in opts.cfg:
+        key, _, value = item.partition(":")
+        _insert(conf, key, value, "cfg", raw=True)
+    return conf
+
+
+def open_session(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Session:
+    """Open a session; a failure becomes a ValueError naming the connection."""
+    conf = build_config(opts, default_mode)
+    try:
+        return zenoh.open(conf)
+    except Exception as exc:
+        where = ", ".join(opts.connect or opts.listen) or "scouting"
+        raise ConnectionError(f"connect: cannot open a zenoh session ({where}): {exc}") from None
+
+
+class ZenohTransport:
+    """:class:`~aicbba_daemon.transport.memory.Transport` over one Zenoh session (owned: closed by us)."""
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self.session = session
+        self._entities: list[Any] = []
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self.closed = False
+
+    @classmethod
+    def open(cls, opts: ZenohOptions, default_mode: str = "client") -> "ZenohTransport":
+        return cls(open_session(opts, default_mode))
+
+    def put(self, key: str, payload: bytes) -> None:
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._publishers[key] = self.session.declare_publisher(key)
+        pub.put(payload)
+
+    def subscribe(self, key_expr: str, callback: Callback) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.payload.to_bytes())
+
+        self._entities.append(self.session.declare_subscriber(key_expr, on_sample))
+
+    def declare_token(self, key: str) -> None:
+        self._entities.append(self.session.liveliness().declare_token(key))
+
+    def watch_tokens(self, key_expr: str, callback: TokenCallback) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        sub = self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True)
+        self._entities.append(sub)
+
+    def serve(self, key: str, handler: Handler) -> None:
+        def on_query(query: zenoh.Query) -> None:
+            reply = handler()
+            if reply is not None:
+                query.reply(key, reply)
+
+        self._entities.append(self.session.declare_queryable(key, on_query))
+
+    def fetch(self, key_expr: str, timeout_s: float = 1.0) -> list[bytes]:
+        out = []
+        for reply in self.session.get(key_expr, timeout=timeout_s):
+            if reply.ok is not None:
+                out.append(reply.ok.payload.to_bytes())
+        return out
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (a live subscriber would block exit)."""
+        if self.closed:
+            return
+        self.closed = True
+        for ent in [*self._entities, *self._publishers.values()]:
+            try:
+                ent.undeclare()
+            except Exception:  # already gone with the session
+                pass
+        self._entities.clear()
+        self._publishers.clear()
+        self.session.close()

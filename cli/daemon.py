@@ -1,0 +1,240 @@
+"""``aicbba agent``, ``aicbba router``, ``aicbba swarm run`` and ``aicbba experiment table2``.
+
+The agent and router take zenoh's own flags (``-m -e -l -c --no-multicast-scouting --cfg``) with
+zenoh's precedence. The commands parse and delegate to :mod:`aicbba_daemon.daemon`.
+``python -m cli.daemon ...`` runs them without the main console script (the orchestrator spawns
+agents that way).
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from aicbba_daemon.daemon.config import load_agent_settings, merge_agent_config
+
+from .common import die, err, load_or_die, out, result_table, summary_line, to_json, write_atomic
+
+Mode = Annotated[Optional[str], typer.Option("--mode", "-m", help="Zenoh mode: client, peer or router.")]
+Connect = Annotated[Optional[list[str]], typer.Option("--connect", "-e", help="Endpoint to connect to (repeatable).")]
+Listen = Annotated[Optional[list[str]], typer.Option("--listen", "-l", help="Endpoint to listen on (repeatable).")]
+ZConfig = Annotated[Optional[Path], typer.Option("--config", "-c", help="Zenoh JSON5 config file.")]
+NoScout = Annotated[bool, typer.Option("--no-multicast-scouting", help="Disable zenoh's multicast scouting.")]
+Cfg = Annotated[Optional[list[str]], typer.Option("--cfg", help="Zenoh config KEY:VALUE (JSON5 value), repeatable.")]
+Verbose = Annotated[bool, typer.Option("--verbose", "-v", help="Log to stderr.")]
+
+
+def _zenoh_flags(mode: str | None, connect: list[str] | None, listen: list[str] | None, config: Path | None,
+                 no_scout: bool, cfg: list[str] | None) -> dict[str, Any]:
+    return {"mode": mode, "connect": tuple(connect or ()), "listen": tuple(listen or ()),
+            "config": str(config) if config else None, "no_multicast_scouting": no_scout or None,
+            "cfg": tuple(cfg or ())}
+
+
+def _stop_on_signals() -> threading.Event:
+    """An event set by SIGTERM or SIGINT (the loops poll it and close their sessions)."""
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def _logging(verbose: bool) -> None:
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, stream=sys.stderr,
+                        format="%(asctime)s %(name)s: %(message)s")
+
+
+def agent_command(
+    id: Annotated[Optional[str], typer.Option("--id", help="This agent's id in the scenario (e.g. a0).")] = None,
+    swarm: Annotated[Optional[str], typer.Option(help="Swarm name: the key prefix aicbba/NAME/.")] = None,
+    mode: Mode = None, connect: Connect = None, listen: Listen = None, config: ZConfig = None,
+    no_multicast_scouting: NoScout = False, cfg: Cfg = None,
+    settings: Annotated[Optional[Path], typer.Option(help="Agent TOML settings file (flags override it).")] = None,
+    drop: Annotated[Optional[float], typer.Option(help="Override: drop probability of received bids.")] = None,
+    latency_ms: Annotated[Optional[float], typer.Option(help="Override: added latency (ms).")] = None,
+    jitter_ms: Annotated[Optional[float], typer.Option(help="Override: latency jitter (ms).")] = None,
+    duplicate: Annotated[Optional[float], typer.Option(help="Override: duplicate probability.")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="Override: seed of this receiver's fault injection.")] = None,
+    once: Annotated[bool, typer.Option(help="Exit after the first final assignment.")] = False,
+    verbose: Verbose = False,
+) -> None:
+    """Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default)."""
+    from aicbba_daemon.daemon.agent import serve
+    from aicbba_daemon.transport.zenoh_transport import ZenohTransport
+
+    try:
+        file_settings = load_agent_settings(settings) if settings else {}
+        faults = {"drop": drop, "latency_ms": latency_ms, "jitter_ms": jitter_ms, "duplicate": duplicate, "seed": seed}
+        conf = merge_agent_config(file_settings, {"id": id, "swarm": swarm, "once": once or None,
+                                                  "verbose": verbose or None, "faults": faults,
+                                                  "zenoh": _zenoh_flags(mode, connect, listen, config,
+                                                                        no_multicast_scouting, cfg)})
+    except ValueError as exc:
+        die(str(exc))
+    _logging(conf.verbose)
+    stop = _stop_on_signals()
+    try:
+        transport = ZenohTransport.open(conf.zenoh, default_mode="client")
+    except ValueError as exc:
+        die(str(exc))
+    except ConnectionError as exc:
+        die(str(exc), code=1)
+    serve(conf, transport, stop)
+
+
+def router_command(
+    mode: Mode = None, connect: Connect = None, listen: Listen = None, config: ZConfig = None,
+    no_multicast_scouting: NoScout = False, cfg: Cfg = None, verbose: Verbose = False,
+) -> None:
+    """Run a Zenoh router (a Python session in router mode; default listen tcp/0.0.0.0:7447)."""
+    from aicbba_daemon.daemon.router import serve_router
+    from aicbba_daemon.transport.zenoh_transport import ZenohOptions
+
+    try:
+        opts = ZenohOptions(**{k: v for k, v in _zenoh_flags(mode, connect, listen, config, no_multicast_scouting,
+                                                             cfg).items() if v is not None})
+    except ValueError as exc:
+        die(str(exc))
+    _logging(True)
+    try:
+        serve_router(opts, _stop_on_signals())
+    except ValueError as exc:
+        die(str(exc))
+    except ConnectionError as exc:
+        die(str(exc), code=1)
+
+
+swarm_app = typer.Typer(help="Swarms of agent processes over Zenoh.", no_args_is_help=True)
+
+
+@swarm_app.command("run")
+def swarm_run(
+    file: Annotated[Optional[Path], typer.Argument(help="Scenario JSON (default: the bundled one).")] = None,
+    agents: Annotated[Optional[int], typer.Option(help="Without FILE: generate a uniform scenario with N agents.")] = None,
+    tasks: Annotated[Optional[int], typer.Option(help="Without FILE: ... and M tasks.")] = None,
+    algorithm: Annotated[str, typer.Option("--algorithm", "-a", help="cbba or ai-cbba.")] = "cbba",
+    heuristic: Annotated[str, typer.Option("--heuristic", "-H", help="H1..H4 or auto (= ai-cbba).")] = "H1",
+    drop: Annotated[float, typer.Option(help="Drop probability of each bid on each link, in [0, 1).")] = 0.0,
+    latency_ms: Annotated[float, typer.Option(help="Added latency per message (ms).")] = 0.0,
+    jitter_ms: Annotated[float, typer.Option(help="Latency jitter, uniform +-J (ms).")] = 0.0,
+    duplicate: Annotated[float, typer.Option(help="Probability a message arrives twice.")] = 0.0,
+    topology: Annotated[str, typer.Option(help="full, ring, line, star or geometric:RANGE.")] = "full",
+    seed: Annotated[int, typer.Option(help="Seed of the faults (and of the generated scenario).")] = 0,
+    timeout: Annotated[float, typer.Option(help="Seconds from the mission to give up (exit 1).")] = 60.0,
+    kill: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGKILL an agent (repeatable).")] = None,
+    restart: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: start it again.")] = None,
+    settle_ms: Annotated[float, typer.Option(help="Quiet period before an agent calls itself settled.")] = 100.0,
+    period_ms: Annotated[float, typer.Option(help="Rebroadcast and heartbeat period.")] = 100.0,
+    swarm: Annotated[Optional[str], typer.Option(help="Swarm name (default: a fresh random one).")] = None,
+    connect: Connect = None,
+    no_spawn: Annotated[bool, typer.Option(help="Do not spawn agents: use daemons already on --connect.")] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON.")] = False,
+    out_file: Annotated[Optional[Path], typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
+    verbose: Verbose = False,
+) -> None:
+    """Spawn one process per agent, publish the mission, wait for convergence, print who does what."""
+    from aicbba_daemon.daemon.config import SwarmOptions, parse_event
+    from aicbba_daemon.daemon.orchestrator import run_swarm
+
+    from .swarm_view import ProgressView
+
+    scn = _scenario(file, agents, tasks, seed)
+    try:
+        opts = SwarmOptions(algorithm="ai-cbba" if heuristic == "auto" else algorithm, heuristic=heuristic,
+                            seed=seed, drop=drop, latency_ms=latency_ms, jitter_ms=jitter_ms, duplicate=duplicate,
+                            topology=topology, timeout_s=timeout, settle_ms=settle_ms, period_ms=period_ms,
+                            kills=tuple(parse_event(k, "kill") for k in kill or ()),
+                            restarts=tuple(parse_event(r, "restart") for r in restart or ()),
+                            swarm=swarm, connect=tuple(connect or ()), spawn=not no_spawn, verbose=verbose)
+    except ValueError as exc:
+        die(str(exc))
+    _logging(verbose)
+    with ProgressView(scn, enabled=not json_out) as view:
+        try:
+            result, code = run_swarm(scn, opts, on_tick=view.update)
+        except ValueError as exc:
+            die(str(exc))
+        except (TimeoutError, RuntimeError, ConnectionError) as exc:
+            die(str(exc), code=1)
+    _report(scn, result, code, json_out, out_file)
+
+
+def _scenario(file: Path | None, agents: int | None, tasks: int | None, seed: int):
+    from aicbba_daemon.core.generate import default_scenario_path, generate
+
+    if file is not None:
+        if agents is not None or tasks is not None:
+            die("--agents/--tasks: only without FILE (they generate a uniform scenario)")
+        return load_or_die(file)
+    if agents is None and tasks is None:
+        return load_or_die(default_scenario_path())
+    try:
+        return generate("uniform", agents if agents is not None else 4, tasks if tasks is not None else 12, seed)
+    except ValueError as exc:
+        die(f"--agents/--tasks: {exc}")
+
+
+def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_file: Path | None) -> None:
+    from .swarm_view import metrics_table
+
+    text = to_json(result)
+    if out_file is not None:
+        write_atomic(out_file, text + "\n")
+    if json_out:
+        typer.echo(text)
+    else:
+        out.print(result_table(scn, result))
+        out.print(summary_line(scn, result))
+        out.print(metrics_table(result))
+    if code == 1:
+        err.print(f"error: no global convergence within the timeout; last reports: "
+                  f"{ {a: r.get('digest', '-') for a, r in result['metrics']['per_agent'].items()} }")
+    if code:
+        raise typer.Exit(code)
+
+
+def table2_command(
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Directory for table2.csv, table2.json, table2.png.")],
+    runs: Annotated[int, typer.Option(help="Swarm runs per number of agents.")] = 10,
+    tasks: Annotated[int, typer.Option(help="Tasks per scenario.")] = 20,
+    heuristic: Annotated[str, typer.Option("--heuristic", "-H", help="H1..H4.")] = "H1",
+    seed: Annotated[int, typer.Option(help="Seed of the first scenario.")] = 0,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the table as JSON.")] = False,
+) -> None:
+    """The paper's Table II (allocation time by number of agents) from real swarm runs, beside the paper's."""
+    from aicbba_daemon.daemon.table2 import run_table2, write_outputs
+
+    if runs < 1 or tasks < 1:
+        die("--runs/--tasks: must be >= 1")
+    if heuristic not in ("H1", "H2", "H3", "H4"):
+        die(f"--heuristic: unknown '{heuristic}'")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        rows = run_table2(runs=runs, tasks=tasks, heuristic=heuristic, seed=seed,
+                          log=lambda m: err.print(m) if not json_out else None)
+    except (TimeoutError, RuntimeError, ConnectionError) as exc:
+        die(str(exc), code=1)
+    files = write_outputs(rows, out_dir)
+    if json_out:
+        typer.echo(to_json(rows))
+        return
+    from .swarm_view import table2_table
+
+    out.print(table2_table(rows))
+    out.print("wrote " + ", ".join(str(f) for f in files))
+
+
+_app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, add_completion=False)
+_app.command("agent")(agent_command)
+_app.command("router")(router_command)
+_app.add_typer(swarm_app, name="swarm")
+_app.command("table2")(table2_command)
+
+if __name__ == "__main__":
+    _app()

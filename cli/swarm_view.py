@@ -1,0 +1,74 @@
+"""Rich views of swarm runs: live progress on stderr, the metrics table, the Table II table."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+from rich.text import Text
+
+
+class ProgressView:
+    """Live progress of a swarm run on stderr (quiet when disabled or stderr is not a terminal)."""
+
+    def __init__(self, scn: Any, *, enabled: bool = True) -> None:
+        self.scn = scn
+        self.console = Console(stderr=True)
+        self.enabled = enabled and self.console.is_terminal
+        self.live: Live | None = None
+        self._last = 0.0
+
+    def __enter__(self) -> "ProgressView":
+        if self.enabled:
+            self.live = Live(Text("starting the swarm ..."), console=self.console, refresh_per_second=10,
+                             transient=True)
+            self.live.__enter__()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.live is not None:
+            self.live.__exit__(*exc)
+
+    def update(self, run: Any) -> None:
+        """Called by the orchestrator's watch loop; redraws at most 20 times a second."""
+        now = time.monotonic()
+        if self.live is None or now - self._last < 0.05 or run.snapshot is None:
+            return
+        self._last = now
+        s = run.snapshot
+        events = ", ".join(f"{w} {a}" for _, w, a in run.events) or "none"
+        self.live.update(Text(
+            f"{self.scn.name}: {now - run.t_publish:6.2f} s  live {len(s.live)}/{self.scn.n_agents}  "
+            f"reported {s.reported}  settled {s.settled}  distinct digests {s.digests}  events: {events}"))
+
+
+def metrics_table(result: dict[str, Any]) -> Table:
+    """The convergence metrics and per-agent figures of a swarm result."""
+    m = result["metrics"]
+    t = Table(title="swarm metrics", show_header=True)
+    for col in ("agent", "alive", "settled", "rounds", "bids sent", "bytes sent", "dropped", "invalid", "digest"):
+        t.add_column(col, justify="left" if col in ("agent", "digest") else "right")
+    for aid, r in m["per_agent"].items():
+        t.add_row(aid, "yes" if r["alive"] else "no", "yes" if r.get("settled") else "no", str(r.get("rounds", "-")),
+                  str(r.get("bids_sent", "-")), str(r.get("bytes_sent", "-")), str(r.get("dropped", "-")),
+                  str(r.get("invalid", "-")), r.get("digest", "-"))
+    conv = m.get("time_to_converge_s")
+    t.caption = (f"startup {m['startup_s']:.3f} s · converged after {conv if conv is None else f'{conv:.3f}'} s "
+                 f"(detected {m.get('time_to_detect_s')}) · agreement {m['agreement']:.2f} · "
+                 f"dropped {m['messages_dropped']} · invalid {m['invalid_messages']}")
+    return t
+
+
+def table2_table(rows: list[dict[str, Any]]) -> Table:
+    """Ours beside the paper's Table II (allocation time in seconds by number of agents)."""
+    t = Table(title="Table II: allocation time (s), ours vs paper")
+    for col in ("agents", "min", "avg", "max", "std", "paper min", "paper avg", "paper max", "paper std", "runs"):
+        t.add_column(col, justify="right")
+    for r in rows:
+        p = r["paper"]
+        t.add_row(str(r["agents"]), *(f"{r[k]:.4f}" for k in ("min", "avg", "max", "std")),
+                  *(f"{p[k]:.4f}" for k in ("min", "avg", "max", "std")), f"{r['converged']}/{r['runs']}")
+    return t
