@@ -37,7 +37,7 @@ class Planner:
         self.biddable = problem.eligible[i] if allowed is None else problem.eligible[i] & allowed
         m = problem.n_tasks
         self.cap = int(problem.capacity[i])
-        self._rows = np.empty((self.cap + 1, m))
+        self._rows = np.empty((min(self.cap, 8) + 1, m))  # grown on demand
         self.path: list[int] = []
         self.length = float(problem.dist_se[i])
         self.in_path = np.zeros(m, dtype=bool)
@@ -64,6 +64,12 @@ class Planner:
         np.add(from_prev, to_next, out=self._rows[n])
         self._rows[n] -= base
 
+    def _reserve(self, rows: int) -> None:
+        if rows > self._rows.shape[0]:
+            grown = np.empty((max(rows, 2 * self._rows.shape[0]), self._rows.shape[1]))
+            grown[: self._rows.shape[0]] = self._rows
+            self._rows = grown
+
     @property
     def detour(self) -> np.ndarray:
         """The (len(path)+1, M) detour matrix of the current path."""
@@ -75,6 +81,7 @@ class Planner:
         if path == self.path:
             return
         self.path = list(path)
+        self._reserve(len(self.path) + 1)
         self.in_path[:] = False
         self.in_path[self.path] = True
         np.greater(self.biddable, self.in_path, out=self.open)
@@ -85,6 +92,7 @@ class Planner:
     def insert(self, j: int, pos: int) -> None:
         """Insert task j before stop ``pos``; updates the two affected rows in O(M)."""
         k = len(self.path)
+        self._reserve(k + 2)
         self.length += float(self._rows[pos, j])
         self._rows[pos + 2 : k + 2] = self._rows[pos + 1 : k + 1]
         self.path.insert(pos, j)

@@ -48,6 +48,7 @@ class AgentState:
     dmg_violations: int = 0
     warped: int = 0
     heuristic_mismatches: int = 0
+    stale_messages: int = 0
 
 
 def digest(state: AgentState | BidMessage) -> str:
@@ -94,16 +95,25 @@ class CbbaEngine:
         return BidMessage(self.index, state.y, state.z, state.s, self.heuristic)
 
     def step(self, state: AgentState, inbox: Sequence[BidMessage], now: int) -> tuple[AgentState, BidMessage]:
-        """Consensus on every inbox message in order, release outbid tasks, rebuild, stamp the clock."""
+        """Consensus on every inbox message in order, release outbid tasks, rebuild, stamp the clock.
+
+        A message whose sender's own stamp is not newer than what this agent already knows of the
+        sender (a duplicate, a reordered or a stale one, or one from before the sender departed)
+        is skipped and counted in ``stale_messages``; the decision table makes the rest safe.
+        """
         i = self.index
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
-        mismatches = state.heuristic_mismatches
+        mismatches, stale = state.heuristic_mismatches, state.stale_messages
         touched = state.steps == 0
         for msg in inbox:
-            if msg.sender == i:
+            k = msg.sender
+            if k == i:
                 continue
             if msg.heuristic != self.heuristic:
                 mismatches += 1
+                continue
+            if msg.s[k] <= s[k]:  # not newer than what we know of k: a duplicate, reordered or from a past life
+                stale += 1
                 continue
             touched |= apply_message(i, y, z, s, msg.sender, msg.y, msg.z, msg.s)
         stats = BuildStats()
@@ -118,7 +128,7 @@ class CbbaEngine:
         s[i] = max(int(s[i]) + 1, int(now))
         new = AgentState(
             i, y, z, s, tuple(bundle), path, tuple(bids), state.steps + 1,
-            state.dmg_violations + stats.dmg_violations, state.warped + stats.warped, mismatches,
+            state.dmg_violations + stats.dmg_violations, state.warped + stats.warped, mismatches, stale,
         )
         return new, self.message(new)
 

@@ -65,6 +65,7 @@ class SimOutcome:
     dmg_violations: int
     warped: int
     heuristic_mismatches: int
+    stale_messages: int
     components: list[list[int]] = field(default_factory=list)
 
     def metrics(self) -> dict:
@@ -76,6 +77,7 @@ class SimOutcome:
             "agree": self.agree, "connected": self.connected,
             "dmg": self.dmg_violations == 0, "dmg_violations": self.dmg_violations,
             "warped_bids": self.warped, "heuristic_mismatches": self.heuristic_mismatches,
+            "stale_messages": self.stale_messages,
         }
 
 
@@ -148,7 +150,8 @@ def _outcome(problem, states, comps, rounds, converged_at, sent, links, nbytes, 
         messages_dropped=sum(link.dropped for link in links), bytes_sent=nbytes, conflicts=conflicts,
         wall_s=time.perf_counter() - t0, time_to_converge_s=converged_at,
         dmg_violations=sum(s.dmg_violations for s in states), warped=sum(s.warped for s in states),
-        heuristic_mismatches=sum(s.heuristic_mismatches for s in states), components=comps,
+        heuristic_mismatches=sum(s.heuristic_mismatches for s in states),
+        stale_messages=sum(s.stale_messages for s in states), components=comps,
     )
 
 

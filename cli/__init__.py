@@ -1,0 +1,1 @@
+"""The ``aicbba`` command line: a thin Typer layer that parses, delegates and prints."""

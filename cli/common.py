@@ -1,0 +1,103 @@
+"""Shared CLI helpers: one-line errors with exit code 2, atomic output files, result tables."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, NoReturn
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from aicbba_daemon.core.errors import ScenarioError
+from aicbba_daemon.core.model import Scenario, load_scenario
+
+out = Console()
+err = Console(stderr=True)
+
+#: Exit code for bad input (as click does for usage errors).
+EXIT_BAD_INPUT = 2
+
+
+def die(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
+    """Print ``error: message`` on one line to stderr and exit with ``code``."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def load_or_die(path: Path | str) -> Scenario:
+    """Load and validate a scenario file, or exit 2 with the field that is wrong."""
+    try:
+        return load_scenario(path)
+    except ScenarioError as exc:
+        die(f"{path}: {exc}")
+
+
+def write_atomic(path: Path | str, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file and a rename: never half-written."""
+    p = Path(path)
+    if p.parent and not p.parent.exists():
+        die(f"--out: directory {p.parent} does not exist")
+    fd, tmp = tempfile.mkstemp(dir=p.parent or ".", prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def to_json(obj: Any) -> str:
+    """JSON text for a result: numpy values made plain, infinities as null."""
+    return json.dumps(_sanitize(obj), indent=2, default=_plain)
+
+
+def _plain(o: Any) -> Any:
+    if hasattr(o, "item"):
+        return o.item()
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _sanitize(obj: Any) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _sanitize(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_sanitize(v) for v in obj]
+    return obj
+
+
+def result_table(scn: Scenario, result: dict[str, Any]) -> Table:
+    """Who does what: one row per agent with its tasks in order, distance and path score."""
+    from aicbba_daemon.core.scoring import path_length, path_score, paths_from_assignment
+
+    title = f"{result['scenario']}: {result['algorithm']}" + (f" ({result['heuristic']})" if result.get("heuristic") else "")
+    table = Table(title=title)
+    for col, just in (("agent", "left"), ("tasks (in order)", "left"), ("distance", "right"), ("score", "right")):
+        table.add_column(col, justify=just)
+    paths = paths_from_assignment(scn, result["assignment"])
+    for i, (aid, path) in enumerate(zip(scn.agent_ids, paths)):
+        tasks = " → ".join(scn.task_ids[j] for j in path) or "—"
+        table.add_row(aid, tasks, f"{path_length(scn.problem, i, path):.1f}", f"{path_score(scn.problem, i, path):.1f}")
+    return table
+
+
+def summary_line(scn: Scenario, result: dict[str, Any]) -> str:
+    """One line of headline figures under the table."""
+    m = result.get("metrics", {})
+    parts = [f"score {result['score']:.2f}", f"tasks {result['tasks_assigned']}/{scn.n_tasks}",
+             f"avg distance {result['average_distance']:.1f}", f"converged {'yes' if result['converged'] else 'NO'}",
+             f"conflicts {result['conflicts']}"]
+    if "rounds" in m:
+        parts += [f"rounds {m['rounds']}", f"messages {m['messages_sent']}", f"bytes {m['bytes_sent']}"]
+    if "wall_s" in m:
+        parts.append(f"{m['wall_s'] * 1000:.1f} ms")
+    return " · ".join(parts)
