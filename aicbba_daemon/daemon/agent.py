@@ -278,11 +278,12 @@ class AgentDaemon:
         return max([run.last_change, *changes])
 
     def _report(self, run: MissionRun, now: float) -> None:
-        """Publish the status when it changed, and every ``period_ms`` as the heartbeat."""
+        """Publish the status when settlement, the live set or (once settled) the digest changed,
+        and every ``period_ms`` as the heartbeat."""
         run.settled = now - self._quiet_since(run) >= run.mission.settle_ms / 1000.0
         dig = digest(run.state)
         live = tuple(sorted(run.members.live | {run.index}))
-        report = (dig, run.settled, live)
+        report = (dig if run.settled else "", run.settled, live)
         if report == run.last_report and now < run.next_status:
             return
         st = Status(run.mission.mission_id, self.config.id, run.index, dig, run.state.steps, run.settled,
