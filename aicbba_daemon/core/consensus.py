@@ -75,27 +75,27 @@ def decide_one(
 def _build_table() -> np.ndarray:
     """Action by (sender case, receiver case, condition bits), from the row-by-row rules.
 
-    Sender cases: 0 k, 1 i, 2 m, 3 none. Receiver cases: 0 i, 1 k, 2 the sender's m, 3 another n,
-    4 none. Bits: 1 newer_zk, 2 older_zk, 4 newer_zi, 8 beats.
+    Sender cases: 0 k, 1 i, 2 m, 3 none. Receiver cases: 0 i, 1 k, 2 (unused), 3 another agent,
+    4 none. Bits: 1 newer_zk, 2 older_zk, 4 newer_zi, 8 beats, 16 z_ij == z_kj (so "another
+    agent" is the sender's m rather than an n).
     """
-    table = np.zeros(4 * 5 * 16, dtype=np.int8)
+    table = np.zeros(4 * 5 * 32, dtype=np.int8)
     i, k, m, n = 0, 1, 2, 3
-    sender = (k, i, m, NONE)
-    receiver = (i, k, m, n, NONE)
-    for sc, zk in enumerate(sender):
-        for rc, zi in enumerate(receiver):
-            for bits in range(16):
+    for sc, zk in enumerate((k, i, m, NONE)):
+        for rc in range(5):
+            for bits in range(32):
+                zi = (i, k, m, n, NONE)[rc]
+                if rc == 3 and bits & 16:
+                    zi = zk if zk not in (i, k, NONE) else n
                 s_i, s_k = np.zeros(4), np.zeros(4)
                 if zk >= 0 and bits & 1:
-                    s_k[zk] = 1
+                    s_k[zk] += 1
                 if zk >= 0 and bits & 2:
-                    s_i[zk] = 1
+                    s_i[zk] += 1
                 if zi >= 0 and zi != zk and bits & 4:
-                    s_k[zi] = 1
-                if zi >= 0 and zi == zk and bits & 4:
-                    s_k[zi] = s_i[zi] + 1
+                    s_k[zi] += 1
                 y_k, y_i = (2.0, 1.0) if bits & 8 else (1.0, 2.0)
-                table[(sc * 5 + rc) * 16 + bits] = decide_one(i, k, y_i, zi, y_k, zk, s_i, s_k)
+                table[(sc * 5 + rc) * 32 + bits] = decide_one(i, k, y_i, zi, y_k, zk, s_i, s_k)
     return table
 
 
@@ -108,25 +108,27 @@ def decide(
 ) -> np.ndarray:
     """The table's action for every task of receiver i on a message from k (an ``Action`` int8 array).
 
-    Vectorised: each task's case (who each side thinks wins) and the four conditions of the
-    table (sender newer about z_kj, receiver newer about z_kj, sender newer about z_ij, bid
-    beats) index a lookup table built from :func:`decide_one`. Index -1 (no winner) wraps to the
-    last agent in the timestamp gathers; those bits are never read for a no-winner case.
+    Vectorised: each task's case (who each side thinks wins) and the table's conditions (sender
+    newer / older about z_kj, sender newer about z_ij, bid beats, same winner) index a lookup
+    table built from :func:`decide_one`. Per-agent codes are gathered with the winner index;
+    index -1 (no winner) lands on the extra last entry, which codes "none".
     """
-    snd = np.full(z_k.shape, 2, dtype=np.int16)
-    snd[z_k == k] = 0
-    snd[z_k == i] = 1
-    snd[z_k < 0] = 3
-    rcv = np.where(z_i == z_k, 2, 3).astype(np.int16)
-    rcv[z_i == i] = 0
-    rcv[z_i == k] = 1
-    rcv[z_i < 0] = 4
-    sk_zk, si_zk = s_k[z_k], s_i[z_k]
-    bits = (sk_zk > si_zk).view(np.int8) | ((si_zk > sk_zk).view(np.int8) << 1)
-    bits |= (s_k[z_i] > s_i[z_i]).view(np.int8) << 2
-    beats = (y_k > y_i) | ((y_k == y_i) & (z_k.astype(np.uint32) < z_i.astype(np.uint32)))
-    bits |= beats.view(np.int8) << 3
-    return _TABLE[(snd * 5 + rcv) * 16 + bits]
+    n = s_i.shape[0]
+    newer = (s_k > s_i).astype(np.int16)
+    snd = np.full(n + 1, 2 * 160, dtype=np.int16)
+    snd[:n] += newer + 2 * (s_i > s_k)
+    snd[k], snd[i], snd[n] = 0 + newer[k] + 2 * int(s_i[k] > s_k[k]), 160, 3 * 160
+    rcv = np.full(n + 1, 3 * 32, dtype=np.int16)
+    rcv[:n] += 4 * newer
+    rcv[i], rcv[k], rcv[n] = 0, 32, 4 * 32
+    beats = y_k > y_i
+    tie = y_k == y_i
+    if tie.any():
+        beats |= tie & (z_k.astype(np.uint32) < z_i.astype(np.uint32))
+    idx = snd[z_k] + rcv[z_i]
+    idx += beats.view(np.int8) * np.int16(8)
+    idx += (z_k == z_i).view(np.int8) * np.int16(16)
+    return _TABLE[idx]
 
 
 def apply_message(
