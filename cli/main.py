@@ -1,10 +1,16 @@
-"""The ``aicbba`` console script: command groups joined with ``add_typer``."""
+"""The ``aicbba`` console script: command groups joined with ``add_typer``.
+
+Heavy dependencies stay out of start-up: zenoh is imported by the daemon commands when they run,
+torch only by ``aicbba train``, matplotlib only by the experiments that plot.
+"""
 
 from __future__ import annotations
 
 import typer
 
 from . import scenario
+from .daemon import agent_command, router_command, swarm_app, table2_command
+from .learned import dataset_app, experiment_app, model_app, train_command
 from .solve import solve_command
 
 app = typer.Typer(
@@ -16,6 +22,14 @@ app = typer.Typer(
 )
 app.add_typer(scenario.app, name="scenario")
 app.command("solve")(solve_command)
+app.add_typer(swarm_app, name="swarm")
+app.command("agent")(agent_command)
+app.command("router")(router_command)
+app.add_typer(dataset_app, name="dataset")
+app.command("train")(train_command)
+app.add_typer(model_app, name="model")
+experiment_app.command("table2")(table2_command)
+app.add_typer(experiment_app, name="experiment")
 
 
 def main() -> None:

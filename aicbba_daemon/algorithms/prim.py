@@ -21,8 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import depth_first_order
 
 from ..core.model import Problem, Scenario
 from ..core.scoring import path_problems
@@ -38,6 +36,9 @@ class _Tree:
 
     def route(self) -> list[int]:
         """Depth-first preorder of the tasks, children in order of (edge cost, task index)."""
+        from scipy.sparse import csr_matrix  # imported here: scipy costs ~0.3 s of start-up
+        from scipy.sparse.csgraph import depth_first_order
+
         k = len(self.tasks)
         if k == 0:
             return []

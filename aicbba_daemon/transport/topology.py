@@ -7,8 +7,6 @@ Specs: ``full``, ``ring``, ``line``, ``star`` (agent 0 is the hub) and ``geometr
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components, shortest_path
 
 TOPOLOGIES = ("full", "ring", "line", "star", "geometric:RANGE")
 
@@ -55,9 +53,14 @@ def adjacency(spec: str, n: int, positions: np.ndarray | None = None) -> np.ndar
 
 def diameter(adj: np.ndarray) -> int | None:
     """Hop diameter of the graph, or None when it is disconnected."""
+    from scipy.sparse import csr_matrix  # scipy loads in ~0.3 s: only when a graph is analysed
+    from scipy.sparse.csgraph import connected_components, shortest_path
+
     n = adj.shape[0]
     if n <= 1:
         return 0
+    if adj.sum() == n * (n - 1):
+        return 1
     graph = csr_matrix(adj.astype(np.int8))
     n_comp, _ = connected_components(graph, directed=False)
     if n_comp > 1:
@@ -68,5 +71,11 @@ def diameter(adj: np.ndarray) -> int | None:
 
 def components(adj: np.ndarray) -> list[list[int]]:
     """The connected components, each a sorted list of agent indices."""
+    n = adj.shape[0]
+    if n and adj.sum() == n * (n - 1):
+        return [list(range(n))]
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
     _, labels = connected_components(csr_matrix(adj.astype(np.int8)), directed=False)
     return [sorted(np.flatnonzero(labels == c).tolist()) for c in range(labels.max() + 1)] if len(labels) else []
