@@ -17,9 +17,10 @@ import queue
 import threading
 import time
 from collections import Counter
+from dataclasses import replace
 from typing import Any, Callable
 
-from ..core.cbba import BidMessage, CbbaEngine, changed, digest
+from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest
 from ..core.model import Scenario, scenario_from_dict
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.keys import SwarmKeys
@@ -223,7 +224,7 @@ class AgentDaemon:
         self._membership(run, now)
         inbox = self._due(run, now)
         if inbox or run.dirty:
-            new, _ = run.engine.step(run.state, inbox, int(self.wall() * 1000))
+            new = self._step(run, inbox)
             moved = run.state.steps == 0 or changed(run.state, new)
             run.state, run.dirty = new, False
             if moved:
@@ -232,6 +233,19 @@ class AgentDaemon:
         if now >= run.next_bid:
             self._broadcast(run, now)
         self._report(run, now)
+
+    def _step(self, run: MissionRun, inbox: list[BidMessage]) -> AgentState:
+        """The engine's step; after a release (``dirty``) its rebuild is forced.
+
+        The engine skips rebuilding when no message changed its view, which would leave the tasks
+        :meth:`CbbaEngine.release_agent` freed unbid: presenting the state as a first step
+        (``steps=0``) makes it rebuild; the step count is restored afterwards.
+        """
+        now_ms = int(self.wall() * 1000)
+        if not run.dirty or run.state.steps == 0:
+            return run.engine.step(run.state, inbox, now_ms)[0]
+        new, _ = run.engine.step(replace(run.state, steps=0), inbox, now_ms)
+        return replace(new, steps=run.state.steps + 1)
 
     def _membership(self, run: MissionRun, now: float) -> None:
         run.members.beat(run.index, now)
