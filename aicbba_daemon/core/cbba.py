@@ -49,6 +49,7 @@ class AgentState:
     warped: int = 0
     heuristic_mismatches: int = 0
     stale_messages: int = 0
+    needs_build: bool = True  # the view changed outside a step (initial state, a released agent)
 
 
 def digest(state: AgentState | BidMessage) -> str:
@@ -104,7 +105,7 @@ class CbbaEngine:
         i = self.index
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
         mismatches, stale = state.heuristic_mismatches, state.stale_messages
-        touched = state.steps == 0
+        touched = state.needs_build
         for msg in inbox:
             k = msg.sender
             if k == i:
@@ -128,7 +129,7 @@ class CbbaEngine:
         s[i] = max(int(s[i]) + 1, int(now))
         new = AgentState(
             i, y, z, s, tuple(bundle), path, tuple(bids), state.steps + 1,
-            state.dmg_violations + stats.dmg_violations, state.warped + stats.warped, mismatches, stale,
+            state.dmg_violations + stats.dmg_violations, state.warped + stats.warped, mismatches, stale, False,
         )
         return new, self.message(new)
 
@@ -144,4 +145,4 @@ class CbbaEngine:
         y[gone] = 0.0
         z[gone] = NONE
         s[k] = max(int(s[k]) + 1, int(now))
-        return replace(state, y=y, z=z, s=s)
+        return replace(state, y=y, z=z, s=s, needs_build=True)

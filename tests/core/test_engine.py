@@ -88,3 +88,18 @@ def test_base_path_and_allowed_mask():
     assert set(s.bundle) <= {1, 2}
     assert {0, 3} <= set(s.path)
     assert s.z[0] == NONE and s.z[3] == NONE
+
+
+def test_step_after_release_reauctions_without_messages():
+    """The tasks a departed agent held are bid on at the very next step, even with an empty inbox."""
+    p = generate("loose", 2, 6, 2).problem
+    e0, e1 = CbbaEngine(p, 0, "H2"), CbbaEngine(p, 1, "H2")  # H2 bids on every feasible task
+    s0, m0 = e0.step(e0.initial_state(), [], 1)
+    s1, _ = e1.step(e1.initial_state(), [m0], 1)  # agent 0 wins every tie: agent 1 holds nothing
+    assert not s1.bundle
+    freed = set(np.flatnonzero(s1.z == 0).tolist())
+    assert freed
+    quiet, _ = e1.step(s1, [], 2)
+    assert not quiet.bundle  # nothing changed: nothing to rebuild
+    after, _ = e1.step(e1.release_agent(quiet, 0, now=3), [], 3)
+    assert freed == set(after.bundle)  # loose: no budget, so agent 1 takes every freed task
