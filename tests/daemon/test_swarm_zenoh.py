@@ -1,0 +1,156 @@
+"""Real agent processes over Zenoh on loopback (multicast off, explicit endpoints, bounded, all reaped).
+
+Each test runs a swarm through the orchestrator in this process (it embeds the router) and checks
+the result against the in-process CBBA, then that no process of the swarm is left.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import threading
+import time
+
+import pytest
+
+from aicbba_daemon.algorithms.solve import solve
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.daemon.config import SwarmOptions
+from aicbba_daemon.daemon.orchestrator import run_swarm
+from aicbba_daemon.daemon.router import loopback_router
+from aicbba_daemon.transport.keys import SwarmKeys
+
+pytestmark = pytest.mark.zenoh
+
+
+def processes_of(swarm: str) -> list[int]:
+    """Pids of live processes whose command line names ``swarm``."""
+    out = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+            with open(f"/proc/{pid}/stat") as f:
+                zombie = f.read().rsplit(")", 1)[1].split()[0] == "Z"
+        except OSError:
+            continue
+        if swarm in cmd and not zombie:
+            out.append(int(pid))
+    return out
+
+
+def swarm(scn, **kw):
+    """Run a swarm of ``scn`` with a fresh swarm name; assert that none of its processes remain."""
+    name = f"test-{secrets.token_hex(4)}"
+    kw.setdefault("timeout_s", 40.0)
+    result, code = run_swarm(scn, SwarmOptions(swarm=name, progress=False, **kw))
+    assert processes_of(name) == []
+    return result, code
+
+
+@pytest.fixture(scope="module")
+def scn():
+    return generate("uniform", 5, 15, seed=2)
+
+
+@pytest.fixture(scope="module")
+def fault_free_h2(scn):
+    return swarm(scn, heuristic="H2")
+
+
+def test_fault_free_h2_equals_solve(scn, fault_free_h2):
+    """DMG bids (H2): the asynchronous swarm reaches exactly the in-process CBBA (= SGA) assignment."""
+    result, code = fault_free_h2
+    assert code == 0 and result["converged"] and result["conflicts"] == 0
+    assert result["assignment"] == solve(scn, "cbba", "H2")["assignment"]
+    m = result["metrics"]
+    assert m["agreement"] == 1.0 and m["messages_sent"] > 0 and m["bytes_sent"] > 0
+    assert 0 < m["time_to_converge_s"] <= m["time_to_detect_s"] and m["startup_s"] > 0
+
+
+@pytest.mark.parametrize("seed", [2, 6])
+def test_fault_free_h1(seed, record_property):
+    """H1 (non-DMG, warped bids): always converges conflict-free and in agreement, but the
+    assignment can depend on message order, so it need not equal the in-process CBBA.
+
+    Observed here: over seeds 0-7 the swarm matched ``solve`` on 7 of 8 runs; the mismatches
+    (seed 6 in one run, seed 2 in another) differ in a task or two, with either score higher.
+    The comparison is recorded as a test property, not asserted.
+    """
+    scn = generate("uniform", 5, 15, seed=seed)
+    result, code = swarm(scn, heuristic="H1")
+    assert code == 0 and result["conflicts"] == 0 and result["feasible"]
+    assert result["metrics"]["agreement"] == 1.0
+    ref = solve(scn, "cbba", "H1")
+    record_property("h1_equals_solve", result["assignment"] == ref["assignment"])
+    record_property("h1_score_vs_solve", (result["score"], ref["score"]))
+
+
+def test_faults_converge_to_the_fault_free_assignment(scn, fault_free_h2):
+    """Drop 0.3, latency 30 ms +- 15 ms: conflict-free, in agreement, the same H2 assignment."""
+    result, code = swarm(scn, heuristic="H2", drop=0.3, latency_ms=30.0, jitter_ms=15.0, seed=7)
+    assert code == 0 and result["conflicts"] == 0 and result["metrics"]["agreement"] == 1.0
+    assert result["metrics"]["messages_dropped"] > 0
+    assert result["assignment"] == fault_free_h2[0]["assignment"]
+
+
+def test_killed_agent_tasks_are_reallocated(scn, fault_free_h2):
+    """SIGKILL a1 after convergence: survivors take its tasks over and agree; a1 ends with nothing."""
+    before = fault_free_h2[0]["assignment"]
+    result, code = swarm(scn, heuristic="H2", kills=(("a1", 0.5),))
+    assert code == 0 and result["conflicts"] == 0 and result["metrics"]["agreement"] == 1.0
+    after = result["assignment"]
+    assert after["a1"] == [] and not result["metrics"]["per_agent"]["a1"]["alive"]
+    held = {t for a, tasks in after.items() for t in tasks}
+    assert set(before["a1"]) <= held
+    assert result["metrics"]["reconverge_s"] > 0
+
+
+def test_restarted_agent_rejoins(scn):
+    """Kill a2, start it again: it fetches the mission, reports, and the swarm converges with it."""
+    result, code = swarm(scn, heuristic="H2", kills=(("a2", 0.3),), restarts=(("a2", 1.0),))
+    assert code == 0 and result["conflicts"] == 0 and result["metrics"]["agreement"] == 1.0
+    row = result["metrics"]["per_agent"]["a2"]
+    assert row["alive"] and row["settled"] and result["metrics"]["live_agents"] == scn.n_agents
+    assert [e["what"] for e in result["metrics"]["events"]] == ["kill", "restart"]
+
+
+def test_garbage_on_the_swarm_keys_changes_nothing(scn, fault_free_h2):
+    """Garbage, truncated and forged-schema messages on every key: counted, dropped, same result."""
+    import msgpack
+
+    transport, endpoint = loopback_router()
+    name = f"test-{secrets.token_hex(4)}"
+    keys, stop = SwarmKeys(name), threading.Event()
+    junk = [b"", b"\xff\xfe garbage", msgpack.packb({"v": 99, "kind": "bid"}),
+            msgpack.packb({"v": 1, "kind": "bid", "mission": "x", "sender": 0}),
+            msgpack.packb({"v": 1, "kind": "status", "mission": "x"}), b"\x00" * 300_000]
+
+    def spam() -> None:
+        while not stop.wait(0.02):
+            for key in (keys.bid("a0"), keys.bid("a3"), keys.status("a1"), keys.mission, keys.assignment):
+                for payload in junk:
+                    transport.put(key, payload)
+
+    spammer = threading.Thread(target=spam, daemon=True)
+    spammer.start()
+    try:
+        result, code = run_swarm(scn, SwarmOptions(heuristic="H2", swarm=name, connect=(endpoint,),
+                                                   timeout_s=40.0, progress=False))
+    finally:
+        stop.set()
+        spammer.join(5)
+        transport.close()
+    assert processes_of(name) == []
+    assert code == 0 and result["assignment"] == fault_free_h2[0]["assignment"]
+    assert result["metrics"]["invalid_messages"] > 0
+
+
+def test_timeout_exits_1_and_reaps():
+    """A timeout too short to converge: exit code 1, converged false, every process gone."""
+    scn = generate("uniform", 3, 30, seed=1)
+    t0 = time.monotonic()
+    result, code = swarm(scn, heuristic="H2", timeout_s=0.001, latency_ms=500.0)
+    assert code == 1 and not result["converged"]
+    assert set(result["metrics"]["per_agent"]) == set(scn.agent_ids)
+    assert time.monotonic() - t0 < 30
