@@ -1,0 +1,220 @@
+"""Training data: CBBA's real score with each heuristic on many seeded scenarios.
+
+A scenario is drawn from a spec: a family of ``core.generate`` (all six), 2-10 agents, 5-60
+tasks, 2-D or 3-D, then reshaped so that the choice of heuristic matters: rewards rescaled
+(log-uniform x0.25-x6) and spread (log-normal noise), energy budgets rescaled (log-uniform
+x0.25-x4), made unlimited or imposed on unlimited families, capacities redrawn. Each spec has
+its own child of one ``np.random.SeedSequence(seed)``, so a dataset is reproducible and
+independent of how many worker processes generate it.
+
+File format: gzip JSON lines. The first line is a header (``{"kind": "aicbba-dataset", ...}``),
+each further line a record ``{"scenario": {...}, "spec": {...}, "scores": [H1..H4],
+"tasks_assigned": [...], "converged": [...]}``.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import math
+import multiprocessing as mp
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Sequence
+
+import numpy as np
+
+from ..core.model import Scenario, scenario_from_dict
+from .gcn import HEURISTICS
+
+DATASET_KIND = "aicbba-dataset"
+DATASET_VERSION = 1
+AGENTS = (2, 10)
+TASKS = (5, 60)
+
+
+@dataclass(frozen=True)
+class Record:
+    """One scenario and CBBA's real score with each heuristic (``HEURISTICS`` order)."""
+
+    scenario: Scenario
+    scores: tuple[float, ...]
+    spec: dict[str, Any]
+    tasks_assigned: tuple[int, ...] = ()
+
+
+def draw_spec(seed_seq: np.random.SeedSequence, index: int) -> dict[str, Any]:
+    """The generation parameters of one scenario, from its own seed sequence."""
+    from ..core.generate import FAMILIES
+
+    rng = np.random.default_rng(seed_seq)
+    return {
+        "index": index,
+        "family": FAMILIES[int(rng.integers(len(FAMILIES)))],
+        "n_agents": int(rng.integers(AGENTS[0], AGENTS[1] + 1)),
+        "n_tasks": int(rng.integers(TASKS[0], TASKS[1] + 1)),
+        "dim": 3 if rng.random() < 0.15 else 2,
+        "seed": int(rng.integers(2**31 - 1)),
+        "reward_scale": float(math.exp(rng.uniform(math.log(0.25), math.log(6.0)))),
+        "reward_spread": float(rng.choice([0.0, 0.5, 1.0])),
+        "energy_scale": float(math.exp(rng.uniform(math.log(0.25), math.log(4.0)))),
+        "energy_mode": str(rng.choice(["keep", "keep", "keep", "unlimited", "impose"])),
+        "capacity_mode": str(rng.choice(["keep", "keep", "keep", "redraw"])),
+        "tweak_seed": int(rng.integers(2**31 - 1)),
+    }
+
+
+def _reshape_agents(doc: dict, spec: dict[str, Any], rng: np.random.Generator) -> None:
+    m = len(doc["tasks"])
+    for a in doc["agents"]:
+        energy = a.get("energy")
+        if spec["energy_mode"] == "unlimited":
+            a["energy"] = None
+        elif energy is None and spec["energy_mode"] == "impose":
+            a["energy"] = round(float(rng.uniform(100.0, 250.0)) * spec["energy_scale"], 2)
+        elif energy is not None:
+            a["energy"] = round(energy * spec["energy_scale"], 2)
+        if spec["capacity_mode"] == "redraw":
+            a["capacity"] = int(rng.integers(1, max(2, m) + 1))
+
+
+def build_scenario(spec: dict[str, Any]) -> Scenario:
+    """The scenario a spec describes (deterministic)."""
+    from ..core.generate import generate
+
+    base = generate(spec["family"], spec["n_agents"], spec["n_tasks"], spec["seed"], dim=spec["dim"],
+                    name=f"ds{spec['index']}-{spec['family']}-{spec['n_agents']}x{spec['n_tasks']}")
+    doc = base.to_json()
+    rng = np.random.default_rng(spec["tweak_seed"])
+    noise = rng.lognormal(0.0, spec["reward_spread"], size=len(doc["tasks"])) if spec["reward_spread"] else 1.0
+    for t, f in zip(doc["tasks"], np.broadcast_to(noise, (len(doc["tasks"]),))):
+        t["reward"] = round(t["reward"] * spec["reward_scale"] * float(f), 2)
+    _reshape_agents(doc, spec, rng)
+    doc["meta"] = {**(doc.get("meta") or {}), "dataset_spec": spec}
+    return scenario_from_dict(doc)
+
+
+def heuristic_results(scn: Scenario, solver: Callable | None = None) -> list[dict[str, Any]]:
+    """The engine's CBBA result with each heuristic (``HEURISTICS`` order)."""
+    if solver is None:
+        from ..algorithms.solve import solve as solver
+    return [solver(scn, "cbba", h) for h in HEURISTICS]
+
+
+def _worker(spec: dict[str, Any]) -> dict[str, Any]:
+    scn = build_scenario(spec)
+    res = heuristic_results(scn)
+    return {"scenario": scn.to_json(), "spec": spec, "scores": [r["score"] for r in res],
+            "tasks_assigned": [r["tasks_assigned"] for r in res],
+            "converged": [bool(r["converged"]) for r in res]}
+
+
+def specs(count: int, seed: int) -> list[dict[str, Any]]:
+    """``count`` specs from ``np.random.SeedSequence(seed)``."""
+    children = np.random.SeedSequence(seed).spawn(count)
+    return [draw_spec(c, k) for k, c in enumerate(children)]
+
+
+def generate_records(count: int, seed: int, workers: int | None = None,
+                     progress: Callable[[int], None] | None = None) -> Iterator[dict[str, Any]]:
+    """Yield raw records in spec order, computed over ``workers`` processes (default: all cores)."""
+    todo = specs(count, seed)
+    workers = workers or os.cpu_count() or 1
+    if workers <= 1:
+        for s in todo:
+            yield _worker(s)
+            if progress:
+                progress(1)
+        return
+    with mp.get_context("spawn" if os.name == "nt" else "fork").Pool(workers) as pool:
+        for rec in pool.imap(_worker, todo, chunksize=4):
+            yield rec
+            if progress:
+                progress(1)
+
+
+def write_dataset(path: str | Path, records: Iterable[dict[str, Any]], header: dict[str, Any]) -> int:
+    """Write the header and records as gzip JSON lines; return the record count."""
+    n = 0
+    with gzip.open(Path(path), "wt", encoding="utf-8") as fh:
+        fh.write(json.dumps({"kind": DATASET_KIND, "version": DATASET_VERSION, **header}) + "\n")
+        for rec in records:
+            fh.write(json.dumps(rec, separators=(",", ":")) + "\n")
+            n += 1
+    return n
+
+
+def read_dataset(path: str | Path) -> tuple[dict[str, Any], list[Record]]:
+    """Read a dataset file: (header, records). Raises ValueError naming what is wrong."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"dataset: no such file {p}")
+    with gzip.open(p, "rt", encoding="utf-8") as fh:
+        header = json.loads(fh.readline() or "{}")
+        if header.get("kind") != DATASET_KIND:
+            raise ValueError(f"dataset: {p} is not an aicbba dataset (kind={header.get('kind')!r})")
+        recs = [json.loads(line) for line in fh if line.strip()]
+    out = [Record(scenario=scenario_from_dict(r["scenario"]), scores=tuple(r["scores"]), spec=r.get("spec", {}),
+                  tasks_assigned=tuple(r.get("tasks_assigned", ()))) for r in recs]
+    return header, out
+
+
+def split_indices(n: int, fractions: tuple[float, float], rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """Seeded train/validation/test index split."""
+    perm = rng.permutation(n)
+    a = int(round(fractions[0] * n))
+    b = a + max(1, int(round(fractions[1] * n)))
+    return np.sort(perm[:a]), np.sort(perm[a:b]), np.sort(perm[b:])
+
+
+def ties(scores: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """(K, 4) bool: which heuristics reach the best real score of each scenario."""
+    best = scores.max(axis=1, keepdims=True)
+    return scores >= best - rtol * np.maximum(1.0, np.abs(best))
+
+
+def distribution_stats(scores: np.ndarray) -> dict[str, Any]:
+    """How often each heuristic is (one of) the best, and the oracle's gain over fixed choices."""
+    best = ties(scores)
+    oracle = scores.max(axis=1)
+    means = scores.mean(axis=0)
+    fixed = int(np.argmax(means))
+    denom = max(abs(float(oracle.mean())), 1e-12)
+    return {
+        "n": int(len(scores)),
+        "win_rate": {h: float(best[:, k].mean()) for k, h in enumerate(HEURISTICS)},
+        "sole_win_rate": {h: float((best[:, k] & (best.sum(1) == 1)).mean()) for k, h in enumerate(HEURISTICS)},
+        "all_tied": float(best.all(axis=1).mean()),
+        "mean_score": {h: float(means[k]) for k, h in enumerate(HEURISTICS)},
+        "oracle_mean": float(oracle.mean()),
+        "best_fixed": HEURISTICS[fixed],
+        "oracle_gap": float(oracle.mean() - means[fixed]),
+        "oracle_gap_rel": float((oracle.mean() - means[fixed]) / denom),
+    }
+
+
+def selection_metrics(pred: np.ndarray, real: np.ndarray) -> dict[str, Any]:
+    """Pearson per heuristic, selection accuracy (ties count), AI-CBBA vs oracle and fixed."""
+    pearson = {h: float(np.corrcoef(pred[:, k], real[:, k])[0, 1]) for k, h in enumerate(HEURISTICS)}
+    pick = np.argmax(pred, axis=1)
+    chosen = real[np.arange(len(real)), pick]
+    oracle = real.max(axis=1)
+    means = real.mean(axis=0)
+    fixed = int(np.argmax(means))
+    return {
+        "pearson": pearson,
+        "selection_accuracy": float(ties(real)[np.arange(len(real)), pick].mean()),
+        "ai_mean": float(chosen.mean()),
+        "oracle_mean": float(oracle.mean()),
+        "ai_over_oracle": float(chosen.mean() / oracle.mean()),
+        "best_fixed": HEURISTICS[fixed],
+        "best_fixed_mean": float(means[fixed]),
+        "ai_minus_best_fixed": float(chosen.mean() - means[fixed]),
+        "picked": {h: int((pick == k).sum()) for k, h in enumerate(HEURISTICS)},
+    }
+
+
+def scores_of(records: Sequence[Record]) -> np.ndarray:
+    """(K, 4) real scores of records."""
+    return np.array([r.scores for r in records], dtype=float)

@@ -1,0 +1,224 @@
+"""The paper's figures 3-5 (and an optimality table) as data, CSV and optional PNG plots.
+
+Every experiment is seeded and draws scenarios the selector never saw in training (a seed other
+than the training dataset's). Matplotlib is imported only when plotting (the ``plot`` extra).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..core.model import Scenario, scenario_from_dict
+from . import predict
+from .dataset import generate_records, selection_metrics
+from .gcn import HEURISTICS, GCNWeights
+
+FIG5_ALGORITHMS = ("cbba", "icba", "prim", "ai-cbba")
+Progress = Callable[[int], None] | None
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
+    """Write dict rows (same keys) as CSV."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else [])
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+def _pyplot() -> Any:
+    """matplotlib.pyplot with a file-only backend, or None when matplotlib is absent."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    return plt
+
+
+def fig3_data(count: int, seed: int, weights: GCNWeights | None = None, workers: int | None = None,
+              progress: Progress = None) -> dict[str, Any]:
+    """Real (CBBA) and predicted score per heuristic on ``count`` unseen scenarios."""
+    rows = []
+    for rec in generate_records(count, seed, workers, progress):
+        scn = scenario_from_dict(rec["scenario"])
+        pred = predict(scn, weights)
+        row: dict[str, Any] = {"scenario": scn.name}
+        for h, real in zip(HEURISTICS, rec["scores"]):
+            row[f"real_{h}"], row[f"pred_{h}"] = real, pred[h]
+        rows.append(row)
+    real = np.array([[r[f"real_{h}"] for h in HEURISTICS] for r in rows])
+    pred = np.array([[r[f"pred_{h}"] for h in HEURISTICS] for r in rows])
+    metrics = selection_metrics(pred, real)
+    metrics["r2"] = {h: _r2(pred[:, k], real[:, k]) for k, h in enumerate(HEURISTICS)}
+    return {"rows": rows, "metrics": metrics}
+
+
+def _r2(pred: np.ndarray, real: np.ndarray) -> float:
+    ss = float(((real - real.mean()) ** 2).sum())
+    return float(1 - ((real - pred) ** 2).sum() / ss) if ss > 0 else float("nan")
+
+
+def plot_fig3(data: dict[str, Any], out: Path, bars: int = 10) -> list[Path]:
+    """Bars of real vs predicted for the first ``bars`` scenarios per heuristic, and scatters."""
+    plt = _pyplot()
+    if plt is None:
+        return []
+    rows = data["rows"]
+    fig, axes = plt.subplots(2, 4, figsize=(16, 7))
+    idx = np.arange(min(bars, len(rows)))
+    for k, h in enumerate(HEURISTICS):
+        real = np.array([r[f"real_{h}"] for r in rows])
+        pred = np.array([r[f"pred_{h}"] for r in rows])
+        ax = axes[0, k]
+        ax.bar(idx - 0.2, real[idx], 0.4, label="real (CBBA)")
+        ax.bar(idx + 0.2, pred[idx], 0.4, label="predicted (GCN)")
+        ax.set_title(h)
+        ax.set_xlabel("test scenario")
+        ax.legend(fontsize=7)
+        ax = axes[1, k]
+        ax.scatter(real, pred, s=6)
+        lim = [min(real.min(), pred.min()), max(real.max(), pred.max())]
+        ax.plot(lim, lim, "k--", lw=0.8)
+        ax.set_title(f"{h}: R^2={data['metrics']['r2'][h]:.3f}, r={data['metrics']['pearson'][h]:.3f}")
+        ax.set_xlabel("real score")
+        ax.set_ylabel("predicted score")
+    fig.tight_layout()
+    path = out / "fig3.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
+def fig4_data(count: int, seed: int, workers: int | None = None, progress: Progress = None) -> dict[str, Any]:
+    """AI-CBBA vs CBBA with H1 vs the real best score (oracle) over ``count`` unseen scenarios."""
+    from ..algorithms.solve import solve
+
+    rows = []
+    for rec in generate_records(count, seed, workers, progress):
+        scn = scenario_from_dict(rec["scenario"])
+        ai = solve(scn, "ai-cbba", "auto")
+        rows.append({"scenario": scn.name, "ai_cbba": ai["score"], "ai_heuristic": ai["heuristic"],
+                     "cbba_h1": rec["scores"][0], "real_best": max(rec["scores"]),
+                     "best_heuristic": HEURISTICS[int(np.argmax(rec["scores"]))]})
+    ai, h1, best = (np.array([r[k] for r in rows]) for k in ("ai_cbba", "cbba_h1", "real_best"))
+    summary = {"n": len(rows), "ai_mean": float(ai.mean()), "cbba_h1_mean": float(h1.mean()),
+               "real_best_mean": float(best.mean()), "ai_over_best": float(ai.mean() / best.mean()),
+               "h1_over_best": float(h1.mean() / best.mean())}
+    return {"rows": rows, "metrics": summary}
+
+
+def plot_fig4(data: dict[str, Any], out: Path) -> list[Path]:
+    """Two panels as the paper's Figure 4: AI-CBBA vs real best, CBBA-H1 vs real best."""
+    plt = _pyplot()
+    if plt is None:
+        return []
+    rows = data["rows"]
+    x = np.arange(1, len(rows) + 1)
+    best = [r["real_best"] for r in rows]
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.5), sharey=True)
+    for ax, key, label in ((axes[0], "ai_cbba", "AI-CBBA"), (axes[1], "cbba_h1", "CBBA (H1)")):
+        ax.plot(x, best, "k-o", ms=3, label="real best score (oracle)")
+        ax.plot(x, [r[key] for r in rows], "-s", ms=3, label=label)
+        ax.set_xlabel("scenario")
+        ax.set_title(f"{label} vs real best")
+        ax.legend()
+    axes[0].set_ylabel("score")
+    fig.tight_layout()
+    path = out / "fig4.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
+def fig5_scenario(n_agents: int, n_tasks: int, seed: int) -> Scenario:
+    """A uniform scenario whose rewards (5x the mission's diagonal) make every task worth doing,
+    with unlimited energy and capacity."""
+    from ..core.generate import generate
+
+    doc = generate("uniform", n_agents, n_tasks, seed, name=f"fig5-{n_agents}x{n_tasks}-s{seed}").to_json()
+    rng = np.random.default_rng(seed)
+    for t in doc["tasks"]:
+        t["reward"] = round(float(rng.uniform(600.0, 800.0)), 1)
+    for a in doc["agents"]:
+        a["energy"], a["capacity"] = None, None
+    return scenario_from_dict(doc)
+
+
+def fig5_data(tasks: Sequence[int], seeds: int, n_agents: int, progress: Progress = None) -> dict[str, Any]:
+    """Average distance, score and tasks assigned per algorithm against the number of tasks."""
+    from ..algorithms.solve import solve
+
+    rows = []
+    for m in tasks:
+        acc: dict[str, list[list[float]]] = {a: [] for a in FIG5_ALGORITHMS}
+        for s in range(seeds):
+            scn = fig5_scenario(n_agents, m, 1000 + s)
+            for alg in FIG5_ALGORITHMS:
+                r = solve(scn, alg, "auto" if alg == "ai-cbba" else "H1")
+                acc[alg].append([r["average_distance"], r["score"], r["tasks_assigned"]])
+            if progress:
+                progress(1)
+        for alg, vals in acc.items():
+            v = np.array(vals)
+            rows.append({"tasks": m, "algorithm": alg, "average_distance": float(v[:, 0].mean()),
+                         "score": float(v[:, 1].mean()), "tasks_assigned": float(v[:, 2].mean())})
+    return {"rows": rows, "metrics": {"n_agents": n_agents, "seeds": seeds, "tasks": list(tasks)}}
+
+
+def plot_fig5(data: dict[str, Any], out: Path) -> list[Path]:
+    """Average distance vs tasks (as the paper's Figure 5), with score and tasks assigned beside."""
+    plt = _pyplot()
+    if plt is None:
+        return []
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
+    keys = (("average_distance", "average distance"), ("score", "score"), ("tasks_assigned", "tasks assigned"))
+    for ax, (key, label) in zip(axes, keys):
+        for alg in FIG5_ALGORITHMS:
+            rows = [r for r in data["rows"] if r["algorithm"] == alg]
+            ax.plot([r["tasks"] for r in rows], [r[key] for r in rows], "-o", ms=3, label=alg)
+        ax.set_xlabel("number of tasks")
+        ax.set_ylabel(label)
+        ax.legend()
+    fig.tight_layout()
+    path = out / "fig5.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
+def optimality_data(per_family: int, seed: int, progress: Progress = None) -> dict[str, Any]:
+    """AI-CBBA's and CBBA-H1's mean score over the exact optimum on small scenarios, per family."""
+    from ..algorithms.solve import solve
+    from ..core.generate import FAMILIES, generate
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    for fam in FAMILIES:
+        for _ in range(per_family):
+            scn = generate(fam, int(rng.integers(2, 4)), int(rng.integers(5, 9)), int(rng.integers(2**31 - 1)))
+            opt = solve(scn, "exact")["score"]
+            ai, h1 = solve(scn, "ai-cbba", "auto")["score"], solve(scn, "cbba", "H1")["score"]
+            rows.append({"family": fam, "scenario": scn.name, "exact": opt, "ai_cbba": ai, "cbba_h1": h1})
+            if progress:
+                progress(1)
+    summary = {}
+    for fam in FAMILIES:
+        fr = [r for r in rows if r["family"] == fam]
+        opt = sum(r["exact"] for r in fr)
+        summary[fam] = {"ai_cbba_ratio": _ratio(fr, "ai_cbba"), "cbba_h1_ratio": _ratio(fr, "cbba_h1"),
+                        "n": len(fr), "exact_mean": opt / max(len(fr), 1)}
+    return {"rows": rows, "metrics": summary}
+
+
+def _ratio(rows: Sequence[dict[str, Any]], key: str) -> float:
+    """Mean per-scenario ratio to the optimum (scenarios whose optimum is 0 count as 1 if matched)."""
+    vals = [r[key] / r["exact"] if r["exact"] > 0 else float(r[key] >= r["exact"] - 1e-9) for r in rows]
+    return float(np.mean(vals)) if vals else float("nan")

@@ -1,0 +1,251 @@
+"""CLI of the learned selector: ``aicbba dataset generate``, ``aicbba train``, ``aicbba model info``,
+``aicbba experiment fig3|fig4|fig5|optimality``. Registered by ``cli.main``.
+
+Bad input exits with code 2 and one line on stderr naming the field; long work shows a rich
+progress bar on stderr; every reporting command takes ``--json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Iterator, Optional
+
+import typer
+
+dataset_app = typer.Typer(help="Training data for the heuristic selector.", no_args_is_help=True)
+model_app = typer.Typer(help="The shipped heuristic-selector model.", no_args_is_help=True)
+experiment_app = typer.Typer(help="The paper's figures 3-5 and an optimality table.", no_args_is_help=True)
+
+DEFAULT_COUNT = 3000
+DEFAULT_SEED = 0
+EXPERIMENT_SEED = 1
+
+
+def fail(field: str, problem: str) -> None:
+    """Exit 2 with one line naming the bad field."""
+    typer.echo(f"error: {field}: {problem}", err=True)
+    raise typer.Exit(2)
+
+
+def _positive(value: int, field: str, least: int = 1) -> int:
+    if value < least:
+        fail(field, f"must be >= {least} (got {value})")
+    return value
+
+
+@contextmanager
+def progress_bar(label: str, total: int, quiet: bool) -> Iterator[Any]:
+    """A rich progress bar on stderr; yields ``advance(n)``."""
+    if quiet or total <= 0:
+        yield lambda n=1: None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                  console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task(label, total=total)
+        yield lambda n=1: bar.advance(task, n)
+
+
+def _emit(payload: dict[str, Any], as_json: bool, text: str) -> None:
+    typer.echo(json.dumps(payload, indent=2, default=str) if as_json else text)
+
+
+def _fmt_stats(stats: dict[str, Any]) -> str:
+    wins = ", ".join(f"{h} {v:.1%}" for h, v in stats["win_rate"].items())
+    sole = ", ".join(f"{h} {v:.1%}" for h, v in stats["sole_win_rate"].items())
+    return (f"scenarios: {stats['n']}\nbest (ties count): {wins}\nsole best: {sole}\n"
+            f"all four tied: {stats['all_tied']:.1%}\nbest fixed: {stats['best_fixed']}; oracle gap "
+            f"{stats['oracle_gap']:.2f} ({stats['oracle_gap_rel']:.2%} of the oracle's mean score)")
+
+
+@dataset_app.command("generate")
+def dataset_generate(
+    out: Path = typer.Option(Path("out/dataset.jsonl.gz"), "--out", "-o", help="Dataset file (.jsonl.gz)."),
+    count: int = typer.Option(DEFAULT_COUNT, "--count", "-n", help="Number of scenarios."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", help="Seed of the scenario distribution."),
+    workers: int = typer.Option(0, "--workers", "-j", help="Processes (0 = all cores)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the distribution statistics as JSON."),
+) -> None:
+    """Run CBBA with each heuristic on seeded scenarios; write the real scores to a file."""
+    from aicbba_daemon.learned.dataset import distribution_stats, read_dataset, scores_of
+    from aicbba_daemon.learned.dataset import generate_records, write_dataset
+
+    _positive(count, "count")
+    _positive(seed, "seed", 0)
+    _positive(workers, "workers", 0)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with progress_bar("dataset", count, as_json) as advance:
+        write_dataset(out, generate_records(count, seed, workers or None, advance),
+                      {"seed": seed, "count": count})
+    _, recs = read_dataset(out)
+    stats = distribution_stats(scores_of(recs))
+    _emit({"out": str(out), **stats}, as_json, f"wrote {out}\n{_fmt_stats(stats)}")
+
+
+def train_command(
+    data: Optional[Path] = typer.Option(None, "--data", "-d", help="Dataset file (default: generate one)."),
+    out: Path = typer.Option(Path("out/gcn.npz"), "--out", "-o", help="Weights file (.npz; .json beside it)."),
+    count: int = typer.Option(DEFAULT_COUNT, "--count", "-n", help="Scenarios when generating the dataset."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", help="Seed of the split, the init and the batches."),
+    epochs: int = typer.Option(300, "--epochs", help="Most epochs (early stopping on validation)."),
+    patience: int = typer.Option(40, "--patience", help="Epochs without validation gain before stopping."),
+    install: bool = typer.Option(False, "--install", help="Write into the package's shipped weights."),
+    as_json: bool = typer.Option(False, "--json", help="Print the test metrics as JSON."),
+) -> None:
+    """Train the heuristic-score GCN (torch) and write weights plus their metrics."""
+    from aicbba_daemon.learned.dataset import distribution_stats, read_dataset, scores_of
+
+    _positive(epochs, "epochs")
+    _positive(patience, "patience")
+    if data is not None and not data.is_file():
+        fail("data", f"no such file {data}")
+    if data is None:
+        data = Path("out/dataset.jsonl.gz")
+        if not data.is_file() and not as_json:
+            typer.echo(f"generating {count} scenarios into {data}", err=True)
+        if not data.is_file():
+            _generate_quiet(data, count, as_json)
+    try:
+        header, recs = read_dataset(data)
+    except ValueError as exc:
+        fail("data", str(exc).split(": ", 1)[-1])
+    from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS
+    from aicbba_daemon.learned.train import TrainConfig, train_and_save
+
+    target = DEFAULT_WEIGHTS if install else out
+    cfg = TrainConfig(seed=seed, epochs=epochs, patience=patience)
+    meta = {"file": data.name, "seed": header.get("seed"), "count": len(recs),
+            "distribution": distribution_stats(scores_of(recs))}
+    with progress_bar("train", epochs, as_json) as advance:
+        res = train_and_save(recs, str(target), cfg, meta, lambda e, tl, vl: advance(1))
+    _emit({"out": str(target), **res["metrics"]}, as_json, f"wrote {target}\n{_fmt_metrics(res['metrics'])}")
+
+
+def _generate_quiet(data: Path, count: int, quiet: bool) -> None:
+    from aicbba_daemon.learned.dataset import generate_records, write_dataset
+
+    data.parent.mkdir(parents=True, exist_ok=True)
+    with progress_bar("dataset", count, quiet) as advance:
+        write_dataset(data, generate_records(count, DEFAULT_SEED, None, advance),
+                      {"seed": DEFAULT_SEED, "count": count})
+
+
+def _fmt_metrics(m: dict[str, Any]) -> str:
+    pear = ", ".join(f"{h} {v:.4f}" for h, v in m["pearson"].items())
+    lines = [f"Pearson (predicted vs real): {pear}",
+             f"selection accuracy (picks a best heuristic): {m['selection_accuracy']:.1%}",
+             f"AI-CBBA / oracle mean score: {m['ai_over_oracle']:.4f}",
+             f"AI-CBBA - best fixed ({m['best_fixed']}): {m['ai_minus_best_fixed']:+.3f}"]
+    if "epochs" in m:
+        lines.append(f"epochs {m['epochs']}, train {m['train_s']} s, split {m['n_train']}/{m['n_val']}/{m['n_test']}")
+    return "\n".join(lines)
+
+
+@model_app.command("info")
+def model_info(
+    weights: Optional[Path] = typer.Option(None, "--weights", "-w", help="Weights file (default: shipped)."),
+    as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
+) -> None:
+    """What model ships: feature version, architecture, data description, test metrics."""
+    from aicbba_daemon.learned.features import FEATURE_VERSION, GRAPH_FEATURES, NODE_FEATURES
+    from aicbba_daemon.learned.gcn import CONV_SIZES, DEFAULT_WEIGHTS, DENSE_SIZES, WeightsError, load_weights
+
+    path = weights or DEFAULT_WEIGHTS
+    try:
+        w = load_weights(path)
+    except WeightsError as exc:
+        fail("weights", str(exc).split(": ", 1)[-1])
+    n_params = sum(int(v.size) for k, v in w.arrays.items() if not k.endswith(("_mean", "_std")))
+    info = {"weights": str(path), "bytes": os.path.getsize(path), "feature_version": FEATURE_VERSION,
+            "architecture": {"conv": list(CONV_SIZES), "pool": "mean", "dense": list(DENSE_SIZES),
+                             "outputs": 4, "node_features": list(NODE_FEATURES),
+                             "graph_features": list(GRAPH_FEATURES), "parameters": n_params},
+            **w.meta}
+    m = w.meta.get("test_metrics")
+    text = (f"weights {path} ({info['bytes']} bytes, {n_params} parameters, feature version {FEATURE_VERSION})\n"
+            f"GCN {CONV_SIZES} -> mean pool (+{len(GRAPH_FEATURES)} graph features) -> dense {DENSE_SIZES} -> 4\n"
+            f"data: {json.dumps({k: v for k, v in w.meta.get('data', {}).items() if k != 'distribution'})}\n"
+            + (_fmt_metrics(m) if m else "no test metrics recorded"))
+    _emit(info, as_json, text)
+
+
+def _experiment(name: str, out: Path, as_json: bool, data: dict[str, Any], plot: Any) -> None:
+    from aicbba_daemon.learned.experiments import write_csv
+
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = write_csv(out / f"{name}.csv", data["rows"])
+    pngs = plot(data, out) if plot else []
+    (out / f"{name}.json").write_text(json.dumps(data["metrics"], indent=2) + "\n")
+    note = "" if pngs or plot is None else " (matplotlib absent: no PNG; pip install 'aicbba[plot]')"
+    files = [str(csv_path)] + [str(p) for p in pngs]
+    _emit({"files": files, "metrics": data["metrics"]}, as_json,
+          f"wrote {', '.join(files)}{note}\n{json.dumps(data['metrics'], indent=2)}")
+
+
+@experiment_app.command("fig3")
+def fig3(out: Path = typer.Option(..., "--out", help="Output directory."),
+         count: int = typer.Option(200, "--count", "-n", help="Unseen test scenarios."),
+         seed: int = typer.Option(EXPERIMENT_SEED, "--seed", help="Scenario seed (training uses 0)."),
+         as_json: bool = typer.Option(False, "--json")) -> None:
+    """Real vs predicted score per heuristic (the paper's Figure 3) with scatter and R^2."""
+    from aicbba_daemon.learned import experiments as ex
+
+    _positive(count, "count", 2)
+    _positive(seed, "seed", 0)
+    with progress_bar("fig3", count, as_json) as advance:
+        data = ex.fig3_data(count, seed, progress=advance)
+    _experiment("fig3", out, as_json, data, ex.plot_fig3)
+
+
+@experiment_app.command("fig4")
+def fig4(out: Path = typer.Option(..., "--out", help="Output directory."),
+         count: int = typer.Option(30, "--count", "-n", help="Scenarios in the series."),
+         seed: int = typer.Option(EXPERIMENT_SEED + 1, "--seed", help="Scenario seed."),
+         as_json: bool = typer.Option(False, "--json")) -> None:
+    """AI-CBBA vs CBBA with H1 vs the real best score (the paper's Figure 4)."""
+    from aicbba_daemon.learned import experiments as ex
+
+    _positive(count, "count")
+    _positive(seed, "seed", 0)
+    with progress_bar("fig4", count, as_json) as advance:
+        data = ex.fig4_data(count, seed, progress=advance)
+    _experiment("fig4", out, as_json, data, ex.plot_fig4)
+
+
+@experiment_app.command("fig5")
+def fig5(out: Path = typer.Option(..., "--out", help="Output directory."),
+         agents: int = typer.Option(4, "--agents", help="Agents per scenario."),
+         seeds: int = typer.Option(5, "--seeds", help="Scenarios per task count."),
+         max_tasks: int = typer.Option(50, "--max-tasks", help="Largest task count (step 5 from 5)."),
+         as_json: bool = typer.Option(False, "--json")) -> None:
+    """Average distance vs number of tasks for cbba, icba, prim, ai-cbba (the paper's Figure 5)."""
+    from aicbba_daemon.learned import experiments as ex
+
+    _positive(agents, "agents")
+    _positive(seeds, "seeds")
+    _positive(max_tasks, "max-tasks", 5)
+    tasks = list(range(5, max_tasks + 1, 5))
+    with progress_bar("fig5", len(tasks) * seeds, as_json) as advance:
+        data = ex.fig5_data(tasks, seeds, agents, progress=advance)
+    _experiment("fig5", out, as_json, data, ex.plot_fig5)
+
+
+@experiment_app.command("optimality")
+def optimality(out: Path = typer.Option(..., "--out", help="Output directory."),
+               per_family: int = typer.Option(10, "--per-family", help="Small scenarios per family."),
+               seed: int = typer.Option(EXPERIMENT_SEED, "--seed"),
+               as_json: bool = typer.Option(False, "--json")) -> None:
+    """AI-CBBA's mean optimality ratio against ``exact`` on small scenarios, per family."""
+    from aicbba_daemon.learned import experiments as ex
+
+    _positive(per_family, "per-family")
+    _positive(seed, "seed", 0)
+    with progress_bar("optimality", per_family * 6, as_json) as advance:
+        data = ex.optimality_data(per_family, seed, progress=advance)
+    _experiment("optimality", out, as_json, data, None)
