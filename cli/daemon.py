@@ -162,6 +162,10 @@ def swarm_run(
             die(str(exc))
         except (TimeoutError, RuntimeError, ConnectionError) as exc:
             die(str(exc), code=1)
+        except KeyboardInterrupt:
+            die("interrupted before the mission started; every process was stopped", code=130)
+    if code == 130:
+        err.print("interrupted: the swarm was stopped; partial result follows")
     _report(scn, result, code, json_out, out_file)
 
 

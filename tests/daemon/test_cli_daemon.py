@@ -1,0 +1,139 @@
+"""The daemon commands' input checks (one line naming the field, exit 2) and their processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from cli.daemon import agent_command, router_command, swarm_app, table2_command
+from aicbba_daemon.daemon.router import free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+app = typer.Typer()
+app.command("agent")(agent_command)
+app.command("router")(router_command)
+app.add_typer(swarm_app, name="swarm")
+app.command("table2")(table2_command)
+runner = CliRunner()
+
+
+@pytest.mark.parametrize("args, field", [
+    (["swarm", "run", "--drop", "1.5"], "drop"),
+    (["swarm", "run", "--latency-ms", "-1"], "latency_ms"),
+    (["swarm", "run", "--topology", "mesh"], "topology"),
+    (["swarm", "run", "--topology", "geometric:x"], "topology"),
+    (["swarm", "run", "--heuristic", "H9"], "heuristic"),
+    (["swarm", "run", "--algorithm", "sga"], "algorithm"),
+    (["swarm", "run", "--kill", "a1"], "kill"),
+    (["swarm", "run", "--kill", "zz@1"], "kill"),
+    (["swarm", "run", "--agents", "0"], "--agents"),
+    (["swarm", "run", "/nonexistent.json"], "/nonexistent.json"),
+    (["agent"], "id"),
+    (["agent", "--id", "a/b"], "id"),
+    (["agent", "--id", "a0", "--drop", "2"], "faults.drop"),
+    (["agent", "--id", "a0", "--mode", "satellite"], "mode"),
+    (["agent", "--id", "a0", "--cfg", "novalue"], "cfg"),
+    (["agent", "--id", "a0", "--settings", "/nonexistent.toml"], "settings"),
+    (["router", "--cfg", "bogus/key:1"], "cfg"),
+])
+def test_bad_input_exits_2_naming_the_field(args, field):
+    """Every bad flag is one line on stderr naming the field, and exit code 2; nothing is spawned."""
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and field in lines[0], res.output
+
+
+def test_agent_settings_file_and_flag_precedence(tmp_path):
+    """The TOML file is read, unknown keys are refused, and flags override the file."""
+    from aicbba_daemon.daemon.config import load_agent_settings, merge_agent_config
+
+    f = tmp_path / "agent.toml"
+    f.write_text('id = "a0"\nswarm = "s1"\n[zenoh]\nmode = "peer"\nconnect = ["tcp/127.0.0.1:1"]\n'
+                 '[faults]\ndrop = 0.1\n')
+    conf = merge_agent_config(load_agent_settings(f), {"swarm": "s2", "zenoh": {"mode": None}, "faults": {}})
+    assert (conf.id, conf.swarm, conf.zenoh.mode, conf.zenoh.connect) == ("a0", "s2", "peer", ("tcp/127.0.0.1:1",))
+    assert conf.faults == {"drop": 0.1}
+    f.write_text('id = "a0"\ncolour = "red"\n')
+    with pytest.raises(ValueError, match="settings.colour"):
+        load_agent_settings(f)
+
+
+def test_zenoh_config_precedence(tmp_path):
+    """Config file first, then flags, then --cfg (zenoh's order)."""
+    from aicbba_daemon.transport.zenoh_transport import ZenohOptions, build_config
+
+    f = tmp_path / "z.json5"
+    f.write_text('{ mode: "peer", connect: { endpoints: ["tcp/127.0.0.1:1"] } }')
+    conf = build_config(ZenohOptions(config=str(f)))
+    assert json.loads(conf.get_json("mode")) == "peer"
+    conf = build_config(ZenohOptions(config=str(f), mode="client", connect=("tcp/127.0.0.1:2",),
+                                     cfg=("connect/endpoints:[\"tcp/127.0.0.1:3\"]",), no_multicast_scouting=True))
+    assert json.loads(conf.get_json("mode")) == "client"
+    assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:3"]
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+
+
+def _py(*args: str, **kw) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "cli.daemon", *args], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+
+
+@pytest.mark.zenoh
+def test_router_command_serves_a_swarm_and_stops_on_sigint():
+    """``router`` on a loopback port carries a ``swarm run --connect``; SIGINT stops it with exit 0."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = _py("router", "-l", endpoint, "--no-multicast-scouting")
+    try:
+        time.sleep(1.5)
+        assert router.poll() is None
+        run = _py("swarm", "run", "--agents", "3", "--tasks", "6", "--heuristic", "H2", "--json",
+                  "--timeout", "30", "-e", endpoint)
+        out, err = run.communicate(timeout=90)
+        assert run.returncode == 0, err.decode()
+        result = json.loads(out)
+        assert result["converged"] and set(result["assignment"]) == {"a0", "a1", "a2"}
+        for key in ("score", "total_distance", "average_distance", "tasks_assigned", "conflicts"):
+            assert key in result
+        router.send_signal(signal.SIGINT)
+        assert router.wait(timeout=15) == 0
+    finally:
+        if router.poll() is None:
+            router.kill()
+            router.wait(10)
+
+
+@pytest.mark.zenoh
+def test_ctrl_c_stops_every_process():
+    """SIGINT to ``swarm run`` mid-run: it stops its agents and router and exits 130."""
+    run = _py("swarm", "run", "--agents", "3", "--tasks", "8", "--latency-ms", "3000", "--timeout", "60",
+              "--swarm", "ctrlc-test", "--json")
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and len(_agents_of("ctrlc-test")) < 3:
+            time.sleep(0.1)
+        time.sleep(2.0)
+        run.send_signal(signal.SIGINT)
+        run.communicate(timeout=30)
+        assert run.returncode == 130
+        assert _agents_of("ctrlc-test") == []
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait(10)
+
+
+def _agents_of(swarm: str) -> list[int]:
+    from test_swarm_zenoh import processes_of
+
+    return processes_of(swarm)
