@@ -29,6 +29,15 @@ def die(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
     raise typer.Exit(code)
 
 
+def option_error(exc: Exception, options: dict[str, str] | None = None) -> str:
+    """Rewrite a library error ``field: problem`` to name the CLI option (``--field-name: problem``)."""
+    field, sep, problem = str(exc).partition(": ")
+    if not sep or " " in field:
+        return str(exc)
+    name = (options or {}).get(field, "--" + field.replace("_", "-"))
+    return f"{name}: {problem}"
+
+
 def load_or_die(path: Path | str) -> Scenario:
     """Load and validate a scenario file, or exit 2 with the field that is wrong."""
     try:

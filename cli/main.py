@@ -7,11 +7,19 @@ torch only by ``aicbba train``, matplotlib only by the experiments that plot.
 from __future__ import annotations
 
 import typer
+import typer.rich_utils
 
 from . import scenario
 from .daemon import agent_command, router_command, swarm_app, table2_command
 from .learned import dataset_app, experiment_app, model_app, train_command
 from .solve import solve_command
+
+def _one_line_error(exc) -> None:
+    """Usage errors (bad option values, unknown options) as one ``error:`` line, exit code 2."""
+    typer.echo(f"error: {exc.format_message()}", err=True)
+
+
+typer.rich_utils.rich_format_error = _one_line_error  # typer's boxed error -> the contract's one line
 
 app = typer.Typer(
     name="aicbba",

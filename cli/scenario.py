@@ -9,7 +9,7 @@ import typer
 
 from aicbba_daemon.core.generate import FAMILIES, generate
 
-from .common import die, load_or_die, out, to_json, write_atomic
+from .common import die, option_error, load_or_die, out, to_json, write_atomic
 
 app = typer.Typer(help="Generate and validate scenario files.", no_args_is_help=True)
 
@@ -30,7 +30,7 @@ def generate_command(
     try:
         scn = generate(family, agents, tasks, seed, dim=dim, name=name)
     except ValueError as exc:
-        die(str(exc))
+        die(option_error(exc, {"n_agents": "--agents", "n_tasks": "--tasks", "family": "--family"}))
     text = scn.dumps() + "\n"
     if output is None:
         typer.echo(text, nl=False)

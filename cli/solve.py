@@ -12,7 +12,7 @@ from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.generate import default_scenario_path
 from aicbba_daemon.core.heuristics import HEURISTICS
 
-from .common import die, err, load_or_die, out, result_table, summary_line, to_json, write_atomic
+from .common import die, option_error, err, load_or_die, out, result_table, summary_line, to_json, write_atomic
 
 
 def solve_command(
@@ -36,8 +36,10 @@ def solve_command(
     try:
         result = solve(scn, algorithm, heuristic, topology=topology, drop=drop, delay=delay, seed=seed,
                        max_rounds=max_rounds)
-    except (ValueError, ScenarioError) as exc:
-        die(f"--{exc}" if not isinstance(exc, ScenarioError) and ":" in str(exc) else str(exc))
+    except ScenarioError as exc:
+        die(str(exc))
+    except ValueError as exc:
+        die(option_error(exc))
     text = to_json(result)
     if out_file is not None:
         write_atomic(out_file, text + "\n")

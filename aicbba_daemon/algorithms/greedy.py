@@ -38,5 +38,7 @@ def solve_greedy(problem: Problem, heuristic: str) -> list[list[int]]:
 def _best(planner: Planner, heuristic: str, free: np.ndarray) -> tuple[float, int, int]:
     """The agent's highest raw bid over free tasks: (value, task, position); value 0 when none."""
     c = np.where(free, planner.raw_scores(heuristic), 0.0)
+    if not c.size:
+        return 0.0, -1, 0
     j = int(np.argmax(c))
     return float(c[j]), j, planner.best_position(j)

@@ -127,8 +127,7 @@ class Planner:
         """Raw heuristic scores of every task, 0 where the insertion is infeasible."""
         d_energy, feasible = self.best_insertions()
         c = bid_scores(heuristic, self.p.reward, d_energy, self.energy_left)
-        c[~feasible] = 0.0
-        return c
+        return np.multiply(c, feasible, out=c)
 
 
 @dataclass
@@ -154,7 +153,7 @@ def build_bundle(
     """
     i = planner.i
     stats = BuildStats()
-    tie_ok = i < _holder_rank(z, planner.p.n_agents)
+    threshold = _win_threshold(i, y, z, planner.p.n_agents)
     tol = DMG_RTOL * max(1.0, float(planner.p.reward.max(initial=0.0)))
     prev_c: np.ndarray | None = None
     while len(planner.path) < planner.cap:
@@ -162,7 +161,7 @@ def build_bundle(
         if prev_c is not None:
             stats.dmg_violations += int(np.count_nonzero(c > prev_c + tol))
         warped = np.minimum(c, bids[-1]) if bids else c
-        winnable = (warped > y) | ((warped == y) & tie_ok & (c > 0))
+        winnable = warped > threshold
         if not winnable.any():
             break
         j = int(np.argmax(np.where(winnable, c, -np.inf)))
@@ -170,10 +169,20 @@ def build_bundle(
         planner.insert(j, planner.best_position(j))
         bundle.append(j)
         bids.append(float(warped[j]))
-        y[j], z[j], tie_ok[j] = warped[j], i, False
+        y[j], z[j], threshold[j] = warped[j], i, np.inf
         prev_c = c
         prev_c[j] = 0.0
     return stats
+
+
+def _win_threshold(i: int, y: np.ndarray, z: np.ndarray, n_agents: int) -> np.ndarray:
+    """A bid b wins task j iff ``b > threshold[j]``.
+
+    Where agent i ranks before the holder (a lower index, or no holder) an equal bid wins, so the
+    test is b >= y_j and b > 0; elsewhere it is b > y_j (bids are never negative).
+    """
+    ranks_before = i < _holder_rank(z, n_agents)
+    return np.where(ranks_before, np.maximum(np.nextafter(y, -np.inf), 0.0), y)
 
 
 def _holder_rank(z: np.ndarray, n_agents: int) -> np.ndarray:

@@ -156,12 +156,12 @@ def generate(family: str, n_agents: int, n_tasks: int, seed: int, *, dim: int = 
         Unknown family, bad counts, seed or dimension (one-line message).
     """
     if family not in _FAMILIES:
-        raise ValueError(f"unknown scenario family '{family}' (known: {', '.join(FAMILIES)})")
+        raise ValueError(f"family: unknown scenario family '{family}' (known: {', '.join(FAMILIES)})")
     for label, value, least in (("n_agents", n_agents, 1), ("n_tasks", n_tasks, 0), ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
-            raise ValueError(f"{label} must be an integer >= {least} (got {value!r})")
+            raise ValueError(f"{label}: must be an integer >= {least} (got {value!r})")
     if dim not in (2, 3):
-        raise ValueError(f"dim must be 2 or 3 (got {dim!r})")
+        raise ValueError(f"dim: must be 2 or 3 (got {dim!r})")
     rng = np.random.default_rng(int(seed))
     agents, tasks = _FAMILIES[family](rng, int(n_agents), int(n_tasks), dim)
     doc = {"version": 1, "name": name if name is not None else f"{family}-{n_agents}x{n_tasks}-s{seed}",

@@ -214,7 +214,10 @@ def _check_fields(obj: Mapping[str, Any], known: Sequence[str], where: str) -> N
 def _number(value: Any, where: str, *, minimum: float | None = None, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(where, f"must be a number (got {json.dumps(value)})")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
     if not math.isfinite(x):
         raise ScenarioError(where, f"must be a finite number (got {value})")
     if minimum is not None and x < minimum:
