@@ -32,7 +32,7 @@ def test_two_opt_finds_the_shortest_order_on_a_square(end):
 
 
 def test_removal_impact_is_reward_minus_saved_energy():
-    """Removing t1 (the far corner) from t0, t1, t2 saves 20 - sqrt(200)... of travel; impact = 50 - saving."""
+    """Each impact is the drop in the path score when that task alone is removed from the tour."""
     p = square(True).problem
     path = [0, 1, 2]
     impacts = removal_impacts(p, 0, path)
