@@ -65,8 +65,7 @@ def agent_command(
     verbose: Verbose = False,
 ) -> None:
     """Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default)."""
-    from aicbba_daemon.daemon.agent import serve
-    from aicbba_daemon.transport.zenoh_transport import ZenohTransport
+    from aicbba_daemon.daemon.entry import run_agent
 
     try:
         file_settings = load_agent_settings(settings) if settings else {}
@@ -77,15 +76,9 @@ def agent_command(
                                                                         no_multicast_scouting, cfg)})
     except ValueError as exc:
         die(str(exc))
-    _logging(conf.verbose)
-    stop = _stop_on_signals()
-    try:
-        transport = ZenohTransport.open(conf.zenoh, default_mode="client")
-    except ValueError as exc:
-        die(str(exc))
-    except ConnectionError as exc:
-        die(str(exc), code=1)
-    serve(conf, transport, stop)
+    code = run_agent(conf)
+    if code:
+        raise typer.Exit(code)
 
 
 def router_command(
@@ -129,8 +122,10 @@ def swarm_run(
     timeout: Annotated[float, typer.Option(help="Seconds from the mission to give up (exit 1).")] = 60.0,
     kill: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGKILL an agent (repeatable).")] = None,
     restart: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: start it again.")] = None,
-    settle_ms: Annotated[float, typer.Option(help="Quiet period before an agent calls itself settled.")] = 100.0,
-    period_ms: Annotated[float, typer.Option(help="Rebroadcast and heartbeat period.")] = 100.0,
+    settle_ms: Annotated[Optional[float], typer.Option(help="Quiet period before an agent calls itself settled "
+                                                            "(default: one period).")] = None,
+    period_ms: Annotated[Optional[float], typer.Option(help="Rebroadcast and heartbeat period "
+                                                            "(default: max(100, 4 N) ms).")] = None,
     swarm: Annotated[Optional[str], typer.Option(help="Swarm name (default: a fresh random one).")] = None,
     connect: Connect = None,
     no_spawn: Annotated[bool, typer.Option(help="Do not spawn agents: use daemons already on --connect.")] = False,

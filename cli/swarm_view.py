@@ -69,6 +69,6 @@ def table2_table(rows: list[dict[str, Any]]) -> Table:
         t.add_column(col, justify="right")
     for r in rows:
         p = r["paper"]
-        t.add_row(str(r["agents"]), *(f"{r[k]:.4f}" for k in ("min", "avg", "max", "std")),
-                  *(f"{p[k]:.4f}" for k in ("min", "avg", "max", "std")), f"{r['converged']}/{r['runs']}")
+        t.add_row(str(r["agents"]), *(f"{r[k]:.3f}" for k in ("min", "avg", "max", "std")),
+                  *(f"{p[k]:.3f}" for k in ("min", "avg", "max", "std")), f"{r['converged']}/{r['runs']}")
     return t

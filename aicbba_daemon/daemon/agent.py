@@ -98,7 +98,6 @@ class AgentDaemon:
         t, k, q = self.transport, self.keys, self.inbox
         t.subscribe(k.mission, lambda key, p: q.put(("mission", key, p)))
         t.subscribe(k.bid(), lambda key, p: q.put(("bid", key, p)))
-        t.subscribe(k.status(), lambda key, p: q.put(("status", key, p)))
         t.subscribe(k.assignment, lambda key, p: q.put(("assignment", key, p)))
         t.watch_tokens(k.alive(), lambda key, alive: q.put(("token", key, alive)))
         t.declare_token(k.alive(self.config.id))
@@ -173,14 +172,21 @@ class AgentDaemon:
         return index != run.index
 
     def _on_bid(self, key: str, payload: bytes) -> None:
+        """A bid arrived: it is the sender's heartbeat; a repeat of the last delivered one is
+        skipped undecoded; others pass the topology filter and the fault injector."""
         run = self.run_
         if run is None or SwarmKeys.last_chunk(key) == self.config.id:
+            return
+        now = self.clock()
+        k = run.scn.agent_index.get(SwarmKeys.last_chunk(key))
+        if k is not None and run.last_delivered.get(k) == payload:
+            run.members.beat(k, now)
+            self.counters["repeats"] += 1
             return
         msg = decode_bid(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents,
                          n_tasks=run.scn.n_tasks)
         if not self._sender(run, key, msg.sender):
             return
-        now = self.clock()
         run.members.beat(msg.sender, now)
         self.counters["bids_received"] += 1
         if msg.sender not in run.neighbors:
@@ -188,15 +194,6 @@ class AgentDaemon:
             return
         for delay in run.injector.deliveries():
             heapq.heappush(run.heap, (now + delay / 1000.0, next(run.seq), msg, payload))
-
-    def _on_status(self, key: str, payload: bytes) -> None:
-        run = self.run_
-        if run is None or SwarmKeys.last_chunk(key) == self.config.id:
-            return
-        st = decode_status(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents,
-                           n_tasks=run.scn.n_tasks)
-        if self._sender(run, key, st.index):
-            run.members.beat(st.index, self.clock())
 
     def _on_assignment(self, key: str, payload: bytes) -> None:
         run = self.run_
@@ -262,8 +259,12 @@ class AgentDaemon:
             run.last_change = now
 
     def _due(self, run: MissionRun, now: float) -> list[BidMessage]:
-        """Pop the deliveries that are due; skip exact repeats of what a sender last delivered."""
+        """Pop the deliveries that are due, skipping exact repeats of a sender's last delivery and
+        messages that agree with this agent's own (y, z): those carry nothing but newer clock
+        stamps, and skipping them lets a settled swarm fall silent; the next disagreeing message
+        of that sender brings its whole clock vector anyway."""
         inbox: list[BidMessage] = []
+        mine = digest(run.state) if run.state.steps else ""
         while run.heap and run.heap[0][0] <= now:
             _, _, msg, payload = heapq.heappop(run.heap)
             if run.last_delivered.get(msg.sender) == payload:
@@ -273,6 +274,9 @@ class AgentDaemon:
             d = digest(msg)
             if run.nb_digest.get(msg.sender, ("",))[0] != d:
                 run.nb_digest[msg.sender] = (d, now)
+            if d == mine:
+                self.counters["agreeing"] += 1
+                continue
             inbox.append(msg)
         self.counters["delivered"] += len(inbox)
         return inbox

@@ -155,9 +155,9 @@ class SwarmOptions:
     topology: str = "full"
     timeout_s: float = 60.0
     startup_timeout_s: float = 30.0
-    settle_ms: float = 100.0
-    period_ms: float = 100.0
-    dead_ms: float = 1500.0
+    settle_ms: float | None = None
+    period_ms: float | None = None
+    dead_ms: float | None = None
     kills: tuple[tuple[str, float], ...] = ()
     restarts: tuple[tuple[str, float], ...] = ()
     swarm: str | None = None
@@ -178,7 +178,7 @@ class SwarmOptions:
         for name in ("latency_ms", "jitter_ms"):
             check_nonneg(getattr(self, name), name)
         for name in ("timeout_s", "startup_timeout_s", "settle_ms", "period_ms", "dead_ms"):
-            if not check_nonneg(getattr(self, name), name) > 0:
+            if getattr(self, name) is not None and not check_nonneg(getattr(self, name), name) > 0:
                 raise ValueError(f"{name}: must be > 0")
         from ..transport.topology import parse_topology
 
@@ -187,6 +187,14 @@ class SwarmOptions:
             check_chunk(self.swarm, "swarm")
         if (self.kills or self.restarts) and not self.spawn:
             raise ValueError("kill: only agents this run spawned can be killed or restarted")
+
+    def timing(self, n_agents: int) -> tuple[float, float, float]:
+        """``(settle_ms, period_ms, dead_ms)``, the unset ones scaled to the swarm size: the period
+        is ``max(100, 4 N)`` ms (N agents each hear N-1 rebroadcasts per period), the quiet period
+        one period, the heartbeat timeout ``max(1500, 10 periods)``."""
+        period = self.period_ms or max(100.0, 4.0 * n_agents)
+        settle = self.settle_ms or period
+        return settle, period, self.dead_ms or max(1500.0, 10 * period)
 
     @property
     def fault(self) -> dict[str, Any]:

@@ -40,13 +40,12 @@ class SwarmMonitor:
                  *, clock: Callable[[], float] = time.monotonic) -> None:
         self.transport, self.keys, self.clock = transport, keys, clock
         self.agent_ids = tuple(agent_ids)
-        self.index = {a: i for i, a in enumerate(self.agent_ids)}
         self.lock = threading.Lock()
         self.tokens: set[str] = set()
         self.token_events: list[tuple[float, str, bool]] = []
         self.scn: Scenario | None = None
         self.mission: Mission | None = None
-        self.members = Membership(len(self.agent_ids), 1e12, since=clock())
+        self.members = Membership(0, 1e12, since=clock())
         self.statuses: dict[int, tuple[Status, float]] = {}
         self.history: dict[int, Status] = {}
         self.invalid = 0
@@ -59,8 +58,8 @@ class SwarmMonitor:
         with self.lock:
             (self.tokens.add if alive else self.tokens.discard)(aid)
             self.token_events.append((now, aid, alive))
-            if aid in self.index:
-                self.members.set_token(self.index[aid], alive, now)
+            if self.scn is not None and aid in self.scn.agent_index:
+                self.members.set_token(self.scn.agent_index[aid], alive, now)
 
     def _on_status(self, key: str, payload: bytes) -> None:
         with self.lock:
@@ -96,10 +95,11 @@ class SwarmMonitor:
                 if aid in scn.agent_index:
                     self.members.set_token(scn.agent_index[aid], True, now)
 
-    def forget(self, index: int) -> None:
-        """Drop the last status of an agent (it was killed: a restarted one must report anew)."""
+    def forget(self, aid: str) -> None:
+        """Drop the last status of agent ``aid`` (killed: a restarted one must report anew)."""
         with self.lock:
-            self.statuses.pop(index, None)
+            if self.scn is not None and aid in self.scn.agent_index:
+                self.statuses.pop(self.scn.agent_index[aid], None)
 
     def snapshot(self) -> Snapshot:
         """The current live set, how many reported and settled, and whether the swarm converged."""

@@ -35,7 +35,7 @@ POLL_S = 0.005
 
 
 class AgentProcesses:
-    """The agent processes of one run, each ``python -m cli.daemon agent --id ID ...``; all reaped."""
+    """The agent processes of one run, each ``python -m aicbba_daemon.daemon.entry --id ID ...``; all reaped."""
 
     def __init__(self, endpoint: str, swarm: str, *, verbose: bool = False) -> None:
         self.endpoint, self.swarm, self.verbose = endpoint, swarm, verbose
@@ -44,7 +44,7 @@ class AgentProcesses:
         self.env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
 
     def command(self, aid: str) -> list[str]:
-        cmd = [sys.executable, "-m", "cli.daemon", "agent", "--id", aid, "--swarm", self.swarm,
+        cmd = [sys.executable, "-m", "aicbba_daemon.daemon.entry", "--id", aid, "--swarm", self.swarm,
                "-m", "client", "-e", self.endpoint, "--no-multicast-scouting"]
         return cmd + (["--verbose"] if self.verbose else [])
 
@@ -93,8 +93,9 @@ def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
     fault = {**opts.fault, "neighbors": [sorted(int(j) for j in row.nonzero()[0]) for row in adj]}
     mission_id = f"{scn.name[:40]}-{secrets.token_hex(4)}"
     heuristic = "auto" if opts.algorithm == "ai-cbba" else opts.heuristic
+    settle, period, dead = opts.timing(scn.n_agents)
     return Mission(mission_id, scn.to_json(), opts.algorithm, heuristic, opts.seed, fault,
-                   settle_ms=opts.settle_ms, period_ms=opts.period_ms, dead_ms=opts.dead_ms)
+                   settle_ms=settle, period_ms=period, dead_ms=dead)
 
 
 @dataclass
@@ -148,61 +149,96 @@ def _apply(what: str, aid: str, monitor: SwarmMonitor, procs: AgentProcesses | N
            now: float) -> None:
     if procs is None or aid not in procs.procs:
         raise ValueError(f"{what}: unknown agent '{aid}'")
+    procs.kill(aid)
     if what == "kill":
-        procs.kill(aid)
-        monitor.forget(monitor.index[aid])
+        monitor.forget(aid)
     else:
-        procs.kill(aid)
         procs.spawn(aid)
         run.awaiting.add(aid)
     run.events.append((now, what, aid))
 
 
+class Swarm:
+    """A router (or a connection to ``opts.connect``), a monitor and the agent processes of
+    ``agent_ids``; reusable for several missions (each agent takes the newest mission)."""
+
+    def __init__(self, agent_ids: tuple[str, ...], opts: SwarmOptions) -> None:
+        for a in agent_ids:
+            check_chunk(a, "agents.id")
+        self.agent_ids, self.opts = tuple(agent_ids), opts
+        self.keys = SwarmKeys(opts.swarm or f"swarm-{secrets.token_hex(4)}")
+        self.transport: ZenohTransport | None = None
+        self.procs: AgentProcesses | None = None
+        self.payload: bytes | None = None
+        self.t_spawn = self.t_alive = 0.0
+
+    def __enter__(self) -> "Swarm":
+        try:
+            self._start()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _start(self) -> None:
+        opts = self.opts
+        if opts.connect:
+            self.transport = ZenohTransport.open(ZenohOptions(mode="client", connect=opts.connect,
+                                                              no_multicast_scouting=True))
+            endpoint = opts.connect[0]
+        else:
+            self.transport, endpoint = loopback_router()
+        self.monitor = SwarmMonitor(self.transport, self.keys, self.agent_ids)
+        self.transport.serve(self.keys.mission, lambda: self.payload)
+        self.t_spawn = time.monotonic()
+        if opts.spawn:
+            self.procs = AgentProcesses(endpoint, self.keys.swarm, verbose=opts.verbose)
+            for aid in self.agent_ids:
+                self.procs.spawn(aid)
+        wait_alive(self.monitor, set(self.agent_ids), opts.startup_timeout_s, self.procs)
+        self.t_alive = time.monotonic()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop every process this swarm started and close the session (idempotent)."""
+        if self.procs is not None:
+            self.procs.stop_all()
+            self.procs = None
+        if self.transport is not None:
+            self.transport.close()
+
+    def run(self, scn: Scenario, opts: SwarmOptions | None = None,
+            on_tick: Callable[[RunState], None] | None = None) -> tuple[dict[str, Any], int]:
+        """Publish a mission of ``scn`` and watch it: the result document and the exit code (0, 1, 130)."""
+        opts = opts or self.opts
+        missing = set(scn.agent_ids) - set(self.agent_ids)
+        if missing:
+            raise ValueError(f"agents: the swarm has no agent {sorted(missing)[0]}")
+        for aid, _ in (*opts.kills, *opts.restarts):
+            if aid not in scn.agent_index:
+                raise ValueError(f"kill: unknown agent '{aid}'")
+        assert self.transport is not None
+        mission = make_mission(scn, opts)
+        self.payload = encode_mission(mission)
+        self.monitor.begin(scn, mission)
+        run = RunState(t_spawn=self.t_spawn, t_alive=self.t_alive, t_publish=time.monotonic())
+        self.transport.put(self.keys.mission, self.payload)
+        try:
+            converged = watch(self.monitor, self.procs, run, opts, on_tick)
+        except KeyboardInterrupt:
+            converged, run.interrupted = False, True
+        result = collect_result(scn, opts, self.monitor, run, converged, time.monotonic())
+        self.transport.put(self.keys.assignment, encode_assignment(mission.mission_id, result))
+        return result, 0 if converged else (130 if run.interrupted else 1)
+
+
 def run_swarm(scn: Scenario, opts: SwarmOptions,
               on_tick: Callable[[RunState], None] | None = None) -> tuple[dict[str, Any], int]:
-    """One swarm run of ``scn``: the contract's result with metrics, and the exit code (0, 1, 130)."""
-    for a in scn.agent_ids:
-        check_chunk(a, "agents.id")
+    """One swarm run of ``scn`` (start, one mission, stop): the result and the exit code (0, 1, 130)."""
     for aid, _ in (*opts.kills, *opts.restarts):
         if aid not in scn.agent_index:
             raise ValueError(f"kill: unknown agent '{aid}'")
-    keys = SwarmKeys(opts.swarm or f"swarm-{secrets.token_hex(4)}")
-    if opts.connect:
-        transport = ZenohTransport.open(ZenohOptions(mode="client", connect=opts.connect,
-                                                     no_multicast_scouting=True))
-        endpoint = opts.connect[0]
-    else:
-        transport, endpoint = loopback_router()
-    procs = AgentProcesses(endpoint, keys.swarm, verbose=opts.verbose) if opts.spawn else None
-    run = RunState()
-    try:
-        return _run(scn, opts, keys, transport, procs, run, on_tick)
-    finally:
-        if procs is not None:
-            procs.stop_all()
-        transport.close()
-
-
-def _run(scn: Scenario, opts: SwarmOptions, keys: SwarmKeys, transport: ZenohTransport,
-         procs: AgentProcesses | None, run: RunState,
-         on_tick: Callable[[RunState], None] | None) -> tuple[dict[str, Any], int]:
-    monitor = SwarmMonitor(transport, keys, scn.agent_ids)
-    run.t_spawn = time.monotonic()
-    if procs is not None:
-        for aid in scn.agent_ids:
-            procs.spawn(aid)
-    wait_alive(monitor, set(scn.agent_ids), opts.startup_timeout_s, procs)
-    run.t_alive = time.monotonic()
-    mission = make_mission(scn, opts)
-    payload = encode_mission(mission)
-    monitor.begin(scn, mission)
-    transport.serve(keys.mission, lambda: payload)
-    run.t_publish = time.monotonic()
-    transport.put(keys.mission, payload)
-    try:
-        converged = watch(monitor, procs, run, opts, on_tick)
-    except KeyboardInterrupt:
-        converged, run.interrupted = False, True
-    result = collect_result(scn, opts, monitor, run, converged, time.monotonic())
-    transport.put(keys.assignment, encode_assignment(mission.mission_id, result))
-    return result, 0 if converged else (130 if run.interrupted else 1)
+    with Swarm(scn.agent_ids, opts) as swarm:
+        return swarm.run(scn, opts, on_tick)

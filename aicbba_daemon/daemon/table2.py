@@ -1,7 +1,8 @@
 """The paper's Table II (allocation time by number of agents) from real swarm runs.
 
-For each swarm size (2, 4, 6, 8, 10 agents) ``runs`` uniform scenarios (seeds ``seed``,
-``seed + 1``, ...) are allocated by real agent processes over Zenoh; the allocation time of a run
+For each swarm size (2, 4, 6, 8, 10 agents) one swarm of real agent processes over Zenoh allocates
+``runs`` uniform scenarios (seeds ``seed``, ``seed + 1``, ...) one mission after the other (the
+daemons take each new mission as it is published); the allocation time of a run
 is its ``time_to_converge_s`` (mission published -> last state change). The paper's figures
 (Chekakta et al. 2024, Table II) stand beside ours; their setup (hardware, task counts) differs,
 so the comparison is of orders of magnitude and growth with swarm size, not of exact values.
@@ -17,7 +18,7 @@ from typing import Any, Callable
 
 from ..core.generate import generate
 from .config import SwarmOptions
-from .orchestrator import run_swarm
+from .orchestrator import Swarm
 
 SIZES = (2, 4, 6, 8, 10)
 #: The paper's Table II: agents -> (min, avg, max, std) allocation time in seconds.
@@ -40,17 +41,18 @@ def _stats(times: list[float]) -> dict[str, float]:
 
 def run_size(n: int, *, runs: int, tasks: int, heuristic: str, seed: int,
              log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """``runs`` swarm runs with ``n`` agents: the statistics of their allocation times."""
+    """``runs`` missions for one swarm of ``n`` agent processes: statistics of the allocation times."""
     times, detect = [], []
-    for r in range(runs):
-        scn = generate("uniform", n, tasks, seed + r)
-        result, code = run_swarm(scn, SwarmOptions(heuristic=heuristic, seed=seed + r, progress=False))
-        if code == 0:
-            times.append(result["metrics"]["time_to_converge_s"])
-            detect.append(result["metrics"]["time_to_detect_s"])
-        if log is not None:
-            log(f"table2: {n} agents, run {r + 1}/{runs}: "
-                + (f"{times[-1]:.4f} s" if code == 0 else "did not converge"))
+    scns = [generate("uniform", n, tasks, seed + r) for r in range(runs)]
+    with Swarm(scns[0].agent_ids, SwarmOptions(heuristic=heuristic, progress=False)) as swarm:
+        for r, scn in enumerate(scns):
+            result, code = swarm.run(scn, SwarmOptions(heuristic=heuristic, seed=seed + r, progress=False))
+            if code == 0:
+                times.append(result["metrics"]["time_to_converge_s"])
+                detect.append(result["metrics"]["time_to_detect_s"])
+            if log is not None:
+                log(f"table2: {n} agents, run {r + 1}/{runs}: "
+                    + (f"{times[-1]:.4f} s" if code == 0 else "did not converge"))
     paper = dict(zip(STATS, PAPER_TABLE2[n]))
     return {"agents": n, "tasks": tasks, "runs": runs, "converged": len(times), **_stats(times),
             "detect_avg": statistics.fmean(detect) if detect else float("nan"), "times": times, "paper": paper}

@@ -1,0 +1,94 @@
+"""Lean process entry of one agent: ``python -m aicbba_daemon.daemon.entry --id ID ...``.
+
+The same flags as ``aicbba agent`` (zenoh's ``-m -e -l -c --no-multicast-scouting --cfg``, plus
+``--id --swarm --settings``, the fault overrides, ``--once`` and ``--verbose``), parsed with
+argparse so a spawned agent does not load Typer and Rich: the orchestrator spawns 50 of them on
+two cores and each must stay well under 60 MB resident. Both parsers end in :func:`run_agent`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from typing import Any, Sequence
+
+from .config import AgentConfig, load_agent_settings, merge_agent_config
+
+EXIT_BAD_INPUT = 2
+
+
+def parser() -> argparse.ArgumentParser:
+    """The agent's flags (kept identical to ``cli.daemon.agent_command``; a test checks)."""
+    p = argparse.ArgumentParser(prog="aicbba agent", description="One CBBA agent daemon over Zenoh.")
+    p.add_argument("--id")
+    p.add_argument("--swarm")
+    p.add_argument("-m", "--mode")
+    p.add_argument("-e", "--connect", action="append", default=[])
+    p.add_argument("-l", "--listen", action="append", default=[])
+    p.add_argument("-c", "--config")
+    p.add_argument("--no-multicast-scouting", action="store_true")
+    p.add_argument("--cfg", action="append", default=[])
+    p.add_argument("--settings")
+    for name in ("--drop", "--latency-ms", "--jitter-ms", "--duplicate"):
+        p.add_argument(name, type=float)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--once", action="store_true")
+    p.add_argument("-v", "--verbose", action="store_true")
+    return p
+
+
+def flags_dict(ns: Any) -> dict[str, Any]:
+    """Parsed flags as the nested dict :func:`merge_agent_config` takes (None = not given)."""
+    zenoh = {"mode": ns.mode, "connect": tuple(ns.connect or ()), "listen": tuple(ns.listen or ()),
+             "config": str(ns.config) if ns.config else None,
+             "no_multicast_scouting": ns.no_multicast_scouting or None, "cfg": tuple(ns.cfg or ())}
+    faults = {"drop": ns.drop, "latency_ms": ns.latency_ms, "jitter_ms": ns.jitter_ms,
+              "duplicate": ns.duplicate, "seed": ns.seed}
+    return {"id": ns.id, "swarm": ns.swarm, "once": ns.once or None, "verbose": ns.verbose or None,
+            "faults": faults, "zenoh": zenoh}
+
+
+def build_config(ns: Any) -> AgentConfig:
+    """The validated config from parsed flags and the optional settings file (ValueError if bad)."""
+    file_settings = load_agent_settings(ns.settings) if ns.settings else {}
+    return merge_agent_config(file_settings, flags_dict(ns))
+
+
+def run_agent(conf: AgentConfig) -> int:
+    """Open the session and run the daemon until SIGTERM/SIGINT (or ``--once``); the exit code."""
+    from ..transport.zenoh_transport import ZenohTransport
+    from .agent import serve
+
+    logging.basicConfig(level=logging.INFO if conf.verbose else logging.WARNING, stream=sys.stderr,
+                        format="%(asctime)s %(name)s[" + conf.id + "]: %(message)s")
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        transport = ZenohTransport.open(conf.zenoh, default_mode="client")
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ConnectionError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    serve(conf, transport, stop)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv``, run the agent; bad input is one line on stderr and exit code 2."""
+    ns = parser().parse_args(argv)
+    try:
+        conf = build_config(ns)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return run_agent(conf)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
