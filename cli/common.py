@@ -43,14 +43,14 @@ def load_or_die(path: Path | str) -> Scenario:
     try:
         return load_scenario(path)
     except ScenarioError as exc:
-        die(f"{path}: {exc}")
+        die(f"{path}: {exc.problem}" if exc.field == "file" else f"{path}: {exc}")
 
 
-def write_atomic(path: Path | str, text: str) -> None:
+def write_atomic(path: Path | str, text: str, option: str = "--out") -> None:
     """Write ``text`` to ``path`` via a temporary file and a rename: never half-written."""
     p = Path(path)
     if p.parent and not p.parent.exists():
-        die(f"--out: directory {p.parent} does not exist")
+        die(f"{option}: directory {p.parent} does not exist")
     fd, tmp = tempfile.mkstemp(dir=p.parent or ".", prefix=f".{p.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as f:

@@ -35,7 +35,7 @@ def generate_command(
     if output is None:
         typer.echo(text, nl=False)
     else:
-        write_atomic(output, text)
+        write_atomic(output, text, option="--output")
         typer.echo(f"wrote {output}: {scn.n_agents} agents, {scn.n_tasks} tasks ({family}, seed {seed})", err=True)
 
 

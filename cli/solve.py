@@ -28,11 +28,11 @@ def solve_command(
     out_file: Annotated[Optional[Path], typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
 ) -> None:
     """Allocate the scenario's tasks in-process and print who does what (or the result JSON)."""
-    scn = load_or_die(file or default_scenario_path())
     if heuristic not in HEURISTICS + ("auto",):
         die(f"--heuristic: unknown '{heuristic}' (choose from {', '.join(HEURISTICS)}, auto)")
     if algorithm not in ALGORITHMS:
         die(f"--algorithm: unknown '{algorithm}' (choose from {', '.join(ALGORITHMS)})")
+    scn = load_or_die(file or default_scenario_path())
     try:
         result = solve(scn, algorithm, heuristic, topology=topology, drop=drop, delay=delay, seed=seed,
                        max_rounds=max_rounds)

@@ -309,7 +309,17 @@ def scenario_from_dict(raw: Any) -> Scenario:
     agents = tuple(_parse_agent(a, f"agents[{i}]", agent_seen) for i, a in enumerate(raw["agents"]))
     tasks = tuple(_parse_task(t, f"tasks[{j}]", task_seen) for j, t in enumerate(raw["tasks"]))
     _check_dims(agents, tasks)
+    _check_reachable_end(agents)
     return Scenario(name=name, agents=agents, tasks=tasks, meta=raw.get("meta"))
+
+
+def _check_reachable_end(agents: Sequence[Agent]) -> None:
+    """An agent whose budget cannot even cover start -> end has no feasible plan at all."""
+    for i, a in enumerate(agents):
+        if a.end is not None and math.isfinite(a.energy):
+            need = a.energy_per_distance * math.dist(a.start, a.end)
+            if need > a.energy * (1 + 1e-9) + 1e-9:
+                raise ScenarioError(f"agents[{i}].energy", f"budget {a.energy:g} cannot cover start -> end ({need:g})")
 
 
 def _check_dims(agents: Sequence[Agent], tasks: Sequence[Task]) -> None:
@@ -322,13 +332,26 @@ def _check_dims(agents: Sequence[Agent], tasks: Sequence[Task]) -> None:
             raise ScenarioError(where, f"has {len(p)} coordinates but agents[0].start has {dim} (mixed 2-D/3-D)")
 
 
+def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ScenarioError(key, "duplicate key in one JSON object")
+        out[key] = value
+    return out
+
+
 def loads_scenario(text: str) -> Scenario:
     """Parse and validate scenario JSON text."""
     try:
         # NaN/Infinity tokens parse to floats so that validation names the field holding them
-        raw = json.loads(text)
+        raw = json.loads(text, object_pairs_hook=_no_duplicate_keys)
     except json.JSONDecodeError as exc:
         raise ScenarioError("scenario", f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except ValueError as exc:  # e.g. an integer literal beyond Python's digit limit
+        if isinstance(exc, ScenarioError):
+            raise
+        raise ScenarioError("scenario", f"invalid JSON: {str(exc).splitlines()[0]}") from None
     return scenario_from_dict(raw)
 
 
@@ -336,7 +359,7 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read, parse and validate a scenario file."""
     p = Path(path)
     try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ScenarioError(str(p), f"cannot read file ({exc.strerror or exc})") from None
+        text = p.read_text(encoding="utf-8-sig")  # tolerate a byte-order mark
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError("file", f"cannot read ({getattr(exc, 'strerror', None) or exc})") from None
     return loads_scenario(text)

@@ -4,15 +4,17 @@ on a hand-checkable fixture (aicbba_daemon.core.model, aicbba_daemon.core.scorin
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 from typing import Any
 
+import numpy as np
 import pytest
 
 from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import loads_scenario, scenario_from_dict
+from aicbba_daemon.core.model import load_scenario, loads_scenario, scenario_from_dict
 from aicbba_daemon.core.scoring import evaluate, path_length, path_problems, path_score
 
 
@@ -143,8 +145,6 @@ def test_huge_integer_literal_is_a_scenario_error() -> None:
     assert "finite" in str(info.value) and "\n" not in str(info.value)
 
 
-@pytest.mark.xfail(strict=True, reason="an integer literal over Python's 4300-digit limit makes json.loads raise a "
-                                       "plain ValueError, not ScenarioError (the CLI shows a traceback)")
 def test_integer_literal_over_the_digit_limit_is_a_scenario_error() -> None:
     """A 5001-digit integer reward, which ``json.loads`` cannot even convert, is still reported as
     a ScenarioError (one line) rather than escaping as a bare ValueError."""
@@ -315,7 +315,37 @@ def test_evaluate_flags_infeasible_paths_and_conflicts() -> None:
     assert any("capability" in s for s in path_problems(p, 0, [2]))
     assert path_problems(p, 1, [2]) == []
     assert any("energy" in s for s in path_problems(fixture(r1_energy=11.9).problem, 1, [2]))
-    ev = evaluate(fixture(r2_energy=4.9).problem, [[], [], []])
+    # loading now rejects such a budget; the scorer must still flag it on a problem built directly
+    prob = fixture().problem
+    prob = dataclasses.replace(prob, energy=np.where(np.arange(3) == 2, 4.9, prob.energy))
+    ev = evaluate(prob, [[], [], []])
     assert not ev.feasible and ev.score == pytest.approx(-5.0) and ev.total_distance == pytest.approx(10.0)
     clash = evaluate(p, [[0], [], [0]])
     assert clash.conflicts == 1 and not clash.feasible and clash.tasks_assigned == 1
+
+
+def test_duplicate_json_keys_are_rejected() -> None:
+    """Two "energy" keys in one agent object are an error naming the key, not a silent last-wins."""
+    text = json.dumps(base()).replace('"id": "a0",', '"id": "a0", "energy": 5, "energy": 500,', 1)
+    assert text.count('"energy"') >= 2
+    with pytest.raises(ScenarioError) as info:
+        loads_scenario(text)
+    assert info.value.field == "energy"
+
+
+def test_budget_below_the_start_to_end_leg_is_rejected() -> None:
+    """An agent that cannot even afford start -> end has no feasible plan: rejected naming its energy."""
+    doc = base()
+    doc["agents"][0].update(start=[0, 0], end=[30, 40], energy=49.0, energy_per_distance=1.0)
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(doc)
+    assert info.value.field == "agents[0].energy"
+    doc["agents"][0]["energy"] = 50.0
+    scenario_from_dict(doc)
+
+
+def test_byte_order_mark_is_accepted(tmp_path) -> None:
+    """A file saved with a UTF-8 byte-order mark loads like one without."""
+    f = tmp_path / "bom.json"
+    f.write_bytes(b"\xef\xbb\xbf" + json.dumps(base()).encode())
+    assert load_scenario(f).n_agents == len(base()["agents"])
