@@ -3,7 +3,8 @@
 Configuration follows the precedence of zenoh's programs: the ``-c`` config file first, then the
 flags (``-m``, ``-e``, ``-l``, ``--no-multicast-scouting``), then each ``--cfg KEY:VALUE``
 (VALUE is JSON5). A client waits for its router (``connect/timeout_ms`` and a fast
-``connect/retry``) unless the config file or ``--cfg`` says otherwise.
+``connect/retry``) unless the config file or ``--cfg`` says otherwise; without a config file
+zenoh's shared-memory transport is off (``--cfg transport/shared_memory/enabled:true`` to enable).
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ MODES = ("client", "peer", "router")
 #: How long a client waits for its router when opening (ms), and the retry schedule.
 DEFAULT_CONNECT_TIMEOUT_MS = 10_000
 DEFAULT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+#: Defaults of our own when no config file is given: zenoh's shared-memory transport is off (its
+#: 16 MB pool per process would be a third of an agent's memory, and bids are a few KB).
+DEFAULTS_WITHOUT_FILE = {"transport/shared_memory/enabled": False}
 
 
 @dataclass(frozen=True)
@@ -64,6 +68,8 @@ def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Conf
             raise ValueError(f"config: cannot load '{opts.config}' ({exc})") from None
     else:
         conf = zenoh.Config()
+        for key, value in DEFAULTS_WITHOUT_FILE.items():
+            _insert(conf, key, value, "config")
     if opts.mode or not opts.config or conf.get_json("mode") is None:
         _insert(conf, "mode", opts.mode or default_mode, "mode")
     if conf.get_json("connect/timeout_ms") is None:

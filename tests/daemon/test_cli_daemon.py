@@ -137,3 +137,32 @@ def _agents_of(swarm: str) -> list[int]:
     from test_swarm_zenoh import processes_of
 
     return processes_of(swarm)
+
+
+def test_lean_entry_parses_like_the_typer_command(tmp_path, monkeypatch):
+    """``python -m aicbba_daemon.daemon.entry`` and ``aicbba agent`` build the same config."""
+    import cli.daemon as cd
+    from aicbba_daemon.daemon import entry
+
+    argv = ["--id", "a3", "--swarm", "s", "-m", "peer", "-e", "tcp/127.0.0.1:1", "-e", "tcp/127.0.0.1:2",
+            "-l", "tcp/127.0.0.1:3", "--no-multicast-scouting", "--cfg", "a/b:1", "--drop", "0.2",
+            "--latency-ms", "5", "--once"]
+    seen = {}
+    monkeypatch.setattr(entry, "run_agent", lambda conf: seen.setdefault("conf", conf) and 0)
+    res = runner.invoke(app, ["agent", *argv])
+    assert res.exit_code == 0, res.output
+    assert entry.build_config(entry.parser().parse_args(argv)) == seen["conf"]
+    assert entry.main(["--id", "a/b"]) == 2
+
+
+@pytest.mark.zenoh
+def test_table2_outputs(tmp_path):
+    """Table II from real swarms (one small size here): rows with the paper's figures, CSV and JSON."""
+    from aicbba_daemon.daemon.table2 import PAPER_TABLE2, run_table2, write_outputs
+
+    rows = run_table2(runs=2, tasks=6, heuristic="H2", sizes=(2,))
+    assert rows[0]["converged"] == 2 and 0 < rows[0]["min"] <= rows[0]["avg"] <= rows[0]["max"]
+    assert tuple(rows[0]["paper"].values()) == PAPER_TABLE2[2]
+    files = write_outputs(rows, tmp_path)
+    assert (tmp_path / "table2.csv").read_text().startswith("agents,tasks,runs,converged,min")
+    assert {f.name for f in files} >= {"table2.csv", "table2.json"}

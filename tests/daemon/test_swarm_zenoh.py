@@ -154,3 +154,21 @@ def test_timeout_exits_1_and_reaps():
     assert code == 1 and not result["converged"]
     assert set(result["metrics"]["per_agent"]) == set(scn.agent_ids)
     assert time.monotonic() - t0 < 30
+
+
+def test_one_swarm_takes_mission_after_mission_in_little_memory():
+    """A swarm's daemons take each newly published mission (here two sizes of scenario on the
+    same processes; an agent missing from a mission idles) and stay under 60 MB resident."""
+    from aicbba_daemon.daemon.orchestrator import Swarm
+
+    big, small = generate("uniform", 4, 12, seed=8), generate("uniform", 3, 6, seed=9)
+    opts = SwarmOptions(heuristic="H2", swarm=f"test-{secrets.token_hex(4)}", timeout_s=40.0, progress=False)
+    with Swarm(big.agent_ids, opts) as sw:
+        for scn in (big, small, big):
+            result, code = sw.run(scn, opts)
+            assert code == 0 and result["assignment"] == solve(scn, "cbba", "H2")["assignment"]
+        for proc in sw.procs.procs.values():
+            with open(f"/proc/{proc.pid}/status") as f:
+                hwm = next(int(line.split()[1]) for line in f if line.startswith("VmHWM"))
+            assert hwm < 60 * 1024, f"agent peak RSS {hwm} kB"
+    assert processes_of(opts.swarm) == []
