@@ -120,6 +120,7 @@ def swarm_run(
     topology: Annotated[str, typer.Option(help="full, ring, line, star or geometric:RANGE.")] = "full",
     seed: Annotated[int, typer.Option(help="Seed of the faults (and of the generated scenario).")] = 0,
     timeout: Annotated[float, typer.Option(help="Seconds from the mission to give up (exit 1).")] = 60.0,
+    startup_timeout: Annotated[float, typer.Option(help="Seconds to wait for every agent to be alive.")] = 30.0,
     kill: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGKILL an agent (repeatable).")] = None,
     restart: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: start it again.")] = None,
     settle_ms: Annotated[Optional[float], typer.Option(help="Quiet period before an agent calls itself settled "
@@ -143,7 +144,7 @@ def swarm_run(
     try:
         opts = SwarmOptions(algorithm="ai-cbba" if heuristic == "auto" else algorithm, heuristic=heuristic,
                             seed=seed, drop=drop, latency_ms=latency_ms, jitter_ms=jitter_ms, duplicate=duplicate,
-                            topology=topology, timeout_s=timeout, settle_ms=settle_ms, period_ms=period_ms,
+                            topology=topology, timeout_s=timeout, startup_timeout_s=startup_timeout, settle_ms=settle_ms, period_ms=period_ms,
                             kills=tuple(parse_event(k, "kill") for k in kill or ()),
                             restarts=tuple(parse_event(r, "restart") for r in restart or ()),
                             swarm=swarm, connect=tuple(connect or ()), spawn=not no_spawn, verbose=verbose)
