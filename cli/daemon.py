@@ -123,6 +123,8 @@ def swarm_run(
     startup_timeout: Annotated[float, typer.Option(help="Seconds to wait for every agent to be alive.")] = 30.0,
     kill: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGKILL an agent (repeatable).")] = None,
     restart: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: start it again.")] = None,
+    hang: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGSTOP an agent (a hung process).")] = None,
+    resume: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGCONT it.")] = None,
     settle_ms: Annotated[Optional[float], typer.Option(help="Quiet period before an agent calls itself settled "
                                                             "(default: one period).")] = None,
     period_ms: Annotated[Optional[float], typer.Option(help="Rebroadcast and heartbeat period "
@@ -147,6 +149,8 @@ def swarm_run(
                             topology=topology, timeout_s=timeout, startup_timeout_s=startup_timeout, settle_ms=settle_ms, period_ms=period_ms,
                             kills=tuple(parse_event(k, "kill") for k in kill or ()),
                             restarts=tuple(parse_event(r, "restart") for r in restart or ()),
+                            hangs=tuple(parse_event(h, "hang") for h in hang or ()),
+                            resumes=tuple(parse_event(r, "resume") for r in resume or ()),
                             swarm=swarm, connect=tuple(connect or ()), spawn=not no_spawn, verbose=verbose)
     except ValueError as exc:
         die(str(exc))

@@ -60,7 +60,7 @@ class MissionRun:
         faults = FaultConfig(drop=fault.get("drop", 0.0), latency=fault.get("latency_ms", 0.0),
                              jitter=fault.get("jitter_ms", 0.0), duplicate=fault.get("duplicate", 0.0))
         self.injector = FaultInjector(faults, int(fault.get("seed", mission.seed)), stream=index)
-        self.members = Membership(n, mission.dead_ms, since=now)
+        self.members = Membership(n, mission.dead_ms / 1000.0, since=now)
         for aid in tokens:
             if aid in scn.agent_index:
                 self.members.set_token(scn.agent_index[aid], True, now)
@@ -69,7 +69,7 @@ class MissionRun:
         self.seq = itertools.count()
         self.last_delivered: dict[int, bytes] = {}
         self.nb_digest: dict[int, tuple[str, float]] = {}
-        self.last_change = now
+        self.last_change = self.last_tick = now
         self.dirty = True
         self.next_bid = self.next_status = now
         self.last_report: tuple | None = None
@@ -245,12 +245,16 @@ class AgentDaemon:
         return replace(new, steps=run.state.steps + 1)
 
     def _membership(self, run: MissionRun, now: float) -> None:
+        if now - run.last_tick > run.mission.dead_ms / 2000.0:  # we were stalled, not the others:
+            run.members.heard = [max(h, now) for h in run.members.heard]  # give them a fresh grace
+        run.last_tick = now
         run.members.beat(run.index, now)
         departed, joined = run.members.sweep(now)
         for k in departed:
             if k != run.index:
                 run.state = run.engine.release_agent(run.state, k, int(self.wall() * 1000))
                 run.nb_digest.pop(k, None)
+                run.last_delivered.pop(k, None)  # hear it afresh if it comes back
                 run.dirty, run.last_change = True, now
                 self.counters["departures"] += 1
                 log.info("agent %s departed: its tasks are released", run.scn.agent_ids[k])

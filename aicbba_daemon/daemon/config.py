@@ -160,6 +160,8 @@ class SwarmOptions:
     dead_ms: float | None = None
     kills: tuple[tuple[str, float], ...] = ()
     restarts: tuple[tuple[str, float], ...] = ()
+    hangs: tuple[tuple[str, float], ...] = ()
+    resumes: tuple[tuple[str, float], ...] = ()
     swarm: str | None = None
     connect: tuple[str, ...] = ()
     spawn: bool = True
@@ -185,8 +187,16 @@ class SwarmOptions:
         parse_topology(self.topology)
         if self.swarm is not None:
             check_chunk(self.swarm, "swarm")
-        if (self.kills or self.restarts) and not self.spawn:
+        if self.schedule and not self.spawn:
             raise ValueError("kill: only agents this run spawned can be killed or restarted")
+
+    @property
+    def schedule(self) -> list[tuple[float, str, str]]:
+        """The process events ``(seconds after the mission, what, agent id)`` in time order:
+        ``kill`` (SIGKILL), ``restart`` (start again), ``hang`` (SIGSTOP), ``resume`` (SIGCONT)."""
+        events = [(t, what, a) for what, evs in (("kill", self.kills), ("restart", self.restarts),
+                                                 ("hang", self.hangs), ("resume", self.resumes)) for a, t in evs]
+        return sorted(events)
 
     def timing(self, n_agents: int) -> tuple[float, float, float]:
         """``(settle_ms, period_ms, dead_ms)``, the unset ones scaled to the swarm size: the period

@@ -1,4 +1,4 @@
-"""Who is alive: a liveliness token present and a heartbeat heard within ``dead_ms``.
+"""Who is alive: a liveliness token present and a heartbeat heard within ``dead_s``.
 
 A killed process loses its token within milliseconds; a silent host loses it after zenoh's lease;
 a hung process keeps its token (zenoh's threads live on) but stops its heartbeats, which the
@@ -12,14 +12,14 @@ from dataclasses import dataclass, field
 
 @dataclass
 class Membership:
-    """Liveness of agents ``0..n-1``; times in ms on the observer's own clock.
+    """Liveness of agents ``0..n-1``; times in seconds on the observer's own clock.
 
     ``since`` is when observation began: an agent with a token but never heard counts as alive
-    for ``dead_ms`` after ``since`` (or after its token appeared), giving it time to speak.
+    for ``dead_s`` after ``since`` (or after its token appeared), giving it time to speak.
     """
 
     n: int
-    dead_ms: float
+    dead_s: float
     since: float = 0.0
     token: list[bool] = field(default_factory=list)
     heard: list[float] = field(default_factory=list)
@@ -40,7 +40,7 @@ class Membership:
         self.heard[i] = max(self.heard[i], now)
 
     def is_alive(self, i: int, now: float) -> bool:
-        return self.token[i] and now - self.heard[i] <= self.dead_ms
+        return self.token[i] and now - self.heard[i] <= self.dead_s
 
     def sweep(self, now: float) -> tuple[list[int], list[int]]:
         """Update :attr:`live`; return the agents that (departed, joined) since the last sweep."""

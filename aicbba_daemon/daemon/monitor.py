@@ -90,10 +90,16 @@ class SwarmMonitor:
             self.statuses.clear()
             self.history.clear()
             now = self.clock()
-            self.members = Membership(scn.n_agents, mission.dead_ms, since=now)
+            self.members = Membership(scn.n_agents, mission.dead_ms / 1000.0, since=now)
             for aid in self.tokens:
                 if aid in scn.agent_index:
                     self.members.set_token(scn.agent_index[aid], True, now)
+
+    def reported_since(self, aid: str, t: float) -> bool:
+        """Whether agent ``aid`` sent a status of the current mission after time ``t``."""
+        with self.lock:
+            i = self.scn.agent_index.get(aid) if self.scn is not None else None
+            return i is not None and i in self.statuses and self.statuses[i][1] > t
 
     def forget(self, aid: str) -> None:
         """Drop the last status of agent ``aid`` (killed: a restarted one must report anew)."""

@@ -68,14 +68,22 @@ class AgentProcesses:
             proc.send_signal(signal.SIGKILL)
             proc.wait(timeout=10)
 
+    def signal(self, aid: str, sig: int) -> None:
+        """Send ``sig`` to agent ``aid`` if it runs."""
+        proc = self.procs.get(aid)
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(sig)
+
     def log_tail(self, aid: str, lines: int = 3) -> str:
         path = Path(self.logdir.name) / f"{aid}.log"
         return "\n".join(path.read_text(errors="replace").splitlines()[-lines:]) if path.exists() else ""
 
     def stop_all(self, grace_s: float = 5.0) -> None:
-        """SIGTERM every process, wait up to ``grace_s``, SIGKILL the rest; reap them all."""
+        """SIGTERM every process (SIGCONT first: a stopped one could not act on it), wait up to
+        ``grace_s``, SIGKILL the rest; reap them all."""
         for proc in self.procs.values():
             if proc.poll() is None:
+                proc.send_signal(signal.SIGCONT)
                 proc.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + grace_s
         for proc in self.procs.values():
@@ -106,7 +114,7 @@ class RunState:
     t_alive: float = 0.0
     t_publish: float = 0.0
     events: list[tuple[float, str, str]] = field(default_factory=list)
-    awaiting: set[str] = field(default_factory=set)
+    awaiting: dict[str, float] = field(default_factory=dict)  # restarted/resumed agent -> since when
     snapshot: Snapshot | None = None
     interrupted: bool = False
 
@@ -128,13 +136,13 @@ def wait_alive(monitor: SwarmMonitor, ids: set[str], timeout_s: float, procs: Ag
 def watch(monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState, opts: SwarmOptions,
           on_tick: Callable[[RunState], None] | None = None) -> bool:
     """Apply the kill/restart schedule until the swarm converges or the timeout passes."""
-    schedule = sorted([(t, "kill", a) for a, t in opts.kills] + [(t, "restart", a) for a, t in opts.restarts])
+    schedule = opts.schedule
     while True:
         now = time.monotonic()
         while schedule and now - run.t_publish >= schedule[0][0]:
             _, what, aid = schedule.pop(0)
             _apply(what, aid, monitor, procs, run, now)
-        run.awaiting -= monitor.alive_ids()
+        run.awaiting = {a: t for a, t in run.awaiting.items() if not monitor.reported_since(a, t)}
         run.snapshot = snap = monitor.snapshot()
         if on_tick is not None:
             on_tick(run)
@@ -149,12 +157,17 @@ def _apply(what: str, aid: str, monitor: SwarmMonitor, procs: AgentProcesses | N
            now: float) -> None:
     if procs is None or aid not in procs.procs:
         raise ValueError(f"{what}: unknown agent '{aid}'")
-    procs.kill(aid)
-    if what == "kill":
-        monitor.forget(aid)
+    if what in ("hang", "resume"):  # a hung process keeps its token: only heartbeats reveal it
+        procs.signal(aid, signal.SIGSTOP if what == "hang" else signal.SIGCONT)
+        if what == "resume":
+            run.awaiting[aid] = now
     else:
-        procs.spawn(aid)
-        run.awaiting.add(aid)
+        procs.kill(aid)
+        if what == "kill":
+            monitor.forget(aid)
+        else:
+            procs.spawn(aid)
+            run.awaiting[aid] = now
     run.events.append((now, what, aid))
 
 
@@ -216,7 +229,7 @@ class Swarm:
         missing = set(scn.agent_ids) - set(self.agent_ids)
         if missing:
             raise ValueError(f"agents: the swarm has no agent {sorted(missing)[0]}")
-        for aid, _ in (*opts.kills, *opts.restarts):
+        for _, _, aid in opts.schedule:
             if aid not in scn.agent_index:
                 raise ValueError(f"kill: unknown agent '{aid}'")
         assert self.transport is not None
@@ -237,7 +250,7 @@ class Swarm:
 def run_swarm(scn: Scenario, opts: SwarmOptions,
               on_tick: Callable[[RunState], None] | None = None) -> tuple[dict[str, Any], int]:
     """One swarm run of ``scn`` (start, one mission, stop): the result and the exit code (0, 1, 130)."""
-    for aid, _ in (*opts.kills, *opts.restarts):
+    for _, _, aid in opts.schedule:
         if aid not in scn.agent_index:
             raise ValueError(f"kill: unknown agent '{aid}'")
     with Swarm(scn.agent_ids, opts) as swarm:

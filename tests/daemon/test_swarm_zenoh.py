@@ -172,3 +172,14 @@ def test_one_swarm_takes_mission_after_mission_in_little_memory():
                 hwm = next(int(line.split()[1]) for line in f if line.startswith("VmHWM"))
             assert hwm < 60 * 1024, f"agent peak RSS {hwm} kB"
     assert processes_of(opts.swarm) == []
+
+
+def test_hung_agent_is_released_then_rejoins(scn, fault_free_h2):
+    """SIGSTOP a1, which holds tasks (its token stays): the heartbeat timeout releases it, the
+    survivors reallocate its tasks; after SIGCONT it rejoins and the swarm converges again."""
+    result, code = swarm(scn, heuristic="H2", hangs=(("a1", 0.5),), resumes=(("a1", 4.0),))
+    assert code == 0 and result["conflicts"] == 0 and result["metrics"]["agreement"] == 1.0
+    m = result["metrics"]
+    assert m["departures_seen"] >= scn.n_agents - 1  # every survivor released a1
+    assert m["per_agent"]["a1"]["alive"] and m["live_agents"] == scn.n_agents
+    assert [e["what"] for e in m["events"]] == ["hang", "resume"]
