@@ -197,8 +197,11 @@ def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_fil
         out.print(summary_line(scn, result))
         out.print(metrics_table(result))
     if code == 1:
-        err.print(f"error: no global convergence within the timeout; last reports: "
-                  f"{ {a: r.get('digest', '-') for a, r in result['metrics']['per_agent'].items()} }")
+        rows = result["metrics"]["per_agent"]
+        last = ", ".join(f"{a}: " + (f"{r['digest']} {'settled' if r.get('settled') else 'unsettled'}"
+                                     if r.get("reported") else f"no report {r.get('log', '')!r}")
+                         for a, r in rows.items())
+        err.print(f"error: no global convergence within the timeout; last reports: {last}", soft_wrap=True)
     if code:
         raise typer.Exit(code)
 

@@ -130,7 +130,8 @@ class AgentDaemon:
         except Exception as exc:  # never let a message crash the daemon: count it and drop it
             self.counters[f"invalid_{kind}"] += 1
             self.counters["invalid"] += 1
-            level = logging.DEBUG if isinstance(exc, (WireError, ValueError)) else logging.WARNING
+            quiet = kind != "mission" and isinstance(exc, (WireError, ValueError))
+            level = logging.DEBUG if quiet else logging.WARNING
             log.log(level, "dropped a bad %s message on %s: %s", kind, key, exc)
 
     def _on_token(self, key: str, alive: bool) -> None:

@@ -171,6 +171,17 @@ def _apply(what: str, aid: str, monitor: SwarmMonitor, procs: AgentProcesses | N
     run.events.append((now, what, aid))
 
 
+def _predictions(scn: Scenario) -> dict[str, float]:
+    """The learned selector's predicted score per heuristic, as every agent will compute it
+    (run here first so that a broken model fails the run at once, not in every daemon)."""
+    from ..learned import select_heuristic
+
+    try:
+        return select_heuristic(scn)[1]
+    except Exception as exc:
+        raise RuntimeError(f"heuristic: the learned selector failed on this mission ({exc})") from None
+
+
 class Swarm:
     """A router (or a connection to ``opts.connect``), a monitor and the agent processes of
     ``agent_ids``; reusable for several missions (each agent takes the newest mission)."""
@@ -233,6 +244,7 @@ class Swarm:
             if aid not in scn.agent_index:
                 raise ValueError(f"kill: unknown agent '{aid}'")
         assert self.transport is not None
+        predictions = _predictions(scn) if opts.algorithm == "ai-cbba" else None
         mission = make_mission(scn, opts)
         self.payload = encode_mission(mission)
         self.monitor.begin(scn, mission)
@@ -243,6 +255,12 @@ class Swarm:
         except KeyboardInterrupt:
             converged, run.interrupted = False, True
         result = collect_result(scn, opts, self.monitor, run, converged, time.monotonic())
+        if predictions is not None:
+            result["predictions"] = predictions
+        if not converged and self.procs is not None:
+            for aid, row in result["metrics"]["per_agent"].items():
+                if not row.get("reported"):
+                    row["log"] = self.procs.log_tail(aid, 2)
         self.transport.put(self.keys.assignment, encode_assignment(mission.mission_id, result))
         return result, 0 if converged else (130 if run.interrupted else 1)
 

@@ -138,3 +138,16 @@ def test_heuristic_mismatch_is_counted(scn):
         snap = sw.wait()
         assert sw.assignment(snap) == solve(scn, "cbba", "H2")["assignment"]
         assert snap.statuses[0][0].counters["heuristic_mismatches"] >= 1
+
+
+@pytest.mark.parametrize("topology", ["ring", "line", "star"])
+def test_restricted_topologies_reach_sga(scn, topology):
+    """Agents hear only their neighbours (multi-hop relaying); with H2 the result is still SGA."""
+    from aicbba_daemon.transport.topology import adjacency
+
+    adj = adjacency(topology, scn.n_agents, scn.problem.start)
+    fault = {"topology": topology, "neighbors": [sorted(int(j) for j in row.nonzero()[0]) for row in adj]}
+    with MemorySwarm(scn, "H2", fault) as sw:
+        snap = sw.wait()
+        assert sw.assignment(snap) == solve(scn, "cbba", "H2")["assignment"]
+        assert sum(d.counters["filtered"] for d in sw.daemons.values()) > 0

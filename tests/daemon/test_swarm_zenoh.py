@@ -183,3 +183,35 @@ def test_hung_agent_is_released_then_rejoins(scn, fault_free_h2):
     assert m["departures_seen"] >= scn.n_agents - 1  # every survivor released a1
     assert m["per_agent"]["a1"]["alive"] and m["live_agents"] == scn.n_agents
     assert [e["what"] for e in m["events"]] == ["hang", "resume"]
+
+
+def test_external_daemons_in_peer_and_client_mode_with_once(scn, fault_free_h2):
+    """Daemons started on their own (as on other hosts): two in peer mode, three as clients, all
+    ``--once``; ``swarm run --no-spawn`` finds them, they converge, and they exit 0 by themselves
+    after the final assignment."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    transport, endpoint = loopback_router()
+    name = f"test-{secrets.token_hex(4)}"
+    procs = []
+    try:
+        for i, aid in enumerate(scn.agent_ids):
+            mode = "peer" if i < 2 else "client"
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "aicbba_daemon.daemon.entry", "--id", aid, "--swarm", name, "-m", mode,
+                 "-e", endpoint, "--no-multicast-scouting", "--once"],
+                cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, stderr=subprocess.PIPE))
+        result, code = run_swarm(scn, SwarmOptions(heuristic="H2", swarm=name, connect=(endpoint,), spawn=False,
+                                                   timeout_s=40.0, progress=False))
+        assert code == 0 and result["assignment"] == fault_free_h2[0]["assignment"]
+        assert [p.wait(timeout=20) for p in procs] == [0] * len(procs)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait(10)
+        transport.close()
+    assert processes_of(name) == []
