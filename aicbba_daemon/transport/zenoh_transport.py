@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from typing import Any
-
-import zenoh
+from typing import TYPE_CHECKING, Any
 
 from .memory import Callback, Handler, TokenCallback
+
+if TYPE_CHECKING:
+    import zenoh
 
 MODES = ("client", "peer", "router")
 #: How long a client waits for its router when opening (ms), and the retry schedule.
@@ -59,8 +60,10 @@ def _insert(conf: zenoh.Config, key: str, value: Any, field: str, *, raw: bool =
         raise ValueError(f"{field}: cannot set '{key}' ({exc})") from None
 
 
-def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Config:
+def build_config(opts: ZenohOptions, default_mode: str = "client") -> "zenoh.Config":
     """The session config: file, then flags, then ``--cfg`` (zenoh's precedence)."""
+    import zenoh  # imported when a session is built, so that ``aicbba --help`` stays light
+
     if opts.config:
         try:
             conf = zenoh.Config.from_file(opts.config)
@@ -88,8 +91,10 @@ def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Conf
     return conf
 
 
-def open_session(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Session:
-    """Open a session; a failure becomes a ValueError naming the connection."""
+def open_session(opts: ZenohOptions, default_mode: str = "client") -> "zenoh.Session":
+    """Open a session; a failure becomes a ConnectionError naming the endpoints."""
+    import zenoh
+
     conf = build_config(opts, default_mode)
     try:
         return zenoh.open(conf)
@@ -101,10 +106,13 @@ def open_session(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Sess
 class ZenohTransport:
     """:class:`~aicbba_daemon.transport.memory.Transport` over one Zenoh session (owned: closed by us)."""
 
-    def __init__(self, session: zenoh.Session) -> None:
+    def __init__(self, session: "zenoh.Session") -> None:
+        import zenoh
+
+        self._zenoh = zenoh
         self.session = session
         self._entities: list[Any] = []
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers: dict[str, Any] = {}
         self.closed = False
 
     @classmethod
@@ -118,7 +126,7 @@ class ZenohTransport:
         pub.put(payload)
 
     def subscribe(self, key_expr: str, callback: Callback) -> None:
-        def on_sample(sample: zenoh.Sample) -> None:
+        def on_sample(sample: Any) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
         self._entities.append(self.session.declare_subscriber(key_expr, on_sample))
@@ -127,14 +135,16 @@ class ZenohTransport:
         self._entities.append(self.session.liveliness().declare_token(key))
 
     def watch_tokens(self, key_expr: str, callback: TokenCallback) -> None:
-        def on_sample(sample: zenoh.Sample) -> None:
-            callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+        put = self._zenoh.SampleKind.PUT
+
+        def on_sample(sample: Any) -> None:
+            callback(str(sample.key_expr), sample.kind == put)
 
         sub = self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True)
         self._entities.append(sub)
 
     def serve(self, key: str, handler: Handler) -> None:
-        def on_query(query: zenoh.Query) -> None:
+        def on_query(query: Any) -> None:
             reply = handler()
             if reply is not None:
                 query.reply(key, reply)

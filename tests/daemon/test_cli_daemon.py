@@ -141,7 +141,6 @@ def _agents_of(swarm: str) -> list[int]:
 
 def test_lean_entry_parses_like_the_typer_command(tmp_path, monkeypatch):
     """``python -m aicbba_daemon.daemon.entry`` and ``aicbba agent`` build the same config."""
-    import cli.daemon as cd
     from aicbba_daemon.daemon import entry
 
     argv = ["--id", "a3", "--swarm", "s", "-m", "peer", "-e", "tcp/127.0.0.1:1", "-e", "tcp/127.0.0.1:2",
