@@ -49,12 +49,12 @@ def metrics_table(result: dict[str, Any]) -> Table:
     """The convergence metrics and per-agent figures of a swarm result."""
     m = result["metrics"]
     t = Table(title="swarm metrics", show_header=True)
-    for col in ("agent", "alive", "settled", "rounds", "bids sent", "bytes sent", "dropped", "invalid", "digest"):
+    for col in ("agent", "alive", "settled", "rounds", "bids", "bytes", "dropped", "digest"):
         t.add_column(col, justify="left" if col in ("agent", "digest") else "right")
     for aid, r in m["per_agent"].items():
         t.add_row(aid, "yes" if r["alive"] else "no", "yes" if r.get("settled") else "no", str(r.get("rounds", "-")),
                   str(r.get("bids_sent", "-")), str(r.get("bytes_sent", "-")), str(r.get("dropped", "-")),
-                  str(r.get("invalid", "-")), r.get("digest", "-"))
+                  r.get("digest", "-")[:8])
     conv = m.get("time_to_converge_s")
     t.caption = (f"startup {m['startup_s']:.3f} s · converged after {conv if conv is None else f'{conv:.3f}'} s "
                  f"(detected {m.get('time_to_detect_s')}) · agreement {m['agreement']:.2f} · "

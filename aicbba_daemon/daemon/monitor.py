@@ -1,8 +1,10 @@
 """The orchestrator's view of a swarm: liveliness tokens, status reports, global convergence.
 
 Global convergence: every live agent (token present, heartbeat fresh) has reported, for the
-current mission, the same digest, ``settled``, and the same set of live agents as the monitor
-sees (so a departure is only converged once every survivor has released the departed agent).
+current mission, ``settled``, the same set of live agents as the monitor sees (so a departure is
+only converged once every survivor has released the departed agent), and the same digest as
+every live agent it can reach (one digest per connected component of the live communication
+graph: a single one unless the topology is, or a departure made it, disconnected).
 """
 
 from __future__ import annotations
@@ -31,6 +33,28 @@ class Snapshot:
     converged: bool
     converged_at: float | None = None
     statuses: dict[int, tuple[Status, float]] = field(default_factory=dict)
+    groups: list[list[int]] = field(default_factory=list)
+
+
+def live_components(live: set[int], neighbors: list[list[int]] | None) -> list[list[int]]:
+    """The connected components of the live agents' communication graph (all one when full).
+
+    Agents that cannot hear each other, even through others, cannot agree: convergence is judged
+    per component (a departure can split a line or a star).
+    """
+    if neighbors is None:
+        return [sorted(live)] if live else []
+    todo, out = set(live), []
+    while todo:
+        stack, comp = [todo.pop()], []
+        while stack:
+            i = stack.pop()
+            comp.append(i)
+            nxt = [j for j in neighbors[i] if j in todo]
+            todo.difference_update(nxt)
+            stack.extend(nxt)
+        out.append(sorted(comp))
+    return sorted(out)
 
 
 class SwarmMonitor:
@@ -116,7 +140,9 @@ class SwarmMonitor:
             sts = {i: self.statuses[i] for i in live if i in self.statuses}
             digests = Counter(st.digest for st, _ in sts.values())
             settled = sum(st.settled for st, _ in sts.values())
-            ok = (bool(live) and len(sts) == len(live) and settled == len(live) and len(digests) == 1
+            groups = live_components(live, self.mission.fault.get("neighbors") if self.mission else None)
+            agreed = all(len({sts[i][0].digest for i in g if i in sts}) == 1 for g in groups)
+            ok = (bool(live) and len(sts) == len(live) and settled == len(live) and agreed
                   and all(set(st.live) == live for st, _ in sts.values()))
             at = max(t - st.quiet_ms / 1000.0 for st, t in sts.values()) if ok else None
-            return Snapshot(live, len(sts), settled, len(digests), ok, at, dict(self.statuses))
+            return Snapshot(live, len(sts), settled, len(digests), ok, at, dict(self.statuses), groups)

@@ -70,6 +70,9 @@ def collect_result(scn: Scenario, opts: SwarmOptions, monitor: Any, run: Any, co
     if run.events and converged:
         metrics["reconverge_s"] = round(snap.converged_at - run.events[-1][0], 4)
     extra = {"swarm": monitor.keys.swarm, "topology": opts.topology, "interrupted": run.interrupted,
+             "connected": len(snap.groups) <= 1,
              "faults": {k: getattr(opts, k) for k in ("drop", "latency_ms", "jitter_ms", "duplicate")}}
+    if len(snap.groups) > 1:
+        extra["components"] = [[scn.agent_ids[i] for i in g] for g in snap.groups]
     return make_result(scn, opts.algorithm, _heuristic(rows, opts), paths, converged=converged,
                        metrics=metrics, extra=extra)

@@ -151,3 +151,17 @@ def test_restricted_topologies_reach_sga(scn, topology):
         snap = sw.wait()
         assert sw.assignment(snap) == solve(scn, "cbba", "H2")["assignment"]
         assert sum(d.counters["filtered"] for d in sw.daemons.values()) > 0
+
+
+def test_a_departure_that_splits_a_line_converges_per_component():
+    """Line a0-a1-a2-a3: when a1 leaves, {a0} and {a2, a3} can no longer hear each other; each
+    side agrees internally and the monitor judges convergence per component."""
+    from aicbba_daemon.daemon.monitor import live_components
+
+    scn = generate("uniform", 4, 8, seed=5)
+    fault = {"topology": "line", "neighbors": [[1], [0, 2], [1, 3], [2]]}
+    with MemorySwarm(scn, "H2", fault) as sw:
+        sw.wait()
+        sw.kill("a1")
+        snap = sw.wait()
+        assert snap.groups == [[0], [2, 3]] == live_components({0, 2, 3}, fault["neighbors"])
