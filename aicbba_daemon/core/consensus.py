@@ -141,7 +141,7 @@ def apply_message(
     table leaves the entry as it is (update copies equal values; no rule resets an equal entry).
     Returns whether any entry changed.
     """
-    diff = np.flatnonzero((z_k != z) | (y_k != y))
+    diff = np.nonzero((z_k != z) | (y_k != y))[0]
     touched = False
     if diff.size > SCALAR_LIMIT:
         act = decide(i, k, y[diff], z[diff], s, y_k[diff], z_k[diff], s_k)

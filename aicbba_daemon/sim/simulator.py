@@ -112,7 +112,8 @@ def simulate(
     cap = config.max_rounds or default_round_cap(problem, diam, config.delay)
     nbrs = [np.flatnonzero(adj[i]).tolist() for i in range(n)]
     faults = FaultConfig(drop=config.drop, latency=config.delay, duplicate=config.duplicate)
-    links = [FaultInjector(faults, config.seed, stream=i) for i in range(n)]
+    faulty = faults.active
+    links = [FaultInjector(faults, config.seed, stream=i) for i in range(n)] if faulty else []
 
     states = [e.initial_state() for e in engines]
     pending: dict[int, list[list[BidMessage]]] = {}
@@ -132,8 +133,11 @@ def simulate(
             for k in nbrs[i]:
                 sent += 1
                 nbytes += size
-                for d in links[k].round_deliveries():
-                    pending.setdefault(rnd + 1 + d, [[] for _ in range(n)])[k].append(msg)
+                for d in links[k].round_deliveries() if faulty else (0,):
+                    when = rnd + 1 + d
+                    if when not in pending:
+                        pending[when] = [[] for _ in range(n)]
+                    pending[when][k].append(msg)
         quiet = 0 if any_change else quiet + 1
         if quiet >= diam + 1 and all(all_agree(states, c) for c in comps):
             converged_at = time.perf_counter() - t0
