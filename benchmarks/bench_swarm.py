@@ -9,7 +9,8 @@ Cases (H2 bids, uniform scenarios with seeds 0.., one swarm of processes per cas
 - ``10x50``: 10 agents x 50 tasks fault-free; target median time to convergence <= 0.25 s.
 - ``10x50 +50ms``: the same with 50 ms latency on every message; target <= 2 s.
 - ``50x200``: 50 agent processes x 200 tasks on this machine; must converge.
-- ``kill``: 10x50, SIGKILL one agent 1 s after the mission; time from the kill to reconvergence.
+- ``kill``: 10x50, SIGKILL one agent 1 s after the mission; time from the kill to the survivors'
+  last state change (reconvergence) and to the orchestrator's detection of it.
 - memory: the largest resident set (VmHWM) of any agent process; target <= 60 MB.
 
 ``time to convergence`` runs from the mission's publication to the last state change of any
@@ -74,19 +75,20 @@ def case(n: int, m: int, runs: int, **fault) -> dict:
 def kill_case(runs: int) -> dict:
     """10x50: kill a3 one second into each mission; time from the kill to reconvergence."""
     opts = SwarmOptions(heuristic="H2", progress=False, timeout_s=60, kills=(("a3", 1.0),))
-    recon, failed = [], 0
+    recon, redetect, failed = [], [], 0
     scns = [generate("uniform", 10, 50, seed) for seed in range(runs)]
     with Swarm(scns[0].agent_ids, opts) as swarm:
         for scn in scns:
             result, code = swarm.run(scn, opts)
             if code == 0 and "reconverge_s" in result["metrics"]:
                 recon.append(result["metrics"]["reconverge_s"])
+                redetect.append(result["metrics"]["redetect_s"])
             else:
                 failed += 1
             swarm.procs.spawn("a3")
             wait_alive(swarm.monitor, set(swarm.agent_ids), 60, swarm.procs)
     return {"agents": 10, "tasks": 50, "runs": runs, "failed": failed, "median_reconverge_s": _median(recon),
-            "max_reconverge_s": max(recon, default=None)}
+            "max_reconverge_s": max(recon, default=None), "median_redetect_s": _median(redetect)}
 
 
 def _median(xs: list) -> float | None:

@@ -69,6 +69,7 @@ def collect_result(scn: Scenario, opts: SwarmOptions, monitor: Any, run: Any, co
     }
     if run.events and converged:
         metrics["reconverge_s"] = round(snap.converged_at - run.events[-1][0], 4)
+        metrics["redetect_s"] = round(now - run.events[-1][0], 4)
     extra = {"swarm": monitor.keys.swarm, "topology": opts.topology, "interrupted": run.interrupted,
              "connected": len(snap.groups) <= 1,
              "faults": {k: getattr(opts, k) for k in ("drop", "latency_ms", "jitter_ms", "duplicate")}}

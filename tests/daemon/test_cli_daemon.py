@@ -116,17 +116,20 @@ def test_router_command_serves_a_swarm_and_stops_on_sigint():
 @pytest.mark.zenoh
 def test_ctrl_c_stops_every_process():
     """SIGINT to ``swarm run`` mid-run: it stops its agents and router and exits 130."""
+    import secrets
+
+    name = f"ctrlc-{secrets.token_hex(4)}"
     run = _py("swarm", "run", "--agents", "3", "--tasks", "8", "--latency-ms", "3000", "--timeout", "60",
-              "--swarm", "ctrlc-test", "--json")
+              "--swarm", name, "--json")
     try:
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and len(_agents_of("ctrlc-test")) < 3:
+        while time.monotonic() < deadline and len(_agents_of(name)) < 3:
             time.sleep(0.1)
         time.sleep(2.0)
         run.send_signal(signal.SIGINT)
         run.communicate(timeout=30)
         assert run.returncode == 130
-        assert _agents_of("ctrlc-test") == []
+        assert _agents_of(name) == []
     finally:
         if run.poll() is None:
             run.kill()
