@@ -20,7 +20,7 @@ dataset_app = typer.Typer(help="Training data for the heuristic selector.", no_a
 model_app = typer.Typer(help="The shipped heuristic-selector model.", no_args_is_help=True)
 experiment_app = typer.Typer(help="The paper's figures 3-5 and an optimality table.", no_args_is_help=True)
 
-DEFAULT_COUNT = 3000
+DEFAULT_COUNT = 12000
 DEFAULT_SEED = 0
 EXPERIMENT_SEED = 1
 
@@ -139,7 +139,8 @@ def _generate_quiet(data: Path, count: int, quiet: bool) -> None:
 def _fmt_metrics(m: dict[str, Any]) -> str:
     pear = ", ".join(f"{h} {v:.4f}" for h, v in m["pearson"].items())
     lines = [f"Pearson (predicted vs real): {pear}",
-             f"selection accuracy (picks a best heuristic): {m['selection_accuracy']:.1%}",
+             f"selection accuracy (picks a best heuristic): {m['selection_accuracy']:.1%}"
+             + (f"; within 1% of the oracle: {m['within_1pct_of_oracle']:.1%}" if "within_1pct_of_oracle" in m else ""),
              f"AI-CBBA / oracle mean score: {m['ai_over_oracle']:.4f}",
              f"AI-CBBA - best fixed ({m['best_fixed']}): {m['ai_minus_best_fixed']:+.3f}"]
     if "epochs" in m:

@@ -2,7 +2,7 @@
 
 A scenario is drawn from a spec: a family of ``core.generate`` (all six), 2-10 agents, 5-60
 tasks, 2-D or 3-D, then reshaped so that the choice of heuristic matters: rewards rescaled
-(log-uniform x0.25-x6) and spread (log-normal noise), energy budgets rescaled (log-uniform
+(log-uniform x0.25-x10) and spread (log-normal noise), energy budgets rescaled (log-uniform
 x0.25-x4), made unlimited or imposed on unlimited families, capacities redrawn. Each spec has
 its own child of one ``np.random.SeedSequence(seed)``, so a dataset is reproducible and
 independent of how many worker processes generate it.
@@ -56,7 +56,7 @@ def draw_spec(seed_seq: np.random.SeedSequence, index: int) -> dict[str, Any]:
         "n_tasks": int(rng.integers(TASKS[0], TASKS[1] + 1)),
         "dim": 3 if rng.random() < 0.15 else 2,
         "seed": int(rng.integers(2**31 - 1)),
-        "reward_scale": float(math.exp(rng.uniform(math.log(0.25), math.log(6.0)))),
+        "reward_scale": float(math.exp(rng.uniform(math.log(0.25), math.log(10.0)))),
         "reward_spread": float(rng.choice([0.0, 0.5, 1.0])),
         "energy_scale": float(math.exp(rng.uniform(math.log(0.25), math.log(4.0)))),
         "energy_mode": str(rng.choice(["keep", "keep", "keep", "unlimited", "impose"])),
@@ -205,6 +205,8 @@ def selection_metrics(pred: np.ndarray, real: np.ndarray) -> dict[str, Any]:
     return {
         "pearson": pearson,
         "selection_accuracy": float(ties(real)[np.arange(len(real)), pick].mean()),
+        "within_1pct_of_oracle": float((chosen >= oracle - 0.01 * np.abs(oracle)).mean()),
+        "mean_regret_rel": float(((oracle - chosen) / np.maximum(np.abs(oracle), 1e-12)).mean()),
         "ai_mean": float(chosen.mean()),
         "oracle_mean": float(oracle.mean()),
         "ai_over_oracle": float(chosen.mean() / oracle.mean()),

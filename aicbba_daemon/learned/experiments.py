@@ -139,14 +139,15 @@ def plot_fig4(data: dict[str, Any], out: Path) -> list[Path]:
 
 
 def fig5_scenario(n_agents: int, n_tasks: int, seed: int) -> Scenario:
-    """A uniform scenario whose rewards (5x the mission's diagonal) make every task worth doing,
-    with unlimited energy and capacity."""
+    """A uniform scenario with unlimited energy and capacity whose rewards, ``U[300, 400]``, exceed
+    twice the mission's diagonal (141): every insertion detour is paid for, so every task is
+    worth doing (and the rewards stay inside the training distribution)."""
     from ..core.generate import generate
 
     doc = generate("uniform", n_agents, n_tasks, seed, name=f"fig5-{n_agents}x{n_tasks}-s{seed}").to_json()
     rng = np.random.default_rng(seed)
     for t in doc["tasks"]:
-        t["reward"] = round(float(rng.uniform(600.0, 800.0)), 1)
+        t["reward"] = round(float(rng.uniform(300.0, 400.0)), 1)
     for a in doc["agents"]:
         a["energy"], a["capacity"] = None, None
     return scenario_from_dict(doc)
@@ -170,7 +171,10 @@ def fig5_data(tasks: Sequence[int], seeds: int, n_agents: int, progress: Progres
             v = np.array(vals)
             rows.append({"tasks": m, "algorithm": alg, "average_distance": float(v[:, 0].mean()),
                          "score": float(v[:, 1].mean()), "tasks_assigned": float(v[:, 2].mean())})
-    return {"rows": rows, "metrics": {"n_agents": n_agents, "seeds": seeds, "tasks": list(tasks)}}
+    summary = {alg: {k: float(np.mean([r[k] for r in rows if r["algorithm"] == alg]))
+                     for k in ("average_distance", "score", "tasks_assigned")} for alg in FIG5_ALGORITHMS}
+    return {"rows": rows, "metrics": {"n_agents": n_agents, "seeds": seeds, "tasks": list(tasks),
+                                      "mean_over_task_counts": summary}}
 
 
 def plot_fig5(data: dict[str, Any], out: Path) -> list[Path]:

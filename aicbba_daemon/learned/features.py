@@ -75,7 +75,7 @@ NODE_FEATURES = ("is_task", "x", "y", "z", "value", "value_rel", "reach_cost", "
 GRAPH_FEATURES = ("log_agents", "log_tasks", "log_tasks_per_agent", "mean_value", "reward_dispersion",
                   "mean_budget", "team_budget_share", "team_capacity", "reachable", "profitable",
                   "returning", "capability", "mean_nn_dist", "profitable_local", "mean_margin",
-                  "mean_log_ratio", "std_log_ratio", "team_budget_local", "team_capacity_local")
+                  "mean_log_ratio", "std_log_ratio", "team_budget_local", "team_capacity_local", "budget_dispersion", "unlimited")
 N_NODE = len(NODE_FEATURES)
 N_GRAPH = len(GRAPH_FEATURES)
 
@@ -244,6 +244,9 @@ def _graph_features(scn: Scenario, x: np.ndarray, ctx: dict) -> np.ndarray:
     g[6] = min(float(np.minimum(ctx["range"], 1e12).sum()) / ctx["tour"], 4.0)
     g[7] = min(float(np.minimum(p.capacity, m).sum()) / max(m, 1), 4.0)
     g[10] = p.has_end.mean()
+    finite = p.energy[np.isfinite(p.energy) & (p.epd > 0)] / p.epd[np.isfinite(p.energy) & (p.epd > 0)]
+    g[19] = float(finite.std() / finite.mean()) if finite.size and finite.mean() > 0 else 0.0
+    g[20] = 1.0 - finite.size / n
     return g
 
 

@@ -86,7 +86,7 @@ class TrainConfig:
     lr: float = 3e-3
     weight_decay: float = 1e-5
     diff_weight: float = 4.0
-    rank_weight: float = 1.0
+    rank_weight: float = 4.0
     fractions: tuple[float, float] = (0.7, 0.15)
 
 
