@@ -16,7 +16,6 @@ import queue
 import threading
 import time
 from collections import Counter
-from dataclasses import replace
 from typing import Callable
 
 from ..core.cbba import AgentState, BidMessage, changed, digest
@@ -189,17 +188,9 @@ class AgentDaemon:
         self._report(run, now)
 
     def _step(self, run: MissionRun, inbox: list[BidMessage]) -> AgentState:
-        """The engine's step; after a release (``dirty``) its rebuild is forced.
-
-        The engine skips rebuilding when no message changed its view, which would leave the tasks
-        :meth:`~aicbba_daemon.core.cbba.CbbaEngine.release_agent` freed unbid: presenting the state as a first step
-        (``steps=0``) makes it rebuild; the step count is restored afterwards.
-        """
-        now_ms = int(self.wall() * 1000)
-        if not run.dirty or run.state.steps == 0:
-            return run.engine.step(run.state, inbox, now_ms)[0]
-        new, _ = run.engine.step(replace(run.state, steps=0), inbox, now_ms)
-        return replace(new, steps=run.state.steps + 1)
+        """The engine's pure step at this agent's wall-clock milliseconds (a release makes the
+        engine rebuild even with an empty inbox)."""
+        return run.engine.step(run.state, inbox, int(self.wall() * 1000))[0]
 
     def _membership(self, run: MissionRun, now: float) -> None:
         if now - run.last_tick > run.mission.dead_ms / 2000.0:  # we were stalled, not the others:
