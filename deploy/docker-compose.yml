@@ -7,8 +7,13 @@
 # With authentication: mount deploy/zenoh and add `-c /app/deploy/zenoh/router-usrpwd.json5`
 # to the router and `-c /app/deploy/zenoh/agent-usrpwd.json5` to every client (see README.md).
 
+x-build: &build
+  context: ..
+  dockerfile: deploy/Dockerfile
+
 x-agent: &agent
   image: aicbba:latest
+  build: *build
   entrypoint: ["python", "-m", "aicbba_daemon.daemon.entry"]
   depends_on: [router]
   restart: on-failure
@@ -18,9 +23,7 @@ x-agent: &agent
 
 services:
   router:
-    build:
-      context: ..
-      dockerfile: deploy/Dockerfile
+    build: *build
     image: aicbba:latest
     command: ["router", "-l", "tcp/0.0.0.0:7447", "--no-multicast-scouting"]
     ports: ["7447:7447"]
@@ -41,6 +44,7 @@ services:
 
   orchestrator:
     image: aicbba:latest
+    build: *build
     depends_on: [router, a0, a1, a2, a3]
     # the bundled default scenario; mount a directory and pass its file to run your own
     command: ["swarm", "run", "--swarm", "fleet", "-e", "tcp/router:7447", "--no-spawn",
