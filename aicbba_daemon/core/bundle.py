@@ -175,6 +175,26 @@ def build_bundle(
     return stats
 
 
+def greedy_cut(planner: Planner, heuristic: str, y: np.ndarray, z: np.ndarray, bundle: list[int]) -> int:
+    """The first bundle position where, with what the agent knows now, greedy would pick another task.
+
+    ``planner`` must hold the path before the bundle (the base path). The bundle is replayed in
+    the order it was built; at each position the raw score of the task taken is compared with the
+    best raw score of any task the agent could win now. A task freed after the agent moved on
+    (its holder was outbid elsewhere) shows up as such a rival. Used for DMG heuristics, whose
+    bids are not warped, so the replay's scores are the bids the agent would place.
+    """
+    threshold = _win_threshold(planner.i, y, z, planner.p.n_agents)
+    threshold[bundle] = np.inf  # the bundle's own tasks are not rivals
+    for n, j in enumerate(bundle):
+        c = planner.raw_scores(heuristic)
+        rival = np.where(c > threshold, c, -np.inf).max(initial=-np.inf)
+        if rival > c[j]:
+            return n
+        planner.insert(j, planner.best_position(j))
+    return len(bundle)
+
+
 def _win_threshold(i: int, y: np.ndarray, z: np.ndarray, n_agents: int) -> np.ndarray:
     """A bid b wins task j iff ``b > threshold[j]``.
 

@@ -14,9 +14,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .bundle import NONE, BuildStats, Planner, build_bundle
+from .bundle import NONE, BuildStats, Planner, build_bundle, greedy_cut
 from .consensus import apply_message, release_outbid
-from .heuristics import HEURISTICS, check_heuristic
+from .heuristics import DMG_HEURISTICS, HEURISTICS, check_heuristic
 from .model import Problem
 
 __all__ = ["HEURISTICS", "NONE", "AgentState", "BidMessage", "CbbaEngine", "changed", "digest"]
@@ -83,6 +83,7 @@ class CbbaEngine:
         self.index = index
         self.heuristic = check_heuristic(heuristic)
         self.base_path = tuple(int(j) for j in base_path)
+        self._allowed = allowed
         self._planner = Planner(problem, index, allowed)
 
     def initial_state(self) -> AgentState:
@@ -121,6 +122,8 @@ class CbbaEngine:
         bundle, bids, path = list(state.bundle), list(state.bids), state.path
         if touched:  # an unchanged view cannot change the bundle: the last build found nothing to win
             cut = release_outbid(i, y, z, bundle)
+            if self.heuristic in DMG_HEURISTICS:
+                cut = self._release_behind_rivals(y, z, bundle, cut)
             kept = set(bundle[:cut])
             bundle, bids = bundle[:cut], bids[:cut]
             self._planner.set_path([j for j in state.path if j in kept or j in self.base_path])
@@ -132,6 +135,21 @@ class CbbaEngine:
             state.dmg_violations + stats.dmg_violations, state.warped + stats.warped, mismatches, stale, False,
         )
         return new, self.message(new)
+
+    def _release_behind_rivals(self, y: np.ndarray, z: np.ndarray, bundle: list[int], cut: int) -> int:
+        """Release the bundle from the first position where a now-winnable task beats the one taken.
+
+        With DMG scores the bundle should be the greedy sequence given the others' bids; a task
+        that was held elsewhere when the agent moved on, and is free now, would otherwise stay out
+        of reach behind cheaper ones, and the run could settle away from the sequential greedy
+        assignment (Theorem 1). The released tasks are this agent's own, reset like outbid ones.
+        """
+        replay = Planner(self.problem, self.index, self._allowed)
+        replay.set_path(list(self.base_path))
+        n = greedy_cut(replay, self.heuristic, y, z, bundle[:cut])
+        later = np.asarray(bundle[n:cut], dtype=np.int64)
+        y[later], z[later] = 0.0, NONE
+        return n
 
     def release_agent(self, state: AgentState, k: int, now: int = 0) -> AgentState:
         """Agent k departed: reset the tasks it held and tombstone its clock entry.

@@ -24,6 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 HEURISTICS = ("H1", "H2", "H3", "H4")
+#: Heuristics whose scores are DMG by construction (see the module docstring).
+DMG_HEURISTICS = frozenset({"H2"})
 #: Floor on the denominators of H3 and H4 (energy units).
 EPS = 1e-6
 
