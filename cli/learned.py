@@ -120,7 +120,9 @@ def train_command(
 
     target = DEFAULT_WEIGHTS if install else out
     cfg = TrainConfig(seed=seed, epochs=epochs, patience=patience)
-    meta = {"file": data.name, "seed": header.get("seed"), "count": len(recs),
+    from aicbba_daemon.learned.dataset import DESCRIPTION
+
+    meta = {"description": DESCRIPTION, "file": data.name, "seed": header.get("seed"), "count": len(recs),
             "distribution": distribution_stats(scores_of(recs))}
     with progress_bar("train", epochs, as_json) as advance:
         res = train_and_save(recs, str(target), cfg, meta, lambda e, tl, vl: advance(1))

@@ -30,6 +30,9 @@ from .gcn import HEURISTICS
 
 DATASET_KIND = "aicbba-dataset"
 DATASET_VERSION = 1
+DESCRIPTION = ("CBBA (full topology, no drops) real score with H1-H4 on seeded scenarios: all six "
+               "families, 2-10 agents, 5-60 tasks, 15% 3-D, rewards x0.25-x10 log-uniform with log-normal "
+               "spread 0/0.5/1, finite budgets x0.25-x4, 20% unlimited, 20% imposed, 25% capacities redrawn")
 AGENTS = (2, 10)
 TASKS = (5, 60)
 
@@ -206,7 +209,7 @@ def selection_metrics(pred: np.ndarray, real: np.ndarray) -> dict[str, Any]:
         "pearson": pearson,
         "selection_accuracy": float(ties(real)[np.arange(len(real)), pick].mean()),
         "within_1pct_of_oracle": float((chosen >= oracle - 0.01 * np.abs(oracle)).mean()),
-        "mean_regret_rel": float(((oracle - chosen) / np.maximum(np.abs(oracle), 1e-12)).mean()),
+        "gap_closed": float((chosen.mean() - real.mean(axis=0).max()) / max(oracle.mean() - real.mean(axis=0).max(), 1e-12)),
         "ai_mean": float(chosen.mean()),
         "oracle_mean": float(oracle.mean()),
         "ai_over_oracle": float(chosen.mean() / oracle.mean()),

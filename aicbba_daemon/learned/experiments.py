@@ -210,7 +210,8 @@ def optimality_data(per_family: int, seed: int, progress: Progress = None) -> di
             scn = generate(fam, int(rng.integers(2, 4)), int(rng.integers(5, 9)), int(rng.integers(2**31 - 1)))
             opt = solve(scn, "exact")["score"]
             ai, h1 = solve(scn, "ai-cbba", "auto")["score"], solve(scn, "cbba", "H1")["score"]
-            rows.append({"family": fam, "scenario": scn.name, "exact": opt, "ai_cbba": ai, "cbba_h1": h1})
+            rows.append({"family": fam, "scenario": scn.name, "exact": opt, "ai_cbba": ai, "cbba_h1": h1,
+                         "oracle": solve(scn, "oracle")["score"]})
             if progress:
                 progress(1)
     summary = {}
@@ -218,6 +219,7 @@ def optimality_data(per_family: int, seed: int, progress: Progress = None) -> di
         fr = [r for r in rows if r["family"] == fam]
         opt = sum(r["exact"] for r in fr)
         summary[fam] = {"ai_cbba_ratio": _ratio(fr, "ai_cbba"), "cbba_h1_ratio": _ratio(fr, "cbba_h1"),
+                        "oracle_ratio": _ratio(fr, "oracle"),
                         "n": len(fr), "exact_mean": opt / max(len(fr), 1)}
     return {"rows": rows, "metrics": summary}
 

@@ -129,19 +129,16 @@ def reachable(trip: np.ndarray, energy: np.ndarray) -> np.ndarray:
     return np.isfinite(trip) & (trip <= energy[:, None] * (1 + 1e-9))
 
 
-def _adjacency(scn: Scenario, trip: np.ndarray) -> np.ndarray:
+def _adjacency(scn: Scenario, ctx: dict) -> np.ndarray:
     """Symmetric 0/1 adjacency (tasks first, then agents), without self loops."""
     p = scn.problem
     m, n = p.n_tasks, p.n_agents
     a = np.zeros((m + n, m + n))
-    if m > 1:
-        d = p.dist_tt + np.diag(np.full(m, np.inf))
-        k = min(K_TASK, m - 1)
-        nbr = np.argsort(d, axis=1, kind="stable")[:, :k]
-        a[np.repeat(np.arange(m), k), nbr.ravel()] = 1.0
-    a[m:, :m] = reachable(trip, p.energy)
-    a = np.maximum(a, a.T)
-    return a
+    nbr = ctx["nbr"]
+    if nbr.shape[1]:
+        a[np.repeat(np.arange(m), nbr.shape[1]), nbr.ravel()] = 1.0
+    a[m:, :m] = ctx["reach"]
+    return np.maximum(a, a.T)
 
 
 def normalise_adjacency(a: np.ndarray) -> np.ndarray:
@@ -164,8 +161,7 @@ def _task_features(scn: Scenario, x: np.ndarray, ctx: dict) -> None:
     best = ctx["trip"].min(axis=0) if p.n_agents else np.full(m, np.inf)
     ratio = np.where(np.isfinite(best), best / np.maximum(r, 1e-12 * ctx["cL"]), 100.0)
     x[:m, 6] = np.log1p(np.minimum(ratio, 100.0))
-    d = p.dist_tt + np.diag(np.full(m, np.inf))
-    x[:m, 7] = d.min(axis=1) / ctx["L"] if m > 1 else 0.0
+    x[:m, 7] = ctx["d"].min(axis=1) / ctx["L"] if m > 1 else 0.0
     x[:m, 13] = p.eligible.mean(axis=0) if p.n_agents else 0.0
     cost = np.maximum(ctx["c"] * ctx["ins"], 1e-9 * ctx["cL"])
     safe_r = np.maximum(r, 1e-12 * ctx["cL"])
@@ -199,53 +195,76 @@ def _context(scn: Scenario) -> dict:
     with np.errstate(divide="ignore", invalid="ignore"):
         rng_ = np.where(p.epd > 0, p.energy / np.where(p.epd > 0, p.epd, 1.0), np.inf)
     rng_ = np.where(np.isfinite(rng_), rng_, UNLIMITED_RANGE * L * 10)
-    return {"centre": centre, "L": L, "c": c, "cL": c * L, "range": rng_, "ins": _detours(scn, L),
-            "tour": tsp_estimate(p.n_tasks, L, scn.dim), "trip": _single_trip_energy(scn)}
+    d, nbr = _neighbours(scn)
+    trip = _single_trip_energy(scn)
+    return {"centre": centre, "L": L, "c": c, "cL": c * L, "range": rng_, "d": d, "nbr": nbr,
+            "ins": _detours(scn, L, d, nbr), "tour": tsp_estimate(p.n_tasks, L, scn.dim), "trip": trip,
+            "reach": reachable(trip, p.energy)}
 
 
-def _detours(scn: Scenario, L: float) -> np.ndarray:
+def _neighbours(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Task distances with an infinite diagonal, and each task's ``K_TASK`` nearest tasks."""
+    m = scn.problem.n_tasks
+    d = scn.problem.dist_tt + np.diag(np.full(m, np.inf))
+    k = min(K_TASK, max(m - 1, 0))
+    if k == 0:
+        return d, np.zeros((m, 0), dtype=np.int64)
+    idx = np.argpartition(d, k - 1, axis=1)[:, :k]
+    order = np.lexsort((idx, np.take_along_axis(d, idx, axis=1)), axis=1)  # by distance, then index
+    return d, np.take_along_axis(idx, order, axis=1)
+
+
+def _detours(scn: Scenario, L: float, d: np.ndarray, nbr: np.ndarray) -> np.ndarray:
     """Per task: the detour of visiting it between its two nearest tasks (twice the nearest with
     fewer than 3 tasks, ``L`` with one task)."""
-    d = scn.problem.dist_tt
     m = d.shape[0]
     if m < 2:
         return np.full(m, L)
-    d = d + np.diag(np.full(m, np.inf))
-    nbr = np.argsort(d, axis=1, kind="stable")[:, :2]
     rows = np.arange(m)
     n1 = d[rows, nbr[:, 0]]
     if m < 3:
         return 2.0 * n1
-    n2 = d[rows, nbr[:, 1]]
-    return n1 + n2 - scn.problem.dist_tt[nbr[:, 0], nbr[:, 1]]
+    return n1 + d[rows, nbr[:, 1]] - scn.problem.dist_tt[nbr[:, 0], nbr[:, 1]]
+
+
+def _task_graph_features(scn: Scenario, x: np.ndarray, ctx: dict, g: np.ndarray, team: float) -> None:
+    """Graph features 3, 4, 8, 9 and 11-18 (those that need tasks)."""
+    p = scn.problem
+    m = p.n_tasks
+    r = p.reward
+    r_mean = float(r.mean())
+    g[3] = x[:m, 4].mean()
+    g[4] = float(r.std()) / r_mean if r_mean > 0 else 0.0
+    g[8] = ctx["reach"].any(axis=0).mean()
+    g[9] = (ctx["trip"].min(axis=0) < r).mean()
+    g[11] = p.eligible.mean()
+    g[12] = x[:m, 7].mean()
+    good = x[:m, 15] > 0
+    n_good = int(good.sum())
+    g[13], g[14] = n_good / m, x[:m, 15].mean()
+    g[15], g[16] = x[:m, 16].mean(), x[:m, 16].std()
+    need = float(ctx["ins"][good].sum())
+    g[17] = min(team / need, 4.0) if need > 0 else 4.0
+    g[18] = min(float(np.minimum(p.capacity, m).sum()) / max(n_good, 1), 4.0)
 
 
 def _graph_features(scn: Scenario, x: np.ndarray, ctx: dict) -> np.ndarray:
+    """The ``GRAPH_FEATURES`` vector."""
     p = scn.problem
     m, n = p.n_tasks, p.n_agents
-    r = p.reward
     g = np.zeros(N_GRAPH)
     g[0], g[1], g[2] = math.log(n), math.log(max(m, 1)), math.log(max(m, 1) / n)
+    team = float(np.minimum(ctx["range"], 1e12).sum())
     if m:
-        g[3] = x[:m, 4].mean()
-        g[4] = float(r.std() / r.mean()) if r.mean() > 0 else 0.0
-        g[8] = reachable(ctx["trip"], p.energy).any(axis=0).mean()
-        g[9] = (ctx["trip"].min(axis=0) < r).mean()
-        g[11] = p.eligible.mean()
-        g[12] = x[:m, 7].mean()
-        good = x[:m, 15] > 0
-        g[13], g[14] = good.mean(), x[:m, 15].mean()
-        g[15], g[16] = x[:m, 16].mean(), x[:m, 16].std()
-        need = float(ctx["ins"][good].sum())
-        team = float(np.minimum(ctx["range"], 1e12).sum())
-        g[17] = min(team / need, 4.0) if need > 0 else 4.0
-        g[18] = min(float(np.minimum(p.capacity, m).sum()) / max(int(good.sum()), 1), 4.0)
+        _task_graph_features(scn, x, ctx, g, team)
     g[5] = x[m:, 8].mean()
-    g[6] = min(float(np.minimum(ctx["range"], 1e12).sum()) / ctx["tour"], 4.0)
+    g[6] = min(team / ctx["tour"], 4.0)
     g[7] = min(float(np.minimum(p.capacity, m).sum()) / max(m, 1), 4.0)
     g[10] = p.has_end.mean()
-    finite = p.energy[np.isfinite(p.energy) & (p.epd > 0)] / p.epd[np.isfinite(p.energy) & (p.epd > 0)]
-    g[19] = float(finite.std() / finite.mean()) if finite.size and finite.mean() > 0 else 0.0
+    ok = np.isfinite(p.energy) & (p.epd > 0)
+    finite = p.energy[ok] / p.epd[ok]
+    f_mean = float(finite.mean()) if finite.size else 0.0
+    g[19] = float(finite.std()) / f_mean if f_mean > 0 else 0.0
     g[20] = 1.0 - finite.size / n
     return g
 
@@ -258,7 +277,7 @@ def mission_graph(scn: Scenario) -> MissionGraph:
     x = np.zeros((m + n, N_NODE))
     _task_features(scn, x, ctx)
     _agent_features(scn, x, ctx)
-    a = _adjacency(scn, ctx["trip"])
+    a = _adjacency(scn, ctx)
     x[:, 14] = a.sum(axis=1) / 10.0
     g = _graph_features(scn, x, ctx)
     scale = float(p.reward.sum()) if m and p.reward.sum() > 0 else 1.0
