@@ -81,15 +81,21 @@ def load_weights(path: str | Path | None = None) -> GCNWeights:
     npz = Path(path) if path is not None else DEFAULT_WEIGHTS
     if not npz.is_file():
         raise WeightsError(f"weights: no such file {npz}")
-    with np.load(npz) as data:
-        arrays = {k: np.asarray(data[k], dtype=np.float64) for k in data.files}
+    try:
+        with np.load(npz) as data:
+            arrays = {k: np.asarray(data[k], dtype=np.float64) for k in data.files}
+    except (OSError, ValueError) as exc:
+        raise WeightsError(f"weights: cannot read {npz} ({exc})") from None
     for name, shape in shapes().items():
         if name not in arrays:
             raise WeightsError(f"weights.{name}: missing array in {npz}")
         if arrays[name].shape != shape:
             raise WeightsError(f"weights.{name}: shape {arrays[name].shape}, expected {shape}")
     side = sidecar_path(npz)
-    meta = json.loads(side.read_text()) if side.is_file() else {}
+    try:
+        meta = json.loads(side.read_text()) if side.is_file() else {}
+    except (OSError, ValueError) as exc:
+        raise WeightsError(f"weights: cannot read the sidecar {side} ({exc})") from None
     version = meta.get("feature_version", FEATURE_VERSION)
     if version != FEATURE_VERSION:
         raise WeightsError(f"weights.feature_version: {version}, this code builds version {FEATURE_VERSION}")

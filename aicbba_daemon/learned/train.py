@@ -127,35 +127,31 @@ def _batches(graphs: Sequence[MissionGraph], y: np.ndarray, idx: np.ndarray, siz
     return out
 
 
-def fit(graphs: Sequence[MissionGraph], scores: np.ndarray, cfg: TrainConfig,
-        progress: Callable[[int, float, float], None] | None = None) -> dict[str, Any]:
-    """Train on ``graphs`` with real ``scores`` (K, 4); return arrays, metrics and history."""
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    t0 = time.perf_counter()
-    scale = np.array([gr.scale for gr in graphs])
-    tr, va, te = split_indices(len(graphs), cfg.fractions, rng)
-    yn = scores / scale[:, None]
-    y_mean, y_std = float(yn[tr].mean()), float(max(yn[tr].std(), 1e-6))
-    y = (yn - y_mean) / y_std
+def _epoch(model: TorchGCN, opt: torch.optim.Optimizer, batches: list, cfg: TrainConfig, temp: float) -> float:
+    """One pass over the training batches; the summed loss weighted by batch size."""
+    model.train()
+    total = 0.0
+    for b in batches:
+        opt.zero_grad()
+        loss = _loss(model(*b[:4]), b[4], cfg, temp)
+        loss.backward()
+        opt.step()
+        total += loss.item() * len(b[4])
+    return total
+
+
+def _train_loop(model: TorchGCN, graphs: Sequence[MissionGraph], y: np.ndarray, split: tuple[np.ndarray, ...],
+                cfg: TrainConfig, rng: np.random.Generator, progress: Callable | None) -> tuple[float, list]:
+    """Adam with ReduceLROnPlateau and early stopping; leaves the best-validation state loaded."""
+    tr, va = split[0], split[1]
     temp = rank_temperature(y[tr])
-    model = TorchGCN()
-    for name, arr in zip(("x_mean", "x_std", "g_mean", "g_std"), _norms(graphs, tr)):
-        getattr(model, name).copy_(torch.as_tensor(arr, dtype=torch.float32))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=cfg.patience // 3)
     val_b = _batches(graphs, y, va, 256)
     yv = torch.as_tensor(y[va], dtype=torch.float32)
     best, best_state, since, history = np.inf, None, 0, []
     for epoch in range(cfg.epochs):
-        model.train()
-        total = 0.0
-        for b in _batches(graphs, y, rng.permutation(tr), cfg.batch_size):
-            opt.zero_grad()
-            loss = _loss(model(*b[:4]), b[4], cfg, temp)
-            loss.backward()
-            opt.step()
-            total += loss.item() * len(b[4])
+        total = _epoch(model, opt, _batches(graphs, y, rng.permutation(tr), cfg.batch_size), cfg, temp)
         model.eval()
         vloss = float(_loss(_predict(model, val_b), yv, cfg, temp))
         sched.step(vloss)
@@ -171,12 +167,29 @@ def fit(graphs: Sequence[MissionGraph], scores: np.ndarray, cfg: TrainConfig,
                 break
     model.load_state_dict(best_state)
     model.eval()
-    y_arr = np.full(len(HEURISTICS), y_mean), np.full(len(HEURISTICS), y_std)
+    return best, history
+
+
+def fit(graphs: Sequence[MissionGraph], scores: np.ndarray, cfg: TrainConfig,
+        progress: Callable[[int, float, float], None] | None = None) -> dict[str, Any]:
+    """Train on ``graphs`` with real ``scores`` (K, 4); return the model, arrays, test metrics, history."""
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    t0 = time.perf_counter()
+    scale = np.array([gr.scale for gr in graphs])
+    tr, va, te = split_indices(len(graphs), cfg.fractions, rng)
+    yn = scores / scale[:, None]
+    y_mean, y_std = float(yn[tr].mean()), float(max(yn[tr].std(), 1e-6))
+    y = (yn - y_mean) / y_std
+    model = TorchGCN()
+    for name, arr in zip(("x_mean", "x_std", "g_mean", "g_std"), _norms(graphs, tr)):
+        getattr(model, name).copy_(torch.as_tensor(arr, dtype=torch.float32))
+    best, history = _train_loop(model, graphs, y, (tr, va, te), cfg, rng, progress)
     pred_te = _predict(model, _batches(graphs, y, te, 256)).double().numpy()
-    pred_scores = (pred_te * y_std + y_mean) * scale[te][:, None]
-    metrics = selection_metrics(pred_scores, scores[te])
+    metrics = selection_metrics((pred_te * y_std + y_mean) * scale[te][:, None], scores[te])
     metrics.update(epochs=len(history), best_val_loss=best, train_s=round(time.perf_counter() - t0, 2),
                    n_train=len(tr), n_val=len(va), n_test=len(te))
+    y_arr = np.full(len(HEURISTICS), y_mean), np.full(len(HEURISTICS), y_std)
     return {"model": model, "arrays": export_arrays(model, *y_arr), "metrics": metrics,
             "history": history, "split": {"train": tr, "val": va, "test": te}}
 
