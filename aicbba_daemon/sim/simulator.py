@@ -116,6 +116,7 @@ def simulate(
     links = [FaultInjector(faults, config.seed, stream=i) for i in range(n)] if faulty else []
 
     states = [e.initial_state() for e in engines]
+    sizes: list[int | None] = [None] * n
     pending: dict[int, list[list[BidMessage]]] = {}
     sent = nbytes = 0
     quiet = 0
@@ -129,7 +130,9 @@ def simulate(
             new, msg = eng.step(states[i], inboxes[i], rnd + 1)
             any_change |= changed(states[i], new)
             states[i] = new
-            size = len(encode_bid(msg, mission)) if nbrs[i] else 0
+            if sizes[i] is None:  # fixed per agent: same fields, same array lengths every round
+                sizes[i] = len(encode_bid(msg, mission))
+            size = sizes[i]
             for k in nbrs[i]:
                 sent += 1
                 nbytes += size
