@@ -209,7 +209,7 @@ def selection_metrics(pred: np.ndarray, real: np.ndarray) -> dict[str, Any]:
         "pearson": pearson,
         "selection_accuracy": float(ties(real)[np.arange(len(real)), pick].mean()),
         "within_1pct_of_oracle": float((chosen >= oracle - 0.01 * np.abs(oracle)).mean()),
-        "gap_closed": float((chosen.mean() - real.mean(axis=0).max()) / max(oracle.mean() - real.mean(axis=0).max(), 1e-12)),
+        "gap_closed": float((chosen.mean() - means[fixed]) / max(oracle.mean() - means[fixed], 1e-12)),
         "ai_mean": float(chosen.mean()),
         "oracle_mean": float(oracle.mean()),
         "ai_over_oracle": float(chosen.mean() / oracle.mean()),

@@ -75,7 +75,8 @@ NODE_FEATURES = ("is_task", "x", "y", "z", "value", "value_rel", "reach_cost", "
 GRAPH_FEATURES = ("log_agents", "log_tasks", "log_tasks_per_agent", "mean_value", "reward_dispersion",
                   "mean_budget", "team_budget_share", "team_capacity", "reachable", "profitable",
                   "returning", "capability", "mean_nn_dist", "profitable_local", "mean_margin",
-                  "mean_log_ratio", "std_log_ratio", "team_budget_local", "team_capacity_local", "budget_dispersion", "unlimited")
+                  "mean_log_ratio", "std_log_ratio", "team_budget_local", "team_capacity_local",
+                  "budget_dispersion", "unlimited")
 N_NODE = len(NODE_FEATURES)
 N_GRAPH = len(GRAPH_FEATURES)
 
