@@ -6,6 +6,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+import yaml
 import zenoh
 
 from aicbba_daemon.daemon import entry
@@ -17,7 +18,6 @@ DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 
 def test_compose_agents_parse_with_the_daemon_flags():
     """Every agent service's command is a valid agent config; the ids are the default scenario's."""
-    yaml = pytest.importorskip("yaml")
     from aicbba_daemon.core.generate import default_scenario_path
     from aicbba_daemon.core.model import load_scenario
 
