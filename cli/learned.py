@@ -195,7 +195,7 @@ def _experiment(name: str, out: Path, as_json: bool, data: dict[str, Any], plot:
 def fig3(out: Path = typer.Option(..., "--out", help="Output directory."),
          count: int = typer.Option(200, "--count", "-n", help="Unseen test scenarios."),
          seed: int = typer.Option(EXPERIMENT_SEED, "--seed", help="Scenario seed (training uses 0)."),
-         as_json: bool = typer.Option(False, "--json")) -> None:
+         as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
     """Real vs predicted score per heuristic (the paper's Figure 3) with scatter and R^2."""
     from aicbba_daemon.learned import experiments as ex
 
@@ -210,7 +210,7 @@ def fig3(out: Path = typer.Option(..., "--out", help="Output directory."),
 def fig4(out: Path = typer.Option(..., "--out", help="Output directory."),
          count: int = typer.Option(30, "--count", "-n", help="Scenarios in the series."),
          seed: int = typer.Option(EXPERIMENT_SEED + 1, "--seed", help="Scenario seed."),
-         as_json: bool = typer.Option(False, "--json")) -> None:
+         as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
     """AI-CBBA vs CBBA with H1 vs the real best score (the paper's Figure 4)."""
     from aicbba_daemon.learned import experiments as ex
 
@@ -226,7 +226,7 @@ def fig5(out: Path = typer.Option(..., "--out", help="Output directory."),
          agents: int = typer.Option(4, "--agents", help="Agents per scenario."),
          seeds: int = typer.Option(5, "--seeds", help="Scenarios per task count."),
          max_tasks: int = typer.Option(50, "--max-tasks", help="Largest task count (step 5 from 5)."),
-         as_json: bool = typer.Option(False, "--json")) -> None:
+         as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
     """Average distance vs number of tasks for cbba, icba, prim, ai-cbba (the paper's Figure 5)."""
     from aicbba_daemon.learned import experiments as ex
 
@@ -243,7 +243,7 @@ def fig5(out: Path = typer.Option(..., "--out", help="Output directory."),
 def optimality(out: Path = typer.Option(..., "--out", help="Output directory."),
                per_family: int = typer.Option(10, "--per-family", help="Small scenarios per family."),
                seed: int = typer.Option(EXPERIMENT_SEED, "--seed"),
-               as_json: bool = typer.Option(False, "--json")) -> None:
+               as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
     """AI-CBBA's mean optimality ratio against ``exact`` on small scenarios, per family."""
     from aicbba_daemon.learned import experiments as ex
 
