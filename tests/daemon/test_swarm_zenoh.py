@@ -89,10 +89,10 @@ def test_fault_free_h1(seed, record_property):
 def test_faults_converge_to_the_fault_free_assignment(scn, fault_free_h2):
     """Drop 0.3, latency 30 ms +- 15 ms: conflict-free, in agreement, the same H2 assignment.
 
-    Observed: on 5x15 scenarios 10/10 seeds matched; on 10x50, about 1 run in 10 settles on a
-    different conflict-free assignment, as the in-process simulator does with drop or delay
-    alone (about 15-25% of runs at 10x50): Theorem 1's SGA guarantee assumes synchronous
-    rounds, and H2's equal bids leave ties to the agent index.
+    Observed: on 5x15 scenarios 10/10 seeds matched. On 10x50 about 1 run in 10 used to settle
+    on another conflict-free assignment, until the engine released bundle tasks queued behind a
+    task that became winnable (``CbbaEngine._release_behind_rivals``); since then 6/6 seeds at
+    10x50 matched ``solve`` under these faults.
     """
     result, code = swarm(scn, heuristic="H2", drop=0.3, latency_ms=30.0, jitter_ms=15.0, seed=7)
     assert code == 0 and result["conflicts"] == 0 and result["metrics"]["agreement"] == 1.0
