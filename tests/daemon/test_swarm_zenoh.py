@@ -130,13 +130,18 @@ def test_garbage_on_the_swarm_keys_changes_nothing(scn, fault_free_h2):
     keys, stop = SwarmKeys(name), threading.Event()
     junk = [b"", b"\xff\xfe garbage", msgpack.packb({"v": 99, "kind": "bid"}),
             msgpack.packb({"v": 1, "kind": "bid", "mission": "x", "sender": 0}),
-            msgpack.packb({"v": 1, "kind": "status", "mission": "x"}), b"\x00" * 300_000]
+            msgpack.packb({"v": 1, "kind": "status", "mission": "x"})]
+    oversized = b"\x00" * 300_000  # over the size cap
 
     def spam() -> None:
-        while not stop.wait(0.02):
+        # 10 Hz: enough to hit every key all through the run, without starving a 2-core machine
+        # (at 50 Hz with 300 KB payloads on every key an agent could miss its heartbeats and be
+        # released as departed, which is correct behaviour but not what this test is about)
+        while not stop.wait(0.1):
             for key in (keys.bid("a0"), keys.bid("a3"), keys.status("a1"), keys.mission, keys.assignment):
                 for payload in junk:
                     transport.put(key, payload)
+            transport.put(keys.bid("a2"), oversized)
 
     spammer = threading.Thread(target=spam, daemon=True)
     spammer.start()
