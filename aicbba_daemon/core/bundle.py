@@ -42,6 +42,7 @@ class Planner:
         self.length = float(problem.dist_se[i])
         self.in_path = np.zeros(m, dtype=bool)
         self.open = self.biddable.copy()  # biddable and not yet in the path
+        self._no_end = np.zeros(m)  # an open path's last leg leads nowhere
         self._set_row(0)
 
     # -- detour rows -------------------------------------------------------------------------
@@ -53,7 +54,7 @@ class Planner:
             prev_d = p.dist_st[i, nxt] if n == 0 else p.dist_tt[path[n - 1], nxt]
             return p.dist_tt[nxt], float(prev_d)
         if not p.has_end[i]:
-            return np.zeros(p.n_tasks), 0.0
+            return self._no_end, 0.0
         prev_d = p.dist_se[i] if n == 0 else p.dist_te[i, path[n - 1]]
         return p.dist_te[i], float(prev_d)
 

@@ -83,6 +83,7 @@ class CbbaEngine:
         self.index = index
         self.heuristic = check_heuristic(heuristic)
         self.base_path = tuple(int(j) for j in base_path)
+        self._base_set = frozenset(self.base_path)
         self._allowed = allowed
         self._planner = Planner(problem, index, allowed)
 
@@ -117,16 +118,16 @@ class CbbaEngine:
             if msg.s[k] <= s[k]:  # not newer than what we know of k: a duplicate, reordered or from a past life
                 stale += 1
                 continue
-            touched |= apply_message(i, y, z, s, msg.sender, msg.y, msg.z, msg.s)
+            touched |= apply_message(i, y, z, s, k, msg.y, msg.z, msg.s)
         stats = BuildStats()
         bundle, bids, path = list(state.bundle), list(state.bids), state.path
         if touched:  # an unchanged view cannot change the bundle: the last build found nothing to win
             cut = release_outbid(i, y, z, bundle)
             if self.heuristic in DMG_HEURISTICS:
                 cut = self._release_behind_rivals(y, z, bundle, cut)
-            kept = set(bundle[:cut])
+            kept = self._base_set.union(bundle[:cut])
             bundle, bids = bundle[:cut], bids[:cut]
-            self._planner.set_path([j for j in state.path if j in kept or j in self.base_path])
+            self._planner.set_path([j for j in state.path if j in kept])
             stats = build_bundle(self._planner, self.heuristic, y, z, bundle, bids)
             path = tuple(self._planner.path)
         s[i] = max(int(s[i]) + 1, int(now))
