@@ -145,10 +145,10 @@ def simulate(
         if quiet >= diam + 1 and all(all_agree(states, c) for c in comps):
             converged_at = time.perf_counter() - t0
             break
-    return _outcome(problem, states, comps, rounds, converged_at, sent, links, nbytes, t0)
+    return _outcome(states, comps, rounds, converged_at, sent, links, nbytes, t0)
 
 
-def _outcome(problem, states, comps, rounds, converged_at, sent, links, nbytes, t0) -> SimOutcome:
+def _outcome(states, comps, rounds, converged_at, sent, links, nbytes, t0) -> SimOutcome:
     agree = all_agree(states)
     paths, conflicts = resolve_conflicts(states)
     return SimOutcome(
