@@ -16,29 +16,35 @@ from ..core.model import Problem
 
 
 def solve_greedy(problem: Problem, heuristic: str) -> list[list[int]]:
-    """SGA paths (task indices in execution order, one list per agent) under ``heuristic``."""
+    """SGA paths (task indices in execution order, one list per agent) under ``heuristic``.
+
+    An agent's raw scores change only when its own path does, so they are cached per agent and
+    only the winner's are recomputed each step; the others just lose the task just taken.
+    """
     check_heuristic(heuristic)
     n = problem.n_agents
     planners = [Planner(problem, i) for i in range(n)]
     free = np.ones(problem.n_tasks, dtype=bool)
-    best = [_best(p, heuristic, free) for p in planners]
+    raw = [p.raw_scores(heuristic) for p in planners]
+    best = [_best(r, free) for r in raw]
     while True:
         i = max(range(n), key=lambda a: (best[a][0], -a))
-        value, j, pos = best[i]
+        value, j = best[i]
         if value <= 0:
             break
-        planners[i].insert(j, pos)
+        planners[i].insert(j, planners[i].best_position(j))
         free[j] = False
+        raw[i] = planners[i].raw_scores(heuristic)
         for a in range(n):
             if a == i or best[a][1] == j:
-                best[a] = _best(planners[a], heuristic, free)
+                best[a] = _best(raw[a], free)
     return [list(p.path) for p in planners]
 
 
-def _best(planner: Planner, heuristic: str, free: np.ndarray) -> tuple[float, int, int]:
-    """The agent's highest raw bid over free tasks: (value, task, position); value 0 when none."""
-    c = np.where(free, planner.raw_scores(heuristic), 0.0)
-    if not c.size:
-        return 0.0, -1, 0
+def _best(raw: np.ndarray, free: np.ndarray) -> tuple[float, int]:
+    """The agent's highest raw bid over free tasks: (value, task); value 0 when none."""
+    if not raw.size:
+        return 0.0, -1
+    c = np.where(free, raw, 0.0)
     j = int(np.argmax(c))
-    return float(c[j]), j, planner.best_position(j)
+    return float(c[j]), j
