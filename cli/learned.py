@@ -124,8 +124,12 @@ def train_command(
 
     meta = {"description": DESCRIPTION, "file": data.name, "seed": header.get("seed"), "count": len(recs),
             "distribution": distribution_stats(scores_of(recs))}
+    from aicbba_daemon.learned.features import mission_graphs
+
+    with progress_bar("features", len(recs), as_json) as advance:
+        graphs = mission_graphs([r.scenario for r in recs], progress=advance)
     with progress_bar("train", epochs, as_json) as advance:
-        res = train_and_save(recs, str(target), cfg, meta, lambda e, tl, vl: advance(1))
+        res = train_and_save(recs, str(target), cfg, meta, lambda e, tl, vl: advance(1), graphs=graphs)
     _emit({"out": str(target), **res["metrics"]}, as_json, f"wrote {target}\n{_fmt_metrics(res['metrics'])}")
 
 
@@ -167,12 +171,14 @@ def model_info(
     n_params = sum(int(v.size) for k, v in w.arrays.items() if not k.endswith(("_mean", "_std")))
     info = {"weights": str(path), "bytes": os.path.getsize(path), "feature_version": FEATURE_VERSION,
             "architecture": {"conv": list(CONV_SIZES), "pool": "mean", "dense": list(DENSE_SIZES),
-                             "outputs": 4, "node_features": list(NODE_FEATURES),
+                             "outputs": 4, "output_residual": "sga_H1..sga_H4 (SGA rollout scores)",
+                             "node_features": list(NODE_FEATURES),
                              "graph_features": list(GRAPH_FEATURES), "parameters": n_params},
             **w.meta}
     m = w.meta.get("test_metrics")
     text = (f"weights {path} ({info['bytes']} bytes, {n_params} parameters, feature version {FEATURE_VERSION})\n"
-            f"GCN {CONV_SIZES} -> mean pool (+{len(GRAPH_FEATURES)} graph features) -> dense {DENSE_SIZES} -> 4\n"
+            f"GCN {CONV_SIZES} -> mean pool (+{len(GRAPH_FEATURES)} graph features) -> dense {DENSE_SIZES} -> 4, "
+            f"added to the SGA rollout scores\n"
             f"data: {json.dumps({k: v for k, v in w.meta.get('data', {}).items() if k != 'distribution'})}\n"
             + (_fmt_metrics(m) if m else "no test metrics recorded"))
     _emit(info, as_json, text)

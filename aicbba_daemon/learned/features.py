@@ -60,13 +60,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
+from ..algorithms.greedy import solve_greedy
+from ..core.heuristics import HEURISTICS
 from ..core.model import Scenario
+from ..core.scoring import path_score
 
 #: Bump whenever a feature, an edge rule or the normalisation changes (weights record it).
-FEATURE_VERSION = 1
+FEATURE_VERSION = 2
 K_TASK = 4
 UNLIMITED_RANGE = 5.0
 NODE_FEATURES = ("is_task", "x", "y", "z", "value", "value_rel", "reach_cost", "nn_dist", "budget",
@@ -76,9 +80,12 @@ GRAPH_FEATURES = ("log_agents", "log_tasks", "log_tasks_per_agent", "mean_value"
                   "mean_budget", "team_budget_share", "team_capacity", "reachable", "profitable",
                   "returning", "capability", "mean_nn_dist", "profitable_local", "mean_margin",
                   "mean_log_ratio", "std_log_ratio", "team_budget_local", "team_capacity_local",
-                  "budget_dispersion", "unlimited")
+                  "budget_dispersion", "unlimited") + tuple(f"sga_{h}" for h in HEURISTICS) \
+    + tuple(f"sga_gap_{h}" for h in HEURISTICS)
 N_NODE = len(NODE_FEATURES)
 N_GRAPH = len(GRAPH_FEATURES)
+#: Where the SGA rollout scores (``sga_H1``..``sga_H4``) sit in the graph features.
+ROLLOUT = slice(N_GRAPH - 2 * len(HEURISTICS), N_GRAPH - len(HEURISTICS))
 
 
 @dataclass(frozen=True)
@@ -270,8 +277,35 @@ def _graph_features(scn: Scenario, x: np.ndarray, ctx: dict) -> np.ndarray:
     return g
 
 
-def mission_graph(scn: Scenario) -> MissionGraph:
-    """Build the mission graph of ``scn`` (deterministic: a function of the mission only)."""
+def rollout_scores(scn: Scenario) -> np.ndarray:
+    """Real score of sequential greedy assignment (SGA) with each heuristic (``HEURISTICS`` order).
+
+    With every budget unlimited H4 equals H1 (``core.heuristics``), so its rollout is reused.
+    """
+    p = scn.problem
+    out = np.zeros(len(HEURISTICS))
+    for k, h in enumerate(HEURISTICS):
+        if h == "H4" and not np.isfinite(p.energy).any():
+            out[k] = out[HEURISTICS.index("H1")]
+            continue
+        out[k] = sum(path_score(p, i, path) for i, path in enumerate(solve_greedy(p, h)))
+    return out
+
+
+def _rollout_features(scn: Scenario, g: np.ndarray, scale: float) -> None:
+    """The last ``2 len(HEURISTICS)`` graph features: each SGA score over the mission's total
+    reward, and its shortfall from the best of the four (0 for the best)."""
+    k = len(HEURISTICS)
+    r = rollout_scores(scn) / scale
+    g[-2 * k:-k] = r
+    g[-k:] = r - r.max()
+
+
+def mission_graph(scn: Scenario, rollouts: bool = True) -> MissionGraph:
+    """Build the mission graph of ``scn`` (deterministic: a function of the mission only).
+
+    ``rollouts=False`` leaves the rollout features at 0: only for timing the rest.
+    """
     p = scn.problem
     m, n = p.n_tasks, p.n_agents
     ctx = _context(scn)
@@ -282,4 +316,30 @@ def mission_graph(scn: Scenario) -> MissionGraph:
     x[:, 14] = a.sum(axis=1) / 10.0
     g = _graph_features(scn, x, ctx)
     scale = float(p.reward.sum()) if m and p.reward.sum() > 0 else 1.0
+    if rollouts:
+        _rollout_features(scn, g, scale)
     return MissionGraph(x=x, a_hat=normalise_adjacency(a), g=g, scale=scale, n_tasks=m, n_agents=n)
+
+
+def mission_graphs(scenarios: list[Scenario], workers: int | None = None,
+                   progress: Callable[[int], None] | None = None) -> list[MissionGraph]:
+    """``mission_graph`` of many scenarios, in order, over ``workers`` processes (default: all
+    cores); the SGA rollouts make featurising a dataset worth spreading."""
+    import multiprocessing as mp
+    import os
+
+    workers = workers or os.cpu_count() or 1
+    if workers <= 1 or len(scenarios) < 32:
+        out = []
+        for s in scenarios:
+            out.append(mission_graph(s))
+            if progress:
+                progress(1)
+        return out
+    with mp.get_context("spawn" if os.name == "nt" else "fork").Pool(workers) as pool:
+        out = []
+        for graph in pool.imap(mission_graph, scenarios, chunksize=16):
+            out.append(graph)
+            if progress:
+                progress(1)
+        return out

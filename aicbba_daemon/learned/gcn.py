@@ -8,10 +8,13 @@ Architecture (the paper's Figure 2, plus the graph-level features documented in 
     z  = [mean over nodes of H3, g]  8 + N_GRAPH
     z  = relu(z W4 + b4)              8
     z  = relu(z W5 + b5)              8
-    y  = z W6 + b6                    4 = one normalised score per heuristic
+    y  = z W6 + b6 + s                4 = one normalised score per heuristic
 
-``X`` and ``g`` are standardised with the training set's mean and std, and ``y`` is
-de-standardised and multiplied by the mission's scale (its total reward) to give scores.
+``X`` and ``g`` are standardised with the training set's mean and std; ``s`` is the SGA
+rollout score of each heuristic (graph features ``sga_H*``, over the total reward) in the
+standardised target space, so the network learns the correction from the greedy rollout to
+CBBA's real score (a residual). ``y`` is de-standardised and multiplied by the mission's scale
+(its total reward) to give scores.
 
 Weights live in an ``.npz`` (arrays) with a JSON sidecar (feature version, data description,
 test metrics); both ship in ``aicbba_daemon/learned/weights``.
@@ -26,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .features import FEATURE_VERSION, N_GRAPH, N_NODE, MissionGraph
+from .features import FEATURE_VERSION, N_GRAPH, N_NODE, ROLLOUT, MissionGraph
 
 HEURISTICS = ("H1", "H2", "H3", "H4")
 CONV_SIZES = (32, 16, 8)
@@ -124,7 +127,7 @@ def forward(w: GCNWeights, x: np.ndarray, a_hat: np.ndarray, g: np.ndarray) -> n
     z = np.concatenate([h.mean(axis=0), (g - w["g_mean"]) / w["g_std"]])
     for k in range(len(DENSE_SIZES)):
         z = _relu(z @ w[f"dense{k}_w"] + w[f"dense{k}_b"])
-    return z @ w["out_w"] + w["out_b"]
+    return z @ w["out_w"] + w["out_b"] + (g[ROLLOUT] - w["y_mean"]) / w["y_std"]
 
 
 def predict_graph(w: GCNWeights, graph: MissionGraph) -> np.ndarray:

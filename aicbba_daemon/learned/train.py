@@ -2,9 +2,11 @@
 
 The model mirrors ``gcn.forward`` exactly; graphs of different sizes are padded into one batch
 with a node mask (padded nodes have zero adjacency rows and columns and are left out of the
-mean pooling). Targets are the real scores divided by the mission's total reward, standardised
-with one mean and std shared by the four heuristics, so that their differences, which decide the
-selection, keep their meaning; the loss adds a term on those differences.
+mean pooling). The output adds the SGA rollout scores to the network's (a residual, as in
+``gcn.forward``), so training learns the correction from greedy rollout to CBBA. Targets are
+the real scores divided by the mission's total reward, standardised with one mean and std shared
+by the four heuristics, so that their differences, which decide the selection, keep their
+meaning; the loss adds a term on those differences.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import torch
 from torch import nn
 
 from .dataset import Record, selection_metrics, split_indices
-from .features import N_GRAPH, N_NODE, MissionGraph
+from .features import N_GRAPH, N_NODE, ROLLOUT, MissionGraph
 from .gcn import CONV_SIZES, DENSE_SIZES, HEURISTICS, save_weights
 
 
@@ -35,6 +37,8 @@ class TorchGCN(nn.Module):
         for name in ("x_mean", "x_std", "g_mean", "g_std"):
             size = N_NODE if name.startswith("x") else N_GRAPH
             self.register_buffer(name, torch.zeros(size) if "mean" in name else torch.ones(size))
+        self.register_buffer("y_mean", torch.zeros(len(HEURISTICS)))
+        self.register_buffer("y_std", torch.ones(len(HEURISTICS)))
 
     def forward(self, x: torch.Tensor, a: torch.Tensor, mask: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
         """x (B, n, F), a (B, n, n), mask (B, n), g (B, G) -> (B, 4) standardised outputs."""
@@ -46,10 +50,10 @@ class TorchGCN(nn.Module):
         z = torch.cat([pooled, (g - self.g_mean) / self.g_std], dim=1)
         for layer in self.dense:
             z = torch.relu(layer(z))
-        return self.out(z)
+        return self.out(z) + (g[:, ROLLOUT] - self.y_mean) / self.y_std
 
 
-def export_arrays(model: TorchGCN, y_mean: np.ndarray, y_std: np.ndarray) -> dict[str, np.ndarray]:
+def export_arrays(model: TorchGCN) -> dict[str, np.ndarray]:
     """The model's parameters in the layout of ``gcn.PARAM_NAMES`` and ``gcn.NORM_NAMES``."""
     out: dict[str, np.ndarray] = {}
     for k, conv in enumerate(model.convs):
@@ -57,9 +61,8 @@ def export_arrays(model: TorchGCN, y_mean: np.ndarray, y_std: np.ndarray) -> dic
     for k, layer in enumerate(model.dense):
         out[f"dense{k}_w"], out[f"dense{k}_b"] = layer.weight.detach().T.numpy(), layer.bias.detach().numpy()
     out["out_w"], out["out_b"] = model.out.weight.detach().T.numpy(), model.out.bias.detach().numpy()
-    for name in ("x_mean", "x_std", "g_mean", "g_std"):
+    for name in ("x_mean", "x_std", "g_mean", "g_std", "y_mean", "y_std"):
         out[name] = getattr(model, name).detach().numpy()
-    out["y_mean"], out["y_std"] = np.asarray(y_mean, float), np.asarray(y_std, float)
     return {k: np.array(v, dtype=np.float64) for k, v in out.items()}
 
 
@@ -184,22 +187,26 @@ def fit(graphs: Sequence[MissionGraph], scores: np.ndarray, cfg: TrainConfig,
     model = TorchGCN()
     for name, arr in zip(("x_mean", "x_std", "g_mean", "g_std"), _norms(graphs, tr)):
         getattr(model, name).copy_(torch.as_tensor(arr, dtype=torch.float32))
+    model.y_mean.fill_(y_mean)
+    model.y_std.fill_(y_std)
     best, history = _train_loop(model, graphs, y, (tr, va, te), cfg, rng, progress)
     pred_te = _predict(model, _batches(graphs, y, te, 256)).double().numpy()
     metrics = selection_metrics((pred_te * y_std + y_mean) * scale[te][:, None], scores[te])
     metrics.update(epochs=len(history), best_val_loss=best, train_s=round(time.perf_counter() - t0, 2),
                    n_train=len(tr), n_val=len(va), n_test=len(te))
-    y_arr = np.full(len(HEURISTICS), y_mean), np.full(len(HEURISTICS), y_std)
-    return {"model": model, "arrays": export_arrays(model, *y_arr), "metrics": metrics,
+    return {"model": model, "arrays": export_arrays(model), "metrics": metrics,
             "history": history, "split": {"train": tr, "val": va, "test": te}}
 
 
 def train_and_save(records: Sequence[Record], out: str, cfg: TrainConfig, data_meta: dict[str, Any],
-                   progress: Callable[[int, float, float], None] | None = None) -> dict[str, Any]:
-    """Featurise ``records``, train, and write ``out`` (.npz) plus its JSON sidecar."""
-    from .features import mission_graph
+                   progress: Callable[[int, float, float], None] | None = None,
+                   graphs: Sequence[MissionGraph] | None = None) -> dict[str, Any]:
+    """Featurise ``records`` over all cores (unless their ``graphs`` are given), train, and write
+    ``out`` (.npz) plus its JSON sidecar."""
+    from .features import mission_graphs
 
-    graphs = [mission_graph(r.scenario) for r in records]
+    if graphs is None:
+        graphs = mission_graphs([r.scenario for r in records])
     scores = np.array([r.scores for r in records], dtype=float)
     res = fit(graphs, scores, cfg, progress)
     meta = {"data": data_meta, "test_metrics": res["metrics"],

@@ -78,8 +78,47 @@ def test_empty_and_tiny_missions() -> None:
 
 
 def test_permutation_invariant_graph_features() -> None:
+    from aicbba_daemon.learned.features import HEURISTICS
+
     doc = generate("clustered", 5, 20, seed=2).to_json()
-    rev = dict(doc, agents=doc["agents"][::-1], tasks=doc["tasks"][::-1])
-    a, b = mission_graph(scenario_from_dict(doc)), mission_graph(scenario_from_dict(rev))
+    rev_tasks = dict(doc, tasks=doc["tasks"][::-1])
+    rev_all = dict(rev_tasks, agents=doc["agents"][::-1])
+    a = mission_graph(scenario_from_dict(doc))
+    b, c = mission_graph(scenario_from_dict(rev_tasks)), mission_graph(scenario_from_dict(rev_all))
     np.testing.assert_allclose(a.g, b.g, atol=1e-12)
-    np.testing.assert_allclose(np.sort(a.x, axis=0), np.sort(b.x, axis=0), atol=1e-12)
+    np.testing.assert_allclose(np.sort(a.x, axis=0), np.sort(c.x, axis=0), atol=1e-12)
+    # Reordering agents changes only the rollouts: under H2 every agent bids the bare reward, so
+    # SGA (like CBBA) gives each task to the lowest-index agent that can do it.
+    k = 2 * len(HEURISTICS)
+    np.testing.assert_allclose(a.g[:-k], c.g[:-k], atol=1e-12)
+    h1, h3 = HEURISTICS.index("H1") - k, HEURISTICS.index("H3") - k
+    np.testing.assert_allclose(a.g[[h1, h3]], c.g[[h1, h3]], atol=1e-12)
+
+
+@pytest.mark.parametrize("family", ["uniform", "depot", "hetero"])
+def test_rollout_features_are_the_sga_scores(family: str) -> None:
+    from aicbba_daemon.algorithms.solve import solve
+    from aicbba_daemon.learned.features import GRAPH_FEATURES, HEURISTICS
+
+    scn = generate(family, 4, 18, seed=11)
+    g = mission_graph(scn)
+    sga = np.array([solve(scn, "greedy", h)["score"] for h in HEURISTICS]) / g.scale
+    named = dict(zip(GRAPH_FEATURES, g.g))
+    np.testing.assert_allclose([named[f"sga_{h}"] for h in HEURISTICS], sga, atol=1e-9)
+    np.testing.assert_allclose([named[f"sga_gap_{h}"] for h in HEURISTICS], sga - sga.max(), atol=1e-9)
+    assert max(named[f"sga_gap_{h}"] for h in HEURISTICS) == 0.0
+
+
+def test_rollout_reuses_h1_for_h4_only_when_every_budget_is_unlimited() -> None:
+    from aicbba_daemon.algorithms.solve import solve
+    from aicbba_daemon.learned.features import rollout_scores
+
+    doc = generate("uniform", 4, 20, seed=4).to_json()
+    for a in doc["agents"]:
+        a["energy"] = None
+    unlimited = scenario_from_dict(doc)
+    r = rollout_scores(unlimited)
+    assert r[3] == r[0] == pytest.approx(solve(unlimited, "greedy", "H4")["score"])
+    doc["agents"][0]["energy"] = 80.0  # one finite budget: H4 differs from H1 for that agent
+    mixed = scenario_from_dict(doc)
+    assert rollout_scores(mixed)[3] == pytest.approx(solve(mixed, "greedy", "H4")["score"])

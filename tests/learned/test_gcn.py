@@ -29,6 +29,8 @@ def _model(seed: int) -> TorchGCN:
         model.x_std.uniform_(0.5, 2.0)
         model.g_mean.normal_()
         model.g_std.uniform_(0.5, 2.0)
+        model.y_mean.fill_(0.3)
+        model.y_std.fill_(1.7)
         for p in model.parameters():
             p.add_(0.3 * torch.randn_like(p))  # make sure ReLUs are neither all on nor all off
     return model.eval()
@@ -38,7 +40,7 @@ def _model(seed: int) -> TorchGCN:
 def test_numpy_forward_equals_torch(seed: int) -> None:
     rng = np.random.default_rng(seed)
     model = _model(seed)
-    w = GCNWeights(export_arrays(model, np.zeros(4), np.ones(4)))
+    w = GCNWeights(export_arrays(model))
     graphs = [_random_graph(rng) for _ in range(12)]
     with torch.no_grad():
         out = model(*pad_batch(graphs)).numpy()
@@ -57,9 +59,25 @@ def test_padding_does_not_leak() -> None:
 
 
 def test_save_load_roundtrip(tmp_path) -> None:
-    arrays = export_arrays(_model(3), np.full(4, 0.1), np.full(4, 2.0))
+    arrays = export_arrays(_model(3))
     path = save_weights(tmp_path / "m.npz", arrays, {"note": "x"})
     w = load_weights(path)
     assert w.meta["note"] == "x" and set(shapes()) <= set(w.arrays)
     for k, v in arrays.items():
         np.testing.assert_allclose(w[k], v, rtol=1e-6, atol=1e-7)
+
+
+def test_output_is_a_residual_on_the_sga_rollouts() -> None:
+    """With the output layer zeroed the prediction is exactly each heuristic's SGA score."""
+    from aicbba_daemon.algorithms.solve import solve
+    from aicbba_daemon.core.generate import generate
+    from aicbba_daemon.learned.features import HEURISTICS, mission_graph
+    from aicbba_daemon.learned.gcn import predict_graph
+
+    arrays = export_arrays(_model(4))
+    arrays["out_w"][:] = 0.0
+    arrays["out_b"][:] = 0.0
+    w = GCNWeights(arrays)
+    scn = generate("tight", 3, 14, seed=8)
+    sga = [solve(scn, "greedy", h)["score"] for h in HEURISTICS]
+    np.testing.assert_allclose(predict_graph(w, mission_graph(scn)), sga, rtol=1e-6, atol=1e-6)
