@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
-import os
 from typing import Any
 
 import numpy as np
@@ -27,6 +25,7 @@ from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.model import scenario_from_dict
 from aicbba_daemon.learned import HEURISTICS, select_heuristic
 from aicbba_daemon.learned.dataset import build_scenario, specs, ties
+from aicbba_daemon.learned.parallel import imap
 
 
 def _copy(doc: dict[str, Any], jitter: float, rng: np.random.Generator) -> dict[str, Any]:
@@ -70,9 +69,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     jobs = [(s, args.copies, args.jitter) for s in specs(args.count, args.seed)]
-    workers = args.workers or os.cpu_count() or 1
-    with mp.get_context("fork").Pool(workers) as pool:
-        rows = pool.map(_one, jobs, chunksize=1)
+    rows = list(imap(_one, jobs, args.workers or None, chunksize=1))
     p = np.array([r["p"] for r in rows])
     out = {"count": args.count, "copies": args.copies, "jitter": args.jitter, "seed": args.seed,
            "ceiling": float(p.max(axis=1).mean()),

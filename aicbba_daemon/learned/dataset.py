@@ -17,8 +17,6 @@ from __future__ import annotations
 import gzip
 import json
 import math
-import multiprocessing as mp
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
@@ -122,19 +120,9 @@ def specs(count: int, seed: int) -> list[dict[str, Any]]:
 def generate_records(count: int, seed: int, workers: int | None = None,
                      progress: Callable[[int], None] | None = None) -> Iterator[dict[str, Any]]:
     """Yield raw records in spec order, computed over ``workers`` processes (default: all cores)."""
-    todo = specs(count, seed)
-    workers = workers or os.cpu_count() or 1
-    if workers <= 1:
-        for s in todo:
-            yield _worker(s)
-            if progress:
-                progress(1)
-        return
-    with mp.get_context("spawn" if os.name == "nt" else "fork").Pool(workers) as pool:
-        for rec in pool.imap(_worker, todo, chunksize=4):
-            yield rec
-            if progress:
-                progress(1)
+    from .parallel import imap
+
+    yield from imap(_worker, specs(count, seed), workers, chunksize=4, progress=progress)
 
 
 def write_dataset(path: str | Path, records: Iterable[dict[str, Any]], header: dict[str, Any]) -> int:
