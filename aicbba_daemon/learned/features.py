@@ -81,11 +81,11 @@ GRAPH_FEATURES = ("log_agents", "log_tasks", "log_tasks_per_agent", "mean_value"
                   "returning", "capability", "mean_nn_dist", "profitable_local", "mean_margin",
                   "mean_log_ratio", "std_log_ratio", "team_budget_local", "team_capacity_local",
                   "budget_dispersion", "unlimited") + tuple(f"sga_{h}" for h in HEURISTICS) \
-    + tuple(f"sga_gap_{h}" for h in HEURISTICS)
+    + tuple(f"sga_gap_{h}" for h in HEURISTICS) + tuple(f"sga_best_{h}" for h in HEURISTICS)
 N_NODE = len(NODE_FEATURES)
 N_GRAPH = len(GRAPH_FEATURES)
 #: Where the SGA rollout scores (``sga_H1``..``sga_H4``) sit in the graph features.
-ROLLOUT = slice(N_GRAPH - 2 * len(HEURISTICS), N_GRAPH - len(HEURISTICS))
+ROLLOUT = slice(GRAPH_FEATURES.index("sga_H1"), GRAPH_FEATURES.index("sga_H1") + len(HEURISTICS))
 
 
 @dataclass(frozen=True)
@@ -293,12 +293,14 @@ def rollout_scores(scn: Scenario) -> np.ndarray:
 
 
 def _rollout_features(scn: Scenario, g: np.ndarray, scale: float) -> None:
-    """The last ``2 len(HEURISTICS)`` graph features: each SGA score over the mission's total
-    reward, and its shortfall from the best of the four (0 for the best)."""
+    """The last ``3 len(HEURISTICS)`` graph features: each SGA score over the mission's total
+    reward, its shortfall from the best of the four (0 for the best), and 1 where it is the
+    best (ties within 1e-9 of the total reward included)."""
     k = len(HEURISTICS)
     r = rollout_scores(scn) / scale
-    g[-2 * k:-k] = r
-    g[-k:] = r - r.max()
+    g[ROLLOUT] = r
+    g[-2 * k:-k] = r - r.max()
+    g[-k:] = (r >= r.max() - 1e-9).astype(float)
 
 
 def mission_graph(scn: Scenario, rollouts: bool = True) -> MissionGraph:
@@ -324,22 +326,9 @@ def mission_graph(scn: Scenario, rollouts: bool = True) -> MissionGraph:
 def mission_graphs(scenarios: list[Scenario], workers: int | None = None,
                    progress: Callable[[int], None] | None = None) -> list[MissionGraph]:
     """``mission_graph`` of many scenarios, in order, over ``workers`` processes (default: all
-    cores); the SGA rollouts make featurising a dataset worth spreading."""
-    import multiprocessing as mp
-    import os
+    cores; inline below 32 scenarios); the SGA rollouts make featurising a dataset worth spreading."""
+    from .parallel import imap
 
-    workers = workers or os.cpu_count() or 1
-    if workers <= 1 or len(scenarios) < 32:
-        out = []
-        for s in scenarios:
-            out.append(mission_graph(s))
-            if progress:
-                progress(1)
-        return out
-    with mp.get_context("spawn" if os.name == "nt" else "fork").Pool(workers) as pool:
-        out = []
-        for graph in pool.imap(mission_graph, scenarios, chunksize=16):
-            out.append(graph)
-            if progress:
-                progress(1)
-        return out
+    if len(scenarios) < 32:
+        workers = 1
+    return list(imap(mission_graph, scenarios, workers, chunksize=16, progress=progress))

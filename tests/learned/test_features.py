@@ -78,7 +78,7 @@ def test_empty_and_tiny_missions() -> None:
 
 
 def test_permutation_invariant_graph_features() -> None:
-    from aicbba_daemon.learned.features import HEURISTICS
+    from aicbba_daemon.learned.features import GRAPH_FEATURES
 
     doc = generate("clustered", 5, 20, seed=2).to_json()
     rev_tasks = dict(doc, tasks=doc["tasks"][::-1])
@@ -89,10 +89,10 @@ def test_permutation_invariant_graph_features() -> None:
     np.testing.assert_allclose(np.sort(a.x, axis=0), np.sort(c.x, axis=0), atol=1e-12)
     # Reordering agents changes only the rollouts: under H2 every agent bids the bare reward, so
     # SGA (like CBBA) gives each task to the lowest-index agent that can do it.
-    k = 2 * len(HEURISTICS)
-    np.testing.assert_allclose(a.g[:-k], c.g[:-k], atol=1e-12)
-    h1, h3 = HEURISTICS.index("H1") - k, HEURISTICS.index("H3") - k
-    np.testing.assert_allclose(a.g[[h1, h3]], c.g[[h1, h3]], atol=1e-12)
+    rollout = np.array([name.startswith("sga_") for name in GRAPH_FEATURES])
+    np.testing.assert_allclose(a.g[~rollout], c.g[~rollout], atol=1e-12)
+    keep = [GRAPH_FEATURES.index(f"sga_{h}") for h in ("H1", "H3")]
+    np.testing.assert_allclose(a.g[keep], c.g[keep], atol=1e-12)
 
 
 @pytest.mark.parametrize("family", ["uniform", "depot", "hetero"])
@@ -107,6 +107,7 @@ def test_rollout_features_are_the_sga_scores(family: str) -> None:
     np.testing.assert_allclose([named[f"sga_{h}"] for h in HEURISTICS], sga, atol=1e-9)
     np.testing.assert_allclose([named[f"sga_gap_{h}"] for h in HEURISTICS], sga - sga.max(), atol=1e-9)
     assert max(named[f"sga_gap_{h}"] for h in HEURISTICS) == 0.0
+    assert [named[f"sga_best_{h}"] for h in HEURISTICS] == [float(v >= sga.max() - 1e-9) for v in sga]
 
 
 def test_rollout_reuses_h1_for_h4_only_when_every_budget_is_unlimited() -> None:
