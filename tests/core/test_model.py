@@ -7,7 +7,7 @@ import copy
 import dataclasses
 import json
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import pytest
@@ -36,38 +36,29 @@ def edit(fn) -> str:
     return json.dumps(doc)
 
 
-def _set(path: str, value: Any):
-    """A mutation setting ``doc[k1][k2]... = value`` for path ``"k1.k2..."`` (ints index lists)."""
+def _at(path: str, act: Callable[[Any, Any], None]):
+    """A mutation applying ``act(parent, last_key)`` at ``"k1.k2..."`` (ints index lists)."""
     keys = [int(k) if k.isdigit() else k for k in path.split(".")]
 
     def fn(doc: dict) -> None:
         obj = doc
         for k in keys[:-1]:
             obj = obj[k]
-        obj[keys[-1]] = value
+        act(obj, keys[-1])
     return fn
+
+
+def _set(path: str, value: Any):
+    """A mutation setting ``doc[k1][k2]... = value``."""
+    return _at(path, lambda obj, k: obj.__setitem__(k, value))
 
 
 def _del(path: str):
-    keys = [int(k) if k.isdigit() else k for k in path.split(".")]
-
-    def fn(doc: dict) -> None:
-        obj = doc
-        for k in keys[:-1]:
-            obj = obj[k]
-        del obj[keys[-1]]
-    return fn
+    return _at(path, lambda obj, k: obj.__delitem__(k))
 
 
 def _rename(path: str, new: str):
-    keys = [int(k) if k.isdigit() else k for k in path.split(".")]
-
-    def fn(doc: dict) -> None:
-        obj = doc
-        for k in keys[:-1]:
-            obj = obj[k]
-        obj[new] = obj.pop(keys[-1])
-    return fn
+    return _at(path, lambda obj, k: obj.__setitem__(new, obj.pop(k)))
 
 
 MALFORMED: list[tuple[str, str, str, str]] = [
