@@ -3,8 +3,8 @@
 Run: ``python benchmarks/bench_inference.py [--runs 200]``. Prints the median and 95th percentile
 of (a) the four SGA rollouts (graph features since feature version 2), (b) the mission graph
 without them, (c) the whole mission graph, (d) the GCN forward pass, (e) the whole
-``select_heuristic``,
-on a scenario whose problem arrays (distance matrices, shared by every algorithm) already exist.
+``select_heuristic``, on a scenario whose problem arrays (distance matrices, shared by every
+algorithm) already exist.
 """
 
 from __future__ import annotations

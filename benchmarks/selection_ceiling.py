@@ -10,7 +10,7 @@ is the ceiling printed. Also printed: how often the unperturbed winner stays a w
 often the shipped selector picks a winner on the same copies.
 
 Run: ``python benchmarks/selection_ceiling.py [--count 120] [--copies 8] [--jitter 0.01] [-j 0]``.
-It takes about 0.1 s per copy and core (120 x 8 copies: about 8 minutes on 2 cores).
+The defaults (120 scenarios x 9 missions each) took about 3 minutes on 2 cores.
 """
 
 from __future__ import annotations
