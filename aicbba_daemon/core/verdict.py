@@ -1,0 +1,83 @@
+"""The verdict of an allocation run: whether its result can be trusted, and the exit code.
+
+A verdict is derived from checks on the result (agreement, conflicts, feasibility, who took
+part), never taken on any agent's word. Exit codes (CONTRACT section 5, docs/cli.md):
+
+==== =====================================================================================
+code meaning
+==== =====================================================================================
+0    converged, conflict-free, feasible, one component, every agent agreed or departed
+1    not converged, conflicting or infeasible
+2    bad input (file, field or flag); raised before any run, never part of a verdict
+3    converged per component, but partitioned or with silent agents
+130  interrupted (the result says ``interrupted: true``)
+==== =====================================================================================
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_DEGRADED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+def _ids(values: Iterable[str]) -> list[str]:
+    return sorted(set(values))
+
+
+def make_verdict(
+    *,
+    converged: bool,
+    conflicts: int,
+    feasible: bool,
+    components: int = 1,
+    agreed_per_component: bool | None = None,
+    silent: Iterable[str] = (),
+    departed: Iterable[str] = (),
+    missing: Iterable[str] = (),
+    revision: int = 0,
+    reasons: Iterable[str] = (),
+    warnings: Iterable[str] = (),
+) -> dict[str, Any]:
+    """The verdict object of a result.
+
+    ``converged`` is global agreement of every live agent (one component); when it is false,
+    ``agreed_per_component`` says whether each component agreed on its own (exit 3 rather than
+    1 when the only faults are the partition or silent agents). ``missing`` are scenario agents
+    that neither agreed nor departed (never reported, say): they make the result untrustworthy.
+    ``reasons`` are extra short strings, added to those derived here.
+    """
+    silent, departed, missing = _ids(silent), _ids(departed), _ids(missing)
+    per_component = converged if agreed_per_component is None else (converged or agreed_per_component)
+    why: list[str] = []
+    if not per_component:
+        why.append("not converged")
+    elif not converged:
+        why.append(f"partitioned: agreement only within each of {components} components")
+    if components > 1 and converged:
+        why.append(f"partitioned: {components} components")
+    if conflicts:
+        why.append(f"conflicts: {conflicts} tasks claimed by more than one agent")
+    if not feasible:
+        why.append("infeasible: a path breaks a budget, a capacity or a capability")
+    if silent:
+        why.append("silent: " + ", ".join(silent))
+    if missing:
+        why.append("missing: " + ", ".join(missing))
+    why.extend(r for r in reasons if r not in why)
+    ok = converged and components <= 1 and not conflicts and feasible and not silent and not missing and not why
+    degraded = (per_component and feasible and not missing and (components > 1 or bool(silent))
+                and (conflicts == 0 or components > 1))
+    code = EXIT_OK if ok else (EXIT_DEGRADED if degraded else EXIT_FAILED)
+    return {"ok": bool(ok), "reasons": why, "silent": silent, "departed": departed, "revision": int(revision),
+            "exit_code": code, "warnings": list(warnings)}
+
+
+def exit_code(result: Mapping[str, Any]) -> int:
+    """The exit code of a result document: 130 when interrupted, else its verdict's code."""
+    if result.get("interrupted"):
+        return EXIT_INTERRUPTED
+    verdict = result.get("verdict")
+    if not isinstance(verdict, Mapping):
+        return EXIT_FAILED
+    return int(verdict.get("exit_code", EXIT_FAILED))
