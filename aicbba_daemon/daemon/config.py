@@ -43,7 +43,8 @@ def check_nonneg(value: float, name: str) -> float:
 
 
 def check_faults(faults: Mapping[str, Any], where: str = "faults") -> dict[str, Any]:
-    """A validated fault dict (keys of :data:`FAULT_KEYS`, plus ``topology`` and ``neighbors``)."""
+    """A validated fault dict (keys of :data:`FAULT_KEYS`, plus ``topology``, ``neighbors``,
+    ``schedule`` and ``clock_skew_ms``, whose contents the agent checks as it applies them)."""
     out: dict[str, Any] = {}
     for key, value in faults.items():
         name = f"{where}.{key}"
@@ -55,7 +56,7 @@ def check_faults(faults: Mapping[str, Any], where: str = "faults") -> dict[str, 
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise ValueError(f"{name}: must be an integer >= 0 (got {value!r})")
             out[key] = value
-        elif key in ("topology", "neighbors"):
+        elif key in ("topology", "neighbors", "schedule", "clock_skew_ms"):  # checked where they are applied
             out[key] = value
         else:
             raise ValueError(f"{name}: unknown setting (known: {', '.join(FAULT_KEYS)})")
@@ -143,7 +144,11 @@ def parse_event(spec: str, field: str) -> tuple[str, float]:
 class SwarmOptions:
     """Settings of one ``swarm run``. Times: ``timeout_s`` from the mission's publication;
     ``settle_ms`` (quiet period), ``period_ms`` (rebroadcast and heartbeat) and ``dead_ms``
-    (heartbeat timeout) travel in the mission so every agent uses the same."""
+    (heartbeat timeout) travel in the mission so every agent uses the same, as do the
+    partitions, heals, network changes and clock skews (see :mod:`.faultplan`). ``zenoh``: the
+    orchestrator's own session (zenoh's flags; None = an embedded loopback router, or a client
+    of ``connect``). ``linger_s``: how long to keep watching after the result while agents are
+    silent, publishing superseding revisions (default: 0 with spawned agents, 10 s without)."""
 
     algorithm: str = "cbba"
     heuristic: str = "H1"
@@ -162,9 +167,15 @@ class SwarmOptions:
     restarts: tuple[tuple[str, float], ...] = ()
     hangs: tuple[tuple[str, float], ...] = ()
     resumes: tuple[tuple[str, float], ...] = ()
+    partitions: tuple[tuple[tuple[tuple[str, ...], ...], float], ...] = ()
+    heals: tuple[float, ...] = ()
+    net_events: tuple[tuple[float, tuple[tuple[str, float], ...]], ...] = ()
+    clock_skew: tuple[tuple[str, float], ...] = ()
     swarm: str | None = None
     connect: tuple[str, ...] = ()
+    zenoh: ZenohOptions | None = None
     spawn: bool = True
+    linger_s: float | None = None
     progress: bool = True
     verbose: bool = False
 
@@ -188,7 +199,12 @@ class SwarmOptions:
         if self.swarm is not None:
             check_chunk(self.swarm, "swarm")
         if self.schedule and not self.spawn:
-            raise ValueError("kill: only agents this run spawned can be killed or restarted")
+            raise ValueError("kill: only agents this run spawned can be killed, restarted, hung or resumed")
+        if self.linger_s is not None:
+            check_nonneg(self.linger_s, "linger")
+        from .faultplan import check_order
+
+        check_order(self.schedule, self.partitions, self.heals)
 
     @property
     def schedule(self) -> list[tuple[float, str, str]]:
