@@ -97,12 +97,16 @@ class CbbaEngine:
         """The state as a broadcast message (arrays are shared, never mutated afterwards)."""
         return BidMessage(self.index, state.y, state.z, state.s, self.heuristic)
 
-    def step(self, state: AgentState, inbox: Sequence[BidMessage], now: int) -> tuple[AgentState, BidMessage]:
+    def step(self, state: AgentState, inbox: Sequence[BidMessage], now: int,
+             departed: frozenset[int] = frozenset()) -> tuple[AgentState, BidMessage]:
         """Consensus on every inbox message in order, release outbid tasks, rebuild, stamp the clock.
 
         A message whose sender's own stamp is not newer than what this agent already knows of the
         sender (a duplicate, a reordered or a stale one, or one from before the sender departed)
         is skipped and counted in ``stale_messages``; the decision table makes the rest safe.
+        ``departed``: agents this one has released and not heard from since; their messages are
+        skipped, and claims of theirs that consensus brought back (relayed by a neighbour that
+        heard them later than this agent did) are reset again, so a departed winner never returns.
         """
         i = self.index
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
@@ -110,7 +114,7 @@ class CbbaEngine:
         touched = state.needs_build
         for msg in inbox:
             k = msg.sender
-            if k == i:
+            if k == i or k in departed:
                 continue
             if msg.heuristic != self.heuristic:
                 mismatches += 1
@@ -119,6 +123,11 @@ class CbbaEngine:
                 stale += 1
                 continue
             touched |= apply_message(i, y, z, s, k, msg.y, msg.z, msg.s)
+        if departed:
+            back = np.isin(z, np.fromiter(departed, dtype=np.int32, count=len(departed)))
+            if back.any():
+                y[back], z[back] = 0.0, NONE
+                touched = True
         stats = BuildStats()
         bundle, bids, path = list(state.bundle), list(state.bids), state.path
         if touched:  # an unchanged view cannot change the bundle: the last build found nothing to win
@@ -152,16 +161,29 @@ class CbbaEngine:
         y[later], z[later] = 0.0, NONE
         return n
 
-    def release_agent(self, state: AgentState, k: int, now: int = 0) -> AgentState:
+    def release_agent(self, state: AgentState, k: int) -> AgentState:
         """Agent k departed: reset the tasks it held and tombstone its clock entry.
 
-        ``s[k]`` jumps past every stamp of k's previous life (at least ``now``), so relayed stale
-        information about k is never adopted again, while a rejoining k, whose clock has moved on,
-        is heard once more. The freed tasks are re-auctioned at the next :meth:`step`.
+        The tombstone lives in k's own clock domain: ``s[k]`` becomes the newest stamp of k heard
+        so far plus one, so no message of k's previous life that this agent has heard (or an
+        older one) is adopted again, while a rejoining k is heard at its first message, whatever
+        the offset between its clock and this agent's (no releaser wall clock is involved). Newer
+        claims of k relayed by others are masked by :meth:`step`'s ``departed`` while k stays
+        departed. The freed tasks are re-auctioned at the next :meth:`step`.
         """
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
         gone = z == k
         y[gone] = 0.0
         z[gone] = NONE
-        s[k] = max(int(s[k]) + 1, int(now))
+        s[k] = int(s[k]) + 1
         return replace(state, y=y, z=z, s=s, needs_build=True)
+
+    def release_own(self, state: AgentState) -> AgentState:
+        """This agent learns it was released by the others (it was stalled, hung or cut off longer
+        than their heartbeat timeout): drop its whole bundle, reset its own claims, rebuild at the
+        next :meth:`step` from the current view, with newer stamps than any claim of before."""
+        y, z = state.y.copy(), state.z.copy()
+        mine = z == self.index
+        y[mine] = 0.0
+        z[mine] = NONE
+        return replace(state, y=y, z=z, bundle=(), path=self.base_path, bids=(), needs_build=True)

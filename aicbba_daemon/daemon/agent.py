@@ -200,7 +200,7 @@ class AgentDaemon:
         departed, joined = run.members.sweep(now)
         for k in departed:
             if k != run.index:
-                run.state = run.engine.release_agent(run.state, k, int(self.wall() * 1000))
+                run.state = run.engine.release_agent(run.state, k)
                 run.nb_digest.pop(k, None)
                 run.last_delivered.pop(k, None)  # hear it afresh if it comes back
                 run.dirty, run.last_change = True, now

@@ -63,20 +63,83 @@ def test_heuristic_mismatch_is_counted_and_ignored():
 
 
 def test_release_agent_frees_its_tasks_and_blocks_stale_info():
-    """After agent 1 departs, its tasks are free; its old message is no longer adopted."""
+    """Proves the tombstone is in agent 1's own clock domain: after the release its tasks are free,
+    ``s[1]`` is the last stamp heard of agent 1 plus one (the releaser's ``now`` plays no part),
+    the departed agent's old message is not adopted again, and its next life is heard."""
     p, e0, e1 = two_engines()
     s1, m1 = e1.step(e1.initial_state(), [], 1)
     s0, _ = e0.step(e0.initial_state(), [m1], 1)
     held = np.flatnonzero(s0.z == 1)
     assert held.size
-    r = e0.release_agent(s0, 1, now=5)
+    r = e0.release_agent(s0, 1)
     assert (r.z[held] != 1).all()
-    assert r.s[1] >= 5
-    r2, _ = e0.step(r, [m1], 6)  # the stale message from the departed agent's old life
-    assert not (r2.z == 1).any()
+    assert r.s[1] == s0.s[1] + 1 == 2
+    r2, _ = e0.step(r, [m1], 6_000_000)  # the stale message from the departed agent's old life
+    assert not (r2.z == 1).any() and r2.stale_messages == 1
     s1b, m1b = e1.step(e1.initial_state(), [], 10)  # its new life, with a newer clock
-    r3, _ = e0.step(r2, [m1b], 11)
-    assert r3.s[1] == 10
+    r3, _ = e0.step(r2, [m1b], 6_000_001)
+    assert r3.s[1] == 10 and set(np.flatnonzero(r3.z == 1)) == set(s1b.bundle)
+
+
+def test_restarted_agent_with_a_lagging_clock_is_heard_at_once():
+    """Proves a restart is heard at its first message even when its wall clock lags every other
+    agent's by 10 minutes: the releasers' clocks (here 10 min ahead) never enter the tombstone.
+    (With the old rule ``s[k] := max(s[k] + 1, releaser's now)`` this message was stale.)"""
+    p = generate("uniform", 3, 9, 4).problem
+    engines = [CbbaEngine(p, i, "H2") for i in range(3)]
+    t = 1_800_000_000_000  # the others' wall clock, ms
+    lag = 600_000
+    s2, m2 = engines[2].step(engines[2].initial_state(), [], t - lag)
+    s0, _ = engines[0].step(engines[0].initial_state(), [m2], t)
+    s1, _ = engines[1].step(engines[1].initial_state(), [m2], t)
+    assert (s0.z == 2).any()
+    s0 = engines[0].release_agent(s0, 2)
+    s0, _ = engines[0].step(s0, [], t + 5_000)
+    assert not (s0.z == 2).any()
+    reborn, m2b = engines[2].step(engines[2].initial_state(), [], t - lag + 6_000)  # restarted 6 s later
+    assert reborn.bundle
+    after, _ = engines[0].step(s0, [m2b], t + 6_001)
+    assert after.stale_messages == s0.stale_messages
+    assert after.s[2] == t - lag + 6_000
+    assert set(np.flatnonzero(after.z == 2)) & set(reborn.bundle)
+
+
+def test_departed_claims_relayed_by_a_neighbour_stay_reset():
+    """Proves the ``departed`` mask: agent 0 released agent 2, then hears agent 1 relay a claim of
+    agent 2 newer than 0's tombstone (1 heard 2 later than 0 did). Without the mask consensus
+    adopts it and the departed winner comes back; with it the task stays free, and messages sent
+    by the departed agent itself are skipped while it stays departed."""
+    p = generate("uniform", 3, 9, 4).problem
+    e0, e1, e2 = (CbbaEngine(p, i, "H2") for i in range(3))
+    s2a, m2a = e2.step(e2.initial_state(), [], 100)
+    s0, _ = e0.step(e0.initial_state(), [m2a], 100)
+    s2b, m2b = e2.step(s2a, [], 200)  # heard by agent 1 only
+    s1, m1 = e1.step(e1.initial_state(), [m2b], 150)
+    assert (m1.z == 2).any() and m1.s[2] == 200
+    released = e0.release_agent(s0, 2)
+    assert released.s[2] == 101
+    unmasked, _ = e0.step(released, [m1], 300)
+    assert (unmasked.z == 2).any()  # the relayed claim brings the departed winner back
+    masked, _ = e0.step(released, [m1], 300, departed=frozenset({2}))
+    assert not (masked.z == 2).any()
+    direct, _ = e0.step(masked, [m2b], 301, departed=frozenset({2}))
+    assert not (direct.z == 2).any() and direct.s[2] == masked.s[2]
+
+
+def test_release_own_drops_the_bundle_and_rebids_with_newer_stamps():
+    """Proves ``release_own``: the agent's claims, bundle and path are gone at once (its state
+    then holds no task it claims), needs_build is set, and the next step re-bids from the current
+    view with a stamp newer than any of its earlier life, so the others, who released it, hear it."""
+    p, e0, e1 = two_engines("H2")
+    s0, m0 = e0.step(e0.initial_state(), [], 1000)
+    assert s0.bundle
+    own = e0.release_own(s0)
+    assert own.bundle == () and own.path == () and own.needs_build and not (own.z == 0).any()
+    np.testing.assert_array_equal(own.s, s0.s)
+    rebid, m = e0.step(own, [], 5000)
+    assert rebid.bundle and m.s[0] == 5000
+    other, _ = e1.step(e1.release_agent(e1.step(e1.initial_state(), [m0], 1000)[0], 0), [m], 5001)
+    assert set(np.flatnonzero(other.z == 0)) == set(rebid.bundle)
 
 
 def test_base_path_and_allowed_mask():
@@ -101,5 +164,5 @@ def test_step_after_release_reauctions_without_messages():
     assert freed
     quiet, _ = e1.step(s1, [], 2)
     assert not quiet.bundle  # nothing changed: nothing to rebuild
-    after, _ = e1.step(e1.release_agent(quiet, 0, now=3), [], 3)
+    after, _ = e1.step(e1.release_agent(quiet, 0), [], 3)
     assert freed == set(after.bundle)  # loose: no budget, so agent 1 takes every freed task
