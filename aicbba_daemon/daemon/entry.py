@@ -4,12 +4,19 @@ The same flags as ``aicbba agent`` (zenoh's ``-m -e -l -c --no-multicast-scoutin
 ``--id --swarm --settings``, the fault overrides, ``--once`` and ``--verbose``), parsed with
 argparse so a spawned agent does not load Typer and Rich: the orchestrator spawns 50 of them on
 two cores and each must stay well under 60 MB resident. Both parsers end in :func:`run_agent`.
+
+``--exit-with-parent PID`` (given by ``swarm run`` to the agents it spawns, not by hand) makes the
+agent die with its orchestrator however that dies: Linux's parent-death signal (SIGKILL, which
+also ends a SIGSTOPped agent), and a watchdog thread that stops the agent once its parent is no
+longer ``PID`` (covering the moment before the signal was armed, and systems without prctl).
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import logging
+import os
 import signal
 import sys
 import threading
@@ -18,6 +25,8 @@ from typing import Any, Sequence
 from .config import AgentConfig, load_agent_settings, merge_agent_config
 
 EXIT_BAD_INPUT = 2
+PR_SET_PDEATHSIG = 1
+WATCHDOG_S = 0.5
 
 
 def parser() -> argparse.ArgumentParser:
@@ -37,7 +46,26 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int)
     p.add_argument("--once", action="store_true")
     p.add_argument("-v", "--verbose", action="store_true")
+    p.add_argument("--exit-with-parent", type=int, metavar="PID", help=argparse.SUPPRESS)
     return p
+
+
+def exit_with_parent(parent: int) -> None:
+    """Die when process ``parent`` (our parent at spawn) dies: the parent-death signal, plus a
+    watchdog thread for the window before it was armed and for systems without prctl."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the watchdog alone
+        pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watchdog() -> None:
+        while os.getppid() == parent:
+            threading.Event().wait(WATCHDOG_S)
+        os._exit(1)  # the orchestrator is gone: nothing will ever stop or read this agent
+
+    threading.Thread(target=watchdog, name="exit-with-parent", daemon=True).start()
 
 
 def flags_dict(ns: Any) -> dict[str, Any]:
@@ -82,6 +110,8 @@ def run_agent(conf: AgentConfig) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, run the agent; bad input is one line on stderr and exit code 2."""
     ns = parser().parse_args(argv)
+    if ns.exit_with_parent is not None:
+        exit_with_parent(ns.exit_with_parent)
     try:
         conf = build_config(ns)
     except ValueError as exc:

@@ -1,10 +1,18 @@
-"""The orchestrator's view of a swarm: liveliness tokens, status reports, global convergence.
+"""The orchestrator's view of a swarm: liveliness tokens, verified status reports, agreement.
 
-Global convergence: every live agent (token present, heartbeat fresh) has reported, for the
-current mission, ``settled``, the same set of live agents as the monitor sees (so a departure is
-only converged once every survivor has released the departed agent), and the same digest as
-every live agent it can reach (one digest per connected component of the live communication
-graph: a single one unless the topology is, or a departure made it, disconnected).
+Nothing an agent says is taken on its word. A status is accepted only when it decodes, its key
+names its sender, its (y, z) hash to its digest, its path holds exactly the tasks its z gives
+it, and that path is feasible; anything else is counted per agent and kind
+(:attr:`SwarmMonitor.suspicious`). An agent is **live** while its liveliness token is present
+and its statuses keep arriving within ``dead_ms``; **silent** when its token is present but its
+heartbeats stopped; **departed** when its token vanished.
+
+Agreement is judged per component of the live agents' hearing graph: an edge joins two live
+agents that each list the other among the agents they hear (``live`` in their statuses) and
+that the topology lets talk. A component has agreed when every member reported, for the current
+mission, ``settled`` and the same digest, and hears at least its component and nobody the
+monitor considers gone (so a departure is agreed only once every survivor released it). The
+swarm has converged when one component holds every live agent and it has agreed.
 """
 
 from __future__ import annotations
@@ -15,11 +23,19 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Callable
 
+import msgpack
+
 from ..core.model import Scenario
+from ..core.scoring import path_problems
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
-from ..transport.wire import Mission, Status, WireError, decode_status
+from ..transport.wire import MAX_MESSAGE_BYTES, Mission, Status, WireError, decode_status
 from .membership import Membership
+
+#: Statuses accepted per agent key and second (bursts up to :data:`STATUS_BURST`); the rest are
+#: counted as ``rate_limited_status`` and not decoded. Agents send one per period plus changes.
+STATUS_RATE = 200.0
+STATUS_BURST = 100.0
 
 
 @dataclass
@@ -34,27 +50,63 @@ class Snapshot:
     converged_at: float | None = None
     statuses: dict[int, tuple[Status, float]] = field(default_factory=dict)
     groups: list[list[int]] = field(default_factory=list)
+    agreed: bool = False
+    silent: set[int] = field(default_factory=set)
+    departed: set[int] = field(default_factory=set)
+    state_key: tuple | None = None
 
 
-def live_components(live: set[int], neighbors: list[list[int]] | None) -> list[list[int]]:
+def live_components(live: set[int], neighbors: list[list[int]] | None,
+                    hears: dict[int, set[int]] | None = None) -> list[list[int]]:
     """The connected components of the live agents' communication graph (all one when full).
 
-    Agents that cannot hear each other, even through others, cannot agree: convergence is judged
-    per component (a departure can split a line or a star).
+    Two live agents are joined when the topology (``neighbors``, None = everyone) lets them talk
+    and, when ``hears`` is given, each hears the other. Agents that cannot hear each other, even
+    through others, cannot agree: agreement is judged per component.
     """
-    if neighbors is None:
-        return [sorted(live)] if live else []
+    def linked(i: int, j: int) -> bool:
+        if neighbors is not None and j not in neighbors[i]:
+            return False
+        return hears is None or (j in hears.get(i, ()) and i in hears.get(j, ()))
+
     todo, out = set(live), []
     while todo:
         stack, comp = [todo.pop()], []
         while stack:
             i = stack.pop()
             comp.append(i)
-            nxt = [j for j in neighbors[i] if j in todo]
+            nxt = [j for j in todo if linked(i, j)]
             todo.difference_update(nxt)
             stack.extend(nxt)
         out.append(sorted(comp))
     return sorted(out)
+
+
+def peek_mission(payload: bytes) -> str | None:
+    """The ``mission`` field of a message, if it has one (for telling stale from foreign)."""
+    if len(payload) > MAX_MESSAGE_BYTES:
+        return None
+    try:
+        obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception:
+        return None
+    mission = obj.get("mission") if isinstance(obj, dict) else None
+    return mission if isinstance(mission, str) else None
+
+
+class _Bucket:
+    """A token bucket: ``rate`` per second, ``burst`` at most."""
+
+    def __init__(self, rate: float, burst: float, now: float) -> None:
+        self.rate, self.burst, self.level, self.t = rate, burst, burst, now
+
+    def take(self, now: float) -> bool:
+        self.level = min(self.burst, self.level + (now - self.t) * self.rate)
+        self.t = now
+        if self.level < 1.0:
+            return False
+        self.level -= 1.0
+        return True
 
 
 class SwarmMonitor:
@@ -72,9 +124,20 @@ class SwarmMonitor:
         self.members = Membership(0, 1e12, since=clock())
         self.statuses: dict[int, tuple[Status, float]] = {}
         self.history: dict[int, Status] = {}
-        self.invalid = 0
+        self.suspicious: Counter[str] = Counter()
+        self.past_missions: set[str] = set()
+        self.buckets: dict[str, _Bucket] = {}
         transport.watch_tokens(keys.alive(), self._on_token)
         transport.subscribe(keys.status(), self._on_status)
+
+    @property
+    def invalid(self) -> int:
+        """Statuses refused for any reason (every kind counted in :attr:`suspicious`)."""
+        return sum(self.suspicious.values())
+
+    def suspicious_of(self, kind: str) -> int:
+        """How many statuses were refused as ``kind`` (any agent key)."""
+        return sum(n for k, n in self.suspicious.items() if k.startswith(kind + ":"))
 
     def _on_token(self, key: str, alive: bool) -> None:
         aid = SwarmKeys.last_chunk(key)
@@ -83,24 +146,55 @@ class SwarmMonitor:
             (self.tokens.add if alive else self.tokens.discard)(aid)
             self.token_events.append((now, aid, alive))
             if self.scn is not None and aid in self.scn.agent_index:
-                self.members.set_token(self.scn.agent_index[aid], alive, now)
+                i = self.scn.agent_index[aid]
+                self.members.set_token(i, alive, now)
+                if not alive:  # departed: its last status is obsolete, a restarted process reports anew
+                    self.statuses.pop(i, None)
+
+    def _count(self, kind: str, key: str) -> None:
+        self.suspicious[f"{kind}:{SwarmKeys.last_chunk(key)[:64]}"] += 1
 
     def _on_status(self, key: str, payload: bytes) -> None:
+        now = self.clock()
         with self.lock:
             scn, mission = self.scn, self.mission
             if scn is None or mission is None:
                 return
+            bucket = self.buckets.get(key)
+            if bucket is None:
+                if len(self.buckets) > 4 * len(self.agent_ids) + 64:  # a key flood: no unbounded table
+                    self._count("rate_limited_status", key)
+                    return
+                bucket = self.buckets[key] = _Bucket(STATUS_RATE, STATUS_BURST, now)
+            if not bucket.take(now):
+                self._count("rate_limited_status", key)
+                return
             try:
                 st = decode_status(payload, mission=mission.mission_id, n_agents=scn.n_agents, n_tasks=scn.n_tasks)
-                if st.agent != SwarmKeys.last_chunk(key) or scn.agent_index.get(st.agent) != st.index:
-                    raise WireError("agent: status sender does not match its key")
-            except WireError:
-                self.invalid += 1
+            except WireError as exc:
+                self._refused(key, payload, str(exc))
                 return
-            now = self.clock()
+            if st.agent != SwarmKeys.last_chunk(key) or scn.agent_index.get(st.agent) != st.index:
+                self._count("forged_sender", key)
+                return
+            if path_problems(scn.problem, st.index, st.path):
+                self._count("rejected_path", key)
+                return
+            prev = self.statuses.get(st.index)
+            if prev is not None and st.rounds < prev[0].rounds:
+                self._count("status_regression", key)  # rounds went back: two senders claim this agent
             self.statuses[st.index] = (st, now)
             self.history[st.index] = st
             self.members.beat(st.index, now)
+
+    def _refused(self, key: str, payload: bytes, reason: str) -> None:
+        if reason.startswith("mission:"):
+            mid = peek_mission(payload)
+            self._count("stale_mission" if mid in self.past_missions else "foreign_mission", key)
+        elif reason.startswith(("path:", "digest:", "z:", "y:")):
+            self._count("rejected_path", key)  # a path or state that contradicts its own winners
+        else:
+            self._count("invalid_status", key)
 
     def alive_ids(self) -> set[str]:
         """The agent ids whose liveliness token is present."""
@@ -110,9 +204,12 @@ class SwarmMonitor:
     def begin(self, scn: Scenario, mission: Mission) -> None:
         """Start watching ``mission`` (statuses of older missions are ignored from now on)."""
         with self.lock:
+            if self.mission is not None:
+                self.past_missions.add(self.mission.mission_id)
             self.scn, self.mission = scn, mission
             self.statuses.clear()
             self.history.clear()
+            self.suspicious.clear()
             now = self.clock()
             self.members = Membership(scn.n_agents, mission.dead_ms / 1000.0, since=now)
             for aid in self.tokens:
@@ -132,17 +229,30 @@ class SwarmMonitor:
                 self.statuses.pop(self.scn.agent_index[aid], None)
 
     def snapshot(self) -> Snapshot:
-        """The current live set, how many reported and settled, and whether the swarm converged."""
+        """The live, silent and departed agents, the components and whether they agreed."""
         with self.lock:
             now = self.clock()
             self.members.sweep(now)
             live = set(self.members.live)
+            n = self.scn.n_agents if self.scn is not None else 0
+            silent = {i for i in range(n) if self.members.token[i] and i not in live}
+            departed = {i for i in range(n) if not self.members.token[i]}
             sts = {i: self.statuses[i] for i in live if i in self.statuses}
-            digests = Counter(st.digest for st, _ in sts.values())
-            settled = sum(st.settled for st, _ in sts.values())
-            groups = live_components(live, self.mission.fault.get("neighbors") if self.mission else None)
-            agreed = all(len({sts[i][0].digest for i in g if i in sts}) == 1 for g in groups)
-            ok = (bool(live) and len(sts) == len(live) and settled == len(live) and agreed
-                  and all(set(st.live) == live for st, _ in sts.values()))
-            at = max(t - st.quiet_ms / 1000.0 for st, t in sts.values()) if ok else None
-            return Snapshot(live, len(sts), settled, len(digests), ok, at, dict(self.statuses), groups)
+            hears = {i: set(st.live) for i, (st, _) in sts.items()}
+            nbrs = self.mission.fault.get("neighbors") if self.mission else None
+            groups = live_components(live, nbrs, hears)
+            agreed = bool(live) and all(self._agreed(g, sts, live) for g in groups)
+            converged = agreed and len(groups) == 1
+            at = max(t - st.quiet_ms / 1000.0 for st, t in sts.values()) if agreed else None
+            key = tuple((tuple(g), sts[g[0]][0].digest) for g in groups) if agreed else None
+            return Snapshot(live, len(sts), sum(st.settled for st, _ in sts.values()),
+                            len({st.digest for st, _ in sts.values()}), converged, at, dict(self.statuses), groups,
+                            agreed, silent, departed, key)
+
+    @staticmethod
+    def _agreed(group: list[int], sts: dict[int, tuple[Status, float]], live: set[int]) -> bool:
+        if not all(i in sts and sts[i][0].settled for i in group):
+            return False
+        if len({sts[i][0].digest for i in group}) != 1:
+            return False
+        return all(set(group) <= set(sts[i][0].live) <= live for i in group)

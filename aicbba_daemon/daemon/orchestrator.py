@@ -1,10 +1,13 @@
-"""``swarm run``: router, agent processes, mission, convergence, assignment, clean shutdown.
+"""``swarm run``: router, agent processes, mission, agreement, verdict, assignment, clean shutdown.
 
-The orchestrator embeds a router on a free loopback port (or joins ``--connect`` routers), spawns
-one OS process per agent, waits until all are alive, publishes the mission (and serves it to late
-joiners), applies the kill/restart schedule, detects global convergence with a
-:class:`~.monitor.SwarmMonitor`, publishes the final assignment and stops every process it
-started: on success, on timeout and on Ctrl-C.
+The orchestrator embeds a router on a free loopback port (or joins routers with zenoh's flags),
+spawns one OS process per agent (each exits when the orchestrator dies, however it dies), waits
+until all are alive, publishes the mission (and serves it to late joiners), applies the process
+schedule (kill, restart, hang, resume), watches agreement with a :class:`~.monitor.SwarmMonitor`,
+and publishes the assignment derived from the agreed state with its verdict. A state agreed only
+per component or with silent agents must hold for ``dead_ms`` before it is published; while
+agents stay silent the orchestrator lingers and publishes a superseding revision when the swarm
+agrees again. It stops every process it started: on success, on timeout and on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -21,11 +24,13 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..core.model import Scenario
+from ..core.verdict import exit_code
 from ..transport.keys import SwarmKeys, check_chunk
 from ..transport.topology import adjacency
 from ..transport.wire import Mission, encode_assignment, encode_mission
 from ..transport.zenoh_transport import ZenohOptions, ZenohTransport
 from .config import SwarmOptions
+from .faultplan import mission_schedule, skew_list
 from .monitor import Snapshot, SwarmMonitor
 from .report import collect_result
 from .router import loopback_router
@@ -37,15 +42,24 @@ POLL_S = 0.005
 class AgentProcesses:
     """The agent processes of one run, each ``python -m aicbba_daemon.daemon.entry --id ID ...``; all reaped."""
 
-    def __init__(self, endpoint: str, swarm: str, *, verbose: bool = False) -> None:
-        self.endpoint, self.swarm, self.verbose = endpoint, swarm, verbose
+    def __init__(self, endpoint: str, swarm: str, *, verbose: bool = False,
+                 zenoh: ZenohOptions | None = None) -> None:
+        self.endpoint, self.swarm, self.verbose, self.zenoh = endpoint, swarm, verbose, zenoh
         self.procs: dict[str, subprocess.Popen] = {}
         self.logdir = tempfile.TemporaryDirectory(prefix="aicbba-swarm-")
         self.env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
 
     def command(self, aid: str) -> list[str]:
+        """The agent's command line: it exits when this process dies (``--exit-with-parent``)."""
         cmd = [sys.executable, "-m", "aicbba_daemon.daemon.entry", "--id", aid, "--swarm", self.swarm,
-               "-m", "client", "-e", self.endpoint, "--no-multicast-scouting"]
+               "--exit-with-parent", str(os.getpid())]
+        z = self.zenoh
+        if z is None:
+            cmd += ["-m", "client", "-e", self.endpoint, "--no-multicast-scouting"]
+        else:  # the orchestrator's own zenoh flags: the agents join the same routers
+            cmd += ["-m", z.mode or "client", *[a for e in z.connect for a in ("-e", e)],
+                    *(["-c", z.config] if z.config else []), *(["--no-multicast-scouting"] if z.no_multicast_scouting
+                                                              else []), *[a for c in z.cfg for a in ("--cfg", c)]]
         return cmd + (["--verbose"] if self.verbose else [])
 
     def spawn(self, aid: str) -> subprocess.Popen:
@@ -96,9 +110,16 @@ class AgentProcesses:
 
 
 def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
-    """The mission of ``scn`` under ``opts``, with the topology as neighbour lists."""
+    """The mission of ``scn`` under ``opts``: the topology as neighbour lists, the network
+    schedule (partitions, heals, drop and latency changes) and the clock skews."""
     adj = adjacency(opts.topology, scn.n_agents, scn.problem.start)
     fault = {**opts.fault, "neighbors": [sorted(int(j) for j in row.nonzero()[0]) for row in adj]}
+    schedule = mission_schedule(scn.agent_index, opts.partitions, opts.heals, opts.net_events)
+    if schedule:
+        fault["schedule"] = schedule
+    skew = skew_list(scn.agent_ids, opts.clock_skew)
+    if skew is not None:
+        fault["clock_skew_ms"] = skew
     mission_id = f"{scn.name[:40]}-{secrets.token_hex(4)}"
     heuristic = "auto" if opts.algorithm == "ai-cbba" else opts.heuristic
     settle, period, dead = opts.timing(scn.n_agents)
@@ -117,6 +138,13 @@ class RunState:
     awaiting: dict[str, float] = field(default_factory=dict)  # restarted/resumed agent -> since when
     snapshot: Snapshot | None = None
     interrupted: bool = False
+    revision: int = -1  # of the last published assignment (-1: none yet)
+    revisions: list[dict[str, Any]] = field(default_factory=list)
+    published_key: tuple | None = None
+    last_result: dict[str, Any] | None = None
+    net_until: float = 0.0  # seconds after the mission when its last network event is due
+    degraded_since: float | None = None  # when the current partial agreement began
+    degraded_key: tuple | None = None
 
 
 def wait_alive(monitor: SwarmMonitor, ids: set[str], timeout_s: float, procs: AgentProcesses | None) -> None:
@@ -133,9 +161,27 @@ def wait_alive(monitor: SwarmMonitor, ids: set[str], timeout_s: float, procs: Ag
         time.sleep(POLL_S)
 
 
+Publish = Callable[[Snapshot], None]
+
+
+def _final(snap: Snapshot, run: RunState, now: float, hold_s: float) -> bool:
+    """Whether ``snap`` may be published: converged, or agreed per component / with silent
+    agents continuously for ``hold_s`` (a transient split or a slow release is not a verdict)."""
+    if not snap.agreed or snap.state_key != run.degraded_key:
+        run.degraded_since, run.degraded_key = None, snap.state_key
+    if not snap.agreed:
+        return False
+    if snap.converged and not snap.silent:
+        return True
+    if run.degraded_since is None:
+        run.degraded_since = now
+    return now - run.degraded_since >= hold_s
+
+
 def watch(monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState, opts: SwarmOptions,
-          on_tick: Callable[[RunState], None] | None = None) -> bool:
-    """Apply the kill/restart schedule until the swarm converges or the timeout passes."""
+          on_tick: Callable[[RunState], None] | None = None, hold_s: float = 1.5) -> bool:
+    """Apply the process schedule until the swarm agrees (or agrees per component, or with
+    silent agents, for ``hold_s``) with nothing left to happen; False at the timeout."""
     schedule = opts.schedule
     while True:
         now = time.monotonic()
@@ -146,11 +192,25 @@ def watch(monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState, op
         run.snapshot = snap = monitor.snapshot()
         if on_tick is not None:
             on_tick(run)
-        if snap.converged and not schedule and not run.awaiting:
+        pending = bool(schedule) or bool(run.awaiting) or now - run.t_publish < run.net_until
+        if _final(snap, run, now, hold_s) and not pending:
             return True
         if now - run.t_publish > opts.timeout_s:
             return False
         time.sleep(POLL_S)
+
+
+def linger(monitor: SwarmMonitor, run: RunState, publish: Publish, until: float, hold_s: float) -> None:
+    """While agents are silent (until ``until``): publish a superseding revision whenever the
+    swarm settles on another agreed state; stop once nobody is silent and that state is out."""
+    while time.monotonic() < until:
+        now = time.monotonic()
+        run.snapshot = snap = monitor.snapshot()
+        if _final(snap, run, now, hold_s) and snap.state_key != run.published_key:
+            publish(snap)
+        if not snap.silent and snap.state_key == run.published_key:
+            return
+        time.sleep(POLL_S * 4)
 
 
 def _apply(what: str, aid: str, monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState,
@@ -206,7 +266,10 @@ class Swarm:
 
     def _start(self) -> None:
         opts = self.opts
-        if opts.connect:
+        if opts.zenoh is not None:
+            self.transport = ZenohTransport.open(opts.zenoh, default_mode="client")
+            endpoint = (opts.zenoh.connect or ("",))[0]
+        elif opts.connect:
             self.transport = ZenohTransport.open(ZenohOptions(mode="client", connect=opts.connect,
                                                               no_multicast_scouting=True))
             endpoint = opts.connect[0]
@@ -216,7 +279,7 @@ class Swarm:
         self.transport.serve(self.keys.mission, lambda: self.payload)
         self.t_spawn = time.monotonic()
         if opts.spawn:
-            self.procs = AgentProcesses(endpoint, self.keys.swarm, verbose=opts.verbose)
+            self.procs = AgentProcesses(endpoint, self.keys.swarm, verbose=opts.verbose, zenoh=opts.zenoh)
             for aid in self.agent_ids:
                 self.procs.spawn(aid)
         wait_alive(self.monitor, set(self.agent_ids), opts.startup_timeout_s, self.procs)
@@ -235,7 +298,8 @@ class Swarm:
 
     def run(self, scn: Scenario, opts: SwarmOptions | None = None,
             on_tick: Callable[[RunState], None] | None = None) -> tuple[dict[str, Any], int]:
-        """Publish a mission of ``scn`` and watch it: the result document and the exit code (0, 1, 130)."""
+        """Publish a mission of ``scn`` and watch it: the last published result and its exit code
+        (CONTRACT section 5: 0, 1, 3 or 130)."""
         opts = opts or self.opts
         missing = set(scn.agent_ids) - set(self.agent_ids)
         if missing:
@@ -248,26 +312,53 @@ class Swarm:
         mission = make_mission(scn, opts)
         self.payload = encode_mission(mission)
         self.monitor.begin(scn, mission)
-        run = RunState(t_spawn=self.t_spawn, t_alive=self.t_alive, t_publish=time.monotonic())
+        run = RunState(t_spawn=self.t_spawn, t_alive=self.t_alive, t_publish=time.monotonic(),
+                       net_until=max((e["at_s"] for e in mission.fault.get("schedule", ())), default=0.0))
+        hold_s = mission.dead_ms / 1000.0
+        publish = self._publisher(scn, opts, mission.mission_id, run, predictions)
         self.transport.put(self.keys.mission, self.payload)
         try:
-            converged = watch(self.monitor, self.procs, run, opts, on_tick)
+            converged = watch(self.monitor, self.procs, run, opts, on_tick, hold_s)
+            snap = run.snapshot or self.monitor.snapshot()
+            if not converged or snap.state_key != run.published_key:
+                publish(snap, converged)
+            assert run.last_result is not None
+            if run.last_result["verdict"]["silent"]:
+                wait = 2 * hold_s if opts.linger_s is None else opts.linger_s
+                linger(self.monitor, run, publish, time.monotonic() + wait, hold_s)
         except KeyboardInterrupt:
-            converged, run.interrupted = False, True
-        result = collect_result(scn, opts, self.monitor, run, converged, time.monotonic())
-        if predictions is not None:
-            result["predictions"] = predictions
-        if not converged and self.procs is not None:
-            for aid, row in result["metrics"]["per_agent"].items():
-                if not row.get("reported"):
-                    row["log"] = self.procs.log_tail(aid, 2)
-        self.transport.put(self.keys.assignment, encode_assignment(mission.mission_id, result))
-        return result, 0 if converged else (130 if run.interrupted else 1)
+            run.interrupted = True
+            publish(run.snapshot or self.monitor.snapshot(), False)
+        result = run.last_result
+        assert result is not None
+        return result, exit_code(result)
+
+    def _publisher(self, scn: Scenario, opts: SwarmOptions, mission_id: str, run: RunState,
+                   predictions: dict[str, float] | None) -> Callable[..., None]:
+        """A function that publishes the assignment of a snapshot as the next revision."""
+        def publish(snap: Snapshot, converged: bool = True) -> None:
+            run.snapshot, run.revision = snap, run.revision + 1
+            result = collect_result(scn, opts, self.monitor, run, converged, time.monotonic())
+            v = result["verdict"]
+            run.revisions.append({"revision": run.revision, "t_s": round(time.monotonic() - run.t_publish, 4),
+                                  "ok": v["ok"], "exit_code": v["exit_code"], "reasons": v["reasons"]})
+            result["metrics"]["revisions"] = list(run.revisions)
+            if predictions is not None:
+                result["predictions"] = predictions
+            if not v["ok"] and self.procs is not None:
+                for aid, row in result["metrics"]["per_agent"].items():
+                    if not row.get("reported"):
+                        row["log"] = self.procs.log_tail(aid, 2)
+            assert self.transport is not None
+            self.transport.put(self.keys.assignment, encode_assignment(mission_id, result))
+            run.published_key, run.last_result = snap.state_key, result
+
+        return publish
 
 
 def run_swarm(scn: Scenario, opts: SwarmOptions,
               on_tick: Callable[[RunState], None] | None = None) -> tuple[dict[str, Any], int]:
-    """One swarm run of ``scn`` (start, one mission, stop): the result and the exit code (0, 1, 130)."""
+    """One swarm run of ``scn`` (start, one mission, stop): the result and the exit code (0, 1, 3, 130)."""
     for _, _, aid in opts.schedule:
         if aid not in scn.agent_index:
             raise ValueError(f"kill: unknown agent '{aid}'")
