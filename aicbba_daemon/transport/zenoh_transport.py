@@ -2,7 +2,9 @@
 
 Configuration follows the precedence of zenoh's programs: the ``-c`` config file first, then the
 flags (``-m``, ``-e``, ``-l``, ``--no-multicast-scouting``), then each ``--cfg KEY:VALUE``
-(VALUE is JSON5). A client waits for its router (``connect/timeout_ms`` and a fast
+(VALUE is JSON5). Relative file paths inside a config file (certificates, keys, the user/password
+dictionary) resolve against the config file's folder, so ``aicbba router -c DIR/router.json5``
+works from any working directory (``$ZENOH_CONFIG`` is not read: pass ``-c``). A client waits for its router (``connect/timeout_ms`` and a fast
 ``connect/retry``) unless the config file or ``--cfg`` says otherwise; without a config file
 zenoh's shared-memory transport is off (``--cfg transport/shared_memory/enabled:true`` to enable).
 """
@@ -10,6 +12,7 @@ zenoh's shared-memory transport is off (``--cfg transport/shared_memory/enabled:
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -25,6 +28,18 @@ DEFAULT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_
 #: Defaults of our own when no config file is given: zenoh's shared-memory transport is off (its
 #: 16 MB pool per process would be a third of an agent's memory, and bids are a few KB).
 DEFAULTS_WITHOUT_FILE = {"transport/shared_memory/enabled": False}
+#: Config keys that hold file paths (zenoh 1.x); relative ones resolve against the file's folder.
+PATH_KEYS = (
+    "transport/auth/usrpwd/dictionary_file",
+    "transport/auth/pubkey/public_key_file",
+    "transport/auth/pubkey/private_key_file",
+    "transport/auth/pubkey/known_keys_file",
+    "transport/link/tls/root_ca_certificate",
+    "transport/link/tls/listen_private_key",
+    "transport/link/tls/listen_certificate",
+    "transport/link/tls/connect_private_key",
+    "transport/link/tls/connect_certificate",
+)
 
 
 @dataclass(frozen=True)
@@ -60,24 +75,43 @@ def _insert(conf: zenoh.Config, key: str, value: Any, field: str, *, raw: bool =
         raise ValueError(f"{field}: cannot set '{key}' ({exc})") from None
 
 
+def _unset(conf: "zenoh.Config", key: str) -> bool:
+    """Whether ``key`` is unset (zenoh's ``get_json`` gives the text ``null`` for an unset key)."""
+    value = conf.get_json(key)
+    return value is None or value == "null"
+
+
+def resolve_paths(conf: "zenoh.Config", folder: str) -> None:
+    """Rewrite the relative paths of :data:`PATH_KEYS` in ``conf`` to absolute ones under ``folder``."""
+    for key in PATH_KEYS:
+        try:
+            value = json.loads(conf.get_json(key))
+        except Exception:  # a key this zenoh version does not know
+            continue
+        if isinstance(value, str) and value and not os.path.isabs(value):
+            _insert(conf, key, os.path.normpath(os.path.join(folder, value)), "config")
+
+
 def build_config(opts: ZenohOptions, default_mode: str = "client") -> "zenoh.Config":
     """The session config: file, then flags, then ``--cfg`` (zenoh's precedence)."""
     import zenoh  # imported when a session is built, so that ``aicbba --help`` stays light
 
-    if opts.config:
+    path = opts.config
+    if path:
         try:
-            conf = zenoh.Config.from_file(opts.config)
+            conf = zenoh.Config.from_file(path)
         except Exception as exc:
-            raise ValueError(f"config: cannot load '{opts.config}' ({exc})") from None
+            raise ValueError(f"config: cannot load '{path}' ({exc})") from None
+        resolve_paths(conf, os.path.dirname(os.path.abspath(path)))
     else:
         conf = zenoh.Config()
         for key, value in DEFAULTS_WITHOUT_FILE.items():
             _insert(conf, key, value, "config")
-    if opts.mode or not opts.config or conf.get_json("mode") is None:
+    if opts.mode or not path or _unset(conf, "mode"):
         _insert(conf, "mode", opts.mode or default_mode, "mode")
-    if conf.get_json("connect/timeout_ms") is None:
+    if _unset(conf, "connect/timeout_ms"):
         _insert(conf, "connect/timeout_ms", DEFAULT_CONNECT_TIMEOUT_MS, "connect")
-    if conf.get_json("connect/retry") is None:
+    if _unset(conf, "connect/retry"):
         _insert(conf, "connect/retry", DEFAULT_RETRY, "connect")
     if opts.connect:
         _insert(conf, "connect/endpoints", list(opts.connect), "connect")

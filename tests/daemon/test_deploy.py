@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-import shutil
+import json
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -11,7 +14,7 @@ import zenoh
 
 from aicbba_daemon.daemon import entry
 from aicbba_daemon.daemon.router import free_port
-from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
+from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport, build_config
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 
@@ -36,19 +39,78 @@ def test_zenoh_samples_load(name):
 
 @pytest.mark.zenoh
 def test_usrpwd_sample_admits_the_right_password_only(tmp_path, monkeypatch):
-    """Router and agent samples on loopback: the listed password connects, a wrong one is refused."""
-    for f in (DEPLOY / "zenoh").iterdir():
-        shutil.copy(f, tmp_path)
+    """Router and agent samples on loopback, run from another folder (the dictionary file resolves
+    against the config file's folder): the listed password connects, a wrong one is refused."""
     monkeypatch.chdir(tmp_path)
     ep = f"tcp/127.0.0.1:{free_port()}"
-    router = ZenohTransport.open(ZenohOptions(config="router-usrpwd.json5", listen=(ep,)), default_mode="router")
+    router = ZenohTransport.open(ZenohOptions(config=str(DEPLOY / "zenoh" / "router-usrpwd.json5"), listen=(ep,)),
+                                 default_mode="router")
+    agent_conf = str(DEPLOY / "zenoh" / "agent-usrpwd.json5")
     try:
-        ok = ZenohTransport.open(ZenohOptions(config="agent-usrpwd.json5", connect=(ep,),
-                                              cfg=("connect/timeout_ms:3000",)))
+        ok = ZenohTransport.open(ZenohOptions(config=agent_conf, connect=(ep,), cfg=("connect/timeout_ms:3000",)))
         assert ok.session.info.routers_zid()
         ok.close()
         with pytest.raises(ConnectionError):
-            ZenohTransport.open(ZenohOptions(config="agent-usrpwd.json5", connect=(ep,),
+            ZenohTransport.open(ZenohOptions(config=agent_conf, connect=(ep,),
                                              cfg=("connect/timeout_ms:1000", 'transport/auth/usrpwd/password:"wrong"')))
     finally:
         router.close()
+
+
+def test_relative_paths_resolve_against_the_config_folder(tmp_path, monkeypatch):
+    """Every relative file path of a config is made absolute under the file's folder; absolute
+    ones, and paths given by --cfg, stay as they are."""
+    conf_dir = tmp_path / "conf"
+    conf_dir.mkdir()
+    (conf_dir / "c.json5").write_text("""{ transport: { auth: { usrpwd: { dictionary_file: "creds.txt" } },
+        link: { tls: { root_ca_certificate: "sub/ca.pem", connect_certificate: "/abs/a.pem" } } } }""")
+    monkeypatch.chdir(tmp_path)
+    conf = build_config(ZenohOptions(config="conf/c.json5"))
+    get = lambda key: json.loads(conf.get_json(key))  # noqa: E731
+    assert get("transport/auth/usrpwd/dictionary_file") == str(conf_dir / "creds.txt")
+    assert get("transport/link/tls/root_ca_certificate") == str(conf_dir / "sub" / "ca.pem")
+    assert get("transport/link/tls/connect_certificate") == "/abs/a.pem"
+    conf = build_config(ZenohOptions(config="conf/c.json5", cfg=('transport/link/tls/root_ca_certificate:"x.pem"',)))
+    assert get("transport/link/tls/root_ca_certificate") == "x.pem"
+
+
+def test_flags_override_the_file_and_cfg_overrides_flags(tmp_path):
+    """zenoh's precedence: file, then -m/-e/-l/--no-multicast-scouting, then --cfg."""
+    f = tmp_path / "z.json5"
+    f.write_text("""{ mode: "peer", connect: { endpoints: ["tcp/10.0.0.1:7447"] },
+        listen: { endpoints: ["tcp/10.0.0.1:7448"] }, scouting: { multicast: { enabled: true } } }""")
+    get = lambda conf, key: json.loads(conf.get_json(key))  # noqa: E731
+    plain = build_config(ZenohOptions(config=str(f)))
+    assert get(plain, "mode") == "peer" and get(plain, "connect/endpoints") == ["tcp/10.0.0.1:7447"]
+    assert get(plain, "scouting/multicast/enabled") is True
+    flagged = build_config(ZenohOptions(config=str(f), mode="client", connect=("tcp/127.0.0.1:1",),
+                                        listen=("tcp/127.0.0.1:2",), no_multicast_scouting=True,
+                                        cfg=('connect/endpoints:["tcp/127.0.0.1:3"]',)))
+    assert get(flagged, "mode") == "client" and get(flagged, "listen/endpoints") == ["tcp/127.0.0.1:2"]
+    assert get(flagged, "connect/endpoints") == ["tcp/127.0.0.1:3"]
+    assert get(flagged, "scouting/multicast/enabled") is False
+    assert get(flagged, "connect/timeout_ms") == 10_000  # our client default, when neither sets it
+
+
+@pytest.mark.zenoh
+def test_router_command_loads_the_usrpwd_sample_from_the_repository_root(tmp_path):
+    """``aicbba router -c deploy/zenoh/router-usrpwd.json5`` from the repository root stays up (it
+    used to exit 1: credentials.txt was looked up in the working directory)."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen([sys.executable, "-m", "cli.main", "router", "-c", "deploy/zenoh/router-usrpwd.json5",
+                             "-l", ep], cwd=DEPLOY.parent, stderr=subprocess.PIPE, text=True)
+    try:
+        client = None
+        deadline = time.monotonic() + 20
+        while client is None and proc.poll() is None and time.monotonic() < deadline:
+            try:
+                client = ZenohTransport.open(ZenohOptions(config=str(DEPLOY / "zenoh" / "agent-usrpwd.json5"),
+                                                          connect=(ep,), cfg=("connect/timeout_ms:1000",)))
+            except ConnectionError:
+                time.sleep(0.2)
+        assert proc.poll() is None, proc.stderr.read()
+        assert client is not None and client.session.info.routers_zid()
+        client.close()
+    finally:
+        proc.terminate()
+        assert proc.wait(timeout=10) == 0

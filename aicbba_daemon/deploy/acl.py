@@ -1,0 +1,91 @@
+"""The router's ``access_control`` block for a swarm's identities: default deny, a rule per key family.
+
+Subjects are certificate common names (mutual TLS): one per agent id and ``orchestrator``. Flows
+are seen from the router: ``ingress`` is what a session sends to the router, ``egress`` what the
+router forwards to it. Under default deny both sides of every exchange need a rule: a put is let
+in from its publisher and let out to each subscriber; a query goes in from the caller and out to
+the queryable, its reply the other way. An agent may:
+
+- put only on its own ``bid/<id>`` and ``status/<id>`` and hold only its own ``alive/<id>`` token;
+- subscribe to ``mission``, ``bid/*`` and ``assignment``, watch ``alive/*`` tokens, query
+  ``mission`` (a late joiner fetches it from the orchestrator's queryable).
+
+Only ``orchestrator`` may put ``mission`` and ``assignment``, serve the ``mission`` queryable, and
+subscribe to ``status/*``. Anything else (a put on another agent's key, a mission from an agent, a
+queryable declared by an agent, a delete) matches no rule and is dropped by the router.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..transport.keys import ROOT
+
+ORCHESTRATOR = "orchestrator"
+
+
+def _rule(rid: str, flows: list[str], messages: list[str], keys: list[str]) -> dict[str, Any]:
+    return {"id": rid, "permission": "allow", "flows": flows, "messages": messages, "key_exprs": keys}
+
+
+def prefix(swarm: str | None) -> str:
+    """The key prefix the rules cover: ``aicbba/NAME``, or ``aicbba/*`` (any swarm) without a name."""
+    return f"{ROOT}/{swarm or '*'}"
+
+
+def agent_rules(aid: str, p: str) -> list[dict[str, Any]]:
+    """The rules of one agent identity's own keys (what it may publish)."""
+    return [
+        _rule(f"{aid}-puts-own-bid", ["ingress"], ["put"], [f"{p}/bid/{aid}"]),
+        _rule(f"{aid}-puts-own-status", ["ingress"], ["put"], [f"{p}/status/{aid}"]),
+        _rule(f"{aid}-holds-own-alive-token", ["ingress"], ["liveliness_token"], [f"{p}/alive/{aid}"]),
+    ]
+
+
+def shared_agent_rules(p: str) -> list[dict[str, Any]]:
+    """What every agent identity may hear (subscriptions, token watching, mission queries)."""
+    return [
+        _rule("agents-hear-mission", ["ingress"], ["declare_subscriber", "query"], [f"{p}/mission"]),
+        _rule("agents-receive-mission", ["egress"], ["put", "reply"], [f"{p}/mission"]),
+        _rule("agents-hear-bids", ["ingress"], ["declare_subscriber"], [f"{p}/bid/*"]),
+        _rule("agents-receive-bids", ["egress"], ["put"], [f"{p}/bid/*"]),
+        _rule("agents-hear-assignment", ["ingress"], ["declare_subscriber"], [f"{p}/assignment"]),
+        _rule("agents-receive-assignment", ["egress"], ["put"], [f"{p}/assignment"]),
+        _rule("agents-watch-alive", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"],
+              [f"{p}/alive/*"]),
+        _rule("agents-see-alive", ["egress"], ["liveliness_token", "reply"], [f"{p}/alive/*"]),
+    ]
+
+
+def orchestrator_rules(p: str) -> list[dict[str, Any]]:
+    """What the orchestrator identity may do: announce missions and assignments, hear statuses."""
+    return [
+        _rule("orchestrator-puts-mission", ["ingress"], ["put", "declare_queryable", "reply"], [f"{p}/mission"]),
+        _rule("orchestrator-serves-mission", ["egress"], ["query"], [f"{p}/mission"]),
+        _rule("orchestrator-puts-assignment", ["ingress"], ["put"], [f"{p}/assignment"]),
+        _rule("orchestrator-hears-status", ["ingress"], ["declare_subscriber"], [f"{p}/status/*"]),
+        _rule("orchestrator-receives-status", ["egress"], ["put"], [f"{p}/status/*"]),
+        _rule("orchestrator-watches-alive", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"],
+              [f"{p}/alive/*"]),
+        _rule("orchestrator-sees-alive", ["egress"], ["liveliness_token", "reply"], [f"{p}/alive/*"]),
+    ]
+
+
+def access_control(agent_ids: list[str], swarm: str | None = None) -> dict[str, Any]:
+    """The ``access_control`` block: default deny, the rules above, subjects by certificate CN."""
+    p = prefix(swarm)
+    rules, subjects, policies = [], [], []
+    for aid in agent_ids:
+        own = agent_rules(aid, p)
+        rules += own
+        subjects.append({"id": aid, "cert_common_names": [aid]})
+        policies.append({"id": f"{aid}-own-keys", "rules": [r["id"] for r in own], "subjects": [aid]})
+    shared = shared_agent_rules(p)
+    rules += shared
+    policies.append({"id": "agents-listen", "rules": [r["id"] for r in shared], "subjects": list(agent_ids)})
+    orch = orchestrator_rules(p)
+    rules += orch
+    subjects.append({"id": ORCHESTRATOR, "cert_common_names": [ORCHESTRATOR]})
+    policies.append({"id": "orchestrator", "rules": [r["id"] for r in orch], "subjects": [ORCHESTRATOR]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
