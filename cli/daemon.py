@@ -125,33 +125,45 @@ def swarm_run(
     restart: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: start it again.")] = None,
     hang: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGSTOP an agent (a hung process).")] = None,
     resume: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGCONT it.")] = None,
+    partition: Annotated[Optional[list[str]], typer.Option(
+        help="'a0,a1|a2,a3@SECONDS': split the swarm into groups that cannot hear each other (repeatable).")] = None,
+    heal: Annotated[Optional[list[float]], typer.Option(help="SECONDS: end the partition (repeatable).")] = None,
+    clock_skew: Annotated[Optional[list[str]], typer.Option(
+        help="ID=+MS: shift an agent's wall clock by MS milliseconds (repeatable).")] = None,
+    faults_file: Annotated[Optional[Path], typer.Option(
+        "--faults", help="TOML fault schedule: kills, restarts, hangs, partitions, heals, drop/latency "
+                         "changes and clock skews over time (the flags add to it).")] = None,
+    linger: Annotated[Optional[float], typer.Option(
+        help="Seconds to keep watching silent agents after the result, publishing superseding "
+             "revisions (default: 2 heartbeat timeouts).")] = None,
     settle_ms: Annotated[Optional[float], typer.Option(help="Quiet period before an agent calls itself settled "
                                                             "(default: one period).")] = None,
     period_ms: Annotated[Optional[float], typer.Option(help="Rebroadcast and heartbeat period "
                                                             "(default: max(100, 4 N) ms).")] = None,
     swarm: Annotated[Optional[str], typer.Option(help="Swarm name (default: a fresh random one).")] = None,
-    connect: Connect = None,
+    mode: Mode = None, connect: Connect = None, listen: Listen = None, config: ZConfig = None,
+    no_multicast_scouting: NoScout = False, cfg: Cfg = None,
     no_spawn: Annotated[bool, typer.Option(help="Do not spawn agents: use daemons already on --connect.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON.")] = False,
     out_file: Annotated[Optional[Path], typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
     verbose: Verbose = False,
 ) -> None:
     """Spawn one process per agent, publish the mission, wait for convergence, print who does what."""
-    from aicbba_daemon.daemon.config import SwarmOptions, parse_event
     from aicbba_daemon.daemon.orchestrator import run_swarm
 
+    from .swarm_opts import swarm_options
     from .swarm_view import ProgressView
 
     scn = _scenario(file, agents, tasks, seed)
     try:
-        opts = SwarmOptions(algorithm="ai-cbba" if heuristic == "auto" else algorithm, heuristic=heuristic,
-                            seed=seed, drop=drop, latency_ms=latency_ms, jitter_ms=jitter_ms, duplicate=duplicate,
-                            topology=topology, timeout_s=timeout, startup_timeout_s=startup_timeout, settle_ms=settle_ms, period_ms=period_ms,
-                            kills=tuple(parse_event(k, "kill") for k in kill or ()),
-                            restarts=tuple(parse_event(r, "restart") for r in restart or ()),
-                            hangs=tuple(parse_event(h, "hang") for h in hang or ()),
-                            resumes=tuple(parse_event(r, "resume") for r in resume or ()),
-                            swarm=swarm, connect=tuple(connect or ()), spawn=not no_spawn, verbose=verbose)
+        opts = swarm_options(
+            faults_file=faults_file, kill=kill, restart=restart, hang=hang, resume=resume, partition=partition,
+            heal=heal, clock_skew=clock_skew, linger=linger,
+            zenoh=_zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg),
+            algorithm="ai-cbba" if heuristic == "auto" else algorithm, heuristic=heuristic, seed=seed, drop=drop,
+            latency_ms=latency_ms, jitter_ms=jitter_ms, duplicate=duplicate, topology=topology, timeout_s=timeout,
+            startup_timeout_s=startup_timeout, settle_ms=settle_ms, period_ms=period_ms, swarm=swarm,
+            spawn=not no_spawn, verbose=verbose)
     except ValueError as exc:
         die(str(exc))
     _logging(verbose)
@@ -196,12 +208,19 @@ def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_fil
         out.print(result_table(scn, result))
         out.print(summary_line(scn, result))
         out.print(metrics_table(result))
-    if code == 1:
+    verdict = result.get("verdict", {})
+    for warning in verdict.get("warnings", []):
+        err.print(f"warning: {warning}", soft_wrap=True)
+    if code in (1, 3):
+        reasons = "; ".join(verdict.get("reasons", [])) or "verdict not ok"
+        label = "error" if code == 1 else "degraded"
+        err.print(f"{label}: {reasons} (revision {verdict.get('revision', 0)}, exit {code})", soft_wrap=True)
+    if code == 1 and not result.get("converged"):
         rows = result["metrics"]["per_agent"]
         last = ", ".join(f"{a}: " + (f"{r['digest']} {'settled' if r.get('settled') else 'unsettled'}"
                                      if r.get("reported") else f"no report {r.get('log', '')!r}")
                          for a, r in rows.items())
-        err.print(f"error: no global convergence within the timeout; last reports: {last}", soft_wrap=True)
+        err.print(f"last reports: {last}", soft_wrap=True)
     if code:
         raise typer.Exit(code)
 
