@@ -22,8 +22,8 @@ from ..core.cbba import AgentState, BidMessage, changed, digest
 from ..core.model import Scenario, scenario_from_dict
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
-from ..transport.wire import (Mission, Status, WireError, decode_assignment, decode_bid, decode_mission,
-                              encode_bid, encode_status)
+from ..transport.wire import (MAX_QUIET_MS, MAX_ROUNDS, Mission, Status, WireError, decode_assignment,
+                              decode_bid, decode_mission, encode_bid, encode_status)
 from .config import AgentConfig, check_faults
 from .mission import MissionRun
 
@@ -256,8 +256,10 @@ class AgentDaemon:
         report = (dig if run.settled else "", run.settled, live)
         if report == run.last_report and now < run.next_status:
             return
-        st = Status(run.mission.mission_id, self.config.id, run.index, dig, run.state.steps, run.settled,
-                    run.heuristic, run.state.path, self._counters(run), int((now - run.last_change) * 1000), live)
+        quiet = min(max(0, int((now - run.last_change) * 1000)), MAX_QUIET_MS)
+        st = Status(run.mission.mission_id, self.config.id, run.index, dig, min(run.state.steps, MAX_ROUNDS),
+                    run.settled, run.heuristic, run.state.path, self._counters(run), quiet, live,
+                    run.state.y, run.state.z)
         data = encode_status(st)
         self.transport.put(self.keys.status(self.config.id), data)
         self.counters["status_sent"] += 1

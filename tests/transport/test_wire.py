@@ -9,9 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aicbba_daemon.core.cbba import BidMessage
-from aicbba_daemon.transport.wire import (MAX_MESSAGE_BYTES, SCHEMA_VERSION, Mission, Status, WireError,
-                                          decode_assignment, decode_bid, decode_mission, decode_status,
-                                          encode_assignment, encode_bid, encode_mission, encode_status)
+from aicbba_daemon.core.cbba import digest
+from aicbba_daemon.transport.wire import (MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, SCHEMA_VERSION, Mission,
+                                          MissionMismatch, Status, WireError, bid_size_bound, decode_assignment,
+                                          decode_bid, decode_mission, decode_status, encode_assignment,
+                                          encode_bid, encode_mission, encode_status)
 
 N, M = 3, 4
 
@@ -50,6 +52,10 @@ def test_bid_round_trip():
     (msgpack.packb([1, 2, 3]), "payload"),
     (b"\x00" * (MAX_MESSAGE_BYTES + 1), "size"),
     (raw_bid(v=SCHEMA_VERSION + 1), "v"),
+    (raw_bid(v=True), "v"),
+    (raw_bid(v=1.0), "v"),
+    (raw_bid(v="1"), "v"),
+    (raw_bid(v=None), "v"),
     (raw_bid(kind="status"), "kind"),
     (raw_bid(mission="other"), "mission"),
     (raw_bid(sender=3), "sender"),
@@ -65,6 +71,8 @@ def test_bid_round_trip():
     (raw_bid(z=np.array([0, 1, 2, -2], dtype="<i4").tobytes()), "z"),
     (raw_bid(s=np.array([1, 2], dtype="<i8").tobytes()), "s"),
     (raw_bid(s=np.array([1, -2, 3], dtype="<i8").tobytes()), "s"),
+    (raw_bid(s=np.array([1, 2**53 + 1, 3], dtype="<i8").tobytes()), "s"),
+    (raw_bid(extra=[[1], [2]]), "payload"),
     (raw_bid(y=None), "y"),
     (raw_bid(y=[1.0, 2.0, 3.0, 4.0]), "y"),
 ])
@@ -111,9 +119,16 @@ def test_cap_fits_100_agents_1000_tasks():
     assert len(encode_bid(msg, "m")) < MAX_MESSAGE_BYTES
 
 
+def mission(**kw) -> Mission:
+    base = dict(mission_id="m1", scenario={"version": 1}, algorithm="cbba", heuristic="auto", seed=7,
+                fault={"drop": 0.1}, settle_ms=50.0, period_ms=80.0, dead_ms=900.0)
+    base.update(kw)
+    return Mission(**base)
+
+
 def test_mission_round_trip_and_checks():
     """A mission round-trips; an unknown algorithm or heuristic is refused."""
-    m = Mission("m1", {"version": 1}, "cbba", "auto", 7, {"drop": 0.1}, 50.0, 80.0, 900.0)
+    m = mission()
     assert decode_mission(encode_mission(m)) == m
     for change in ({"algorithm": "sga"}, {"heuristic": "H7"}, {"period_ms": 0.0}):
         bad = Mission(**{**m.__dict__, **change})
@@ -121,15 +136,107 @@ def test_mission_round_trip_and_checks():
             decode_mission(encode_mission(bad))
 
 
+@pytest.mark.parametrize("change, field", [
+    ({"period_ms": 0.001}, "period_ms"), ({"period_ms": 9.99}, "period_ms"), ({"period_ms": 10_001.0}, "period_ms"),
+    ({"period_ms": float("nan")}, "period_ms"), ({"settle_ms": 5.0}, "settle_ms"),
+    ({"settle_ms": 60_001.0}, "settle_ms"), ({"dead_ms": 239.0}, "dead_ms"), ({"dead_ms": 600_001.0}, "dead_ms"),
+    ({"dead_ms": float("inf")}, "dead_ms"), ({"seed": -1}, "seed"), ({"seed": 2**63}, "seed"),
+])
+def test_mission_timing_and_seed_bounds(change, field):
+    """Timing outside the documented bounds (period 10..10 000 ms, settle 10..60 000 ms, dead
+    3 periods..600 000 ms) and seeds outside 0..2**63-1 are refused, naming the field."""
+    with pytest.raises(WireError) as exc:
+        decode_mission(msgpack.packb({**msgpack.unpackb(encode_mission(mission()), raw=False), **change}))
+    assert str(exc.value).startswith(field)
+
+
+def test_mission_bounds_are_inclusive():
+    """The bounds themselves are accepted (dead_ms exactly 3 periods)."""
+    for kw in ({"period_ms": 10.0, "settle_ms": 10.0, "dead_ms": 30.0},
+               {"period_ms": 10_000.0, "settle_ms": 60_000.0, "dead_ms": 30_000.0}, {"dead_ms": 600_000.0}):
+        assert decode_mission(encode_mission(mission(**kw))) == mission(**kw)
+
+
+def test_mission_container_bomb_refused():
+    """A mission under the size cap but made of a million empty lists is refused while unpacking."""
+    bomb = msgpack.packb({**msgpack.unpackb(encode_mission(mission()), raw=False), "scenario": {"x": [[]] * 200_000}})
+    assert len(bomb) < MAX_MISSION_BYTES
+    with pytest.raises(WireError, match="payload"):
+        decode_mission(bomb)
+
+
+def status(**kw) -> Status:
+    """A consistent status of agent 1: path = the tasks z gives to agent 1, digest of (y, z)."""
+    y, z = np.array([3.0, 0.0, 2.5, 1.0]), np.array([1, -1, 0, 1], dtype=np.int32)
+    d = digest(bid(y=y, z=z))
+    base = dict(mission_id="m1", agent="a1", index=1, digest=d, rounds=5, settled=True, heuristic="H1", path=(3, 0),
+                counters={"bids_sent": 3}, quiet_ms=12, live=(0, 1, 2), y=y, z=z)
+    base.update(kw)
+    return Status(**base)
+
+
+def raw_status(**changes) -> bytes:
+    obj = msgpack.unpackb(encode_status(status()), raw=False)
+    obj.update(changes)
+    return msgpack.packb(obj, use_bin_type=True)
+
+
 def test_status_round_trip_and_checks():
-    """A status round-trips; a path with repeated or out-of-range tasks is refused."""
-    st_ = Status("m1", "a1", 1, "abcd", 5, True, "H1", (2, 0), {"bids_sent": 3}, 12, (0, 1, 2))
-    assert decode_status(encode_status(st_), mission="m1", n_agents=N, n_tasks=M) == st_
-    for path in ((1, 1), (4,)):
+    """A status round-trips with its (y, z); a path with repeated or out-of-range tasks is refused."""
+    st_ = status()
+    back = decode_status(encode_status(st_), mission="m1", n_agents=N, n_tasks=M)
+    assert back == st_ and back.z.dtype == np.int32 and back.y.dtype == np.float64
+    for path in ((3, 3), (4,)):
         with pytest.raises(WireError, match="path"):
-            decode_status(encode_status(Status(**{**st_.__dict__, "path": path})), mission="m1", n_agents=N, n_tasks=M)
-    with pytest.raises(WireError, match="mission"):
+            decode_status(encode_status(status(path=path)), mission="m1", n_agents=N, n_tasks=M)
+    with pytest.raises(MissionMismatch, match="mission") as exc:
         decode_status(encode_status(st_), mission="m2", n_agents=N, n_tasks=M)
+    assert exc.value.got == "m1"
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"v": True}, "v"), ({"v": 1.0}, "v"),
+    ({"quiet_ms": -1}, "quiet_ms"), ({"quiet_ms": 10**15}, "quiet_ms"), ({"quiet_ms": 86_400_001}, "quiet_ms"),
+    ({"quiet_ms": 1.5}, "quiet_ms"), ({"rounds": -1}, "rounds"), ({"rounds": 10**9 + 1}, "rounds"),
+    ({"counters": {"x": -1}}, "counters"), ({"counters": {"x": 2**53 + 1}}, "counters"),
+    ({"counters": {"x": True}}, "counters"), ({"counters": {f"c{i}": 1 for i in range(129)}}, "counters"),
+    ({"counters": {"x" * 161: 1}}, "counters"),
+    ({"digest": "0" * 16}, "digest"),
+    ({"path": [3]}, "path"),  # z gives tasks 0 and 3 to agent 1: a path of task 3 alone contradicts it
+    ({"path": [3, 0, 2]}, "path"),  # task 2 is agent 0's in z
+    ({"z": np.array([1, -1, 0, 3], dtype="<i4").tobytes()}, "z"),
+    ({"y": np.array([1.0, np.nan, 0, 0]).tobytes()}, "y"),
+    ({"y": b"\x00" * 8}, "y"),
+    ({"live": [0, 0]}, "live"), ({"index": 3}, "index"), ({"h": "H7"}, "h"),
+])
+def test_bad_statuses_rejected(changes, field):
+    """Each malformed or inconsistent status raises WireError naming the offending field: strict
+    v, bounded quiet_ms, rounds and counters, the digest of (y, z), the path against z."""
+    with pytest.raises(WireError) as exc:
+        decode_status(raw_status(**changes), mission="m1", n_agents=N, n_tasks=M)
+    assert str(exc.value).startswith(field), str(exc.value)
+
+
+def test_strict_version_in_every_decoder():
+    """``v`` equal to True or 1.0 (equal to 1 in Python) is refused by every decoder."""
+    valid = {"bid": (encode_bid(bid(), "m1"), lambda d: decode_bid(d, mission="m1", n_agents=N, n_tasks=M)),
+             "status": (encode_status(status()), lambda d: decode_status(d, mission="m1", n_agents=N, n_tasks=M)),
+             "mission": (encode_mission(mission()), decode_mission),
+             "assignment": (encode_assignment("m1", {"assignment": {}}), lambda d: decode_assignment(d, mission="m1"))}
+    for data, decode in valid.values():
+        decode(data)
+        for v in (True, 1.0, 2, -1, None):
+            with pytest.raises(WireError, match="^v"):
+                decode(msgpack.packb({**msgpack.unpackb(data, raw=False), "v": v}, use_bin_type=True))
+
+
+def test_bid_size_bound_holds_for_valid_bids():
+    """Every valid bid is within the bound receivers apply before storing a payload."""
+    for n, m in ((1, 1), (3, 4), (100, 1000)):
+        msg = bid(sender=n - 1, y=np.full(m, 1e300), z=np.full(m, n - 1, dtype=np.int32),
+                  s=np.full(n, 2**53, dtype=np.int64), heuristic="H4")
+        mid = "scenario-name-that-is-long-" + "x" * 200
+        assert len(encode_bid(msg, mid)) <= bid_size_bound(mid, n, m)
 
 
 def test_assignment_round_trip():
@@ -138,3 +245,70 @@ def test_assignment_round_trip():
     assert decode_assignment(encode_assignment("m1", res), mission="m1") == res
     with pytest.raises(WireError):
         decode_assignment(encode_assignment("m1", {"score": 1.0}), mission="m1")
+
+
+# ----------------------------------------------------------------------------- fuzzing
+
+_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers(-(2**64), 2**64) | st.floats(allow_nan=True) | st.text(max_size=20)
+    | st.binary(max_size=64),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=12)
+
+DECODERS = {
+    "bid": (lambda: encode_bid(bid(), "m1"), lambda d: decode_bid(d, mission="m1", n_agents=N, n_tasks=M)),
+    "status": (lambda: encode_status(status()), lambda d: decode_status(d, mission="m1", n_agents=N, n_tasks=M)),
+    "mission": (lambda: encode_mission(mission(scenario={"agents": [{"id": "a0"}], "version": 1})), decode_mission),
+    "assignment": (lambda: encode_assignment("m1", {"assignment": {"a0": ["t1"]}, "score": 1.5}),
+                   lambda d: decode_assignment(d, mission="m1")),
+}
+
+
+def _only_wire_errors(decode, data: bytes) -> None:
+    try:
+        decode(data)
+    except WireError:
+        pass
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(sorted(DECODERS)), st.data())
+def test_mutated_fields_only_raise_wire_error(kind, data):
+    """A valid message with one field replaced by any msgpack value, or removed, or with an extra
+    field: the decoder either accepts it or raises WireError, never anything else."""
+    make, decode = DECODERS[kind]
+    obj = msgpack.unpackb(make(), raw=False)
+    key = data.draw(st.sampled_from(sorted(obj) + ["extra"]))
+    if data.draw(st.booleans()) and key in obj:
+        obj.pop(key)
+    else:
+        obj[key] = data.draw(_VALUES)
+    _only_wire_errors(decode, msgpack.packb(obj, use_bin_type=True))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(sorted(DECODERS)), st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255),
+                                                               st.sampled_from(["flip", "insert", "delete"])),
+                                                     min_size=1, max_size=6))
+def test_mutated_bytes_only_raise_wire_error(kind, edits):
+    """A valid message with bytes flipped, inserted or deleted: accepted or WireError, nothing else."""
+    make, decode = DECODERS[kind]
+    buf = bytearray(make())
+    for pos, val, op in edits:
+        pos %= max(1, len(buf))
+        if op == "flip" and buf:
+            buf[pos] ^= val or 1
+        elif op == "insert":
+            buf.insert(pos, val)
+        elif buf:
+            del buf[pos]
+    _only_wire_errors(decode, bytes(buf))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(sorted(DECODERS)), st.binary(max_size=400))
+def test_random_bytes_in_every_decoder(kind, raw):
+    """Random bytes, also behind a valid msgpack map header: only WireError."""
+    decode = DECODERS[kind][1]
+    for data in (raw, b"\x8f" + raw, b"\xdf\xff\xff\xff\xff" + raw, memoryview(raw)):
+        _only_wire_errors(decode, data)
