@@ -23,13 +23,11 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Callable
 
-import msgpack
-
 from ..core.model import Scenario
 from ..core.scoring import path_problems
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
-from ..transport.wire import MAX_MESSAGE_BYTES, Mission, Status, WireError, decode_status
+from ..transport.wire import Mission, MissionMismatch, Status, WireError, decode_status
 from .membership import Membership
 
 #: Statuses accepted per agent key and second (bursts up to :data:`STATUS_BURST`); the rest are
@@ -80,18 +78,6 @@ def live_components(live: set[int], neighbors: list[list[int]] | None,
             stack.extend(nxt)
         out.append(sorted(comp))
     return sorted(out)
-
-
-def peek_mission(payload: bytes) -> str | None:
-    """The ``mission`` field of a message, if it has one (for telling stale from foreign)."""
-    if len(payload) > MAX_MESSAGE_BYTES:
-        return None
-    try:
-        obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
-    except Exception:
-        return None
-    mission = obj.get("mission") if isinstance(obj, dict) else None
-    return mission if isinstance(mission, str) else None
 
 
 class _Bucket:
@@ -171,8 +157,11 @@ class SwarmMonitor:
                 return
             try:
                 st = decode_status(payload, mission=mission.mission_id, n_agents=scn.n_agents, n_tasks=scn.n_tasks)
+            except MissionMismatch as exc:
+                self._count("stale_mission" if exc.got in self.past_missions else "foreign_mission", key)
+                return
             except WireError as exc:
-                self._refused(key, payload, str(exc))
+                self._refused(key, str(exc))
                 return
             if st.agent != SwarmKeys.last_chunk(key) or scn.agent_index.get(st.agent) != st.index:
                 self._count("forged_sender", key)
@@ -187,11 +176,8 @@ class SwarmMonitor:
             self.history[st.index] = st
             self.members.beat(st.index, now)
 
-    def _refused(self, key: str, payload: bytes, reason: str) -> None:
-        if reason.startswith("mission:"):
-            mid = peek_mission(payload)
-            self._count("stale_mission" if mid in self.past_missions else "foreign_mission", key)
-        elif reason.startswith(("path:", "digest:", "z:", "y:")):
+    def _refused(self, key: str, reason: str) -> None:
+        if reason.startswith(("path:", "digest:", "z:", "y:")):
             self._count("rejected_path", key)  # a path or state that contradicts its own winners
         else:
             self._count("invalid_status", key)
