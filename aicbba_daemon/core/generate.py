@@ -23,6 +23,10 @@ SIZE = 100.0
 #: The capabilities of the ``hetero`` family.
 CAPABILITIES = ("survey", "sample", "lift")
 REWARD_RANGE = (20.0, 60.0)
+#: The most agents and tasks :func:`generate` draws (beyond, the arrays would not fit in memory,
+#: and no solver here finishes: the distance matrices alone grow with the square of the tasks).
+MAX_AGENTS = 100_000
+MAX_TASKS = 100_000
 
 Draw = Callable[[np.random.Generator, int, int, int], tuple[list[dict], list[dict]]]
 
@@ -137,7 +141,8 @@ def generate(family: str, n_agents: int, n_tasks: int, seed: int, *, dim: int = 
     family : str
         One of :data:`FAMILIES`.
     n_agents, n_tasks : int
-        How many agents (at least 1) and tasks (at least 0); ids are ``a0..`` and ``t0..``.
+        How many agents (1 to :data:`MAX_AGENTS`) and tasks (0 to :data:`MAX_TASKS`); ids are
+        ``a0..`` and ``t0..``.
     seed : int
         Seed of the one ``np.random.default_rng`` the draw uses (non-negative).
     dim : int
@@ -160,6 +165,10 @@ def generate(family: str, n_agents: int, n_tasks: int, seed: int, *, dim: int = 
     for label, value, least in (("n_agents", n_agents, 1), ("n_tasks", n_tasks, 0), ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
             raise ValueError(f"{label}: must be an integer >= {least} (got {value!r})")
+    for label, value, most in (("n_agents", n_agents, MAX_AGENTS), ("n_tasks", n_tasks, MAX_TASKS),
+                               ("seed", seed, 2**63 - 1)):
+        if value > most:
+            raise ValueError(f"{label}: must be at most {most} (got {value!r})")
     if dim not in (2, 3):
         raise ValueError(f"dim: must be 2 or 3 (got {dim!r})")
     rng = np.random.default_rng(int(seed))

@@ -23,6 +23,12 @@ SCENARIO_VERSION = 1
 AGENT_FIELDS = ("id", "start", "end", "energy", "energy_per_distance", "capacity", "capabilities", "meta")
 TASK_FIELDS = ("id", "position", "reward", "requires", "meta")
 SCENARIO_FIELDS = ("version", "name", "agents", "tasks", "meta")
+#: Largest accepted magnitude of a coordinate: squared distances and path sums stay finite.
+MAX_COORDINATE = 1e9
+#: Largest accepted reward, energy budget and energy per distance (sums over 10^6 tasks stay finite).
+MAX_REWARD = 1e12
+MAX_ENERGY = 1e15
+MAX_ENERGY_PER_DISTANCE = 1e6
 
 
 @dataclass(frozen=True)
@@ -211,7 +217,8 @@ def _check_fields(obj: Mapping[str, Any], known: Sequence[str], where: str) -> N
             raise ScenarioError(f"{where}.{key}" if where else key, f"unknown field{hint}")
 
 
-def _number(value: Any, where: str, *, minimum: float | None = None, positive: bool = False) -> float:
+def _number(value: Any, where: str, *, minimum: float | None = None, positive: bool = False,
+            maximum: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(where, f"must be a number (got {json.dumps(value)})")
     try:
@@ -224,13 +231,15 @@ def _number(value: Any, where: str, *, minimum: float | None = None, positive: b
         raise ScenarioError(where, f"must be >= {minimum:g} (got {value})")
     if positive and x <= 0:
         raise ScenarioError(where, f"must be > 0 (got {value})")
+    if maximum is not None and abs(x) > maximum:
+        raise ScenarioError(where, f"must be at most {maximum:g} in magnitude (got {value})")
     return x
 
 
 def _point(value: Any, where: str) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
         raise ScenarioError(where, f"must be a list of 2 or 3 numbers (got {json.dumps(value)})")
-    return tuple(_number(v, f"{where}[{k}]") for k, v in enumerate(value))
+    return tuple(_number(v, f"{where}[{k}]", maximum=MAX_COORDINATE) for k, v in enumerate(value))
 
 
 def _ident(value: Any, where: str, seen: set[str]) -> str:
@@ -260,8 +269,9 @@ def _parse_agent(raw: Any, where: str, seen: set[str]) -> Agent:
         id=_ident(raw["id"], f"{where}.id", seen),
         start=_point(raw["start"], f"{where}.start"),
         end=None if raw.get("end") is None else _point(raw["end"], f"{where}.end"),
-        energy=math.inf if energy is None else _number(energy, f"{where}.energy", minimum=0),
-        energy_per_distance=_number(raw.get("energy_per_distance", 1.0), f"{where}.energy_per_distance", minimum=0),
+        energy=math.inf if energy is None else _number(energy, f"{where}.energy", minimum=0, maximum=MAX_ENERGY),
+        energy_per_distance=_number(raw.get("energy_per_distance", 1.0), f"{where}.energy_per_distance",
+                                    positive=True, maximum=MAX_ENERGY_PER_DISTANCE),
         capacity=capacity,
         capabilities=None if caps is None else frozenset(caps),
         meta=raw.get("meta"),
@@ -281,7 +291,7 @@ def _parse_task(raw: Any, where: str, seen: set[str]) -> Task:
     return Task(
         id=_ident(raw["id"], f"{where}.id", seen),
         position=_point(raw["position"], f"{where}.position"),
-        reward=_number(raw["reward"], f"{where}.reward", minimum=0),
+        reward=_number(raw["reward"], f"{where}.reward", minimum=0, maximum=MAX_REWARD),
         requires=requires,
         meta=raw.get("meta"),
     )
@@ -297,8 +307,8 @@ def scenario_from_dict(raw: Any) -> Scenario:
     if raw["version"] != SCENARIO_VERSION or isinstance(raw["version"], bool):
         raise ScenarioError("version", f"unknown version {json.dumps(raw['version'])} (supported: {SCENARIO_VERSION})")
     name = raw.get("name", "scenario")
-    if not isinstance(name, str):
-        raise ScenarioError("name", "must be a string")
+    if not isinstance(name, str) or not name.strip():
+        raise ScenarioError("name", f"must be a non-empty string (got {json.dumps(name)})")
     for key in ("agents", "tasks"):
         if not isinstance(raw.get(key), list):
             raise ScenarioError(key, "must be a list")
@@ -308,9 +318,23 @@ def scenario_from_dict(raw: Any) -> Scenario:
     task_seen: set[str] = set()
     agents = tuple(_parse_agent(a, f"agents[{i}]", agent_seen) for i, a in enumerate(raw["agents"]))
     tasks = tuple(_parse_task(t, f"tasks[{j}]", task_seen) for j, t in enumerate(raw["tasks"]))
+    for j, t in enumerate(tasks):
+        if t.id in agent_seen:
+            raise ScenarioError(f"tasks[{j}].id", f"'{t.id}' is also an agent id (ids are unique across agents and tasks)")
     _check_dims(agents, tasks)
     _check_reachable_end(agents)
     return Scenario(name=name, agents=agents, tasks=tasks, meta=raw.get("meta"))
+
+
+def scenario_warnings(scn: Scenario) -> list[str]:
+    """Legal but suspicious content, one line each: tasks that no agent has the capability for."""
+    needs: dict[str, list[str]] = {}
+    for t in scn.tasks:
+        if t.requires is not None and not any(a.can_do(t) for a in scn.agents):
+            needs.setdefault(t.requires, []).append(t.id)
+    return [f"no agent has the capability '{cap}' that task{'s' if len(ids) > 1 else ''} {', '.join(ids)} "
+            f"require{'' if len(ids) > 1 else 's'}: {'they' if len(ids) > 1 else 'it'} will stay unassigned"
+            for cap, ids in needs.items()]
 
 
 def _check_reachable_end(agents: Sequence[Agent]) -> None:

@@ -14,7 +14,8 @@ import pytest
 
 from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import load_scenario, loads_scenario, scenario_from_dict
+from aicbba_daemon.core.model import (MAX_COORDINATE, MAX_REWARD, load_scenario, loads_scenario, scenario_from_dict,
+                                      scenario_warnings)
 from aicbba_daemon.core.scoring import evaluate, path_length, path_problems, path_score
 
 
@@ -74,7 +75,16 @@ MALFORMED: list[tuple[str, str, str, str]] = [
     ("negative reward", edit(_set("tasks.1.reward", -1)), "tasks[1].reward", ">= 0"),
     ("negative energy", edit(_set("agents.0.energy", -0.5)), "agents[0].energy", ">= 0"),
     ("negative energy_per_distance", edit(_set("agents.0.energy_per_distance", -1)),
-     "agents[0].energy_per_distance", ">= 0"),
+     "agents[0].energy_per_distance", "> 0"),
+    # issue 11: content that validated but should not
+    ("zero energy_per_distance", edit(_set("agents.0.energy_per_distance", 0)),
+     "agents[0].energy_per_distance", "> 0"),
+    ("task id equal to an agent id", edit(_set("tasks.1.id", "a1")), "tasks[1].id", "also an agent id"),
+    ("empty name", edit(_set("name", "")), "name", "non-empty"),
+    ("blank name", edit(_set("name", "  ")), "name", "non-empty"),
+    ("huge position", edit(_set("agents.0.start", [1e300, 0])), "agents[0].start[0]", "at most"),
+    ("huge reward", edit(_set("tasks.0.reward", 1e308)), "tasks[0].reward", "at most"),
+    ("huge energy", edit(_set("agents.0.energy", 1e300)), "agents[0].energy", "at most"),
     ("mixed 2-D/3-D task", edit(_set("tasks.1.position", [3, 4, 5])), "tasks[1].position", "mixed 2-D/3-D"),
     ("mixed 2-D/3-D end", edit(_set("agents.1.end", [5, 5, 0])), "agents[1].end", "mixed 2-D/3-D"),
     ("mixed 2-D/3-D start", edit(_set("agents.1.start", [5, 5, 0])), "agents[1].start", "mixed 2-D/3-D"),
@@ -340,3 +350,28 @@ def test_byte_order_mark_is_accepted(tmp_path) -> None:
     f = tmp_path / "bom.json"
     f.write_bytes(b"\xef\xbb\xbf" + json.dumps(base()).encode())
     assert load_scenario(f).n_agents == len(base()["agents"])
+
+
+def test_a_task_no_agent_can_do_is_legal_but_named_in_a_warning() -> None:
+    """A task requiring a capability no agent has validates, and the warning names the task and the
+    capability; a capability some agent has (or an agent without a capability list) gives none."""
+    doc = base()
+    doc["agents"][0]["capabilities"] = ["lift"]
+    doc["agents"][1]["capabilities"] = ["lift"]
+    (warning,) = scenario_warnings(scenario_from_dict(doc))
+    assert "t1" in warning and "'survey'" in warning and "t0" not in warning
+    doc["agents"][1]["capabilities"] = ["survey"]
+    assert scenario_warnings(scenario_from_dict(doc)) == []
+    del doc["agents"][1]["capabilities"]
+    assert scenario_warnings(scenario_from_dict(doc)) == []
+
+
+def test_the_bounds_keep_every_derived_figure_finite() -> None:
+    """At the largest accepted coordinates and rewards, distances and the score stay finite."""
+    doc = base()
+    doc["agents"][0].update(start=[-MAX_COORDINATE, -MAX_COORDINATE], energy=None)
+    doc["tasks"][0].update(position=[MAX_COORDINATE, MAX_COORDINATE], reward=MAX_REWARD)
+    scn = scenario_from_dict(doc)
+    ev = evaluate(scn.problem, [[0, 1], []])
+    assert math.isfinite(ev.score) and math.isfinite(ev.total_distance)
+    assert np.isfinite(scn.problem.dist_tt).all()
