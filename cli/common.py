@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
+import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -13,8 +12,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from aicbba_daemon.core.atomic import check_target, write_text
 from aicbba_daemon.core.errors import ScenarioError
-from aicbba_daemon.core.model import Scenario, load_scenario
+from aicbba_daemon.core.model import Scenario, load_scenario, loads_scenario, scenario_warnings
 
 out = Console()
 err = Console(stderr=True)
@@ -38,27 +38,45 @@ def option_error(exc: Exception, options: dict[str, str] | None = None) -> str:
     return f"{name}: {problem}"
 
 
-def load_or_die(path: Path | str) -> Scenario:
-    """Load and validate a scenario file, or exit 2 with the field that is wrong."""
+def load_or_die(path: Path | str, *, warn: bool = True) -> Scenario:
+    """Load and validate a scenario file (``-`` reads stdin), or exit 2 with the field that is wrong.
+
+    Legal but suspicious content (a task no agent can do) gives one ``warning:`` line on stderr.
+    """
     try:
-        return load_scenario(path)
+        if str(path) == "-":
+            scn = loads_scenario(sys.stdin.read())
+        else:
+            scn = load_scenario(path)
     except ScenarioError as exc:
-        die(f"{path}: {exc.problem}" if exc.field == "file" else f"{path}: {exc}")
+        die(scenario_error(path, exc))
+    if warn:
+        for line in scenario_warnings(scn):
+            typer.echo(f"warning: {line}", err=True)
+    return scn
+
+
+def scenario_error(path: Path | str, exc: ScenarioError) -> str:
+    """The one-line message of a scenario error: ``FILE: field: problem`` (``<stdin>`` for ``-``)."""
+    where = "<stdin>" if str(path) == "-" else path
+    return f"{where}: {exc.problem}" if exc.field == "file" else f"{where}: {exc}"
+
+
+def check_out_file(path: Path | str | None, option: str = "--out") -> None:
+    """Exit 2 with one line when ``path`` cannot be written as a file (a directory, a missing folder)."""
+    if path is None:
+        return
+    try:
+        check_target(path)
+    except ValueError as exc:
+        die(f"{option}: {exc}")
 
 
 def write_atomic(path: Path | str, text: str, option: str = "--out") -> None:
-    """Write ``text`` to ``path`` via a temporary file and a rename: never half-written."""
-    p = Path(path)
-    if p.parent and not p.parent.exists():
-        die(f"{option}: directory {p.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=p.parent or ".", prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``text`` to ``path`` via a temporary file and a rename: never half-written; the mode
+    follows the umask; a killed run's temporaries in that folder are cleaned."""
+    check_out_file(path, option)
+    write_text(path, text)
 
 
 def to_json(obj: Any) -> str:
@@ -99,6 +117,19 @@ def result_table(scn: Scenario, result: dict[str, Any]) -> Table:
     return table
 
 
+def phrase_lines(parts: list[str], width: int | None = None, sep: str = " · ") -> str:
+    """Join ``parts`` with ``sep``, breaking lines only between parts (never mid-phrase) to fit
+    ``width`` columns (default: the terminal's)."""
+    width = width or out.width
+    lines: list[str] = []
+    for part in parts:
+        if lines and len(lines[-1]) + len(sep) + len(part) <= width:
+            lines[-1] += sep + part
+        else:
+            lines.append(part)
+    return "\n".join(lines)
+
+
 def summary_line(scn: Scenario, result: dict[str, Any]) -> str:
     """One line of headline figures under the table."""
     m = result.get("metrics", {})
@@ -109,4 +140,4 @@ def summary_line(scn: Scenario, result: dict[str, Any]) -> str:
         parts += [f"rounds {m['rounds']}", f"messages {m['messages_sent']}", f"bytes {m['bytes_sent']}"]
     if "wall_s" in m:
         parts.append(f"{m['wall_s'] * 1000:.1f} ms")
-    return " · ".join(parts)
+    return phrase_lines(parts)

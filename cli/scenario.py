@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
+from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.generate import FAMILIES, generate
+from aicbba_daemon.core.model import load_scenario, loads_scenario, scenario_warnings
 
-from .common import die, option_error, load_or_die, out, to_json, write_atomic
+from .common import check_out_file, die, load_or_die, option_error, out, scenario_error, to_json, write_atomic
 
 app = typer.Typer(help="Generate and validate scenario files.", no_args_is_help=True)
 
@@ -27,6 +30,9 @@ def generate_command(
     """Write a seeded scenario of a family (uniform, clustered, depot, tight, loose, hetero)."""
     if family not in FAMILIES:
         die(f"--family: unknown '{family}' (choose from {', '.join(FAMILIES)})")
+    if name is not None and not name.strip():
+        die("--name: must be a non-empty name")
+    check_out_file(output, "--output")
     try:
         scn = generate(family, agents, tasks, seed, dim=dim, name=name)
     except ValueError as exc:
@@ -41,14 +47,21 @@ def generate_command(
 
 @app.command("validate")
 def validate_command(
-    file: Annotated[Path, typer.Argument(help="Scenario JSON file.")],
-    json_out: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
+    file: Annotated[Path, typer.Argument(help="Scenario JSON file, - for stdin.")],
+    json_out: Annotated[bool, typer.Option("--json", help="Print a JSON summary (also for an invalid file).")] = False,
 ) -> None:
     """Check a scenario file against the contract; exit 2 with the offending field if it is malformed."""
-    scn = load_or_die(file)
-    info = {"file": str(file), "valid": True, "name": scn.name, "agents": scn.n_agents, "tasks": scn.n_tasks,
-            "dim": scn.dim}
-    if json_out:
-        typer.echo(to_json(info))
-    else:
+    if not json_out:
+        scn = load_or_die(file)
         out.print(f"[green]valid[/green] {file}: '{scn.name}', {scn.n_agents} agents, {scn.n_tasks} tasks, {scn.dim}-D")
+        return
+    try:
+        scn = loads_scenario(sys.stdin.read()) if str(file) == "-" else load_scenario(file)
+    except ScenarioError as exc:
+        typer.echo(to_json({"file": str(file), "valid": False, "field": exc.field, "error": exc.problem}))
+        die(scenario_error(file, exc))
+    warnings = scenario_warnings(scn)
+    for line in warnings:
+        typer.echo(f"warning: {line}", err=True)
+    typer.echo(to_json({"file": str(file), "valid": True, "name": scn.name, "agents": scn.n_agents,
+                        "tasks": scn.n_tasks, "dim": scn.dim, "warnings": warnings}))

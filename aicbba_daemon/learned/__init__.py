@@ -8,6 +8,8 @@ Torch is never imported here (only ``train`` imports it, for training).
 
 from __future__ import annotations
 
+import math
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -20,6 +22,9 @@ __all__ = ["FEATURE_VERSION", "HEURISTICS", "WeightsError", "predict", "select_h
 
 #: Predictions closer than this (relative to the mission scale) count as a tie, broken by order.
 TIE_RTOL = 1e-9
+#: Environment variable naming a weights file to use instead of the shipped one (``swarm run
+#: --weights`` sets it for the agents it spawns).
+WEIGHTS_ENV = "AICBBA_WEIGHTS"
 
 
 @lru_cache(maxsize=4)
@@ -28,7 +33,9 @@ def _cached(path: str | None) -> GCNWeights:
 
 
 def shipped_weights(path: str | Path | None = None) -> GCNWeights:
-    """The weights (shipped ones by default), loaded once and cached."""
+    """The weights (``$AICBBA_WEIGHTS`` if set, else the shipped ones, by default), loaded once and cached."""
+    if path is None:
+        path = os.environ.get(WEIGHTS_ENV) or None
     return _cached(None if path is None else str(path))
 
 
@@ -43,6 +50,10 @@ def predict(scn: Scenario, weights: GCNWeights | None = None) -> dict[str, float
 def choose(predictions: dict[str, float], scale: float = 1.0) -> str:
     """The heuristic with the highest prediction; near-ties go to the first in ``HEURISTICS``
     order, so that last-bit floating-point differences between hosts cannot split the team."""
+    bad = [h for h in HEURISTICS if not math.isfinite(predictions[h])]
+    if bad:
+        raise ValueError(f"selector: the predicted score of {', '.join(bad)} is not a finite number "
+                         f"(mission scale {scale:g})")
     best = max(predictions.values())
     tol = TIE_RTOL * max(abs(scale), abs(best), 1.0)
     return next(h for h in HEURISTICS if predictions[h] >= best - tol)

@@ -23,6 +23,7 @@ test metrics); both ship in ``aicbba_daemon/learned/weights``.
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -84,11 +85,18 @@ def load_weights(path: str | Path | None = None) -> GCNWeights:
     npz = Path(path) if path is not None else DEFAULT_WEIGHTS
     if not npz.is_file():
         raise WeightsError(f"weights: no such file {npz}")
+    not_npz = f"weights: {npz} is not a weights file (expected an .npz archive written by aicbba train)"
     try:
-        with np.load(npz) as data:
+        with npz.open("rb") as fh:
+            if fh.read(4) != b"PK\x03\x04":  # an .npz is a zip archive
+                raise WeightsError(not_npz)
+        with np.load(npz, allow_pickle=False) as data:
             arrays = {k: np.asarray(data[k], dtype=np.float64) for k in data.files}
-    except (OSError, ValueError) as exc:
-        raise WeightsError(f"weights: cannot read {npz} ({exc})") from None
+    except WeightsError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        detail = "" if "pickle" in str(exc) else f" ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        raise WeightsError(f"{not_npz}{detail}") from None
     for name, shape in shapes().items():
         if name not in arrays:
             raise WeightsError(f"weights.{name}: missing array in {npz}")
@@ -106,12 +114,16 @@ def load_weights(path: str | Path | None = None) -> GCNWeights:
 
 
 def save_weights(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
-    """Write ``arrays`` (float32, compressed) and the sidecar ``meta`` (with the feature version)."""
+    """Write ``arrays`` (float32, compressed) to exactly ``path`` and the sidecar ``meta`` (with the
+    feature version) beside it, each through a temporary file and a rename."""
+    from ..core.atomic import atomic_path, write_text
+
     npz = Path(path)
     npz.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(npz, **{k: np.asarray(v, dtype=np.float32) for k, v in arrays.items()})
+    with atomic_path(npz) as tmp, tmp.open("wb") as fh:  # a file object: numpy appends no ".npz"
+        np.savez_compressed(fh, **{k: np.asarray(v, dtype=np.float32) for k, v in arrays.items()})
     meta = {"feature_version": FEATURE_VERSION, "heuristics": list(HEURISTICS), **meta}
-    sidecar_path(npz).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    write_text(sidecar_path(npz), json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return npz
 
 

@@ -126,10 +126,12 @@ def test_solve_json_prints_the_contract_result(runner: CliRunner) -> None:
 
 
 @pytest.mark.parametrize("algorithm, heuristic", [("cbba", "H3"), ("icba", "H2"), ("greedy", "H4"),
-                                                  ("prim", "H1"), ("exact", "H1")])
-def test_solve_json_for_each_algorithm(runner: CliRunner, algorithm: str, heuristic: str, tmp_path: Path) -> None:
-    """Each algorithm answers ``--json`` with its own name and a parseable contract result."""
-    res = run(runner, "solve", "--algorithm", algorithm, "--heuristic", heuristic, "--json")
+                                                  ("prim", None), ("exact", None)])
+def test_solve_json_for_each_algorithm(runner: CliRunner, algorithm: str, heuristic: str | None,
+                                       tmp_path: Path) -> None:
+    """Each algorithm answers ``--json`` with its own name and a parseable contract result
+    (``-H`` only where the algorithm bids with a heuristic: prim and exact refuse it)."""
+    res = run(runner, "solve", "--algorithm", algorithm, *(("--heuristic", heuristic) if heuristic else ()), "--json")
     assert res.exit_code == 0, res.stderr
     doc = json.loads(res.stdout)
     assert RESULT_KEYS <= set(doc) and doc["algorithm"] == algorithm

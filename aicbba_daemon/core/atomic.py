@@ -1,0 +1,128 @@
+"""Output files written whole or not at all: a temporary file in the target's folder, then a rename.
+
+Every file aicbba writes (results, scenarios, datasets, weights, CSV and PNG) goes through
+:func:`atomic_path`. The temporary file is named ``.aicbba-tmp-<pid>-<random>-<name>`` so that a
+run killed with SIGKILL leaves something recognisable: the next run writing into that folder
+removes the temporaries whose process is gone. The final file gets the mode an ordinary
+``open()`` would give it (``0666`` minus the umask), not ``mkstemp``'s ``0600``.
+Standard library only.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import tempfile
+import threading
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+#: Prefix of every temporary output file (how the next run recognises a killed run's leftovers).
+TMP_PREFIX = ".aicbba-tmp-"
+
+
+def current_umask() -> int:
+    """The process umask, read without changing it where ``/proc`` allows."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # no /proc: read it the classic way (set and restore)
+    os.umask(mask)
+    return mask
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale(folder: Path | str) -> list[Path]:
+    """Remove the temporaries in ``folder`` left by runs that no longer exist; return them."""
+    removed = []
+    try:
+        entries = list(Path(folder).iterdir())
+    except OSError:
+        return removed
+    for p in entries:
+        if not p.name.startswith(TMP_PREFIX):
+            continue
+        pid_text = p.name[len(TMP_PREFIX):].split("-", 1)[0]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid() or _pid_alive(int(pid_text)):
+            continue
+        try:
+            p.unlink()
+            removed.append(p)
+        except OSError:
+            pass
+    return removed
+
+
+def check_target(path: Path | str) -> Path:
+    """Raise ``ValueError`` (one line) when ``path`` cannot be an output file: a directory, or its
+    folder missing or not a folder. Return it as a ``Path``."""
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{p} is a directory (expected a file name)")
+    parent = p.parent
+    if not parent.exists():
+        raise ValueError(f"directory {parent} does not exist")
+    if not parent.is_dir():
+        raise ValueError(f"{parent} is not a directory")
+    return p
+
+
+@contextmanager
+def _sigterm_as_exit() -> Iterator[None]:
+    """While a temporary exists, SIGTERM unwinds (so the temporary is removed) instead of killing."""
+    main = threading.current_thread() is threading.main_thread()
+    if not main or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+
+    def _exit(signum: int, frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _exit)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextmanager
+def atomic_path(path: Path | str) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; when the block ends normally, rename it onto ``path``.
+
+    On any exception (``KeyboardInterrupt`` and SIGTERM included) the temporary is removed and
+    ``path`` is left as it was. Raises ``ValueError`` before anything is written when ``path`` is a
+    directory or its folder is missing. Cleans the folder's stale temporaries first.
+    """
+    p = check_target(path)
+    folder = p.parent
+    clean_stale(folder)
+    fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=f"{TMP_PREFIX}{os.getpid()}-", suffix=f"-{p.name[-100:]}")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        with _sigterm_as_exit():
+            yield tmp
+            os.chmod(tmp, 0o666 & ~current_umask())
+            os.replace(tmp, p)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_text(path: Path | str, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; return the path."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
