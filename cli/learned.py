@@ -12,23 +12,43 @@ import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator, Optional
+from typing import Any, Iterator, NoReturn, Optional
 
 import typer
 
 dataset_app = typer.Typer(help="Training data for the heuristic selector.", no_args_is_help=True)
 model_app = typer.Typer(help="The shipped heuristic-selector model.", no_args_is_help=True)
-experiment_app = typer.Typer(help="The paper's figures 3-5 and an optimality table.", no_args_is_help=True)
+experiment_app = typer.Typer(help="The paper's figures 3-5, Table II and an optimality table.", no_args_is_help=True)
 
 DEFAULT_COUNT = 12000
 DEFAULT_SEED = 0
 EXPERIMENT_SEED = 1
 
 
-def fail(field: str, problem: str) -> None:
-    """Exit 2 with one line naming the bad field."""
-    typer.echo(f"error: {field}: {problem}", err=True)
+def fail(field: str, problem: str) -> NoReturn:
+    """Exit 2 with one line naming the bad option (``--field``)."""
+    typer.echo(f"error: {field if field.startswith('-') else '--' + field}: {problem}", err=True)
     raise typer.Exit(2)
+
+
+def _out_file(path: Path, option: str = "--out", suffix: str | None = None) -> None:
+    """Exit 2 unless ``path`` can be written as a file (its folder is created); ``suffix`` required."""
+    if path.is_dir():
+        fail(option, f"{path} is a directory (expected a file name)")
+    if suffix and path.suffix != suffix:
+        fail(option, f"must end in {suffix} (got {path.name}); the metrics sidecar goes beside it as .json")
+    if path.parent.exists() and not path.parent.is_dir():
+        fail(option, f"{path.parent} is not a directory")
+
+
+def _out_dir(path: Path, option: str = "--out") -> None:
+    """Exit 2 when ``path`` exists and is not a directory; else create it."""
+    if path.exists() and not path.is_dir():
+        fail(option, f"{path} is a file (expected a directory)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        fail(option, f"cannot create {path} ({exc.strerror})")
 
 
 def _positive(value: int, field: str, least: int = 1) -> int:
@@ -79,6 +99,7 @@ def dataset_generate(
     _positive(count, "count")
     _positive(seed, "seed", 0)
     _positive(workers, "workers", 0)
+    _out_file(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with progress_bar("dataset", count, as_json) as advance:
         write_dataset(out, generate_records(count, seed, workers or None, advance),
@@ -89,6 +110,7 @@ def dataset_generate(
 
 
 def train_command(
+    ctx: typer.Context,
     data: Optional[Path] = typer.Option(None, "--data", "-d", help="Dataset file (default: generate one)."),
     out: Path = typer.Option(Path("out/gcn.npz"), "--out", "-o", help="Weights file (.npz; .json beside it)."),
     count: int = typer.Option(DEFAULT_COUNT, "--count", "-n", help="Scenarios when generating the dataset."),
@@ -103,6 +125,10 @@ def train_command(
 
     _positive(epochs, "epochs")
     _positive(patience, "patience")
+    source = ctx.get_parameter_source("out")
+    if install and source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP"):
+        fail("--install", "writes the shipped weights: give --install or --out, not both")
+    _out_file(out, suffix=".npz")
     if data is not None and not data.is_file():
         fail("data", f"no such file {data}")
     if data is None:
@@ -185,20 +211,28 @@ def model_info(
 
 
 def _experiment(name: str, out: Path, as_json: bool, data: dict[str, Any], plot: Any) -> None:
+    """Write NAME.csv, NAME.json and the PNG plots (each atomically), then print a table or the JSON."""
+    from aicbba_daemon.core.atomic import write_text
     from aicbba_daemon.learned.experiments import write_csv
 
-    out.mkdir(parents=True, exist_ok=True)
+    from .common import out as console
+    from .experiment_view import experiment_table
+
     csv_path = write_csv(out / f"{name}.csv", data["rows"])
-    pngs = plot(data, out) if plot else []
-    (out / f"{name}.json").write_text(json.dumps(data["metrics"], indent=2) + "\n")
-    note = "" if pngs or plot is None else " (matplotlib absent: no PNG; pip install 'aicbba[plot]')"
-    files = [str(csv_path)] + [str(p) for p in pngs]
-    _emit({"files": files, "metrics": data["metrics"]}, as_json,
-          f"wrote {', '.join(files)}{note}\n{json.dumps(data['metrics'], indent=2)}")
+    json_path = write_text(out / f"{name}.json", json.dumps(data["metrics"], indent=2) + "\n")
+    pngs = plot(data, out)
+    note = "" if pngs else " (matplotlib absent: no PNG; pip install 'aicbba[plot]')"
+    files = [str(csv_path), str(json_path)] + [str(p) for p in pngs]
+    if as_json:
+        _emit({"files": files, "metrics": data["metrics"]}, True, "")
+        return
+    console.print(experiment_table(name, data))
+    console.print(f"wrote {', '.join(files)}{note}", soft_wrap=True, markup=False, highlight=False)
 
 
 @experiment_app.command("fig3")
-def fig3(out: Path = typer.Option(..., "--out", help="Output directory."),
+def fig3(out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and "
+                                                                  "PNG go there."),
          count: int = typer.Option(200, "--count", "-n", help="Unseen test scenarios."),
          seed: int = typer.Option(EXPERIMENT_SEED, "--seed", help="Scenario seed (training uses 0)."),
          as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
@@ -207,13 +241,15 @@ def fig3(out: Path = typer.Option(..., "--out", help="Output directory."),
 
     _positive(count, "count", 2)
     _positive(seed, "seed", 0)
+    _out_dir(out)
     with progress_bar("fig3", count, as_json) as advance:
         data = ex.fig3_data(count, seed, progress=advance)
     _experiment("fig3", out, as_json, data, ex.plot_fig3)
 
 
 @experiment_app.command("fig4")
-def fig4(out: Path = typer.Option(..., "--out", help="Output directory."),
+def fig4(out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and "
+                                                                  "PNG go there."),
          count: int = typer.Option(30, "--count", "-n", help="Scenarios in the series."),
          seed: int = typer.Option(EXPERIMENT_SEED + 1, "--seed", help="Scenario seed."),
          as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
@@ -222,13 +258,15 @@ def fig4(out: Path = typer.Option(..., "--out", help="Output directory."),
 
     _positive(count, "count")
     _positive(seed, "seed", 0)
+    _out_dir(out)
     with progress_bar("fig4", count, as_json) as advance:
         data = ex.fig4_data(count, seed, progress=advance)
     _experiment("fig4", out, as_json, data, ex.plot_fig4)
 
 
 @experiment_app.command("fig5")
-def fig5(out: Path = typer.Option(..., "--out", help="Output directory."),
+def fig5(out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and "
+                                                                  "PNG go there."),
          agents: int = typer.Option(4, "--agents", help="Agents per scenario."),
          seeds: int = typer.Option(5, "--seeds", help="Scenarios per task count."),
          max_tasks: int = typer.Option(50, "--max-tasks", help="Largest task count (step 5 from 5)."),
@@ -240,21 +278,24 @@ def fig5(out: Path = typer.Option(..., "--out", help="Output directory."),
     _positive(seeds, "seeds")
     _positive(max_tasks, "max-tasks", 5)
     tasks = list(range(5, max_tasks + 1, 5))
+    _out_dir(out)
     with progress_bar("fig5", len(tasks) * seeds, as_json) as advance:
         data = ex.fig5_data(tasks, seeds, agents, progress=advance)
     _experiment("fig5", out, as_json, data, ex.plot_fig5)
 
 
 @experiment_app.command("optimality")
-def optimality(out: Path = typer.Option(..., "--out", help="Output directory."),
+def optimality(out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and "
+                                                                  "PNG go there."),
                per_family: int = typer.Option(10, "--per-family", help="Small scenarios per family."),
-               seed: int = typer.Option(EXPERIMENT_SEED, "--seed"),
+               seed: int = typer.Option(EXPERIMENT_SEED, "--seed", help="Scenario seed."),
                as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
     """AI-CBBA's mean optimality ratio against ``exact`` on small scenarios, per family."""
     from aicbba_daemon.learned import experiments as ex
 
     _positive(per_family, "per-family")
     _positive(seed, "seed", 0)
+    _out_dir(out)
     with progress_bar("optimality", per_family * 6, as_json) as advance:
         data = ex.optimality_data(per_family, seed, progress=advance)
-    _experiment("optimality", out, as_json, data, None)
+    _experiment("optimality", out, as_json, data, ex.plot_optimality)

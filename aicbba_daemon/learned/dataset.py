@@ -126,9 +126,15 @@ def generate_records(count: int, seed: int, workers: int | None = None,
 
 
 def write_dataset(path: str | Path, records: Iterable[dict[str, Any]], header: dict[str, Any]) -> int:
-    """Write the header and records as gzip JSON lines; return the record count."""
+    """Write the header and records as gzip JSON lines; return the record count.
+
+    The file appears only once every record is written (a temporary file and a rename): an
+    interrupted run leaves no partial dataset behind.
+    """
+    from ..core.atomic import atomic_path
+
     n = 0
-    with gzip.open(Path(path), "wt", encoding="utf-8") as fh:
+    with atomic_path(path) as tmp, gzip.open(tmp, "wt", encoding="utf-8") as fh:
         fh.write(json.dumps({"kind": DATASET_KIND, "version": DATASET_VERSION, **header}) + "\n")
         for rec in records:
             fh.write(json.dumps(rec, separators=(",", ":")) + "\n")
@@ -137,17 +143,29 @@ def write_dataset(path: str | Path, records: Iterable[dict[str, Any]], header: d
 
 
 def read_dataset(path: str | Path) -> tuple[dict[str, Any], list[Record]]:
-    """Read a dataset file: (header, records). Raises ValueError naming what is wrong."""
+    """Read a dataset file: (header, records). Raises ValueError naming what is wrong: not a gzip
+    JSON-lines dataset, a bad record, or fewer records than the header's ``count`` (a partial file)."""
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"dataset: no such file {p}")
-    with gzip.open(p, "rt", encoding="utf-8") as fh:
-        header = json.loads(fh.readline() or "{}")
-        if header.get("kind") != DATASET_KIND:
-            raise ValueError(f"dataset: {p} is not an aicbba dataset (kind={header.get('kind')!r})")
-        recs = [json.loads(line) for line in fh if line.strip()]
-    out = [Record(scenario=scenario_from_dict(r["scenario"]), scores=tuple(r["scores"]), spec=r.get("spec", {}),
-                  tasks_assigned=tuple(r.get("tasks_assigned", ()))) for r in recs]
+    try:
+        with gzip.open(p, "rt", encoding="utf-8") as fh:
+            header = json.loads(fh.readline() or "{}")
+            if not isinstance(header, dict) or header.get("kind") != DATASET_KIND:
+                kind = header.get("kind") if isinstance(header, dict) else None
+                raise ValueError(f"dataset: {p} is not an aicbba dataset (kind={kind!r})")
+            recs = [json.loads(line) for line in fh if line.strip()]
+    except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"dataset: {p} is not a gzip JSON-lines dataset written by aicbba dataset generate "
+                         f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+    expected = header.get("count")
+    if isinstance(expected, int) and len(recs) != expected:
+        raise ValueError(f"dataset: {p} holds {len(recs)} records but its header says {expected} (a partial file?)")
+    try:
+        out = [Record(scenario=scenario_from_dict(r["scenario"]), scores=tuple(r["scores"]), spec=r.get("spec", {}),
+                      tasks_assigned=tuple(r.get("tasks_assigned", ()))) for r in recs]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"dataset: {p} has a malformed record ({exc})") from None
     return header, out
 
 

@@ -12,6 +12,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..core.atomic import atomic_path
 from ..core.model import Scenario, scenario_from_dict
 from . import predict
 from .dataset import generate_records, selection_metrics
@@ -22,12 +23,22 @@ Progress = Callable[[int], None] | None
 
 
 def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
-    """Write dict rows (same keys) as CSV."""
+    """Write dict rows (same keys) as CSV, atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else [])
         w.writeheader()
         w.writerows(rows)
+    return path
+
+
+def save_png(fig: Any, path: Path) -> Path:
+    """Save a matplotlib figure as PNG through a temporary file and a rename, and close it."""
+    import matplotlib.pyplot as plt
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
     return path
 
 
@@ -50,7 +61,7 @@ def fig3_data(count: int, seed: int, weights: GCNWeights | None = None, workers:
     for rec in generate_records(count, seed, workers, progress):
         scn = scenario_from_dict(rec["scenario"])
         pred = predict(scn, weights)
-        row: dict[str, Any] = {"scenario": scn.name}
+        row: dict[str, Any] = {"scenario": scn.name, "total_reward": float(scn.problem.reward.sum())}
         for h, real in zip(HEURISTICS, rec["scores"]):
             row[f"real_{h}"], row[f"pred_{h}"] = real, pred[h]
         rows.append(row)
@@ -67,7 +78,8 @@ def _r2(pred: np.ndarray, real: np.ndarray) -> float:
 
 
 def plot_fig3(data: dict[str, Any], out: Path, bars: int = 10) -> list[Path]:
-    """Bars of real vs predicted for the first ``bars`` scenarios per heuristic, and scatters."""
+    """Bars of real vs predicted for the first ``bars`` scenarios per heuristic, and scatters of both
+    divided by the mission's total reward (so that one large mission does not squash the rest)."""
     plt = _pyplot()
     if plt is None:
         return []
@@ -84,17 +96,16 @@ def plot_fig3(data: dict[str, Any], out: Path, bars: int = 10) -> list[Path]:
         ax.set_xlabel("test scenario")
         ax.legend(fontsize=7)
         ax = axes[1, k]
-        ax.scatter(real, pred, s=6)
-        lim = [min(real.min(), pred.min()), max(real.max(), pred.max())]
+        scale = np.array([max(r.get("total_reward", 1.0), 1e-12) for r in rows])
+        rn, pn = real / scale, pred / scale
+        ax.scatter(rn, pn, s=6)
+        lim = [min(rn.min(), pn.min()), max(rn.max(), pn.max())]
         ax.plot(lim, lim, "k--", lw=0.8)
         ax.set_title(f"{h}: R^2={data['metrics']['r2'][h]:.3f}, r={data['metrics']['pearson'][h]:.3f}")
-        ax.set_xlabel("real score")
-        ax.set_ylabel("predicted score")
+        ax.set_xlabel("real score / total reward")
+        ax.set_ylabel("predicted score / total reward")
     fig.tight_layout()
-    path = out / "fig3.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save_png(fig, out / "fig3.png")]
 
 
 def fig4_data(count: int, seed: int, workers: int | None = None, progress: Progress = None) -> dict[str, Any]:
@@ -132,10 +143,7 @@ def plot_fig4(data: dict[str, Any], out: Path) -> list[Path]:
         ax.legend()
     axes[0].set_ylabel("score")
     fig.tight_layout()
-    path = out / "fig4.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save_png(fig, out / "fig4.png")]
 
 
 def fig5_scenario(n_agents: int, n_tasks: int, seed: int) -> Scenario:
@@ -192,10 +200,7 @@ def plot_fig5(data: dict[str, Any], out: Path) -> list[Path]:
         ax.set_ylabel(label)
         ax.legend()
     fig.tight_layout()
-    path = out / "fig5.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save_png(fig, out / "fig5.png")]
 
 
 def optimality_data(per_family: int, seed: int, progress: Progress = None) -> dict[str, Any]:
@@ -222,6 +227,28 @@ def optimality_data(per_family: int, seed: int, progress: Progress = None) -> di
                         "oracle_ratio": _ratio(fr, "oracle"),
                         "n": len(fr), "exact_mean": opt / max(len(fr), 1)}
     return {"rows": rows, "metrics": summary}
+
+
+def plot_optimality(data: dict[str, Any], out: Path) -> list[Path]:
+    """Bars of the mean score over the exact optimum per family, for AI-CBBA, CBBA-H1 and the oracle."""
+    plt = _pyplot()
+    if plt is None:
+        return []
+    fams = list(data["metrics"])
+    x = np.arange(len(fams))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    for k, (key, label) in enumerate((("ai_cbba_ratio", "AI-CBBA"), ("cbba_h1_ratio", "CBBA (H1)"),
+                                      ("oracle_ratio", "oracle (best of H1-H4)"))):
+        ax.bar(x + (k - 1) * 0.27, [data["metrics"][f][key] for f in fams], 0.27, label=label)
+    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="exact optimum")
+    lows = [data["metrics"][f][key] for f in fams for key in ("ai_cbba_ratio", "cbba_h1_ratio", "oracle_ratio")]
+    ax.set_ylim(max(0.0, min(lows) - 0.05), 1.02)
+    ax.set_xticks(x, fams)
+    ax.set_ylabel("mean score / exact optimum")
+    ax.set_title("Optimality on small scenarios, per family")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=4, fontsize=8)
+    fig.tight_layout()
+    return [save_png(fig, out / "optimality.png")]
 
 
 def _ratio(rows: Sequence[dict[str, Any]], key: str) -> float:

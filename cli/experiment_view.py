@@ -1,0 +1,72 @@
+"""Rich tables of the experiments' results (``aicbba experiment fig3|fig4|fig5|optimality``),
+printed instead of raw JSON when ``--json`` is not given. Each fits in 80 columns."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from rich.console import Group
+from rich.table import Table
+from rich.text import Text
+
+HEURISTICS = ("H1", "H2", "H3", "H4")
+
+
+def _fig3(m: dict[str, Any]) -> Table:
+    t = Table(title="Figure 3: predicted vs real score")
+    for col in ("heuristic", "Pearson r", "R^2", "picked"):
+        t.add_column(col, justify="left" if col == "heuristic" else "right")
+    for h in HEURISTICS:
+        t.add_row(h, f"{m['pearson'][h]:.4f}", f"{m['r2'][h]:.4f}", str(m["picked"][h]))
+    t.caption = " · ".join([f"selection accuracy {m['selection_accuracy']:.1%}",
+                           f"AI-CBBA / oracle {m['ai_over_oracle']:.4f}", f"best fixed {m['best_fixed']}"])
+    return t
+
+
+def _fig4(m: dict[str, Any]) -> Table:
+    t = Table(title=f"Figure 4: mean score over {m['n']} unseen scenarios")
+    for col in ("series", "mean score", "/ real best"):
+        t.add_column(col, justify="left" if col == "series" else "right")
+    t.add_row("AI-CBBA", f"{m['ai_mean']:.2f}", f"{m['ai_over_best']:.4f}")
+    t.add_row("CBBA (H1)", f"{m['cbba_h1_mean']:.2f}", f"{m['h1_over_best']:.4f}")
+    t.add_row("real best (oracle)", f"{m['real_best_mean']:.2f}", "1.0000")
+    return t
+
+
+def _fig5(m: dict[str, Any], rows: list[dict[str, Any]]) -> Table:
+    algs = list(m["mean_over_task_counts"])
+    t = Table(title=f"Figure 5: average distance\n{m['n_agents']} agents, {m['seeds']} seeds per point")
+    t.add_column("tasks", justify="right")
+    for a in algs:
+        t.add_column(a, justify="right")
+    for n in m["tasks"]:
+        by = {r["algorithm"]: r for r in rows if r["tasks"] == n}
+        t.add_row(str(n), *(f"{by[a]['average_distance']:.1f}" for a in algs))
+    t.caption = "mean score: " + ", ".join(f"{a} {v['score']:.1f}" for a, v in m["mean_over_task_counts"].items())
+    return t
+
+
+def _optimality(m: dict[str, Any]) -> Table:
+    t = Table(title="Mean score / exact optimum, small scenarios")
+    for col in ("family", "n", "exact mean", "ai-cbba", "cbba H1", "oracle"):
+        t.add_column(col, justify="left" if col == "family" else "right")
+    for fam, v in m.items():
+        t.add_row(fam, str(v["n"]), f"{v['exact_mean']:.1f}", f"{v['ai_cbba_ratio']:.4f}",
+                  f"{v['cbba_h1_ratio']:.4f}", f"{v['oracle_ratio']:.4f}")
+    return t
+
+
+VIEWS: dict[str, Callable[[dict[str, Any]], Table]] = {
+    "fig3": lambda d: _fig3(d["metrics"]),
+    "fig4": lambda d: _fig4(d["metrics"]),
+    "fig5": lambda d: _fig5(d["metrics"], d["rows"]),
+    "optimality": lambda d: _optimality(d["metrics"]),
+}
+
+
+def experiment_table(name: str, data: dict[str, Any]) -> Group:
+    """The table of experiment ``name`` (fig3, fig4, fig5, optimality) from its data, its caption
+    as plain lines under it (a caption narrower than its text would wrap mid-phrase)."""
+    table = VIEWS[name](data)
+    caption, table.caption = table.caption, None
+    return Group(table, Text(str(caption))) if caption else Group(table)
