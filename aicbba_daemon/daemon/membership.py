@@ -39,7 +39,12 @@ class Membership:
         """A heartbeat (any status message) of agent ``i`` arrived."""
         self.heard[i] = max(self.heard[i], now)
 
+    def grace(self, now: float) -> None:
+        """The observer itself was stalled: everyone counts as heard ``now`` (the silence was its own)."""
+        self.heard = [max(h, now) for h in self.heard]
+
     def is_alive(self, i: int, now: float) -> bool:
+        """Token present and heard within ``dead_s``."""
         return self.token[i] and now - self.heard[i] <= self.dead_s
 
     def sweep(self, now: float) -> tuple[list[int], list[int]]:

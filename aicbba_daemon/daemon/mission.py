@@ -1,15 +1,24 @@
-"""One agent's part in one mission: engine state, fault injector, neighbours, liveness, timers."""
+"""One agent's part in one mission: engine state, fault injector, neighbours, liveness, timers,
+the fault schedule (partitions, heals, network changes) and its clock skew."""
 
 from __future__ import annotations
 
+import heapq
 import itertools
+from collections import Counter
+from dataclasses import replace
 from typing import Any
 
-from ..core.cbba import BidMessage, CbbaEngine
+from ..core.cbba import BidMessage, CbbaEngine, digest
 from ..core.model import Scenario
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.wire import Mission
 from .membership import Membership
+from .schedule import Event, FaultSchedule, check_delays, parse_schedule, parse_skews
+
+#: Payload bytes a delivery heap may hold (messages delayed by the injected latency).
+MAX_HEAP_BYTES = 8 * 1024 * 1024
+_FAULT_FIELDS = {"drop": "drop", "latency_ms": "latency", "jitter_ms": "jitter", "duplicate": "duplicate"}
 
 
 def _neighbors(fault: dict[str, Any], index: int, n: int) -> set[int]:
@@ -26,31 +35,103 @@ def _neighbors(fault: dict[str, Any], index: int, n: int) -> set[int]:
 
 
 class MissionRun:
-    """One agent's part in one mission: engine state, fault injector, neighbours, liveness."""
+    """One agent's part in one mission: engine state, fault injector, neighbours, liveness.
+
+    ``group`` is the set of agents this one can hear under the current partition (None: no
+    partition); ``departed`` the agents it released and has not heard from since.
+    """
 
     def __init__(self, mission: Mission, scn: Scenario, index: int, heuristic: str,
                  fault: dict[str, Any], tokens: set[str], now: float) -> None:
         n = scn.n_agents
         self.mission, self.scn, self.index, self.heuristic = mission, scn, index, heuristic
+        check_delays(fault, "fault")
+        self.schedule = FaultSchedule(parse_schedule(fault.get("schedule"), n))
+        self.skew_s = parse_skews(fault.get("clock_skew_ms"), n)[index] / 1000.0
         self.engine = CbbaEngine(scn.problem, index, heuristic)
         self.state = self.engine.initial_state()
         self.neighbors = _neighbors(fault, index, n)
-        faults = FaultConfig(drop=fault.get("drop", 0.0), latency=fault.get("latency_ms", 0.0),
-                             jitter=fault.get("jitter_ms", 0.0), duplicate=fault.get("duplicate", 0.0))
+        faults = FaultConfig(**{f: fault.get(k, 0.0) for k, f in _FAULT_FIELDS.items()})
         self.injector = FaultInjector(faults, int(fault.get("seed", mission.seed)), stream=index)
         self.members = Membership(n, mission.dead_ms / 1000.0, since=now)
         for aid in tokens:
             if aid in scn.agent_index:
                 self.members.set_token(scn.agent_index[aid], True, now)
         self.members.set_token(index, True, now)
+        self.group: frozenset[int] | None = None
+        self.departed: set[int] = set()
         self.heap: list[tuple[float, int, BidMessage, bytes]] = []
+        self.heap_bytes = 0
         self.seq = itertools.count()
         self.last_delivered: dict[int, bytes] = {}
         self.nb_digest: dict[int, tuple[str, float]] = {}
-        self.last_change = self.last_tick = now
+        self.t0 = self.last_change = self.last_tick = self.last_bid_at = now
         self.dirty = True
-        self.next_bid = self.next_status = now
+        self.next_bid = self.next_status = self.hold_until = now
         self.last_report: tuple | None = None
         self.settled = False
 
+    def apply(self, ev: Event) -> None:
+        """Apply one scheduled event: a partition, a heal, or new fault-injection settings."""
+        if ev.kind == "partition":
+            self.group = next(g for g in ev.groups if self.index in g)
+        elif ev.kind == "heal":
+            self.group = None
+        else:
+            self.injector.config = replace(self.injector.config, **{_FAULT_FIELDS[k]: v for k, v in ev.net})
 
+    def hears(self, k: int) -> bool:
+        """Whether agent k is on this side of the current partition."""
+        return self.group is None or k in self.group
+
+    def enqueue(self, msg: BidMessage, payload: bytes, now: float, counters: Counter[str]) -> None:
+        """Pass a received bid through the fault injector into the delivery heap (bounded in bytes)."""
+        for delay in self.injector.deliveries():
+            if self.heap_bytes + len(payload) > MAX_HEAP_BYTES:
+                counters["overflow"] += 1
+                continue
+            self.heap_bytes += len(payload)
+            heapq.heappush(self.heap, (now + delay / 1000.0, next(self.seq), msg, payload))
+
+    def due(self, now: float, counters: Counter[str]) -> list[BidMessage]:
+        """Pop the deliveries that are due, skipping exact repeats of a sender's last delivery and
+        messages that agree with this agent's own (y, z): those carry nothing but newer clock
+        stamps, and skipping them lets a settled swarm fall silent; the next disagreeing message
+        of that sender brings its whole clock vector anyway."""
+        inbox: list[BidMessage] = []
+        mine = digest(self.state) if self.state.steps else ""
+        while self.heap and self.heap[0][0] <= now:
+            _, _, msg, payload = heapq.heappop(self.heap)
+            self.heap_bytes -= len(payload)
+            if self.last_delivered.get(msg.sender) == payload:
+                counters["repeats"] += 1
+                continue
+            self.last_delivered[msg.sender] = payload
+            d = digest(msg)
+            if self.nb_digest.get(msg.sender, ("",))[0] != d:
+                self.nb_digest[msg.sender] = (d, now)
+            if d == mine:
+                counters["agreeing"] += 1
+                continue
+            inbox.append(msg)
+        counters["delivered"] += len(inbox)
+        return inbox
+
+    def quiet_since(self) -> float:
+        """When this agent's view last changed: its own state or a live neighbour's bids (inf
+        while some live neighbour has not been heard yet)."""
+        live_nb = {j for j in self.neighbors & self.members.live if self.hears(j)}
+        changes = [self.nb_digest[j][1] for j in live_nb if j in self.nb_digest]
+        if len(changes) < len(live_nb):
+            return float("inf")
+        return max([self.last_change, *changes])
+
+    def next_deadline(self) -> float:
+        """The earliest time something is due (a rebroadcast, a status, a delivery, settlement,
+        a scheduled event)."""
+        nxt = min(self.next_bid, self.next_status, self.t0 + self.schedule.next_at)
+        if self.heap:
+            nxt = min(nxt, self.heap[0][0])
+        if not self.settled:
+            nxt = min(nxt, self.quiet_since() + self.mission.settle_ms / 1000.0)
+        return min(nxt, self.hold_until) if self.dirty else nxt

@@ -1,0 +1,197 @@
+"""The bounded input of one agent daemon: what transport callbacks store, and nothing more.
+
+Callbacks run on transport threads and only store here; the daemon's loop takes. Everything is
+bounded whatever arrives:
+
+* bids: one slot per sender of the current mission, keeping only the newest payload (a newer
+  bid carries everything an older one did); a payload larger than any valid bid of the mission
+  is refused (``oversize``) and a per-sender token bucket caps the rate (``rate_limited_bid``),
+  both before anything is stored or decoded; bids on keys of agents outside the mission are
+  counted (``stale_mission`` for agents of the previous mission, else ``invalid_bid``), not
+  stored;
+* missions and assignments: a queue of :data:`MAX_EVENTS` (the oldest is dropped, ``overflow``);
+* liveliness changes: per agent id the last two states (a vanish and reappear between two ticks
+  is kept), at most :data:`MAX_TOKEN_KEYS` ids pending.
+
+Counters are kept per kind and per (kind, key) (``"rate_limited_bid/a1"``), so a status can say
+which key is attacked; at most :data:`MAX_KEYED` keyed counters, the rest under ``kind/*``.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter, deque
+from typing import Callable
+
+from ..transport.keys import SwarmKeys
+from ..transport.wire import MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, payload_size
+
+MAX_EVENTS = 8
+MAX_TOKEN_KEYS = 4096
+MAX_KEYED = 32
+#: Per sender: a legitimate agent broadcasts on every state change and every period.
+BID_RATE_PER_S = 200.0
+BID_BURST = 100.0
+#: Counters that say something is wrong (their sum is reported as ``invalid``).
+INVALID_KINDS = ("invalid_bid", "invalid_mission", "invalid_assignment", "forged_sender", "oversize")
+
+
+class TokenBucket:
+    """``rate`` tokens per second, at most ``burst`` saved up; :meth:`take` spends one."""
+
+    __slots__ = ("rate", "burst", "tokens", "last")
+
+    def __init__(self, rate: float, burst: float, now: float) -> None:
+        self.rate, self.burst, self.tokens, self.last = rate, burst, burst, now
+
+    def take(self, now: float) -> bool:
+        """Whether a token was available (and spend it)."""
+        self.tokens = min(self.burst, self.tokens + (now - self.last) * self.rate)
+        self.last = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        return False
+
+
+def _chunk(key: str) -> str:
+    return SwarmKeys.last_chunk(key)[:128]
+
+
+class Inbox:
+    """Bounded input of the daemon of agent ``own`` (thread-safe)."""
+
+    def __init__(self, own: str, clock: Callable[[], float] = time.monotonic, *,
+                 bid_rate: float = BID_RATE_PER_S, bid_burst: float = BID_BURST) -> None:
+        self.own, self.clock = own, clock
+        self.bid_rate, self.bid_burst = bid_rate, bid_burst
+        self.lock = threading.Lock()
+        self.ready = threading.Event()
+        self.senders: frozenset[str] = frozenset()
+        self.previous: frozenset[str] = frozenset()
+        self.bid_cap = MAX_MESSAGE_BYTES
+        self.bids: dict[str, bytes] = {}
+        self.buckets: dict[str, TokenBucket] = {}
+        self.events: deque[tuple[str, str, bytes]] = deque()
+        self.tokens: dict[str, list[bool]] = {}
+        self.counts: Counter[str] = Counter()
+        self.keyed: Counter[str] = Counter()
+
+    # ------------------------------------------------------------------ counting
+    def _count(self, kind: str, chunk: str | None = None) -> None:
+        self.counts[kind] += 1
+        if chunk is not None:
+            name = f"{kind}/{chunk}"
+            if name not in self.keyed and len(self.keyed) >= MAX_KEYED:
+                name = f"{kind}/*"
+            self.keyed[name] += 1
+
+    def count(self, kind: str, key: str | None = None) -> None:
+        """Count one message of ``kind`` (per key too when ``key`` is given)."""
+        with self.lock:
+            self._count(kind, None if key is None else _chunk(key))
+
+    def counters(self) -> dict[str, int]:
+        """The counters so far, keyed ones included, and ``invalid``: the sum of :data:`INVALID_KINDS`."""
+        with self.lock:
+            out = {**self.counts, **self.keyed}
+        out["invalid"] = sum(out.get(k, 0) for k in INVALID_KINDS)
+        return out
+
+    # ------------------------------------------------------------------ mission
+    def set_mission(self, senders: frozenset[str], bid_cap: int) -> None:
+        """A new mission: accept bids of ``senders`` up to ``bid_cap`` bytes; restart the counters."""
+        with self.lock:
+            self.previous, self.senders = self.senders, frozenset(senders) - {self.own}
+            self.bid_cap = min(bid_cap, MAX_MESSAGE_BYTES)
+            self.bids.clear()
+            self.buckets.clear()
+            self.counts.clear()
+            self.keyed.clear()
+
+    # ------------------------------------------------------------------ callbacks
+    def on_bid(self, key: str, payload: bytes) -> None:
+        """A bid arrived on ``key``: refuse, count or store it (the newest per sender)."""
+        aid = _chunk(key)
+        if aid == self.own:
+            return
+        size = payload_size(payload)
+        now = self.clock()
+        with self.lock:
+            if aid not in self.senders:
+                self._count("stale_mission" if aid in self.previous else "invalid_bid", aid)
+                return
+            if size < 0 or size > self.bid_cap:
+                self._count("oversize", aid)
+                return
+            bucket = self.buckets.get(aid)
+            if bucket is None:
+                bucket = self.buckets[aid] = TokenBucket(self.bid_rate, self.bid_burst, now)
+            if not bucket.take(now):
+                self._count("rate_limited_bid", aid)
+                return
+            if aid in self.bids:
+                self.counts["superseded"] += 1
+            self.bids[aid] = payload
+        self.ready.set()
+
+    def on_event(self, kind: str) -> Callable[[str, bytes], None]:
+        """The callback of the ``mission`` or ``assignment`` key."""
+        def store(key: str, payload: bytes) -> None:
+            size = payload_size(payload)
+            with self.lock:
+                if size < 0 or size > MAX_MISSION_BYTES:
+                    self._count("oversize", kind)
+                    return
+                if len(self.events) >= MAX_EVENTS:
+                    self.events.popleft()
+                    self.counts["overflow"] += 1
+                self.events.append((kind, key, payload))
+            self.ready.set()
+
+        return store
+
+    def on_token(self, key: str, alive: bool) -> None:
+        """A liveliness token appeared or vanished."""
+        aid = _chunk(key)
+        with self.lock:
+            seq = self.tokens.get(aid)
+            if seq is None:
+                if len(self.tokens) >= MAX_TOKEN_KEYS:
+                    self.counts["overflow"] += 1
+                    return
+                self.tokens[aid] = [alive]
+            elif seq[-1] != alive:
+                self.tokens[aid] = [seq[-1], alive]
+        self.ready.set()
+
+    # ------------------------------------------------------------------ the loop's side
+    def wait(self, timeout: float) -> None:
+        """Wait until something was stored (at most ``timeout`` seconds), then re-arm."""
+        self.ready.wait(max(0.0, timeout))
+        self.ready.clear()
+
+    def take_events(self) -> list[tuple[str, str, bytes]]:
+        """The queued missions and assignments, oldest first."""
+        with self.lock:
+            out = list(self.events)
+            self.events.clear()
+        return out
+
+    def take_tokens(self) -> list[tuple[str, bool]]:
+        """The pending liveliness changes ``(agent id, alive)``, in order per id."""
+        with self.lock:
+            items, self.tokens = self.tokens, {}
+        return [(aid, alive) for aid, seq in items.items() for alive in seq]
+
+    def take_bids(self, limit: int) -> list[tuple[str, bytes]]:
+        """At most ``limit`` stored bids ``(agent id, payload)``, the longest-waiting senders first."""
+        with self.lock:
+            out = []
+            for aid in list(self.bids)[:limit]:
+                out.append((aid, self.bids.pop(aid)))
+            more = bool(self.bids)
+        if more:
+            self.ready.set()
+        return out
