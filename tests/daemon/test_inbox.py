@@ -1,0 +1,121 @@
+"""The daemon's bounded inbox: newest bid per sender, rate caps, size bounds, per-key counters."""
+
+from __future__ import annotations
+
+import os
+
+from aicbba_daemon.daemon.inbox import MAX_EVENTS, MAX_KEYED, Inbox, TokenBucket
+from aicbba_daemon.transport.wire import MAX_MISSION_BYTES
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def inbox(**kw) -> tuple[Inbox, Clock]:
+    clock = Clock()
+    box = Inbox("a0", clock, **kw)
+    box.set_mission(frozenset({"a0", "a1", "a2"}), 1000)
+    return box, clock
+
+
+def test_token_bucket_refills_at_its_rate():
+    """A bucket gives its burst at once, then ``rate`` tokens per second, never more than the burst."""
+    b = TokenBucket(10.0, 3.0, 0.0)
+    assert [b.take(0.0) for _ in range(4)] == [True, True, True, False]
+    assert b.take(0.1) and not b.take(0.1)
+    assert sum(b.take(100.0) for _ in range(10)) == 3
+
+
+def test_only_the_newest_bid_of_each_sender_is_kept():
+    """Many bids of one sender between two ticks leave one slot holding the newest."""
+    box, _ = inbox()
+    for i in range(50):
+        box.on_bid("aicbba/s/bid/a1", b"p%d" % i)
+    box.on_bid("aicbba/s/bid/a2", b"q")
+    assert box.take_bids(10) == [("a1", b"p49"), ("a2", b"q")]
+    assert box.take_bids(10) == []
+    assert box.counters()["superseded"] == 49
+
+
+def test_rate_cap_per_key_counts_and_drops_before_storing():
+    """Beyond the burst a sender's bids are refused and counted as rate_limited_bid on its key;
+    another sender is unaffected; the bucket refills with time."""
+    box, clock = inbox(bid_rate=10.0, bid_burst=5.0)
+    for i in range(1000):
+        box.on_bid("aicbba/s/bid/a1", b"x%d" % i)
+    box.on_bid("aicbba/s/bid/a2", b"fine")
+    c = box.counters()
+    assert c["rate_limited_bid"] == 995 and c["rate_limited_bid/a1"] == 995
+    assert "rate_limited_bid/a2" not in c
+    assert dict(box.take_bids(10)) == {"a1": b"x4", "a2": b"fine"}
+    clock.t += 1.0
+    box.on_bid("aicbba/s/bid/a1", b"later")
+    assert box.take_bids(10) == [("a1", b"later")]
+
+
+def test_size_bound_and_strangers_are_refused_and_attributed():
+    """Oversize payloads, keys of agents outside the mission, and non-bytes are counted per key
+    and never stored; our own key is ignored; keys of the previous mission count as stale."""
+    box, _ = inbox()
+    box.on_bid("aicbba/s/bid/a1", b"\x00" * 1001)
+    box.on_bid("aicbba/s/bid/zz", b"abc")
+    box.on_bid("aicbba/s/bid/a0", b"mine")
+    box.on_bid("aicbba/s/bid/a2", "not bytes")  # type: ignore[arg-type]
+    c = box.counters()
+    assert c["oversize/a1"] == 1 and c["oversize/a2"] == 1 and c["invalid_bid/zz"] == 1
+    assert c["invalid"] == 3 and box.take_bids(10) == []
+    box.set_mission(frozenset({"a0", "a1"}), 1000)
+    box.on_bid("aicbba/s/bid/a2", b"late")
+    c = box.counters()
+    assert c["stale_mission/a2"] == 1 and c["invalid"] == 0 and "oversize" not in c
+
+
+def test_keyed_counters_are_bounded():
+    """Random keys cannot grow the per-key counters past MAX_KEYED names (the rest go to kind/*)."""
+    box, _ = inbox()
+    for i in range(10 * MAX_KEYED):
+        box.on_bid(f"aicbba/s/bid/x{i}", b"a")
+    c = box.counters()
+    assert len([k for k in c if k.startswith("invalid_bid/")]) == MAX_KEYED + 1  # and invalid_bid/*
+    assert c["invalid_bid"] == 10 * MAX_KEYED and c["invalid_bid/*"] == 9 * MAX_KEYED
+
+
+def test_event_queue_is_bounded_and_oversize_missions_refused():
+    """Missions and assignments queue up to MAX_EVENTS (the oldest dropped); oversize ones are refused."""
+    box, _ = inbox()
+    store = box.on_event("mission")
+    for i in range(3 * MAX_EVENTS):
+        store("aicbba/s/mission", os.urandom(10) + bytes([i]))
+    store("aicbba/s/mission", b"\x00" * (MAX_MISSION_BYTES + 1))
+    events = box.take_events()
+    assert len(events) == MAX_EVENTS and events[-1][2][-1] == 3 * MAX_EVENTS - 1
+    c = box.counters()
+    assert c["overflow"] == 2 * MAX_EVENTS and c["oversize/mission"] == 1
+
+
+def test_token_changes_keep_a_vanish_between_two_ticks():
+    """A token that vanishes and reappears before the loop looks is reported as both changes."""
+    box, _ = inbox()
+    box.on_token("aicbba/s/alive/a1", True)
+    box.on_token("aicbba/s/alive/a2", True)
+    box.on_token("aicbba/s/alive/a2", False)
+    box.on_token("aicbba/s/alive/a2", True)
+    assert box.take_tokens() == [("a1", True), ("a2", False), ("a2", True)]
+    assert box.take_tokens() == []
+
+
+def test_take_bids_is_bounded_and_rearms():
+    """At most ``limit`` bids per take; the rest wait (oldest senders first) and the inbox stays ready."""
+    box, _ = inbox()
+    box.set_mission(frozenset(f"a{i}" for i in range(10)), 1000)
+    for i in range(1, 10):
+        box.on_bid(f"aicbba/s/bid/a{i}", b"b")
+    box.wait(0)
+    assert [a for a, _ in box.take_bids(4)] == ["a1", "a2", "a3", "a4"]
+    assert box.ready.is_set()
+    assert len(box.take_bids(100)) == 5
