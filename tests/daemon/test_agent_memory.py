@@ -53,11 +53,12 @@ class MemorySwarm:
         self.threads[aid].join(5)
         self.daemons[aid].transport.close()
 
-    def wait(self, timeout=20.0):
+    def wait(self, timeout=20.0, agreed=False):
+        """The first snapshot that converged (or, with ``agreed``, agreed per component)."""
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout:
             snap = self.monitor.snapshot()
-            if snap.converged:
+            if snap.converged or (agreed and snap.agreed):
                 return snap
             time.sleep(0.005)
         raise AssertionError(f"no convergence in {timeout} s: {self.monitor.snapshot()}")
@@ -155,7 +156,7 @@ def test_restricted_topologies_reach_sga(scn, topology):
 
 def test_a_departure_that_splits_a_line_converges_per_component():
     """Line a0-a1-a2-a3: when a1 leaves, {a0} and {a2, a3} can no longer hear each other; each
-    side agrees internally and the monitor judges convergence per component."""
+    side agrees internally: the monitor sees agreement per component, which is not convergence."""
     from aicbba_daemon.daemon.monitor import live_components
 
     scn = generate("uniform", 4, 8, seed=5)
@@ -163,5 +164,6 @@ def test_a_departure_that_splits_a_line_converges_per_component():
     with MemorySwarm(scn, "H2", fault) as sw:
         sw.wait()
         sw.kill("a1")
-        snap = sw.wait()
+        snap = sw.wait(agreed=True)
         assert snap.groups == [[0], [2, 3]] == live_components({0, 2, 3}, fault["neighbors"])
+        assert snap.agreed and not snap.converged and snap.departed == {1}
