@@ -34,10 +34,15 @@ def prefix(swarm: str | None) -> str:
 
 
 def agent_rules(aid: str, p: str) -> list[dict[str, Any]]:
-    """The rules of one agent identity's own keys (what it may publish)."""
+    """The rules of one agent identity's own keys (what it may publish). The router also tells a
+    publisher who subscribes (egress ``declare_subscriber``, of the subscribers' own key
+    expressions ``bid/*`` and ``status/*``): without it, zenoh's publisher-side filtering keeps
+    the puts in the agent's process."""
     return [
         _rule(f"{aid}-puts-own-bid", ["ingress"], ["put"], [f"{p}/bid/{aid}"]),
+        _rule(f"{aid}-learns-bid-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/bid/*"]),
         _rule(f"{aid}-puts-own-status", ["ingress"], ["put"], [f"{p}/status/{aid}"]),
+        _rule(f"{aid}-learns-status-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/status/*"]),
         _rule(f"{aid}-holds-own-alive-token", ["ingress"], ["liveliness_token"], [f"{p}/alive/{aid}"]),
     ]
 
@@ -46,7 +51,7 @@ def shared_agent_rules(p: str) -> list[dict[str, Any]]:
     """What every agent identity may hear (subscriptions, token watching, mission queries)."""
     return [
         _rule("agents-hear-mission", ["ingress"], ["declare_subscriber", "query"], [f"{p}/mission"]),
-        _rule("agents-receive-mission", ["egress"], ["put", "reply"], [f"{p}/mission"]),
+        _rule("agents-receive-mission", ["egress"], ["put", "reply", "declare_queryable"], [f"{p}/mission"]),
         _rule("agents-hear-bids", ["ingress"], ["declare_subscriber"], [f"{p}/bid/*"]),
         _rule("agents-receive-bids", ["egress"], ["put"], [f"{p}/bid/*"]),
         _rule("agents-hear-assignment", ["ingress"], ["declare_subscriber"], [f"{p}/assignment"]),
@@ -61,8 +66,10 @@ def orchestrator_rules(p: str) -> list[dict[str, Any]]:
     """What the orchestrator identity may do: announce missions and assignments, hear statuses."""
     return [
         _rule("orchestrator-puts-mission", ["ingress"], ["put", "declare_queryable", "reply"], [f"{p}/mission"]),
-        _rule("orchestrator-serves-mission", ["egress"], ["query"], [f"{p}/mission"]),
+        _rule("orchestrator-serves-mission", ["egress"], ["query", "declare_subscriber"], [f"{p}/mission"]),
         _rule("orchestrator-puts-assignment", ["ingress"], ["put"], [f"{p}/assignment"]),
+        _rule("orchestrator-learns-assignment-subscribers", ["egress"], ["declare_subscriber"],
+              [f"{p}/assignment"]),
         _rule("orchestrator-hears-status", ["ingress"], ["declare_subscriber"], [f"{p}/status/*"]),
         _rule("orchestrator-receives-status", ["egress"], ["put"], [f"{p}/status/*"]),
         _rule("orchestrator-watches-alive", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"],

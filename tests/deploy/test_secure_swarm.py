@@ -1,0 +1,202 @@
+"""The identities of ``aicbba deploy init`` on loopback: a mission over mutual TLS and access
+control, and each refusal (no certificate, another CA, an agent speaking for another or
+announcing a mission). Real processes: ``aicbba router -c DIR/router.json5`` and agent daemons
+``-c DIR/<id>.json5``; the orchestrator is this test's own session with ``orchestrator.json5``.
+"""
+
+from __future__ import annotations
+
+import secrets
+import time
+
+import numpy as np
+import pytest
+
+from aicbba_daemon.algorithms.solve import solve
+from aicbba_daemon.core.cbba import BidMessage
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.daemon.orchestrator import make_mission
+from aicbba_daemon.daemon.router import free_port, loopback_router
+from aicbba_daemon.deploy import init
+from aicbba_daemon.transport.keys import SwarmKeys
+from aicbba_daemon.transport.wire import Status, encode_bid, encode_mission, encode_status
+from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
+
+from .driver import Driver, Processes, agent_cmd, open_client, options, router_cmd
+
+pytestmark = pytest.mark.zenoh
+SCN = generate("uniform", 4, 12, seed=3)
+IDS = list(SCN.agent_ids)
+FAIL_FAST = ("connect/timeout_ms:1500",)
+
+
+@pytest.fixture(scope="module")
+def secure(tmp_path_factory):
+    """A router with router.json5, the four agents with their own identities, the orchestrator session."""
+    d = tmp_path_factory.mktemp("ids")
+    swarm = f"sec-{secrets.token_hex(3)}"
+    ep = f"tls/127.0.0.1:{free_port()}"
+    init(IDS, ep, d, swarm=swarm)
+    procs = Processes(d)
+    transport = None
+    try:
+        procs.start("router", router_cmd(["-c", str(d / "router.json5")]))
+        transport = open_client(ZenohOptions(config=str(d / "orchestrator.json5")))
+        driver = Driver(transport, swarm, tuple(IDS))
+        for aid in IDS:
+            procs.start(aid, agent_cmd(aid, swarm, ["-c", str(d / f"{aid}.json5")]))
+        driver.wait_alive(60, procs)
+        yield driver, d, ep, swarm
+    finally:
+        procs.stop_all()
+        if transport is not None:
+            transport.close()
+
+
+@pytest.fixture(scope="module")
+def open_swarm(tmp_path_factory):
+    """The same four agents on a plain TCP router without access control (the comparison)."""
+    d = tmp_path_factory.mktemp("open")
+    swarm = f"open-{secrets.token_hex(3)}"
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    flags = ["-e", ep, "--no-multicast-scouting"]
+    procs = Processes(d)
+    transport = None
+    try:
+        procs.start("router", router_cmd(["-l", ep, "--no-multicast-scouting"]))
+        transport = open_client(ZenohOptions(connect=(ep,), no_multicast_scouting=True))
+        driver = Driver(transport, swarm, tuple(IDS))
+        for aid in IDS:
+            procs.start(aid, agent_cmd(aid, swarm, flags))
+        driver.wait_alive(60, procs)
+        yield driver
+    finally:
+        procs.stop_all()
+        if transport is not None:
+            transport.close()
+
+
+def test_mission_converges_over_tls_and_access_control(secure, open_swarm, record_property):
+    """The secured swarm reaches the in-process CBBA assignment, as the open one does on the same
+    scenario; both times to converge are recorded (not asserted: the machine is shared)."""
+    driver, *_ = secure
+    expected = solve(SCN, "cbba", "H2")["assignment"]
+    times = {}
+    for name, drv in (("open", open_swarm), ("tls_acl", driver)):
+        runs = [drv.run(SCN, options(), timeout_s=60) for _ in range(3)]
+        assert all(r.converged for r in runs), name
+        assert all(r.assignment == expected for r in runs), name
+        times[name] = [round(r.time_to_converge_s, 4) for r in runs]
+        record_property(f"time_to_converge_s_{name}", times[name])
+    print("time to converge (s):", times)
+
+
+def test_session_without_certificate_cannot_connect(secure):
+    """Plain TCP-style client config and a TLS client that trusts the CA but shows no certificate."""
+    _, d, ep, _ = secure
+    with pytest.raises(ConnectionError):
+        ZenohTransport.open(ZenohOptions(connect=(ep,), no_multicast_scouting=True, cfg=FAIL_FAST))
+    no_cert = (f'transport/link/tls/root_ca_certificate:"{d / "ca.pem"}"', *FAIL_FAST)
+    with pytest.raises(ConnectionError):
+        ZenohTransport.open(ZenohOptions(connect=(ep,), no_multicast_scouting=True, cfg=no_cert))
+    ok = ZenohTransport.open(ZenohOptions(config=str(d / "a0.json5"), cfg=FAIL_FAST))
+    assert ok.session.info.routers_zid()
+    ok.close()
+
+
+def test_certificate_of_another_ca_is_refused(secure, tmp_path):
+    """A client that trusts the router but presents an a0 certificate issued by another CA."""
+    _, d, ep, _ = secure
+    init(IDS, ep, tmp_path)
+    trust_ours = (f'transport/link/tls/root_ca_certificate:"{d / "ca.pem"}"', *FAIL_FAST)
+    with pytest.raises(ConnectionError):
+        ZenohTransport.open(ZenohOptions(config=str(tmp_path / "a0.json5"), cfg=trust_ours))
+
+
+def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
+    """What a1's identity tries: a2 claiming every task, a2's settled status, a mission of its own."""
+    m, n = SCN.n_tasks, SCN.n_agents
+    now = int(time.time() * 1000)
+    bid = encode_bid(BidMessage(sender=2, y=np.full(m, 1e9), z=np.full(m, 2, dtype=np.int32),
+                                s=np.full(n, now, dtype=np.int64), heuristic="H2"), mission_id)
+    status = encode_status(Status(mission_id, "a2", 2, "0" * 16, 1, True, "H2"))
+    own = make_mission(generate("uniform", 4, 12, seed=99), options())
+    k = SwarmKeys(swarm)
+    return {k.bid("a2"): bid, k.status("a2"): status, k.mission: encode_mission(own)}
+
+
+def attack(attacker: ZenohTransport, listener: ZenohTransport, forged: dict[str, bytes], rounds: int = 20) -> list:
+    """The attacker puts every forgery ``rounds`` times (and on its own bid key a marker, which must
+    arrive); the listener hears mission, bids and statuses. Returns what it heard."""
+    heard: list = []
+    keys = SwarmKeys(next(iter(forged)).split("/")[1])
+    for expr in (keys.mission, keys.bid(), keys.status()):
+        listener.subscribe(expr, lambda key, p: heard.append((key, p)))
+    time.sleep(0.5)
+    for _ in range(rounds):
+        for key, payload in forged.items():
+            attacker.put(key, payload)
+        attacker.put(keys.bid("a1"), b"marker-from-a1")
+        time.sleep(0.05)
+    time.sleep(0.5)
+    return heard
+
+
+def test_a1_cannot_speak_for_a2_or_announce_a_mission(secure):
+    """During a mission, a session with a1's identity puts a2's bid and status and a mission of its
+    own, and serves a mission queryable: the router drops all of it (a session with the
+    orchestrator's identity, which hears the real statuses, gets none of it; a late joiner's query
+    gets only the orchestrator's mission), the agents stay on the real mission and the result is
+    the undisturbed one."""
+    driver, d, _, swarm = secure
+    driver.publish(SCN, options())
+    mission_id = driver.monitor.mission.mission_id
+    attacker = open_client(ZenohOptions(config=str(d / "a1.json5")))
+    listener = open_client(ZenohOptions(config=str(d / "orchestrator.json5")))
+    late_joiner = open_client(ZenohOptions(config=str(d / "a3.json5")))
+    try:
+        forged = forgeries(swarm, mission_id)
+        attacker.serve(SwarmKeys(swarm).mission, lambda: forged[SwarmKeys(swarm).mission])
+        heard = attack(attacker, listener, forged)
+        fetched = late_joiner.fetch(SwarmKeys(swarm).mission, 1.0)
+    finally:
+        for t in (attacker, listener, late_joiner):
+            t.close()
+    assert any(key.endswith("/status/a0") for key, _ in heard)  # the listener hears real statuses
+    assert not [p for _, p in heard if p in forged.values()]
+    assert forged[SwarmKeys(swarm).mission] not in fetched and fetched == [driver.payload]
+    result = driver.wait(timeout_s=60)
+    assert result.converged and result.assignment == solve(SCN, "cbba", "H2")["assignment"]
+    assert driver.mission_ids() == {mission_id}
+
+
+def test_a1_own_key_goes_through_to_an_agent(secure):
+    """The control of the test above: a1's identity is connected and its own bid key reaches a
+    subscriber with an agent identity (so the drops above are the rules, not a dead session)."""
+    _, d, _, swarm = secure
+    attacker = open_client(ZenohOptions(config=str(d / "a1.json5")))
+    listener = open_client(ZenohOptions(config=str(d / "a3.json5")))
+    try:
+        forged = forgeries(swarm, "no-such-mission")
+        heard = attack(attacker, listener, forged, rounds=5)
+    finally:
+        attacker.close()
+        listener.close()
+    assert (SwarmKeys(swarm).bid("a1"), b"marker-from-a1") in heard
+    assert not [p for _, p in heard if p in forged.values()]
+
+
+def test_without_access_control_the_forgeries_arrive():
+    """On a router without access control the same forgeries reach a listener (the attack is real)."""
+    router, ep = loopback_router()
+    swarm = f"open-{secrets.token_hex(3)}"
+    opts = ZenohOptions(connect=(ep,), no_multicast_scouting=True)
+    attacker, listener = ZenohTransport.open(opts), ZenohTransport.open(opts)
+    try:
+        forged = forgeries(swarm, "m")
+        heard = attack(attacker, listener, forged, rounds=3)
+    finally:
+        attacker.close()
+        listener.close()
+        router.close()
+    assert set(forged.values()) <= {p for _, p in heard}
