@@ -1,0 +1,100 @@
+"""``aicbba experiment faults``: the fault campaign of issue 8 (see :mod:`aicbba_daemon.daemon.campaign`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+from rich.table import Table
+
+from .common import die, err, out, to_json
+
+
+def _classes(spec: str | None) -> list[str]:
+    from aicbba_daemon.daemon.campaign import CLASSES
+
+    if spec is None:
+        return list(CLASSES)
+    names = [c.strip() for c in spec.split(",") if c.strip()]
+    if not names:
+        die("--classes: give at least one class")
+    for c in names:
+        if c not in CLASSES:
+            die(f"--classes: unknown class '{c}' (known: {', '.join(CLASSES)})")
+    return list(dict.fromkeys(names))
+
+
+def _progress(row: dict[str, Any], done: int, total: int) -> None:
+    mark = "[green]ok[/]" if row["verdict_right"] and row["check_passed"] else "[red]WRONG[/]"
+    ttc = row["time_to_converge_s"]
+    line = (f"faults {done}/{total}: {row['class']} seed {row['seed']}: exit {row['exit_code']} "
+            f"(expected {row['expected']}) {mark}, converge {'-' if ttc is None else f'{ttc:.3f} s'}, "
+            f"wall {row['wall_s']:.1f} s")
+    if row["problems"]:
+        line += f" [{row['problems']}]"
+    err.print(line, soft_wrap=True, markup=True, highlight=False)
+
+
+def summary_table(summary: dict[str, dict[str, Any]]) -> Table:
+    """The per-class summary as a rich table."""
+    table = Table(title="fault campaign", caption="exp: expected exit; right: verdicts right; check: independent "
+                  "checks passed; p50/p90: time to converge")
+    for col in ("class", "runs", "exp", "exits", "right", "check", "p50 s", "p90 s"):
+        table.add_column(col, justify="left" if col in ("class", "exits") else "right", no_wrap=True)
+    for cls, s in summary.items():
+        good = s["verdict_right"] == s["runs"] and s["checks_passed"] == s["runs"]
+        style = None if good else "red"
+        codes = " ".join(f"{k}:{n}" for k, n in s["exit_codes"].items())
+        table.add_row(cls, str(s["runs"]), str(s["expected"]), codes, f"{s['verdict_right']}/{s['runs']}",
+                      f"{s['checks_passed']}/{s['runs']}", "-" if s["ttc_median_s"] is None else f"{s['ttc_median_s']:.3f}",
+                      "-" if s["ttc_p90_s"] is None else f"{s['ttc_p90_s']:.3f}", style=style)
+    return table
+
+
+def faults_command(
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Directory for faults.csv, faults.json, faults.png.")],
+    runs: Annotated[int, typer.Option(help="Seeds per fault class (one fresh swarm each).")] = 20,
+    agents: Annotated[int, typer.Option(help="Agents per swarm (>= 2).")] = 10,
+    tasks: Annotated[int, typer.Option(help="Tasks per scenario.")] = 50,
+    seed: Annotated[int, typer.Option(help="Seed of the first run (scenario, victims, groups, drops).")] = 0,
+    classes: Annotated[Optional[str], typer.Option(
+        help="Comma-separated fault classes: drop, kill, kill-restart, hang-resume, partition-heal, "
+             "clock-skew, hang, partition (default: all).")] = None,
+    timeout: Annotated[float, typer.Option(help="Seconds each swarm may take to agree after its mission.")] = 40.0,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the per-class summary as JSON.")] = False,
+) -> None:
+    """Fault campaign: every fault class on real swarms for many seeds, each result checked
+    independently (conflict-free, feasible, score recomputed, live agents agreed) and its verdict
+    against the class's expected exit code; exit 1 if any verdict is wrong or any check fails."""
+    names = _classes(classes)
+    if runs < 1 or tasks < 1:
+        die("--runs/--tasks: must be >= 1")
+    if agents < 2:
+        die("--agents: the fault classes need at least 2 agents")
+    if seed < 0:
+        die("--seed: must be >= 0")
+    if not timeout > 0:
+        die("--timeout: must be > 0")
+    if out_dir.exists() and not out_dir.is_dir():
+        die(f"--out: '{out_dir}' exists and is not a directory")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        die(f"--out: cannot create '{out_dir}' ({exc.strerror})")
+    from aicbba_daemon.daemon.campaign import all_right, run_campaign, summarize, write_outputs
+
+    rows = run_campaign(classes=names, runs=runs, agents=agents, tasks=tasks, seed=seed, timeout_s=timeout,
+                        on_row=_progress)
+    config = {"classes": names, "runs": runs, "agents": agents, "tasks": tasks, "seed": seed, "timeout_s": timeout}
+    files = write_outputs(rows, out_dir, config)
+    summary = summarize(rows)
+    if json_out:
+        typer.echo(to_json({"all_right": all_right(rows), "summary": summary}))
+    else:
+        out.print(summary_table(summary))
+        out.print("wrote " + ", ".join(str(f) for f in files))
+    if any(r["exit_code"] == 130 for r in rows):
+        raise typer.Exit(130)
+    if not all_right(rows):
+        raise typer.Exit(1)
