@@ -146,11 +146,11 @@ class SwarmMonitor:
             scn, mission = self.scn, self.mission
             if scn is None or mission is None:
                 return
+            if SwarmKeys.last_chunk(key) not in scn.agent_index:  # one counter for every stranger's key
+                self.suspicious["foreign_sender:?"] += 1
+                return
             bucket = self.buckets.get(key)
             if bucket is None:
-                if len(self.buckets) > 4 * len(self.agent_ids) + 64:  # a key flood: no unbounded table
-                    self._count("rate_limited_status", key)
-                    return
                 bucket = self.buckets[key] = _Bucket(STATUS_RATE, STATUS_BURST, now)
             if not bucket.take(now):
                 self._count("rate_limited_status", key)
