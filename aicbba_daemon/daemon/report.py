@@ -18,7 +18,7 @@ from collections import Counter
 from typing import Any
 
 from ..core.model import Scenario
-from ..core.scoring import evaluate, make_result
+from ..core.scoring import evaluate, make_result, path_problems
 from ..core.verdict import make_verdict
 from .config import SwarmOptions
 
@@ -83,11 +83,12 @@ def verdict_of(scn: Scenario, monitor: Any, snap: Any, paths: list[list[int]], r
                timed_out: bool) -> dict[str, Any]:
     """The verdict of ``paths`` under ``snap`` (see :func:`aicbba_daemon.core.verdict.make_verdict`)."""
     ev = evaluate(scn.problem, paths)
+    feasible = not any(path_problems(scn.problem, i, path) for i, path in enumerate(paths))  # conflicts apart
     ids = scn.agent_ids
     reasons = ["timeout: no agreement within the timeout"] if timed_out and not snap.agreed else []
     missing = [ids[i] for i in snap.live if i not in monitor.statuses]
     return make_verdict(converged=snap.converged, agreed_per_component=snap.agreed, conflicts=ev.conflicts,
-                        feasible=ev.feasible, components=max(1, len(snap.groups)),
+                        feasible=feasible, components=max(1, len(snap.groups)),
                         silent=[ids[i] for i in snap.silent], departed=[ids[i] for i in snap.departed],
                         missing=missing, revision=revision, reasons=reasons,
                         warnings=_warnings(suspicious_traffic(monitor, scn)))
