@@ -61,7 +61,7 @@ def agent_command(
     jitter_ms: Annotated[Optional[float], typer.Option(help="Override: latency jitter (ms).")] = None,
     duplicate: Annotated[Optional[float], typer.Option(help="Override: duplicate probability.")] = None,
     seed: Annotated[Optional[int], typer.Option(help="Override: seed of this receiver's fault injection.")] = None,
-    once: Annotated[bool, typer.Option(help="Exit after the first final assignment.")] = False,
+    once: Annotated[bool, typer.Option("--once", help="Exit after the first final assignment.")] = False,
     verbose: Verbose = False,
 ) -> None:
     """Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default)."""
@@ -75,7 +75,10 @@ def agent_command(
                                                   "zenoh": _zenoh_flags(mode, connect, listen, config,
                                                                         no_multicast_scouting, cfg)})
     except ValueError as exc:
-        die(str(exc))
+        from .swarm_checks import agent_flag_error
+
+        die(agent_flag_error(exc, {"drop": drop, "latency_ms": latency_ms, "jitter_ms": jitter_ms,
+                                   "duplicate": duplicate, "seed": seed}))
     code = run_agent(conf)
     if code:
         raise typer.Exit(code)
@@ -89,6 +92,9 @@ def router_command(
     from aicbba_daemon.daemon.router import serve_router
     from aicbba_daemon.transport.zenoh_transport import ZenohOptions
 
+    from .swarm_checks import check_router_mode, without_source_paths
+
+    check_router_mode(mode)
     try:
         opts = ZenohOptions(**{k: v for k, v in _zenoh_flags(mode, connect, listen, config, no_multicast_scouting,
                                                              cfg).items() if v is not None})
@@ -100,7 +106,7 @@ def router_command(
     except ValueError as exc:
         die(str(exc))
     except ConnectionError as exc:
-        die(str(exc), code=1)
+        die(without_source_paths(str(exc)), code=1)
 
 
 swarm_app = typer.Typer(help="Swarms of agent processes over Zenoh.", no_args_is_help=True)
@@ -143,7 +149,12 @@ def swarm_run(
     swarm: Annotated[Optional[str], typer.Option(help="Swarm name (default: a fresh random one).")] = None,
     mode: Mode = None, connect: Connect = None, listen: Listen = None, config: ZConfig = None,
     no_multicast_scouting: NoScout = False, cfg: Cfg = None,
-    no_spawn: Annotated[bool, typer.Option(help="Do not spawn agents: use daemons already on --connect.")] = False,
+    no_spawn: Annotated[bool, typer.Option("--no-spawn", help="Do not spawn agents: use daemons already on "
+                                                              "--connect.")] = False,
+    weights: Annotated[Optional[Path], typer.Option("--weights", "-w", help="Selector weights (.npz) for the "
+                                                    "ai-cbba agents this run spawns (sets AICBBA_WEIGHTS).")] = None,
+    max_agents: Annotated[Optional[int], typer.Option(help="Spawn up to N agents (default: what the memory "
+                                                           "available holds, at 60 MB each).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON.")] = False,
     out_file: Annotated[Optional[Path], typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
     verbose: Verbose = False,
@@ -166,6 +177,9 @@ def swarm_run(
             spawn=not no_spawn, verbose=verbose)
     except ValueError as exc:
         die(str(exc))
+    from .swarm_checks import check_swarm
+
+    check_swarm(scn, opts, file=file, agents=agents, tasks=tasks, max_agents=max_agents, weights=weights)
     _logging(verbose)
     with ProgressView(scn, enabled=not json_out) as view:
         try:

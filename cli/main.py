@@ -6,7 +6,11 @@ torch only by ``aicbba train``, matplotlib only by the experiments that plot.
 
 from __future__ import annotations
 
+import difflib
+from typing import Annotated, Any
+
 import typer
+import typer.core
 import typer.rich_utils
 
 from . import scenario
@@ -14,20 +18,68 @@ from .daemon import agent_command, router_command, swarm_app, table2_command
 from .learned import dataset_app, experiment_app, model_app, train_command
 from .solve import solve_command
 
-def _one_line_error(exc) -> None:
-    """Usage errors (bad option values, unknown options) as one ``error:`` line, exit code 2."""
-    typer.echo(f"error: {exc.format_message()}", err=True)
+
+def _one_line_error(exc: Any) -> None:
+    """Usage errors (bad option values, unknown options) as one ``error:`` line, exit code 2.
+
+    A bare group (``aicbba``, ``aicbba swarm``) has already printed its help: nothing to add.
+    """
+    if type(exc).__name__ == "NoArgsIsHelpError":
+        return
+    message = exc.format_message()
+    if type(exc).__name__ == "NoSuchOption":
+        message = _no_such_option(exc)
+    typer.echo(f"error: {message}", err=True)
+
+
+def _no_such_option(exc: Any) -> str:
+    """``No such option: --x``, suggesting only a near spelling (click suggests any weak match)."""
+    name = exc.option_name
+    options = sorted(exc.possibilities or ())
+    near = difflib.get_close_matches(name.lstrip("-"), [o.lstrip("-") for o in options], n=1, cutoff=0.75)
+    ctx = getattr(exc, "ctx", None)
+    hint = f" (did you mean --{near[0]}?)" if near else (f" (see {ctx.command_path} --help)" if ctx else "")
+    return f"No such option: {name}{hint}"
+
+
+def _flag_type(self: Any, ctx: Any) -> str | None:
+    """The help's type column: nothing for a flag (``--json``, ``--help``), as they take no value."""
+    return None if getattr(self, "is_flag", False) else _option_type(self, ctx)
 
 
 typer.rich_utils.rich_format_error = _one_line_error  # typer's boxed error -> the contract's one line
+_option_type = typer.core.TyperOption.display_type_rich
+typer.core.TyperOption.display_type_rich = _flag_type  # type: ignore[method-assign]
+
+
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            typer.echo(f"aicbba {version('aicbba')}")
+        except PackageNotFoundError:
+            typer.echo("aicbba (not installed: version unknown)")
+        raise typer.Exit(0)
+
 
 app = typer.Typer(
     name="aicbba",
     help="Distributed multi-robot task allocation: CBBA, AI-CBBA and agent daemons over Zenoh.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
-    add_completion=False,
+    add_completion=True,
 )
+
+
+@app.callback()
+def _root(
+    version: Annotated[bool, typer.Option("--version", "-V", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
+    """Distributed multi-robot task allocation: CBBA, AI-CBBA and agent daemons over Zenoh."""
+
+
 app.add_typer(scenario.app, name="scenario")
 app.command("solve")(solve_command)
 app.add_typer(swarm_app, name="swarm")
@@ -39,12 +91,14 @@ app.add_typer(dataset_app, name="dataset")
 app.command("train")(train_command)
 app.add_typer(model_app, name="model")
 experiment_app.command("table2")(table2_command)
+from .faults import faults_command  # noqa: E402  (aicbba experiment faults: the fault campaign)
+experiment_app.command("faults")(faults_command)
 app.add_typer(experiment_app, name="experiment")
 
 
 def main() -> None:
-    """Entry point of the console script."""
-    app()
+    """Entry point of the console script (also ``python -m cli.main``, under the same name)."""
+    app(prog_name="aicbba")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,131 @@
+"""Checks of ``swarm run``, ``agent`` and ``router`` flags that the daemon package cannot make itself:
+a swarm larger than the machine can hold, ``--weights``, implicit sizes, and error text meant for
+the command line (flag names, no Rust source paths). (A schedule that contradicts itself, such as
+a resume without a hang, is refused by ``daemon.faultplan.check_order``.)
+
+Every refusal is one ``error:`` line and exit 2 (``common.die``); a warning is one line.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+from typing import Any, Mapping
+
+import typer
+
+from .common import die
+
+#: Resident memory of one agent daemon with headroom (measured: 51-55 MB, README).
+AGENT_MEMORY_BYTES = 60 * 2**20
+#: Share of the available memory a spawned swarm may take.
+MEMORY_SHARE = 0.8
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available for new processes (``MemAvailable``), or None where unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def machine_capacity() -> int | None:
+    """How many agent processes this machine can hold now (None when memory is unknown)."""
+    mem = available_memory()
+    return None if mem is None else max(1, int(mem * MEMORY_SHARE // AGENT_MEMORY_BYTES))
+
+
+def _gb(n: float) -> str:
+    return f"{n / 2**30:.1f} GB"
+
+
+def check_size(n_agents: int, spawn: bool, max_agents: int | None) -> None:
+    """Refuse to spawn more agents than the machine can hold, unless ``--max-agents`` allows it."""
+    if not spawn:
+        return
+    if max_agents is not None:
+        if max_agents < 1:
+            die(f"--max-agents: must be >= 1 (got {max_agents})")
+        if n_agents > max_agents:
+            die(f"--max-agents: the scenario has {n_agents} agents, more than --max-agents {max_agents}")
+        return
+    cap = machine_capacity()
+    if cap is not None and n_agents > cap:
+        die(f"--agents: {n_agents} agent processes need about {_gb(n_agents * AGENT_MEMORY_BYTES)} of memory; "
+            f"this machine has {_gb(available_memory() or 0)} available (room for about {cap}); "
+            f"pass --max-agents {n_agents} to spawn them anyway")
+
+
+def warn_implicit_size(file: Path | None, agents: int | None, tasks: int | None) -> None:
+    """One warning line when only one of --agents / --tasks is given: say what the other one is."""
+    if file is not None:
+        return
+    if tasks is not None and agents is None:
+        typer.echo(f"warning: --tasks {tasks} without --agents: generating 4 agents (the default)", err=True)
+    elif agents is not None and tasks is None:
+        typer.echo(f"warning: --agents {agents} without --tasks: generating 12 tasks (the default)", err=True)
+
+
+def use_weights(weights: Path | None, algorithm: str, spawn: bool) -> None:
+    """``--weights`` for the agents this run spawns: checked, then named in ``$AICBBA_WEIGHTS``,
+    which every spawned agent (and this process's own selector check) loads instead of the shipped
+    weights. Daemons started elsewhere (``--no-spawn``) load their own, so it is refused there."""
+    if weights is None:
+        return
+    if algorithm != "ai-cbba":
+        die(f"--weights: only with -a ai-cbba or -H auto (-a {algorithm} uses no learned selector)")
+    if not spawn:
+        die("--weights: only for agents this run spawns (--no-spawn daemons load their own weights; "
+            "set AICBBA_WEIGHTS where they run)")
+    from aicbba_daemon.learned import WEIGHTS_ENV
+    from aicbba_daemon.learned.gcn import WeightsError, load_weights
+
+    try:
+        load_weights(weights)
+    except WeightsError as exc:
+        die(f"--weights: {str(exc).split(': ', 1)[-1]}")
+    os.environ[WEIGHTS_ENV] = str(weights.resolve())
+
+
+def check_swarm(scn: Any, opts: Any, *, file: Path | None, agents: int | None, tasks: int | None,
+                max_agents: int | None, weights: Path | None) -> None:
+    """Every check of ``swarm run`` on the scenario and the built options (exits 2 on a refusal)."""
+    warn_implicit_size(file, agents, tasks)
+    check_size(scn.n_agents, opts.spawn, max_agents)
+    use_weights(weights, opts.algorithm, opts.spawn)
+
+
+_FAULT_FLAGS = {"drop": "--drop", "latency_ms": "--latency-ms", "jitter_ms": "--jitter-ms",
+                "duplicate": "--duplicate", "seed": "--seed"}
+
+
+def agent_flag_error(exc: Exception, flags: Mapping[str, Any]) -> str:
+    """Name the ``agent`` flag in a config error (``faults.drop: ...`` -> ``--drop (faults.drop): ...``)
+    when the value came from that flag; a value from the settings file keeps its TOML field name."""
+    field, sep, problem = str(exc).partition(": ")
+    key = field.removeprefix("faults.")
+    if sep and field.startswith("faults.") and flags.get(key) is not None and key in _FAULT_FLAGS:
+        return f"{_FAULT_FLAGS[key]} ({field}): {problem}"
+    return str(exc)
+
+
+_SOURCE_PATH = re.compile(r"\s+at\s+\S+\.rs:\d+(:\d+)?\.?")
+
+
+def without_source_paths(message: str) -> str:
+    """Zenoh's errors end with ``at /root/.cargo/.../orchestrator.rs:1253``: drop that part."""
+    return _SOURCE_PATH.sub("", message).rstrip()
+
+
+def check_router_mode(mode: str | None) -> None:
+    """A router in client mode would only wait for some other router: refuse it in one line."""
+    if mode == "client":
+        die("--mode client: a router accepts connections; run it in router mode (the default) or peer mode")
