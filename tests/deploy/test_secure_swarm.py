@@ -22,7 +22,7 @@ from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.wire import Status, encode_bid, encode_mission, encode_status
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
 
-from .driver import Driver, Processes, agent_cmd, open_client, options, router_cmd
+from .driver import ROOT, Driver, Processes, agent_cmd, open_client, options, router_cmd
 
 pytestmark = pytest.mark.zenoh
 SCN = generate("uniform", 4, 12, seed=3)
@@ -66,6 +66,7 @@ def open_swarm(tmp_path_factory):
         procs.start("router", router_cmd(["-l", ep, "--no-multicast-scouting"]))
         transport = open_client(ZenohOptions(connect=(ep,), no_multicast_scouting=True))
         driver = Driver(transport, swarm, tuple(IDS))
+        driver.endpoint = ep
         for aid in IDS:
             procs.start(aid, agent_cmd(aid, swarm, flags))
         driver.wait_alive(60, procs)
@@ -200,3 +201,32 @@ def test_without_access_control_the_forgeries_arrive():
         listener.close()
         router.close()
     assert set(forged.values()) <= {p for _, p in heard}
+
+
+def swarm_run_cli(scenario_file, *flags: str) -> tuple[int, dict, str]:
+    import json
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-m", "cli.main", "swarm", "run", str(scenario_file), "--no-spawn",
+                          "--heuristic", "H2", "--json", "--timeout", "60", "--startup-timeout", "30", *flags],
+                         capture_output=True, text=True, timeout=150, cwd=str(ROOT))
+    return res.returncode, (json.loads(res.stdout) if res.stdout.strip() else {}), res.stderr
+
+
+def test_swarm_run_cli_with_the_orchestrator_identity(secure, open_swarm, tmp_path, record_property):
+    """``aicbba swarm run FILE --no-spawn -c DIR/orchestrator.json5 --swarm NAME`` runs the mission on
+    the secured daemons, as ``-e tcp/...`` does on the open ones; both converge to the same result."""
+    driver, d, _, swarm = secure
+    f = tmp_path / "scn.json"
+    f.write_text(SCN.dumps())
+    code, result, err = swarm_run_cli(f, "-c", str(d / "orchestrator.json5"), "--swarm", swarm)
+    assert code == 0, err[-2000:]
+    assert result["converged"] and result["assignment"] == solve(SCN, "cbba", "H2")["assignment"]
+    open_code, open_result, err = swarm_run_cli(f, "-e", open_swarm.endpoint, "--swarm", open_swarm.keys.swarm)
+    assert open_code == 0, err[-2000:]
+    assert open_result["assignment"] == result["assignment"]
+    for name, r in (("tls_acl", result), ("open", open_result)):
+        record_property(f"cli_time_to_converge_s_{name}", r["metrics"]["time_to_converge_s"])
+    print("swarm run time_to_converge_s: tls_acl", result["metrics"]["time_to_converge_s"],
+          "open", open_result["metrics"]["time_to_converge_s"])
