@@ -252,7 +252,7 @@ class AgentDaemon:
         run.heap_bytes = 0
         run.last_delivered.clear()
         run.dirty, run.last_change = True, now
-        run.hold_until = now + run.mission.period_ms / 1000.0
+        run.hold_until = run.last_bid_at = now + run.mission.period_ms / 1000.0  # one stall, counted once
         log.warning("stalled for %.1f s (heartbeat timeout %.1f s): claims dropped, bidding afresh", gap,
                     run.mission.dead_ms / 1000.0)
 
