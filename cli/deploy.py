@@ -19,6 +19,8 @@ def init_command(
     endpoint: Annotated[str, typer.Option(help="The router's endpoint as clients reach it: tls/HOST:PORT.")],
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="Folder for the CA, identities and configs.")],
     swarm: Annotated[Optional[str], typer.Option(help="Fix the rules to this swarm name (default: any swarm).")] = None,
+    router_name: Annotated[Optional[list[str]], typer.Option(
+        help="Another router's host name or address for router.pem (a router per robot group; repeatable).")] = None,
     days: Annotated[int, typer.Option(help="Validity of the identity certificates (days).")] = 365,
     force: Annotated[bool, typer.Option(help="Overwrite files that already exist in --out.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
@@ -28,9 +30,11 @@ def init_command(
     from aicbba_daemon.deploy import init, parse_agents
 
     try:
-        summary = init(parse_agents(agents), endpoint, out_dir, swarm=swarm, days=days, force=force)
+        summary = init(parse_agents(agents), endpoint, out_dir, swarm=swarm, days=days, force=force,
+                       router_names=tuple(router_name or ()))
     except ValueError as exc:
-        die(f"--{exc}" if str(exc).split(":")[0] in ("agents", "endpoint", "swarm", "days", "out") else str(exc))
+        known = ("agents", "endpoint", "swarm", "days", "out", "router-name")
+        die(f"--{exc}" if str(exc).split(":")[0] in known else str(exc))
     except RuntimeError as exc:  # the cryptography package is missing
         die(str(exc))
     except OSError as exc:

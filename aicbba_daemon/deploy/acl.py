@@ -11,7 +11,8 @@ the queryable, its reply the other way. An agent may:
   ``mission`` (a late joiner fetches it from the orchestrator's queryable).
 
 Only ``orchestrator`` may put ``mission`` and ``assignment``, serve the ``mission`` queryable, and
-subscribe to ``status/*``. Anything else (a put on another agent's key, a mission from an agent, a
+subscribe to ``status/*``. Another router holding ``router.pem`` (a router per robot group) relays
+everything under the prefix: each router enforces the rules on its own clients. Anything else (a put on another agent's key, a mission from an agent, a
 queryable declared by an agent, a delete) matches no rule and is dropped by the router.
 """
 
@@ -22,6 +23,12 @@ from typing import Any
 from ..transport.keys import ROOT
 
 ORCHESTRATOR = "orchestrator"
+#: The routers' own identity (``router.pem``): routers relay each other's traffic unfiltered;
+#: each one filters its own clients.
+ROUTER = "router"
+#: Every message kind a rule can name (zenoh 1.x).
+ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
+                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
 
 
 def _rule(rid: str, flows: list[str], messages: list[str], keys: list[str]) -> dict[str, Any]:
@@ -94,5 +101,8 @@ def access_control(agent_ids: list[str], swarm: str | None = None) -> dict[str, 
     rules += orch
     subjects.append({"id": ORCHESTRATOR, "cert_common_names": [ORCHESTRATOR]})
     policies.append({"id": "orchestrator", "rules": [r["id"] for r in orch], "subjects": [ORCHESTRATOR]})
+    rules.append(_rule("routers-relay", ["ingress", "egress"], ALL_MESSAGES, [f"{p}/**"]))
+    subjects.append({"id": ROUTER, "cert_common_names": [ROUTER]})
+    policies.append({"id": "routers", "rules": ["routers-relay"], "subjects": [ROUTER]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}

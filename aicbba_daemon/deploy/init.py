@@ -1,7 +1,8 @@
 """``aicbba deploy init``: a CA, one identity per agent and for the orchestrator, zenoh configs.
 
 ``DIR/ca.pem`` (and ``ca.key``, to issue more identities later: keep it off the robots),
-``DIR/router.pem``/``router.key`` (subjectAltName = the endpoint's host), and for every agent id
+``DIR/router.pem``/``router.key`` (subjectAltName = the endpoint's host and any
+``--router-name``: every router of the deployment may share it), and for every agent id
 and ``orchestrator``: ``DIR/<id>.pem``, ``DIR/<id>.key`` (v3, CN = id, subjectAltName = id) and
 ``DIR/<id>.json5`` (client mode, connects to the endpoint, mutual TLS with its own certificate);
 ``DIR/router.json5`` listens on the endpoint with mutual TLS and the access control of
@@ -19,10 +20,9 @@ from pathlib import Path
 from typing import Any
 
 from ..transport.keys import check_chunk
-from .acl import ORCHESTRATOR, access_control
+from .acl import ORCHESTRATOR, ROUTER, access_control
 from .certs import issue, make_ca
 
-ROUTER = "router"
 RESERVED = (ORCHESTRATOR, ROUTER, "ca")
 _ENDPOINT = re.compile(r"^tls/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.\-_]+):(\d{1,5})$")
 
@@ -51,9 +51,12 @@ def parse_agents(text: str) -> list[str]:
 
 
 def _tls(role: str, ident: str) -> dict[str, Any]:
-    side = "listen" if role == "router" else "connect"
-    return {"root_ca_certificate": "ca.pem", f"{side}_private_key": f"{ident}.key",
-            f"{side}_certificate": f"{ident}.pem", "enable_mtls": True}
+    """TLS settings; a router also connects with its own certificate (to another router)."""
+    sides = ("listen", "connect") if role == "router" else ("connect",)
+    out: dict[str, Any] = {"root_ca_certificate": "ca.pem"}
+    for side in sides:
+        out.update({f"{side}_private_key": f"{ident}.key", f"{side}_certificate": f"{ident}.pem"})
+    return {**out, "enable_mtls": True}
 
 
 def router_config(endpoint: str, agent_ids: list[str], swarm: str | None) -> dict[str, Any]:
@@ -85,16 +88,20 @@ def _json5(header: str, conf: dict[str, Any]) -> bytes:
 
 
 def plan(agent_ids: list[str], endpoint: str, out: Path | str, swarm: str | None = None,
-         days: int = 365) -> Plan:
-    """Generate every key, certificate and config in memory (nothing written yet)."""
+         days: int = 365, router_names: tuple[str, ...] = ()) -> Plan:
+    """Generate every key, certificate and config in memory (nothing written yet).
+    ``router_names``: more host names or addresses of routers sharing ``router.pem``."""
     host, _ = parse_endpoint(endpoint)
+    for name in router_names:
+        if not re.match(r"^[A-Za-z0-9.\-_:]{1,253}$", name):
+            raise ValueError(f"router-name: '{name}' is not a host name or address")
     if swarm is not None:
         check_chunk(swarm, "swarm")
     if not 1 <= days <= 36500:
         raise ValueError(f"days: must be in 1..36500 (got {days})")
     ca = make_ca(days=max(days, 3650))
     files: dict[str, tuple[bytes, bool]] = {"ca.pem": (ca.cert_pem, False), "ca.key": (ca.key_pem, True)}
-    router = issue(ca, ROUTER, [host, ROUTER], days)
+    router = issue(ca, ROUTER, list(dict.fromkeys([host, *router_names, ROUTER])), days)
     files.update({"router.pem": (router.cert_pem, False), "router.key": (router.key_pem, True)})
     where = f"swarm {swarm}" if swarm else "any swarm"
     files["router.json5"] = (_json5(f"aicbba router -c router.json5: mutual TLS on {endpoint}, access "
@@ -137,9 +144,9 @@ def write(p: Plan, force: bool = False) -> list[Path]:
 
 
 def init(agent_ids: list[str], endpoint: str, out: Path | str, swarm: str | None = None,
-         days: int = 365, force: bool = False) -> dict[str, Any]:
+         days: int = 365, force: bool = False, router_names: tuple[str, ...] = ()) -> dict[str, Any]:
     """Plan and write; the summary (identities, files, the commands that use them)."""
-    p = plan(agent_ids, endpoint, out, swarm, days)
+    p = plan(agent_ids, endpoint, out, swarm, days, router_names)
     write(p, force)
     d = str(p.out)
     sw = f" --swarm {swarm}" if swarm else " --swarm NAME"

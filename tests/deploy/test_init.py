@@ -49,6 +49,13 @@ def test_every_identity_has_a_v3_certificate_signed_by_the_ca(made):
     assert [str(ip) for ip in router_san.get_values_for_type(x509.IPAddress)] == ["127.0.0.1"]
 
 
+def test_router_names_join_the_router_certificate(tmp_path):
+    init(["a0"], "tls/r0.lan:7447", tmp_path, router_names=("r1.lan", "10.0.0.2"))
+    san = load(tmp_path / "router.pem").extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert san.get_values_for_type(x509.DNSName) == ["r0.lan", "r1.lan", "router"]
+    assert [str(ip) for ip in san.get_values_for_type(x509.IPAddress)] == ["10.0.0.2"]
+
+
 def test_configs_are_zenoh_configs_with_mtls_and_default_deny(made):
     """router.json5 listens on the endpoint with mutual TLS and default-deny access control; each
     identity's config connects to it with its own certificate."""
@@ -68,14 +75,16 @@ def test_configs_are_zenoh_configs_with_mtls_and_default_deny(made):
 
 def test_rules_give_each_agent_only_its_own_keys():
     """One rule per key family; agent a1's puts cover bid/a1 and status/a1 only; only the
-    orchestrator's rules name mission and assignment puts."""
+    orchestrator's rules name mission and assignment puts; only the routers' identity relays all."""
     acl = access_control(IDS, "fleet")
     rules = {r["id"]: r for r in acl["rules"]}
     policy = {p["id"]: p for p in acl["policies"]}
     a1_puts = [k for rid in policy["a1-own-keys"]["rules"] for k in rules[rid]["key_exprs"]
                if "put" in rules[rid]["messages"]]
     assert sorted(a1_puts) == ["aicbba/fleet/bid/a1", "aicbba/fleet/status/a1"]
-    ingress_puts = {k for r in acl["rules"] if "put" in r["messages"] and "ingress" in r["flows"] for k in r["key_exprs"]}
+    assert policy["routers"]["subjects"] == ["router"] and policy["routers"]["rules"] == ["routers-relay"]
+    ingress_puts = {k for r in acl["rules"] if "put" in r["messages"] and "ingress" in r["flows"]
+                    and r["id"] != "routers-relay" for k in r["key_exprs"]}
     orch = {k for rid in policy["orchestrator"]["rules"] for k in rules[rid]["key_exprs"]
             if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]}
     assert orch == {"aicbba/fleet/mission", "aicbba/fleet/assignment"}
