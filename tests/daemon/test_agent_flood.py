@@ -1,0 +1,193 @@
+"""Agent processes under a flood on a real Zenoh router (loopback, multicast off, bounded, reaped).
+
+A flooder process puts random 200-byte payloads and well-formed forged bids on ``bid/a1`` as fast
+as it can while a stranger announces a mission with ``period_ms=0.001``; the agents' resident
+memory stays under 80 MB, their counters attribute the flood to that key, and the next clean
+mission converges with every agent and no invalid message. The figures (flood rate, what the
+agents received, peak RSS) are recorded as test properties.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgpack
+import pytest
+
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.daemon.router import loopback_router
+from aicbba_daemon.transport.keys import SwarmKeys
+from aicbba_daemon.transport.wire import Mission, WireError, decode_status, encode_mission
+from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
+
+pytestmark = pytest.mark.zenoh
+ROOT = Path(__file__).resolve().parents[2]
+RSS_LIMIT_KB = 80 * 1024
+FLOOD_S = 4.0
+
+FLOODER = r"""
+import os, sys, time
+import numpy as np, msgpack, zenoh
+endpoint, key, mission, n, m, seconds = sys.argv[1:7]
+n, m, seconds = int(n), int(m), float(seconds)
+conf = zenoh.Config()
+conf.insert_json5("mode", '"client"')
+conf.insert_json5("connect/endpoints", '["%s"]' % endpoint)
+conf.insert_json5("scouting/multicast/enabled", "false")
+conf.insert_json5("transport/shared_memory/enabled", "false")
+session = zenoh.open(conf)
+pub = session.declare_publisher(key)
+rng = np.random.default_rng(1)
+junk = [rng.bytes(200) for _ in range(256)]
+stamp = int(time.time() * 1000)
+forged = [msgpack.packb({"v": 1, "kind": "bid", "mission": mission, "sender": 1, "h": "H2",
+                         "y": rng.uniform(1e6, 1e7, m).tobytes(), "z": np.ones(m, dtype="<i4").tobytes(),
+                         "s": np.full(n, stamp + i, dtype="<i8").tobytes()}, use_bin_type=True) for i in range(256)]
+sent, t0 = 0, time.monotonic()
+while time.monotonic() - t0 < seconds:
+    for i in range(256):
+        pub.put(forged[i] if i % 4 == 0 else junk[i])
+    sent += 256
+print(sent, time.monotonic() - t0, flush=True)
+pub.undeclare()
+session.close()
+"""
+
+
+def rss_kb(pid: int, field: str = "VmRSS") -> int:
+    with open(f"/proc/{pid}/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith(field))
+
+
+class Watcher:
+    """The orchestrator's side, minimal: serve and put missions, keep each agent's latest status."""
+
+    def __init__(self, endpoint: str, keys: SwarmKeys) -> None:
+        self.keys = keys
+        self.session = ZenohTransport.open(ZenohOptions(mode="client", connect=(endpoint,), no_multicast_scouting=True))
+        self.lock = threading.Lock()
+        self.latest: dict[str, object] = {}
+        self.invalid_status = 0
+        self.mission: Mission | None = None
+        self.payload = b""
+        self.scn = None
+        self.session.serve(keys.mission, lambda: self.payload or None)
+        self.session.subscribe(keys.status(), self._on_status)
+
+    def _on_status(self, key: str, payload: bytes) -> None:
+        with self.lock:
+            if self.mission is None:
+                return
+            try:
+                st = decode_status(payload, mission=self.mission.mission_id, n_agents=self.scn.n_agents,
+                                   n_tasks=self.scn.n_tasks)
+            except WireError:
+                self.invalid_status += 1
+                return
+            self.latest[st.agent] = st
+
+    def publish(self, scn, mission_id: str) -> None:
+        with self.lock:
+            self.scn = scn
+            self.mission = Mission(mission_id, scn.to_json(), "cbba", "H2", 0, {}, 100.0, 100.0, 1500.0)
+            self.payload = encode_mission(self.mission)
+            self.latest = {}
+        self.session.put(self.keys.mission, self.payload)
+
+    def converged(self) -> bool:
+        with self.lock:
+            sts = list(self.latest.values())
+            n = self.scn.n_agents
+        return (len(sts) == n and all(s.settled for s in sts) and len({s.digest for s in sts}) == 1
+                and all(set(s.live) == set(range(n)) for s in sts))
+
+    def wait(self, timeout: float) -> bool:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if self.converged():
+                return True
+            time.sleep(0.05)
+        return False
+
+
+def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
+    """Flood bid/a1 for 4 s: every agent stays <= 80 MB resident, a0 and a2 count the flood on
+    bid/a1 (rate_limited_bid, invalid_bid), a stranger's period_ms=0.001 mission is refused and
+    counted; the following clean mission converges with all agents and no invalid messages."""
+    scn = generate("uniform", 3, 9, seed=6)
+    name = f"flood-{secrets.token_hex(4)}"
+    keys = SwarmKeys(name)
+    router, endpoint = loopback_router()
+    procs: list[subprocess.Popen] = []
+    watcher = None
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    try:
+        watcher = Watcher(endpoint, keys)
+        watcher.publish(scn, f"flooded-{secrets.token_hex(4)}")
+        for aid in scn.agent_ids:
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "aicbba_daemon.daemon.entry", "--id", aid, "--swarm", name, "-e", endpoint,
+                 "--no-multicast-scouting"], cwd=ROOT, env=env, stderr=subprocess.DEVNULL))
+        assert watcher.wait(60.0), "the swarm did not converge before the flood"
+        flooder = subprocess.Popen(
+            [sys.executable, "-c", FLOODER, endpoint, keys.bid("a1"), watcher.mission.mission_id,
+             str(scn.n_agents), str(scn.n_tasks), str(FLOOD_S)], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
+        procs.append(flooder)
+        time.sleep(1.0)
+        bad = {**msgpack.unpackb(encode_mission(watcher.mission), raw=False), "mission": "evil-1", "period_ms": 0.001}
+        watcher.session.put(keys.mission, msgpack.packb(bad, use_bin_type=True))
+        peak = dict.fromkeys(scn.agent_ids, 0)
+        while flooder.poll() is None:
+            for aid, p in zip(scn.agent_ids, procs):
+                peak[aid] = max(peak[aid], rss_kb(p.pid))
+            time.sleep(0.1)
+        out, _ = flooder.communicate(timeout=30)
+        sent, secs = out.split()
+        rate = int(sent) / float(secs)
+        time.sleep(1.5)  # a heartbeat or two carries the counters
+        with watcher.lock:
+            counters = {a: dict(watcher.latest[a].counters) for a in ("a0", "a2") if a in watcher.latest}
+        flooded_converged = watcher.converged()
+        hwm = {aid: rss_kb(p.pid, "VmHWM") for aid, p in zip(scn.agent_ids, procs)}
+        received = {a: sum(v for k, v in c.items() if k.endswith("/a1")) for a, c in counters.items()}
+        record_property("flood_puts_per_s", round(rate))
+        record_property("flood_received_by_a0", received.get("a0"))
+        record_property("peak_rss_kb", peak)
+        record_property("vm_hwm_kb", hwm)
+        record_property("flooded_mission_converged", flooded_converged)
+        print(f"\nflood {rate:.0f} puts/s for {float(secs):.1f} s; a0 counted {received.get('a0')} on bid/a1 "
+              f"({counters.get('a0', {}).get('rate_limited_bid/a1')} rate-limited); peak RSS {peak} kB, HWM {hwm} kB; "
+              f"flooded mission converged afterwards: {flooded_converged}")
+        assert max(hwm.values()) <= RSS_LIMIT_KB and max(peak.values()) <= RSS_LIMIT_KB
+        for a in ("a0", "a2"):
+            c = counters[a]
+            assert c.get("rate_limited_bid/a1", 0) > 0 and c.get("invalid_bid/a1", 0) > 0, c
+            assert c.get("invalid_mission/mission", 0) >= 1, c
+
+        watcher.publish(scn, f"clean-{secrets.token_hex(4)}")
+        assert watcher.wait(60.0), "the clean mission after the flood did not converge"
+        time.sleep(0.5)
+        with watcher.lock:
+            clean = {a: st.counters for a, st in watcher.latest.items()}
+        assert set(clean) == set(scn.agent_ids)
+        assert all(c.get("invalid", 0) == 0 for c in clean.values()), clean
+        assert watcher.invalid_status == 0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(10)
+        if watcher is not None:
+            watcher.session.close()
+        router.close()
