@@ -90,9 +90,22 @@ def recompute(scenario: Mapping[str, Any], assignment: Mapping[str, Sequence[str
             total += path_length(agent, [])  # an idle agent with an end still travels start -> end
             score -= float(agent.get("energy_per_distance", 1.0)) * path_length(agent, [])
     conflicts = sorted(t for t, who in holders.items() if len(who) > 1)
-    problems += [f"conflict: {t} held by {', '.join(holders[t])}" for t in conflicts]
     return {"score": score, "total_distance": total, "average_distance": total / max(1, len(agents)),
-            "tasks_assigned": len(holders), "conflicts": len(conflicts), "problems": problems}
+            "tasks_assigned": len(holders), "conflicts": len(conflicts),
+            "extra_holdings": sum(len(who) - 1 for who in holders.values()), "holders": holders,
+            "problems": problems}
+
+
+def conflicts_within(holders: Mapping[str, Sequence[str]], groups: Iterable[Iterable[str]]) -> list[str]:
+    """One ``conflict:`` line per task held more than once inside one group of agents."""
+    out = []
+    for group in groups:
+        members = set(group)
+        for t, who in sorted(holders.items()):
+            mine = [a for a in who if a in members]
+            if len(mine) > 1:
+                out.append(f"conflict: {t} held by {', '.join(mine)}")
+    return out
 
 
 def _agreement(result: Mapping[str, Any], expected: Expected) -> list[str]:
@@ -122,15 +135,20 @@ def check_result(scenario: Mapping[str, Any], result: Mapping[str, Any], expecte
         return ["assignment: missing"]
     ours = recompute(scenario, assignment)
     problems = list(ours["problems"])
+    # a partitioned swarm allocates within each component: tasks may repeat across components only
+    groups = expected.components or ([a["id"] for a in scenario["agents"]],)
+    problems += conflicts_within(ours["holders"], groups)
     for key in ("score", "total_distance", "average_distance"):
         if not isinstance(result.get(key), (int, float)) or not _close(result[key], ours[key]):
             problems.append(f"{key}: result says {result.get(key)!r}, recomputed {ours[key]:.6f}")
-    for key in ("tasks_assigned", "conflicts"):
-        if result.get(key) != ours[key]:
-            problems.append(f"{key}: result says {result.get(key)!r}, recomputed {ours[key]}")
-    claims_feasible = not any(p.startswith("infeasible") for p in ours["problems"])
-    if "feasible" in result and result["feasible"] != claims_feasible:
-        problems.append(f"feasible: result says {result['feasible']}, recomputed {claims_feasible}")
+    if result.get("tasks_assigned") != ours["tasks_assigned"]:
+        problems.append(f"tasks_assigned: result says {result.get('tasks_assigned')!r}, "
+                        f"recomputed {ours['tasks_assigned']}")
+    if result.get("conflicts") not in (ours["conflicts"], ours["extra_holdings"]):  # tasks, or extra holdings
+        problems.append(f"conflicts: result says {result.get('conflicts')!r}, recomputed {ours['conflicts']}")
+    feasible = not any(p.startswith("infeasible") for p in ours["problems"]) and not ours["conflicts"]
+    if "feasible" in result and result["feasible"] != feasible:
+        problems.append(f"feasible: result says {result['feasible']}, recomputed {feasible}")
     for aid in expected.gone:
         if assignment.get(aid):
             problems.append(f"gone agent {aid} holds {len(assignment[aid])} tasks")
@@ -152,6 +170,10 @@ def check_verdict(result: Mapping[str, Any], code: int | None, expected: Expecte
         out.append(f"verdict exit_code {verdict.get('exit_code')} but the run exited {code}")
     if bool(verdict.get("ok")) != (expected.exit_code == 0):
         out.append(f"verdict ok is {verdict.get('ok')}")
+    history = result.get("metrics", {}).get("revisions") or []
+    if history and history[-1].get("revision") != verdict.get("revision"):
+        out.append(f"verdict revision {verdict.get('revision')} but the last published is "
+                   f"{history[-1].get('revision')}")
     for key in ("silent", "departed"):
         got, want = _ids(verdict.get(key, [])), _ids(getattr(expected, key))
         if got != want:

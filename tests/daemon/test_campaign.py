@@ -61,6 +61,11 @@ def test_checker_recomputes_by_the_contract():
 def test_checker_finds_a_conflict():
     problems = check_result(DOC, result_of({"a0": ["t0"], "a2": ["t0", "t2"]}), ALL)
     assert any(p.startswith("conflict: t0 held by a0, a2") for p in problems)
+    # a partitioned swarm allocates per component: a task may repeat across components, not within one
+    split = Expected(3, live=("a0", "a1", "a2"), components=(("a0",), ("a1", "a2")))
+    assert not any("conflict" in p for p in check_result(DOC, result_of({"a0": ["t0"], "a2": ["t0"]}), split))
+    assert any(p.startswith("conflict: t2 held by a1, a2")
+               for p in check_result(DOC, result_of({"a1": ["t2"], "a2": ["t2"]}), split))
 
 
 @pytest.mark.parametrize("assignment, what", [
