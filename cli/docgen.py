@@ -15,9 +15,34 @@ from .main import app
 HEADER = """# Command reference
 
 Generated from the `aicbba` console script by `python -m cli.docgen > docs/cli.md`; a test keeps
-it in sync. Every command exits 0 on success, 2 with one `error:` line on stderr for bad input,
-and (for runs that can fail to converge) 1 when they did not. Commands that report take `--json`;
-`--out FILE` writes the JSON result atomically (never half-written).
+it in sync. `aicbba --version` (`-V`) prints the version; `aicbba --install-completion` installs
+shell completion (`--show-completion` prints it). Commands that report take `--json`.
+
+## Exit codes
+
+| code | meaning |
+| --- | --- |
+| 0 | success; for `solve` and `swarm run`: converged, conflict-free, feasible, one connected component |
+| 1 | `solve`, `swarm run`: not converged, conflicting or infeasible (the result's `verdict.reasons` say which); also a run that could not start (no zenoh session) |
+| 2 | bad input: a file, a field or a flag, with one `error:` line on stderr naming it; also flags that contradict each other or that the chosen algorithm would ignore |
+| 3 | `solve`, `swarm run`: converged per component only (a disconnected topology, a partition, silent agents) |
+| 130 | interrupted (Ctrl-C); `swarm run` prints the partial result with `interrupted: true` |
+
+The exit code of `solve` and `swarm run` is `verdict.exit_code` of their result
+(`aicbba_daemon.core.verdict`); when it is not 0, one line on stderr gives the verdict's reasons.
+
+## Files
+
+A scenario argument may be `-` to read the scenario from stdin. Every output file (results,
+scenarios, datasets, weights, CSV, JSON and PNG) is written to a temporary file
+`.aicbba-tmp-PID-...` in the same folder and renamed into place: it is never half-written, the
+temporary is removed on every exit (Ctrl-C and SIGTERM included), a killed run's temporaries are
+removed by the next run writing into that folder, and the file's mode follows the umask (0644
+under umask 022). A directory given where a file is expected (or the reverse) is one error line,
+exit 2. `--weights FILE` on `solve -a ai-cbba` and `swarm run -a ai-cbba` uses other selector
+weights than the shipped ones; `swarm run` passes them to the agents it spawns in the environment
+variable `AICBBA_WEIGHTS` (daemons started elsewhere load whatever `AICBBA_WEIGHTS` names where
+they run, else the shipped weights, so `--weights` is refused with `--no-spawn`).
 """
 
 
@@ -28,10 +53,13 @@ def _param_row(p, ctx) -> str:
     if getattr(p, "multiple", False):
         kind += ", repeatable"
     default = p.default if not callable(p.default) else None
-    shown = "" if default in (None, False, ()) or getattr(p, "is_flag", False) else f"`{default}`"
+    unset = default is None or default is False or (isinstance(default, (tuple, list)) and not default)
+    shown = "" if unset or getattr(p, "is_flag", False) else f"`{default}`"
     text = (getattr(p, "help", None) or "").replace("|", "\\|")
     if is_arg:
         text = ("required: " if p.required else "optional: ") + text
+    elif p.required:
+        text = "**required**: " + text
     return f"| {names} | {kind} | {shown} | {text} |"
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from rich.console import Console
+from rich import box
+from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 from rich.text import Text
@@ -45,8 +46,25 @@ class ProgressView:
             f"reported {s.reported}  settled {s.settled}  distinct digests {s.digests}  events: {events}"))
 
 
-def metrics_table(result: dict[str, Any]) -> Table:
-    """The convergence metrics and per-agent figures of a swarm result."""
+def _seconds(value: Any) -> str:
+    return f"{value:.3f} s" if isinstance(value, (int, float)) else "-"
+
+
+def metrics_footer(m: dict[str, Any], width: int | None = None) -> str:
+    """The headline figures under the metrics table, broken only between phrases."""
+    from .common import phrase_lines
+
+    conv, detect = m.get("time_to_converge_s"), m.get("time_to_detect_s")
+    converged = (f"converged after {_seconds(conv)}" + (f" (detected after {_seconds(detect)})"
+                                                         if detect is not None else "")
+                 if conv is not None else "not converged")
+    parts = [f"startup {_seconds(m.get('startup_s'))}", converged, f"agreement {m['agreement']:.2f}",
+             f"dropped {m['messages_dropped']}", f"invalid {m['invalid_messages']}"]
+    return phrase_lines(parts, width)
+
+
+def metrics_table(result: dict[str, Any], width: int | None = None) -> Group:
+    """The convergence metrics and per-agent figures of a swarm result, its footer under it."""
     m = result["metrics"]
     t = Table(title="swarm metrics", show_header=True)
     for col in ("agent", "alive", "settled", "rounds", "bids", "bytes", "dropped", "digest"):
@@ -54,19 +72,20 @@ def metrics_table(result: dict[str, Any]) -> Table:
     for aid, r in m["per_agent"].items():
         t.add_row(aid, "yes" if r["alive"] else "no", "yes" if r.get("settled") else "no", str(r.get("rounds", "-")),
                   str(r.get("bids_sent", "-")), str(r.get("bytes_sent", "-")), str(r.get("dropped", "-")),
-                  r.get("digest", "-")[:8])
-    conv = m.get("time_to_converge_s")
-    t.caption = (f"startup {m['startup_s']:.3f} s · converged after {conv if conv is None else f'{conv:.3f}'} s "
-                 f"(detected {m.get('time_to_detect_s')}) · agreement {m['agreement']:.2f} · "
-                 f"dropped {m['messages_dropped']} · invalid {m['invalid_messages']}")
-    return t
+                  (r.get("digest") or "-")[:8])
+    return Group(t, Text(metrics_footer(m, width)))
 
 
 def table2_table(rows: list[dict[str, Any]]) -> Table:
-    """Ours beside the paper's Table II (allocation time in seconds by number of agents)."""
-    t = Table(title="Table II: allocation time (s), ours vs paper")
-    for col in ("agents", "min", "avg", "max", "std", "paper min", "paper avg", "paper max", "paper std", "runs"):
-        t.add_column(col, justify="right")
+    """Ours beside the paper's Table II (allocation time in seconds by number of agents); fits 80
+    columns (two-line headers, no vertical rules)."""
+    t = Table(title="Table II: allocation time (s), ours vs paper", box=box.SIMPLE_HEAD, show_edge=False,
+              pad_edge=False, collapse_padding=True)
+    t.add_column("agents", justify="right", no_wrap=True)
+    for who in ("ours", "paper"):
+        for k in ("min", "avg", "max", "std"):
+            t.add_column(f"{who}\n{k}", justify="right", no_wrap=True)
+    t.add_column("converged", justify="right", no_wrap=True)
     for r in rows:
         p = r["paper"]
         t.add_row(str(r["agents"]), *(f"{r[k]:.3f}" for k in ("min", "avg", "max", "std")),
