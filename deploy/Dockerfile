@@ -1,18 +1,19 @@
-# One image for the router, the agent daemons and the orchestrator.
+# One image for the router, the agent daemons, the orchestrator and `aicbba deploy init`.
 #   docker build -f deploy/Dockerfile -t aicbba .        (from the repository root)
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
 WORKDIR /app
 
-# The daemon needs only the base dependencies (numpy, scipy, msgpack, typer, rich, eclipse-zenoh):
-# no torch, which only the training code imports.
+# Runtime dependencies only: the base ones (numpy, scipy, msgpack, typer, rich, eclipse-zenoh)
+# and the `deploy` extra (cryptography, for `deploy init`). No torch: only training imports it.
 COPY pyproject.toml README.md ./
 COPY aicbba_daemon ./aicbba_daemon
 COPY cli ./cli
-RUN pip install . && useradd --create-home --uid 10001 aicbba
+RUN pip install ".[deploy]" && useradd --create-home --uid 10001 aicbba
 
-# Zenoh config samples (user/password, TLS) for `-c /app/deploy/zenoh/...`.
+# Zenoh config samples (user/password, TLS) for `-c /app/deploy/zenoh/...`. Identities are not
+# baked in: mount each container's own files at /identities (see docker-compose.yml).
 COPY deploy/zenoh ./deploy/zenoh
 
 USER aicbba

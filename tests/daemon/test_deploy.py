@@ -31,6 +31,24 @@ def test_compose_agents_parse_with_the_daemon_flags():
     assert "--no-spawn" in services["orchestrator"]["command"]
 
 
+def test_compose_mounts_each_container_only_its_own_identity(tmp_path):
+    """The compose file's mounts are files ``deploy init --endpoint tls/router:7447`` writes; each
+    container gets ca.pem and its own certificate, key and config, and its -c names that config."""
+    from aicbba_daemon.deploy import init
+
+    services = yaml.safe_load((DEPLOY / "docker-compose.yml").read_text())["services"]
+    written = set(init([s for s in services if s not in ("router", "orchestrator")], "tls/router:7447", tmp_path,
+                       swarm="fleet")["files"])
+    for name, svc in services.items():
+        mounts = {v.split(":")[0].removeprefix("./identities/"): v.split(":")[1] for v in svc["volumes"]}
+        assert set(mounts) == {"ca.pem", f"{name}.pem", f"{name}.key", f"{name}.json5"} and set(mounts) <= written
+        cmd = svc["command"]
+        assert mounts[f"{name}.json5"] == cmd[cmd.index("-c") + 1]
+        assert "--swarm" not in cmd or cmd[cmd.index("--swarm") + 1] == "fleet"
+    assert json.loads((tmp_path / "a0.json5").read_text().split("\n", 2)[2])["connect"]["endpoints"] == [
+        "tls/router:7447"]
+
+
 @pytest.mark.parametrize("name", ["router-usrpwd", "agent-usrpwd", "router-tls", "agent-tls"])
 def test_zenoh_samples_load(name):
     """The sample zenoh config files are valid JSON5 zenoh configs."""
@@ -114,3 +132,13 @@ def test_router_command_loads_the_usrpwd_sample_from_the_repository_root(tmp_pat
     finally:
         proc.terminate()
         assert proc.wait(timeout=10) == 0
+
+
+def test_image_installs_runtime_dependencies_only():
+    """The Dockerfile installs the package with the deploy extra and nothing that pulls torch."""
+    import tomllib
+
+    runs = [line for line in (DEPLOY / "Dockerfile").read_text().splitlines() if line.startswith("RUN")]
+    assert any('pip install ".[deploy]"' in line for line in runs)
+    extras = tomllib.loads((DEPLOY.parent / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    assert not any("torch" in dep for dep in extras["deploy"]) and not any("torch" in line for line in runs)
