@@ -2,9 +2,9 @@
 
 Transport callbacks only store into a bounded :class:`~.inbox.Inbox` (the newest bid per
 sender, rate-capped; a short event queue). One thread does everything else, in bounded slices:
-each tick handles the queued events, decodes at most :data:`MAX_BIDS_PER_TICK` bids, then always
-runs membership, the due deliveries, the engine step, the broadcast and the status, so bid
-traffic can never starve heartbeats. A received bid passes the partition and topology filters and
+each tick handles at most :data:`MAX_EVENTS_PER_TICK` missions or assignments, decodes at most
+:data:`MAX_BIDS_PER_TICK` bids, then always runs membership, the due deliveries, the engine
+step, the broadcast and the status, so bid traffic can never starve heartbeats. A received bid passes the partition and topology filters and
 the seeded fault injector (on the receive side, so it works across hosts) and waits in a
 delivery heap. An agent that finds its own loop was stalled longer than the others' heartbeat
 timeout (SIGSTOP, a hung host) knows they released it: it drops its claims and bids afresh.
@@ -32,6 +32,7 @@ from .mission import MissionRun
 log = logging.getLogger("aicbba.agent")
 MAX_WAIT_S = 0.05
 MAX_BIDS_PER_TICK = 64
+MAX_EVENTS_PER_TICK = 2  # a mission may take milliseconds to decode and check
 MAX_TOKENS = 4096
 RECENT_MISSIONS = 64
 
@@ -88,7 +89,7 @@ class AgentDaemon:
         the due work (always: membership, deliveries, step, broadcast, status)."""
         nxt = self.run_.next_deadline() if self.run_ is not None else self.clock() + max_wait
         self.inbox.wait(min(max_wait, nxt - self.clock()))
-        for kind, key, payload in self.inbox.take_events():
+        for kind, key, payload in self.inbox.take_events(MAX_EVENTS_PER_TICK):
             self.dispatch(kind, key, payload)
         for aid, alive in self.inbox.take_tokens():
             self._on_token(aid, alive)

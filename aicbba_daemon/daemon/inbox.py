@@ -172,11 +172,13 @@ class Inbox:
         self.ready.wait(max(0.0, timeout))
         self.ready.clear()
 
-    def take_events(self) -> list[tuple[str, str, bytes]]:
-        """The queued missions and assignments, oldest first."""
+    def take_events(self, limit: int = MAX_EVENTS) -> list[tuple[str, str, bytes]]:
+        """At most ``limit`` queued missions and assignments, oldest first (the rest wait)."""
         with self.lock:
-            out = list(self.events)
-            self.events.clear()
+            out = [self.events.popleft() for _ in range(min(limit, len(self.events)))]
+            more = bool(self.events)
+        if more:
+            self.ready.set()
         return out
 
     def take_tokens(self) -> list[tuple[str, bool]]:

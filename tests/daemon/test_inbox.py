@@ -92,7 +92,9 @@ def test_event_queue_is_bounded_and_oversize_missions_refused():
     for i in range(3 * MAX_EVENTS):
         store("aicbba/s/mission", os.urandom(10) + bytes([i]))
     store("aicbba/s/mission", b"\x00" * (MAX_MISSION_BYTES + 1))
-    events = box.take_events()
+    events = box.take_events(2)
+    assert len(events) == 2 and box.ready.is_set()
+    events += box.take_events()
     assert len(events) == MAX_EVENTS and events[-1][2][-1] == 3 * MAX_EVENTS - 1
     c = box.counters()
     assert c["overflow"] == 2 * MAX_EVENTS and c["oversize/mission"] == 1
