@@ -12,15 +12,10 @@ agrees again. It stops every process it started: on success, on timeout and on C
 
 from __future__ import annotations
 
-import os
 import secrets
 import signal
-import subprocess
-import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 from ..core.model import Scenario
@@ -32,81 +27,11 @@ from ..transport.zenoh_transport import ZenohOptions, ZenohTransport
 from .config import SwarmOptions
 from .faultplan import mission_schedule, skew_list
 from .monitor import Snapshot, SwarmMonitor
+from .procs import AgentProcesses
 from .report import collect_result
 from .router import loopback_router
 
-ROOT = Path(__file__).resolve().parents[2]
 POLL_S = 0.005
-
-
-class AgentProcesses:
-    """The agent processes of one run, each ``python -m aicbba_daemon.daemon.entry --id ID ...``; all reaped."""
-
-    def __init__(self, endpoint: str, swarm: str, *, verbose: bool = False,
-                 zenoh: ZenohOptions | None = None) -> None:
-        self.endpoint, self.swarm, self.verbose, self.zenoh = endpoint, swarm, verbose, zenoh
-        self.procs: dict[str, subprocess.Popen] = {}
-        self.logdir = tempfile.TemporaryDirectory(prefix="aicbba-swarm-")
-        self.env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-
-    def command(self, aid: str) -> list[str]:
-        """The agent's command line: it exits when this process dies (``--exit-with-parent``)."""
-        cmd = [sys.executable, "-m", "aicbba_daemon.daemon.entry", "--id", aid, "--swarm", self.swarm,
-               "--exit-with-parent", str(os.getpid())]
-        z = self.zenoh
-        if z is None:
-            cmd += ["-m", "client", "-e", self.endpoint, "--no-multicast-scouting"]
-        else:  # the orchestrator's own zenoh flags: the agents join the same routers
-            cmd += ["-m", z.mode or "client", *[a for e in z.connect for a in ("-e", e)],
-                    *(["-c", z.config] if z.config else []), *(["--no-multicast-scouting"] if z.no_multicast_scouting
-                                                              else []), *[a for c in z.cfg for a in ("--cfg", c)]]
-        return cmd + (["--verbose"] if self.verbose else [])
-
-    def spawn(self, aid: str) -> subprocess.Popen:
-        """Start (or restart) agent ``aid``; its stderr goes to a log file (or ours when verbose)."""
-        check_chunk(aid, "agents.id")
-        err = None if self.verbose else open(Path(self.logdir.name) / f"{aid}.log", "ab")
-        try:
-            proc = subprocess.Popen(self.command(aid), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                    stderr=err, env=self.env, cwd=str(ROOT))
-        finally:
-            if err is not None:
-                err.close()
-        self.procs[aid] = proc
-        return proc
-
-    def kill(self, aid: str) -> None:
-        """SIGKILL agent ``aid`` and reap it."""
-        proc = self.procs.get(aid)
-        if proc is not None and proc.poll() is None:
-            proc.send_signal(signal.SIGKILL)
-            proc.wait(timeout=10)
-
-    def signal(self, aid: str, sig: int) -> None:
-        """Send ``sig`` to agent ``aid`` if it runs."""
-        proc = self.procs.get(aid)
-        if proc is not None and proc.poll() is None:
-            proc.send_signal(sig)
-
-    def log_tail(self, aid: str, lines: int = 3) -> str:
-        path = Path(self.logdir.name) / f"{aid}.log"
-        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:]) if path.exists() else ""
-
-    def stop_all(self, grace_s: float = 5.0) -> None:
-        """SIGTERM every process (SIGCONT first: a stopped one could not act on it), wait up to
-        ``grace_s``, SIGKILL the rest; reap them all."""
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGCONT)
-                proc.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + grace_s
-        for proc in self.procs.values():
-            try:
-                proc.wait(timeout=max(0.05, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=10)
-        self.logdir.cleanup()
 
 
 def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
@@ -266,6 +191,9 @@ class Swarm:
 
     def _start(self) -> None:
         opts = self.opts
+        self.t_spawn = time.monotonic()
+        if opts.spawn:  # the launcher imports while the router starts
+            self.procs = AgentProcesses("", self.keys.swarm, verbose=opts.verbose, zenoh=opts.zenoh)
         if opts.zenoh is not None:
             self.transport = ZenohTransport.open(opts.zenoh, default_mode="client")
             endpoint = (opts.zenoh.connect or ("",))[0]
@@ -277,9 +205,8 @@ class Swarm:
             self.transport, endpoint = loopback_router()
         self.monitor = SwarmMonitor(self.transport, self.keys, self.agent_ids)
         self.transport.serve(self.keys.mission, lambda: self.payload)
-        self.t_spawn = time.monotonic()
-        if opts.spawn:
-            self.procs = AgentProcesses(endpoint, self.keys.swarm, verbose=opts.verbose, zenoh=opts.zenoh)
+        if self.procs is not None:
+            self.procs.endpoint = endpoint
             for aid in self.agent_ids:
                 self.procs.spawn(aid)
         wait_alive(self.monitor, set(self.agent_ids), opts.startup_timeout_s, self.procs)

@@ -153,7 +153,8 @@ def test_garbage_on_the_swarm_keys_changes_nothing(scn, fault_free_h2):
         spammer.join(5)
         transport.close()
     assert processes_of(name) == []
-    assert code == 0 and result["assignment"] == fault_free_h2[0]["assignment"]
+    assert code == 0 and result["assignment"] == fault_free_h2[0]["assignment"], (result["verdict"],
+                                                                                  result.get("components"))
     assert result["metrics"]["invalid_messages"] > 0
 
 

@@ -76,8 +76,8 @@ def test_orchestrator_sigkill_leaves_no_agent():
         deadline = time.monotonic() + 60
         while len([p for p in processes_of(name) if p != orch.pid]) < 4 and time.monotonic() < deadline:
             time.sleep(0.1)
-        agents = [p for p in processes_of(name) if p != orch.pid]
-        assert len(agents) == 4, "the agents never started"
+        agents = [p for p in processes_of(name) if p != orch.pid]  # the agents (and their launcher)
+        assert len(agents) >= 4, "the agents never started"
         time.sleep(1.0)  # mid-mission
         orch.send_signal(signal.SIGKILL)
         orch.wait(10)
