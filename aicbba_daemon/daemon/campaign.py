@@ -115,6 +115,8 @@ def run_one(cls: str, *, agents: int, tasks: int, seed: int, timeout_s: float = 
         check_problems = check_result(scn.to_json(), result, expected)
     except (TimeoutError, RuntimeError, ConnectionError, OSError) as exc:
         verdict_problems, check_problems = [f"run failed: {exc}"], [f"run failed: {exc}"]
+    except KeyboardInterrupt:  # Ctrl-C while the swarm started: the campaign stops after this row
+        code, verdict_problems, check_problems = 130, ["interrupted"], ["interrupted"]
     wall = time.monotonic() - t0
     left = leftovers(name)
     if left:
