@@ -168,3 +168,18 @@ def test_generate_refuses_an_impossible_size_in_one_line() -> None:
     assert one_line(res.stderr).startswith("error: --agents: must be at most")
     res = run("scenario", "generate", "--tasks", "10000000000")
     assert res.exit_code == 2 and one_line(res.stderr).startswith("error: --tasks: must be at most")
+
+
+def test_generate_refuses_an_empty_name() -> None:
+    """``--name ""`` used to write a scenario with an empty name."""
+    for name in ("", "  "):
+        res = run("scenario", "generate", "--name", name)
+        assert res.exit_code == 2 and one_line(res.stderr).startswith("error: --name:") and res.stdout == ""
+
+
+def test_model_info_on_a_scenario_file_says_it_is_not_weights(scenario: Path) -> None:
+    """``model info -w s.json`` used to talk about numpy's ``allow_pickle``."""
+    res = run("model", "info", "-w", str(scenario))
+    line = one_line(res.stderr)
+    assert res.exit_code == 2 and line.startswith("error: --weights:") and "not a weights file" in line
+    assert "pickle" not in line
