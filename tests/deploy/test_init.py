@@ -148,3 +148,24 @@ def test_keys_are_ecdsa_p256(made):
     key = load_pem_private_key((out / "a0.key").read_bytes(), None)
     assert isinstance(key, ec.EllipticCurvePrivateKey) and key.curve.name == "secp256r1"
     assert key.public_key() == load(out / "a0.pem").public_key()
+
+
+def test_deploy_package_sits_below_the_daemons_and_the_cli():
+    """aicbba_daemon.deploy imports only transport/ of the project (static check), and importing it
+    loads neither the daemons, the CLI, zenoh nor torch."""
+    import ast
+    from pathlib import Path
+
+    pkg = Path(__file__).resolve().parents[2] / "aicbba_daemon" / "deploy"
+    for f in pkg.glob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level >= 2:
+                assert (node.module or "").startswith("transport"), f"{f.name}: from {'.' * node.level}{node.module}"
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+                assert not any(n.split(".")[0] in ("cli", "torch") or n.startswith("aicbba_daemon.daemon")
+                               for n in names), f.name
+    code = ("import sys, aicbba_daemon.deploy; bad = [m for m in sys.modules if m.split('.')[0] in "
+            "('zenoh', 'torch', 'cli') or m.startswith('aicbba_daemon.daemon')]; print(bad); sys.exit(bool(bad))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stdout + res.stderr
