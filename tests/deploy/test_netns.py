@@ -53,7 +53,7 @@ def demo():
     """The demo's JSON figures; afterwards none of its namespaces is left."""
     prefix = f"aicbbat{secrets.token_hex(2)}"
     proc = subprocess.Popen(["bash", str(SCRIPT), "--json", "--prefix", prefix], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHON": sys.executable})
     try:
         out, err = proc.communicate(timeout=400)
     except subprocess.TimeoutExpired:
