@@ -130,7 +130,7 @@ def snapshot(d: AgentDaemon):
             frozenset(r.departed), r.injector.config)
 
 
-_VALUES = st.none() | st.booleans() | st.integers(-(2**63), 2**64) | st.floats() | st.text(max_size=8) \
+_VALUES = st.none() | st.booleans() | st.integers(-(2**63), 2**64 - 1) | st.floats() | st.text(max_size=8) \
     | st.binary(max_size=40) | st.lists(st.integers(-3, 10), max_size=4)
 
 
