@@ -5,11 +5,12 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import socket
 import threading
 
-from ..transport.zenoh_transport import ZenohOptions, ZenohTransport
+from ..transport.zenoh_transport import ZenohOptions, ZenohTransport, build_config
 
 log = logging.getLogger("aicbba.router")
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
@@ -39,9 +40,13 @@ def router_options(opts: ZenohOptions) -> ZenohOptions:
 
 def serve_router(opts: ZenohOptions, stop: threading.Event, ready: threading.Event | None = None) -> None:
     """Open a router with ``opts`` and keep it up until ``stop`` is set; then close it."""
-    transport = ZenohTransport.open(router_options(opts), default_mode="router")
+    ropts = router_options(opts)
+    transport = ZenohTransport.open(ropts, default_mode="router")
     try:
-        log.info("router %s listening on %s", transport.session.zid(), ", ".join(router_options(opts).listen))
+        listen = ropts.listen or json.loads(build_config(ropts, "router").get_json("listen/endpoints") or "[]")
+        if isinstance(listen, dict):  # zenoh's per-mode default
+            listen = listen.get("router", [])
+        log.info("router %s listening on %s", transport.session.zid(), ", ".join(map(str, listen)) or "zenoh's default")
         if ready is not None:
             ready.set()
         while not stop.wait(0.2):
