@@ -4,10 +4,11 @@ Transport callbacks only store into a bounded :class:`~.inbox.Inbox` (the newest
 sender, rate-capped; a short event queue). One thread does everything else, in bounded slices:
 each tick handles at most :data:`MAX_EVENTS_PER_TICK` missions or assignments, decodes at most
 :data:`MAX_BIDS_PER_TICK` bids, then always runs membership, the due deliveries, the engine
-step, the broadcast and the status, so bid traffic can never starve heartbeats. A received bid passes the partition and topology filters and
-the seeded fault injector (on the receive side, so it works across hosts) and waits in a
-delivery heap. An agent that finds its own loop was stalled longer than the others' heartbeat
-timeout (SIGSTOP, a hung host) knows they released it: it drops its claims and bids afresh.
+step, the broadcast and the status, so bid traffic can never starve heartbeats. A received
+bid passes the partition and topology filters and the seeded fault injector (on the receive
+side, so it works across hosts) and waits in a delivery heap. An agent that finds it sent no
+heartbeat for longer than the others' timeout (SIGSTOP, a hung host) knows they released it:
+it drops its claims and bids afresh.
 """
 
 from __future__ import annotations
@@ -22,9 +23,8 @@ from ..core.cbba import AgentState, BidMessage, changed, digest
 from ..core.model import Scenario, scenario_from_dict
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
-from ..transport.wire import (MAX_COUNTER, MAX_QUIET_MS, MAX_ROUNDS, Mission, MissionMismatch, Status, WireError,
-                              bid_size_bound, decode_assignment, decode_bid, decode_mission, encode_bid,
-                              encode_status)
+from ..transport.wire import (MAX_QUIET_MS, MAX_ROUNDS, Mission, MissionMismatch, Status, WireError, bid_size_bound,
+                              decode_assignment, decode_bid, decode_mission, encode_bid, encode_status)
 from .config import AgentConfig, check_faults
 from .inbox import Inbox
 from .mission import MissionRun
@@ -64,7 +64,9 @@ class AgentDaemon:
     @property
     def counters(self) -> Counter[str]:
         """This mission's counters so far: the loop's and the inbox's (per kind and key)."""
-        return Counter({**self.loop_counters, **self.inbox.counters()})
+        c = Counter(self.loop_counters)
+        c.update(self.inbox.counters())
+        return c
 
     # ------------------------------------------------------------------ wiring
     def start(self) -> None:
@@ -276,21 +278,13 @@ class AgentDaemon:
             return
         quiet = min(max(0, int((now - run.last_change) * 1000)), MAX_QUIET_MS)
         st = Status(run.mission.mission_id, self.config.id, run.index, dig, min(run.state.steps, MAX_ROUNDS),
-                    run.settled, run.heuristic, run.state.path, self._counters(run), quiet, live,
+                    run.settled, run.heuristic, run.state.path, run.status_counters(self.counters), quiet, live,
                     run.state.y, run.state.z)
         data = encode_status(st)
         self.transport.put(self.keys.status(self.config.id), data)
         self.loop_counters["status_sent"] += 1
         self.loop_counters["status_bytes"] += len(data)
         run.last_report, run.next_status = report, now + run.mission.period_ms / 1000.0
-
-    def _counters(self, run: MissionRun) -> dict[str, int]:
-        """This mission's counters: the loop's, the inbox's (per kind and key), the injector's."""
-        c = self.counters
-        c["dropped"] = run.injector.dropped
-        c["duplicated"] = run.injector.duplicated
-        c["heuristic_mismatches"] = run.state.heuristic_mismatches
-        return {k: min(int(v), MAX_COUNTER) for k, v in c.items()}
 
 
 def serve(config: AgentConfig, transport: Transport, stop: threading.Event | None = None) -> AgentDaemon:

@@ -12,7 +12,7 @@ from typing import Any
 from ..core.cbba import BidMessage, CbbaEngine, digest
 from ..core.model import Scenario
 from ..transport.faults import FaultConfig, FaultInjector
-from ..transport.wire import Mission
+from ..transport.wire import MAX_COUNTER, MAX_COUNTERS, Mission
 from .membership import Membership
 from .schedule import Event, FaultSchedule, check_delays, parse_schedule, parse_skews
 
@@ -135,3 +135,16 @@ class MissionRun:
         if not self.settled:
             nxt = min(nxt, self.quiet_since() + self.mission.settle_ms / 1000.0)
         return min(nxt, self.hold_until) if self.dirty else nxt
+
+    def status_counters(self, base: Counter[str]) -> dict[str, int]:
+        """The counters a status carries: ``base`` (the loop's and the inbox's) and the fault
+        injector's and engine's, clipped to the wire's ranges (the least-hit keyed counters
+        dropped first, so a status stays decodable)."""
+        c = Counter(base)
+        c["dropped"] = self.injector.dropped
+        c["duplicated"] = self.injector.duplicated
+        c["heuristic_mismatches"] = self.state.heuristic_mismatches
+        keyed = sorted((k for k in c if "/" in k), key=lambda k: c[k])
+        for k in keyed[:max(0, len(c) - MAX_COUNTERS)]:
+            del c[k]
+        return {k: min(int(v), MAX_COUNTER) for k, v in c.items()}

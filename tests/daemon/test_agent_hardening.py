@@ -253,7 +253,8 @@ def test_stalled_agent_drops_its_claims_and_is_never_rewon_by_stale_bids():
     a1 = sw.daemons["a1"]
     assert a1.counters["stalls"] == 1 and a1.run_.state.path == () and not (a1.run_.state.z == 1).any()
     sw.converge()
-    fresh = [decode_bid(p, mission="m1", n_agents=3, n_tasks=9) for t, k, p in sw.bids if k.endswith("/a1") and t > t_resume]
+    fresh = [decode_bid(p, mission="m1", n_agents=3, n_tasks=9) for t, k, p in sw.bids
+             if k.endswith("/a1") and t > t_resume]
     assert fresh and all(b.s[1] > stale_stamp for b in fresh)
     before = {a: (sw.state(a).z.copy(), sw.state(a).stale_messages) for a in ("a0", "a2")}
     sw.orch.put(KEYS.bid("a1"), stale)

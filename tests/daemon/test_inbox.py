@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import os
+from collections import Counter
 
+from aicbba_daemon.core.cbba import digest
+from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.inbox import MAX_EVENTS, MAX_KEYED, Inbox, TokenBucket
-from aicbba_daemon.transport.wire import MAX_MISSION_BYTES
+from aicbba_daemon.daemon.mission import MissionRun
+from aicbba_daemon.transport.wire import (MAX_COUNTERS, MAX_MISSION_BYTES, Mission, Status, decode_status,
+                                          encode_status)
 
 
 class Clock:
@@ -121,3 +126,16 @@ def test_take_bids_is_bounded_and_rearms():
     assert [a for a, _ in box.take_bids(4)] == ["a1", "a2", "a3", "a4"]
     assert box.ready.is_set()
     assert len(box.take_bids(100)) == 5
+
+
+def test_status_counters_stay_decodable():
+    """However many keyed counters pile up, a status carries at most MAX_COUNTERS (the least-hit
+    keyed ones dropped), each clipped to the wire's range, and it decodes."""
+    scn = generate("uniform", 2, 3, seed=1)
+    run = MissionRun(Mission("m", scn.to_json()), scn, 0, "H2", {}, set(), 0.0)
+    base = Counter({f"invalid_bid/x{i}": i + 1 for i in range(300)})
+    base["bids_sent"] = 2**60
+    c = run.status_counters(base)
+    assert len(c) == MAX_COUNTERS and c["bids_sent"] == 2**53 and "invalid_bid/x299" in c and "invalid_bid/x0" not in c
+    st = Status("m", "a0", 0, digest(run.state), 0, False, "H2", (), c, 0, (0,), run.state.y, run.state.z)
+    assert decode_status(encode_status(st), mission="m", n_agents=2, n_tasks=3).counters == c
