@@ -200,6 +200,9 @@ class SwarmOptions:
             check_chunk(self.swarm, "swarm")
         if self.schedule and not self.spawn:
             raise ValueError("kill: only agents this run spawned can be killed, restarted, hung or resumed")
+        if self.spawn and self.zenoh is not None and (self.zenoh.config or self.zenoh.cfg):
+            raise ValueError("config: -c/--cfg set the orchestrator's own session (its identity), which spawned "
+                             "agents must not share: add --no-spawn and start each agent with its own -c")
         if self.linger_s is not None:
             check_nonneg(self.linger_s, "linger")
         from .faultplan import check_order

@@ -152,10 +152,9 @@ class AgentProcesses:
         z = self.zenoh
         if z is None:
             cmd += ["-m", "client", "-e", self.endpoint, "--no-multicast-scouting"]
-        else:  # the orchestrator's own zenoh flags: the agents join the same routers
+        else:  # the orchestrator's mode and endpoints (never its -c/--cfg: that is its identity)
             cmd += ["-m", z.mode or "client", *[a for e in z.connect for a in ("-e", e)],
-                    *(["-c", z.config] if z.config else []), *(["--no-multicast-scouting"] if z.no_multicast_scouting
-                                                              else []), *[a for c in z.cfg for a in ("--cfg", c)]]
+                    *(["--no-multicast-scouting"] if z.no_multicast_scouting else [])]
         return cmd + (["--verbose"] if self.verbose else [])
 
     def command(self, aid: str) -> list[str]:

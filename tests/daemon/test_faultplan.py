@@ -130,3 +130,13 @@ def test_cli_flags_merge_with_the_file(tmp_path):
     assert opts.heals == (5.0, 3.0) and len(opts.partitions) == 2 and opts.zenoh is None
     z = swarm_options(faults_file=None, zenoh={"mode": "client", "connect": ("tcp/127.0.0.1:7447",)}, **none)
     assert z.zenoh is not None and z.zenoh.connect == ("tcp/127.0.0.1:7447",) and z.connect == ()
+
+
+def test_spawned_agents_never_share_the_orchestrators_identity():
+    """``-c FILE`` is the orchestrator's identity (deploy init): refused unless ``--no-spawn``."""
+    from aicbba_daemon.transport.zenoh_transport import ZenohOptions
+
+    with pytest.raises(ValueError, match="^config: "):
+        SwarmOptions(zenoh=ZenohOptions(config="ids/orchestrator.json5"))
+    assert SwarmOptions(zenoh=ZenohOptions(config="ids/orchestrator.json5"), spawn=False).zenoh is not None
+    assert SwarmOptions(zenoh=ZenohOptions(mode="client", connect=("tcp/127.0.0.1:1",))).spawn
