@@ -101,9 +101,13 @@ def dataset_generate(
     _positive(workers, "workers", 0)
     _out_file(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with progress_bar("dataset", count, as_json) as advance:
-        write_dataset(out, generate_records(count, seed, workers or None, advance),
-                      {"seed": seed, "count": count})
+    try:
+        with progress_bar("dataset", count, as_json) as advance:
+            write_dataset(out, generate_records(count, seed, workers or None, advance),
+                          {"seed": seed, "count": count})
+    except KeyboardInterrupt:
+        typer.echo(f"interrupted: {out} not written (no partial file left)", err=True)
+        raise typer.Exit(130) from None
     _, recs = read_dataset(out)
     stats = distribution_stats(scores_of(recs))
     _emit({"out": str(out), **stats}, as_json, f"wrote {out}\n{_fmt_stats(stats)}")

@@ -9,12 +9,18 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 from typing import Callable, Iterable, Iterator, TypeVar
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 START_METHOD = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops the pool (no traceback from every worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def imap(fn: Callable[[T], R], items: Iterable[T], workers: int | None = None, chunksize: int = 4,
@@ -30,7 +36,7 @@ def imap(fn: Callable[[T], R], items: Iterable[T], workers: int | None = None, c
             if progress:
                 progress(1)
         return
-    with mp.get_context(START_METHOD).Pool(workers) as pool:
+    with mp.get_context(START_METHOD).Pool(workers, initializer=_ignore_sigint) as pool:
         for out in pool.imap(fn, items, chunksize=chunksize):
             yield out
             if progress:

@@ -112,26 +112,32 @@ def test_an_interrupted_dataset_leaves_no_file_and_a_partial_one_is_refused(tmp_
         read_dataset(target)
 
 
-def test_ctrl_c_during_dataset_generate_removes_the_temporary(tmp_path: Path) -> None:
-    """A real SIGINT to ``aicbba dataset generate`` while it writes: exit non-zero, no dataset, no
-    temporary left in the folder."""
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_during_dataset_generate_removes_the_temporary(tmp_path: Path, workers: str) -> None:
+    """A real SIGINT to ``aicbba dataset generate`` while it writes (inline and with a worker pool):
+    exit 130 with one line and no traceback, no dataset, no temporary left in the folder."""
     target = tmp_path / "d.jsonl.gz"
-    proc = subprocess.Popen([sys.executable, "-m", "cli.main", "dataset", "generate", "-n", "5000", "-j", "1",
+    boot = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "  # even if inherited ignored
+            "from cli.main import main; main()")
+    proc = subprocess.Popen([sys.executable, "-c", boot, "dataset", "generate", "-n", "5000", "-j", workers,
                              "--json", "-o", str(target)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            cwd=Path(__file__).resolve().parents[2])
+                            text=True, cwd=Path(__file__).resolve().parents[2])
     try:
         deadline = time.monotonic() + 60
-        while not temporaries(tmp_path) and time.monotonic() < deadline and proc.poll() is None:
+        # records flowing into the temporary (so the workers are up: a worker still being born
+        # when its pool is torn down prints the standard library's own traceback)
+        while time.monotonic() < deadline and proc.poll() is None and not any(
+                p.stat().st_size > 0 for p in temporaries(tmp_path)):
             time.sleep(0.05)
         assert temporaries(tmp_path), "the temporary never appeared"
-        time.sleep(0.3)
         proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=60)
+        _, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode != 0
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted" in stderr
     assert list(tmp_path.iterdir()) == []
 
 
