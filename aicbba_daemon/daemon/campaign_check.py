@@ -149,6 +149,10 @@ def check_result(scenario: Mapping[str, Any], result: Mapping[str, Any], expecte
     feasible = not any(p.startswith("infeasible") for p in ours["problems"]) and not ours["conflicts"]
     if "feasible" in result and result["feasible"] != feasible:
         problems.append(f"feasible: result says {result['feasible']}, recomputed {feasible}")
+    metrics = result.get("metrics", {})
+    ttc, wall = metrics.get("time_to_converge_s"), metrics.get("wall_s")
+    if ttc is not None and (ttc < 0 or (isinstance(wall, (int, float)) and ttc > wall + TOL)):
+        problems.append(f"time_to_converge_s {ttc} outside 0..wall_s {wall}")
     for aid in expected.gone:
         if assignment.get(aid):
             problems.append(f"gone agent {aid} holds {len(assignment[aid])} tasks")

@@ -84,8 +84,10 @@ def test_checker_finds_a_wrong_score_and_distance():
     res = result_of(GOOD)
     res["score"] += 0.5
     res["total_distance"] *= 1.01
+    res["metrics"].update(time_to_converge_s=2.5, wall_s=2.0)
     problems = check_result(DOC, res, ALL)
     assert any(p.startswith("score:") for p in problems) and any(p.startswith("total_distance:") for p in problems)
+    assert "time_to_converge_s 2.5 outside 0..wall_s 2.0" in problems
 
 
 def test_checker_finds_a_missing_live_agent_and_a_gone_agent_holding_tasks():
