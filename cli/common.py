@@ -72,6 +72,16 @@ def check_out_file(path: Path | str | None, option: str = "--out") -> None:
         die(f"{option}: {exc}")
 
 
+def make_out_dir(path: Path, option: str = "--out") -> None:
+    """Create the output directory ``path``; exit 2 in one line when it is a file or cannot be made."""
+    if path.exists() and not path.is_dir():
+        die(f"{option}: {path} is a file (expected a directory)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        die(f"{option}: cannot create {path} ({exc.strerror or exc})")
+
+
 def write_atomic(path: Path | str, text: str, option: str = "--out") -> None:
     """Write ``text`` to ``path`` via a temporary file and a rename: never half-written; the mode
     follows the umask; a killed run's temporaries in that folder are cleaned."""

@@ -179,7 +179,8 @@ def swarm_run(
         die(str(exc))
     from .swarm_checks import check_swarm
 
-    check_swarm(scn, opts, file=file, agents=agents, tasks=tasks, max_agents=max_agents, weights=weights)
+    check_swarm(scn, opts, file=file, agents=agents, tasks=tasks, max_agents=max_agents, weights=weights,
+                out_file=out_file)
     _logging(verbose)
     with ProgressView(scn, enabled=not json_out) as view:
         try:
@@ -254,7 +255,9 @@ def table2_command(
         die("--runs/--tasks: must be >= 1")
     if heuristic not in ("H1", "H2", "H3", "H4"):
         die(f"--heuristic: unknown '{heuristic}'")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    from .common import make_out_dir
+
+    make_out_dir(out_dir)
     try:
         rows = run_table2(runs=runs, tasks=tasks, heuristic=heuristic, seed=seed,
                           log=lambda m: err.print(m) if not json_out else None)

@@ -43,12 +43,9 @@ def _out_file(path: Path, option: str = "--out", suffix: str | None = None) -> N
 
 def _out_dir(path: Path, option: str = "--out") -> None:
     """Exit 2 when ``path`` exists and is not a directory; else create it."""
-    if path.exists() and not path.is_dir():
-        fail(option, f"{path} is a file (expected a directory)")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        fail(option, f"cannot create {path} ({exc.strerror})")
+    from .common import make_out_dir
+
+    make_out_dir(path, option)
 
 
 def _positive(value: int, field: str, least: int = 1) -> int:

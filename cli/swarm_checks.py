@@ -15,7 +15,7 @@ from typing import Any, Mapping
 
 import typer
 
-from .common import die
+from .common import check_out_file, die
 
 #: Resident memory of one agent daemon with headroom (measured: 51-55 MB, README).
 AGENT_MEMORY_BYTES = 60 * 2**20
@@ -96,8 +96,10 @@ def use_weights(weights: Path | None, algorithm: str, spawn: bool) -> None:
 
 
 def check_swarm(scn: Any, opts: Any, *, file: Path | None, agents: int | None, tasks: int | None,
-                max_agents: int | None, weights: Path | None) -> None:
-    """Every check of ``swarm run`` on the scenario and the built options (exits 2 on a refusal)."""
+                max_agents: int | None, weights: Path | None, out_file: Path | None = None) -> None:
+    """Every check of ``swarm run`` on the scenario and the built options (exits 2 on a refusal),
+    before anything is spawned."""
+    check_out_file(out_file)
     warn_implicit_size(file, agents, tasks)
     check_size(scn.n_agents, opts.spawn, max_agents)
     use_weights(weights, opts.algorithm, opts.spawn)
@@ -129,3 +131,4 @@ def check_router_mode(mode: str | None) -> None:
     """A router in client mode would only wait for some other router: refuse it in one line."""
     if mode == "client":
         die("--mode client: a router accepts connections; run it in router mode (the default) or peer mode")
+

@@ -128,3 +128,14 @@ def test_swarm_run_weights_reach_every_spawned_agent(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
     assert result["heuristic"] == favour and result["converged"]
+
+
+def test_swarm_out_on_a_directory_and_table2_out_on_a_file_stop_before_any_run(tmp_path: Path) -> None:
+    """``swarm run -o DIR`` used to fail only after the whole run (IsADirectoryError), and
+    ``experiment table2 -o FILE`` with FileExistsError: both are one line, exit 2, nothing spawned."""
+    res = run("swarm", "run", "-o", str(tmp_path))
+    assert res.exit_code == 2 and lines(res.stderr) == [f"error: --out: {tmp_path} is a directory (expected a file name)"]
+    f = tmp_path / "t.json"
+    f.write_text("{}")
+    res = run("experiment", "table2", "-o", str(f), "--runs", "1")
+    assert res.exit_code == 2 and lines(res.stderr) == [f"error: --out: {f} is a file (expected a directory)"]
