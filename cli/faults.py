@@ -46,9 +46,9 @@ def summary_table(summary: dict[str, dict[str, Any]]) -> Table:
         good = s["verdict_right"] == s["runs"] and s["checks_passed"] == s["runs"]
         style = None if good else "red"
         codes = " ".join(f"{k}:{n}" for k, n in s["exit_codes"].items())
+        ttc = ["-" if s[k] is None else f"{s[k]:.3f}" for k in ("ttc_median_s", "ttc_p90_s")]
         table.add_row(cls, str(s["runs"]), str(s["expected"]), codes, f"{s['verdict_right']}/{s['runs']}",
-                      f"{s['checks_passed']}/{s['runs']}", "-" if s["ttc_median_s"] is None else f"{s['ttc_median_s']:.3f}",
-                      "-" if s["ttc_p90_s"] is None else f"{s['ttc_p90_s']:.3f}", style=style)
+                      f"{s['checks_passed']}/{s['runs']}", *ttc, style=style)
     return table
 
 

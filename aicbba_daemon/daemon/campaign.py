@@ -26,7 +26,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import random
 import secrets
 import time
 from collections import Counter
@@ -54,13 +53,12 @@ def plan(cls: str, agent_ids: Sequence[str], seed: int) -> tuple[dict[str, Any],
     ids = tuple(agent_ids)
     if len(ids) < 2:
         raise ValueError("agents: the fault classes need at least 2 agents")
-    rng = random.Random(f"{cls}:{seed}")
-    victim, other = rng.sample(ids, 2)
-    at = round(rng.uniform(0.1, 0.5), 3)
+    rng = np.random.default_rng([CLASSES.index(cls), seed])  # one generator per run, from the class and seed
+    victim, other = (str(a) for a in rng.choice(ids, 2, replace=False))
+    at = round(float(rng.uniform(0.1, 0.5)), 3)
     everyone = Expected(0, live=ids)
     rest = tuple(a for a in ids if a != victim)
-    shuffled = list(ids)
-    rng.shuffle(shuffled)
+    shuffled = [str(a) for a in rng.permutation(ids)]
     half = len(ids) // 2
     groups = (tuple(sorted(shuffled[:half])), tuple(sorted(shuffled[half:])))
     if cls == "drop":
