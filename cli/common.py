@@ -116,7 +116,8 @@ def result_table(scn: Scenario, result: dict[str, Any]) -> Table:
     """Who does what: one row per agent with its tasks in order, distance and path score."""
     from aicbba_daemon.core.scoring import path_length, path_score, paths_from_assignment
 
-    title = f"{result['scenario']}: {result['algorithm']}" + (f" ({result['heuristic']})" if result.get("heuristic") else "")
+    heuristic = f" ({result['heuristic']})" if result.get("heuristic") else ""
+    title = f"{result['scenario']}: {result['algorithm']}{heuristic}"
     table = Table(title=title)
     for col, just in (("agent", "left"), ("tasks (in order)", "left"), ("distance", "right"), ("score", "right")):
         table.add_column(col, justify=just)

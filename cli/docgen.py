@@ -23,8 +23,8 @@ shell completion (`--show-completion` prints it). Commands that report take `--j
 | code | meaning |
 | --- | --- |
 | 0 | success; for `solve` and `swarm run`: converged, conflict-free, feasible, one connected component |
-| 1 | `solve`, `swarm run`: not converged, conflicting or infeasible (the result's `verdict.reasons` say which); also a run that could not start (no zenoh session) |
-| 2 | bad input: a file, a field or a flag, with one `error:` line on stderr naming it; also flags that contradict each other or that the chosen algorithm would ignore |
+| 1 | `solve`, `swarm run`: not converged, conflicting or infeasible (see `verdict.reasons`); could not start |
+| 2 | bad input: a file, field or flag, one `error:` line on stderr naming it; contradictory or ignored flags |
 | 3 | `solve`, `swarm run`: converged per component only (a disconnected topology, a partition, silent agents) |
 | 130 | interrupted (Ctrl-C); `swarm run` prints the partial result with `interrupted: true` |
 

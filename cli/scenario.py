@@ -25,7 +25,8 @@ def generate_command(
     family: Annotated[str, typer.Option(help=f"One of: {', '.join(FAMILIES)}.")] = "uniform",
     dim: Annotated[int, typer.Option(help="2 or 3 dimensions.")] = 2,
     name: Annotated[Optional[str], typer.Option(help="Scenario name (default from family, size, seed).")] = None,
-    output: Annotated[Optional[Path], typer.Option("--output", "-o", "--out", help="Write here (default: stdout).")] = None,
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", "--out",
+                                                   help="Write here (default: stdout).")] = None,
 ) -> None:
     """Write a seeded scenario of a family (uniform, clustered, depot, tight, loose, hetero)."""
     if family not in FAMILIES:

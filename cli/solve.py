@@ -73,7 +73,8 @@ def solve_command(
     algorithm: Annotated[str, typer.Option("--algorithm", "-a", help=f"One of: {', '.join(ALGORITHMS)}.")] = "cbba",
     heuristic: Annotated[str, typer.Option("--heuristic", "-H", help=f"{', '.join(HEURISTICS)} or auto (= ai-cbba); "
                                                                      "for cbba, icba and greedy.")] = "H1",
-    topology: Annotated[str, typer.Option(help="full, ring, line, star or geometric:RANGE (simulated network).")] = "full",
+    topology: Annotated[str, typer.Option(help="full, ring, line, star or geometric:RANGE "
+                                               "(simulated network).")] = "full",
     drop: Annotated[float, typer.Option(help="Message drop probability in [0, 1).")] = 0.0,
     delay: Annotated[int, typer.Option(help="Max extra delay of a message, in rounds.")] = 0,
     seed: Annotated[int, typer.Option(help="Seed of the simulated network's faults.")] = 0,

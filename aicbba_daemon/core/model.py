@@ -320,7 +320,8 @@ def scenario_from_dict(raw: Any) -> Scenario:
     tasks = tuple(_parse_task(t, f"tasks[{j}]", task_seen) for j, t in enumerate(raw["tasks"]))
     for j, t in enumerate(tasks):
         if t.id in agent_seen:
-            raise ScenarioError(f"tasks[{j}].id", f"'{t.id}' is also an agent id (ids are unique across agents and tasks)")
+            raise ScenarioError(f"tasks[{j}].id",
+                                f"'{t.id}' is also an agent id (ids are unique across agents and tasks)")
     _check_dims(agents, tasks)
     _check_reachable_end(agents)
     return Scenario(name=name, agents=agents, tasks=tasks, meta=raw.get("meta"))

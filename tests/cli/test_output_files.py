@@ -117,8 +117,8 @@ def test_ctrl_c_during_dataset_generate_removes_the_temporary(tmp_path: Path, wo
     """A real SIGINT to ``aicbba dataset generate`` while it writes (inline and with a worker pool):
     exit 130 with one line and no traceback, no dataset, no temporary left in the folder."""
     target = tmp_path / "d.jsonl.gz"
-    boot = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "  # even if inherited ignored
-            "from cli.main import main; main()")
+    # Ctrl-C handled even when this test runs with SIGINT ignored (a background job inherits that)
+    boot = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); from cli.main import main; main()"
     proc = subprocess.Popen([sys.executable, "-c", boot, "dataset", "generate", "-n", "5000", "-j", workers,
                              "--json", "-o", str(target)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, cwd=Path(__file__).resolve().parents[2])

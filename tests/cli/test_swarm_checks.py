@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -134,7 +133,8 @@ def test_swarm_out_on_a_directory_and_table2_out_on_a_file_stop_before_any_run(t
     """``swarm run -o DIR`` used to fail only after the whole run (IsADirectoryError), and
     ``experiment table2 -o FILE`` with FileExistsError: both are one line, exit 2, nothing spawned."""
     res = run("swarm", "run", "-o", str(tmp_path))
-    assert res.exit_code == 2 and lines(res.stderr) == [f"error: --out: {tmp_path} is a directory (expected a file name)"]
+    assert res.exit_code == 2
+    assert lines(res.stderr) == [f"error: --out: {tmp_path} is a directory (expected a file name)"]
     f = tmp_path / "t.json"
     f.write_text("{}")
     res = run("experiment", "table2", "-o", str(f), "--runs", "1")
