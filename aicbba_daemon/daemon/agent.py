@@ -240,7 +240,8 @@ class AgentDaemon:
                 run.last_delivered.pop(k, None)  # hear it afresh if it comes back
                 run.dirty, run.last_change = True, now
                 self.loop_counters["departures"] += 1
-                log.info("agent %s departed: its tasks are released", run.scn.agent_ids[k])
+                why = "silent %.1f s" % (now - run.members.heard[k]) if run.members.token[k] else "token gone"
+                log.info("agent %s departed (%s): its tasks are released", run.scn.agent_ids[k], why)
         run.departed.difference_update(joined)
         if joined and run.state.steps:
             run.next_bid = now  # greet newcomers with our state at once

@@ -139,9 +139,10 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
             [sys.executable, "-c", FLOODER, endpoint, keys.bid("a1"), watcher.mission.mission_id,
              str(scn.n_agents), str(scn.n_tasks), str(FLOOD_S)], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
         procs.append(flooder)
-        time.sleep(1.0)
         bad = {**msgpack.unpackb(encode_mission(watcher.mission), raw=False), "mission": "evil-1", "period_ms": 0.001}
-        watcher.session.put(keys.mission, msgpack.packb(bad, use_bin_type=True))
+        for _ in range(5):  # the router may drop a put or two under the flood (congestion control: drop)
+            time.sleep(0.2)
+            watcher.session.put(keys.mission, msgpack.packb(bad, use_bin_type=True))
         peak = dict.fromkeys(scn.agent_ids, 0)
         while flooder.poll() is None:
             for aid, p in zip(scn.agent_ids, procs):
