@@ -20,16 +20,17 @@ import numpy as np
 from aicbba_daemon.core.cbba import BidMessage, digest
 
 from .wirebase import (DEAD_MS, HEURISTIC_NAMES, MAX_CONTAINERS, MAX_COUNTER, MAX_COUNTER_NAME, MAX_COUNTERS,
-                       MAX_ID_LEN, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, MAX_QUIET_MS, MAX_ROUNDS, MAX_SEED,
-                       MAX_STAMP, PERIOD_MS, SCHEMA_VERSION, SETTLE_MS, MissionMismatch, WireError, _array,
-                       _bids_winners, _check_mission, _get, _get_int, _get_str, _index, _is_index, _pack, _raw,
-                       _unpack, bid_size_bound, payload_size)
+                       MAX_ID_LEN, MAX_MESSAGE_BYTES, MAX_MISSION_AGENTS, MAX_MISSION_BYTES, MAX_MISSION_TASKS,
+                       MAX_QUIET_MS, MAX_ROUNDS, MAX_SEED, MAX_STAMP, PERIOD_MS, SCHEMA_VERSION, SETTLE_MS,
+                       MissionMismatch, WireError, bid_size_bound, payload_size, _array, _bids_winners,
+                       _check_mission, _get, _get_int, _get_str, _index, _is_index, _pack, _raw, _unpack)
 
-__all__ = ["DEAD_MS", "HEURISTIC_NAMES", "MAX_CONTAINERS", "MAX_COUNTER", "MAX_COUNTER_NAME", "MAX_COUNTERS",
-           "MAX_ID_LEN", "MAX_MESSAGE_BYTES", "MAX_MISSION_BYTES", "MAX_QUIET_MS", "MAX_ROUNDS", "MAX_SEED",
-           "MAX_STAMP", "PERIOD_MS", "SCHEMA_VERSION", "SETTLE_MS", "Mission", "MissionMismatch", "Status",
-           "WireError", "bid_size_bound", "decode_assignment", "decode_bid", "decode_mission", "decode_status",
-           "encode_assignment", "encode_bid", "encode_mission", "encode_status", "payload_size"]
+__all__ = ["DEAD_MS", "HEURISTIC_NAMES", "MAX_CONTAINERS", "MAX_COUNTER", "MAX_COUNTERS", "MAX_COUNTER_NAME",
+           "MAX_ID_LEN", "MAX_MESSAGE_BYTES", "MAX_MISSION_AGENTS", "MAX_MISSION_BYTES", "MAX_MISSION_TASKS",
+           "MAX_QUIET_MS", "MAX_ROUNDS", "MAX_SEED", "MAX_STAMP", "Mission", "MissionMismatch", "PERIOD_MS",
+           "SCHEMA_VERSION", "SETTLE_MS", "Status", "WireError", "bid_size_bound", "decode_assignment", "decode_bid",
+           "decode_mission", "decode_status", "encode_assignment", "encode_bid", "encode_mission", "encode_status",
+           "payload_size"]
 
 
 # ----------------------------------------------------------------------------- bids
@@ -110,10 +111,14 @@ def decode_mission(data: bytes) -> Mission:
     heuristic = _get_str(obj, "heuristic")
     if heuristic not in HEURISTIC_NAMES + ("auto",):
         raise WireError(f"heuristic: unknown '{heuristic}'")
+    scenario = _get(obj, "scenario", dict)
+    for key, cap in (("tasks", MAX_MISSION_TASKS), ("agents", MAX_MISSION_AGENTS)):
+        if isinstance(scenario.get(key), list) and len(scenario[key]) > cap:
+            raise WireError(f"scenario: more than {cap} {key} (the agent daemons' limit)")
     period = _ms(obj, "period_ms", *PERIOD_MS)
     settle = _ms(obj, "settle_ms", *SETTLE_MS)
     dead = _ms(obj, "dead_ms", max(DEAD_MS[0], 3 * period), DEAD_MS[1])
-    return Mission(mission_id=_get_str(obj, "mission"), scenario=_get(obj, "scenario", dict),
+    return Mission(mission_id=_get_str(obj, "mission"), scenario=scenario,
                    algorithm=algorithm, heuristic=heuristic, seed=_get_int(obj, "seed", 0, MAX_SEED),
                    fault=_get(obj, "fault", dict), settle_ms=settle, period_ms=period, dead_ms=dead)
 

@@ -27,6 +27,10 @@ MAX_COUNTER_NAME = 160
 MAX_ROUNDS = 10**9
 MAX_QUIET_MS = 86_400_000
 MAX_SEED = 2**63 - 1
+#: The largest mission an agent daemon takes: its task-to-task distances alone are M x M
+#: float64, built through an M x M x dim temporary, and an agent must stay under 80 MB resident.
+MAX_MISSION_TASKS = 1000
+MAX_MISSION_AGENTS = 256
 #: Mission timing bounds, ms (inclusive): ``dead_ms`` must also be at least 3 x ``period_ms``.
 PERIOD_MS = (10.0, 10_000.0)
 SETTLE_MS = (10.0, 60_000.0)

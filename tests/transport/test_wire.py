@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from aicbba_daemon.core.cbba import BidMessage
-from aicbba_daemon.core.cbba import digest
-from aicbba_daemon.transport.wire import (MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, SCHEMA_VERSION, Mission,
+from aicbba_daemon.core.cbba import BidMessage, digest
+from aicbba_daemon.transport.wire import (MAX_MESSAGE_BYTES, MAX_MISSION_AGENTS, MAX_MISSION_BYTES,
+                                          MAX_MISSION_TASKS, SCHEMA_VERSION, Mission,
                                           MissionMismatch, Status, WireError, bid_size_bound, decode_assignment,
                                           decode_bid, decode_mission, decode_status, encode_assignment,
                                           encode_bid, encode_mission, encode_status)
@@ -155,6 +155,16 @@ def test_mission_bounds_are_inclusive():
     for kw in ({"period_ms": 10.0, "settle_ms": 10.0, "dead_ms": 30.0},
                {"period_ms": 10_000.0, "settle_ms": 60_000.0, "dead_ms": 30_000.0}, {"dead_ms": 600_000.0}):
         assert decode_mission(encode_mission(mission(**kw))) == mission(**kw)
+
+
+def test_mission_size_limits_of_the_daemons():
+    """A mission over 1000 tasks or 256 agents is refused (an agent's M x M distances must fit
+    its 80 MB); the limits themselves pass."""
+    for key, cap in (("tasks", MAX_MISSION_TASKS), ("agents", MAX_MISSION_AGENTS)):
+        ok = mission(scenario={key: [{}] * cap})
+        assert decode_mission(encode_mission(ok)) == ok
+        with pytest.raises(WireError, match="^scenario"):
+            decode_mission(encode_mission(mission(scenario={key: [{}] * (cap + 1)})))
 
 
 def test_mission_container_bomb_refused():
