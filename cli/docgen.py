@@ -33,9 +33,10 @@ The exit code of `solve` and `swarm run` is `verdict.exit_code` of their result
 
 ## Files
 
-A scenario argument may be `-` to read the scenario from stdin. Every output file (results,
-scenarios, datasets, weights, CSV, JSON and PNG) is written to a temporary file
-`.aicbba-tmp-PID-...` in the same folder and renamed into place: it is never half-written, the
+A scenario argument may be `-` to read the scenario from stdin. The files of `solve`, `swarm run`,
+`scenario generate`, `dataset generate`, `train` and `experiment fig3|fig4|fig5|optimality`
+(results, scenarios, datasets, weights, CSV, JSON and PNG) are written to a temporary file
+`.aicbba-tmp-PID-...` in the same folder and renamed into place: never half-written, the
 temporary is removed on every exit (Ctrl-C and SIGTERM included), a killed run's temporaries are
 removed by the next run writing into that folder, and the file's mode follows the umask (0644
 under umask 022). A directory given where a file is expected (or the reverse) is one error line,

@@ -1,17 +1,21 @@
 """Output files written whole or not at all: a temporary file in the target's folder, then a rename.
 
-Every file aicbba writes (results, scenarios, datasets, weights, CSV and PNG) goes through
-:func:`atomic_path`. The temporary file is named ``.aicbba-tmp-<pid>-<random>-<name>`` so that a
-run killed with SIGKILL leaves something recognisable: the next run writing into that folder
-removes the temporaries whose process is gone. The final file gets the mode an ordinary
-``open()`` would give it (``0666`` minus the umask), not ``mkstemp``'s ``0600``.
+The CLI's results, scenarios, datasets, weights, CSV, JSON and PNG files go through
+:func:`atomic_path`. The temporary file is named ``.aicbba-tmp-<pid>-<host>-<random>-<name>`` so
+that a run killed with SIGKILL leaves something recognisable: the next run writing into that
+folder removes the temporaries whose process is gone (``<host>`` tags this machine, so a folder
+shared between machines or containers never loses another machine's file in progress). The
+final file gets the mode an ordinary ``open()`` would give it (``0666`` minus the umask), not
+``mkstemp``'s ``0600``.
 Standard library only.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import signal
+import socket
 import tempfile
 import threading
 from contextlib import contextmanager
@@ -35,6 +39,11 @@ def current_umask() -> int:
     return mask
 
 
+def _host_tag() -> str:
+    """Eight hex digits naming this machine (its host name), for temporaries in shared folders."""
+    return hashlib.sha256(socket.gethostname().encode()).hexdigest()[:8]
+
+
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -55,8 +64,10 @@ def clean_stale(folder: Path | str) -> list[Path]:
     for p in entries:
         if not p.name.startswith(TMP_PREFIX):
             continue
-        pid_text = p.name[len(TMP_PREFIX):].split("-", 1)[0]
-        if not pid_text.isdigit() or int(pid_text) == os.getpid() or _pid_alive(int(pid_text)):
+        pid_text, _, rest = p.name[len(TMP_PREFIX):].partition("-")
+        if not rest.startswith(_host_tag() + "-") or not pid_text.isdigit():
+            continue
+        if int(pid_text) == os.getpid() or _pid_alive(int(pid_text)):
             continue
         try:
             p.unlink()
@@ -109,7 +120,8 @@ def atomic_path(path: Path | str) -> Iterator[Path]:
     p = check_target(path)
     folder = p.parent
     clean_stale(folder)
-    fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=f"{TMP_PREFIX}{os.getpid()}-", suffix=f"-{p.name[-100:]}")
+    fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=f"{TMP_PREFIX}{os.getpid()}-{_host_tag()}-",
+                                    suffix=f"-{p.name[-100:]}")
     os.close(fd)
     tmp = Path(tmp_name)
     try:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from aicbba_daemon.core.atomic import TMP_PREFIX, atomic_path, clean_stale
+from aicbba_daemon.core.atomic import TMP_PREFIX, _host_tag, atomic_path, clean_stale
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.learned.dataset import read_dataset, write_dataset
 from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS, load_weights, save_weights
@@ -143,18 +143,23 @@ def test_ctrl_c_during_dataset_generate_removes_the_temporary(tmp_path: Path, wo
 
 def test_a_killed_runs_temporaries_are_cleaned_by_the_next_run(tmp_path: Path, scenario: Path) -> None:
     """A temporary whose process is gone (SIGKILL) is removed by the next write into that folder;
-    one of a live process (another run still writing) and unrelated dotfiles stay."""
+    one of a live process (another run still writing), one from another machine sharing the folder
+    and unrelated dotfiles stay."""
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    stale = tmp_path / f"{TMP_PREFIX}{dead.pid}-abc-r.json"
+    host = _host_tag()
+    stale = tmp_path / f"{TMP_PREFIX}{dead.pid}-{host}-abc-r.json"
     stale.write_bytes(b"x" * 1000)
-    live = tmp_path / f"{TMP_PREFIX}1-abc-r.json"  # pid 1 is always alive
+    live = tmp_path / f"{TMP_PREFIX}1-{host}-abc-r.json"  # pid 1 is always alive
     live.write_text("x")
+    elsewhere = tmp_path / f"{TMP_PREFIX}{dead.pid}-00000000-abc-r.json"  # another machine's pid space
+    elsewhere.write_text("x")
     other = tmp_path / ".hidden"
     other.write_text("x")
     res = run("solve", str(scenario), "-o", str(tmp_path / "r.json"))
     assert res.exit_code == 0, res.stderr
-    assert not stale.exists() and live.exists() and other.exists() and (tmp_path / "r.json").is_file()
+    assert not stale.exists() and (tmp_path / "r.json").is_file()
+    assert live.exists() and elsewhere.exists() and other.exists()
     assert clean_stale(tmp_path) == []
 
 
@@ -183,3 +188,41 @@ def test_validate_json_reports_an_invalid_file_on_stdout(tmp_path: Path) -> None
     doc = json.loads(res.stdout)
     assert doc["valid"] is False and doc["field"] == "agents[0].enrgy" and "did you mean 'energy'" in doc["error"]
     assert one_line(res.stderr).startswith(f"error: {bad}: agents[0].enrgy:")
+
+
+def test_a_real_sigkill_leftover_is_cleaned_by_the_next_run(tmp_path: Path, scenario: Path) -> None:
+    """A process killed with SIGKILL inside ``atomic_path`` leaves its temporary; the next ``solve -o``
+    into that folder removes it."""
+    code = ("import sys, time; from aicbba_daemon.core.atomic import atomic_path\n"
+            "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'x' * 100000); print('ready', flush=True)\n"
+            "    time.sleep(120)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "big.json")], stdout=subprocess.PIPE,
+                            text=True, cwd=Path(__file__).resolve().parents[2])
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    (left,) = temporaries(tmp_path)
+    assert left.stat().st_size == 100000 and not (tmp_path / "big.json").exists()
+    assert run("solve", str(scenario), "-o", str(tmp_path / "r.json")).exit_code == 0
+    assert temporaries(tmp_path) == []
+
+
+def test_sigterm_inside_atomic_path_removes_the_temporary(tmp_path: Path) -> None:
+    """SIGTERM (the default of ``kill``) unwinds a write in progress: exit 143, nothing left."""
+    code = ("import sys, time; from aicbba_daemon.core.atomic import atomic_path\n"
+            "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'x'); print('ready', flush=True)\n"
+            "    time.sleep(120)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "r.json")], stdout=subprocess.PIPE,
+                            text=True, cwd=Path(__file__).resolve().parents[2])
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        assert len(temporaries(tmp_path)) == 1
+        proc.terminate()
+        assert proc.wait(timeout=30) == 143
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert list(tmp_path.iterdir()) == []
