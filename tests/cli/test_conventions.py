@@ -5,6 +5,7 @@ flag, unknown options suggest only near spellings, and the daemon commands' erro
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -49,9 +50,16 @@ def test_version_prints_the_installed_version(flag: str) -> None:
     assert res.exit_code == 0 and res.stdout.strip() == f"aicbba {version('aicbba')}"
 
 
-def test_shell_completion_is_offered() -> None:
+def test_shell_completion_is_offered_and_completes() -> None:
+    """``--install-completion`` / ``--show-completion`` exist, and the completion protocol answers."""
     res = run("--help")
     assert "--install-completion" in res.stdout and "--show-completion" in res.stdout
+    script = run("--show-completion", "bash")
+    assert script.exit_code == 0 and "_aicbba_completion" in script.stdout
+    env = {**os.environ, "_AICBBA_COMPLETE": "complete_bash", "COMP_WORDS": "aicbba sol", "COMP_CWORD": "1"}
+    proc = subprocess.run([sys.executable, "-m", "cli.main"], capture_output=True, text=True, cwd=ROOT, env=env,
+                          timeout=60)
+    assert proc.stdout.split() == ["solve"]
 
 
 @pytest.mark.parametrize("args", [[], ["swarm"], ["scenario"], ["experiment"]])
