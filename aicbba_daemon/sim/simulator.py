@@ -2,10 +2,14 @@
 
 Each round every agent steps on the messages that reached it, then broadcasts its state to its
 neighbours. Every link delivery passes the seeded :class:`~aicbba_daemon.transport.faults.FaultInjector`
-(drop, extra delay in rounds, duplicates). The run stops at convergence (every agent holds the
-same winners and bids and no state changed for D+1 rounds, D the graph's diameter) or at a
-round cap, reported as not converged. A disconnected graph is run per component until it is
-quiet and reported (``connected: false``), never waited on forever.
+(drop, extra delay in rounds, duplicates); ``link_delay`` adds a fixed seeded delay per directed
+link, so paths of different speeds reorder information as real networks do. Scheduled
+:class:`~.events.Departure` s take agents out (and optionally back in): survivors stop hearing
+them and release them, each at its own round. The run stops at convergence (after the last
+scheduled event, every component of live agents holds the same winners and bids and no state
+changed for D+1 rounds, D the live graph's diameter) or at a round cap, reported as not
+converged. A disconnected graph is run per component until it is quiet and reported
+(``connected: false``), never waited on forever.
 
 Counting: ``messages_sent`` counts link transmissions (one broadcast to k neighbours is k
 messages), ``bytes_sent`` their msgpack-encoded sizes, ``messages_dropped`` those the injector
@@ -25,11 +29,17 @@ from ..core.model import Problem
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.topology import adjacency, components, diameter
 from ..transport.wire import encode_bid
+from .events import Departure, Schedule
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Network and stopping parameters of a simulated run (delays in rounds)."""
+    """Network and stopping parameters of a simulated run (delays in rounds).
+
+    ``link_delay``: each directed link gets a fixed extra delay U{0..link_delay} (seeded).
+    ``skip_agreeing``: a receiver ignores a message whose winners and bids equal its own, as the
+    daemons do (their clocks are then not merged). ``departures``: agents leaving (and rejoining).
+    """
 
     topology: str = "full"
     drop: float = 0.0
@@ -37,10 +47,15 @@ class SimConfig:
     duplicate: float = 0.0
     seed: int = 0
     max_rounds: int | None = None
+    link_delay: int = 0
+    skip_agreeing: bool = False
+    departures: tuple[Departure, ...] = ()
 
     def __post_init__(self) -> None:
         if self.delay < 0:
             raise ValueError(f"delay: must be >= 0 rounds (got {self.delay})")
+        if self.link_delay < 0:
+            raise ValueError(f"link_delay: must be >= 0 rounds (got {self.link_delay})")
         if self.max_rounds is not None and self.max_rounds < 1:
             raise ValueError(f"max_rounds: must be >= 1 (got {self.max_rounds})")
         FaultConfig(drop=self.drop, duplicate=self.duplicate)  # validates the probabilities
@@ -48,7 +63,11 @@ class SimConfig:
 
 @dataclass
 class SimOutcome:
-    """What a simulated run produced: final states, paths and convergence metrics."""
+    """What a simulated run produced: final states, paths and convergence metrics.
+
+    With departures, ``states`` holds a departed agent's last state, its path is empty, and
+    ``agree``, ``connected``, ``components`` and ``conflicts`` concern the live agents only.
+    """
 
     states: list[AgentState]
     paths: list[list[int]]
@@ -67,6 +86,8 @@ class SimOutcome:
     heuristic_mismatches: int
     stale_messages: int
     components: list[list[int]] = field(default_factory=list)
+    departed: list[int] = field(default_factory=list)
+    settled: bool = False  # stopped because every component agreed and was quiet (not at the cap)
 
     def metrics(self) -> dict:
         """The result document's ``metrics`` section."""
@@ -89,8 +110,29 @@ def default_round_cap(problem: Problem, diam: int, delay: int) -> int:
 def all_agree(states: Sequence[AgentState], group: Sequence[int] | None = None) -> bool:
     """Whether the agents (of ``group``) hold identical winners and bids."""
     idx = list(range(len(states))) if group is None else list(group)
+    if not idx:
+        return True
     ref = states[idx[0]]
     return all(np.array_equal(states[g].z, ref.z) and np.array_equal(states[g].y, ref.y) for g in idx[1:])
+
+
+def live_components(adj: np.ndarray, live: Sequence[bool]) -> list[list[int]]:
+    """The connected components of the graph among live agents (departed ones left out)."""
+    up = np.asarray(live, dtype=bool)
+    return [c for c in components(adj & up[:, None] & up[None, :]) if up[c[0]]]
+
+
+def _check_graph(graph: np.ndarray, n: int) -> np.ndarray:
+    adj = np.asarray(graph, dtype=bool)
+    if adj.shape != (n, n) or not np.array_equal(adj, adj.T):
+        raise ValueError(f"graph: must be a symmetric ({n}, {n}) boolean matrix")
+    adj = adj.copy()
+    np.fill_diagonal(adj, False)
+    return adj
+
+
+def _diameter(adj: np.ndarray, comps: list[list[int]]) -> int:
+    return max((diameter(adj[np.ix_(c, c)]) or 0 for c in comps), default=0)
 
 
 def simulate(
@@ -100,22 +142,32 @@ def simulate(
     *,
     engines: Sequence[CbbaEngine] | None = None,
     mission: str = "sim",
+    graph: np.ndarray | None = None,
 ) -> SimOutcome:
-    """Run CBBA for every agent of ``problem`` until convergence or the round cap."""
+    """Run CBBA for every agent of ``problem`` until convergence or the round cap.
+
+    ``graph``: an explicit symmetric boolean (N, N) adjacency, used instead of ``config.topology``.
+    """
     t0 = time.perf_counter()
     n = problem.n_agents
     heur = [heuristic] * n if isinstance(heuristic, str) else list(heuristic)
     engines = list(engines) if engines is not None else [CbbaEngine(problem, i, heur[i]) for i in range(n)]
-    adj = adjacency(config.topology, n, problem.start)
-    comps = components(adj)
-    diam = max(diameter(adj[np.ix_(c, c)]) or 0 for c in comps)
-    cap = config.max_rounds or default_round_cap(problem, diam, config.delay)
+    adj = adjacency(config.topology, n, problem.start) if graph is None else _check_graph(graph, n)
+    sched = Schedule(config.departures, n, config.seed)
+    live = [True] * n
+    comps = live_components(adj, live)
+    diam = _diameter(adj, comps)
+    cap = config.max_rounds or default_round_cap(problem, diam, config.delay + config.link_delay) + sched.last_event
     nbrs = [np.flatnonzero(adj[i]).tolist() for i in range(n)]
     faults = FaultConfig(drop=config.drop, latency=config.delay, duplicate=config.duplicate)
     faulty = faults.active
     links = [FaultInjector(faults, config.seed, stream=i) for i in range(n)] if faulty else []
+    base = (np.random.default_rng([config.seed, 0x11AC]).integers(0, config.link_delay + 1, size=(n, n))
+            if config.link_delay else np.zeros((n, n), dtype=np.int64))
 
     states = [e.initial_state() for e in engines]
+    gone: list[set[int]] = [set() for _ in range(n)]  # whom each agent has released
+    clock = [0] * n  # a rejoined agent's clock has moved on past its previous life
     sizes: list[int | None] = [None] * n
     pending: dict[int, list[list[BidMessage]]] = {}
     sent = nbytes = 0
@@ -125,9 +177,17 @@ def simulate(
     for rnd in range(cap):
         rounds = rnd + 1
         inboxes = pending.pop(rnd, [[] for _ in range(n)])
-        any_change = False
+        any_change = _events(sched, rounds, engines, states, live, gone, clock, cap)
+        if any_change:
+            comps = live_components(adj, live)
+            diam = _diameter(adj, comps)
         for i, eng in enumerate(engines):
-            new, msg = eng.step(states[i], inboxes[i], rnd + 1)
+            if not live[i]:
+                continue
+            inbox = inboxes[i]
+            if config.skip_agreeing:
+                inbox = [m for m in inbox if not _agrees(m, states[i])]
+            new, msg = _step(eng, states[i], inbox, rounds + clock[i], gone[i])
             any_change |= changed(states[i], new)
             states[i] = new
             if sizes[i] is None:  # fixed per agent: same fields, same array lengths every round
@@ -137,20 +197,53 @@ def simulate(
                 sent += 1
                 nbytes += size
                 for d in links[k].round_deliveries() if faulty else (0,):
-                    when = rnd + 1 + d
+                    when = rnd + 1 + d + int(base[i, k])
                     if when not in pending:
                         pending[when] = [[] for _ in range(n)]
                     pending[when][k].append(msg)
         quiet = 0 if any_change else quiet + 1
-        if quiet >= diam + 1 and all(all_agree(states, c) for c in comps):
+        if rounds > sched.last_event and quiet >= diam + 1 and all(all_agree(states, c) for c in comps):
             converged_at = time.perf_counter() - t0
             break
-    return _outcome(states, comps, rounds, converged_at, sent, links, nbytes, t0)
+    return _outcome(states, comps, live, rounds, converged_at, sent, links, nbytes, t0)
 
 
-def _outcome(states, comps, rounds, converged_at, sent, links, nbytes, t0) -> SimOutcome:
-    agree = all_agree(states)
-    paths, conflicts = resolve_conflicts(states)
+def _events(sched: Schedule, rnd: int, engines: list[CbbaEngine], states: list[AgentState], live: list[bool],
+            gone: list[set[int]], clock: list[int], jump: int) -> bool:
+    """Apply the departures, releases and rejoins due at round ``rnd``; whether any happened."""
+    happened = False
+    for k in sched.leaving(rnd):
+        live[k], happened = False, True
+    for i, k in sched.released(rnd):
+        if live[i]:
+            states[i] = engines[i].release_agent(states[i], k)
+            gone[i].add(k)
+            happened = True
+    for k in sched.rejoining(rnd):
+        live[k], happened = True, True
+        states[k], clock[k], gone[k] = engines[k].initial_state(), clock[k] + rnd + jump, set()
+        for i in range(len(gone)):
+            gone[i].discard(k)
+    return happened
+
+
+def _step(eng: CbbaEngine, state: AgentState, inbox: list[BidMessage], now: int,
+          departed: set[int]) -> tuple[AgentState, BidMessage]:
+    if departed:
+        return eng.step(state, inbox, now, departed=frozenset(departed))
+    return eng.step(state, inbox, now)
+
+
+def _agrees(msg: BidMessage, state: AgentState) -> bool:
+    return np.array_equal(msg.z, state.z) and np.array_equal(msg.y, state.y)
+
+
+def _outcome(states, comps, live, rounds, converged_at, sent, links, nbytes, t0) -> SimOutcome:
+    up = [s for s, a in zip(states, live) if a]
+    agree = all_agree(up)
+    paths, conflicts = resolve_conflicts(up)
+    it = iter(paths)
+    paths = [next(it) if a else [] for a in live]
     return SimOutcome(
         states=states, paths=paths, converged=converged_at is not None and agree, agree=agree,
         connected=len(comps) == 1, rounds=rounds, messages_sent=sent,
@@ -159,6 +252,7 @@ def _outcome(states, comps, rounds, converged_at, sent, links, nbytes, t0) -> Si
         dmg_violations=sum(s.dmg_violations for s in states), warped=sum(s.warped for s in states),
         heuristic_mismatches=sum(s.heuristic_mismatches for s in states),
         stale_messages=sum(s.stale_messages for s in states), components=comps,
+        departed=[i for i, a in enumerate(live) if not a], settled=converged_at is not None,
     )
 
 

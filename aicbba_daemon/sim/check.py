@@ -1,0 +1,50 @@
+"""Independent checks of a simulated run: conflict-free agreement within every connected component.
+
+Used by the seeded campaigns in the tests: a run passes when, in each component of live agents,
+every agent holds identical winners and bids (y, z), no task is claimed by two agents of the
+component, each agent's path holds exactly the tasks the agreed winners give it and is feasible,
+the reported paths lose a task only to a claim of another component, and (connected) the score
+recomputed from the agents' own paths equals the score of the reported paths.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.model import Problem
+from ..core.scoring import evaluate, path_problems, path_score
+from .simulator import SimOutcome
+
+
+def component_problems(problem: Problem, out: SimOutcome) -> list[str]:
+    """Why ``out`` is not a conflict-free agreement per component (empty when it is)."""
+    bad: list[str] = []
+    for comp in out.components:
+        ref = out.states[comp[0]]
+        for i in comp[1:]:
+            st = out.states[i]
+            if not (np.array_equal(st.z, ref.z) and np.array_equal(st.y, ref.y)):
+                diff = np.flatnonzero((st.z != ref.z) | (st.y != ref.y))
+                bad.append(f"component {comp}: agents {comp[0]} and {i} disagree on tasks {diff[:5].tolist()}")
+        held: dict[int, int] = {}
+        for i in comp:
+            st = out.states[i]
+            for j in st.path:
+                if j in held:
+                    bad.append(f"component {comp}: task {j} in the paths of agents {held[j]} and {i}")
+                held[j] = i
+            if set(st.path) != set(np.flatnonzero(ref.z == i).tolist()):
+                bad.append(f"agent {i}: path {list(st.path)} is not what the agreed winners give it")
+            bad += [f"agent {i}: {p}" for p in path_problems(problem, i, st.path)]
+    comp_of = {i: n for n, c in enumerate(out.components) for i in c}
+    for i, n in comp_of.items():  # the reported path may lose a task only to another component's claim
+        lost = [j for j in out.states[i].path if j not in out.paths[i]]
+        alone = [j for j in lost if not any(j in out.states[g].path for g, m in comp_of.items() if m != n)]
+        if alone:
+            bad.append(f"agent {i}: the reported path drops tasks {alone} that no other component claims")
+    if len(out.components) == 1:
+        own = sum(path_score(problem, i, out.states[i].path) for i in out.components[0])
+        reported = evaluate(problem, out.paths).score
+        if not np.isclose(own, reported, rtol=1e-9, atol=1e-9):
+            bad.append(f"score: agents' own paths score {own:.6g}, the reported paths {reported:.6g}")
+    return bad
