@@ -10,6 +10,17 @@ Timestamps are vector clocks: ``s_i[m]`` is the newest stamp of agent m's own cl
 heard, directly or relayed. For a direct neighbour this is the stamp carried by its message (the
 synchronous CBBA's "time of reception"); for others it is the newest among neighbours (eq. 5).
 Agents need no synchronised clocks: only stamps of one agent's clock are ever compared.
+
+Equal news (a departure from the published table, rows 9, 11, 12 and 13). The table moves an
+entry about a third agent m only on strictly newer news of m (``s_km > s_im``). Once m can no
+longer be heard, because it departed or sits in another component after a split, its stamp stops
+rising and is soon equal everywhere; two agents whose entries about m differed at that moment
+then never reconcile and the run never settles (the line-topology alternation of issue 8). So,
+when both sides have the same news of m: row 9 yields to m's claim if it beats the receiver's
+own, row 11 keeps the higher of two bids of m, row 13 takes m's claim over none, and row 12
+updates when the sender's news is at least as new about both m and n and newer about one of
+them, or, news equal about both, when its bid beats. Equal news thus resolves by the bid order
+(no winner last), the same everywhere, and every component reaches one view.
 """
 
 from __future__ import annotations
@@ -55,15 +66,21 @@ def decide_one(
             return Action.LEAVE
         return Action.RESET if newer_zi else Action.LEAVE  # row 7
     if z_kj >= 0:  # the sender thinks m
+        older_zk = s_i[z_kj] > s_k[z_kj]
+        same_zk = not newer_zk and not older_zk  # both heard the same of m (see "Equal news" above)
         if z_ij == i:  # row 9
-            return Action.UPDATE if newer_zk and beats else Action.LEAVE
+            return Action.UPDATE if (newer_zk or same_zk) and beats else Action.LEAVE
         if z_ij == k:  # row 10
             return Action.UPDATE if newer_zk else Action.RESET
-        if z_ij == z_kj or z_ij < 0:  # rows 11, 13
-            return Action.UPDATE if newer_zk else Action.LEAVE
+        if z_ij == z_kj:  # row 11
+            return Action.UPDATE if newer_zk or (same_zk and beats) else Action.LEAVE
+        if z_ij < 0:  # row 13
+            return Action.UPDATE if newer_zk or same_zk else Action.LEAVE
+        older_zi = s_i[z_ij] > s_k[z_ij]
         if newer_zk and (newer_zi or beats):  # row 12
             return Action.UPDATE
-        older_zk = s_i[z_kj] > s_k[z_kj]
+        if not older_zk and not older_zi and (newer_zk or newer_zi or beats):  # row 12, equal news
+            return Action.UPDATE
         return Action.RESET if newer_zi and older_zk else Action.LEAVE
     if z_ij == k:  # row 15
         return Action.UPDATE
@@ -77,13 +94,13 @@ def _build_table() -> np.ndarray:
 
     Sender cases: 0 k, 1 i, 2 m, 3 none. Receiver cases: 0 i, 1 k, 2 (unused), 3 another agent,
     4 none. Bits: 1 newer_zk, 2 older_zk, 4 newer_zi, 8 beats, 16 z_ij == z_kj (so "another
-    agent" is the sender's m rather than an n).
+    agent" is the sender's m rather than an n), 32 older_zi.
     """
-    table = np.zeros(4 * 5 * 32, dtype=np.int8)
+    table = np.zeros(4 * 5 * 64, dtype=np.int8)
     i, k, m, n = 0, 1, 2, 3
     for sc, zk in enumerate((k, i, m, NONE)):
         for rc in range(5):
-            for bits in range(32):
+            for bits in range(64):
                 zi = (i, k, m, n, NONE)[rc]
                 if rc == 3 and bits & 16:
                     zi = zk if zk not in (i, k, NONE) else n
@@ -94,8 +111,10 @@ def _build_table() -> np.ndarray:
                     s_i[zk] += 1
                 if zi >= 0 and zi != zk and bits & 4:
                     s_k[zi] += 1
+                if zi >= 0 and zi != zk and bits & 32:
+                    s_i[zi] += 1
                 y_k, y_i = (2.0, 1.0) if bits & 8 else (1.0, 2.0)
-                table[(sc * 5 + rc) * 32 + bits] = decide_one(i, k, y_i, zi, y_k, zk, s_i, s_k)
+                table[(sc * 5 + rc) * 64 + bits] = decide_one(i, k, y_i, zi, y_k, zk, s_i, s_k)
     return table
 
 
@@ -109,18 +128,19 @@ def decide(
     """The table's action for every task of receiver i on a message from k (an ``Action`` int8 array).
 
     Vectorised: each task's case (who each side thinks wins) and the table's conditions (sender
-    newer / older about z_kj, sender newer about z_ij, bid beats, same winner) index a lookup
+    newer / older about z_kj and about z_ij, bid beats, same winner) index a lookup
     table built from :func:`decide_one`. Per-agent codes are gathered with the winner index;
     index -1 (no winner) lands on the extra last entry, which codes "none".
     """
     n = s_i.shape[0]
     newer = (s_k > s_i).astype(np.int16)
-    snd = np.full(n + 1, 2 * 160, dtype=np.int16)
-    snd[:n] += newer + 2 * (s_i > s_k)
-    snd[k], snd[i], snd[n] = 0 + newer[k] + 2 * int(s_i[k] > s_k[k]), 160, 3 * 160
-    rcv = np.full(n + 1, 3 * 32, dtype=np.int16)
-    rcv[:n] += 4 * newer
-    rcv[i], rcv[k], rcv[n] = 0, 32, 4 * 32
+    older = (s_i > s_k).astype(np.int16)
+    snd = np.full(n + 1, 2 * 320, dtype=np.int16)
+    snd[:n] += newer + 2 * older
+    snd[k], snd[i], snd[n] = 0 + newer[k] + 2 * older[k], 320, 3 * 320
+    rcv = np.full(n + 1, 3 * 64, dtype=np.int16)
+    rcv[:n] += 4 * newer + 32 * older
+    rcv[i], rcv[k], rcv[n] = 0, 64, 4 * 64
     beats = y_k > y_i
     tie = y_k == y_i
     if tie.any():

@@ -1,7 +1,8 @@
 """The CBBA consensus decision table (Choi, Brunet, How 2009, Table 1), one test per rule and branch.
 
 Receiver i = 0, sender k = 1, third agents m = 2 and n = 3, one task. ``newer(a)`` means the
-sender's timestamp about agent a is larger than the receiver's.
+sender's timestamp about agent a is larger than the receiver's. Rows 9, 11, 12 and 13 also
+resolve equal news of m (see ``core/consensus.py``, "Equal news"): the ``same-news`` cases.
 """
 
 import numpy as np
@@ -43,22 +44,32 @@ CASES = [
     ("row8-i-none-leaves", I, 3.0, NONE, 0.0, (), (), L),
     ("row9-m-i-newer-and-higher-updates", M, 8.0, I, 5.0, (M,), (), U),
     ("row9-m-i-newer-but-lower-leaves", M, 3.0, I, 5.0, (M,), (), L),
-    ("row9-m-i-higher-but-not-newer-leaves", M, 8.0, I, 5.0, (), (), L),
+    ("row9-m-i-higher-same-news-updates", M, 8.0, I, 5.0, (), (), U),
+    ("row9-m-i-higher-but-older-leaves", M, 8.0, I, 5.0, (), (M,), L),
+    ("row9-m-i-lower-same-news-leaves", M, 3.0, I, 5.0, (), (), L),
     ("row10-m-k-newer-updates", M, 3.0, K, 5.0, (M,), (), U),
     ("row10-m-k-not-newer-resets", M, 3.0, K, 5.0, (), (), R),
     ("row11-m-m-newer-updates", M, 3.0, M, 5.0, (M,), (), U),
     ("row11-m-m-not-newer-leaves", M, 3.0, M, 5.0, (), (M,), L),
+    ("row11-m-m-same-news-higher-updates", M, 8.0, M, 5.0, (), (), U),
+    ("row11-m-m-same-news-lower-leaves", M, 3.0, M, 5.0, (), (), L),
     ("row12-m-n-newer-about-both-updates", M, 3.0, N, 5.0, (M, N), (), U),
     ("row12-m-n-newer-about-m-and-higher-updates", M, 8.0, N, 5.0, (M,), (), U),
-    ("row12-m-n-newer-about-m-only-and-lower-leaves", M, 3.0, N, 5.0, (M,), (), L),
+    ("row12-m-n-newer-about-m-same-about-n-lower-updates", M, 3.0, N, 5.0, (M,), (), U),
+    ("row12-m-n-newer-about-m-older-about-n-lower-leaves", M, 3.0, N, 5.0, (M,), (N,), L),
     ("row12-m-n-newer-about-n-older-about-m-resets", M, 8.0, N, 5.0, (N,), (M,), R),
-    ("row12-m-n-newer-about-n-same-about-m-leaves", M, 8.0, N, 5.0, (N,), (), L),
+    ("row12-m-n-newer-about-n-same-about-m-updates", M, 3.0, N, 5.0, (N,), (), U),
+    ("row12-m-n-same-news-higher-updates", M, 8.0, N, 5.0, (), (), U),
+    ("row12-m-n-same-news-lower-leaves", M, 3.0, N, 5.0, (), (), L),
+    ("row12-m-n-same-about-m-older-about-n-leaves", M, 8.0, N, 5.0, (), (N,), L),
     ("row13-m-none-newer-updates", M, 3.0, NONE, 0.0, (M,), (), U),
-    ("row13-m-none-not-newer-leaves", M, 3.0, NONE, 0.0, (), (M,), L),
+    ("row13-m-none-older-leaves", M, 3.0, NONE, 0.0, (), (M,), L),
+    ("row13-m-none-same-news-updates", M, 3.0, NONE, 0.0, (), (), U),
     ("row14-none-i-leaves", NONE, 0.0, I, 5.0, (M,), (), L),
     ("row15-none-k-updates", NONE, 0.0, K, 5.0, (), (), U),
     ("row16-none-m-newer-updates", NONE, 0.0, M, 5.0, (M,), (), U),
     ("row16-none-m-not-newer-leaves", NONE, 0.0, M, 5.0, (), (M,), L),
+    ("row16-none-m-same-news-leaves", NONE, 0.0, M, 5.0, (), (), L),
     ("row17-none-none-leaves", NONE, 0.0, NONE, 0.0, (M, N), (), L),
 ]
 

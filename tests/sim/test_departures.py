@@ -1,7 +1,8 @@
 """Departures in the in-process simulator (aicbba_daemon.sim.events), and the line-topology stall.
 
 An agent leaves at a round, survivors release it each at its own round, and it may rejoin with a
-fresh state.
+fresh state. The regression test reproduces issue 8's "two agents of one component never agree"
+after killing the middle agent of a line, with a seed.
 """
 
 from __future__ import annotations
@@ -72,6 +73,26 @@ def test_killing_the_middle_of_a_line_splits_it_and_each_side_agrees() -> None:
     scn = generate("uniform", 6, 14, 2)
     out = simulate(scn.problem, "H2", SimConfig(topology="line", departures=(Departure(2, 6, spread=2),)))
     assert out.connected is False and out.components == [[0, 1], [3, 4, 5]]
+    assert component_problems(scn.problem, out) == []
+
+
+def test_line_kill_regression_every_component_settles() -> None:
+    """Issue 8's stall, reproduced in-process: uniform 10 x 50 (seed 0), line, H1, no faults; agent
+    4 (the middle) leaves at round 9 and the others release it at round 10. Both components must
+    agree, well before the round cap (1110 rounds here).
+
+    How this was checked: with the published decision table (rows 9, 11, 12 and 13 acting on
+    strictly newer news only, i.e. ``core/consensus.py`` before the "equal news" rules) this run
+    hits the round cap: agents 2 and 3 hold task 49 as won by 7 and by 0 (equal bids, equal news
+    of 7, the sender only newer about 0: row 12 leaves it), and agents 5 and 6 disagree on tasks
+    3 and 32 (none against 3's claim, equal news of 3: row 13 leaves it), because the other
+    side's stamps no longer rise. Of 72 such seeded runs (seeds 0-11, kills at rounds 2-20) 5
+    stalled before the fix and none after.
+    """
+    scn = generate("uniform", 10, 50, 0)
+    out = simulate(scn.problem, "H1", SimConfig(topology="line", departures=(Departure(4, 9, release=1),)))
+    assert out.components == [[0, 1, 2, 3], [5, 6, 7, 8, 9]]
+    assert out.settled and out.rounds < 200
     assert component_problems(scn.problem, out) == []
 
 
