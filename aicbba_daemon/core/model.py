@@ -1,4 +1,7 @@
-"""The problem model of CONTRACT.md sections 1-2: scenario dataclasses, JSON loading, validation.
+"""The problem model of CONTRACT.md sections 1-2: scenario dataclasses and their array form.
+
+Loading and validation (``load_scenario``, ``loads_scenario``, ``scenario_from_dict``,
+``scenario_warnings``) live in :mod:`.validate` and are re-exported here.
 
 A :class:`Scenario` is the validated, immutable form of a scenario file. Its :attr:`Scenario.problem`
 holds the numpy arrays (positions, budgets, distance matrices) every algorithm works on; they are
@@ -7,17 +10,13 @@ computed once per scenario and shared.
 
 from __future__ import annotations
 
-import difflib
 import json
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
-
-from .errors import ScenarioError
 
 SCENARIO_VERSION = 1
 AGENT_FIELDS = ("id", "start", "end", "energy", "energy_per_distance", "capacity", "capabilities", "meta")
@@ -206,185 +205,9 @@ def build_problem(scn: Scenario) -> Problem:
     )
 
 
-# --------------------------------------------------------------------------- validation
+# Validation lives in .validate (it builds the classes above); re-exported here, where callers import it.
+from .validate import load_scenario, loads_scenario, scenario_from_dict, scenario_warnings  # noqa: E402
 
-
-def _check_fields(obj: Mapping[str, Any], known: Sequence[str], where: str) -> None:
-    for key in obj:
-        if key not in known:
-            near = difflib.get_close_matches(key, known, n=1, cutoff=0.5)
-            hint = f" (did you mean '{near[0]}'?)" if near else f" (known: {', '.join(known)})"
-            raise ScenarioError(f"{where}.{key}" if where else key, f"unknown field{hint}")
-
-
-def _number(value: Any, where: str, *, minimum: float | None = None, positive: bool = False,
-            maximum: float | None = None) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(where, f"must be a number (got {json.dumps(value)})")
-    try:
-        x = float(value)
-    except OverflowError:
-        x = math.inf
-    if not math.isfinite(x):
-        raise ScenarioError(where, f"must be a finite number (got {value})")
-    if minimum is not None and x < minimum:
-        raise ScenarioError(where, f"must be >= {minimum:g} (got {value})")
-    if positive and x <= 0:
-        raise ScenarioError(where, f"must be > 0 (got {value})")
-    if maximum is not None and abs(x) > maximum:
-        raise ScenarioError(where, f"must be at most {maximum:g} in magnitude (got {value})")
-    return x
-
-
-def _point(value: Any, where: str) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
-        raise ScenarioError(where, f"must be a list of 2 or 3 numbers (got {json.dumps(value)})")
-    return tuple(_number(v, f"{where}[{k}]", maximum=MAX_COORDINATE) for k, v in enumerate(value))
-
-
-def _ident(value: Any, where: str, seen: set[str]) -> str:
-    if not isinstance(value, str) or not value:
-        raise ScenarioError(where, f"must be a non-empty string (got {json.dumps(value)})")
-    if value in seen:
-        raise ScenarioError(where, f"duplicate id '{value}'")
-    seen.add(value)
-    return value
-
-
-def _parse_agent(raw: Any, where: str, seen: set[str]) -> Agent:
-    if not isinstance(raw, dict):
-        raise ScenarioError(where, "must be an object")
-    _check_fields(raw, AGENT_FIELDS, where)
-    for req in ("id", "start"):
-        if req not in raw:
-            raise ScenarioError(f"{where}.{req}", "missing required field")
-    energy = raw.get("energy")
-    capacity = raw.get("capacity")
-    if capacity is not None and (isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 0):
-        raise ScenarioError(f"{where}.capacity", f"must be a non-negative integer or null (got {json.dumps(capacity)})")
-    caps = raw.get("capabilities")
-    if caps is not None and (not isinstance(caps, list) or not all(isinstance(c, str) for c in caps)):
-        raise ScenarioError(f"{where}.capabilities", "must be a list of strings")
-    return Agent(
-        id=_ident(raw["id"], f"{where}.id", seen),
-        start=_point(raw["start"], f"{where}.start"),
-        end=None if raw.get("end") is None else _point(raw["end"], f"{where}.end"),
-        energy=math.inf if energy is None else _number(energy, f"{where}.energy", minimum=0, maximum=MAX_ENERGY),
-        energy_per_distance=_number(raw.get("energy_per_distance", 1.0), f"{where}.energy_per_distance",
-                                    positive=True, maximum=MAX_ENERGY_PER_DISTANCE),
-        capacity=capacity,
-        capabilities=None if caps is None else frozenset(caps),
-        meta=raw.get("meta"),
-    )
-
-
-def _parse_task(raw: Any, where: str, seen: set[str]) -> Task:
-    if not isinstance(raw, dict):
-        raise ScenarioError(where, "must be an object")
-    _check_fields(raw, TASK_FIELDS, where)
-    for req in ("id", "position", "reward"):
-        if req not in raw:
-            raise ScenarioError(f"{where}.{req}", "missing required field")
-    requires = raw.get("requires")
-    if requires is not None and not isinstance(requires, str):
-        raise ScenarioError(f"{where}.requires", "must be a string or null")
-    return Task(
-        id=_ident(raw["id"], f"{where}.id", seen),
-        position=_point(raw["position"], f"{where}.position"),
-        reward=_number(raw["reward"], f"{where}.reward", minimum=0, maximum=MAX_REWARD),
-        requires=requires,
-        meta=raw.get("meta"),
-    )
-
-
-def scenario_from_dict(raw: Any) -> Scenario:
-    """Validate a decoded scenario document; raise :class:`ScenarioError` naming the bad field."""
-    if not isinstance(raw, dict):
-        raise ScenarioError("scenario", "must be a JSON object")
-    _check_fields(raw, SCENARIO_FIELDS, "")
-    if "version" not in raw:
-        raise ScenarioError("version", f"missing required field (expected {SCENARIO_VERSION})")
-    if raw["version"] != SCENARIO_VERSION or isinstance(raw["version"], bool):
-        raise ScenarioError("version", f"unknown version {json.dumps(raw['version'])} (supported: {SCENARIO_VERSION})")
-    name = raw.get("name", "scenario")
-    if not isinstance(name, str) or not name.strip():
-        raise ScenarioError("name", f"must be a non-empty string (got {json.dumps(name)})")
-    for key in ("agents", "tasks"):
-        if not isinstance(raw.get(key), list):
-            raise ScenarioError(key, "must be a list")
-    if not raw["agents"]:
-        raise ScenarioError("agents", "must hold at least one agent")
-    agent_seen: set[str] = set()
-    task_seen: set[str] = set()
-    agents = tuple(_parse_agent(a, f"agents[{i}]", agent_seen) for i, a in enumerate(raw["agents"]))
-    tasks = tuple(_parse_task(t, f"tasks[{j}]", task_seen) for j, t in enumerate(raw["tasks"]))
-    for j, t in enumerate(tasks):
-        if t.id in agent_seen:
-            raise ScenarioError(f"tasks[{j}].id",
-                                f"'{t.id}' is also an agent id (ids are unique across agents and tasks)")
-    _check_dims(agents, tasks)
-    _check_reachable_end(agents)
-    return Scenario(name=name, agents=agents, tasks=tasks, meta=raw.get("meta"))
-
-
-def scenario_warnings(scn: Scenario) -> list[str]:
-    """Legal but suspicious content, one line each: tasks that no agent has the capability for."""
-    needs: dict[str, list[str]] = {}
-    for t in scn.tasks:
-        if t.requires is not None and not any(a.can_do(t) for a in scn.agents):
-            needs.setdefault(t.requires, []).append(t.id)
-    return [f"no agent has the capability '{cap}' that task{'s' if len(ids) > 1 else ''} {', '.join(ids)} "
-            f"require{'' if len(ids) > 1 else 's'}: {'they' if len(ids) > 1 else 'it'} will stay unassigned"
-            for cap, ids in needs.items()]
-
-
-def _check_reachable_end(agents: Sequence[Agent]) -> None:
-    """An agent whose budget cannot even cover start -> end has no feasible plan at all."""
-    for i, a in enumerate(agents):
-        if a.end is not None and math.isfinite(a.energy):
-            need = a.energy_per_distance * math.dist(a.start, a.end)
-            if need > a.energy * (1 + 1e-9) + 1e-9:
-                raise ScenarioError(f"agents[{i}].energy", f"budget {a.energy:g} cannot cover start -> end ({need:g})")
-
-
-def _check_dims(agents: Sequence[Agent], tasks: Sequence[Task]) -> None:
-    dim = len(agents[0].start)
-    points = [(f"agents[{i}].start", a.start) for i, a in enumerate(agents)]
-    points += [(f"agents[{i}].end", a.end) for i, a in enumerate(agents) if a.end is not None]
-    points += [(f"tasks[{j}].position", t.position) for j, t in enumerate(tasks)]
-    for where, p in points:
-        if len(p) != dim:
-            raise ScenarioError(where, f"has {len(p)} coordinates but agents[0].start has {dim} (mixed 2-D/3-D)")
-
-
-def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise ScenarioError(key, "duplicate key in one JSON object")
-        out[key] = value
-    return out
-
-
-def loads_scenario(text: str) -> Scenario:
-    """Parse and validate scenario JSON text."""
-    try:
-        # NaN/Infinity tokens parse to floats so that validation names the field holding them
-        raw = json.loads(text, object_pairs_hook=_no_duplicate_keys)
-    except json.JSONDecodeError as exc:
-        raise ScenarioError("scenario", f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-    except ValueError as exc:  # e.g. an integer literal beyond Python's digit limit
-        if isinstance(exc, ScenarioError):
-            raise
-        raise ScenarioError("scenario", f"invalid JSON: {str(exc).splitlines()[0]}") from None
-    return scenario_from_dict(raw)
-
-
-def load_scenario(path: str | Path) -> Scenario:
-    """Read, parse and validate a scenario file."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")  # tolerate a byte-order mark
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError("file", f"cannot read ({getattr(exc, 'strerror', None) or exc})") from None
-    return loads_scenario(text)
+__all__ = ["Agent", "Task", "Problem", "Scenario", "build_problem", "load_scenario", "loads_scenario",
+           "scenario_from_dict", "scenario_warnings", "SCENARIO_VERSION", "MAX_COORDINATE", "MAX_REWARD",
+           "MAX_ENERGY", "MAX_ENERGY_PER_DISTANCE"]
