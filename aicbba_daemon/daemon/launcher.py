@@ -33,13 +33,25 @@ def _say(obj: dict[str, Any]) -> None:
 
 
 def preload() -> None:
-    """Import what every agent needs, so that forked children start warm."""
+    """Import what every agent needs, and run a tiny mission through the engine and the wire
+    (no session), so that forked children start warm: lazily imported modules such as
+    ``numpy.random`` (about 50 ms per agent at its first mission, profiled) load once, here."""
     import msgpack  # noqa: F401
-    import numpy  # noqa: F401
+    import numpy.random  # noqa: F401
     import zenoh  # noqa: F401
 
     from . import agent, entry  # noqa: F401
+    from ..core.model import scenario_from_dict
     from ..transport import zenoh_transport  # noqa: F401
+    from ..transport.wire import Mission, decode_bid, decode_mission, encode_bid, encode_mission
+    from .mission import MissionRun
+
+    raw = {"version": 1, "name": "warm", "agents": [{"id": "w0", "start": [0, 0]}, {"id": "w1", "start": [1, 0]}],
+           "tasks": [{"id": "t0", "position": [2, 0], "reward": 5.0}]}
+    mission = decode_mission(encode_mission(Mission("warm", raw, "cbba", "H1", 0, {"drop": 0.1})))
+    run = MissionRun(mission, scenario_from_dict(mission.scenario), 0, "H1", dict(mission.fault), set(), 0.0)
+    state, msg = run.engine.step(run.state, [], 1)
+    decode_bid(encode_bid(msg, "warm"), mission="warm", n_agents=2, n_tasks=1)
 
 
 def _child(argv: Sequence[str], log: str | None) -> None:
