@@ -16,6 +16,7 @@ import statistics
 from pathlib import Path
 from typing import Any, Callable
 
+from ..core.atomic import atomic_path, write_text
 from ..core.generate import generate
 from .config import SwarmOptions
 from .orchestrator import Swarm
@@ -68,13 +69,13 @@ def write_outputs(rows: list[dict[str, Any]], out_dir: Path) -> list[Path]:
     """``table2.csv``, ``table2.json`` and (with matplotlib) ``table2.png`` in ``out_dir``."""
     out_dir = Path(out_dir)
     csv_path, json_path = out_dir / "table2.csv", out_dir / "table2.json"
-    with csv_path.open("w", newline="") as f:
+    with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["agents", "tasks", "runs", "converged", *STATS, *(f"paper_{k}" for k in STATS)])
         for r in rows:
             w.writerow([r["agents"], r["tasks"], r["runs"], r["converged"], *(f"{r[k]:.6f}" for k in STATS),
                         *(r["paper"][k] for k in STATS)])
-    json_path.write_text(json.dumps(rows, indent=2, default=float) + "\n")
+    write_text(json_path, json.dumps(rows, indent=2, default=float) + "\n")
     files = [csv_path, json_path]
     png = _plot(rows, out_dir / "table2.png")
     return files + ([png] if png else [])
@@ -94,13 +95,15 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> Path | None:
         get = (lambda r, k: r[k]) if key is None else (lambda r, k: r["paper"][k])
         avg = [get(r, "avg") for r in rows]
         ax.errorbar(n, avg, yerr=[get(r, "std") for r in rows], fmt=style, capsize=3, label=f"{label} (avg ± std)")
-        ax.fill_between(n, [get(r, "min") for r in rows], [get(r, "max") for r in rows], alpha=0.15)
+        ax.fill_between(n, [get(r, "min") for r in rows], [get(r, "max") for r in rows], alpha=0.15,
+                        label=f"{label} (min to max)")
     ax.set_xlabel("agents")
     ax.set_ylabel("allocation time (s)")
     ax.set_yscale("log")
     ax.set_title("Table II: allocation time by swarm size")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
     return path
