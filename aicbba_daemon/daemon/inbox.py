@@ -25,9 +25,9 @@ from collections import Counter, deque
 from typing import Callable
 
 from ..transport.keys import SwarmKeys
-from ..transport.wire import MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, payload_size
+from ..transport.wire import MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, payload_size
 
-MAX_EVENTS = 8
+MAX_EVENTS = 4
 MAX_TOKEN_KEYS = 4096
 MAX_KEYED = 32
 #: Per sender: a legitimate agent broadcasts on every state change and every period.
@@ -138,10 +138,12 @@ class Inbox:
 
     def on_event(self, kind: str) -> Callable[[str, bytes], None]:
         """The callback of the ``mission`` or ``assignment`` key."""
+        cap = MAX_MISSION_BYTES if kind == "mission" else MAX_ASSIGNMENT_BYTES
+
         def store(key: str, payload: bytes) -> None:
             size = payload_size(payload)
             with self.lock:
-                if size < 0 or size > MAX_MISSION_BYTES:
+                if size < 0 or size > cap:
                     self._count("oversize", kind)
                     return
                 if len(self.events) >= MAX_EVENTS:

@@ -19,18 +19,18 @@ import numpy as np
 
 from aicbba_daemon.core.cbba import BidMessage, digest
 
-from .wirebase import (DEAD_MS, HEURISTIC_NAMES, MAX_CONTAINERS, MAX_COUNTER, MAX_COUNTER_NAME, MAX_COUNTERS,
-                       MAX_ID_LEN, MAX_MESSAGE_BYTES, MAX_MISSION_AGENTS, MAX_MISSION_BYTES, MAX_MISSION_TASKS,
-                       MAX_QUIET_MS, MAX_ROUNDS, MAX_SEED, MAX_STAMP, PERIOD_MS, SCHEMA_VERSION, SETTLE_MS,
-                       MissionMismatch, WireError, bid_size_bound, payload_size, _array, _bids_winners,
+from .wirebase import (DEAD_MS, HEURISTIC_NAMES, MAX_ASSIGNMENT_BYTES, MAX_CONTAINERS, MAX_COUNTER, MAX_COUNTERS,
+                       MAX_COUNTER_NAME, MAX_ID_LEN, MAX_MESSAGE_BYTES, MAX_MISSION_AGENTS, MAX_MISSION_BYTES,
+                       MAX_MISSION_TASKS, MAX_QUIET_MS, MAX_ROUNDS, MAX_SEED, MAX_STAMP, PERIOD_MS, SCHEMA_VERSION,
+                       SETTLE_MS, MissionMismatch, WireError, bid_size_bound, payload_size, _array, _bids_winners,
                        _check_mission, _get, _get_int, _get_str, _index, _is_index, _pack, _raw, _unpack)
 
-__all__ = ["DEAD_MS", "HEURISTIC_NAMES", "MAX_CONTAINERS", "MAX_COUNTER", "MAX_COUNTERS", "MAX_COUNTER_NAME",
-           "MAX_ID_LEN", "MAX_MESSAGE_BYTES", "MAX_MISSION_AGENTS", "MAX_MISSION_BYTES", "MAX_MISSION_TASKS",
-           "MAX_QUIET_MS", "MAX_ROUNDS", "MAX_SEED", "MAX_STAMP", "Mission", "MissionMismatch", "PERIOD_MS",
-           "SCHEMA_VERSION", "SETTLE_MS", "Status", "WireError", "bid_size_bound", "decode_assignment", "decode_bid",
-           "decode_mission", "decode_status", "encode_assignment", "encode_bid", "encode_mission", "encode_status",
-           "payload_size"]
+__all__ = ["DEAD_MS", "HEURISTIC_NAMES", "MAX_ASSIGNMENT_BYTES", "MAX_CONTAINERS", "MAX_COUNTER", "MAX_COUNTERS",
+           "MAX_COUNTER_NAME", "MAX_ID_LEN", "MAX_MESSAGE_BYTES", "MAX_MISSION_AGENTS", "MAX_MISSION_BYTES",
+           "MAX_MISSION_TASKS", "MAX_QUIET_MS", "MAX_ROUNDS", "MAX_SEED", "MAX_STAMP", "Mission", "MissionMismatch",
+           "PERIOD_MS", "SCHEMA_VERSION", "SETTLE_MS", "Status", "WireError", "bid_size_bound", "decode_assignment",
+           "decode_bid", "decode_mission", "decode_status", "encode_assignment", "encode_bid", "encode_mission",
+           "encode_status", "payload_size"]
 
 
 # ----------------------------------------------------------------------------- bids
@@ -214,12 +214,12 @@ def decode_status(data: bytes, *, mission: str, n_agents: int, n_tasks: int) -> 
 def encode_assignment(mission: str, result: dict[str, Any]) -> bytes:
     """The final assignment (the contract's result document) as published by the orchestrator."""
     return _pack({"v": SCHEMA_VERSION, "kind": "assignment", "mission": mission, "result": result},
-                 MAX_MISSION_BYTES)
+                 MAX_ASSIGNMENT_BYTES)
 
 
 def decode_assignment(data: bytes, *, mission: str) -> dict[str, Any]:
     """Validate and decode a final assignment; returns the result document."""
-    obj = _unpack(data, "assignment", MAX_MISSION_BYTES)
+    obj = _unpack(data, "assignment", MAX_ASSIGNMENT_BYTES)
     _check_mission(obj, mission)
     result = _get(obj, "result", dict)
     if not isinstance(result.get("assignment"), dict):

@@ -12,11 +12,16 @@ import numpy as np
 SCHEMA_VERSION = 1
 #: Cap on a bid or status message: 100 agents x 1000 tasks is ~13 KB; this allows ~20 000 tasks.
 MAX_MESSAGE_BYTES = 256 * 1024
-#: Cap on a mission or assignment message (a 200 x 2000 scenario is ~130 KB as msgpack).
-MAX_MISSION_BYTES = 1024 * 1024
-#: Caps on the maps and lists one message may hold (a 200 x 2000 scenario holds ~4 500): with
+#: Cap on a mission (the largest the agents take, 256 x 700, is ~60 KB as msgpack).
+MAX_MISSION_BYTES = 256 * 1024
+#: Cap on an assignment (the result document with its metrics).
+MAX_ASSIGNMENT_BYTES = 1024 * 1024
+#: Caps on the maps and lists one message may hold (a 256 x 700 scenario holds ~1 900): with
 #: the size cap they bound what unpacking can allocate.
-MAX_CONTAINERS = {"bid": 2, "status": 8, "mission": 65_536, "assignment": 65_536}
+MAX_CONTAINERS = {"bid": 2, "status": 8, "mission": 16_384, "assignment": 16_384}
+#: Caps on the length of one list (refused at its header, before it is allocated) and one map.
+MAX_ARRAY_LEN = {"bid": 16, "status": 65_536, "mission": 16_384, "assignment": 16_384}
+MAX_MAP_LEN = 4096
 MAX_ID_LEN = 256
 HEURISTIC_NAMES = ("H1", "H2", "H3", "H4")
 #: Ranges of the numeric fields (inclusive).
@@ -28,8 +33,9 @@ MAX_ROUNDS = 10**9
 MAX_QUIET_MS = 86_400_000
 MAX_SEED = 2**63 - 1
 #: The largest mission an agent daemon takes: its task-to-task distances alone are M x M
-#: float64, built through an M x M x dim temporary, and an agent must stay under 80 MB resident.
-MAX_MISSION_TASKS = 1000
+#: float64, built through an M x M x dim temporary, and an agent must stay under 80 MB resident
+#: (measured peaks over the idle agent: 500 tasks +10 MB, 700 +17 MB, 1000 +34 MB).
+MAX_MISSION_TASKS = 700
 MAX_MISSION_AGENTS = 256
 #: Mission timing bounds, ms (inclusive): ``dead_ms`` must also be at least 3 x ``period_ms``.
 PERIOD_MS = (10.0, 10_000.0)
@@ -87,7 +93,8 @@ def _unpack(data: bytes, kind: str, cap: int) -> dict[str, Any]:
 
     try:
         obj = msgpack.unpackb(data, raw=False, strict_map_key=True, list_hook=count, object_hook=count,
-                              max_bin_len=cap, max_str_len=cap)
+                              max_bin_len=cap, max_str_len=cap, max_array_len=MAX_ARRAY_LEN[kind],
+                              max_map_len=MAX_MAP_LEN, max_ext_len=0)
     except _TooMany:
         raise WireError(f"payload: more than {MAX_CONTAINERS[kind]} maps and lists") from None
     except Exception as exc:  # msgpack raises a zoo of exception types

@@ -1,9 +1,9 @@
 """Agent processes under a flood on a real Zenoh router (loopback, multicast off, bounded, reaped).
 
 A flooder process puts random 200-byte payloads and well-formed forged bids on ``bid/a1`` as fast
-as it can while a stranger announces a mission with ``period_ms=0.001``; the agents' resident
-memory stays under 80 MB, their counters attribute the flood to that key, and the next clean
-mission converges with every agent and no invalid message. The figures (flood rate, what the
+as it can while a stranger announces a mission with ``period_ms=0.001``, then floods the mission
+key; the agents' resident memory stays under 80 MB, their counters attribute the flood to its
+key, and the next clean mission converges with every agent and no invalid message. The figures (flood rate, what the
 agents received, peak RSS) are recorded as test properties.
 """
 
@@ -34,7 +34,7 @@ FLOOD_S = 4.0
 FLOODER = r"""
 import os, sys, time
 import numpy as np, msgpack, zenoh
-endpoint, key, mission, n, m, seconds = sys.argv[1:7]
+endpoint, key, mission, n, m, seconds, mode = sys.argv[1:8]
 n, m, seconds = int(n), int(m), float(seconds)
 conf = zenoh.Config()
 conf.insert_json5("mode", '"client"')
@@ -44,16 +44,23 @@ conf.insert_json5("transport/shared_memory/enabled", "false")
 session = zenoh.open(conf)
 pub = session.declare_publisher(key)
 rng = np.random.default_rng(1)
-junk = [rng.bytes(200) for _ in range(256)]
-stamp = int(time.time() * 1000)
-forged = [msgpack.packb({"v": 1, "kind": "bid", "mission": mission, "sender": 1, "h": "H2",
-                         "y": rng.uniform(1e6, 1e7, m).tobytes(), "z": np.ones(m, dtype="<i4").tobytes(),
-                         "s": np.full(n, stamp + i, dtype="<i8").tobytes()}, use_bin_type=True) for i in range(256)]
+if mode == "bid":  # random 200-byte payloads, and well-formed bids of the mission claiming agent 1
+    junk = [rng.bytes(200) for _ in range(256)]
+    stamp = int(time.time() * 1000)
+    forged = [msgpack.packb({"v": 1, "kind": "bid", "mission": mission, "sender": 1, "h": "H2",
+                             "y": rng.uniform(1e6, 1e7, m).tobytes(), "z": np.ones(m, dtype="<i4").tobytes(),
+                             "s": np.full(n, stamp + i, dtype="<i8").tobytes()}, use_bin_type=True) for i in range(256)]
+    payloads = [forged[i] if i % 4 == 0 else junk[i] for i in range(256)]
+else:  # missions: 1 MB of noise, 500 KB of nested empty lists, a well-formed 200 x 1000 mission
+    from aicbba_daemon.core.generate import generate
+    from aicbba_daemon.transport.wire import Mission, encode_mission
+    payloads = [rng.bytes(1_000_000), msgpack.packb({"v": 1, "kind": "mission", "scenario": {"x": [[]] * 500_000}}),
+                encode_mission(Mission("evil-big", generate("uniform", 200, 1000, seed=1).to_json()))]
 sent, t0 = 0, time.monotonic()
 while time.monotonic() - t0 < seconds:
-    for i in range(256):
-        pub.put(forged[i] if i % 4 == 0 else junk[i])
-    sent += 256
+    for p in payloads:
+        pub.put(p)
+    sent += len(payloads)
 print(sent, time.monotonic() - t0, flush=True)
 pub.undeclare()
 session.close()
@@ -116,10 +123,27 @@ class Watcher:
         return False
 
 
+def flood(procs: list, agent_pids: list[int], args: list[str], env: dict) -> tuple[float, float, list[int]]:
+    """Run the flooder with ``args`` until it ends, sampling the agents' VmRSS every 0.1 s: (puts per
+    second, seconds, peak kB per agent)."""
+    flooder = subprocess.Popen([sys.executable, "-c", FLOODER, *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                               text=True)
+    procs.append(flooder)
+    peak = [0] * len(agent_pids)
+    while flooder.poll() is None:
+        peak = [max(k, rss_kb(pid)) for k, pid in zip(peak, agent_pids)]
+        time.sleep(0.1)
+    out, _ = flooder.communicate(timeout=30)
+    sent, secs = out.split()
+    return int(sent) / float(secs), float(secs), peak
+
+
 def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
-    """Flood bid/a1 for 4 s: every agent stays <= 80 MB resident, a0 and a2 count the flood on
-    bid/a1 (rate_limited_bid, invalid_bid), a stranger's period_ms=0.001 mission is refused and
-    counted; the following clean mission converges with all agents and no invalid messages."""
+    """Flood bid/a1 for 4 s, then the mission key for 3 s: every agent stays <= 80 MB resident, a0
+    and a2 count the flood on bid/a1 (rate_limited_bid, invalid_bid), a stranger's period_ms=0.001
+    mission and the mission flood (noise, a container bomb, a 200 x 1000 mission over the agents'
+    limit) are refused and counted; the following clean mission converges with all agents and no
+    invalid messages."""
     scn = generate("uniform", 3, 9, seed=6)
     name = f"flood-{secrets.token_hex(4)}"
     keys = SwarmKeys(name)
@@ -134,45 +158,38 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "aicbba_daemon.daemon.entry", "--id", aid, "--swarm", name, "-e", endpoint,
                  "--no-multicast-scouting"], cwd=ROOT, env=env, stderr=subprocess.DEVNULL))
+        pids = [p.pid for p in procs]
         assert watcher.wait(60.0), "the swarm did not converge before the flood"
-        flooder = subprocess.Popen(
-            [sys.executable, "-c", FLOODER, endpoint, keys.bid("a1"), watcher.mission.mission_id,
-             str(scn.n_agents), str(scn.n_tasks), str(FLOOD_S)], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
-        procs.append(flooder)
+        mid, sizes = watcher.mission.mission_id, [str(scn.n_agents), str(scn.n_tasks)]
         bad = {**msgpack.unpackb(encode_mission(watcher.mission), raw=False), "mission": "evil-1", "period_ms": 0.001}
-        for _ in range(5):  # the router may drop a put or two under the flood (congestion control: drop)
-            time.sleep(0.2)
-            watcher.session.put(keys.mission, msgpack.packb(bad, use_bin_type=True))
-        peak = dict.fromkeys(scn.agent_ids, 0)
-        while flooder.poll() is None:
-            for aid, p in zip(scn.agent_ids, procs):
-                peak[aid] = max(peak[aid], rss_kb(p.pid))
-            time.sleep(0.1)
-        out, _ = flooder.communicate(timeout=30)
-        sent, secs = out.split()
-        rate = int(sent) / float(secs)
+        watcher.session.put(keys.mission, msgpack.packb(bad))
+        rate, secs, peak = flood(procs, pids, [endpoint, keys.bid("a1"), mid, *sizes, str(FLOOD_S), "bid"], env)
         time.sleep(1.5)  # a heartbeat or two carries the counters
         with watcher.lock:
             counters = {a: dict(watcher.latest[a].counters) for a in ("a0", "a2") if a in watcher.latest}
         flooded_converged = watcher.converged()
-        hwm = {aid: rss_kb(p.pid, "VmHWM") for aid, p in zip(scn.agent_ids, procs)}
+        m_rate, _, m_peak = flood(procs, pids, [endpoint, keys.mission, mid, *sizes, "3", "mission"], env)
+        time.sleep(1.0)
+        with watcher.lock:
+            after = {a: dict(st.counters) for a, st in watcher.latest.items()}
+        hwm = [rss_kb(pid, "VmHWM") for pid in pids]
         received = {a: sum(v for k, v in c.items() if k.endswith("/a1")) for a, c in counters.items()}
-        record_property("flood_puts_per_s", round(rate))
-        record_property("flood_received_by_a0", received.get("a0"))
-        record_property("peak_rss_kb", peak)
-        record_property("vm_hwm_kb", hwm)
-        record_property("flooded_mission_converged", flooded_converged)
-        print(f"\nflood {rate:.0f} puts/s for {float(secs):.1f} s; a0 counted {received.get('a0')} on bid/a1 "
-              f"({counters.get('a0', {}).get('rate_limited_bid/a1')} rate-limited); peak RSS {peak} kB, HWM {hwm} kB; "
-              f"flooded mission converged afterwards: {flooded_converged}")
-        assert max(hwm.values()) <= RSS_LIMIT_KB and max(peak.values()) <= RSS_LIMIT_KB
+        for key, value in (("bid_flood_puts_per_s", round(rate)), ("bid_flood_received_by_a0", received.get("a0")),
+                           ("mission_flood_puts_per_s", round(m_rate)), ("peak_rss_kb", [peak, m_peak]),
+                           ("vm_hwm_kb", hwm), ("flooded_mission_converged", flooded_converged)):
+            record_property(key, value)
+        print(f"\nbid flood {rate:.0f} puts/s for {secs:.1f} s; a0 counted {received.get('a0')} on bid/a1 "
+              f"({counters.get('a0', {}).get('rate_limited_bid/a1')} rate-limited); converged after it: "
+              f"{flooded_converged}; mission flood {m_rate:.0f} puts/s; peak RSS kB {peak} then {m_peak}, HWM {hwm}")
+        assert max(hwm + peak + m_peak) <= RSS_LIMIT_KB
         for a in ("a0", "a2"):
             c = counters[a]
             assert c.get("rate_limited_bid/a1", 0) > 0 and c.get("invalid_bid/a1", 0) > 0, c
             assert c.get("invalid_mission/mission", 0) >= 1, c
+            assert after[a]["invalid_mission/mission"] > c["invalid_mission/mission"], after[a]
 
         watcher.publish(scn, f"clean-{secrets.token_hex(4)}")
-        assert watcher.wait(60.0), "the clean mission after the flood did not converge"
+        assert watcher.wait(60.0), "the clean mission after the floods did not converge"
         time.sleep(0.5)
         with watcher.lock:
             clean = {a: st.counters for a, st in watcher.latest.items()}

@@ -168,7 +168,7 @@ def test_mission_size_limits_of_the_daemons():
 
 
 def test_mission_container_bomb_refused():
-    """A mission under the size cap but made of a million empty lists is refused while unpacking."""
+    """A mission under the size cap but made of 200 000 empty lists is refused while unpacking."""
     bomb = msgpack.packb({**msgpack.unpackb(encode_mission(mission()), raw=False), "scenario": {"x": [[]] * 200_000}})
     assert len(bomb) < MAX_MISSION_BYTES
     with pytest.raises(WireError, match="payload"):
