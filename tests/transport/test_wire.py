@@ -158,7 +158,7 @@ def test_mission_bounds_are_inclusive():
 
 
 def test_mission_size_limits_of_the_daemons():
-    """A mission over 1000 tasks or 256 agents is refused (an agent's M x M distances must fit
+    """A mission over 700 tasks or 256 agents is refused (an agent's M x M distances must fit in
     its 80 MB); the limits themselves pass."""
     for key, cap in (("tasks", MAX_MISSION_TASKS), ("agents", MAX_MISSION_AGENTS)):
         ok = mission(scenario={key: [{}] * cap})
