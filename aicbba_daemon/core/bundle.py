@@ -1,10 +1,14 @@
 """CBBA phase I: bundle building by best insertion, vectorised with numpy.
 
-:class:`Planner` keeps, for one agent's current path, the detour matrix ``detour[n, j]``: the extra
+:class:`Planner` keeps, for one agent's current path, the detour rows ``detour[n, j]``: the extra
 distance of inserting task j between the path's (n-1)-th and n-th stop (row 0 follows the start,
-the last row leads to the end, or nowhere for an open path). Inserting a task changes two rows
-only, so growing a bundle costs O(M) per insertion plus one min over the matrix, and the matrix
-survives from round to round while the path is unchanged.
+the last row leads to the end, or nowhere for an open path), and each task's least detour
+``best_d`` over the rows. Inserting task j into leg n replaces row n by two new rows; a task's
+least detour then only changes where a new row is lower (one ``minimum``), or where the replaced
+row was its only minimum and both new rows are higher: only those tasks are rescored over every
+row. Growing a bundle of k tasks thus costs O(M) per insertion instead of a min over the whole
+(k+1, M) matrix, and both survive from round to round while the path is unchanged. Rows live
+in slots (``_order`` maps path position to slot), so an insertion moves no row.
 
 Bids are warped (Choi, Brunet, How 2009, Lemma 4; the paper's eq. 4): the bid placed on a task is
 ``min(raw score, previous bid in the bundle)``, so bids never increase along a bundle and CBBA
@@ -29,7 +33,11 @@ DMG_RTOL = 1e-9
 
 
 class Planner:
-    """Best-insertion costs for agent ``i``'s path; the path is owned and mutated here."""
+    """Best-insertion costs for agent ``i``'s path; the path is owned and mutated here.
+
+    ``best_d`` is exact for the open tasks (biddable, not in the path); for the others it is
+    some finite detour, only ever read through the feasibility mask.
+    """
 
     def __init__(self, problem: Problem, i: int, allowed: np.ndarray | None = None) -> None:
         self.p = problem
@@ -37,98 +45,129 @@ class Planner:
         self.biddable = problem.eligible[i] if allowed is None else problem.eligible[i] & allowed
         m = problem.n_tasks
         self.cap = int(problem.capacity[i])
-        self._rows = np.empty((min(self.cap, 8) + 1, m))  # grown on demand
+        self._epd, self._energy = float(problem.epd[i]), float(problem.energy[i])
+        self._budgeted = bool(np.isfinite(self._energy))
+        self._dtt, self._dst = problem.dist_tt, problem.dist_st[i]
+        self._dte = problem.dist_te[i] if problem.has_end[i] else None
+        self._rows = np.empty((min(self.cap, 8) + 3, m))  # detour rows by slot, grown on demand
+        self._order = np.zeros(self._rows.shape[0], dtype=np.intp)  # [:len(path)+1]: slot of each row
+        self._free = list(range(self._rows.shape[0] - 1, 0, -1))
         self.path: list[int] = []
         self.length = float(problem.dist_se[i])
         self.in_path = np.zeros(m, dtype=bool)
         self.open = self.biddable.copy()  # biddable and not yet in the path
-        self._no_end = np.zeros(m)  # an open path's last leg leads nowhere
-        self._set_row(0)
+        self._rows[0] = self._row(0)
+        self.best_d = self._rows[0].copy()
 
     # -- detour rows -------------------------------------------------------------------------
-    def _to_next(self, n: int) -> tuple[np.ndarray, float]:
-        """Distances from every task to stop n, and from stop n-1 to stop n (n = len(path): end)."""
-        p, i, path = self.p, self.i, self.path
+    def _row(self, n: int) -> np.ndarray:
+        """Detour row n of the current path (a new array): from stop n-1 via each task to stop n,
+        less the direct leg; stop -1 is the start, stop len(path) the end (nowhere if open)."""
+        path = self.path
+        if n == 0:
+            from_prev, prev = self._dst, None
+        else:
+            prev = path[n - 1]
+            from_prev = self._dtt[prev]
         if n < len(path):
             nxt = path[n]
-            prev_d = p.dist_st[i, nxt] if n == 0 else p.dist_tt[path[n - 1], nxt]
-            return p.dist_tt[nxt], float(prev_d)
-        if not p.has_end[i]:
-            return self._no_end, 0.0
-        prev_d = p.dist_se[i] if n == 0 else p.dist_te[i, path[n - 1]]
-        return p.dist_te[i], float(prev_d)
-
-    def _set_row(self, n: int) -> None:
-        p, i, path = self.p, self.i, self.path
-        from_prev = p.dist_st[i] if n == 0 else p.dist_tt[path[n - 1]]
-        to_next, base = self._to_next(n)
-        np.add(from_prev, to_next, out=self._rows[n])
-        self._rows[n] -= base
+            row = from_prev + self._dtt[nxt]
+            row -= float(self._dst[nxt] if prev is None else self._dtt[prev, nxt])
+        elif self._dte is not None:
+            row = from_prev + self._dte
+            row -= float(self.p.dist_se[self.i] if prev is None else self._dte[prev])
+        else:  # an open path's last leg leads nowhere
+            row = from_prev.copy()
+        return row
 
     def _reserve(self, rows: int) -> None:
-        if rows > self._rows.shape[0]:
-            grown = np.empty((max(rows, 2 * self._rows.shape[0]), self._rows.shape[1]))
-            grown[: self._rows.shape[0]] = self._rows
+        have = self._rows.shape[0]
+        if rows > have:
+            grown = np.empty((max(rows, 2 * have), self._rows.shape[1]))
+            grown[:have] = self._rows
+            self._free.extend(range(grown.shape[0] - 1, have - 1, -1))
             self._rows = grown
+            order = np.zeros(grown.shape[0], dtype=np.intp)
+            order[:have] = self._order
+            self._order = order
 
     @property
     def detour(self) -> np.ndarray:
-        """The (len(path)+1, M) detour matrix of the current path."""
-        return self._rows[: len(self.path) + 1]
+        """The (len(path)+1, M) detour matrix of the current path (a copy, rows in path order)."""
+        return self._rows[self._order[: len(self.path) + 1]]
 
     # -- path edits --------------------------------------------------------------------------
     def set_path(self, path: list[int]) -> None:
-        """Replace the path (recomputes every row; a no-op when unchanged)."""
+        """Replace the path (recomputes every row and best detour; a no-op when unchanged)."""
         if path == self.path:
             return
         self.path = list(path)
-        self._reserve(len(self.path) + 1)
+        k = len(self.path)
+        self._reserve(k + 3)
+        self._order[: k + 1] = np.arange(k + 1)
+        self._free = list(range(self._rows.shape[0] - 1, k, -1))
         self.in_path[:] = False
         self.in_path[self.path] = True
         np.greater(self.biddable, self.in_path, out=self.open)
-        for n in range(len(self.path) + 1):
-            self._set_row(n)
+        rows = self._rows
+        for n in range(k + 1):
+            rows[n] = self._row(n)
+        self.best_d = rows[: k + 1].min(axis=0)
         self.length = path_length(self.p, self.i, self.path)
 
     def insert(self, j: int, pos: int) -> None:
-        """Insert task j before stop ``pos``; updates the two affected rows in O(M)."""
+        """Insert task j before stop ``pos``: two new rows, then rescore only the tasks they touch."""
         k = len(self.path)
-        self._reserve(k + 2)
-        self.length += float(self._rows[pos, j])
-        self._rows[pos + 2 : k + 2] = self._rows[pos + 1 : k + 1]
+        if k + 3 > self._rows.shape[0]:
+            self._reserve(k + 3)
+        rows, order, free = self._rows, self._order, self._free
+        old = int(order[pos])
+        self.length += float(rows[old, j])
         self.path.insert(pos, j)
         self.in_path[j] = True
         self.open[j] = False
-        self._set_row(pos)
-        self._set_row(pos + 1)
+        r0, r1 = self._row(pos), self._row(pos + 1)
+        low = np.minimum(r0, r1)
+        d = self.best_d
+        stale = ((rows[old] == d) & (low > d) & self.open).nonzero()[0]  # lost their only best row
+        order[pos + 2 : k + 2] = order[pos + 1 : k + 1]
+        order[pos] = s0 = free.pop()
+        order[pos + 1] = s1 = free.pop()
+        free.append(old)
+        rows[s0], rows[s1] = r0, r1
+        np.minimum(d, low, out=d)
+        if stale.size:
+            d[stale] = rows[order[: k + 2, None], stale].min(axis=0)
 
     # -- queries -----------------------------------------------------------------------------
     @property
     def energy_left(self) -> float:
-        return float(self.p.energy[self.i] - self.p.epd[self.i] * self.length)
+        return self._energy - self._epd * self.length
 
     def best_insertions(self) -> tuple[np.ndarray, np.ndarray]:
-        """Least extra energy of every task over all insertion positions, and which are feasible."""
-        d_energy = self.detour.min(axis=0)
-        epd = self.p.epd[self.i]
-        if epd != 1.0:
-            d_energy *= epd
+        """Least extra energy of every task over all insertion positions, and which are feasible.
+
+        The energies are exact where feasible; elsewhere they are finite but may be stale. The
+        array may be the planner's own: read it, do not write it.
+        """
+        epd = self._epd
+        d_energy = self.best_d * epd if epd != 1.0 else self.best_d
         if len(self.path) >= self.cap:
             return d_energy, np.zeros_like(self.open)
-        budget = self.p.energy[self.i]
-        if np.isfinite(budget):
-            return d_energy, self.open & (d_energy <= budget - epd * self.length)
+        if self._budgeted:
+            return d_energy, self.open & (d_energy <= self._energy - epd * self.length)
         return d_energy, self.open
 
     def best_position(self, j: int) -> int:
         """Where inserting task j costs least (the first such position on ties)."""
-        return int(self.detour[:, j].argmin())
+        return int(self._rows[self._order[: len(self.path) + 1], j].argmin())
 
     def raw_scores(self, heuristic: str) -> np.ndarray:
         """Raw heuristic scores of every task, 0 where the insertion is infeasible."""
         d_energy, feasible = self.best_insertions()
         c = bid_scores(heuristic, self.p.reward, d_energy, self.energy_left)
-        return np.multiply(c, feasible, out=c)
+        c *= feasible
+        return c
 
 
 @dataclass
@@ -162,15 +201,16 @@ def build_bundle(
         if prev_c is not None:
             stats.dmg_violations += int(np.count_nonzero(c > prev_c + tol))
         warped = np.minimum(c, bids[-1]) if bids else c
-        winnable = warped > threshold
-        if not winnable.any():
+        candidates = np.where(warped > threshold, c, -np.inf)
+        j = int(candidates.argmax())
+        if candidates[j] == -np.inf:  # nothing winnable
             break
-        j = int(np.argmax(np.where(winnable, c, -np.inf)))
-        stats.warped += int(warped[j] < c[j])
+        bid = float(warped[j])
+        stats.warped += int(bid < c[j])
         planner.insert(j, planner.best_position(j))
         bundle.append(j)
-        bids.append(float(warped[j]))
-        y[j], z[j], threshold[j] = warped[j], i, np.inf
+        bids.append(bid)
+        y[j], z[j], threshold[j] = bid, i, np.inf
         prev_c = c
         prev_c[j] = 0.0
     return stats

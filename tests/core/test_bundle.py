@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from aicbba_daemon.algorithms.greedy import solve_greedy
 from aicbba_daemon.core.bundle import NONE, Planner, build_bundle
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.heuristics import EPS, HEURISTICS, bid_scores
@@ -147,3 +148,124 @@ def test_cannot_outbid_a_higher_bid():
     bundle = []
     build_bundle(Planner(scn.problem, 0), "H2", y, z, bundle, [])
     assert set(bundle) == {0, 1, 2}
+
+
+# -- the pre-incremental Planner, kept as the reference the incremental one must equal ---------------
+class ReferencePlanner:
+    """The Planner before incremental scores: every query takes a min over the whole detour matrix."""
+
+    def __init__(self, problem, i, allowed=None):
+        self.p, self.i = problem, i
+        self.biddable = problem.eligible[i] if allowed is None else problem.eligible[i] & allowed
+        self.cap = int(problem.capacity[i])
+        self.path = []
+        self.rows = [self._row(0)]
+        self.length = float(problem.dist_se[i])
+        self.open = self.biddable.copy()
+
+    def _row(self, n):
+        p, i, path = self.p, self.i, self.path
+        from_prev = p.dist_st[i] if n == 0 else p.dist_tt[path[n - 1]]
+        if n < len(path):
+            nxt = path[n]
+            return from_prev + p.dist_tt[nxt] - float(p.dist_st[i, nxt] if n == 0 else p.dist_tt[path[n - 1], nxt])
+        if not p.has_end[i]:
+            return from_prev + np.zeros(p.n_tasks) - 0.0
+        return from_prev + p.dist_te[i] - float(p.dist_se[i] if n == 0 else p.dist_te[i, path[n - 1]])
+
+    def set_path(self, path):
+        if path != self.path:
+            self.path = list(path)
+            self.rows = [self._row(n) for n in range(len(path) + 1)]
+            self.length = path_length(self.p, self.i, self.path)
+            self.open = self.biddable.copy()
+            self.open[self.path] = False
+
+    def insert(self, j, pos):
+        self.length += float(self.rows[pos][j])
+        self.path.insert(pos, j)
+        self.open[j] = False
+        self.rows[pos:pos + 1] = [self._row(pos), self._row(pos + 1)]
+
+    def best_position(self, j):
+        return int(np.array(self.rows)[:, j].argmin())
+
+    def raw_scores(self, heuristic):
+        p, i = self.p, self.i
+        d_energy = np.array(self.rows).min(axis=0) * p.epd[i]
+        feasible = self.open & (len(self.path) < self.cap)
+        if np.isfinite(p.energy[i]):
+            feasible = feasible & (d_energy <= p.energy[i] - p.epd[i] * self.length)
+        e_rem = float(p.energy[i] - p.epd[i] * self.length)
+        return bid_scores(heuristic, p.reward, d_energy, e_rem) * feasible
+
+
+def reference_sga(problem, heuristic):
+    """SGA as algorithms.greedy did it before, on the reference planner: one pair per step."""
+    planners = [ReferencePlanner(problem, i) for i in range(problem.n_agents)]
+    free = np.ones(problem.n_tasks, dtype=bool)
+    while problem.n_tasks:
+        best = [(float(np.where(free, pl.raw_scores(heuristic), 0.0).max()), -a) for a, pl in enumerate(planners)]
+        value, a = max(best)
+        if value <= 0:
+            break
+        pl = planners[-a]
+        j = int(np.where(free, pl.raw_scores(heuristic), 0.0).argmax())
+        pl.insert(j, pl.best_position(j))
+        free[j] = False
+    return [pl.path for pl in planners]
+
+
+def _seeded(family, seed):
+    """A seeded scenario of 1-8 agents and 0-40 tasks; every third one unbudgeted with capacities 3-8."""
+    rng = np.random.default_rng([seed, 5])
+    n, m = int(rng.integers(1, 9)), int(rng.integers(0, 41))
+    doc = generate(family, n, m, seed).to_json()
+    if seed % 3 == 2:
+        for a in doc["agents"]:
+            a.update(energy=None, end=None, capacity=int(rng.integers(3, 9)))
+    return scenario_from_dict(doc)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_incremental_bundles_equal_the_reference_on_seeded_scenarios(family):
+    """On 250 seeded scenarios per family, with random rival bids and random base paths, the
+    incremental planner builds the very bundles, bids, paths, DMG counts and detours of the
+    full-min reference (exact equality), and the SGA built on it assigns the reference's paths."""
+    for seed in range(250):
+        p = _seeded(family, seed).problem
+        rng = np.random.default_rng(seed)
+        h = HEURISTICS[seed % 4]
+        i = int(rng.integers(p.n_agents))
+        y0 = np.where(rng.random(p.n_tasks) < 0.3, rng.uniform(0, 60, p.n_tasks), 0.0)
+        z0 = np.where(y0 > 0, rng.integers(0, p.n_agents, p.n_tasks), NONE).astype(np.int32)
+        base = [int(j) for j in rng.permutation(p.n_tasks)[: int(rng.integers(0, 3))]]
+        out = []
+        for planner in (Planner(p, i), ReferencePlanner(p, i)):
+            planner.set_path(base)
+            y, z, bundle, bids = y0.copy(), z0.copy(), [], []
+            stats = build_bundle(planner, h, y, z, bundle, bids)
+            out.append((bundle, bids, list(planner.path), y.tolist(), z.tolist(), stats, planner.length))
+        assert out[0] == out[1], (family, seed, h)
+        if seed % 5 == 0:
+            assert [list(x) for x in solve_greedy(p, h)] == reference_sga(p, h), (family, seed, h)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_cbba_runs_equal_the_reference_planner(family, monkeypatch):
+    """Whole CBBA runs (every heuristic, also over a lossy line) give identical final states with the
+    incremental planner and with the reference planner swapped into the engine."""
+    from aicbba_daemon.core import cbba
+    from aicbba_daemon.sim.simulator import SimConfig, simulate
+
+    for seed in range(12):
+        p = _seeded(family, 1000 + seed).problem
+        h = HEURISTICS[seed % 4]
+        config = SimConfig(topology="line", drop=0.2, delay=1, seed=seed) if seed % 3 == 0 else SimConfig()
+        runs = []
+        for planner in (Planner, ReferencePlanner):
+            monkeypatch.setattr(cbba, "Planner", planner)
+            out = simulate(p, h, config)
+            runs.append((out.paths, out.rounds, out.dmg_violations, out.warped,
+                         [(s.y.tolist(), s.z.tolist(), s.bundle) for s in out.states]))
+        assert runs[0] == runs[1], (family, seed, h)
