@@ -221,7 +221,8 @@ def _events(sched: Schedule, rnd: int, engines: list[CbbaEngine], states: list[A
             happened = True
     for k in sched.rejoining(rnd):
         live[k], happened = True, True
-        states[k], clock[k], gone[k] = engines[k].initial_state(), clock[k] + rnd + jump, set()
+        states[k], clock[k] = engines[k].initial_state(), clock[k] + rnd + jump
+        gone[k] = {j for j, up in enumerate(live) if not up}  # as a restarted daemon: no token, not live
         for i in range(len(gone)):
             gone[i].discard(k)
     return happened
@@ -229,9 +230,7 @@ def _events(sched: Schedule, rnd: int, engines: list[CbbaEngine], states: list[A
 
 def _step(eng: CbbaEngine, state: AgentState, inbox: list[BidMessage], now: int,
           departed: set[int]) -> tuple[AgentState, BidMessage]:
-    if departed:
-        return eng.step(state, inbox, now, departed=frozenset(departed))
-    return eng.step(state, inbox, now)
+    return eng.step(state, inbox, now, departed=frozenset(departed))
 
 
 def _agrees(msg: BidMessage, state: AgentState) -> bool:
