@@ -6,7 +6,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import typer
 from rich.console import Console
@@ -14,7 +14,9 @@ from rich.table import Table
 
 from aicbba_daemon.core.atomic import check_target, write_text
 from aicbba_daemon.core.errors import ScenarioError
-from aicbba_daemon.core.model import Scenario, load_scenario, loads_scenario, scenario_warnings
+
+if TYPE_CHECKING:  # the model (numpy) loads when a scenario does, not when the CLI starts
+    from aicbba_daemon.core.model import Scenario
 
 out = Console()
 err = Console(stderr=True)
@@ -43,6 +45,8 @@ def load_or_die(path: Path | str, *, warn: bool = True) -> Scenario:
 
     Legal but suspicious content (a task no agent can do) gives one ``warning:`` line on stderr.
     """
+    from aicbba_daemon.core.model import load_scenario, loads_scenario, scenario_warnings
+
     try:
         if str(path) == "-":
             scn = loads_scenario(sys.stdin.read())

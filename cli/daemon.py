@@ -17,8 +17,6 @@ from typing import Annotated, Any, Optional
 
 import typer
 
-from aicbba_daemon.daemon.config import load_agent_settings, merge_agent_config
-
 from .common import die, err, load_or_die, out, result_table, summary_line, to_json, write_atomic
 
 Mode = Annotated[Optional[str], typer.Option("--mode", "-m", help="Zenoh mode: client, peer or router.")]
@@ -65,6 +63,7 @@ def agent_command(
     verbose: Verbose = False,
 ) -> None:
     """Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default)."""
+    from aicbba_daemon.daemon.config import load_agent_settings, merge_agent_config
     from aicbba_daemon.daemon.entry import run_agent
 
     try:
@@ -197,7 +196,8 @@ def swarm_run(
 
 
 def _scenario(file: Path | None, agents: int | None, tasks: int | None, seed: int):
-    from aicbba_daemon.core.generate import default_scenario_path, generate
+    from aicbba_daemon.core.catalog import default_scenario_path
+    from aicbba_daemon.core.generate import generate
 
     if file is not None:
         if agents is not None or tasks is not None:

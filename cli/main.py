@@ -7,11 +7,13 @@ torch only by ``aicbba train``, matplotlib only by the experiments that plot.
 from __future__ import annotations
 
 import difflib
+import importlib.abc
+import importlib.util
+import sys
 from typing import Annotated, Any
 
 import typer
 import typer.core
-import typer.rich_utils
 
 from . import scenario
 from .daemon import agent_command, router_command, swarm_app, table2_command
@@ -47,7 +49,38 @@ def _flag_type(self: Any, ctx: Any) -> str | None:
     return None if getattr(self, "is_flag", False) else _option_type(self, ctx)
 
 
-typer.rich_utils.rich_format_error = _one_line_error  # typer's boxed error -> the contract's one line
+class _OneLineErrors(importlib.abc.MetaPathFinder):
+    """Patch typer's boxed error into the contract's one line when ``typer.rich_utils`` loads.
+
+    Typer imports its rich formatting (about 0.1 s, markdown and syntax highlighting included)
+    only to print help or an error; patching it on import keeps it out of every other start-up.
+    """
+
+    def find_spec(self, name: str, path: Any, target: Any = None) -> Any:
+        if name != "typer.rich_utils":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.loader is None:
+            return spec
+        inner = spec.loader
+
+        class Loader(importlib.abc.Loader):
+            def create_module(self, spec: Any) -> Any:
+                return inner.create_module(spec)
+
+            def exec_module(self, module: Any) -> None:
+                inner.exec_module(module)
+                module.rich_format_error = _one_line_error
+
+        spec.loader = Loader()
+        return spec
+
+
+if "typer.rich_utils" in sys.modules:  # already loaded (by a test, say): patch it now
+    sys.modules["typer.rich_utils"].rich_format_error = _one_line_error
+else:
+    sys.meta_path.insert(0, _OneLineErrors())
 _option_type = typer.core.TyperOption.display_type_rich
 typer.core.TyperOption.display_type_rich = _flag_type  # type: ignore[method-assign]
 

@@ -9,8 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from aicbba_daemon.core.errors import ScenarioError
-from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import load_scenario, loads_scenario, scenario_warnings
+from aicbba_daemon.core.catalog import FAMILIES
 
 from .common import check_out_file, die, load_or_die, option_error, out, scenario_error, to_json, write_atomic
 
@@ -34,6 +33,8 @@ def generate_command(
     if name is not None and not name.strip():
         die("--name: must be a non-empty name")
     check_out_file(output, "--output")
+    from aicbba_daemon.core.generate import generate
+
     try:
         scn = generate(family, agents, tasks, seed, dim=dim, name=name)
     except ValueError as exc:
@@ -56,6 +57,8 @@ def validate_command(
         scn = load_or_die(file)
         out.print(f"[green]valid[/green] {file}: '{scn.name}', {scn.n_agents} agents, {scn.n_tasks} tasks, {scn.dim}-D")
         return
+    from aicbba_daemon.core.model import load_scenario, loads_scenario, scenario_warnings
+
     try:
         scn = loads_scenario(sys.stdin.read()) if str(file) == "-" else load_scenario(file)
     except ScenarioError as exc:

@@ -12,10 +12,8 @@ from typing import Annotated, Any, Optional
 
 import typer
 
-from aicbba_daemon.algorithms.solve import ALGORITHMS, solve
+from aicbba_daemon.core.catalog import ALGORITHMS, HEURISTICS, default_scenario_path
 from aicbba_daemon.core.errors import ScenarioError
-from aicbba_daemon.core.generate import default_scenario_path
-from aicbba_daemon.core.heuristics import HEURISTICS
 from aicbba_daemon.core.verdict import exit_code
 
 from .common import (check_out_file, die, err, load_or_die, option_error, out, result_table, summary_line, to_json,
@@ -93,6 +91,8 @@ def solve_command(
     check_out_file(out_file)
     w = _load_weights(weights)
     scn = load_or_die(file or default_scenario_path())
+    from aicbba_daemon.algorithms.solve import solve
+
     try:
         result = solve(scn, algorithm, heuristic if algorithm in FIXED_HEURISTIC else "auto", weights=w,
                        topology=topology, drop=drop, delay=delay, seed=seed, max_rounds=max_rounds)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from ..core.catalog import ALGORITHMS
 from ..core.heuristics import HEURISTICS, check_heuristic
 from ..core.model import Scenario, scenario_warnings
 from ..core.scoring import make_result
@@ -21,8 +22,6 @@ from .exact import solve_exact
 from .greedy import solve_greedy
 from .icba import improve
 from .prim import solve_prim
-
-ALGORITHMS = ("cbba", "ai-cbba", "oracle", "icba", "greedy", "prim", "exact")
 
 
 def check_algorithm(name: str) -> str:

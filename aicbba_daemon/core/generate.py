@@ -11,10 +11,11 @@ Families (see ``docs/scenarios.md``): ``uniform``, ``clustered``, ``depot``, ``t
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+
+from .catalog import default_scenario_path  # noqa: F401  (re-exported: its home is the light catalog)
 
 from .model import Scenario, scenario_from_dict
 
@@ -178,9 +179,3 @@ def generate(family: str, n_agents: int, n_tasks: int, seed: int, *, dim: int = 
     return scenario_from_dict(doc)
 
 
-def default_scenario_path() -> Path:
-    """Path of the bundled default scenario ``aicbba_daemon/data/default.json``.
-
-    It holds ``generate("uniform", 4, 12, seed=1, name="default")``.
-    """
-    return Path(__file__).resolve().parent.parent / "data" / "default.json"

@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-HEURISTICS = ("H1", "H2", "H3", "H4")
+from .catalog import HEURISTICS  # the names live in the light catalog
+
 #: Heuristics whose scores are DMG by construction (see the module docstring).
 DMG_HEURISTICS = frozenset({"H2"})
 #: Floor on the denominators of H3 and H4 (energy units).

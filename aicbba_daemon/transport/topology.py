@@ -53,14 +53,14 @@ def adjacency(spec: str, n: int, positions: np.ndarray | None = None) -> np.ndar
 
 def diameter(adj: np.ndarray) -> int | None:
     """Hop diameter of the graph, or None when it is disconnected."""
-    from scipy.sparse import csr_matrix  # scipy loads in ~0.3 s: only when a graph is analysed
-    from scipy.sparse.csgraph import connected_components, shortest_path
-
     n = adj.shape[0]
     if n <= 1:
         return 0
     if adj.sum() == n * (n - 1):
         return 1
+    from scipy.sparse import csr_matrix  # scipy loads in ~0.3 s: only when a real graph is analysed
+    from scipy.sparse.csgraph import connected_components, shortest_path
+
     graph = csr_matrix(adj.astype(np.int8))
     n_comp, _ = connected_components(graph, directed=False)
     if n_comp > 1:
