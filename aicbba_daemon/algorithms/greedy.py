@@ -18,33 +18,29 @@ from ..core.model import Problem
 def solve_greedy(problem: Problem, heuristic: str) -> list[list[int]]:
     """SGA paths (task indices in execution order, one list per agent) under ``heuristic``.
 
-    An agent's raw scores change only when its own path does, so they are cached per agent and
-    only the winner's are recomputed each step; the others just lose the task just taken.
+    An agent's raw scores change only when its own path does, so they are cached per agent (row
+    ``raw[a]``, 0 on tasks already taken) and only the winner's are recomputed each step; the
+    others just lose the task just taken. ``value[a]``, ``task[a]``: agent a's best free bid.
     """
     check_heuristic(heuristic)
-    n = problem.n_agents
+    n, m = problem.n_agents, problem.n_tasks
     planners = [Planner(problem, i) for i in range(n)]
-    free = np.ones(problem.n_tasks, dtype=bool)
-    raw = [p.raw_scores(heuristic) for p in planners]
-    best = [_best(r, free) for r in raw]
+    if not m:
+        return [[] for _ in range(n)]
+    free = np.ones(m, dtype=bool)
+    raw = np.array([p.raw_scores(heuristic) for p in planners]).reshape(n, m)
+    task = raw.argmax(axis=1)
+    value = raw[np.arange(n), task]
     while True:
-        i = max(range(n), key=lambda a: (best[a][0], -a))
-        value, j = best[i]
-        if value <= 0:
+        i = int(value.argmax())  # the lowest index among equal best bids
+        if value[i] <= 0:
             break
+        j = int(task[i])
         planners[i].insert(j, planners[i].best_position(j))
         free[j] = False
-        raw[i] = planners[i].raw_scores(heuristic)
-        for a in range(n):
-            if a == i or best[a][1] == j:
-                best[a] = _best(raw[a], free)
+        raw[:, j] = 0.0
+        raw[i] = np.where(free, planners[i].raw_scores(heuristic), 0.0)
+        for a in (task == j).nonzero()[0].tolist() + [i]:
+            task[a] = b = raw[a].argmax()
+            value[a] = raw[a, b]
     return [list(p.path) for p in planners]
-
-
-def _best(raw: np.ndarray, free: np.ndarray) -> tuple[float, int]:
-    """The agent's highest raw bid over free tasks: (value, task); value 0 when none."""
-    if not raw.size:
-        return 0.0, -1
-    c = np.where(free, raw, 0.0)
-    j = int(np.argmax(c))
-    return float(c[j]), j
