@@ -34,6 +34,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..core.atomic import atomic_path, write_text
 from ..core.generate import generate
 from .campaign_check import Expected, check_result, check_verdict
 from .config import SwarmOptions
@@ -177,23 +178,23 @@ def all_right(rows: Sequence[dict[str, Any]]) -> bool:
 
 def write_outputs(rows: list[dict[str, Any]], out_dir: Path, config: dict[str, Any]) -> list[Path]:
     """``faults.csv``, ``faults.json``, (with matplotlib) ``faults.png``, and the full result of
-    every run that went wrong under ``runs/CLASS-sSEED.json``."""
+    every run that went wrong under ``runs/CLASS-sSEED.json``; each written atomically."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path, json_path = out_dir / "faults.csv", out_dir / "faults.json"
-    with csv_path.open("w", newline="") as f:
+    with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
     plain = [{k: v for k, v in r.items() if k != "result"} for r in rows]
     doc = {"config": config, "all_right": all_right(rows), "summary": summarize(rows), "rows": plain}
-    json_path.write_text(json.dumps(doc, indent=2) + "\n")
+    write_text(json_path, json.dumps(doc, indent=2) + "\n")
     files = [csv_path, json_path]
     for r in rows:
         if not (r["verdict_right"] and r["check_passed"]) and r.get("result") is not None:
             (out_dir / "runs").mkdir(exist_ok=True)
             path = out_dir / "runs" / f"{r['class']}-s{r['seed']}.json"
-            path.write_text(json.dumps(r["result"], indent=2, default=str) + "\n")
+            write_text(path, json.dumps(r["result"], indent=2, default=str) + "\n")
     png = _plot(rows, out_dir / "faults.png")
     return files + ([png] if png else [])
 
@@ -230,6 +231,7 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> Path | None:
     ax2.set_ylabel("time to converge (s)")
     ax2.set_title("time to converge per fault class")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
     return path
