@@ -8,7 +8,7 @@ from typing import Annotated, Any, Optional
 import typer
 from rich.table import Table
 
-from .common import die, err, out, to_json
+from .common import die, err, make_out_dir, out, to_json
 
 
 def _classes(spec: str | None) -> list[str]:
@@ -76,12 +76,7 @@ def faults_command(
         die("--seed: must be >= 0")
     if not timeout > 0:
         die("--timeout: must be > 0")
-    if out_dir.exists() and not out_dir.is_dir():
-        die(f"--out: '{out_dir}' exists and is not a directory")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        die(f"--out: cannot create '{out_dir}' ({exc.strerror})")
+    make_out_dir(out_dir)
     from aicbba_daemon.daemon.campaign import all_right, run_campaign, summarize, write_outputs
 
     rows = run_campaign(classes=names, runs=runs, agents=agents, tasks=tasks, seed=seed, timeout_s=timeout,

@@ -164,8 +164,11 @@ def test_summary_and_outputs(tmp_path):
     (["--runs", "0"], "--runs/--tasks"),
     (["--agents", "1"], "--agents"),
     (["--timeout", "0"], "--timeout"),
+    (["--out", "FILE"], "is a file"),
 ])
 def test_bad_flags_are_one_line_errors(tmp_path, args, message):
+    (tmp_path / "FILE").write_text("x")
+    args = [str(tmp_path / a) if a == "FILE" else a for a in args]
     res = CliRunner().invoke(app, ["experiment", "faults", "--out", str(tmp_path / "o"), *args])
     assert res.exit_code == 2
     lines = res.stderr.strip().splitlines()
