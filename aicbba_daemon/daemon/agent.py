@@ -26,7 +26,8 @@ from ..transport.memory import Transport
 from ..transport.wire import (MAX_QUIET_MS, MAX_ROUNDS, Mission, MissionMismatch, Status, WireError, bid_size_bound,
                               decode_assignment, decode_bid, decode_mission, encode_bid, encode_status)
 from .config import AgentConfig, check_faults
-from .inbox import Inbox
+from . import malloc
+from .inbox import Inbox, Snapshot
 from .mission import MissionRun
 
 log = logging.getLogger("aicbba.agent")
@@ -35,6 +36,7 @@ MAX_BIDS_PER_TICK = 64
 MAX_EVENTS_PER_TICK = 2  # a mission may take milliseconds to decode and check
 MAX_TOKENS = 4096
 RECENT_MISSIONS = 64
+TRIM_PERIOD_S = 1.0
 
 
 class ForgedSender(WireError):
@@ -60,6 +62,7 @@ class AgentDaemon:
         self.assignments = 0
         self.stop = threading.Event()
         self._last_warning = -1e9
+        self._base: Snapshot | None = None
 
     @property
     def counters(self) -> Counter[str]:
@@ -83,16 +86,22 @@ class AgentDaemon:
     def run(self, stop: threading.Event | None = None) -> None:
         """Loop until ``stop`` (or :attr:`stop`) is set."""
         stop = stop or self.stop
+        next_trim = self.clock()
         while not stop.is_set() and not self.stop.is_set():
             self.tick()
+            if self.clock() >= next_trim:  # floods of large payloads must not leave memory behind
+                malloc.trim()
+                next_trim = self.clock() + TRIM_PERIOD_S
 
     def tick(self, max_wait: float = MAX_WAIT_S) -> None:
         """Wait for input (at most until the next deadline), handle a bounded slice of it, then do
         the due work (always: membership, deliveries, step, broadcast, status)."""
         nxt = self.run_.next_deadline() if self.run_ is not None else self.clock() + max_wait
         self.inbox.wait(min(max_wait, nxt - self.clock()))
-        for kind, key, payload in self.inbox.take_events(MAX_EVENTS_PER_TICK):
+        for kind, key, payload, base in self.inbox.take_events(MAX_EVENTS_PER_TICK):
+            self._base = base  # a mission taken now counts from when it arrived
             self.dispatch(kind, key, payload)
+        self._base = None
         for aid, alive in self.inbox.take_tokens():
             self._on_token(aid, alive)
         for aid, payload in self.inbox.take_bids(MAX_BIDS_PER_TICK):
@@ -147,7 +156,7 @@ class AgentDaemon:
             del self.mission_ids[next(iter(self.mission_ids))]
         self.loop_counters = Counter()
         self.inbox.set_mission(frozenset(scn.agent_ids) if run else frozenset(),
-                               bid_size_bound(mission.mission_id, scn.n_agents, scn.n_tasks))
+                               bid_size_bound(mission.mission_id, scn.n_agents, scn.n_tasks), self._base)
         self.run_ = run
         if run is None:
             log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
@@ -290,6 +299,7 @@ class AgentDaemon:
 
 def serve(config: AgentConfig, transport: Transport, stop: threading.Event | None = None) -> AgentDaemon:
     """Run one daemon on ``transport`` until ``stop`` is set (or its ``once`` mission ends); closes it."""
+    malloc.tune()
     daemon = AgentDaemon(config, transport)
     try:
         daemon.start()

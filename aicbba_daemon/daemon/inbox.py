@@ -9,9 +9,13 @@ bounded whatever arrives:
   both before anything is stored or decoded; bids on keys of agents outside the mission are
   counted (``stale_mission`` for agents of the previous mission, else ``invalid_bid``), not
   stored;
-* missions and assignments: a queue of :data:`MAX_EVENTS` (the oldest is dropped, ``overflow``);
+* missions and assignments: a queue of :data:`MAX_EVENTS` each (the oldest is dropped,
+  ``overflow``; a payload already queued is not queued again);
 * liveliness changes: per agent id the last two states (a vanish and reappear between two ticks
   is kept), at most :data:`MAX_TOKEN_KEYS` ids pending.
+
+Every payload must start with a msgpack map header (one byte, checked before anything else is
+spent on it): noise is counted as invalid without taking a slot, a token or a queue place.
 
 Counters are kept per kind and per (kind, key) (``"rate_limited_bid/a1"``), so a status can say
 which key is attacked; at most :data:`MAX_KEYED` keyed counters, the rest under ``kind/*``.
@@ -35,6 +39,7 @@ BID_RATE_PER_S = 200.0
 BID_BURST = 100.0
 #: Counters that say something is wrong (their sum is reported as ``invalid``).
 INVALID_KINDS = ("invalid_bid", "invalid_mission", "invalid_assignment", "forged_sender", "oversize")
+Snapshot = tuple[Counter, Counter]  # (counts, keyed counts) at one instant
 
 
 class TokenBucket:
@@ -59,6 +64,12 @@ def _chunk(key: str) -> str:
     return SwarmKeys.last_chunk(key)[:128]
 
 
+def _map_header(payload: bytes) -> bool:
+    """Whether a payload starts like a msgpack map (every message does): one byte, no decoding."""
+    b = payload[0] if len(payload) else -1
+    return 0x80 <= b <= 0x8F or b in (0xDE, 0xDF)
+
+
 class Inbox:
     """Bounded input of the daemon of agent ``own`` (thread-safe)."""
 
@@ -73,7 +84,7 @@ class Inbox:
         self.bid_cap = MAX_MESSAGE_BYTES
         self.bids: dict[str, bytes] = {}
         self.buckets: dict[str, TokenBucket] = {}
-        self.events: deque[tuple[str, str, bytes]] = deque()
+        self.events: dict[str, deque[tuple[str, bytes, Snapshot]]] = {"mission": deque(), "assignment": deque()}
         self.tokens: dict[str, list[bool]] = {}
         self.counts: Counter[str] = Counter()
         self.keyed: Counter[str] = Counter()
@@ -100,15 +111,19 @@ class Inbox:
         return out
 
     # ------------------------------------------------------------------ mission
-    def set_mission(self, senders: frozenset[str], bid_cap: int) -> None:
-        """A new mission: accept bids of ``senders`` up to ``bid_cap`` bytes; restart the counters."""
+    def set_mission(self, senders: frozenset[str], bid_cap: int, base: Snapshot | None = None) -> None:
+        """A new mission: accept bids of ``senders`` up to ``bid_cap`` bytes; the counters restart
+        from ``base``, the counts when the mission's message was stored (what arrived since, while
+        it waited in the queue, belongs to the new mission), or from zero. Stored bids stay: a
+        bid of the new mission that came early is read, one of the old counted as stale."""
         with self.lock:
             self.previous, self.senders = self.senders, frozenset(senders) - {self.own}
             self.bid_cap = min(bid_cap, MAX_MESSAGE_BYTES)
-            self.bids.clear()
-            self.buckets.clear()
-            self.counts.clear()
-            self.keyed.clear()
+            if base is None:
+                self.counts, self.keyed = Counter(), Counter()
+            else:
+                self.counts, self.keyed = self.counts - base[0], self.keyed - base[1]
+            self.buckets = {a: b for a, b in self.buckets.items() if a in self.senders}
 
     # ------------------------------------------------------------------ callbacks
     def on_bid(self, key: str, payload: bytes) -> None:
@@ -124,6 +139,9 @@ class Inbox:
                 return
             if size < 0 or size > self.bid_cap:
                 self._count("oversize", aid)
+                return
+            if not _map_header(payload):  # most noise fails here, before it can take a slot or a token
+                self._count("invalid_bid", aid)
                 return
             bucket = self.buckets.get(aid)
             if bucket is None:
@@ -142,14 +160,20 @@ class Inbox:
 
         def store(key: str, payload: bytes) -> None:
             size = payload_size(payload)
+            queue = self.events[kind]
             with self.lock:
                 if size < 0 or size > cap:
                     self._count("oversize", kind)
                     return
-                if len(self.events) >= MAX_EVENTS:
-                    self.events.popleft()
+                if not _map_header(payload):
+                    self._count(f"invalid_{kind}", kind)
+                    return
+                if any(p == payload for _, p, _ in queue):
+                    return  # the same message again (a re-publication): once is enough
+                if len(queue) >= MAX_EVENTS:
+                    queue.popleft()
                     self.counts["overflow"] += 1
-                self.events.append((kind, key, payload))
+                queue.append((key, payload, (Counter(self.counts), Counter(self.keyed))))
             self.ready.set()
 
         return store
@@ -174,11 +198,16 @@ class Inbox:
         self.ready.wait(max(0.0, timeout))
         self.ready.clear()
 
-    def take_events(self, limit: int = MAX_EVENTS) -> list[tuple[str, str, bytes]]:
-        """At most ``limit`` queued missions and assignments, oldest first (the rest wait)."""
+    def take_events(self, limit: int = 2 * MAX_EVENTS) -> list[tuple[str, str, bytes, Snapshot]]:
+        """At most ``limit`` queued ``(kind, key, payload, counts when stored)``: missions first,
+        each kind oldest first (the rest wait)."""
+        out: list[tuple[str, str, bytes, Snapshot]] = []
         with self.lock:
-            out = [self.events.popleft() for _ in range(min(limit, len(self.events)))]
-            more = bool(self.events)
+            for kind in ("mission", "assignment"):
+                queue = self.events[kind]
+                while queue and len(out) < limit:
+                    out.append((kind, *queue.popleft()))
+            more = any(self.events.values())
         if more:
             self.ready.set()
         return out

@@ -23,7 +23,7 @@ import pytest
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.router import loopback_router
 from aicbba_daemon.transport.keys import SwarmKeys
-from aicbba_daemon.transport.wire import Mission, WireError, decode_status, encode_mission
+from aicbba_daemon.transport.wire import Mission, MissionMismatch, WireError, decode_status, encode_mission
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
 
 pytestmark = pytest.mark.zenoh
@@ -80,7 +80,7 @@ class Watcher:
         self.session = ZenohTransport.open(ZenohOptions(mode="client", connect=(endpoint,), no_multicast_scouting=True))
         self.lock = threading.Lock()
         self.latest: dict[str, object] = {}
-        self.invalid_status = 0
+        self.invalid_status: list[str] = []
         self.mission: Mission | None = None
         self.payload = b""
         self.scn = None
@@ -94,8 +94,10 @@ class Watcher:
             try:
                 st = decode_status(payload, mission=self.mission.mission_id, n_agents=self.scn.n_agents,
                                    n_tasks=self.scn.n_tasks)
-            except WireError:
-                self.invalid_status += 1
+            except MissionMismatch:  # a late status of the previous mission
+                return
+            except WireError as exc:
+                self.invalid_status.append(str(exc))
                 return
             self.latest[st.agent] = st
 
@@ -195,7 +197,7 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
             clean = {a: st.counters for a, st in watcher.latest.items()}
         assert set(clean) == set(scn.agent_ids)
         assert all(c.get("invalid", 0) == 0 for c in clean.values()), clean
-        assert watcher.invalid_status == 0
+        assert watcher.invalid_status == []
     finally:
         for p in procs:
             if p.poll() is None:

@@ -193,8 +193,8 @@ def test_stranger_mission_out_of_bounds_is_refused_and_counted():
 def test_flood_is_bounded_attributed_and_heartbeats_go_on():
     """Random 200-byte payloads and forged well-formed bids on bid/a1, 20 000 between two ticks,
     for 3 s: at most one stored bid per sender, every agent keeps publishing its status each
-    period, the flood is attributed to bid/a1 (rate_limited_bid, invalid_bid), and after it the
-    swarm agrees again."""
+    period, the flood is attributed to bid/a1 (invalid_bid for the noise, rate_limited_bid for the
+    well-formed bids beyond the cap), and after it the swarm agrees again."""
     sw = TickedSwarm(generate("uniform", 3, 9, seed=6))
     sw.converge()
     m = sw.scn.n_tasks
@@ -211,7 +211,7 @@ def test_flood_is_bounded_attributed_and_heartbeats_go_on():
     per_agent = [sum(SwarmKeys.last_chunk(k) == a for k, _ in sw.statuses[before:]) for a in sw.daemons]
     assert min(per_agent) >= 25  # one status per 100 ms period over 3 s, give or take
     c = sw.daemons["a0"].counters
-    assert c["rate_limited_bid/a1"] > 500_000 and c["invalid_bid/a1"] > 0
+    assert c["invalid_bid/a1"] > 400_000 and c["rate_limited_bid/a1"] > 40_000  # noise, then the forged bids
     evil.close()
     sw.run(1.0)
     sw.converge()

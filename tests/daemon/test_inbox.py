@@ -40,9 +40,9 @@ def test_only_the_newest_bid_of_each_sender_is_kept():
     """Many bids of one sender between two ticks leave one slot holding the newest."""
     box, _ = inbox()
     for i in range(50):
-        box.on_bid("aicbba/s/bid/a1", b"p%d" % i)
-    box.on_bid("aicbba/s/bid/a2", b"q")
-    assert box.take_bids(10) == [("a1", b"p49"), ("a2", b"q")]
+        box.on_bid("aicbba/s/bid/a1", b"\x81p%d" % i)
+    box.on_bid("aicbba/s/bid/a2", b"\x81q")
+    assert box.take_bids(10) == [("a1", b"\x81p49"), ("a2", b"\x81q")]
     assert box.take_bids(10) == []
     assert box.counters()["superseded"] == 49
 
@@ -52,15 +52,15 @@ def test_rate_cap_per_key_counts_and_drops_before_storing():
     another sender is unaffected; the bucket refills with time."""
     box, clock = inbox(bid_rate=10.0, bid_burst=5.0)
     for i in range(1000):
-        box.on_bid("aicbba/s/bid/a1", b"x%d" % i)
-    box.on_bid("aicbba/s/bid/a2", b"fine")
+        box.on_bid("aicbba/s/bid/a1", b"\x81x%d" % i)
+    box.on_bid("aicbba/s/bid/a2", b"\x81fine")
     c = box.counters()
     assert c["rate_limited_bid"] == 995 and c["rate_limited_bid/a1"] == 995
     assert "rate_limited_bid/a2" not in c
-    assert dict(box.take_bids(10)) == {"a1": b"x4", "a2": b"fine"}
+    assert dict(box.take_bids(10)) == {"a1": b"\x81x4", "a2": b"\x81fine"}
     clock.t += 1.0
-    box.on_bid("aicbba/s/bid/a1", b"later")
-    assert box.take_bids(10) == [("a1", b"later")]
+    box.on_bid("aicbba/s/bid/a1", b"\x81later")
+    assert box.take_bids(10) == [("a1", b"\x81later")]
 
 
 def test_size_bound_and_strangers_are_refused_and_attributed():
@@ -95,7 +95,7 @@ def test_event_queue_is_bounded_and_oversize_missions_refused():
     box, _ = inbox()
     store = box.on_event("mission")
     for i in range(3 * MAX_EVENTS):
-        store("aicbba/s/mission", os.urandom(10) + bytes([i]))
+        store("aicbba/s/mission", b"\x81" + os.urandom(10) + bytes([i]))
     store("aicbba/s/mission", b"\x00" * (MAX_MISSION_BYTES + 1))
     events = box.take_events(2)
     assert len(events) == 2 and box.ready.is_set()
@@ -103,6 +103,46 @@ def test_event_queue_is_bounded_and_oversize_missions_refused():
     assert len(events) == MAX_EVENTS and events[-1][2][-1] == 3 * MAX_EVENTS - 1
     c = box.counters()
     assert c["overflow"] == 2 * MAX_EVENTS and c["oversize/mission"] == 1
+
+
+def test_noise_is_refused_by_its_first_byte_without_spending_the_senders_tokens():
+    """A payload that does not start like a msgpack map is invalid at once: it neither takes the
+    sender's slot nor its rate tokens (a legitimate bid in the slot survives a flood of noise);
+    noise on the mission key takes no place in the queue."""
+    box, _ = inbox(bid_rate=10.0, bid_burst=5.0)
+    box.on_bid("aicbba/s/bid/a1", b"\x81legit")
+    for i in range(10_000):
+        box.on_bid("aicbba/s/bid/a1", bytes([i % 128]) + b"noise")
+    box.on_bid("aicbba/s/bid/a1", b"")
+    assert box.take_bids(10) == [("a1", b"\x81legit")]
+    c = box.counters()
+    assert c["invalid_bid/a1"] == 10_001 and "rate_limited_bid" not in c
+    box.on_event("mission")("aicbba/s/mission", b"\x00" * 100)
+    assert box.take_events() == [] and box.counters()["invalid_mission/mission"] == 1
+
+
+def test_missions_have_their_own_queue_and_repeats_queue_once():
+    """Junk on the assignment key cannot push a mission out; the same mission put again waits once."""
+    box, _ = inbox()
+    box.on_event("mission")("aicbba/s/mission", b"\x81mission")
+    box.on_event("mission")("aicbba/s/mission", b"\x81mission")
+    for i in range(100):
+        box.on_event("assignment")("aicbba/s/assignment", b"\x81junk%d" % i)
+    events = box.take_events()
+    assert events[0][:3] == ("mission", "aicbba/s/mission", b"\x81mission")
+    assert [e[0] for e in events] == ["mission"] + ["assignment"] * MAX_EVENTS
+
+
+def test_a_mission_counts_from_when_it_arrived():
+    """Counters restart with a mission from the counts at the moment its message was stored: what
+    came while it waited in the queue is the new mission's, what came before is not."""
+    box, _ = inbox()
+    box.on_bid("aicbba/s/bid/zz", b"\x81before")
+    box.on_event("mission")("aicbba/s/mission", b"\x81new")
+    box.on_bid("aicbba/s/bid/zz", b"\x81while-queued")
+    ((_, _, _, base),) = box.take_events()
+    box.set_mission(frozenset({"a0", "a1"}), 1000, base)
+    assert box.counters()["invalid_bid/zz"] == 1
 
 
 def test_token_changes_keep_a_vanish_between_two_ticks():
@@ -121,7 +161,7 @@ def test_take_bids_is_bounded_and_rearms():
     box, _ = inbox()
     box.set_mission(frozenset(f"a{i}" for i in range(10)), 1000)
     for i in range(1, 10):
-        box.on_bid(f"aicbba/s/bid/a{i}", b"b")
+        box.on_bid(f"aicbba/s/bid/a{i}", b"\x80")
     box.wait(0)
     assert [a for a, _ in box.take_bids(4)] == ["a1", "a2", "a3", "a4"]
     assert box.ready.is_set()
