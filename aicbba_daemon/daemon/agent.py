@@ -238,7 +238,10 @@ class AgentDaemon:
         if gap > dead_s / 2:  # we were stalled, not the others: give them a fresh grace
             run.members.grace(now)
         if now - run.last_bid_at > dead_s:  # silent longer than the others' heartbeat timeout
-            self._stalled(run, now, now - run.last_bid_at)
+            log.warning("stalled for %.1f s (heartbeat timeout %.1f s): claims dropped, bidding afresh",
+                        now - run.last_bid_at, dead_s)
+            self.loop_counters["stalls"] += 1
+            run.stalled(now)
         run.members.beat(run.index, now)
         departed, joined = run.members.sweep(now)
         for k in departed:
@@ -255,19 +258,6 @@ class AgentDaemon:
         if joined and run.state.steps:
             run.next_bid = now  # greet newcomers with our state at once
             run.last_change = now
-
-    def _stalled(self, run: MissionRun, now: float, gap: float) -> None:
-        """We sent no bid (heartbeat) for ``gap`` s: the others have released us. Drop our claims, forget
-        what was in flight, and re-bid from the view refreshed for one period (its bids first)."""
-        self.loop_counters["stalls"] += 1
-        run.state = run.engine.release_own(run.state)
-        run.heap.clear()
-        run.heap_bytes = 0
-        run.last_delivered.clear()
-        run.dirty, run.last_change = True, now
-        run.hold_until = run.last_bid_at = now + run.mission.period_ms / 1000.0  # one stall, counted once
-        log.warning("stalled for %.1f s (heartbeat timeout %.1f s): claims dropped, bidding afresh", gap,
-                    run.mission.dead_ms / 1000.0)
 
     def _broadcast(self, run: MissionRun, now: float) -> None:
         data = encode_bid(run.engine.message(run.state), run.mission.mission_id)

@@ -80,6 +80,17 @@ class MissionRun:
         else:
             self.injector.config = replace(self.injector.config, **{_FAULT_FIELDS[k]: v for k, v in ev.net})
 
+    def stalled(self, now: float) -> None:
+        """This agent sent no heartbeat for longer than the others' timeout: they have released it.
+        Drop its claims, forget what was in flight, and re-bid after one period, from the view
+        its bids have refreshed meanwhile (the silence is measured afresh from then)."""
+        self.state = self.engine.release_own(self.state)
+        self.heap.clear()
+        self.heap_bytes = 0
+        self.last_delivered.clear()
+        self.dirty, self.last_change = True, now
+        self.hold_until = self.last_bid_at = now + self.mission.period_ms / 1000.0
+
     def hears(self, k: int) -> bool:
         """Whether agent k is on this side of the current partition."""
         return self.group is None or k in self.group
