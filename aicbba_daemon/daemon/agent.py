@@ -102,6 +102,7 @@ class AgentDaemon:
             self._base = base  # a mission taken now counts from when it arrived
             self.dispatch(kind, key, payload)
         self._base = None
+        self.inbox.read()
         for aid, alive in self.inbox.take_tokens():
             self._on_token(aid, alive)
         for aid, payload in self.inbox.take_bids(MAX_BIDS_PER_TICK):

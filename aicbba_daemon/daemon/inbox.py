@@ -7,8 +7,8 @@ bounded whatever arrives:
   bid carries everything an older one did); a payload larger than any valid bid of the mission
   is refused (``oversize``) and a per-sender token bucket caps the rate (``rate_limited_bid``),
   both before anything is stored or decoded; bids on keys of agents outside the mission are
-  counted (``stale_mission`` for agents of the previous mission, else ``invalid_bid``), not
-  stored;
+  counted (``early`` while a mission waits in the queue, ``stale_mission`` for agents of the
+  previous mission, else ``invalid_bid``), not stored;
 * missions and assignments: a queue of :data:`MAX_EVENTS` each (the oldest is dropped,
   ``overflow``; a payload already queued is not queued again);
 * liveliness changes: per agent id the last two states (a vanish and reappear between two ticks
@@ -80,6 +80,7 @@ class Inbox:
         self.lock = threading.Lock()
         self.ready = threading.Event()
         self.senders: frozenset[str] = frozenset()
+        self.reading = False  # missions were taken and are being read (see :meth:`read`)
         self.previous: frozenset[str] = frozenset()
         self.bid_cap = MAX_MESSAGE_BYTES
         self.bids: dict[str, bytes] = {}
@@ -135,7 +136,10 @@ class Inbox:
         now = self.clock()
         with self.lock:
             if aid not in self.senders:
-                self._count("stale_mission" if aid in self.previous else "invalid_bid", aid)
+                if self.events["mission"] or self.reading:  # likely a bid of a mission not read yet
+                    self.counts["early"] += 1
+                else:
+                    self._count("stale_mission" if aid in self.previous else "invalid_bid", aid)
                 return
             if size < 0 or size > self.bid_cap:
                 self._count("oversize", aid)
@@ -207,6 +211,7 @@ class Inbox:
                 queue = self.events[kind]
                 while queue and len(out) < limit:
                     out.append((kind, *queue.popleft()))
+            self.reading = any(kind == "mission" for kind, *_ in out)
             more = any(self.events.values())
         if more:
             self.ready.set()
@@ -217,6 +222,11 @@ class Inbox:
         with self.lock:
             items, self.tokens = self.tokens, {}
         return [(aid, alive) for aid, seq in items.items() for alive in seq]
+
+    def read(self) -> None:
+        """The missions taken by :meth:`take_events` have been read (accepted or refused)."""
+        with self.lock:
+            self.reading = False
 
     def take_bids(self, limit: int) -> list[tuple[str, bytes]]:
         """At most ``limit`` stored bids ``(agent id, payload)``, the longest-waiting senders first."""

@@ -135,14 +135,22 @@ def test_missions_have_their_own_queue_and_repeats_queue_once():
 
 def test_a_mission_counts_from_when_it_arrived():
     """Counters restart with a mission from the counts at the moment its message was stored: what
-    came while it waited in the queue is the new mission's, what came before is not."""
+    came while it waited in the queue is the new mission's, what came before is not; bids of the
+    new mission's agents that come before it is read are ``early``, not invalid."""
     box, _ = inbox()
-    box.on_bid("aicbba/s/bid/zz", b"\x81before")
-    box.on_event("mission")("aicbba/s/mission", b"\x81new")
-    box.on_bid("aicbba/s/bid/zz", b"\x81while-queued")
+    noise = box.on_event("mission")
+    noise("aicbba/s/mission", b"\x00before")
+    noise("aicbba/s/mission", b"\x81new")
+    noise("aicbba/s/mission", b"\x00while-queued")
+    box.on_bid("aicbba/s/bid/a3", b"\x81early")  # an agent of the new mission, quicker than us
     ((_, _, _, base),) = box.take_events()
-    box.set_mission(frozenset({"a0", "a1"}), 1000, base)
-    assert box.counters()["invalid_bid/zz"] == 1
+    box.on_bid("aicbba/s/bid/a3", b"\x81while-read")  # taken, not yet read: early too
+    box.set_mission(frozenset({"a0", "a1", "a3"}), 1000, base)
+    box.read()
+    c = box.counters()
+    assert c["invalid_mission/mission"] == 1 and c["early"] == 2 and c["invalid"] == 1
+    box.on_bid("aicbba/s/bid/a9", b"\x81x")
+    assert box.counters()["invalid_bid/a9"] == 1
 
 
 def test_token_changes_keep_a_vanish_between_two_ticks():
