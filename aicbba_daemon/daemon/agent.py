@@ -113,11 +113,12 @@ class AgentDaemon:
     # ------------------------------------------------------------------ input
     def dispatch(self, kind: str, key: str, payload: bytes) -> None:
         """Handle one message of ``kind`` (bid, mission, assignment); a bad one is counted per kind
-        and key and dropped, a late one of an earlier mission counted as ``stale_mission``."""
+        and key and dropped; a well-formed one of another mission is ``stale_mission`` (one of the
+        recent ones) or ``foreign_mission`` (one not read yet, or a stranger's)."""
         try:
             getattr(self, f"_on_{kind}")(key, payload)
         except MissionMismatch as exc:
-            self.inbox.count("stale_mission" if exc.got in self.mission_ids else f"invalid_{kind}", key)
+            self.inbox.count("stale_mission" if exc.got in self.mission_ids else "foreign_mission", key)
         except Exception as exc:  # never let a message crash the daemon: count it and drop it
             self.inbox.count("forged_sender" if isinstance(exc, ForgedSender) else f"invalid_{kind}", key)
             quiet = kind != "mission" and isinstance(exc, (WireError, ValueError))

@@ -166,10 +166,11 @@ def test_fuzzed_payloads_through_dispatch_change_no_state(settled, kind, how, da
             return
     except WireError:
         pass
-    before, invalid = snapshot(d), d.counters["invalid"]
+    refused = ("invalid", "stale_mission", "foreign_mission")
+    before, counted = snapshot(d), sum(d.counters[k] for k in refused)
     d.dispatch(kind, key, payload)
     assert snapshot(d) == before
-    assert d.counters["invalid"] + d.counters["stale_mission"] >= invalid + (kind != "mission")
+    assert sum(d.counters[k] for k in refused) >= counted + (kind != "mission")
 
 
 def test_stranger_mission_out_of_bounds_is_refused_and_counted():
