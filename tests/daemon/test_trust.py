@@ -165,8 +165,8 @@ def test_forged_status_never_gives_exit_0_with_conflicts():
 
 
 def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
-    """Persistent daemons (``--no-spawn``): SIGSTOP a1 at 0.3 s, SIGCONT at 4.5 s, after the swarm
-    published an assignment without it (silent, exit 3 pending). The orchestrator lingers and
+    """Persistent daemons (``--no-spawn``): SIGSTOP a1 once it holds tasks, SIGCONT 4.2 s later,
+    after the swarm published an assignment without it (silent, exit 3 pending). The orchestrator lingers and
     publishes revision 1 once a1 is back; the last published assignment (read off the wire)
     equals the agents' agreed state afterwards (their own statuses, read off the wire)."""
     scn = generate("uniform", 5, 15, seed=6)
@@ -180,7 +180,11 @@ def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
     a1 = procs[1]
 
     def hang_resume() -> None:
-        time.sleep(0.3)
+        # stop a1 as soon as it reported claims of this mission: before anyone can have settled
+        # (a settlement needs settle_ms of quiet), so the first result is published without it
+        deadline = time.monotonic() + 20
+        while not listener.statuses.get("a1", {}).get("path") and time.monotonic() < deadline:
+            time.sleep(0.001)
         a1.send_signal(signal.SIGSTOP)
         time.sleep(4.2)
         a1.send_signal(signal.SIGCONT)
