@@ -29,8 +29,14 @@ from aicbba_daemon.core.model import Problem, scenario_from_dict
 from aicbba_daemon.sim.simulator import SimConfig, simulate
 
 #: (kind, agents, tasks, seeds)
-SIZES = [("uniform", 10, 50, 20), ("uniform", 10, 100, 20), ("loose", 10, 100, 20), ("open3-8", 10, 100, 20),
-         ("uniform", 100, 1000, 3), ("open3-8", 100, 1000, 3)]
+SIZES = [
+    ("uniform", 10, 50, 20),
+    ("uniform", 10, 100, 20),
+    ("loose", 10, 100, 20),
+    ("open3-8", 10, 100, 20),
+    ("uniform", 100, 1000, 3),
+    ("open3-8", 100, 1000, 3),
+]
 TARGETS_MS = {(10, 50): 20, (10, 100): 60, (100, 1000): 3_000}
 
 
@@ -59,10 +65,20 @@ def time_cbba(kind: str, n: int, m: int, seeds: int, repeat: int = 3, heuristic:
         wall.append(min(r[0] for r in runs) * 1000)
         cpu.append(min(r[1] for r in runs) * 1000)
         rounds.append(out.rounds)
-    return {"kind": kind, "agents": n, "tasks": m, "runs": seeds, "repeat": repeat,
-            "median_ms": statistics.median(wall), "min_ms": min(wall), "max_ms": max(wall),
-            "median_cpu_ms": statistics.median(cpu), "min_cpu_ms": min(cpu),
-            "median_rounds": statistics.median(rounds), "target_ms": TARGETS_MS.get((n, m))}
+    return {
+        "kind": kind,
+        "agents": n,
+        "tasks": m,
+        "runs": seeds,
+        "repeat": repeat,
+        "median_ms": statistics.median(wall),
+        "min_ms": min(wall),
+        "max_ms": max(wall),
+        "median_cpu_ms": statistics.median(cpu),
+        "min_cpu_ms": min(cpu),
+        "median_rounds": statistics.median(rounds),
+        "target_ms": TARGETS_MS.get((n, m)),
+    }
 
 
 def optimality(seeds: int = 50, algorithms=("cbba", "icba", "prim", "greedy")) -> dict:
@@ -91,16 +107,20 @@ def main() -> None:
     args = ap.parse_args()
     sizes = [(k, n, m, 5) for k, n, m, _ in SIZES if n <= 10] if args.quick else SIZES
     sizes = [s for s in sizes if not args.only or s[0] in args.only.split(",")]
-    report = {"cbba_timing": [time_cbba(k, n, m, r, args.repeat) for k, n, m, r in sizes],
-              "optimality_3x9": {} if args.no_optimality else optimality(10 if args.quick else 50)}
+    report = {
+        "cbba_timing": [time_cbba(k, n, m, r, args.repeat) for k, n, m, r in sizes],
+        "optimality_3x9": {} if args.no_optimality else optimality(10 if args.quick else 50),
+    }
     if args.json:
         print(json.dumps(report, indent=2))
         return
     for row in report["cbba_timing"]:
-        print(f"CBBA {row['kind']:<8} {row['agents']:>3} x {row['tasks']:<4}: median {row['median_ms']:8.1f} ms "
-              f"(min {row['min_ms']:.1f}, max {row['max_ms']:.1f}; CPU median {row['median_cpu_ms']:.1f}, "
-              f"min {row['min_cpu_ms']:.1f}; {row['runs']} seeds, best of {row['repeat']}, "
-              f"{row['median_rounds']} rounds; target <= {row['target_ms']} ms)")
+        print(
+            f"CBBA {row['kind']:<8} {row['agents']:>3} x {row['tasks']:<4}: median {row['median_ms']:8.1f} ms "
+            f"(min {row['min_ms']:.1f}, max {row['max_ms']:.1f}; CPU median {row['median_cpu_ms']:.1f}, "
+            f"min {row['min_cpu_ms']:.1f}; {row['runs']} seeds, best of {row['repeat']}, "
+            f"{row['median_rounds']} rounds; target <= {row['target_ms']} ms)"
+        )
     print("optimality (score / exact) over 3 x 9 scenarios, mean (min):")
     for family, algs in report["optimality_3x9"].items():
         cells = "  ".join(f"{a} {v['mean']:.3f} ({v['min']:.3f})" for a, v in algs.items())

@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -54,18 +54,22 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         scn = generate(family, 10, 60, seed=0)
         _ = scn.problem
         graph = mission_graph(scn)
-        for label, fn in (("rollouts", lambda: rollout_scores(scn)),
-                          ("graph_without_rollouts", lambda: mission_graph(scn, rollouts=False)),
-                          ("graph", lambda: mission_graph(scn)),
-                          ("forward", lambda: predict_graph(w, graph)), ("select", lambda: select_heuristic(scn, w))):
+        for label, fn in (
+            ("rollouts", lambda: rollout_scores(scn)),
+            ("graph_without_rollouts", lambda: mission_graph(scn, rollouts=False)),
+            ("graph", lambda: mission_graph(scn)),
+            ("forward", lambda: predict_graph(w, graph)),
+            ("select", lambda: select_heuristic(scn, w)),
+        ):
             t = _time(fn, args.runs)
             figures[f"{family}.{label}.min_ms"] = float(t.min())
             figures[f"{family}.{label}.median_ms"] = float(np.median(t))
             figures[f"{family}.{label}.p95_ms"] = float(np.percentile(t, 95))
     worst = max(v for k, v in figures.items() if k.endswith("select.median_ms"))
     figures["worst_family_select_median_ms"] = worst
-    no_rollouts = max(figures[f"{f}.graph_without_rollouts.median_ms"] + figures[f"{f}.forward.median_ms"]
-                      for f in FAMILIES)
+    no_rollouts = max(
+        figures[f"{f}.graph_without_rollouts.median_ms"] + figures[f"{f}.forward.median_ms"] for f in FAMILIES
+    )
     figures["worst_family_graph_without_rollouts_plus_forward_median_ms"] = no_rollouts
     if args.sizes:
         figures.update(rollouts_versus_solve())
@@ -74,10 +78,12 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     else:
         for k, v in figures.items():
             print(f"{k:50s} {v:8.4f}")
-        print(f"10 agents x 60 tasks, select_heuristic median (worst family): {worst:.3f} ms "
-              f"({'within' if worst <= 3.0 else 'OVER'} the 3 ms target); the GCN alone (graph "
-              f"without the SGA rollouts + forward) {no_rollouts:.3f} ms "
-              f"({'within' if no_rollouts <= 1.0 else 'OVER'} the 1 ms target)")
+        print(
+            f"10 agents x 60 tasks, select_heuristic median (worst family): {worst:.3f} ms "
+            f"({'within' if worst <= 3.0 else 'OVER'} the 3 ms target); the GCN alone (graph "
+            f"without the SGA rollouts + forward) {no_rollouts:.3f} ms "
+            f"({'within' if no_rollouts <= 1.0 else 'OVER'} the 1 ms target)"
+        )
     assert "torch" not in sys.modules
     return figures
 

@@ -23,21 +23,31 @@ ROOT = Path(__file__).resolve().parents[1]
 COMMANDS = {
     "aicbba --help": ["--help"],
     "aicbba solve (bundled 4x12)": ["solve"],
-    "aicbba scenario validate (bundled)": ["scenario", "validate", str(ROOT / "aicbba_daemon" / "data" / "default.json")],
+    "aicbba scenario validate (bundled)": [
+        "scenario",
+        "validate",
+        str(ROOT / "aicbba_daemon" / "data" / "default.json"),
+    ],
 }
 
 
 def wall(args: list[str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "cli.main", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL, check=False)
+    subprocess.run(
+        [sys.executable, "-m", "cli.main", *args],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        check=False,
+    )
     return time.perf_counter() - t0
 
 
 def heaviest_imports(top: int = 8) -> list[tuple[str, int]]:
     """The top-level imports under ``cli.main`` with the largest cumulative import time (us)."""
-    out = subprocess.run([sys.executable, "-X", "importtime", "-c", "import cli.main"], cwd=ROOT,
-                         capture_output=True, text=True).stderr
+    out = subprocess.run(
+        [sys.executable, "-X", "importtime", "-c", "import cli.main"], cwd=ROOT, capture_output=True, text=True
+    ).stderr
     rows = []
     for line in out.splitlines():
         if not line.startswith("import time:") or "|" not in line:

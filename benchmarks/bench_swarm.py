@@ -37,7 +37,7 @@ from aicbba_daemon.daemon.orchestrator import Swarm, wait_alive  # noqa: E402
 def peak_rss_mb(swarm: Swarm) -> float:
     """The largest VmHWM (peak resident set) among the swarm's live agent processes, in MB."""
     peak = 0.0
-    for proc in (swarm.procs.procs.values() if swarm.procs else ()):
+    for proc in swarm.procs.procs.values() if swarm.procs else ():
         try:
             with open(f"/proc/{proc.pid}/status") as f:
                 for line in f:
@@ -66,10 +66,20 @@ def case(n: int, m: int, runs: int, **fault) -> dict:
             detect.append(mm["time_to_detect_s"])
             rounds.append(mm["rounds"])
             msgs.append(mm["messages_sent"])
-    return {"agents": n, "tasks": m, "runs": runs, "failed": failed, "startup_s": round(startup, 3),
-            "median_converge_s": _median(conv), "max_converge_s": max(conv, default=None),
-            "median_detect_s": _median(detect), "median_rounds": _median(rounds),
-            "median_messages": _median(msgs), "peak_rss_mb": round(rss, 1), **fault}
+    return {
+        "agents": n,
+        "tasks": m,
+        "runs": runs,
+        "failed": failed,
+        "startup_s": round(startup, 3),
+        "median_converge_s": _median(conv),
+        "max_converge_s": max(conv, default=None),
+        "median_detect_s": _median(detect),
+        "median_rounds": _median(rounds),
+        "median_messages": _median(msgs),
+        "peak_rss_mb": round(rss, 1),
+        **fault,
+    }
 
 
 def kill_case(runs: int) -> dict:
@@ -87,8 +97,15 @@ def kill_case(runs: int) -> dict:
                 failed += 1
             swarm.procs.spawn("a3")
             wait_alive(swarm.monitor, set(swarm.agent_ids), 60, swarm.procs)
-    return {"agents": 10, "tasks": 50, "runs": runs, "failed": failed, "median_reconverge_s": _median(recon),
-            "max_reconverge_s": max(recon, default=None), "median_redetect_s": _median(redetect)}
+    return {
+        "agents": 10,
+        "tasks": 50,
+        "runs": runs,
+        "failed": failed,
+        "median_reconverge_s": _median(recon),
+        "max_reconverge_s": max(recon, default=None),
+        "median_redetect_s": _median(redetect),
+    }
 
 
 def _median(xs: list) -> float | None:

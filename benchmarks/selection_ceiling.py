@@ -55,8 +55,11 @@ def _one(job: tuple[dict[str, Any], int, float]) -> dict[str, Any]:
         wins.append(best)
         picked.append(bool(best[HEURISTICS.index(choice)]))
     w = np.array(wins)
-    return {"p": w.mean(axis=0).tolist(), "base_stays": float(w[:, int(np.argmax(base))].mean()),
-            "selector": float(np.mean(picked))}
+    return {
+        "p": w.mean(axis=0).tolist(),
+        "base_stays": float(w[:, int(np.argmax(base))].mean()),
+        "selector": float(np.mean(picked)),
+    }
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -71,11 +74,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     jobs = [(s, args.copies, args.jitter) for s in specs(args.count, args.seed)]
     rows = list(imap(_one, jobs, args.workers or None, chunksize=1))
     p = np.array([r["p"] for r in rows])
-    out = {"count": args.count, "copies": args.copies, "jitter": args.jitter, "seed": args.seed,
-           "ceiling": float(p.max(axis=1).mean()),
-           "base_winner_stays": float(np.mean([r["base_stays"] for r in rows])),
-           "shipped_selector": float(np.mean([r["selector"] for r in rows])),
-           "win_rate": {h: float(p[:, k].mean()) for k, h in enumerate(HEURISTICS)}}
+    out = {
+        "count": args.count,
+        "copies": args.copies,
+        "jitter": args.jitter,
+        "seed": args.seed,
+        "ceiling": float(p.max(axis=1).mean()),
+        "base_winner_stays": float(np.mean([r["base_stays"] for r in rows])),
+        "shipped_selector": float(np.mean([r["selector"] for r in rows])),
+        "win_rate": {h: float(p[:, k].mean()) for k, h in enumerate(HEURISTICS)},
+    }
     if args.json:
         print(json.dumps(out, indent=2))
     else:

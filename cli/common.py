@@ -123,8 +123,10 @@ def result_table(scn: Scenario, result: dict[str, Any]) -> Table:
     heuristic = f" ({result['heuristic']})" if result.get("heuristic") else ""
     title = f"{result['scenario']}: {result['algorithm']}{heuristic}"
     table = Table(title=title)
-    for col, just in (("agent", "left"), ("tasks (in order)", "left"), ("distance", "right"), ("score", "right")):
-        table.add_column(col, justify=just)
+    for col in ("agent", "tasks (in order)"):
+        table.add_column(col, justify="left")
+    for col in ("distance", "score"):
+        table.add_column(col, justify="right")
     paths = paths_from_assignment(scn, result["assignment"])
     for i, (aid, path) in enumerate(zip(scn.agent_ids, paths)):
         tasks = " → ".join(scn.task_ids[j] for j in path) or "—"
@@ -148,9 +150,13 @@ def phrase_lines(parts: list[str], width: int | None = None, sep: str = " · ") 
 def summary_line(scn: Scenario, result: dict[str, Any]) -> str:
     """One line of headline figures under the table."""
     m = result.get("metrics", {})
-    parts = [f"score {result['score']:.2f}", f"tasks {result['tasks_assigned']}/{scn.n_tasks}",
-             f"avg distance {result['average_distance']:.1f}", f"converged {'yes' if result['converged'] else 'NO'}",
-             f"conflicts {result['conflicts']}"]
+    parts = [
+        f"score {result['score']:.2f}",
+        f"tasks {result['tasks_assigned']}/{scn.n_tasks}",
+        f"avg distance {result['average_distance']:.1f}",
+        f"converged {'yes' if result['converged'] else 'NO'}",
+        f"conflicts {result['conflicts']}",
+    ]
     if "rounds" in m:
         parts += [f"rounds {m['rounds']}", f"messages {m['messages_sent']}", f"bytes {m['bytes_sent']}"]
     if "wall_s" in m:

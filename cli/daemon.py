@@ -13,26 +13,37 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any
 
 import typer
 
 from .common import die, err, load_or_die, out, result_table, summary_line, to_json, write_atomic
 
-Mode = Annotated[Optional[str], typer.Option("--mode", "-m", help="Zenoh mode: client, peer or router.")]
-Connect = Annotated[Optional[list[str]], typer.Option("--connect", "-e", help="Endpoint to connect to (repeatable).")]
-Listen = Annotated[Optional[list[str]], typer.Option("--listen", "-l", help="Endpoint to listen on (repeatable).")]
-ZConfig = Annotated[Optional[Path], typer.Option("--config", "-c", help="Zenoh JSON5 config file.")]
+Mode = Annotated[str | None, typer.Option("--mode", "-m", help="Zenoh mode: client, peer or router.")]
+Connect = Annotated[list[str] | None, typer.Option("--connect", "-e", help="Endpoint to connect to (repeatable).")]
+Listen = Annotated[list[str] | None, typer.Option("--listen", "-l", help="Endpoint to listen on (repeatable).")]
+ZConfig = Annotated[Path | None, typer.Option("--config", "-c", help="Zenoh JSON5 config file.")]
 NoScout = Annotated[bool, typer.Option("--no-multicast-scouting", help="Disable zenoh's multicast scouting.")]
-Cfg = Annotated[Optional[list[str]], typer.Option("--cfg", help="Zenoh config KEY:VALUE (JSON5 value), repeatable.")]
+Cfg = Annotated[list[str] | None, typer.Option("--cfg", help="Zenoh config KEY:VALUE (JSON5 value), repeatable.")]
 Verbose = Annotated[bool, typer.Option("--verbose", "-v", help="Log to stderr.")]
 
 
-def _zenoh_flags(mode: str | None, connect: list[str] | None, listen: list[str] | None, config: Path | None,
-                 no_scout: bool, cfg: list[str] | None) -> dict[str, Any]:
-    return {"mode": mode, "connect": tuple(connect or ()), "listen": tuple(listen or ()),
-            "config": str(config) if config else None, "no_multicast_scouting": no_scout or None,
-            "cfg": tuple(cfg or ())}
+def _zenoh_flags(
+    mode: str | None,
+    connect: list[str] | None,
+    listen: list[str] | None,
+    config: Path | None,
+    no_scout: bool,
+    cfg: list[str] | None,
+) -> dict[str, Any]:
+    return {
+        "mode": mode,
+        "connect": tuple(connect or ()),
+        "listen": tuple(listen or ()),
+        "config": str(config) if config else None,
+        "no_multicast_scouting": no_scout or None,
+        "cfg": tuple(cfg or ()),
+    }
 
 
 def _stop_on_signals() -> threading.Event:
@@ -44,21 +55,28 @@ def _stop_on_signals() -> threading.Event:
 
 
 def _logging(verbose: bool) -> None:
-    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, stream=sys.stderr,
-                        format="%(asctime)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING,
+        stream=sys.stderr,
+        format="%(asctime)s %(name)s: %(message)s",
+    )
 
 
 def agent_command(
-    id: Annotated[Optional[str], typer.Option("--id", help="This agent's id in the scenario (e.g. a0).")] = None,
-    swarm: Annotated[Optional[str], typer.Option(help="Swarm name: the key prefix aicbba/NAME/.")] = None,
-    mode: Mode = None, connect: Connect = None, listen: Listen = None, config: ZConfig = None,
-    no_multicast_scouting: NoScout = False, cfg: Cfg = None,
-    settings: Annotated[Optional[Path], typer.Option(help="Agent TOML settings file (flags override it).")] = None,
-    drop: Annotated[Optional[float], typer.Option(help="Override: drop probability of received bids.")] = None,
-    latency_ms: Annotated[Optional[float], typer.Option(help="Override: added latency (ms).")] = None,
-    jitter_ms: Annotated[Optional[float], typer.Option(help="Override: latency jitter (ms).")] = None,
-    duplicate: Annotated[Optional[float], typer.Option(help="Override: duplicate probability.")] = None,
-    seed: Annotated[Optional[int], typer.Option(help="Override: seed of this receiver's fault injection.")] = None,
+    id: Annotated[str | None, typer.Option("--id", help="This agent's id in the scenario (e.g. a0).")] = None,
+    swarm: Annotated[str | None, typer.Option(help="Swarm name: the key prefix aicbba/NAME/.")] = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+    config: ZConfig = None,
+    no_multicast_scouting: NoScout = False,
+    cfg: Cfg = None,
+    settings: Annotated[Path | None, typer.Option(help="Agent TOML settings file (flags override it).")] = None,
+    drop: Annotated[float | None, typer.Option(help="Override: drop probability of received bids.")] = None,
+    latency_ms: Annotated[float | None, typer.Option(help="Override: added latency (ms).")] = None,
+    jitter_ms: Annotated[float | None, typer.Option(help="Override: latency jitter (ms).")] = None,
+    duplicate: Annotated[float | None, typer.Option(help="Override: duplicate probability.")] = None,
+    seed: Annotated[int | None, typer.Option(help="Override: seed of this receiver's fault injection.")] = None,
     once: Annotated[bool, typer.Option("--once", help="Exit after the first final assignment.")] = False,
     verbose: Verbose = False,
 ) -> None:
@@ -69,23 +87,39 @@ def agent_command(
     try:
         file_settings = load_agent_settings(settings) if settings else {}
         faults = {"drop": drop, "latency_ms": latency_ms, "jitter_ms": jitter_ms, "duplicate": duplicate, "seed": seed}
-        conf = merge_agent_config(file_settings, {"id": id, "swarm": swarm, "once": once or None,
-                                                  "verbose": verbose or None, "faults": faults,
-                                                  "zenoh": _zenoh_flags(mode, connect, listen, config,
-                                                                        no_multicast_scouting, cfg)})
+        conf = merge_agent_config(
+            file_settings,
+            {
+                "id": id,
+                "swarm": swarm,
+                "once": once or None,
+                "verbose": verbose or None,
+                "faults": faults,
+                "zenoh": _zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg),
+            },
+        )
     except ValueError as exc:
         from .swarm_checks import agent_flag_error
 
-        die(agent_flag_error(exc, {"drop": drop, "latency_ms": latency_ms, "jitter_ms": jitter_ms,
-                                   "duplicate": duplicate, "seed": seed}))
+        die(
+            agent_flag_error(
+                exc,
+                {"drop": drop, "latency_ms": latency_ms, "jitter_ms": jitter_ms, "duplicate": duplicate, "seed": seed},
+            )
+        )
     code = run_agent(conf)
     if code:
         raise typer.Exit(code)
 
 
 def router_command(
-    mode: Mode = None, connect: Connect = None, listen: Listen = None, config: ZConfig = None,
-    no_multicast_scouting: NoScout = False, cfg: Cfg = None, verbose: Verbose = False,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+    config: ZConfig = None,
+    no_multicast_scouting: NoScout = False,
+    cfg: Cfg = None,
+    verbose: Verbose = False,
 ) -> None:
     """Run a Zenoh router (a Python session in router mode; default listen tcp/0.0.0.0:7447)."""
     from aicbba_daemon.daemon.router import serve_router
@@ -95,8 +129,13 @@ def router_command(
 
     check_router_mode(mode)
     try:
-        opts = ZenohOptions(**{k: v for k, v in _zenoh_flags(mode, connect, listen, config, no_multicast_scouting,
-                                                             cfg).items() if v is not None})
+        opts = ZenohOptions(
+            **{
+                k: v
+                for k, v in _zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg).items()
+                if v is not None
+            }
+        )
     except ValueError as exc:
         die(str(exc))
     _logging(True)
@@ -113,9 +152,9 @@ swarm_app = typer.Typer(help="Swarms of agent processes over Zenoh.", no_args_is
 
 @swarm_app.command("run")
 def swarm_run(
-    file: Annotated[Optional[Path], typer.Argument(help="Scenario JSON (default: the bundled one).")] = None,
-    agents: Annotated[Optional[int], typer.Option(help="Without FILE: generate a uniform scenario with N agents.")] = None,
-    tasks: Annotated[Optional[int], typer.Option(help="Without FILE: ... and M tasks.")] = None,
+    file: Annotated[Path | None, typer.Argument(help="Scenario JSON (default: the bundled one).")] = None,
+    agents: Annotated[int | None, typer.Option(help="Without FILE: generate a uniform scenario with N agents.")] = None,
+    tasks: Annotated[int | None, typer.Option(help="Without FILE: ... and M tasks.")] = None,
     algorithm: Annotated[str, typer.Option("--algorithm", "-a", help="cbba or ai-cbba.")] = "cbba",
     heuristic: Annotated[str, typer.Option("--heuristic", "-H", help="H1..H4 or auto (= ai-cbba).")] = "H1",
     drop: Annotated[float, typer.Option(help="Drop probability of each bid on each link, in [0, 1).")] = 0.0,
@@ -126,36 +165,64 @@ def swarm_run(
     seed: Annotated[int, typer.Option(help="Seed of the faults (and of the generated scenario).")] = 0,
     timeout: Annotated[float, typer.Option(help="Seconds from the mission to give up (exit 1).")] = 60.0,
     startup_timeout: Annotated[float, typer.Option(help="Seconds to wait for every agent to be alive.")] = 30.0,
-    kill: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGKILL an agent (repeatable).")] = None,
-    restart: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: start it again.")] = None,
-    hang: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGSTOP an agent (a hung process).")] = None,
-    resume: Annotated[Optional[list[str]], typer.Option(help="ID@SECONDS: SIGCONT it.")] = None,
-    partition: Annotated[Optional[list[str]], typer.Option(
-        help="'a0,a1|a2,a3@SECONDS': split the swarm into groups that cannot hear each other (repeatable).")] = None,
-    heal: Annotated[Optional[list[float]], typer.Option(help="SECONDS: end the partition (repeatable).")] = None,
-    clock_skew: Annotated[Optional[list[str]], typer.Option(
-        help="ID=+MS: shift an agent's wall clock by MS milliseconds (repeatable).")] = None,
-    faults_file: Annotated[Optional[Path], typer.Option(
-        "--faults", help="TOML fault schedule: kills, restarts, hangs, partitions, heals, drop/latency "
-                         "changes and clock skews over time (the flags add to it).")] = None,
-    linger: Annotated[Optional[float], typer.Option(
-        help="Seconds to keep watching silent agents after the result, publishing superseding "
-             "revisions (default: 2 heartbeat timeouts).")] = None,
-    settle_ms: Annotated[Optional[float], typer.Option(help="Quiet period before an agent calls itself settled "
-                                                            "(default: one period).")] = None,
-    period_ms: Annotated[Optional[float], typer.Option(help="Rebroadcast and heartbeat period "
-                                                            "(default: max(100, 4 N) ms).")] = None,
-    swarm: Annotated[Optional[str], typer.Option(help="Swarm name (default: a fresh random one).")] = None,
-    mode: Mode = None, connect: Connect = None, listen: Listen = None, config: ZConfig = None,
-    no_multicast_scouting: NoScout = False, cfg: Cfg = None,
-    no_spawn: Annotated[bool, typer.Option("--no-spawn", help="Do not spawn agents: use daemons already on "
-                                                              "--connect.")] = False,
-    weights: Annotated[Optional[Path], typer.Option("--weights", "-w", help="Selector weights (.npz) for the "
-                                                    "ai-cbba agents this run spawns (sets AICBBA_WEIGHTS).")] = None,
-    max_agents: Annotated[Optional[int], typer.Option(help="Spawn up to N agents (default: what the memory "
-                                                           "available holds, at 60 MB each).")] = None,
+    kill: Annotated[list[str] | None, typer.Option(help="ID@SECONDS: SIGKILL an agent (repeatable).")] = None,
+    restart: Annotated[list[str] | None, typer.Option(help="ID@SECONDS: start it again.")] = None,
+    hang: Annotated[list[str] | None, typer.Option(help="ID@SECONDS: SIGSTOP an agent (a hung process).")] = None,
+    resume: Annotated[list[str] | None, typer.Option(help="ID@SECONDS: SIGCONT it.")] = None,
+    partition: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="'a0,a1|a2,a3@SECONDS': split the swarm into groups that cannot hear each other (repeatable)."
+        ),
+    ] = None,
+    heal: Annotated[list[float] | None, typer.Option(help="SECONDS: end the partition (repeatable).")] = None,
+    clock_skew: Annotated[
+        list[str] | None, typer.Option(help="ID=+MS: shift an agent's wall clock by MS milliseconds (repeatable).")
+    ] = None,
+    faults_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--faults",
+            help="TOML fault schedule: kills, restarts, hangs, partitions, heals, drop/latency "
+            "changes and clock skews over time (the flags add to it).",
+        ),
+    ] = None,
+    linger: Annotated[
+        float | None,
+        typer.Option(
+            help="Seconds to keep watching silent agents after the result, publishing superseding "
+            "revisions (default: 2 heartbeat timeouts)."
+        ),
+    ] = None,
+    settle_ms: Annotated[
+        float | None, typer.Option(help="Quiet period before an agent calls itself settled (default: one period).")
+    ] = None,
+    period_ms: Annotated[
+        float | None, typer.Option(help="Rebroadcast and heartbeat period (default: max(100, 4 N) ms).")
+    ] = None,
+    swarm: Annotated[str | None, typer.Option(help="Swarm name (default: a fresh random one).")] = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+    config: ZConfig = None,
+    no_multicast_scouting: NoScout = False,
+    cfg: Cfg = None,
+    no_spawn: Annotated[
+        bool, typer.Option("--no-spawn", help="Do not spawn agents: use daemons already on --connect.")
+    ] = False,
+    weights: Annotated[
+        Path | None,
+        typer.Option(
+            "--weights",
+            "-w",
+            help="Selector weights (.npz) for the ai-cbba agents this run spawns (sets AICBBA_WEIGHTS).",
+        ),
+    ] = None,
+    max_agents: Annotated[
+        int | None, typer.Option(help="Spawn up to N agents (default: what the memory available holds, at 60 MB each).")
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON.")] = False,
-    out_file: Annotated[Optional[Path], typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
+    out_file: Annotated[Path | None, typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
     verbose: Verbose = False,
 ) -> None:
     """Spawn one process per agent, publish the mission, wait for convergence, print who does what."""
@@ -167,19 +234,39 @@ def swarm_run(
     scn = _scenario(file, agents, tasks, seed)
     try:
         opts = swarm_options(
-            faults_file=faults_file, kill=kill, restart=restart, hang=hang, resume=resume, partition=partition,
-            heal=heal, clock_skew=clock_skew, linger=linger,
+            faults_file=faults_file,
+            kill=kill,
+            restart=restart,
+            hang=hang,
+            resume=resume,
+            partition=partition,
+            heal=heal,
+            clock_skew=clock_skew,
+            linger=linger,
             zenoh=_zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg),
-            algorithm="ai-cbba" if heuristic == "auto" else algorithm, heuristic=heuristic, seed=seed, drop=drop,
-            latency_ms=latency_ms, jitter_ms=jitter_ms, duplicate=duplicate, topology=topology, timeout_s=timeout,
-            startup_timeout_s=startup_timeout, settle_ms=settle_ms, period_ms=period_ms, swarm=swarm,
-            spawn=not no_spawn, verbose=verbose)
+            algorithm="ai-cbba" if heuristic == "auto" else algorithm,
+            heuristic=heuristic,
+            seed=seed,
+            drop=drop,
+            latency_ms=latency_ms,
+            jitter_ms=jitter_ms,
+            duplicate=duplicate,
+            topology=topology,
+            timeout_s=timeout,
+            startup_timeout_s=startup_timeout,
+            settle_ms=settle_ms,
+            period_ms=period_ms,
+            swarm=swarm,
+            spawn=not no_spawn,
+            verbose=verbose,
+        )
     except ValueError as exc:
         die(str(exc))
     from .swarm_checks import check_swarm
 
-    check_swarm(scn, opts, file=file, agents=agents, tasks=tasks, max_agents=max_agents, weights=weights,
-                out_file=out_file)
+    check_swarm(
+        scn, opts, file=file, agents=agents, tasks=tasks, max_agents=max_agents, weights=weights, out_file=out_file
+    )
     _logging(verbose)
     with ProgressView(scn, enabled=not json_out) as view:
         try:
@@ -232,9 +319,15 @@ def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_fil
         err.print(f"{label}: {reasons} (revision {verdict.get('revision', 0)}, exit {code})", soft_wrap=True)
     if code == 1 and not result.get("converged"):
         rows = result["metrics"]["per_agent"]
-        last = ", ".join(f"{a}: " + (f"{r['digest']} {'settled' if r.get('settled') else 'unsettled'}"
-                                     if r.get("reported") else f"no report {r.get('log', '')!r}")
-                         for a, r in rows.items())
+        last = ", ".join(
+            f"{a}: "
+            + (
+                f"{r['digest']} {'settled' if r.get('settled') else 'unsettled'}"
+                if r.get("reported")
+                else f"no report {r.get('log', '')!r}"
+            )
+            for a, r in rows.items()
+        )
         err.print(f"last reports: {last}", soft_wrap=True)
     if code:
         raise typer.Exit(code)
@@ -259,8 +352,9 @@ def table2_command(
 
     make_out_dir(out_dir)
     try:
-        rows = run_table2(runs=runs, tasks=tasks, heuristic=heuristic, seed=seed,
-                          log=lambda m: err.print(m) if not json_out else None)
+        rows = run_table2(
+            runs=runs, tasks=tasks, heuristic=heuristic, seed=seed, log=lambda m: err.print(m) if not json_out else None
+        )
     except (TimeoutError, RuntimeError, ConnectionError) as exc:
         die(str(exc), code=1)
     files = write_outputs(rows, out_dir)

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
 from .common import die, out, to_json
 
-deploy_app = typer.Typer(help="Deployment identities: mutual TLS and access control for a swarm.",
-                         no_args_is_help=True)
+deploy_app = typer.Typer(help="Deployment identities: mutual TLS and access control for a swarm.", no_args_is_help=True)
 
 
 @deploy_app.command("init")
@@ -18,9 +17,13 @@ def init_command(
     agents: Annotated[str, typer.Option(help="Agent ids, comma-separated (a0,a1,...): one identity each.")],
     endpoint: Annotated[str, typer.Option(help="The router's endpoint as clients reach it: tls/HOST:PORT.")],
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="Folder for the CA, identities and configs.")],
-    swarm: Annotated[Optional[str], typer.Option(help="Fix the rules to this swarm name (default: any swarm).")] = None,
-    router_name: Annotated[Optional[list[str]], typer.Option(
-        help="Another router's host name or address for router.pem (a router per robot group; repeatable).")] = None,
+    swarm: Annotated[str | None, typer.Option(help="Fix the rules to this swarm name (default: any swarm).")] = None,
+    router_name: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Another router's host name or address for router.pem (a router per robot group; repeatable)."
+        ),
+    ] = None,
     days: Annotated[int, typer.Option(help="Validity of the identity certificates (days).")] = 365,
     force: Annotated[bool, typer.Option(help="Overwrite files that already exist in --out.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
@@ -30,8 +33,15 @@ def init_command(
     from aicbba_daemon.deploy import init, parse_agents
 
     try:
-        summary = init(parse_agents(agents), endpoint, out_dir, swarm=swarm, days=days, force=force,
-                       router_names=tuple(router_name or ()))
+        summary = init(
+            parse_agents(agents),
+            endpoint,
+            out_dir,
+            swarm=swarm,
+            days=days,
+            force=force,
+            router_names=tuple(router_name or ()),
+        )
     except ValueError as exc:
         known = ("agents", "endpoint", "swarm", "days", "out", "router-name")
         die(f"--{exc}" if str(exc).split(":")[0] in known else str(exc))
@@ -42,9 +52,12 @@ def init_command(
     if json_out:
         typer.echo(to_json(summary))
         return
-    out.print(f"wrote {len(summary['files'])} files to {summary['out']} "
-              f"(identities: {', '.join(summary['identities'])})")
+    out.print(
+        f"wrote {len(summary['files'])} files to {summary['out']} (identities: {', '.join(summary['identities'])})"
+    )
     for role, cmd in summary["commands"].items():
         out.print(f"  {role:<12} {cmd}", soft_wrap=True)
-    out.print(f"keep {summary['out']}/ca.key off the robots; copy each robot only ca.pem and its own ID.* files",
-              soft_wrap=True)
+    out.print(
+        f"keep {summary['out']}/ca.key off the robots; copy each robot only ca.pem and its own ID.* files",
+        soft_wrap=True,
+    )

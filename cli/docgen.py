@@ -76,7 +76,7 @@ def _command(path: str, cmd) -> list[str]:
 
 
 def _walk(prefix: str, group) -> list[tuple[str, object]]:
-    out = []
+    out: list[tuple[str, object]] = []
     for name in sorted(group.commands):
         cmd = group.commands[name]
         path = f"{prefix} {name}".strip()

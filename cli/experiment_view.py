@@ -3,7 +3,8 @@ printed instead of raw JSON when ``--json`` is not given. Each fits in 80 column
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from rich.console import Group
 from rich.table import Table
@@ -18,8 +19,13 @@ def _fig3(m: dict[str, Any]) -> Table:
         t.add_column(col, justify="left" if col == "heuristic" else "right")
     for h in HEURISTICS:
         t.add_row(h, f"{m['pearson'][h]:.4f}", f"{m['r2'][h]:.4f}", str(m["picked"][h]))
-    t.caption = " · ".join([f"selection accuracy {m['selection_accuracy']:.1%}",
-                           f"AI-CBBA / oracle {m['ai_over_oracle']:.4f}", f"best fixed {m['best_fixed']}"])
+    t.caption = " · ".join(
+        [
+            f"selection accuracy {m['selection_accuracy']:.1%}",
+            f"AI-CBBA / oracle {m['ai_over_oracle']:.4f}",
+            f"best fixed {m['best_fixed']}",
+        ]
+    )
     return t
 
 
@@ -51,8 +57,14 @@ def _optimality(m: dict[str, Any]) -> Table:
     for col in ("family", "n", "exact mean", "ai-cbba", "cbba H1", "oracle"):
         t.add_column(col, justify="left" if col == "family" else "right")
     for fam, v in m.items():
-        t.add_row(fam, str(v["n"]), f"{v['exact_mean']:.1f}", f"{v['ai_cbba_ratio']:.4f}",
-                  f"{v['cbba_h1_ratio']:.4f}", f"{v['oracle_ratio']:.4f}")
+        t.add_row(
+            fam,
+            str(v["n"]),
+            f"{v['exact_mean']:.1f}",
+            f"{v['ai_cbba_ratio']:.4f}",
+            f"{v['cbba_h1_ratio']:.4f}",
+            f"{v['oracle_ratio']:.4f}",
+        )
     return t
 
 

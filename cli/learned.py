@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator, NoReturn, Optional
+from typing import Any, NoReturn
 
 import typer
 
@@ -62,8 +63,14 @@ def progress_bar(label: str, total: int, quiet: bool) -> Iterator[Any]:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  console=Console(stderr=True), transient=True) as bar:
+    with Progress(
+        TextColumn(label),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
         task = bar.add_task(label, total=total)
         yield lambda n=1: bar.advance(task, n)
 
@@ -75,9 +82,11 @@ def _emit(payload: dict[str, Any], as_json: bool, text: str) -> None:
 def _fmt_stats(stats: dict[str, Any]) -> str:
     wins = ", ".join(f"{h} {v:.1%}" for h, v in stats["win_rate"].items())
     sole = ", ".join(f"{h} {v:.1%}" for h, v in stats["sole_win_rate"].items())
-    return (f"scenarios: {stats['n']}\nbest (ties count): {wins}\nsole best: {sole}\n"
-            f"all four tied: {stats['all_tied']:.1%}\nbest fixed: {stats['best_fixed']}; oracle gap "
-            f"{stats['oracle_gap']:.2f} ({stats['oracle_gap_rel']:.2%} of the oracle's mean score)")
+    return (
+        f"scenarios: {stats['n']}\nbest (ties count): {wins}\nsole best: {sole}\n"
+        f"all four tied: {stats['all_tied']:.1%}\nbest fixed: {stats['best_fixed']}; oracle gap "
+        f"{stats['oracle_gap']:.2f} ({stats['oracle_gap_rel']:.2%} of the oracle's mean score)"
+    )
 
 
 @dataset_app.command("generate")
@@ -89,8 +98,13 @@ def dataset_generate(
     as_json: bool = typer.Option(False, "--json", help="Print the distribution statistics as JSON."),
 ) -> None:
     """Run CBBA with each heuristic on seeded scenarios; write the real scores to a file."""
-    from aicbba_daemon.learned.dataset import distribution_stats, read_dataset, scores_of
-    from aicbba_daemon.learned.dataset import generate_records, write_dataset
+    from aicbba_daemon.learned.dataset import (
+        distribution_stats,
+        generate_records,
+        read_dataset,
+        scores_of,
+        write_dataset,
+    )
 
     _positive(count, "count")
     _positive(seed, "seed", 0)
@@ -99,8 +113,7 @@ def dataset_generate(
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         with progress_bar("dataset", count, as_json) as advance:
-            write_dataset(out, generate_records(count, seed, workers or None, advance),
-                          {"seed": seed, "count": count})
+            write_dataset(out, generate_records(count, seed, workers or None, advance), {"seed": seed, "count": count})
     except KeyboardInterrupt:
         typer.echo(f"interrupted: {out} not written (no partial file left)", err=True)
         raise typer.Exit(130) from None
@@ -111,7 +124,7 @@ def dataset_generate(
 
 def train_command(
     ctx: typer.Context,
-    data: Optional[Path] = typer.Option(None, "--data", "-d", help="Dataset file (default: generate one)."),
+    data: Path | None = typer.Option(None, "--data", "-d", help="Dataset file (default: generate one)."),
     out: Path = typer.Option(Path("out/gcn.npz"), "--out", "-o", help="Weights file (.npz; .json beside it)."),
     count: int = typer.Option(DEFAULT_COUNT, "--count", "-n", help="Scenarios when generating the dataset."),
     seed: int = typer.Option(DEFAULT_SEED, "--seed", help="Seed of the split, the init and the batches."),
@@ -148,8 +161,13 @@ def train_command(
     cfg = TrainConfig(seed=seed, epochs=epochs, patience=patience)
     from aicbba_daemon.learned.dataset import DESCRIPTION
 
-    meta = {"description": DESCRIPTION, "file": data.name, "seed": header.get("seed"), "count": len(recs),
-            "distribution": distribution_stats(scores_of(recs))}
+    meta = {
+        "description": DESCRIPTION,
+        "file": data.name,
+        "seed": header.get("seed"),
+        "count": len(recs),
+        "distribution": distribution_stats(scores_of(recs)),
+    }
     from aicbba_daemon.learned.features import mission_graphs
 
     with progress_bar("features", len(recs), as_json) as advance:
@@ -164,17 +182,20 @@ def _generate_quiet(data: Path, count: int, quiet: bool) -> None:
 
     data.parent.mkdir(parents=True, exist_ok=True)
     with progress_bar("dataset", count, quiet) as advance:
-        write_dataset(data, generate_records(count, DEFAULT_SEED, None, advance),
-                      {"seed": DEFAULT_SEED, "count": count})
+        write_dataset(
+            data, generate_records(count, DEFAULT_SEED, None, advance), {"seed": DEFAULT_SEED, "count": count}
+        )
 
 
 def _fmt_metrics(m: dict[str, Any]) -> str:
     pear = ", ".join(f"{h} {v:.4f}" for h, v in m["pearson"].items())
-    lines = [f"Pearson (predicted vs real): {pear}",
-             f"selection accuracy (picks a best heuristic): {m['selection_accuracy']:.1%}"
-             + (f"; within 1% of the oracle: {m['within_1pct_of_oracle']:.1%}" if "within_1pct_of_oracle" in m else ""),
-             f"AI-CBBA / oracle mean score: {m['ai_over_oracle']:.4f}",
-             f"AI-CBBA - best fixed ({m['best_fixed']}): {m['ai_minus_best_fixed']:+.3f}"]
+    lines = [
+        f"Pearson (predicted vs real): {pear}",
+        f"selection accuracy (picks a best heuristic): {m['selection_accuracy']:.1%}"
+        + (f"; within 1% of the oracle: {m['within_1pct_of_oracle']:.1%}" if "within_1pct_of_oracle" in m else ""),
+        f"AI-CBBA / oracle mean score: {m['ai_over_oracle']:.4f}",
+        f"AI-CBBA - best fixed ({m['best_fixed']}): {m['ai_minus_best_fixed']:+.3f}",
+    ]
     if "epochs" in m:
         lines.append(f"epochs {m['epochs']}, train {m['train_s']} s, split {m['n_train']}/{m['n_val']}/{m['n_test']}")
     return "\n".join(lines)
@@ -182,7 +203,7 @@ def _fmt_metrics(m: dict[str, Any]) -> str:
 
 @model_app.command("info")
 def model_info(
-    weights: Optional[Path] = typer.Option(None, "--weights", "-w", help="Weights file (default: shipped)."),
+    weights: Path | None = typer.Option(None, "--weights", "-w", help="Weights file (default: shipped)."),
     as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
 ) -> None:
     """What model ships: feature version, architecture, data description, test metrics."""
@@ -195,18 +216,30 @@ def model_info(
     except WeightsError as exc:
         fail("weights", str(exc).split(": ", 1)[-1])
     n_params = sum(int(v.size) for k, v in w.arrays.items() if not k.endswith(("_mean", "_std")))
-    info = {"weights": str(path), "bytes": os.path.getsize(path), "feature_version": FEATURE_VERSION,
-            "architecture": {"conv": list(CONV_SIZES), "pool": "mean", "dense": list(DENSE_SIZES),
-                             "outputs": 4, "output_residual": "sga_H1..sga_H4 (SGA rollout scores)",
-                             "node_features": list(NODE_FEATURES),
-                             "graph_features": list(GRAPH_FEATURES), "parameters": n_params},
-            **w.meta}
+    info = {
+        "weights": str(path),
+        "bytes": os.path.getsize(path),
+        "feature_version": FEATURE_VERSION,
+        "architecture": {
+            "conv": list(CONV_SIZES),
+            "pool": "mean",
+            "dense": list(DENSE_SIZES),
+            "outputs": 4,
+            "output_residual": "sga_H1..sga_H4 (SGA rollout scores)",
+            "node_features": list(NODE_FEATURES),
+            "graph_features": list(GRAPH_FEATURES),
+            "parameters": n_params,
+        },
+        **w.meta,
+    }
     m = w.meta.get("test_metrics")
-    text = (f"weights {path} ({info['bytes']} bytes, {n_params} parameters, feature version {FEATURE_VERSION})\n"
-            f"GCN {CONV_SIZES} -> mean pool (+{len(GRAPH_FEATURES)} graph features) -> dense {DENSE_SIZES} -> 4, "
-            f"added to the SGA rollout scores\n"
-            f"data: {json.dumps({k: v for k, v in w.meta.get('data', {}).items() if k != 'distribution'})}\n"
-            + (_fmt_metrics(m) if m else "no test metrics recorded"))
+    text = (
+        f"weights {path} ({info['bytes']} bytes, {n_params} parameters, feature version {FEATURE_VERSION})\n"
+        f"GCN {CONV_SIZES} -> mean pool (+{len(GRAPH_FEATURES)} graph features) -> dense {DENSE_SIZES} -> 4, "
+        f"added to the SGA rollout scores\n"
+        f"data: {json.dumps({k: v for k, v in w.meta.get('data', {}).items() if k != 'distribution'})}\n"
+        + (_fmt_metrics(m) if m else "no test metrics recorded")
+    )
     _emit(info, as_json, text)
 
 
@@ -231,11 +264,12 @@ def _experiment(name: str, out: Path, as_json: bool, data: dict[str, Any], plot:
 
 
 @experiment_app.command("fig3")
-def fig3(out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and "
-                                                                  "PNG go there."),
-         count: int = typer.Option(200, "--count", "-n", help="Unseen test scenarios."),
-         seed: int = typer.Option(EXPERIMENT_SEED, "--seed", help="Scenario seed (training uses 0)."),
-         as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
+def fig3(
+    out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and PNG go there."),
+    count: int = typer.Option(200, "--count", "-n", help="Unseen test scenarios."),
+    seed: int = typer.Option(EXPERIMENT_SEED, "--seed", help="Scenario seed (training uses 0)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
+) -> None:
     """Real vs predicted score per heuristic (the paper's Figure 3) with scatter and R^2."""
     from aicbba_daemon.learned import experiments as ex
 
@@ -248,11 +282,12 @@ def fig3(out: Path = typer.Option(..., "--out", "-o", help="Output directory (cr
 
 
 @experiment_app.command("fig4")
-def fig4(out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and "
-                                                                  "PNG go there."),
-         count: int = typer.Option(30, "--count", "-n", help="Scenarios in the series."),
-         seed: int = typer.Option(EXPERIMENT_SEED + 1, "--seed", help="Scenario seed."),
-         as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
+def fig4(
+    out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and PNG go there."),
+    count: int = typer.Option(30, "--count", "-n", help="Scenarios in the series."),
+    seed: int = typer.Option(EXPERIMENT_SEED + 1, "--seed", help="Scenario seed."),
+    as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
+) -> None:
     """AI-CBBA vs CBBA with H1 vs the real best score (the paper's Figure 4)."""
     from aicbba_daemon.learned import experiments as ex
 
@@ -265,12 +300,13 @@ def fig4(out: Path = typer.Option(..., "--out", "-o", help="Output directory (cr
 
 
 @experiment_app.command("fig5")
-def fig5(out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and "
-                                                                  "PNG go there."),
-         agents: int = typer.Option(4, "--agents", help="Agents per scenario."),
-         seeds: int = typer.Option(5, "--seeds", help="Scenarios per task count."),
-         max_tasks: int = typer.Option(50, "--max-tasks", help="Largest task count (step 5 from 5)."),
-         as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
+def fig5(
+    out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and PNG go there."),
+    agents: int = typer.Option(4, "--agents", help="Agents per scenario."),
+    seeds: int = typer.Option(5, "--seeds", help="Scenarios per task count."),
+    max_tasks: int = typer.Option(50, "--max-tasks", help="Largest task count (step 5 from 5)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
+) -> None:
     """Average distance vs number of tasks for cbba, icba, prim, ai-cbba (the paper's Figure 5)."""
     from aicbba_daemon.learned import experiments as ex
 
@@ -285,11 +321,12 @@ def fig5(out: Path = typer.Option(..., "--out", "-o", help="Output directory (cr
 
 
 @experiment_app.command("optimality")
-def optimality(out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and "
-                                                                  "PNG go there."),
-               per_family: int = typer.Option(10, "--per-family", help="Small scenarios per family."),
-               seed: int = typer.Option(EXPERIMENT_SEED, "--seed", help="Scenario seed."),
-               as_json: bool = typer.Option(False, "--json", help="Print the results as JSON.")) -> None:
+def optimality(
+    out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and PNG go there."),
+    per_family: int = typer.Option(10, "--per-family", help="Small scenarios per family."),
+    seed: int = typer.Option(EXPERIMENT_SEED, "--seed", help="Scenario seed."),
+    as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
+) -> None:
     """AI-CBBA's mean optimality ratio against ``exact`` on small scenarios, per family."""
     from aicbba_daemon.learned import experiments as ex
 

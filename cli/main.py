@@ -78,7 +78,7 @@ class _OneLineErrors(importlib.abc.MetaPathFinder):
 
 
 if "typer.rich_utils" in sys.modules:  # already loaded (by a test, say): patch it now
-    sys.modules["typer.rich_utils"].rich_format_error = _one_line_error
+    sys.modules["typer.rich_utils"].rich_format_error = _one_line_error  # type: ignore[attr-defined]
 else:
     sys.meta_path.insert(0, _OneLineErrors())
 _option_type = typer.core.TyperOption.display_type_rich
@@ -107,8 +107,9 @@ app = typer.Typer(
 
 @app.callback()
 def _root(
-    version: Annotated[bool, typer.Option("--version", "-V", callback=_version, is_eager=True,
-                                          help="Print the version and exit.")] = False,
+    version: Annotated[
+        bool, typer.Option("--version", "-V", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
 ) -> None:
     """Distributed multi-robot task allocation: CBBA, AI-CBBA and agent daemons over Zenoh."""
 
@@ -119,12 +120,14 @@ app.add_typer(swarm_app, name="swarm")
 app.command("agent")(agent_command)
 app.command("router")(router_command)
 from .deploy import deploy_app  # noqa: E402  (aicbba deploy init: identities and access control)
+
 app.add_typer(deploy_app, name="deploy")
 app.add_typer(dataset_app, name="dataset")
 app.command("train")(train_command)
 app.add_typer(model_app, name="model")
 experiment_app.command("table2")(table2_command)
 from .faults import faults_command  # noqa: E402  (aicbba experiment faults: the fault campaign)
+
 experiment_app.command("faults")(faults_command)
 app.add_typer(experiment_app, name="experiment")
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
-from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.catalog import FAMILIES
+from aicbba_daemon.core.errors import ScenarioError
 
 from .common import check_out_file, die, load_or_die, option_error, out, scenario_error, to_json, write_atomic
 
@@ -23,9 +23,10 @@ def generate_command(
     seed: Annotated[int, typer.Option(help="Seed: the same seed gives the same scenario.")] = 0,
     family: Annotated[str, typer.Option(help=f"One of: {', '.join(FAMILIES)}.")] = "uniform",
     dim: Annotated[int, typer.Option(help="2 or 3 dimensions.")] = 2,
-    name: Annotated[Optional[str], typer.Option(help="Scenario name (default from family, size, seed).")] = None,
-    output: Annotated[Optional[Path], typer.Option("--output", "-o", "--out",
-                                                   help="Write here (default: stdout).")] = None,
+    name: Annotated[str | None, typer.Option(help="Scenario name (default from family, size, seed).")] = None,
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", "--out", help="Write here (default: stdout).")
+    ] = None,
 ) -> None:
     """Write a seeded scenario of a family (uniform, clustered, depot, tight, loose, hetero)."""
     if family not in FAMILIES:
@@ -67,5 +68,16 @@ def validate_command(
     warnings = scenario_warnings(scn)
     for line in warnings:
         typer.echo(f"warning: {line}", err=True)
-    typer.echo(to_json({"file": str(file), "valid": True, "name": scn.name, "agents": scn.n_agents,
-                        "tasks": scn.n_tasks, "dim": scn.dim, "warnings": warnings}))
+    typer.echo(
+        to_json(
+            {
+                "file": str(file),
+                "valid": True,
+                "name": scn.name,
+                "agents": scn.n_agents,
+                "tasks": scn.n_tasks,
+                "dim": scn.dim,
+                "warnings": warnings,
+            }
+        )
+    )

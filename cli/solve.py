@@ -8,7 +8,7 @@ chosen algorithm would not use are refused (exit 2), never silently ignored.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any
 
 import typer
 
@@ -16,15 +16,30 @@ from aicbba_daemon.core.catalog import ALGORITHMS, HEURISTICS, default_scenario_
 from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.verdict import exit_code
 
-from .common import (check_out_file, die, err, load_or_die, option_error, out, result_table, summary_line, to_json,
-                     write_atomic)
+from .common import (
+    check_out_file,
+    die,
+    err,
+    load_or_die,
+    option_error,
+    out,
+    result_table,
+    summary_line,
+    to_json,
+    write_atomic,
+)
 
 #: Algorithms run on the simulated network (the others are centralised and take no network flag).
 SIMULATED = ("cbba", "ai-cbba", "oracle", "icba")
 #: Algorithms that bid with the one heuristic given by ``-H``.
 FIXED_HEURISTIC = ("cbba", "icba", "greedy")
-NETWORK_FLAGS = {"topology": "--topology", "drop": "--drop", "delay": "--delay", "seed": "--seed",
-                 "max_rounds": "--max-rounds"}
+NETWORK_FLAGS = {
+    "topology": "--topology",
+    "drop": "--drop",
+    "delay": "--delay",
+    "seed": "--seed",
+    "max_rounds": "--max-rounds",
+}
 
 
 def _given(ctx: typer.Context, name: str) -> bool:
@@ -40,14 +55,18 @@ def check_flags(ctx: typer.Context, algorithm: str, heuristic: str, weights: Pat
             die(f"-H/--heuristic auto: only with -a cbba or ai-cbba (-a {algorithm} does not select a heuristic)")
         algorithm = "ai-cbba"
     elif _given(ctx, "heuristic") and algorithm not in FIXED_HEURISTIC:
-        why = {"ai-cbba": "picks the heuristic itself (use -a cbba -H H2 for a fixed one)",
-               "oracle": "runs every heuristic and keeps the best"}.get(algorithm, "uses no bidding heuristic")
+        why = {
+            "ai-cbba": "picks the heuristic itself (use -a cbba -H H2 for a fixed one)",
+            "oracle": "runs every heuristic and keeps the best",
+        }.get(algorithm, "uses no bidding heuristic")
         die(f"-H/--heuristic {heuristic}: -a {algorithm} {why}")
     if algorithm not in SIMULATED:
         given = [flag for name, flag in NETWORK_FLAGS.items() if _given(ctx, name)]
         if given:
-            die(f"{'/'.join(given)}: -a {algorithm} is centralised (no simulated network); network flags "
-                f"apply to {', '.join(SIMULATED)}")
+            die(
+                f"{'/'.join(given)}: -a {algorithm} is centralised (no simulated network); network flags "
+                f"apply to {', '.join(SIMULATED)}"
+            )
     if weights is not None and algorithm != "ai-cbba":
         die(f"--weights: only with -a ai-cbba (-a {algorithm} uses no learned selector)")
     return algorithm
@@ -66,21 +85,29 @@ def _load_weights(weights: Path | None) -> Any:
 
 def solve_command(
     ctx: typer.Context,
-    file: Annotated[Optional[Path], typer.Argument(help="Scenario JSON file, - for stdin (default: the bundled "
-                                                        "default scenario).")] = None,
+    file: Annotated[
+        Path | None, typer.Argument(help="Scenario JSON file, - for stdin (default: the bundled default scenario).")
+    ] = None,
     algorithm: Annotated[str, typer.Option("--algorithm", "-a", help=f"One of: {', '.join(ALGORITHMS)}.")] = "cbba",
-    heuristic: Annotated[str, typer.Option("--heuristic", "-H", help=f"{', '.join(HEURISTICS)} or auto (= ai-cbba); "
-                                                                     "for cbba, icba and greedy.")] = "H1",
-    topology: Annotated[str, typer.Option(help="full, ring, line, star or geometric:RANGE "
-                                               "(simulated network).")] = "full",
+    heuristic: Annotated[
+        str,
+        typer.Option(
+            "--heuristic", "-H", help=f"{', '.join(HEURISTICS)} or auto (= ai-cbba); for cbba, icba and greedy."
+        ),
+    ] = "H1",
+    topology: Annotated[
+        str, typer.Option(help="full, ring, line, star or geometric:RANGE (simulated network).")
+    ] = "full",
     drop: Annotated[float, typer.Option(help="Message drop probability in [0, 1).")] = 0.0,
     delay: Annotated[int, typer.Option(help="Max extra delay of a message, in rounds.")] = 0,
     seed: Annotated[int, typer.Option(help="Seed of the simulated network's faults.")] = 0,
-    max_rounds: Annotated[Optional[int], typer.Option(help="Round cap (default: from the problem size).")] = None,
-    weights: Annotated[Optional[Path], typer.Option("--weights", "-w", help="Selector weights (.npz) for ai-cbba "
-                                                                            "(default: the shipped ones).")] = None,
+    max_rounds: Annotated[int | None, typer.Option(help="Round cap (default: from the problem size).")] = None,
+    weights: Annotated[
+        Path | None,
+        typer.Option("--weights", "-w", help="Selector weights (.npz) for ai-cbba (default: the shipped ones)."),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON instead of the table.")] = False,
-    out_file: Annotated[Optional[Path], typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
+    out_file: Annotated[Path | None, typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
 ) -> None:
     """Allocate the scenario's tasks in-process and print who does what (or the result JSON)."""
     if heuristic not in HEURISTICS + ("auto",):
@@ -94,8 +121,17 @@ def solve_command(
     from aicbba_daemon.algorithms.solve import solve
 
     try:
-        result = solve(scn, algorithm, heuristic if algorithm in FIXED_HEURISTIC else "auto", weights=w,
-                       topology=topology, drop=drop, delay=delay, seed=seed, max_rounds=max_rounds)
+        result = solve(
+            scn,
+            algorithm,
+            heuristic if algorithm in FIXED_HEURISTIC else "auto",
+            weights=w,
+            topology=topology,
+            drop=drop,
+            delay=delay,
+            seed=seed,
+            max_rounds=max_rounds,
+        )
     except ScenarioError as exc:
         die(str(exc))
     except ValueError as exc:
@@ -122,5 +158,9 @@ def _verdict_line(result: dict[str, Any]) -> None:
         return
     comps = f"; components: {result['components']}" if result.get("components") else ""
     label = "warning" if v["exit_code"] == 3 else "error"
-    err.print(f"{label}: verdict: {'; '.join(v['reasons'])}{comps} (exit {v['exit_code']})", soft_wrap=True,
-              markup=False, highlight=False)
+    err.print(
+        f"{label}: verdict: {'; '.join(v['reasons'])}{comps} (exit {v['exit_code']})",
+        soft_wrap=True,
+        markup=False,
+        highlight=False,
+    )

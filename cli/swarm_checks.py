@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import typer
 
@@ -59,9 +60,11 @@ def check_size(n_agents: int, spawn: bool, max_agents: int | None) -> None:
         return
     cap = machine_capacity()
     if cap is not None and n_agents > cap:
-        die(f"--agents: {n_agents} agent processes need about {_gb(n_agents * AGENT_MEMORY_BYTES)} of memory; "
+        die(
+            f"--agents: {n_agents} agent processes need about {_gb(n_agents * AGENT_MEMORY_BYTES)} of memory; "
             f"this machine has {_gb(available_memory() or 0)} available (room for about {cap}); "
-            f"pass --max-agents {n_agents} to spawn them anyway")
+            f"pass --max-agents {n_agents} to spawn them anyway"
+        )
 
 
 def warn_implicit_size(file: Path | None, agents: int | None, tasks: int | None) -> None:
@@ -83,8 +86,10 @@ def use_weights(weights: Path | None, algorithm: str, spawn: bool) -> None:
     if algorithm != "ai-cbba":
         die(f"--weights: only with -a ai-cbba or -H auto (-a {algorithm} uses no learned selector)")
     if not spawn:
-        die("--weights: only for agents this run spawns (--no-spawn daemons load their own weights; "
-            "set AICBBA_WEIGHTS where they run)")
+        die(
+            "--weights: only for agents this run spawns (--no-spawn daemons load their own weights; "
+            "set AICBBA_WEIGHTS where they run)"
+        )
     from aicbba_daemon.learned import WEIGHTS_ENV
     from aicbba_daemon.learned.gcn import WeightsError, load_weights
 
@@ -95,8 +100,17 @@ def use_weights(weights: Path | None, algorithm: str, spawn: bool) -> None:
     os.environ[WEIGHTS_ENV] = str(weights.resolve())
 
 
-def check_swarm(scn: Any, opts: Any, *, file: Path | None, agents: int | None, tasks: int | None,
-                max_agents: int | None, weights: Path | None, out_file: Path | None = None) -> None:
+def check_swarm(
+    scn: Any,
+    opts: Any,
+    *,
+    file: Path | None,
+    agents: int | None,
+    tasks: int | None,
+    max_agents: int | None,
+    weights: Path | None,
+    out_file: Path | None = None,
+) -> None:
     """Every check of ``swarm run`` on the scenario and the built options (exits 2 on a refusal),
     before anything is spawned."""
     check_out_file(out_file)
@@ -105,8 +119,13 @@ def check_swarm(scn: Any, opts: Any, *, file: Path | None, agents: int | None, t
     use_weights(weights, opts.algorithm, opts.spawn)
 
 
-_FAULT_FLAGS = {"drop": "--drop", "latency_ms": "--latency-ms", "jitter_ms": "--jitter-ms",
-                "duplicate": "--duplicate", "seed": "--seed"}
+_FAULT_FLAGS = {
+    "drop": "--drop",
+    "latency_ms": "--latency-ms",
+    "jitter_ms": "--jitter-ms",
+    "duplicate": "--duplicate",
+    "seed": "--seed",
+}
 
 
 def agent_flag_error(exc: Exception, flags: Mapping[str, Any]) -> str:
@@ -131,4 +150,3 @@ def check_router_mode(mode: str | None) -> None:
     """A router in client mode would only wait for some other router: refuse it in one line."""
     if mode == "client":
         die("--mode client: a router accepts connections; run it in router mode (the default) or peer mode")
-

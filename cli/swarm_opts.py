@@ -9,8 +9,9 @@ own session (zenoh's precedence: the file, then the flags, then ``--cfg``). Ever
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from aicbba_daemon.daemon.config import SwarmOptions, check_nonneg, parse_event
 from aicbba_daemon.daemon.faultplan import FaultPlan, load_fault_plan, parse_partition, parse_skew
@@ -31,10 +32,20 @@ def zenoh_options(zenoh: dict[str, Any]) -> Any:
     return ZenohOptions(**given)
 
 
-def swarm_options(*, faults_file: Path | None, kill: Sequence[str] | None, restart: Sequence[str] | None,
-                  hang: Sequence[str] | None, resume: Sequence[str] | None, partition: Sequence[str] | None,
-                  heal: Sequence[float] | None, clock_skew: Sequence[str] | None, zenoh: dict[str, Any],
-                  linger: float | None, **kw: Any) -> SwarmOptions:
+def swarm_options(
+    *,
+    faults_file: Path | None,
+    kill: Sequence[str] | None,
+    restart: Sequence[str] | None,
+    hang: Sequence[str] | None,
+    resume: Sequence[str] | None,
+    partition: Sequence[str] | None,
+    heal: Sequence[float] | None,
+    clock_skew: Sequence[str] | None,
+    zenoh: dict[str, Any],
+    linger: float | None,
+    **kw: Any,
+) -> SwarmOptions:
     """The run's options from the parsed flags (``kw``: the plain SwarmOptions fields)."""
     plan = load_fault_plan(faults_file) if faults_file is not None else FaultPlan()
     heals = tuple(check_nonneg(t, "heal") for t in heal or ()) + plan.heals
@@ -42,8 +53,16 @@ def swarm_options(*, faults_file: Path | None, kill: Sequence[str] | None, resta
         check_nonneg(linger, "linger")
     z = zenoh_options(zenoh)
     return SwarmOptions(
-        kills=_events("kill", kill, plan), restarts=_events("restart", restart, plan),
-        hangs=_events("hang", hang, plan), resumes=_events("resume", resume, plan),
-        partitions=tuple(parse_partition(p) for p in partition or ()) + plan.partitions, heals=heals,
-        net_events=plan.net, clock_skew=tuple(parse_skew(s) for s in clock_skew or ()) + plan.clock_skew,
-        zenoh=z, connect=tuple(zenoh.get("connect") or ()) if z is None else (), linger_s=linger, **kw)
+        kills=_events("kill", kill, plan),
+        restarts=_events("restart", restart, plan),
+        hangs=_events("hang", hang, plan),
+        resumes=_events("resume", resume, plan),
+        partitions=tuple(parse_partition(p) for p in partition or ()) + plan.partitions,
+        heals=heals,
+        net_events=plan.net,
+        clock_skew=tuple(parse_skew(s) for s in clock_skew or ()) + plan.clock_skew,
+        zenoh=z,
+        connect=tuple(zenoh.get("connect") or ()) if z is None else (),
+        linger_s=linger,
+        **kw,
+    )

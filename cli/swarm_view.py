@@ -22,10 +22,11 @@ class ProgressView:
         self.live: Live | None = None
         self._last = 0.0
 
-    def __enter__(self) -> "ProgressView":
+    def __enter__(self) -> ProgressView:
         if self.enabled:
-            self.live = Live(Text("starting the swarm ..."), console=self.console, refresh_per_second=10,
-                             transient=True)
+            self.live = Live(
+                Text("starting the swarm ..."), console=self.console, refresh_per_second=10, transient=True
+            )
             self.live.__enter__()
         return self
 
@@ -41,9 +42,12 @@ class ProgressView:
         self._last = now
         s = run.snapshot
         events = ", ".join(f"{w} {a}" for _, w, a in run.events) or "none"
-        self.live.update(Text(
-            f"{self.scn.name}: {now - run.t_publish:6.2f} s  live {len(s.live)}/{self.scn.n_agents}  "
-            f"reported {s.reported}  settled {s.settled}  distinct digests {s.digests}  events: {events}"))
+        self.live.update(
+            Text(
+                f"{self.scn.name}: {now - run.t_publish:6.2f} s  live {len(s.live)}/{self.scn.n_agents}  "
+                f"reported {s.reported}  settled {s.settled}  distinct digests {s.digests}  events: {events}"
+            )
+        )
 
 
 def _seconds(value: Any) -> str:
@@ -55,11 +59,18 @@ def metrics_footer(m: dict[str, Any], width: int | None = None) -> str:
     from .common import phrase_lines
 
     conv, detect = m.get("time_to_converge_s"), m.get("time_to_detect_s")
-    converged = (f"converged after {_seconds(conv)}" + (f" (detected after {_seconds(detect)})"
-                                                         if detect is not None else "")
-                 if conv is not None else "not converged")
-    parts = [f"startup {_seconds(m.get('startup_s'))}", converged, f"agreement {m['agreement']:.2f}",
-             f"dropped {m['messages_dropped']}", f"invalid {m['invalid_messages']}"]
+    converged = (
+        f"converged after {_seconds(conv)}" + (f" (detected after {_seconds(detect)})" if detect is not None else "")
+        if conv is not None
+        else "not converged"
+    )
+    parts = [
+        f"startup {_seconds(m.get('startup_s'))}",
+        converged,
+        f"agreement {m['agreement']:.2f}",
+        f"dropped {m['messages_dropped']}",
+        f"invalid {m['invalid_messages']}",
+    ]
     return phrase_lines(parts, width)
 
 
@@ -70,17 +81,29 @@ def metrics_table(result: dict[str, Any], width: int | None = None) -> Group:
     for col in ("agent", "alive", "settled", "rounds", "bids", "bytes", "dropped", "digest"):
         t.add_column(col, justify="left" if col in ("agent", "digest") else "right")
     for aid, r in m["per_agent"].items():
-        t.add_row(aid, "yes" if r["alive"] else "no", "yes" if r.get("settled") else "no", str(r.get("rounds", "-")),
-                  str(r.get("bids_sent", "-")), str(r.get("bytes_sent", "-")), str(r.get("dropped", "-")),
-                  (r.get("digest") or "-")[:8])
+        t.add_row(
+            aid,
+            "yes" if r["alive"] else "no",
+            "yes" if r.get("settled") else "no",
+            str(r.get("rounds", "-")),
+            str(r.get("bids_sent", "-")),
+            str(r.get("bytes_sent", "-")),
+            str(r.get("dropped", "-")),
+            (r.get("digest") or "-")[:8],
+        )
     return Group(t, Text(metrics_footer(m, width)))
 
 
 def table2_table(rows: list[dict[str, Any]]) -> Table:
     """Ours beside the paper's Table II (allocation time in seconds by number of agents); fits 80
     columns (two-line headers, no vertical rules)."""
-    t = Table(title="Table II: allocation time (s), ours vs paper", box=box.SIMPLE_HEAD, show_edge=False,
-              pad_edge=False, collapse_padding=True)
+    t = Table(
+        title="Table II: allocation time (s), ours vs paper",
+        box=box.SIMPLE_HEAD,
+        show_edge=False,
+        pad_edge=False,
+        collapse_padding=True,
+    )
     t.add_column("agents", justify="right", no_wrap=True)
     for who in ("ours", "paper"):
         for k in ("min", "avg", "max", "std"):
@@ -88,6 +111,10 @@ def table2_table(rows: list[dict[str, Any]]) -> Table:
     t.add_column("converged", justify="right", no_wrap=True)
     for r in rows:
         p = r["paper"]
-        t.add_row(str(r["agents"]), *(f"{r[k]:.3f}" for k in ("min", "avg", "max", "std")),
-                  *(f"{p[k]:.3f}" for k in ("min", "avg", "max", "std")), f"{r['converged']}/{r['runs']}")
+        t.add_row(
+            str(r["agents"]),
+            *(f"{r[k]:.3f}" for k in ("min", "avg", "max", "std")),
+            *(f"{p[k]:.3f}" for k in ("min", "avg", "max", "std")),
+            f"{r['converged']}/{r['runs']}",
+        )
     return t

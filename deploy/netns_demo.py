@@ -14,7 +14,8 @@ import json
 import subprocess
 import sys
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.config import SwarmOptions
@@ -64,16 +65,27 @@ class Demo:
         while True:
             snap = self.monitor.snapshot()
             if snap.converged and snap.live == live:
-                return {"converged": True, "time_s": round(time.monotonic() - since, 3),
-                        "assignment": self.assignment(snap), "live": sorted(self.ids[i] for i in live)}
+                return {
+                    "converged": True,
+                    "time_s": round(time.monotonic() - since, 3),
+                    "assignment": self.assignment(snap),
+                    "live": sorted(self.ids[i] for i in live),
+                }
             if time.monotonic() - since > PHASE_TIMEOUT_S:
-                return {"converged": False, "time_s": None, "assignment": self.assignment(snap),
-                        "live": sorted(self.ids[i] for i in snap.live)}
+                return {
+                    "converged": False,
+                    "time_s": None,
+                    "assignment": self.assignment(snap),
+                    "live": sorted(self.ids[i] for i in snap.live),
+                }
             time.sleep(0.01)
 
     def assignment(self, snap: Snapshot) -> dict[str, list[str]]:
-        return {self.ids[i]: [self.scn.task_ids[j] for j in snap.statuses[i][0].path]
-                for i in sorted(snap.live) if i in snap.statuses}
+        return {
+            self.ids[i]: [self.scn.task_ids[j] for j in snap.statuses[i][0].path]
+            for i in sorted(snap.live)
+            if i in snap.statuses
+        }
 
     def mission(self, live: set[int] | None = None) -> dict[str, Any]:
         t0 = time.monotonic()
@@ -84,23 +96,61 @@ class Demo:
         """A mission with ``p`` packet loss both ways on ``aid``'s link."""
         rules = [["INPUT", "-i", "eth0"], ["OUTPUT", "-o", "eth0"]]
         for r in rules:
-            sh("ip", "netns", "exec", self.ns(aid), "iptables", "-A", *r, "-m", "statistic", "--mode", "random",
-               "--probability", str(p), "-j", "DROP")
+            sh(
+                "ip",
+                "netns",
+                "exec",
+                self.ns(aid),
+                "iptables",
+                "-A",
+                *r,
+                "-m",
+                "statistic",
+                "--mode",
+                "random",
+                "--probability",
+                str(p),
+                "-j",
+                "DROP",
+            )
         try:
             result = self.mission()
             dropped = self.dropped(aid)
             return {"agent": aid, "loss": p, "dropped_packets": dropped, **result}
         finally:
             for r in rules:
-                sh("ip", "netns", "exec", self.ns(aid), "iptables", "-D", *r, "-m", "statistic", "--mode",
-                   "random", "--probability", str(p), "-j", "DROP")
+                sh(
+                    "ip",
+                    "netns",
+                    "exec",
+                    self.ns(aid),
+                    "iptables",
+                    "-D",
+                    *r,
+                    "-m",
+                    "statistic",
+                    "--mode",
+                    "random",
+                    "--probability",
+                    str(p),
+                    "-j",
+                    "DROP",
+                )
 
     def dropped(self, aid: str) -> int:
         """Packets dropped so far by the statistic rules in ``aid``'s namespace."""
-        res = subprocess.run(["ip", "netns", "exec", self.ns(aid), "iptables", "-L", "-v", "-n", "-x"],
-                             check=True, capture_output=True, text=True, timeout=30)
-        return sum(int(line.split()[0]) for line in res.stdout.splitlines()
-                   if "statistic" in line and line.split()[0].isdigit())
+        res = subprocess.run(
+            ["ip", "netns", "exec", self.ns(aid), "iptables", "-L", "-v", "-n", "-x"],
+            check=True,
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        return sum(
+            int(line.split()[0])
+            for line in res.stdout.splitlines()
+            if "statistic" in line and line.split()[0].isdigit()
+        )
 
     def cut(self, aid: str) -> dict[str, Any]:
         """Converge, take ``aid``'s link down (detected, its tasks reallocated), bring it up (rejoins)."""
@@ -115,8 +165,12 @@ class Demo:
         t1 = time.monotonic()
         sh("ip", "-n", self.ns("sw"), "link", "set", f"p-{aid}", "up")
         up = self.wait(everyone, t1)
-        return {"agent": aid, "before": before, "down": {**down, "had": sorted(had),
-                                                          "reallocated": sorted(had & taken)}, "up": up}
+        return {
+            "agent": aid,
+            "before": before,
+            "down": {**down, "had": sorted(had), "reallocated": sorted(had & taken)},
+            "up": up,
+        }
 
     def partition(self, router_ip: str) -> dict[str, Any]:
         """Converge; drop all traffic between router 1 and router 0 (each group converges alone,
@@ -154,8 +208,12 @@ def main(argv: list[str] | None = None) -> int:
         demo = Demo(t, ns.swarm, ns.agents.split(","), ns.prefix, say)
         out["startup_s"] = round(demo.wait_alive(), 3)
         say(f"all {len(demo.ids)} agents alive after {out['startup_s']} s")
-        steps = [("mission", demo.mission), ("loss", lambda: demo.loss("a1", 0.2)), ("cut", lambda: demo.cut("a2")),
-                 ("partition", lambda: demo.partition(ns.router_peer))]
+        steps = [
+            ("mission", demo.mission),
+            ("loss", lambda: demo.loss("a1", 0.2)),
+            ("cut", lambda: demo.cut("a2")),
+            ("partition", lambda: demo.partition(ns.router_peer)),
+        ]
         for name, step in steps:
             out[name] = step()
             say(f"{name}: {json.dumps(out[name])}")

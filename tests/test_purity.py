@@ -28,7 +28,8 @@ def test_core_modules_import_only_numpy_and_stdlib():
         "base = set(sys.modules)\n"
         "for m in pkgutil.iter_modules(c.__path__): importlib.import_module('aicbba_daemon.core.' + m.name)\n"
         "new = {n.split('.')[0] for n in set(sys.modules) - base}\n"
-        "print(' '.join(sorted(new - set(sys.stdlib_module_names) - {'numpy', 'aicbba_daemon', 'cython_runtime'} - {n for n in new if n.startswith('_cython')})))\n"
+        "allowed = {'numpy', 'aicbba_daemon', 'cython_runtime'} | {n for n in new if n.startswith('_cython')}\n"
+        "print(' '.join(sorted(new - set(sys.stdlib_module_names) - allowed)))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert out.stdout.strip() == ""

@@ -134,8 +134,9 @@ def solve_exact(scn: Scenario, max_tasks: int = MAX_TASKS) -> list[list[int]]:
     """
     m = scn.n_tasks
     if m > max_tasks:
-        raise ScenarioError("tasks", f"exact solver handles at most {max_tasks} tasks (got {m}); "
-                                     "use another --algorithm")
+        raise ScenarioError(
+            "tasks", f"exact solver handles at most {max_tasks} tasks (got {m}); use another --algorithm"
+        )
     if m == 0:
         return [[] for _ in scn.agents]
     problem = scn.problem

@@ -18,7 +18,7 @@ allocation is released and re-auctioned):
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -63,7 +63,9 @@ def two_opt(problem: Problem, i: int, path: Sequence[int]) -> list[int]:
     return route
 
 
-def improve(problem: Problem, first: SimOutcome, config: SimConfig, max_rounds: int = 20) -> tuple[list[list[int]], int, list[SimOutcome]]:
+def improve(
+    problem: Problem, first: SimOutcome, config: SimConfig, max_rounds: int = 20
+) -> tuple[list[list[int]], int, list[SimOutcome]]:
     """Release-and-re-auction rounds from CBBA's outcome; returns paths, rounds kept, extra runs."""
     paths = [two_opt(problem, i, p) for i, p in enumerate(first.paths)]
     score = evaluate(problem, paths).score

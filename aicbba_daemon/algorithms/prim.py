@@ -53,7 +53,7 @@ class _Tree:
         task_of = {n: t for t, n in node.items()}
         return [task_of[int(n)] for n in order[1:]]
 
-    def with_task(self, task: int, parent: int, cost: float) -> "_Tree":
+    def with_task(self, task: int, parent: int, cost: float) -> _Tree:
         """A copy of the tree with ``task`` joined to node ``parent`` (a task, or -1 for the start)."""
         return _Tree(self.tasks + [task], self.parents + [parent], self.costs + [cost])
 

@@ -31,8 +31,9 @@ def check_algorithm(name: str) -> str:
     return name
 
 
-def solve(scn: Scenario, algorithm: str = "cbba", heuristic: str = "H1", *, weights: Any = None,
-          **sim: Any) -> dict[str, Any]:
+def solve(
+    scn: Scenario, algorithm: str = "cbba", heuristic: str = "H1", *, weights: Any = None, **sim: Any
+) -> dict[str, Any]:
     """Allocate ``scn``'s tasks with ``algorithm``; ``sim`` holds SimConfig fields (topology, drop, ...).
 
     ``heuristic="auto"`` with ``cbba`` means ``ai-cbba``; ``weights`` (a ``GCNWeights``) replaces the
@@ -45,9 +46,14 @@ def solve(scn: Scenario, algorithm: str = "cbba", heuristic: str = "H1", *, weig
 
 def _verdict(scn: Scenario, res: dict[str, Any]) -> dict[str, Any]:
     comps = res.pop("_components", None) or [list(range(scn.n_agents))]
-    return make_verdict(converged=res["converged"], conflicts=res["conflicts"], feasible=res["feasible"],
-                        components=len(comps), agreed_per_component=res.pop("_agreed_per_component", None),
-                        warnings=scenario_warnings(scn))
+    return make_verdict(
+        converged=res["converged"],
+        conflicts=res["conflicts"],
+        feasible=res["feasible"],
+        components=len(comps),
+        agreed_per_component=res.pop("_agreed_per_component", None),
+        warnings=scenario_warnings(scn),
+    )
 
 
 def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, sim: dict[str, Any]) -> dict[str, Any]:
@@ -76,17 +82,33 @@ def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, sim: dic
         return best
     if algorithm == "icba":
         return _icba(scn, heuristic, config, t0)
-    paths = {"greedy": lambda: solve_greedy(scn.problem, heuristic),
-             "prim": lambda: solve_prim(scn), "exact": lambda: solve_exact(scn)}[algorithm]()
-    return make_result(scn, algorithm, heuristic if algorithm == "greedy" else None, paths,
-                       metrics={"wall_s": time.perf_counter() - t0})
+    paths = {
+        "greedy": lambda: solve_greedy(scn.problem, heuristic),
+        "prim": lambda: solve_prim(scn),
+        "exact": lambda: solve_exact(scn),
+    }[algorithm]()
+    return make_result(
+        scn,
+        algorithm,
+        heuristic if algorithm == "greedy" else None,
+        paths,
+        metrics={"wall_s": time.perf_counter() - t0},
+    )
 
 
 def _cbba(scn: Scenario, heuristic: str, config: SimConfig, name: str) -> dict[str, Any]:
     out = simulate(scn.problem, heuristic, config, mission=scn.name)
     extra = {} if out.connected else {"components": [[scn.agent_ids[i] for i in c] for c in out.components]}
-    res = make_result(scn, name, heuristic, out.paths, converged=out.converged, conflicts=out.conflicts,
-                      metrics=out.metrics(), extra=extra)
+    res = make_result(
+        scn,
+        name,
+        heuristic,
+        out.paths,
+        converged=out.converged,
+        conflicts=out.conflicts,
+        metrics=out.metrics(),
+        extra=extra,
+    )
     return _with_components(res, out, config)
 
 
@@ -107,6 +129,7 @@ def _icba(scn: Scenario, heuristic: str, config: SimConfig, t0: float) -> dict[s
         for key in ("rounds", "messages_sent", "messages_dropped", "bytes_sent"):
             metrics[key] += getattr(r, key)
     metrics.update(wall_s=time.perf_counter() - t0, improvement_rounds=kept)
-    res = make_result(scn, "icba", heuristic, paths, converged=first.converged, conflicts=first.conflicts,
-                      metrics=metrics)
+    res = make_result(
+        scn, "icba", heuristic, paths, converged=first.converged, conflicts=first.conflicts, metrics=metrics
+    )
     return _with_components(res, first, config)

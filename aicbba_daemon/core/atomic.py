@@ -18,9 +18,9 @@ import signal
 import socket
 import tempfile
 import threading
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 #: Prefix of every temporary output file (how the next run recognises a killed run's leftovers).
 TMP_PREFIX = ".aicbba-tmp-"
@@ -56,7 +56,7 @@ def _pid_alive(pid: int) -> bool:
 
 def clean_stale(folder: Path | str) -> list[Path]:
     """Remove the temporaries in ``folder`` left by runs that no longer exist; return them."""
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(Path(folder).iterdir())
     except OSError:
@@ -64,7 +64,7 @@ def clean_stale(folder: Path | str) -> list[Path]:
     for p in entries:
         if not p.name.startswith(TMP_PREFIX):
             continue
-        pid_text, _, rest = p.name[len(TMP_PREFIX):].partition("-")
+        pid_text, _, rest = p.name[len(TMP_PREFIX) :].partition("-")
         if not rest.startswith(_host_tag() + "-") or not pid_text.isdigit():
             continue
         if int(pid_text) == os.getpid() or _pid_alive(int(pid_text)):
@@ -120,8 +120,9 @@ def atomic_path(path: Path | str) -> Iterator[Path]:
     p = check_target(path)
     folder = p.parent
     clean_stale(folder)
-    fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=f"{TMP_PREFIX}{os.getpid()}-{_host_tag()}-",
-                                    suffix=f"-{p.name[-100:]}")
+    fd, tmp_name = tempfile.mkstemp(
+        dir=folder, prefix=f"{TMP_PREFIX}{os.getpid()}-{_host_tag()}-", suffix=f"-{p.name[-100:]}"
+    )
     os.close(fd)
     tmp = Path(tmp_name)
     try:

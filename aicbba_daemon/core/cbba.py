@@ -9,8 +9,8 @@ the current path's insertion costs; results depend only on the state and the inb
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Sequence
 
 import numpy as np
 
@@ -74,8 +74,13 @@ class CbbaEngine:
     """
 
     def __init__(
-        self, problem: Problem, index: int, heuristic: str, *,
-        base_path: Sequence[int] = (), allowed: np.ndarray | None = None,
+        self,
+        problem: Problem,
+        index: int,
+        heuristic: str,
+        *,
+        base_path: Sequence[int] = (),
+        allowed: np.ndarray | None = None,
     ) -> None:
         if not 0 <= index < problem.n_agents:
             raise ValueError(f"index: agent index {index} out of range 0..{problem.n_agents - 1}")
@@ -90,15 +95,17 @@ class CbbaEngine:
     def initial_state(self) -> AgentState:
         """No bids, no winners, all clocks at zero."""
         m, n = self.problem.n_tasks, self.problem.n_agents
-        return AgentState(self.index, np.zeros(m), np.full(m, NONE, dtype=np.int32), np.zeros(n, dtype=np.int64),
-                          path=self.base_path)
+        return AgentState(
+            self.index, np.zeros(m), np.full(m, NONE, dtype=np.int32), np.zeros(n, dtype=np.int64), path=self.base_path
+        )
 
     def message(self, state: AgentState) -> BidMessage:
         """The state as a broadcast message (arrays are shared, never mutated afterwards)."""
         return BidMessage(self.index, state.y, state.z, state.s, self.heuristic)
 
-    def step(self, state: AgentState, inbox: Sequence[BidMessage], now: int,
-             departed: frozenset[int] = frozenset()) -> tuple[AgentState, BidMessage]:
+    def step(
+        self, state: AgentState, inbox: Sequence[BidMessage], now: int, departed: frozenset[int] = frozenset()
+    ) -> tuple[AgentState, BidMessage]:
         """Consensus on every inbox message in order, release outbid tasks, rebuild, stamp the clock.
 
         A message whose sender's own stamp is not newer than what this agent already knows of the
@@ -141,8 +148,19 @@ class CbbaEngine:
             path = tuple(self._planner.path)
         s[i] = max(int(s[i]) + 1, int(now))
         new = AgentState(
-            i, y, z, s, tuple(bundle), path, tuple(bids), state.steps + 1,
-            state.dmg_violations + stats.dmg_violations, state.warped + stats.warped, mismatches, stale, False,
+            i,
+            y,
+            z,
+            s,
+            tuple(bundle),
+            path,
+            tuple(bids),
+            state.steps + 1,
+            state.dmg_violations + stats.dmg_violations,
+            state.warped + stats.warped,
+            mismatches,
+            stale,
+            False,
         )
         return new, self.message(new)
 

@@ -46,7 +46,14 @@ SCALAR_LIMIT = 24
 
 
 def decide_one(
-    i: int, k: int, y_ij: float, z_ij: int, y_kj: float, z_kj: int, s_i: np.ndarray, s_k: np.ndarray,
+    i: int,
+    k: int,
+    y_ij: float,
+    z_ij: int,
+    y_kj: float,
+    z_kj: int,
+    s_i: np.ndarray,
+    s_k: np.ndarray,
 ) -> Action:
     """The table's action for one task, row by row (the reference the vectorised form must match)."""
     big = s_i.shape[0]
@@ -122,8 +129,14 @@ _TABLE = _build_table()
 
 
 def decide(
-    i: int, k: int, y_i: np.ndarray, z_i: np.ndarray, s_i: np.ndarray,
-    y_k: np.ndarray, z_k: np.ndarray, s_k: np.ndarray,
+    i: int,
+    k: int,
+    y_i: np.ndarray,
+    z_i: np.ndarray,
+    s_i: np.ndarray,
+    y_k: np.ndarray,
+    z_k: np.ndarray,
+    s_k: np.ndarray,
 ) -> np.ndarray:
     """The table's action for every task of receiver i on a message from k (an ``Action`` int8 array).
 
@@ -152,8 +165,14 @@ def decide(
 
 
 def apply_message(
-    i: int, y: np.ndarray, z: np.ndarray, s: np.ndarray,
-    k: int, y_k: np.ndarray, z_k: np.ndarray, s_k: np.ndarray,
+    i: int,
+    y: np.ndarray,
+    z: np.ndarray,
+    s: np.ndarray,
+    k: int,
+    y_k: np.ndarray,
+    z_k: np.ndarray,
+    s_k: np.ndarray,
 ) -> bool:
     """Apply one message from k to receiver i's (y, z, s) in place, then merge the timestamps.
 

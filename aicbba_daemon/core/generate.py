@@ -11,12 +11,12 @@ Families (see ``docs/scenarios.md``): ``uniform``, ``clustered``, ``depot``, ``t
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from .catalog import default_scenario_path  # noqa: F401  (re-exported: its home is the light catalog)
-
 from .model import Scenario, scenario_from_dict
 
 #: Side of the square (cube) every family places agents and tasks in.
@@ -47,8 +47,11 @@ def _agents(starts: np.ndarray, energy: np.ndarray | None, **extra: Any) -> list
     """Agent documents at ``starts``; ``extra`` maps a field to a per-agent sequence (None = omit)."""
     out = []
     for i, s in enumerate(starts):
-        doc: dict[str, Any] = {"id": f"a{i}", "start": s.tolist(),
-                               "energy": None if energy is None else float(energy[i])}
+        doc: dict[str, Any] = {
+            "id": f"a{i}",
+            "start": s.tolist(),
+            "energy": None if energy is None else float(energy[i]),
+        }
         for key, values in extra.items():
             if values is not None and values[i] is not None:
                 v = values[i]
@@ -110,8 +113,7 @@ def _hetero(rng: np.random.Generator, n: int, m: int, dim: int) -> tuple[list[di
     extra = rng.random((n, len(caps))) < 0.3
     agent_caps = [sorted({caps[i % len(caps)]} | {c for c, e in zip(caps, extra[i]) if e}) for i in range(n)]
     ends = [s if r else None for s, r in zip(starts, rng.random(n) < 0.5)]
-    agents = _agents(starts, energy, end=ends, energy_per_distance=epd, capacity=capacity,
-                     capabilities=agent_caps)
+    agents = _agents(starts, energy, end=ends, energy_per_distance=epd, capacity=capacity, capabilities=agent_caps)
     tasks = _tasks(rng, _pts(rng, m, dim))
     needs = rng.random(m) < 0.6
     kinds = rng.integers(0, len(caps), size=m)
@@ -133,8 +135,7 @@ _FAMILIES: dict[str, Draw] = {
 FAMILIES: tuple[str, ...] = tuple(_FAMILIES)
 
 
-def generate(family: str, n_agents: int, n_tasks: int, seed: int, *, dim: int = 2,
-             name: str | None = None) -> Scenario:
+def generate(family: str, n_agents: int, n_tasks: int, seed: int, *, dim: int = 2, name: str | None = None) -> Scenario:
     """Generate a reproducible scenario of one family.
 
     Parameters
@@ -166,16 +167,22 @@ def generate(family: str, n_agents: int, n_tasks: int, seed: int, *, dim: int = 
     for label, value, least in (("n_agents", n_agents, 1), ("n_tasks", n_tasks, 0), ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
             raise ValueError(f"{label}: must be an integer >= {least} (got {value!r})")
-    for label, value, most in (("n_agents", n_agents, MAX_AGENTS), ("n_tasks", n_tasks, MAX_TASKS),
-                               ("seed", seed, 2**63 - 1)):
+    for label, value, most in (
+        ("n_agents", n_agents, MAX_AGENTS),
+        ("n_tasks", n_tasks, MAX_TASKS),
+        ("seed", seed, 2**63 - 1),
+    ):
         if value > most:
             raise ValueError(f"{label}: must be at most {most} (got {value!r})")
     if dim not in (2, 3):
         raise ValueError(f"dim: must be 2 or 3 (got {dim!r})")
     rng = np.random.default_rng(int(seed))
     agents, tasks = _FAMILIES[family](rng, int(n_agents), int(n_tasks), dim)
-    doc = {"version": 1, "name": name if name is not None else f"{family}-{n_agents}x{n_tasks}-s{seed}",
-           "agents": agents, "tasks": tasks, "meta": {"family": family, "seed": int(seed)}}
+    doc = {
+        "version": 1,
+        "name": name if name is not None else f"{family}-{n_agents}x{n_tasks}-s{seed}",
+        "agents": agents,
+        "tasks": tasks,
+        "meta": {"family": family, "seed": int(seed)},
+    }
     return scenario_from_dict(doc)
-
-

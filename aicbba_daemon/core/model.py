@@ -47,7 +47,7 @@ class Agent:
     capabilities: frozenset[str] | None = None
     meta: Any = None
 
-    def can_do(self, task: "Task") -> bool:
+    def can_do(self, task: Task) -> bool:
         """Whether the agent has the capability the task requires."""
         return task.requires is None or self.capabilities is None or task.requires in self.capabilities
 
@@ -159,9 +159,12 @@ class Scenario:
         return build_problem(self)
 
     def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"version": self.version, "name": self.name,
-                               "agents": [a.to_json() for a in self.agents],
-                               "tasks": [t.to_json() for t in self.tasks]}
+        out: dict[str, Any] = {
+            "version": self.version,
+            "name": self.name,
+            "agents": [a.to_json() for a in self.agents],
+            "tasks": [t.to_json() for t in self.tasks],
+        }
         if self.meta is not None:
             out["meta"] = self.meta
         return out
@@ -208,6 +211,19 @@ def build_problem(scn: Scenario) -> Problem:
 # Validation lives in .validate (it builds the classes above); re-exported here, where callers import it.
 from .validate import load_scenario, loads_scenario, scenario_from_dict, scenario_warnings  # noqa: E402
 
-__all__ = ["Agent", "Task", "Problem", "Scenario", "build_problem", "load_scenario", "loads_scenario",
-           "scenario_from_dict", "scenario_warnings", "SCENARIO_VERSION", "MAX_COORDINATE", "MAX_REWARD",
-           "MAX_ENERGY", "MAX_ENERGY_PER_DISTANCE"]
+__all__ = [
+    "Agent",
+    "Task",
+    "Problem",
+    "Scenario",
+    "build_problem",
+    "load_scenario",
+    "loads_scenario",
+    "scenario_from_dict",
+    "scenario_warnings",
+    "SCENARIO_VERSION",
+    "MAX_COORDINATE",
+    "MAX_REWARD",
+    "MAX_ENERGY",
+    "MAX_ENERGY_PER_DISTANCE",
+]

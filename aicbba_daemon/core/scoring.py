@@ -6,8 +6,9 @@ Whatever heuristic drives the bids, an allocation is judged here: path score
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -78,8 +79,14 @@ def evaluate(problem: Problem, paths: Sequence[Sequence[int]]) -> Evaluation:
         total += d
         score += float(problem.reward[list(path)].sum()) - float(problem.epd[i]) * d
     n = max(1, problem.n_agents)
-    return Evaluation(score=score, total_distance=total, average_distance=total / n,
-                      tasks_assigned=len(owner), conflicts=conflicts, problems=problems)
+    return Evaluation(
+        score=score,
+        total_distance=total,
+        average_distance=total / n,
+        tasks_assigned=len(owner),
+        conflicts=conflicts,
+        problems=problems,
+    )
 
 
 def paths_from_assignment(scn: Scenario, assignment: Mapping[str, Sequence[str]]) -> list[list[int]]:

@@ -11,12 +11,24 @@ from __future__ import annotations
 import difflib
 import json
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from .errors import ScenarioError
-from .model import (AGENT_FIELDS, MAX_COORDINATE, MAX_ENERGY, MAX_ENERGY_PER_DISTANCE, MAX_REWARD, SCENARIO_FIELDS,
-                    SCENARIO_VERSION, TASK_FIELDS, Agent, Scenario, Task)
+from .model import (
+    AGENT_FIELDS,
+    MAX_COORDINATE,
+    MAX_ENERGY,
+    MAX_ENERGY_PER_DISTANCE,
+    MAX_REWARD,
+    SCENARIO_FIELDS,
+    SCENARIO_VERSION,
+    TASK_FIELDS,
+    Agent,
+    Scenario,
+    Task,
+)
 
 __all__ = ["load_scenario", "loads_scenario", "scenario_from_dict", "scenario_warnings"]
 
@@ -29,8 +41,9 @@ def _check_fields(obj: Mapping[str, Any], known: Sequence[str], where: str) -> N
             raise ScenarioError(f"{where}.{key}" if where else key, f"unknown field{hint}")
 
 
-def _number(value: Any, where: str, *, minimum: float | None = None, positive: bool = False,
-            maximum: float | None = None) -> float:
+def _number(
+    value: Any, where: str, *, minimum: float | None = None, positive: bool = False, maximum: float | None = None
+) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(where, f"must be a number (got {json.dumps(value)})")
     try:
@@ -82,8 +95,12 @@ def _parse_agent(raw: Any, where: str, seen: set[str]) -> Agent:
         start=_point(raw["start"], f"{where}.start"),
         end=None if raw.get("end") is None else _point(raw["end"], f"{where}.end"),
         energy=math.inf if energy is None else _number(energy, f"{where}.energy", minimum=0, maximum=MAX_ENERGY),
-        energy_per_distance=_number(raw.get("energy_per_distance", 1.0), f"{where}.energy_per_distance",
-                                    positive=True, maximum=MAX_ENERGY_PER_DISTANCE),
+        energy_per_distance=_number(
+            raw.get("energy_per_distance", 1.0),
+            f"{where}.energy_per_distance",
+            positive=True,
+            maximum=MAX_ENERGY_PER_DISTANCE,
+        ),
         capacity=capacity,
         capabilities=None if caps is None else frozenset(caps),
         meta=raw.get("meta"),
@@ -132,8 +149,9 @@ def scenario_from_dict(raw: Any) -> Scenario:
     tasks = tuple(_parse_task(t, f"tasks[{j}]", task_seen) for j, t in enumerate(raw["tasks"]))
     for j, t in enumerate(tasks):
         if t.id in agent_seen:
-            raise ScenarioError(f"tasks[{j}].id",
-                                f"'{t.id}' is also an agent id (ids are unique across agents and tasks)")
+            raise ScenarioError(
+                f"tasks[{j}].id", f"'{t.id}' is also an agent id (ids are unique across agents and tasks)"
+            )
     _check_dims(agents, tasks)
     _check_reachable_end(agents)
     return Scenario(name=name, agents=agents, tasks=tasks, meta=raw.get("meta"))
@@ -145,9 +163,11 @@ def scenario_warnings(scn: Scenario) -> list[str]:
     for t in scn.tasks:
         if t.requires is not None and not any(a.can_do(t) for a in scn.agents):
             needs.setdefault(t.requires, []).append(t.id)
-    return [f"no agent has the capability '{cap}' that task{'s' if len(ids) > 1 else ''} {', '.join(ids)} "
-            f"require{'' if len(ids) > 1 else 's'}: {'they' if len(ids) > 1 else 'it'} will stay unassigned"
-            for cap, ids in needs.items()]
+    return [
+        f"no agent has the capability '{cap}' that task{'s' if len(ids) > 1 else ''} {', '.join(ids)} "
+        f"require{'' if len(ids) > 1 else 's'}: {'they' if len(ids) > 1 else 'it'} will stay unassigned"
+        for cap, ids in needs.items()
+    ]
 
 
 def _check_reachable_end(agents: Sequence[Agent]) -> None:

@@ -16,7 +16,8 @@ code meaning
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_DEGRADED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -66,11 +67,23 @@ def make_verdict(
         why.append("missing: " + ", ".join(missing))
     why.extend(r for r in reasons if r not in why)
     ok = converged and components <= 1 and not conflicts and feasible and not silent and not missing and not why
-    degraded = (per_component and feasible and not missing and (components > 1 or bool(silent))
-                and (conflicts == 0 or components > 1))
+    degraded = (
+        per_component
+        and feasible
+        and not missing
+        and (components > 1 or bool(silent))
+        and (conflicts == 0 or components > 1)
+    )
     code = EXIT_OK if ok else (EXIT_DEGRADED if degraded else EXIT_FAILED)
-    return {"ok": bool(ok), "reasons": why, "silent": silent, "departed": departed, "revision": int(revision),
-            "exit_code": code, "warnings": list(warnings)}
+    return {
+        "ok": bool(ok),
+        "reasons": why,
+        "silent": silent,
+        "departed": departed,
+        "revision": int(revision),
+        "exit_code": code,
+        "warnings": list(warnings),
+    }
 
 
 def exit_code(result: Mapping[str, Any]) -> int:

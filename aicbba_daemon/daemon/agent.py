@@ -17,16 +17,28 @@ import logging
 import threading
 import time
 from collections import Counter
-from typing import Callable
+from collections.abc import Callable
 
 from ..core.cbba import AgentState, BidMessage, changed, digest
 from ..core.model import Scenario, scenario_from_dict
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
-from ..transport.wire import (MAX_QUIET_MS, MAX_ROUNDS, Mission, MissionMismatch, Status, WireError, bid_size_bound,
-                              decode_assignment, decode_bid, decode_mission, encode_bid, encode_status)
-from .config import AgentConfig, check_faults
+from ..transport.wire import (
+    MAX_QUIET_MS,
+    MAX_ROUNDS,
+    Mission,
+    MissionMismatch,
+    Status,
+    WireError,
+    bid_size_bound,
+    decode_assignment,
+    decode_bid,
+    decode_mission,
+    encode_bid,
+    encode_status,
+)
 from . import malloc
+from .config import AgentConfig, check_faults
 from .inbox import Inbox, Snapshot
 from .mission import MissionRun
 
@@ -49,8 +61,14 @@ class AgentDaemon:
     ``clock`` (monotonic seconds) schedules everything; ``wall`` (seconds) stamps the engine.
     """
 
-    def __init__(self, config: AgentConfig, transport: Transport, *,
-                 clock: Callable[[], float] = time.monotonic, wall: Callable[[], float] = time.time) -> None:
+    def __init__(
+        self,
+        config: AgentConfig,
+        transport: Transport,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        wall: Callable[[], float] = time.time,
+    ) -> None:
         self.config, self.transport = config, transport
         self.keys = SwarmKeys(config.swarm)
         self.clock, self.wall = clock, wall
@@ -122,8 +140,7 @@ class AgentDaemon:
         except Exception as exc:  # never let a message crash the daemon: count it and drop it
             self.inbox.count("forged_sender" if isinstance(exc, ForgedSender) else f"invalid_{kind}", key)
             quiet = kind != "mission" and isinstance(exc, (WireError, ValueError))
-            self._log(logging.DEBUG if quiet else logging.WARNING, "dropped a bad %s message on %s: %s",
-                      kind, key, exc)
+            self._log(logging.DEBUG if quiet else logging.WARNING, "dropped a bad %s message on %s: %s", kind, key, exc)
 
     def _log(self, level: int, fmt: str, *args: object) -> None:
         """Log, with warnings at most once a second (a flood of bad missions must not flood the log)."""
@@ -157,8 +174,11 @@ class AgentDaemon:
         while len(self.mission_ids) > RECENT_MISSIONS:
             del self.mission_ids[next(iter(self.mission_ids))]
         self.loop_counters = Counter()
-        self.inbox.set_mission(frozenset(scn.agent_ids) if run else frozenset(),
-                               bid_size_bound(mission.mission_id, scn.n_agents, scn.n_tasks), self._base)
+        self.inbox.set_mission(
+            frozenset(scn.agent_ids) if run else frozenset(),
+            bid_size_bound(mission.mission_id, scn.n_agents, scn.n_tasks),
+            self._base,
+        )
         self.run_ = run
         if run is None:
             log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
@@ -189,8 +209,7 @@ class AgentDaemon:
             run.members.beat(k, now)
             self.loop_counters["repeats"] += 1
             return
-        msg = decode_bid(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents,
-                         n_tasks=run.scn.n_tasks)
+        msg = decode_bid(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents, n_tasks=run.scn.n_tasks)
         if msg.sender != k:
             raise ForgedSender(f"sender: index {msg.sender} does not match key '{key}'")
         run.members.beat(k, now)
@@ -240,8 +259,11 @@ class AgentDaemon:
         if gap > dead_s / 2:  # we were stalled, not the others: give them a fresh grace
             run.members.grace(now)
         if now - run.last_bid_at > dead_s:  # silent longer than the others' heartbeat timeout
-            log.warning("stalled for %.1f s (heartbeat timeout %.1f s): claims dropped, bidding afresh",
-                        now - run.last_bid_at, dead_s)
+            log.warning(
+                "stalled for %.1f s (heartbeat timeout %.1f s): claims dropped, bidding afresh",
+                now - run.last_bid_at,
+                dead_s,
+            )
             self.loop_counters["stalls"] += 1
             run.stalled(now)
         run.members.beat(run.index, now)
@@ -279,9 +301,21 @@ class AgentDaemon:
         if report == run.last_report and now < run.next_status:
             return
         quiet = min(max(0, int((now - run.last_change) * 1000)), MAX_QUIET_MS)
-        st = Status(run.mission.mission_id, self.config.id, run.index, dig, min(run.state.steps, MAX_ROUNDS),
-                    run.settled, run.heuristic, run.state.path, run.status_counters(self.counters), quiet, live,
-                    run.state.y, run.state.z)
+        st = Status(
+            run.mission.mission_id,
+            self.config.id,
+            run.index,
+            dig,
+            min(run.state.steps, MAX_ROUNDS),
+            run.settled,
+            run.heuristic,
+            run.state.path,
+            run.status_counters(self.counters),
+            quiet,
+            live,
+            run.state.y,
+            run.state.z,
+        )
         data = encode_status(st)
         self.transport.put(self.keys.status(self.config.id), data)
         self.loop_counters["status_sent"] += 1

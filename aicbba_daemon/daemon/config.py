@@ -17,10 +17,12 @@ An agent TOML file (``aicbba agent --settings FILE``) looks like::
 from __future__ import annotations
 
 import math
-import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
+
+import tomllib
 
 from ..transport.keys import check_chunk
 from ..transport.zenoh_transport import ZenohOptions
@@ -201,8 +203,10 @@ class SwarmOptions:
         if self.schedule and not self.spawn:
             raise ValueError("kill: only agents this run spawned can be killed, restarted, hung or resumed")
         if self.spawn and self.zenoh is not None and (self.zenoh.config or self.zenoh.cfg):
-            raise ValueError("config: -c/--cfg set the orchestrator's own session (its identity), which spawned "
-                             "agents must not share: add --no-spawn and start each agent with its own -c")
+            raise ValueError(
+                "config: -c/--cfg set the orchestrator's own session (its identity), which spawned "
+                "agents must not share: add --no-spawn and start each agent with its own -c"
+            )
         if self.linger_s is not None:
             check_nonneg(self.linger_s, "linger")
         from .faultplan import check_order
@@ -213,8 +217,16 @@ class SwarmOptions:
     def schedule(self) -> list[tuple[float, str, str]]:
         """The process events ``(seconds after the mission, what, agent id)`` in time order:
         ``kill`` (SIGKILL), ``restart`` (start again), ``hang`` (SIGSTOP), ``resume`` (SIGCONT)."""
-        events = [(t, what, a) for what, evs in (("kill", self.kills), ("restart", self.restarts),
-                                                 ("hang", self.hangs), ("resume", self.resumes)) for a, t in evs]
+        events = [
+            (t, what, a)
+            for what, evs in (
+                ("kill", self.kills),
+                ("restart", self.restarts),
+                ("hang", self.hangs),
+                ("resume", self.resumes),
+            )
+            for a, t in evs
+        ]
         return sorted(events)
 
     def timing(self, n_agents: int) -> tuple[float, float, float]:
@@ -228,5 +240,11 @@ class SwarmOptions:
     @property
     def fault(self) -> dict[str, Any]:
         """The fault part of the mission (the neighbour lists are added from the scenario)."""
-        return {"drop": self.drop, "latency_ms": self.latency_ms, "jitter_ms": self.jitter_ms,
-                "duplicate": self.duplicate, "seed": self.seed, "topology": self.topology}
+        return {
+            "drop": self.drop,
+            "latency_ms": self.latency_ms,
+            "jitter_ms": self.jitter_ms,
+            "duplicate": self.duplicate,
+            "seed": self.seed,
+            "topology": self.topology,
+        }

@@ -20,7 +20,8 @@ import os
 import signal
 import sys
 import threading
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from .config import AgentConfig, load_agent_settings, merge_agent_config
 
@@ -70,13 +71,29 @@ def exit_with_parent(parent: int) -> None:
 
 def flags_dict(ns: Any) -> dict[str, Any]:
     """Parsed flags as the nested dict :func:`merge_agent_config` takes (None = not given)."""
-    zenoh = {"mode": ns.mode, "connect": tuple(ns.connect or ()), "listen": tuple(ns.listen or ()),
-             "config": str(ns.config) if ns.config else None,
-             "no_multicast_scouting": ns.no_multicast_scouting or None, "cfg": tuple(ns.cfg or ())}
-    faults = {"drop": ns.drop, "latency_ms": ns.latency_ms, "jitter_ms": ns.jitter_ms,
-              "duplicate": ns.duplicate, "seed": ns.seed}
-    return {"id": ns.id, "swarm": ns.swarm, "once": ns.once or None, "verbose": ns.verbose or None,
-            "faults": faults, "zenoh": zenoh}
+    zenoh = {
+        "mode": ns.mode,
+        "connect": tuple(ns.connect or ()),
+        "listen": tuple(ns.listen or ()),
+        "config": str(ns.config) if ns.config else None,
+        "no_multicast_scouting": ns.no_multicast_scouting or None,
+        "cfg": tuple(ns.cfg or ()),
+    }
+    faults = {
+        "drop": ns.drop,
+        "latency_ms": ns.latency_ms,
+        "jitter_ms": ns.jitter_ms,
+        "duplicate": ns.duplicate,
+        "seed": ns.seed,
+    }
+    return {
+        "id": ns.id,
+        "swarm": ns.swarm,
+        "once": ns.once or None,
+        "verbose": ns.verbose or None,
+        "faults": faults,
+        "zenoh": zenoh,
+    }
 
 
 def build_config(ns: Any) -> AgentConfig:
@@ -90,8 +107,11 @@ def run_agent(conf: AgentConfig) -> int:
     from ..transport.zenoh_transport import ZenohTransport
     from .agent import serve
 
-    logging.basicConfig(level=logging.INFO if conf.verbose else logging.WARNING, stream=sys.stderr,
-                        format="%(asctime)s %(name)s[" + conf.id + "]: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if conf.verbose else logging.WARNING,
+        stream=sys.stderr,
+        format="%(asctime)s %(name)s[" + conf.id + "]: %(message)s",
+    )
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())

@@ -28,10 +28,12 @@ and each receiving agent applies them on its own clock (docs/protocol.md). Every
 from __future__ import annotations
 
 import math
-import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
+
+import tomllib
 
 PROCESS_EVENTS = ("kill", "restart", "hang", "resume")
 NET_KEYS = ("drop", "latency_ms", "jitter_ms", "duplicate")
@@ -125,8 +127,10 @@ def _event(ev: Any, name: str, plan: dict[str, list]) -> None:
     t = _time(ev["at"], f"{name}.at")
     kinds = [k for k in ("partition", "heal", *PROCESS_EVENTS) if k in ev] + (["net"] if _net_event(ev, name) else [])
     if len(kinds) != 1:
-        raise ValueError(f"{name}: needs exactly one of partition, heal, {', '.join(PROCESS_EVENTS)} or "
-                         f"network settings (got {', '.join(kinds) or 'none'})")
+        raise ValueError(
+            f"{name}: needs exactly one of partition, heal, {', '.join(PROCESS_EVENTS)} or "
+            f"network settings (got {', '.join(kinds) or 'none'})"
+        )
     kind = kinds[0]
     if kind == "partition":
         plan["partitions"].append((parse_groups(ev["partition"], f"{name}.partition"), t))
@@ -160,14 +164,16 @@ def load_fault_plan(path: str | Path) -> FaultPlan:
     skews = raw.get("clock_skew", {})
     if not isinstance(skews, dict):
         raise ValueError("faults.clock_skew: must be a table of ID = MS")
-    skew = tuple(parse_skew(f"{a}={v}") if isinstance(v, (int, float)) and not isinstance(v, bool)
-                 else parse_skew(f"{a}=?") for a, v in skews.items())
-    return FaultPlan(tuple(plan["process"]), tuple(plan["partitions"]), tuple(plan["heals"]), tuple(plan["net"]),
-                     skew)
+    skew = tuple(
+        parse_skew(f"{a}={v}") if isinstance(v, (int, float)) and not isinstance(v, bool) else parse_skew(f"{a}=?")
+        for a, v in skews.items()
+    )
+    return FaultPlan(tuple(plan["process"]), tuple(plan["partitions"]), tuple(plan["heals"]), tuple(plan["net"]), skew)
 
 
-def check_order(process: Sequence[tuple[float, str, str]], partitions: Sequence[tuple[Groups, float]],
-                heals: Sequence[float]) -> None:
+def check_order(
+    process: Sequence[tuple[float, str, str]], partitions: Sequence[tuple[Groups, float]], heals: Sequence[float]
+) -> None:
     """Refuse schedules that cannot happen: a restart before a kill of that agent, a resume
     before a hang, a heal with no partition before it."""
     state: dict[str, str] = {}
@@ -186,8 +192,12 @@ def check_order(process: Sequence[tuple[float, str, str]], partitions: Sequence[
             raise ValueError(f"heal: {t:g} s has no partition before it")
 
 
-def mission_schedule(agent_index: Mapping[str, int], partitions: Sequence[tuple[Groups, float]],
-                     heals: Sequence[float], net: Sequence[tuple[float, Sequence[tuple[str, float]]]]) -> list[dict]:
+def mission_schedule(
+    agent_index: Mapping[str, int],
+    partitions: Sequence[tuple[Groups, float]],
+    heals: Sequence[float],
+    net: Sequence[tuple[float, Sequence[tuple[str, float]]]],
+) -> list[dict]:
     """The ``fault.schedule`` of a mission: events with agent indices, sorted by ``at_s``."""
     events: list[dict[str, Any]] = []
     for groups, t in partitions:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import Counter, deque
-from typing import Callable
+from collections.abc import Callable
 
 from ..transport.keys import SwarmKeys
 from ..transport.wire import MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, payload_size
@@ -73,8 +73,14 @@ def _map_header(payload: bytes) -> bool:
 class Inbox:
     """Bounded input of the daemon of agent ``own`` (thread-safe)."""
 
-    def __init__(self, own: str, clock: Callable[[], float] = time.monotonic, *,
-                 bid_rate: float = BID_RATE_PER_S, bid_burst: float = BID_BURST) -> None:
+    def __init__(
+        self,
+        own: str,
+        clock: Callable[[], float] = time.monotonic,
+        *,
+        bid_rate: float = BID_RATE_PER_S,
+        bid_burst: float = BID_BURST,
+    ) -> None:
         self.own, self.clock = own, clock
         self.bid_rate, self.bid_burst = bid_rate, bid_burst
         self.lock = threading.Lock()

@@ -21,7 +21,8 @@ import json
 import os
 import sys
 import threading
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 OUT_LOCK = threading.Lock()
 
@@ -40,14 +41,18 @@ def preload() -> None:
     import numpy.random  # noqa: F401
     import zenoh  # noqa: F401
 
-    from . import agent, entry  # noqa: F401
     from ..core.model import scenario_from_dict
     from ..transport import zenoh_transport  # noqa: F401
     from ..transport.wire import Mission, decode_bid, decode_mission, encode_bid, encode_mission
+    from . import agent, entry  # noqa: F401
     from .mission import MissionRun
 
-    raw = {"version": 1, "name": "warm", "agents": [{"id": "w0", "start": [0, 0]}, {"id": "w1", "start": [1, 0]}],
-           "tasks": [{"id": "t0", "position": [2, 0], "reward": 5.0}]}
+    raw = {
+        "version": 1,
+        "name": "warm",
+        "agents": [{"id": "w0", "start": [0, 0]}, {"id": "w1", "start": [1, 0]}],
+        "tasks": [{"id": "t0", "position": [2, 0], "reward": 5.0}],
+    }
     mission = decode_mission(encode_mission(Mission("warm", raw, "cbba", "H1", 0, {"drop": 0.1})))
     run = MissionRun(mission, scenario_from_dict(mission.scenario), 0, "H1", dict(mission.fault), set(), 0.0)
     state, msg = run.engine.step(run.state, [], 1)

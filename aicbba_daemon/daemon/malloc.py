@@ -14,7 +14,7 @@ import ctypes.util
 
 M_MMAP_THRESHOLD = -3
 M_ARENA_MAX = -8
-_libc = None
+_libc: ctypes.CDLL | bool | None = None
 
 
 def _load() -> ctypes.CDLL | None:
@@ -25,7 +25,7 @@ def _load() -> ctypes.CDLL | None:
             _libc = lib if hasattr(lib, "mallopt") and hasattr(lib, "malloc_trim") else False
         except OSError:
             _libc = False
-    return _libc or None
+    return _libc if isinstance(_libc, ctypes.CDLL) else None
 
 
 def tune(mmap_threshold: int = 128 * 1024, arenas: int = 2) -> bool:

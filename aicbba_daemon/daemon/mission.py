@@ -41,8 +41,16 @@ class MissionRun:
     partition); ``departed`` the agents it released and has not heard from since.
     """
 
-    def __init__(self, mission: Mission, scn: Scenario, index: int, heuristic: str,
-                 fault: dict[str, Any], tokens: set[str], now: float) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        scn: Scenario,
+        index: int,
+        heuristic: str,
+        fault: dict[str, Any],
+        tokens: set[str],
+        now: float,
+    ) -> None:
         n = scn.n_agents
         self.mission, self.scn, self.index, self.heuristic = mission, scn, index, heuristic
         check_delays(fault, "fault")
@@ -156,6 +164,6 @@ class MissionRun:
         c["duplicated"] = self.injector.duplicated
         c["heuristic_mismatches"] = self.state.heuristic_mismatches
         keyed = sorted((k for k in c if "/" in k), key=lambda k: c[k])
-        for k in keyed[:max(0, len(c) - MAX_COUNTERS)]:
+        for k in keyed[: max(0, len(c) - MAX_COUNTERS)]:
             del c[k]
         return {k: min(int(v), MAX_COUNTER) for k, v in c.items()}

@@ -20,8 +20,8 @@ from __future__ import annotations
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from ..core.model import Scenario
 from ..core.scoring import path_problems
@@ -54,14 +54,16 @@ class Snapshot:
     state_key: tuple | None = None
 
 
-def live_components(live: set[int], neighbors: list[list[int]] | None,
-                    hears: dict[int, set[int]] | None = None) -> list[list[int]]:
+def live_components(
+    live: set[int], neighbors: list[list[int]] | None, hears: dict[int, set[int]] | None = None
+) -> list[list[int]]:
     """The connected components of the live agents' communication graph (all one when full).
 
     Two live agents are joined when the topology (``neighbors``, None = everyone) lets them talk
     and, when ``hears`` is given, each hears the other. Agents that cannot hear each other, even
     through others, cannot agree: agreement is judged per component.
     """
+
     def linked(i: int, j: int) -> bool:
         if neighbors is not None and j not in neighbors[i]:
             return False
@@ -98,8 +100,14 @@ class _Bucket:
 class SwarmMonitor:
     """Tracks the agents ``agent_ids`` of swarm ``keys`` on ``transport`` (thread-safe)."""
 
-    def __init__(self, transport: Transport, keys: SwarmKeys, agent_ids: tuple[str, ...],
-                 *, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        transport: Transport,
+        keys: SwarmKeys,
+        agent_ids: tuple[str, ...],
+        *,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.transport, self.keys, self.clock = transport, keys, clock
         self.agent_ids = tuple(agent_ids)
         self.lock = threading.Lock()
@@ -231,9 +239,20 @@ class SwarmMonitor:
             converged = agreed and len(groups) == 1
             at = max(t - st.quiet_ms / 1000.0 for st, t in sts.values()) if agreed else None
             key = tuple((tuple(g), sts[g[0]][0].digest) for g in groups) if agreed else None
-            return Snapshot(live, len(sts), sum(st.settled for st, _ in sts.values()),
-                            len({st.digest for st, _ in sts.values()}), converged, at, dict(self.statuses), groups,
-                            agreed, silent, departed, key)
+            return Snapshot(
+                live,
+                len(sts),
+                sum(st.settled for st, _ in sts.values()),
+                len({st.digest for st, _ in sts.values()}),
+                converged,
+                at,
+                dict(self.statuses),
+                groups,
+                agreed,
+                silent,
+                departed,
+                key,
+            )
 
     @staticmethod
     def _agreed(group: list[int], sts: dict[int, tuple[Status, float]], live: set[int]) -> bool:

@@ -15,8 +15,9 @@ from __future__ import annotations
 import secrets
 import signal
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from ..core.model import Scenario
 from ..core.verdict import exit_code
@@ -48,8 +49,17 @@ def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
     mission_id = f"{scn.name[:40]}-{secrets.token_hex(4)}"
     heuristic = "auto" if opts.algorithm == "ai-cbba" else opts.heuristic
     settle, period, dead = opts.timing(scn.n_agents)
-    return Mission(mission_id, scn.to_json(), opts.algorithm, heuristic, opts.seed, fault,
-                   settle_ms=settle, period_ms=period, dead_ms=dead)
+    return Mission(
+        mission_id,
+        scn.to_json(),
+        opts.algorithm,
+        heuristic,
+        opts.seed,
+        fault,
+        settle_ms=settle,
+        period_ms=period,
+        dead_ms=dead,
+    )
 
 
 @dataclass
@@ -103,8 +113,14 @@ def _final(snap: Snapshot, run: RunState, now: float, hold_s: float) -> bool:
     return now - run.degraded_since >= hold_s
 
 
-def watch(monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState, opts: SwarmOptions,
-          on_tick: Callable[[RunState], None] | None = None, hold_s: float = 1.5) -> bool:
+def watch(
+    monitor: SwarmMonitor,
+    procs: AgentProcesses | None,
+    run: RunState,
+    opts: SwarmOptions,
+    on_tick: Callable[[RunState], None] | None = None,
+    hold_s: float = 1.5,
+) -> bool:
     """Apply the process schedule until the swarm agrees (or agrees per component, or with
     silent agents, for ``hold_s``) with nothing left to happen; False at the timeout."""
     schedule = opts.schedule
@@ -138,8 +154,7 @@ def linger(monitor: SwarmMonitor, run: RunState, publish: Publish, until: float,
         time.sleep(POLL_S * 4)
 
 
-def _apply(what: str, aid: str, monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState,
-           now: float) -> None:
+def _apply(what: str, aid: str, monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState, now: float) -> None:
     if procs is None or aid not in procs.procs:
         raise ValueError(f"{what}: unknown agent '{aid}'")
     if what in ("hang", "resume"):  # a hung process keeps its token: only heartbeats reveal it
@@ -181,7 +196,7 @@ class Swarm:
         self.payload: bytes | None = None
         self.t_spawn = self.t_alive = 0.0
 
-    def __enter__(self) -> "Swarm":
+    def __enter__(self) -> Swarm:
         try:
             self._start()
         except BaseException:
@@ -198,8 +213,9 @@ class Swarm:
             self.transport = ZenohTransport.open(opts.zenoh, default_mode="client")
             endpoint = (opts.zenoh.connect or ("",))[0]
         elif opts.connect:
-            self.transport = ZenohTransport.open(ZenohOptions(mode="client", connect=opts.connect,
-                                                              no_multicast_scouting=True))
+            self.transport = ZenohTransport.open(
+                ZenohOptions(mode="client", connect=opts.connect, no_multicast_scouting=True)
+            )
             endpoint = opts.connect[0]
         else:
             self.transport, endpoint = loopback_router()
@@ -223,8 +239,9 @@ class Swarm:
         if self.transport is not None:
             self.transport.close()
 
-    def run(self, scn: Scenario, opts: SwarmOptions | None = None,
-            on_tick: Callable[[RunState], None] | None = None) -> tuple[dict[str, Any], int]:
+    def run(
+        self, scn: Scenario, opts: SwarmOptions | None = None, on_tick: Callable[[RunState], None] | None = None
+    ) -> tuple[dict[str, Any], int]:
         """Publish a mission of ``scn`` and watch it: the last published result and its exit code
         (CONTRACT section 5: 0, 1, 3 or 130)."""
         opts = opts or self.opts
@@ -239,8 +256,12 @@ class Swarm:
         mission = make_mission(scn, opts)
         self.payload = encode_mission(mission)
         self.monitor.begin(scn, mission)
-        run = RunState(t_spawn=self.t_spawn, t_alive=self.t_alive, t_publish=time.monotonic(),
-                       net_until=max((e["at_s"] for e in mission.fault.get("schedule", ())), default=0.0))
+        run = RunState(
+            t_spawn=self.t_spawn,
+            t_alive=self.t_alive,
+            t_publish=time.monotonic(),
+            net_until=max((e["at_s"] for e in mission.fault.get("schedule", ())), default=0.0),
+        )
         hold_s = mission.dead_ms / 1000.0
         publish = self._publisher(scn, opts, mission.mission_id, run, predictions)
         self.transport.put(self.keys.mission, self.payload)
@@ -260,15 +281,24 @@ class Swarm:
         assert result is not None
         return result, exit_code(result)
 
-    def _publisher(self, scn: Scenario, opts: SwarmOptions, mission_id: str, run: RunState,
-                   predictions: dict[str, float] | None) -> Callable[..., None]:
+    def _publisher(
+        self, scn: Scenario, opts: SwarmOptions, mission_id: str, run: RunState, predictions: dict[str, float] | None
+    ) -> Callable[..., None]:
         """A function that publishes the assignment of a snapshot as the next revision."""
+
         def publish(snap: Snapshot, converged: bool = True) -> None:
             run.snapshot, run.revision = snap, run.revision + 1
             result = collect_result(scn, opts, self.monitor, run, converged, time.monotonic())
             v = result["verdict"]
-            run.revisions.append({"revision": run.revision, "t_s": round(time.monotonic() - run.t_publish, 4),
-                                  "ok": v["ok"], "exit_code": v["exit_code"], "reasons": v["reasons"]})
+            run.revisions.append(
+                {
+                    "revision": run.revision,
+                    "t_s": round(time.monotonic() - run.t_publish, 4),
+                    "ok": v["ok"],
+                    "exit_code": v["exit_code"],
+                    "reasons": v["reasons"],
+                }
+            )
             result["metrics"]["revisions"] = list(run.revisions)
             if predictions is not None:
                 result["predictions"] = predictions
@@ -283,8 +313,9 @@ class Swarm:
         return publish
 
 
-def run_swarm(scn: Scenario, opts: SwarmOptions,
-              on_tick: Callable[[RunState], None] | None = None) -> tuple[dict[str, Any], int]:
+def run_swarm(
+    scn: Scenario, opts: SwarmOptions, on_tick: Callable[[RunState], None] | None = None
+) -> tuple[dict[str, Any], int]:
     """One swarm run of ``scn`` (start, one mission, stop): the result and the exit code (0, 1, 3, 130)."""
     for _, _, aid in opts.schedule:
         if aid not in scn.agent_index:

@@ -43,7 +43,8 @@ class Forked:
     """An agent forked by the launcher; the launcher reaps it and reports its exit code."""
 
     def __init__(self, pid: int) -> None:
-        self.pid, self.code, self.exited = pid, None, threading.Event()
+        self.pid, self.exited = pid, threading.Event()
+        self.code: int | None = None
 
     def poll(self) -> int | None:
         return self.code
@@ -69,10 +70,25 @@ class Launcher:
     """The warm launcher process and the reader of its reports."""
 
     def __init__(self, env: dict[str, str], swarm: str) -> None:
-        cmd = [sys.executable, "-m", "aicbba_daemon.daemon.launcher", "--exit-with-parent", str(os.getpid()),
-               "--swarm", swarm]
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None, env=env,
-                                     cwd=str(ROOT), text=True, bufsize=1)
+        cmd = [
+            sys.executable,
+            "-m",
+            "aicbba_daemon.daemon.launcher",
+            "--exit-with-parent",
+            str(os.getpid()),
+            "--swarm",
+            swarm,
+        ]
+        self.proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=None,
+            env=env,
+            cwd=str(ROOT),
+            text=True,
+            bufsize=1,
+        )
         self.children: dict[int, Forked] = {}
         self.started: list[int] = []
         self.cond = threading.Condition()
@@ -137,8 +153,15 @@ class Launcher:
 class AgentProcesses:
     """The agent processes of one run; every one of them reaped by :meth:`stop_all`."""
 
-    def __init__(self, endpoint: str, swarm: str, *, verbose: bool = False, zenoh: ZenohOptions | None = None,
-                 launcher: bool | None = None) -> None:
+    def __init__(
+        self,
+        endpoint: str,
+        swarm: str,
+        *,
+        verbose: bool = False,
+        zenoh: ZenohOptions | None = None,
+        launcher: bool | None = None,
+    ) -> None:
         self.endpoint, self.swarm, self.verbose, self.zenoh = endpoint, swarm, verbose, zenoh
         self.procs: dict[str, Proc] = {}
         self.logdir = tempfile.TemporaryDirectory(prefix="aicbba-swarm-")
@@ -153,14 +176,24 @@ class AgentProcesses:
         if z is None:
             cmd += ["-m", "client", "-e", self.endpoint, "--no-multicast-scouting"]
         else:  # the orchestrator's mode and endpoints (never its -c/--cfg: that is its identity)
-            cmd += ["-m", z.mode or "client", *[a for e in z.connect for a in ("-e", e)],
-                    *(["--no-multicast-scouting"] if z.no_multicast_scouting else [])]
+            cmd += [
+                "-m",
+                z.mode or "client",
+                *[a for e in z.connect for a in ("-e", e)],
+                *(["--no-multicast-scouting"] if z.no_multicast_scouting else []),
+            ]
         return cmd + (["--verbose"] if self.verbose else [])
 
     def command(self, aid: str) -> list[str]:
         """The command line of an agent without the launcher; it exits when this process dies."""
-        return [sys.executable, "-m", "aicbba_daemon.daemon.entry", *self.flags(aid),
-                "--exit-with-parent", str(os.getpid())]
+        return [
+            sys.executable,
+            "-m",
+            "aicbba_daemon.daemon.entry",
+            *self.flags(aid),
+            "--exit-with-parent",
+            str(os.getpid()),
+        ]
 
     def spawn(self, aid: str) -> Proc:
         """Start (or restart) agent ``aid``; its stderr goes to a log file (or ours when verbose)."""
@@ -171,8 +204,14 @@ class AgentProcesses:
         else:
             err = None if log is None else open(log, "ab")
             try:
-                proc = subprocess.Popen(self.command(aid), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                        stderr=err, env=self.env, cwd=str(ROOT))
+                proc = subprocess.Popen(
+                    self.command(aid),
+                    stdin=subprocess.DEVNULL,
+                    stdout=subprocess.DEVNULL,
+                    stderr=err,
+                    env=self.env,
+                    cwd=str(ROOT),
+                )
             finally:
                 if err is not None:
                     err.close()

@@ -22,11 +22,31 @@ from ..core.scoring import evaluate, make_result, path_problems
 from ..core.verdict import make_verdict
 from .config import SwarmOptions
 
-SUMMED = ("bids_sent", "bytes_sent", "dropped", "duplicated", "status_sent", "status_bytes", "invalid",
-          "filtered", "repeats", "departures", "heuristic_mismatches", "stale_mission", "stalls")
+SUMMED = (
+    "bids_sent",
+    "bytes_sent",
+    "dropped",
+    "duplicated",
+    "status_sent",
+    "status_bytes",
+    "invalid",
+    "filtered",
+    "repeats",
+    "departures",
+    "heuristic_mismatches",
+    "stale_mission",
+    "stalls",
+)
 #: Agent counters that point at traffic no well-behaved swarm sends (summed into ``suspicious``).
-SUSPICIOUS_AGENT = ("invalid_bid", "invalid_mission", "invalid_assignment", "rate_limited_bid", "forged_sender",
-                    "oversize", "foreign_mission")
+SUSPICIOUS_AGENT = (
+    "invalid_bid",
+    "invalid_mission",
+    "invalid_assignment",
+    "rate_limited_bid",
+    "forged_sender",
+    "oversize",
+    "foreign_mission",
+)
 
 
 def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, dict[str, Any]]:
@@ -37,8 +57,14 @@ def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, 
         state = "live" if i in snap.live else ("silent" if i in snap.silent else "departed")
         row: dict[str, Any] = {"alive": i in snap.live, "state": state, "reported": st is not None}
         if st is not None:
-            row.update(digest=st.digest, settled=st.settled, rounds=st.rounds, heuristic=st.heuristic,
-                       tasks=len(st.path), **{k: int(st.counters.get(k, 0)) for k in SUMMED})
+            row.update(
+                digest=st.digest,
+                settled=st.settled,
+                rounds=st.rounds,
+                heuristic=st.heuristic,
+                tasks=len(st.path),
+                **{k: int(st.counters.get(k, 0)) for k in SUMMED},
+            )
         if last is not None:
             row["last_report_s_ago"] = round(now - last[1], 4)
         out[aid] = row
@@ -69,33 +95,48 @@ def suspicious_traffic(monitor: Any, scn: Scenario) -> dict[str, dict[str, int]]
 
 
 def _warnings(suspicious: dict[str, dict[str, int]]) -> list[str]:
-    return [f"suspicious traffic: {kind} " + ", ".join(f"{a} ({n})" for a, n in sorted(per.items()))
-            for kind, per in suspicious.items() if kind != "stale_mission"]
+    return [
+        f"suspicious traffic: {kind} " + ", ".join(f"{a} ({n})" for a, n in sorted(per.items()))
+        for kind, per in suspicious.items()
+        if kind != "stale_mission"
+    ]
 
 
 def derive_paths(scn: Scenario, monitor: Any, snap: Any) -> list[list[int]]:
     """Each live agent's latest verified path; silent and departed agents hold nothing."""
-    return [list(monitor.statuses[i][0].path) if i in snap.live and i in monitor.statuses else []
-            for i in range(scn.n_agents)]
+    return [
+        list(monitor.statuses[i][0].path) if i in snap.live and i in monitor.statuses else []
+        for i in range(scn.n_agents)
+    ]
 
 
-def verdict_of(scn: Scenario, monitor: Any, snap: Any, paths: list[list[int]], revision: int,
-               timed_out: bool) -> dict[str, Any]:
+def verdict_of(
+    scn: Scenario, monitor: Any, snap: Any, paths: list[list[int]], revision: int, timed_out: bool
+) -> dict[str, Any]:
     """The verdict of ``paths`` under ``snap`` (see :func:`aicbba_daemon.core.verdict.make_verdict`)."""
     ev = evaluate(scn.problem, paths)
     feasible = not any(path_problems(scn.problem, i, path) for i, path in enumerate(paths))  # conflicts apart
     ids = scn.agent_ids
     reasons = ["timeout: no agreement within the timeout"] if timed_out and not snap.agreed else []
     missing = [ids[i] for i in snap.live if i not in monitor.statuses]
-    return make_verdict(converged=snap.converged, agreed_per_component=snap.agreed, conflicts=ev.conflicts,
-                        feasible=feasible, components=max(1, len(snap.groups)),
-                        silent=[ids[i] for i in snap.silent], departed=[ids[i] for i in snap.departed],
-                        missing=missing, revision=revision, reasons=reasons,
-                        warnings=_warnings(suspicious_traffic(monitor, scn)))
+    return make_verdict(
+        converged=snap.converged,
+        agreed_per_component=snap.agreed,
+        conflicts=ev.conflicts,
+        feasible=feasible,
+        components=max(1, len(snap.groups)),
+        silent=[ids[i] for i in snap.silent],
+        departed=[ids[i] for i in snap.departed],
+        missing=missing,
+        revision=revision,
+        reasons=reasons,
+        warnings=_warnings(suspicious_traffic(monitor, scn)),
+    )
 
 
-def collect_result(scn: Scenario, opts: SwarmOptions, monitor: Any, run: Any, converged: bool,
-                   now: float) -> dict[str, Any]:
+def collect_result(
+    scn: Scenario, opts: SwarmOptions, monitor: Any, run: Any, converged: bool, now: float
+) -> dict[str, Any]:
     """The result document of a swarm run (see the module docstring for the timings)."""
     snap = run.snapshot or monitor.snapshot()
     paths = derive_paths(scn, monitor, snap)
@@ -107,16 +148,23 @@ def collect_result(scn: Scenario, opts: SwarmOptions, monitor: Any, run: Any, co
     suspicious = suspicious_traffic(monitor, scn)
     metrics: dict[str, Any] = {
         "rounds": max((r.get("rounds", 0) for r in rows.values()), default=0),
-        "messages_sent": totals["bids_sent"], "bytes_sent": totals["bytes_sent"],
-        "messages_dropped": totals["dropped"], "messages_duplicated": totals["duplicated"],
-        "status_messages": totals["status_sent"], "status_bytes": totals["status_bytes"],
+        "messages_sent": totals["bids_sent"],
+        "bytes_sent": totals["bytes_sent"],
+        "messages_dropped": totals["dropped"],
+        "messages_duplicated": totals["duplicated"],
+        "status_messages": totals["status_sent"],
+        "status_bytes": totals["status_bytes"],
         "invalid_messages": totals["invalid"] + monitor.invalid - monitor.suspicious_of("stale_mission"),
         "stale_mission_messages": totals["stale_mission"] + monitor.suspicious_of("stale_mission"),
         "suspicious": suspicious,
-        "departures_seen": totals["departures"], "stalls": totals["stalls"],
+        "departures_seen": totals["departures"],
+        "stalls": totals["stalls"],
         "heuristic_mismatches": totals["heuristic_mismatches"],
-        "agreement": round(agree, 4), "distinct_digests": len(digests), "live_agents": len(snap.live),
-        "startup_s": round(run.t_alive - run.t_spawn, 4), "wall_s": round(now - run.t_publish, 4),
+        "agreement": round(agree, 4),
+        "distinct_digests": len(digests),
+        "live_agents": len(snap.live),
+        "startup_s": round(run.t_alive - run.t_spawn, 4),
+        "wall_s": round(now - run.t_publish, 4),
         "time_to_detect_s": round(now - run.t_publish, 4) if done else None,
         "time_to_converge_s": round(max(0.0, snap.converged_at - run.t_publish), 4) if done else None,
         "events": [{"t_s": round(t - run.t_publish, 4), "what": w, "agent": a} for t, w, a in run.events],
@@ -127,10 +175,16 @@ def collect_result(scn: Scenario, opts: SwarmOptions, monitor: Any, run: Any, co
         metrics["reconverge_s"] = round(snap.converged_at - run.events[-1][0], 4)
         metrics["redetect_s"] = round(now - run.events[-1][0], 4)
     verdict = verdict_of(scn, monitor, snap, paths, run.revision, timed_out=not converged)
-    extra = {"swarm": monitor.keys.swarm, "topology": opts.topology, "interrupted": run.interrupted,
-             "connected": len(snap.groups) <= 1, "verdict": verdict,
-             "faults": {k: getattr(opts, k) for k in ("drop", "latency_ms", "jitter_ms", "duplicate")}}
+    extra = {
+        "swarm": monitor.keys.swarm,
+        "topology": opts.topology,
+        "interrupted": run.interrupted,
+        "connected": len(snap.groups) <= 1,
+        "verdict": verdict,
+        "faults": {k: getattr(opts, k) for k in ("drop", "latency_ms", "jitter_ms", "duplicate")},
+    }
     if len(snap.groups) > 1:
         extra["components"] = [[scn.agent_ids[i] for i in g] for g in snap.groups]
-    return make_result(scn, opts.algorithm, _heuristic(rows, opts), paths, converged=snap.converged,
-                       metrics=metrics, extra=extra)
+    return make_result(
+        scn, opts.algorithm, _heuristic(rows, opts), paths, converged=snap.converged, metrics=metrics, extra=extra
+    )

@@ -34,8 +34,14 @@ def router_options(opts: ZenohOptions) -> ZenohOptions:
     """``opts`` for a router: mode router unless the config file or ``-m`` says otherwise; a listen
     endpoint (``tcp/0.0.0.0:7447``, zenoh's port) when none is given by flag or file."""
     listen = opts.listen or (() if opts.config else (DEFAULT_LISTEN,))
-    return ZenohOptions(mode=opts.mode, connect=opts.connect, listen=listen, config=opts.config,
-                        no_multicast_scouting=opts.no_multicast_scouting, cfg=opts.cfg)
+    return ZenohOptions(
+        mode=opts.mode,
+        connect=opts.connect,
+        listen=listen,
+        config=opts.config,
+        no_multicast_scouting=opts.no_multicast_scouting,
+        cfg=opts.cfg,
+    )
 
 
 def serve_router(opts: ZenohOptions, stop: threading.Event, ready: threading.Event | None = None) -> None:

@@ -14,8 +14,9 @@ Everything is checked here (a bad value refuses the whole mission with ``ValueEr
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 MAX_EVENTS = 1000
 MAX_AT_S = 86_400.0
@@ -123,7 +124,7 @@ class FaultSchedule:
         start = self.next
         while self.next < len(self.events) and self.events[self.next].at_s <= elapsed_s:
             self.next += 1
-        return self.events[start:self.next]
+        return self.events[start : self.next]
 
     @property
     def next_at(self) -> float:

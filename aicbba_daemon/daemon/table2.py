@@ -13,8 +13,9 @@ from __future__ import annotations
 import csv
 import json
 import statistics
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from ..core.atomic import atomic_path, write_text
 from ..core.generate import generate
@@ -40,8 +41,9 @@ def _stats(times: list[float]) -> dict[str, float]:
     return {"min": min(times), "avg": statistics.fmean(times), "max": max(times), "std": std}
 
 
-def run_size(n: int, *, runs: int, tasks: int, heuristic: str, seed: int,
-             log: Callable[[str], None] | None = None) -> dict[str, Any]:
+def run_size(
+    n: int, *, runs: int, tasks: int, heuristic: str, seed: int, log: Callable[[str], None] | None = None
+) -> dict[str, Any]:
     """``runs`` missions for one swarm of ``n`` agent processes: statistics of the allocation times."""
     times, detect = [], []
     scns = [generate("uniform", n, tasks, seed + r) for r in range(runs)]
@@ -52,15 +54,32 @@ def run_size(n: int, *, runs: int, tasks: int, heuristic: str, seed: int,
                 times.append(result["metrics"]["time_to_converge_s"])
                 detect.append(result["metrics"]["time_to_detect_s"])
             if log is not None:
-                log(f"table2: {n} agents, run {r + 1}/{runs}: "
-                    + (f"{times[-1]:.4f} s" if code == 0 else "did not converge"))
+                log(
+                    f"table2: {n} agents, run {r + 1}/{runs}: "
+                    + (f"{times[-1]:.4f} s" if code == 0 else "did not converge")
+                )
     paper = dict(zip(STATS, PAPER_TABLE2[n]))
-    return {"agents": n, "tasks": tasks, "runs": runs, "converged": len(times), **_stats(times),
-            "detect_avg": statistics.fmean(detect) if detect else float("nan"), "times": times, "paper": paper}
+    return {
+        "agents": n,
+        "tasks": tasks,
+        "runs": runs,
+        "converged": len(times),
+        **_stats(times),
+        "detect_avg": statistics.fmean(detect) if detect else float("nan"),
+        "times": times,
+        "paper": paper,
+    }
 
 
-def run_table2(*, runs: int = 10, tasks: int = 20, heuristic: str = "H1", seed: int = 0,
-               sizes: tuple[int, ...] = SIZES, log: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+def run_table2(
+    *,
+    runs: int = 10,
+    tasks: int = 20,
+    heuristic: str = "H1",
+    seed: int = 0,
+    sizes: tuple[int, ...] = SIZES,
+    log: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
     """Table II rows for ``sizes`` (each a :func:`run_size` dict)."""
     return [run_size(n, runs=runs, tasks=tasks, heuristic=heuristic, seed=seed, log=log) for n in sizes]
 
@@ -73,8 +92,16 @@ def write_outputs(rows: list[dict[str, Any]], out_dir: Path) -> list[Path]:
         w = csv.writer(f)
         w.writerow(["agents", "tasks", "runs", "converged", *STATS, *(f"paper_{k}" for k in STATS)])
         for r in rows:
-            w.writerow([r["agents"], r["tasks"], r["runs"], r["converged"], *(f"{r[k]:.6f}" for k in STATS),
-                        *(r["paper"][k] for k in STATS)])
+            w.writerow(
+                [
+                    r["agents"],
+                    r["tasks"],
+                    r["runs"],
+                    r["converged"],
+                    *(f"{r[k]:.6f}" for k in STATS),
+                    *(r["paper"][k] for k in STATS),
+                ]
+            )
     write_text(json_path, json.dumps(rows, indent=2, default=float) + "\n")
     files = [csv_path, json_path]
     png = _plot(rows, out_dir / "table2.png")
@@ -95,8 +122,9 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> Path | None:
         get = (lambda r, k: r[k]) if key is None else (lambda r, k: r["paper"][k])
         avg = [get(r, "avg") for r in rows]
         ax.errorbar(n, avg, yerr=[get(r, "std") for r in rows], fmt=style, capsize=3, label=f"{label} (avg ± std)")
-        ax.fill_between(n, [get(r, "min") for r in rows], [get(r, "max") for r in rows], alpha=0.15,
-                        label=f"{label} (min to max)")
+        ax.fill_between(
+            n, [get(r, "min") for r in rows], [get(r, "max") for r in rows], alpha=0.15, label=f"{label} (min to max)"
+        )
     ax.set_xlabel("agents")
     ax.set_ylabel("allocation time (s)")
     ax.set_yscale("log")

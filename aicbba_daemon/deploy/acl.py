@@ -12,7 +12,8 @@ the queryable, its reply the other way. An agent may:
 
 Only ``orchestrator`` may put ``mission`` and ``assignment``, serve the ``mission`` queryable, and
 subscribe to ``status/*``. Another router holding ``router.pem`` (a router per robot group) relays
-everything under the prefix: each router enforces the rules on its own clients. Anything else (a put on another agent's key, a mission from an agent, a
+everything under the prefix: each router enforces the rules on its own clients. Anything else (a put on another
+agent's key, a mission from an agent, a
 queryable declared by an agent, a delete) matches no rule and is dropped by the router.
 """
 
@@ -27,8 +28,17 @@ ORCHESTRATOR = "orchestrator"
 #: each one filters its own clients.
 ROUTER = "router"
 #: Every message kind a rule can name (zenoh 1.x).
-ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
-                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
+ALL_MESSAGES = [
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "declare_queryable",
+    "reply",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+    "liveliness_query",
+]
 
 
 def _rule(rid: str, flows: list[str], messages: list[str], keys: list[str]) -> dict[str, Any]:
@@ -63,8 +73,9 @@ def shared_agent_rules(p: str) -> list[dict[str, Any]]:
         _rule("agents-receive-bids", ["egress"], ["put"], [f"{p}/bid/*"]),
         _rule("agents-hear-assignment", ["ingress"], ["declare_subscriber"], [f"{p}/assignment"]),
         _rule("agents-receive-assignment", ["egress"], ["put"], [f"{p}/assignment"]),
-        _rule("agents-watch-alive", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"],
-              [f"{p}/alive/*"]),
+        _rule(
+            "agents-watch-alive", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"], [f"{p}/alive/*"]
+        ),
         _rule("agents-see-alive", ["egress"], ["liveliness_token", "reply"], [f"{p}/alive/*"]),
     ]
 
@@ -75,12 +86,15 @@ def orchestrator_rules(p: str) -> list[dict[str, Any]]:
         _rule("orchestrator-puts-mission", ["ingress"], ["put", "declare_queryable", "reply"], [f"{p}/mission"]),
         _rule("orchestrator-serves-mission", ["egress"], ["query", "declare_subscriber"], [f"{p}/mission"]),
         _rule("orchestrator-puts-assignment", ["ingress"], ["put"], [f"{p}/assignment"]),
-        _rule("orchestrator-learns-assignment-subscribers", ["egress"], ["declare_subscriber"],
-              [f"{p}/assignment"]),
+        _rule("orchestrator-learns-assignment-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/assignment"]),
         _rule("orchestrator-hears-status", ["ingress"], ["declare_subscriber"], [f"{p}/status/*"]),
         _rule("orchestrator-receives-status", ["egress"], ["put"], [f"{p}/status/*"]),
-        _rule("orchestrator-watches-alive", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"],
-              [f"{p}/alive/*"]),
+        _rule(
+            "orchestrator-watches-alive",
+            ["ingress"],
+            ["declare_liveliness_subscriber", "liveliness_query"],
+            [f"{p}/alive/*"],
+        ),
         _rule("orchestrator-sees-alive", ["egress"], ["liveliness_token", "reply"], [f"{p}/alive/*"]),
     ]
 
@@ -104,5 +118,4 @@ def access_control(agent_ids: list[str], swarm: str | None = None) -> dict[str, 
     rules.append(_rule("routers-relay", ["ingress", "egress"], ALL_MESSAGES, [f"{p}/**"]))
     subjects.append({"id": ROUTER, "cert_common_names": [ROUTER]})
     policies.append({"id": "routers", "rules": ["routers-relay"], "subjects": [ROUTER]})
-    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
-            "policies": policies}
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}

@@ -61,17 +61,23 @@ def _tls(role: str, ident: str) -> dict[str, Any]:
 
 def router_config(endpoint: str, agent_ids: list[str], swarm: str | None) -> dict[str, Any]:
     """The router's zenoh config: listen on ``endpoint``, mutual TLS, access control."""
-    return {"mode": "router", "listen": {"endpoints": [endpoint]},
-            "scouting": {"multicast": {"enabled": False}},
-            "transport": {"link": {"tls": _tls("router", ROUTER)}},
-            "access_control": access_control(agent_ids, swarm)}
+    return {
+        "mode": "router",
+        "listen": {"endpoints": [endpoint]},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {"link": {"tls": _tls("router", ROUTER)}},
+        "access_control": access_control(agent_ids, swarm),
+    }
 
 
 def client_config(endpoint: str, ident: str) -> dict[str, Any]:
     """A client's zenoh config: connect to ``endpoint`` with identity ``ident``'s certificate."""
-    return {"mode": "client", "connect": {"endpoints": [endpoint]},
-            "scouting": {"multicast": {"enabled": False}},
-            "transport": {"link": {"tls": _tls("client", ident)}}}
+    return {
+        "mode": "client",
+        "connect": {"endpoints": [endpoint]},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {"link": {"tls": _tls("client", ident)}},
+    }
 
 
 @dataclass(frozen=True)
@@ -83,12 +89,21 @@ class Plan:
 
 
 def _json5(header: str, conf: dict[str, Any]) -> bytes:
-    return (f"// {header}\n// Written by `aicbba deploy init`; paths are relative to this file's folder.\n"
-            + json.dumps(conf, indent=2) + "\n").encode()
+    return (
+        f"// {header}\n// Written by `aicbba deploy init`; paths are relative to this file's folder.\n"
+        + json.dumps(conf, indent=2)
+        + "\n"
+    ).encode()
 
 
-def plan(agent_ids: list[str], endpoint: str, out: Path | str, swarm: str | None = None,
-         days: int = 365, router_names: tuple[str, ...] = ()) -> Plan:
+def plan(
+    agent_ids: list[str],
+    endpoint: str,
+    out: Path | str,
+    swarm: str | None = None,
+    days: int = 365,
+    router_names: tuple[str, ...] = (),
+) -> Plan:
     """Generate every key, certificate and config in memory (nothing written yet).
     ``router_names``: more host names or addresses of routers sharing ``router.pem``."""
     host, _ = parse_endpoint(endpoint)
@@ -104,14 +119,21 @@ def plan(agent_ids: list[str], endpoint: str, out: Path | str, swarm: str | None
     router = issue(ca, ROUTER, list(dict.fromkeys([host, *router_names, ROUTER])), days)
     files.update({"router.pem": (router.cert_pem, False), "router.key": (router.key_pem, True)})
     where = f"swarm {swarm}" if swarm else "any swarm"
-    files["router.json5"] = (_json5(f"aicbba router -c router.json5: mutual TLS on {endpoint}, access "
-                                    f"control for {where}", router_config(endpoint, agent_ids, swarm)), False)
+    files["router.json5"] = (
+        _json5(
+            f"aicbba router -c router.json5: mutual TLS on {endpoint}, access control for {where}",
+            router_config(endpoint, agent_ids, swarm),
+        ),
+        False,
+    )
     for ident in [*agent_ids, ORCHESTRATOR]:
         leaf = issue(ca, ident, [ident], days)
         files[f"{ident}.pem"] = (leaf.cert_pem, False)
         files[f"{ident}.key"] = (leaf.key_pem, True)
-        files[f"{ident}.json5"] = (_json5(f"identity {ident}: client of {endpoint}", client_config(endpoint, ident)),
-                                   False)
+        files[f"{ident}.json5"] = (
+            _json5(f"identity {ident}: client of {endpoint}", client_config(endpoint, ident)),
+            False,
+        )
     return Plan(Path(out), files)
 
 
@@ -143,15 +165,29 @@ def write(p: Plan, force: bool = False) -> list[Path]:
     return written
 
 
-def init(agent_ids: list[str], endpoint: str, out: Path | str, swarm: str | None = None,
-         days: int = 365, force: bool = False, router_names: tuple[str, ...] = ()) -> dict[str, Any]:
+def init(
+    agent_ids: list[str],
+    endpoint: str,
+    out: Path | str,
+    swarm: str | None = None,
+    days: int = 365,
+    force: bool = False,
+    router_names: tuple[str, ...] = (),
+) -> dict[str, Any]:
     """Plan and write; the summary (identities, files, the commands that use them)."""
     p = plan(agent_ids, endpoint, out, swarm, days, router_names)
     write(p, force)
     d = str(p.out)
     sw = f" --swarm {swarm}" if swarm else " --swarm NAME"
-    return {"out": d, "endpoint": endpoint, "swarm": swarm, "identities": [*agent_ids, ORCHESTRATOR],
-            "files": sorted(p.files),
-            "commands": {"router": f"aicbba router -c {d}/router.json5",
-                         "agent": f"aicbba agent --id ID -c {d}/ID.json5{sw}",
-                         "orchestrator": f"aicbba swarm run FILE --no-spawn -c {d}/orchestrator.json5{sw}"}}
+    return {
+        "out": d,
+        "endpoint": endpoint,
+        "swarm": swarm,
+        "identities": [*agent_ids, ORCHESTRATOR],
+        "files": sorted(p.files),
+        "commands": {
+            "router": f"aicbba router -c {d}/router.json5",
+            "agent": f"aicbba agent --id ID -c {d}/ID.json5{sw}",
+            "orchestrator": f"aicbba swarm run FILE --no-spawn -c {d}/orchestrator.json5{sw}",
+        },
+    }

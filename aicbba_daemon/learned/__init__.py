@@ -17,8 +17,7 @@ from ..core.model import Scenario
 from .features import FEATURE_VERSION, mission_graph
 from .gcn import HEURISTICS, GCNWeights, WeightsError, load_weights, predict_graph
 
-__all__ = ["FEATURE_VERSION", "HEURISTICS", "WeightsError", "predict", "select_heuristic",
-           "shipped_weights", "choose"]
+__all__ = ["FEATURE_VERSION", "HEURISTICS", "WeightsError", "predict", "select_heuristic", "shipped_weights", "choose"]
 
 #: Predictions closer than this (relative to the mission scale) count as a tie, broken by order.
 TIE_RTOL = 1e-9
@@ -52,8 +51,9 @@ def choose(predictions: dict[str, float], scale: float = 1.0) -> str:
     order, so that last-bit floating-point differences between hosts cannot split the team."""
     bad = [h for h in HEURISTICS if not math.isfinite(predictions[h])]
     if bad:
-        raise ValueError(f"selector: the predicted score of {', '.join(bad)} is not a finite number "
-                         f"(mission scale {scale:g})")
+        raise ValueError(
+            f"selector: the predicted score of {', '.join(bad)} is not a finite number (mission scale {scale:g})"
+        )
     best = max(predictions.values())
     tol = TIE_RTOL * max(abs(scale), abs(best), 1.0)
     return next(h for h in HEURISTICS if predictions[h] >= best - tol)

@@ -17,9 +17,10 @@ from __future__ import annotations
 import gzip
 import json
 import math
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -28,9 +29,11 @@ from .gcn import HEURISTICS
 
 DATASET_KIND = "aicbba-dataset"
 DATASET_VERSION = 1
-DESCRIPTION = ("CBBA (full topology, no drops) real score with H1-H4 on seeded scenarios: all six "
-               "families, 2-10 agents, 5-60 tasks, 15% 3-D, rewards x0.25-x10 log-uniform with log-normal "
-               "spread 0/0.5/1, finite budgets x0.25-x4, 20% unlimited, 20% imposed, 25% capacities redrawn")
+DESCRIPTION = (
+    "CBBA (full topology, no drops) real score with H1-H4 on seeded scenarios: all six "
+    "families, 2-10 agents, 5-60 tasks, 15% 3-D, rewards x0.25-x10 log-uniform with log-normal "
+    "spread 0/0.5/1, finite budgets x0.25-x4, 20% unlimited, 20% imposed, 25% capacities redrawn"
+)
 AGENTS = (2, 10)
 TASKS = (5, 60)
 
@@ -84,8 +87,14 @@ def build_scenario(spec: dict[str, Any]) -> Scenario:
     """The scenario a spec describes (deterministic)."""
     from ..core.generate import generate
 
-    base = generate(spec["family"], spec["n_agents"], spec["n_tasks"], spec["seed"], dim=spec["dim"],
-                    name=f"ds{spec['index']}-{spec['family']}-{spec['n_agents']}x{spec['n_tasks']}")
+    base = generate(
+        spec["family"],
+        spec["n_agents"],
+        spec["n_tasks"],
+        spec["seed"],
+        dim=spec["dim"],
+        name=f"ds{spec['index']}-{spec['family']}-{spec['n_agents']}x{spec['n_tasks']}",
+    )
     doc = base.to_json()
     rng = np.random.default_rng(spec["tweak_seed"])
     noise = rng.lognormal(0.0, spec["reward_spread"], size=len(doc["tasks"])) if spec["reward_spread"] else 1.0
@@ -99,16 +108,22 @@ def build_scenario(spec: dict[str, Any]) -> Scenario:
 def heuristic_results(scn: Scenario, solver: Callable | None = None) -> list[dict[str, Any]]:
     """The engine's CBBA result with each heuristic (``HEURISTICS`` order)."""
     if solver is None:
-        from ..algorithms.solve import solve as solver
+        from ..algorithms.solve import solve
+
+        solver = solve
     return [solver(scn, "cbba", h) for h in HEURISTICS]
 
 
 def _worker(spec: dict[str, Any]) -> dict[str, Any]:
     scn = build_scenario(spec)
     res = heuristic_results(scn)
-    return {"scenario": scn.to_json(), "spec": spec, "scores": [r["score"] for r in res],
-            "tasks_assigned": [r["tasks_assigned"] for r in res],
-            "converged": [bool(r["converged"]) for r in res]}
+    return {
+        "scenario": scn.to_json(),
+        "spec": spec,
+        "scores": [r["score"] for r in res],
+        "tasks_assigned": [r["tasks_assigned"] for r in res],
+        "converged": [bool(r["converged"]) for r in res],
+    }
 
 
 def specs(count: int, seed: int) -> list[dict[str, Any]]:
@@ -117,8 +132,9 @@ def specs(count: int, seed: int) -> list[dict[str, Any]]:
     return [draw_spec(c, k) for k, c in enumerate(children)]
 
 
-def generate_records(count: int, seed: int, workers: int | None = None,
-                     progress: Callable[[int], None] | None = None) -> Iterator[dict[str, Any]]:
+def generate_records(
+    count: int, seed: int, workers: int | None = None, progress: Callable[[int], None] | None = None
+) -> Iterator[dict[str, Any]]:
     """Yield raw records in spec order, computed over ``workers`` processes (default: all cores)."""
     from .parallel import imap
 
@@ -156,14 +172,23 @@ def read_dataset(path: str | Path) -> tuple[dict[str, Any], list[Record]]:
                 raise ValueError(f"dataset: {p} is not an aicbba dataset (kind={kind!r})")
             recs = [json.loads(line) for line in fh if line.strip()]
     except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"dataset: {p} is not a gzip JSON-lines dataset written by aicbba dataset generate "
-                         f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        raise ValueError(
+            f"dataset: {p} is not a gzip JSON-lines dataset written by aicbba dataset generate "
+            f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
     expected = header.get("count")
     if isinstance(expected, int) and len(recs) != expected:
         raise ValueError(f"dataset: {p} holds {len(recs)} records but its header says {expected} (a partial file?)")
     try:
-        out = [Record(scenario=scenario_from_dict(r["scenario"]), scores=tuple(r["scores"]), spec=r.get("spec", {}),
-                      tasks_assigned=tuple(r.get("tasks_assigned", ()))) for r in recs]
+        out = [
+            Record(
+                scenario=scenario_from_dict(r["scenario"]),
+                scores=tuple(r["scores"]),
+                spec=r.get("spec", {}),
+                tasks_assigned=tuple(r.get("tasks_assigned", ())),
+            )
+            for r in recs
+        ]
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"dataset: {p} has a malformed record ({exc})") from None
     return header, out

@@ -7,8 +7,9 @@ than the training dataset's). Matplotlib is imported only when plotting (the ``p
 from __future__ import annotations
 
 import csv
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -54,8 +55,9 @@ def _pyplot() -> Any:
     return plt
 
 
-def fig3_data(count: int, seed: int, weights: GCNWeights | None = None, workers: int | None = None,
-              progress: Progress = None) -> dict[str, Any]:
+def fig3_data(
+    count: int, seed: int, weights: GCNWeights | None = None, workers: int | None = None, progress: Progress = None
+) -> dict[str, Any]:
     """Real (CBBA) and predicted score per heuristic on ``count`` unseen scenarios."""
     rows = []
     for rec in generate_records(count, seed, workers, progress):
@@ -65,10 +67,10 @@ def fig3_data(count: int, seed: int, weights: GCNWeights | None = None, workers:
         for h, real in zip(HEURISTICS, rec["scores"]):
             row[f"real_{h}"], row[f"pred_{h}"] = real, pred[h]
         rows.append(row)
-    real = np.array([[r[f"real_{h}"] for h in HEURISTICS] for r in rows])
-    pred = np.array([[r[f"pred_{h}"] for h in HEURISTICS] for r in rows])
-    metrics = selection_metrics(pred, real)
-    metrics["r2"] = {h: _r2(pred[:, k], real[:, k]) for k, h in enumerate(HEURISTICS)}
+    reals = np.array([[r[f"real_{h}"] for h in HEURISTICS] for r in rows])
+    preds = np.array([[r[f"pred_{h}"] for h in HEURISTICS] for r in rows])
+    metrics = selection_metrics(preds, reals)
+    metrics["r2"] = {h: _r2(preds[:, k], reals[:, k]) for k, h in enumerate(HEURISTICS)}
     return {"rows": rows, "metrics": metrics}
 
 
@@ -116,13 +118,25 @@ def fig4_data(count: int, seed: int, workers: int | None = None, progress: Progr
     for rec in generate_records(count, seed, workers, progress):
         scn = scenario_from_dict(rec["scenario"])
         ai = solve(scn, "ai-cbba", "auto")
-        rows.append({"scenario": scn.name, "ai_cbba": ai["score"], "ai_heuristic": ai["heuristic"],
-                     "cbba_h1": rec["scores"][0], "real_best": max(rec["scores"]),
-                     "best_heuristic": HEURISTICS[int(np.argmax(rec["scores"]))]})
-    ai, h1, best = (np.array([r[k] for r in rows]) for k in ("ai_cbba", "cbba_h1", "real_best"))
-    summary = {"n": len(rows), "ai_mean": float(ai.mean()), "cbba_h1_mean": float(h1.mean()),
-               "real_best_mean": float(best.mean()), "ai_over_best": float(ai.mean() / best.mean()),
-               "h1_over_best": float(h1.mean() / best.mean())}
+        rows.append(
+            {
+                "scenario": scn.name,
+                "ai_cbba": ai["score"],
+                "ai_heuristic": ai["heuristic"],
+                "cbba_h1": rec["scores"][0],
+                "real_best": max(rec["scores"]),
+                "best_heuristic": HEURISTICS[int(np.argmax(rec["scores"]))],
+            }
+        )
+    ais, h1, best = (np.array([r[k] for r in rows]) for k in ("ai_cbba", "cbba_h1", "real_best"))
+    summary = {
+        "n": len(rows),
+        "ai_mean": float(ais.mean()),
+        "cbba_h1_mean": float(h1.mean()),
+        "real_best_mean": float(best.mean()),
+        "ai_over_best": float(ais.mean() / best.mean()),
+        "h1_over_best": float(h1.mean() / best.mean()),
+    }
     return {"rows": rows, "metrics": summary}
 
 
@@ -177,12 +191,26 @@ def fig5_data(tasks: Sequence[int], seeds: int, n_agents: int, progress: Progres
                 progress(1)
         for alg, vals in acc.items():
             v = np.array(vals)
-            rows.append({"tasks": m, "algorithm": alg, "average_distance": float(v[:, 0].mean()),
-                         "score": float(v[:, 1].mean()), "tasks_assigned": float(v[:, 2].mean())})
-    summary = {alg: {k: float(np.mean([r[k] for r in rows if r["algorithm"] == alg]))
-                     for k in ("average_distance", "score", "tasks_assigned")} for alg in FIG5_ALGORITHMS}
-    return {"rows": rows, "metrics": {"n_agents": n_agents, "seeds": seeds, "tasks": list(tasks),
-                                      "mean_over_task_counts": summary}}
+            rows.append(
+                {
+                    "tasks": m,
+                    "algorithm": alg,
+                    "average_distance": float(v[:, 0].mean()),
+                    "score": float(v[:, 1].mean()),
+                    "tasks_assigned": float(v[:, 2].mean()),
+                }
+            )
+    summary = {
+        alg: {
+            k: float(np.mean([r[k] for r in rows if r["algorithm"] == alg]))
+            for k in ("average_distance", "score", "tasks_assigned")
+        }
+        for alg in FIG5_ALGORITHMS
+    }
+    return {
+        "rows": rows,
+        "metrics": {"n_agents": n_agents, "seeds": seeds, "tasks": list(tasks), "mean_over_task_counts": summary},
+    }
 
 
 def plot_fig5(data: dict[str, Any], out: Path) -> list[Path]:
@@ -215,17 +243,29 @@ def optimality_data(per_family: int, seed: int, progress: Progress = None) -> di
             scn = generate(fam, int(rng.integers(2, 4)), int(rng.integers(5, 9)), int(rng.integers(2**31 - 1)))
             opt = solve(scn, "exact")["score"]
             ai, h1 = solve(scn, "ai-cbba", "auto")["score"], solve(scn, "cbba", "H1")["score"]
-            rows.append({"family": fam, "scenario": scn.name, "exact": opt, "ai_cbba": ai, "cbba_h1": h1,
-                         "oracle": solve(scn, "oracle")["score"]})
+            rows.append(
+                {
+                    "family": fam,
+                    "scenario": scn.name,
+                    "exact": opt,
+                    "ai_cbba": ai,
+                    "cbba_h1": h1,
+                    "oracle": solve(scn, "oracle")["score"],
+                }
+            )
             if progress:
                 progress(1)
     summary = {}
     for fam in FAMILIES:
         fr = [r for r in rows if r["family"] == fam]
         opt = sum(r["exact"] for r in fr)
-        summary[fam] = {"ai_cbba_ratio": _ratio(fr, "ai_cbba"), "cbba_h1_ratio": _ratio(fr, "cbba_h1"),
-                        "oracle_ratio": _ratio(fr, "oracle"),
-                        "n": len(fr), "exact_mean": opt / max(len(fr), 1)}
+        summary[fam] = {
+            "ai_cbba_ratio": _ratio(fr, "ai_cbba"),
+            "cbba_h1_ratio": _ratio(fr, "cbba_h1"),
+            "oracle_ratio": _ratio(fr, "oracle"),
+            "n": len(fr),
+            "exact_mean": opt / max(len(fr), 1),
+        }
     return {"rows": rows, "metrics": summary}
 
 
@@ -237,8 +277,9 @@ def plot_optimality(data: dict[str, Any], out: Path) -> list[Path]:
     fams = list(data["metrics"])
     x = np.arange(len(fams))
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    for k, (key, label) in enumerate((("ai_cbba_ratio", "AI-CBBA"), ("cbba_h1_ratio", "CBBA (H1)"),
-                                      ("oracle_ratio", "oracle (best of H1-H4)"))):
+    for k, (key, label) in enumerate(
+        (("ai_cbba_ratio", "AI-CBBA"), ("cbba_h1_ratio", "CBBA (H1)"), ("oracle_ratio", "oracle (best of H1-H4)"))
+    ):
         ax.bar(x + (k - 1) * 0.27, [data["metrics"][f][key] for f in fams], 0.27, label=label)
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="exact optimum")
     lows = [data["metrics"][f][key] for f in fams for key in ("ai_cbba_ratio", "cbba_h1_ratio", "oracle_ratio")]

@@ -64,8 +64,8 @@ winner among the heuristics follows the greedy dynamics, which mission statistic
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -78,15 +78,54 @@ from ..core.scoring import path_score
 FEATURE_VERSION = 2
 K_TASK = 4
 UNLIMITED_RANGE = 5.0
-NODE_FEATURES = ("is_task", "x", "y", "z", "value", "value_rel", "reach_cost", "nn_dist", "budget",
-                 "budget_share", "capacity", "returns", "return_dist", "capability", "degree",
-                 "margin", "log_ratio", "budget_local")
-GRAPH_FEATURES = ("log_agents", "log_tasks", "log_tasks_per_agent", "mean_value", "reward_dispersion",
-                  "mean_budget", "team_budget_share", "team_capacity", "reachable", "profitable",
-                  "returning", "capability", "mean_nn_dist", "profitable_local", "mean_margin",
-                  "mean_log_ratio", "std_log_ratio", "team_budget_local", "team_capacity_local",
-                  "budget_dispersion", "unlimited") + tuple(f"sga_{h}" for h in HEURISTICS) \
-    + tuple(f"sga_gap_{h}" for h in HEURISTICS) + tuple(f"sga_best_{h}" for h in HEURISTICS)
+NODE_FEATURES = (
+    "is_task",
+    "x",
+    "y",
+    "z",
+    "value",
+    "value_rel",
+    "reach_cost",
+    "nn_dist",
+    "budget",
+    "budget_share",
+    "capacity",
+    "returns",
+    "return_dist",
+    "capability",
+    "degree",
+    "margin",
+    "log_ratio",
+    "budget_local",
+)
+GRAPH_FEATURES = (
+    (
+        "log_agents",
+        "log_tasks",
+        "log_tasks_per_agent",
+        "mean_value",
+        "reward_dispersion",
+        "mean_budget",
+        "team_budget_share",
+        "team_capacity",
+        "reachable",
+        "profitable",
+        "returning",
+        "capability",
+        "mean_nn_dist",
+        "profitable_local",
+        "mean_margin",
+        "mean_log_ratio",
+        "std_log_ratio",
+        "team_budget_local",
+        "team_capacity_local",
+        "budget_dispersion",
+        "unlimited",
+    )
+    + tuple(f"sga_{h}" for h in HEURISTICS)
+    + tuple(f"sga_gap_{h}" for h in HEURISTICS)
+    + tuple(f"sga_best_{h}" for h in HEURISTICS)
+)
 N_NODE = len(NODE_FEATURES)
 N_GRAPH = len(GRAPH_FEATURES)
 #: Where the SGA rollout scores (``sga_H1``..``sga_H4``) sit in the graph features.
@@ -110,8 +149,9 @@ class MissionGraph:
 def _extent(scn: Scenario) -> tuple[np.ndarray, float]:
     """Bounding-box centre and diagonal ``L`` of every position in the mission."""
     p = scn.problem
-    pts = [p.task_pos, p.start] + [np.array([a.end for a in scn.agents if a.end is not None], float)
-                                    .reshape(-1, scn.dim)]
+    pts = [p.task_pos, p.start] + [
+        np.array([a.end for a in scn.agents if a.end is not None], float).reshape(-1, scn.dim)
+    ]
     allp = np.concatenate(pts, axis=0)
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     diag = float(np.linalg.norm(hi - lo))
@@ -168,7 +208,7 @@ def _task_features(scn: Scenario, x: np.ndarray, ctx: dict) -> None:
         return
     r = p.reward
     x[:m, 0] = 1.0
-    x[:m, 1:1 + scn.dim] = (p.task_pos - ctx["centre"]) / ctx["L"]
+    x[:m, 1 : 1 + scn.dim] = (p.task_pos - ctx["centre"]) / ctx["L"]
     x[:m, 4] = np.log1p(r / ctx["cL"])
     x[:m, 5] = r / max(float(r.mean()), 1e-12) if r.mean() > 0 else 0.0
     best = ctx["trip"].min(axis=0) if p.n_agents else np.full(m, np.inf)
@@ -186,7 +226,7 @@ def _agent_features(scn: Scenario, x: np.ndarray, ctx: dict) -> None:
     p = scn.problem
     m, n = p.n_tasks, p.n_agents
     rows = slice(m, m + n)
-    x[rows, 1:1 + scn.dim] = (p.start - ctx["centre"]) / ctx["L"]
+    x[rows, 1 : 1 + scn.dim] = (p.start - ctx["centre"]) / ctx["L"]
     rng_ = ctx["range"]
     x[rows, 8] = np.log1p(np.minimum(rng_ / ctx["L"], UNLIMITED_RANGE))
     x[rows, 9] = np.minimum(rng_ / ctx["tour"], 4.0)
@@ -210,9 +250,19 @@ def _context(scn: Scenario) -> dict:
     rng_ = np.where(np.isfinite(rng_), rng_, UNLIMITED_RANGE * L * 10)
     d, nbr = _neighbours(scn)
     trip = _single_trip_energy(scn)
-    return {"centre": centre, "L": L, "c": c, "cL": c * L, "range": rng_, "d": d, "nbr": nbr,
-            "ins": _detours(scn, L, d, nbr), "tour": tsp_estimate(p.n_tasks, L, scn.dim), "trip": trip,
-            "reach": reachable(trip, p.energy)}
+    return {
+        "centre": centre,
+        "L": L,
+        "c": c,
+        "cL": c * L,
+        "range": rng_,
+        "d": d,
+        "nbr": nbr,
+        "ins": _detours(scn, L, d, nbr),
+        "tour": tsp_estimate(p.n_tasks, L, scn.dim),
+        "trip": trip,
+        "reach": reachable(trip, p.energy),
+    }
 
 
 def _neighbours(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -304,7 +354,7 @@ def _rollout_features(scn: Scenario, g: np.ndarray, scale: float) -> None:
     k = len(HEURISTICS)
     r = rollout_scores(scn) / scale
     g[ROLLOUT] = r
-    g[-2 * k:-k] = r - r.max()
+    g[-2 * k : -k] = r - r.max()
     g[-k:] = (r >= r.max() - 1e-9).astype(float)
 
 
@@ -328,8 +378,9 @@ def mission_graph(scn: Scenario, rollouts: bool = True) -> MissionGraph:
     return MissionGraph(x=x, a_hat=normalise_adjacency(a), g=g, scale=scale, n_tasks=m, n_agents=n)
 
 
-def mission_graphs(scenarios: list[Scenario], workers: int | None = None,
-                   progress: Callable[[int], None] | None = None) -> list[MissionGraph]:
+def mission_graphs(
+    scenarios: list[Scenario], workers: int | None = None, progress: Callable[[int], None] | None = None
+) -> list[MissionGraph]:
     """``mission_graph`` of many scenarios, in order, over ``workers`` processes (default: all
     cores; inline below 32 scenarios); the SGA rollouts make featurising a dataset worth spreading."""
     from .parallel import imap

@@ -37,9 +37,11 @@ CONV_SIZES = (32, 16, 8)
 DENSE_SIZES = (8, 8)
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "gcn.npz"
-PARAM_NAMES = tuple([f"conv{k}_{p}" for k in range(len(CONV_SIZES)) for p in ("w", "b")]
-                    + [f"dense{k}_{p}" for k in range(len(DENSE_SIZES)) for p in ("w", "b")]
-                    + ["out_w", "out_b"])
+PARAM_NAMES = tuple(
+    [f"conv{k}_{p}" for k in range(len(CONV_SIZES)) for p in ("w", "b")]
+    + [f"dense{k}_{p}" for k in range(len(DENSE_SIZES)) for p in ("w", "b")]
+    + ["out_w", "out_b"]
+)
 NORM_NAMES = ("x_mean", "x_std", "g_mean", "g_std", "y_mean", "y_std")
 
 
@@ -75,8 +77,14 @@ def shapes() -> dict[str, tuple[int, ...]]:
         out[f"dense{k}_w"], out[f"dense{k}_b"] = (fan_in, size), (size,)
         fan_in = size
     out["out_w"], out["out_b"] = (fan_in, len(HEURISTICS)), (len(HEURISTICS),)
-    out.update(x_mean=(N_NODE,), x_std=(N_NODE,), g_mean=(N_GRAPH,), g_std=(N_GRAPH,),
-               y_mean=(len(HEURISTICS),), y_std=(len(HEURISTICS),))
+    out.update(
+        x_mean=(N_NODE,),
+        x_std=(N_NODE,),
+        g_mean=(N_GRAPH,),
+        g_std=(N_GRAPH,),
+        y_mean=(len(HEURISTICS),),
+        y_std=(len(HEURISTICS),),
+    )
     return out
 
 
@@ -121,7 +129,7 @@ def save_weights(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str
     npz = Path(path)
     npz.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(npz) as tmp, tmp.open("wb") as fh:  # a file object: numpy appends no ".npz"
-        np.savez_compressed(fh, **{k: np.asarray(v, dtype=np.float32) for k, v in arrays.items()})
+        np.savez_compressed(fh, **{k: np.asarray(v, dtype=np.float32) for k, v in arrays.items()})  # type: ignore[arg-type]
     meta = {"feature_version": FEATURE_VERSION, "heuristics": list(HEURISTICS), **meta}
     write_text(sidecar_path(npz), json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return npz

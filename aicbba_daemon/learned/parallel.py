@@ -10,7 +10,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
-from typing import Callable, Iterable, Iterator, TypeVar
+from collections.abc import Callable, Iterable, Iterator
+from typing import TypeVar
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -23,8 +24,13 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def imap(fn: Callable[[T], R], items: Iterable[T], workers: int | None = None, chunksize: int = 4,
-         progress: Callable[[int], None] | None = None) -> Iterator[R]:
+def imap(
+    fn: Callable[[T], R],
+    items: Iterable[T],
+    workers: int | None = None,
+    chunksize: int = 4,
+    progress: Callable[[int], None] | None = None,
+) -> Iterator[R]:
     """Yield ``fn(item)`` in order, over ``workers`` processes (default: all cores; 1 = inline).
 
     ``fn`` must be importable (a module-level function) for the workers to find it.

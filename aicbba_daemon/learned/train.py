@@ -12,8 +12,9 @@ meaning; the loss adds a term on those differences.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -99,7 +100,7 @@ def _norms(graphs: Sequence[MissionGraph], idx: np.ndarray) -> tuple[np.ndarray,
     return xs.mean(0), np.maximum(xs.std(0), 1e-6), gs.mean(0), np.maximum(gs.std(0), 1e-6)
 
 
-def _loss(pred: torch.Tensor, y: torch.Tensor, cfg: "TrainConfig", temp: float) -> torch.Tensor:
+def _loss(pred: torch.Tensor, y: torch.Tensor, cfg: TrainConfig, temp: float) -> torch.Tensor:
     """MSE on the scores + MSE on their differences + cross-entropy of a softmax over the
     heuristics against the (tied) best ones: the last two train the selection itself."""
     mse = ((pred - y) ** 2).mean()
@@ -125,7 +126,7 @@ def _predict(model: TorchGCN, batches: list[tuple[torch.Tensor, ...]]) -> torch.
 def _batches(graphs: Sequence[MissionGraph], y: np.ndarray, idx: np.ndarray, size: int) -> list:
     out = []
     for s in range(0, len(idx), size):
-        part = idx[s:s + size]
+        part = idx[s : s + size]
         out.append(pad_batch([graphs[i] for i in part]) + (torch.as_tensor(y[part], dtype=torch.float32),))
     return out
 
@@ -143,8 +144,15 @@ def _epoch(model: TorchGCN, opt: torch.optim.Optimizer, batches: list, cfg: Trai
     return total
 
 
-def _train_loop(model: TorchGCN, graphs: Sequence[MissionGraph], y: np.ndarray, split: tuple[np.ndarray, ...],
-                cfg: TrainConfig, rng: np.random.Generator, progress: Callable | None) -> tuple[float, list]:
+def _train_loop(
+    model: TorchGCN,
+    graphs: Sequence[MissionGraph],
+    y: np.ndarray,
+    split: tuple[np.ndarray, ...],
+    cfg: TrainConfig,
+    rng: np.random.Generator,
+    progress: Callable | None,
+) -> tuple[float, list]:
     """Adam with ReduceLROnPlateau and early stopping; leaves the best-validation state loaded."""
     tr, va = split[0], split[1]
     temp = rank_temperature(y[tr])
@@ -168,13 +176,18 @@ def _train_loop(model: TorchGCN, graphs: Sequence[MissionGraph], y: np.ndarray, 
             since += 1
             if since >= cfg.patience:
                 break
+    assert best_state is not None  # the first epoch always improves on infinity
     model.load_state_dict(best_state)
     model.eval()
     return best, history
 
 
-def fit(graphs: Sequence[MissionGraph], scores: np.ndarray, cfg: TrainConfig,
-        progress: Callable[[int, float, float], None] | None = None) -> dict[str, Any]:
+def fit(
+    graphs: Sequence[MissionGraph],
+    scores: np.ndarray,
+    cfg: TrainConfig,
+    progress: Callable[[int, float, float], None] | None = None,
+) -> dict[str, Any]:
     """Train on ``graphs`` with real ``scores`` (K, 4); return the model, arrays, test metrics, history."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -192,15 +205,31 @@ def fit(graphs: Sequence[MissionGraph], scores: np.ndarray, cfg: TrainConfig,
     best, history = _train_loop(model, graphs, y, (tr, va, te), cfg, rng, progress)
     pred_te = _predict(model, _batches(graphs, y, te, 256)).double().numpy()
     metrics = selection_metrics((pred_te * y_std + y_mean) * scale[te][:, None], scores[te])
-    metrics.update(epochs=len(history), best_val_loss=best, train_s=round(time.perf_counter() - t0, 2),
-                   n_train=len(tr), n_val=len(va), n_test=len(te))
-    return {"model": model, "arrays": export_arrays(model), "metrics": metrics,
-            "history": history, "split": {"train": tr, "val": va, "test": te}}
+    metrics.update(
+        epochs=len(history),
+        best_val_loss=best,
+        train_s=round(time.perf_counter() - t0, 2),
+        n_train=len(tr),
+        n_val=len(va),
+        n_test=len(te),
+    )
+    return {
+        "model": model,
+        "arrays": export_arrays(model),
+        "metrics": metrics,
+        "history": history,
+        "split": {"train": tr, "val": va, "test": te},
+    }
 
 
-def train_and_save(records: Sequence[Record], out: str, cfg: TrainConfig, data_meta: dict[str, Any],
-                   progress: Callable[[int, float, float], None] | None = None,
-                   graphs: Sequence[MissionGraph] | None = None) -> dict[str, Any]:
+def train_and_save(
+    records: Sequence[Record],
+    out: str,
+    cfg: TrainConfig,
+    data_meta: dict[str, Any],
+    progress: Callable[[int, float, float], None] | None = None,
+    graphs: Sequence[MissionGraph] | None = None,
+) -> dict[str, Any]:
     """Featurise ``records`` over all cores (unless their ``graphs`` are given), train, and write
     ``out`` (.npz) plus its JSON sidecar."""
     from .features import mission_graphs
@@ -209,8 +238,12 @@ def train_and_save(records: Sequence[Record], out: str, cfg: TrainConfig, data_m
         graphs = mission_graphs([r.scenario for r in records])
     scores = np.array([r.scores for r in records], dtype=float)
     res = fit(graphs, scores, cfg, progress)
-    meta = {"data": data_meta, "test_metrics": res["metrics"],
-            "train_config": {k: v for k, v in vars(cfg).items()}, "torch": torch.__version__}
+    meta = {
+        "data": data_meta,
+        "test_metrics": res["metrics"],
+        "train_config": {k: v for k, v in vars(cfg).items()},
+        "torch": torch.__version__,
+    }
     save_weights(out, res["arrays"], meta)
     res["meta"] = meta
     return res

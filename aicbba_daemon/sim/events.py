@@ -11,8 +11,8 @@ has moved on (a restarted host), heard again by everyone from that round.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -37,8 +37,10 @@ class Departure:
         if self.release < 0 or self.spread < 0:
             raise ValueError(f"departures: release and spread must be >= 0 (got {self.release}, {self.spread})")
         if self.rejoin is not None and self.rejoin <= self.at + self.release + self.spread:
-            raise ValueError(f"departures: rejoin must come after every release (round > "
-                             f"{self.at + self.release + self.spread}, got {self.rejoin})")
+            raise ValueError(
+                f"departures: rejoin must come after every release (round > "
+                f"{self.at + self.release + self.spread}, got {self.rejoin})"
+            )
 
 
 class Schedule:

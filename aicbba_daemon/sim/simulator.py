@@ -19,8 +19,8 @@ dropped.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -92,12 +92,18 @@ class SimOutcome:
     def metrics(self) -> dict:
         """The result document's ``metrics`` section."""
         return {
-            "rounds": self.rounds, "messages_sent": self.messages_sent,
-            "messages_dropped": self.messages_dropped, "bytes_sent": self.bytes_sent,
-            "wall_s": self.wall_s, "time_to_converge_s": self.time_to_converge_s,
-            "agree": self.agree, "connected": self.connected,
-            "dmg": self.dmg_violations == 0, "dmg_violations": self.dmg_violations,
-            "warped_bids": self.warped, "heuristic_mismatches": self.heuristic_mismatches,
+            "rounds": self.rounds,
+            "messages_sent": self.messages_sent,
+            "messages_dropped": self.messages_dropped,
+            "bytes_sent": self.bytes_sent,
+            "wall_s": self.wall_s,
+            "time_to_converge_s": self.time_to_converge_s,
+            "agree": self.agree,
+            "connected": self.connected,
+            "dmg": self.dmg_violations == 0,
+            "dmg_violations": self.dmg_violations,
+            "warped_bids": self.warped,
+            "heuristic_mismatches": self.heuristic_mismatches,
             "stale_messages": self.stale_messages,
         }
 
@@ -162,8 +168,11 @@ def simulate(
     faults = FaultConfig(drop=config.drop, latency=config.delay, duplicate=config.duplicate)
     faulty = faults.active
     links = [FaultInjector(faults, config.seed, stream=i) for i in range(n)] if faulty else []
-    base = (np.random.default_rng([config.seed, 0x11AC]).integers(0, config.link_delay + 1, size=(n, n))
-            if config.link_delay else np.zeros((n, n), dtype=np.int64))
+    base = (
+        np.random.default_rng([config.seed, 0x11AC]).integers(0, config.link_delay + 1, size=(n, n))
+        if config.link_delay
+        else np.zeros((n, n), dtype=np.int64)
+    )
 
     states = [e.initial_state() for e in engines]
     gone: list[set[int]] = [set() for _ in range(n)]  # whom each agent has released
@@ -190,9 +199,9 @@ def simulate(
             new, msg = _step(eng, states[i], inbox, rounds + clock[i], gone[i])
             any_change |= changed(states[i], new)
             states[i] = new
-            if sizes[i] is None:  # fixed per agent: same fields, same array lengths every round
-                sizes[i] = len(encode_bid(msg, mission))
             size = sizes[i]
+            if size is None:  # fixed per agent: same fields, same array lengths every round
+                size = sizes[i] = len(encode_bid(msg, mission))
             for k in nbrs[i]:
                 sent += 1
                 nbytes += size
@@ -208,8 +217,16 @@ def simulate(
     return _outcome(states, comps, live, rounds, converged_at, sent, links, nbytes, t0)
 
 
-def _events(sched: Schedule, rnd: int, engines: list[CbbaEngine], states: list[AgentState], live: list[bool],
-            gone: list[set[int]], clock: list[int], jump: int) -> bool:
+def _events(
+    sched: Schedule,
+    rnd: int,
+    engines: list[CbbaEngine],
+    states: list[AgentState],
+    live: list[bool],
+    gone: list[set[int]],
+    clock: list[int],
+    jump: int,
+) -> bool:
     """Apply the departures, releases and rejoins due at round ``rnd``; whether any happened."""
     happened = False
     for k in sched.leaving(rnd):
@@ -228,8 +245,9 @@ def _events(sched: Schedule, rnd: int, engines: list[CbbaEngine], states: list[A
     return happened
 
 
-def _step(eng: CbbaEngine, state: AgentState, inbox: list[BidMessage], now: int,
-          departed: set[int]) -> tuple[AgentState, BidMessage]:
+def _step(
+    eng: CbbaEngine, state: AgentState, inbox: list[BidMessage], now: int, departed: set[int]
+) -> tuple[AgentState, BidMessage]:
     return eng.step(state, inbox, now, departed=frozenset(departed))
 
 
@@ -244,14 +262,25 @@ def _outcome(states, comps, live, rounds, converged_at, sent, links, nbytes, t0)
     it = iter(paths)
     paths = [next(it) if a else [] for a in live]
     return SimOutcome(
-        states=states, paths=paths, converged=converged_at is not None and agree, agree=agree,
-        connected=len(comps) == 1, rounds=rounds, messages_sent=sent,
-        messages_dropped=sum(link.dropped for link in links), bytes_sent=nbytes, conflicts=conflicts,
-        wall_s=time.perf_counter() - t0, time_to_converge_s=converged_at if agree else None,
-        dmg_violations=sum(s.dmg_violations for s in states), warped=sum(s.warped for s in states),
+        states=states,
+        paths=paths,
+        converged=converged_at is not None and agree,
+        agree=agree,
+        connected=len(comps) == 1,
+        rounds=rounds,
+        messages_sent=sent,
+        messages_dropped=sum(link.dropped for link in links),
+        bytes_sent=nbytes,
+        conflicts=conflicts,
+        wall_s=time.perf_counter() - t0,
+        time_to_converge_s=converged_at if agree else None,
+        dmg_violations=sum(s.dmg_violations for s in states),
+        warped=sum(s.warped for s in states),
         heuristic_mismatches=sum(s.heuristic_mismatches for s in states),
-        stale_messages=sum(s.stale_messages for s in states), components=comps,
-        departed=[i for i, a in enumerate(live) if not a], settled=converged_at is not None,
+        stale_messages=sum(s.stale_messages for s in states),
+        components=comps,
+        departed=[i for i, a in enumerate(live) if not a],
+        settled=converged_at is not None,
     )
 
 

@@ -9,7 +9,8 @@ in Zenoh for ``*`` (one chunk) and ``**`` (any number of chunks).
 from __future__ import annotations
 
 import threading
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 Callback = Callable[[str, bytes], None]
 TokenCallback = Callable[[str, bool], None]
@@ -55,14 +56,14 @@ class MemoryBus:
         self.sessions: list[MemoryTransport] = []
         self.puts = 0
 
-    def open(self) -> "MemoryTransport":
+    def open(self) -> MemoryTransport:
         """A new session on this bus."""
         t = MemoryTransport(self)
         with self.lock:
             self.sessions.append(t)
         return t
 
-    def _live(self) -> list["MemoryTransport"]:
+    def _live(self) -> list[MemoryTransport]:
         with self.lock:
             return [s for s in self.sessions if not s.closed]
 

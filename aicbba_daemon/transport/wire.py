@@ -19,18 +19,78 @@ import numpy as np
 
 from aicbba_daemon.core.cbba import BidMessage, digest
 
-from .wirebase import (DEAD_MS, HEURISTIC_NAMES, MAX_ASSIGNMENT_BYTES, MAX_CONTAINERS, MAX_COUNTER, MAX_COUNTERS,
-                       MAX_COUNTER_NAME, MAX_ID_LEN, MAX_MESSAGE_BYTES, MAX_MISSION_AGENTS, MAX_MISSION_BYTES,
-                       MAX_MISSION_TASKS, MAX_QUIET_MS, MAX_ROUNDS, MAX_SEED, MAX_STAMP, PERIOD_MS, SCHEMA_VERSION,
-                       SETTLE_MS, MissionMismatch, WireError, bid_size_bound, payload_size, _array, _bids_winners,
-                       _check_mission, _get, _get_int, _get_str, _index, _is_index, _pack, _raw, _unpack)
+from .wirebase import (
+    DEAD_MS,
+    HEURISTIC_NAMES,
+    MAX_ASSIGNMENT_BYTES,
+    MAX_CONTAINERS,
+    MAX_COUNTER,
+    MAX_COUNTER_NAME,
+    MAX_COUNTERS,
+    MAX_ID_LEN,
+    MAX_MESSAGE_BYTES,
+    MAX_MISSION_AGENTS,
+    MAX_MISSION_BYTES,
+    MAX_MISSION_TASKS,
+    MAX_QUIET_MS,
+    MAX_ROUNDS,
+    MAX_SEED,
+    MAX_STAMP,
+    PERIOD_MS,
+    SCHEMA_VERSION,
+    SETTLE_MS,
+    MissionMismatch,
+    WireError,
+    _array,
+    _bids_winners,
+    _check_mission,
+    _get,
+    _get_int,
+    _get_str,
+    _index,
+    _is_index,
+    _pack,
+    _raw,
+    _unpack,
+    bid_size_bound,
+    payload_size,
+)
 
-__all__ = ["DEAD_MS", "HEURISTIC_NAMES", "MAX_ASSIGNMENT_BYTES", "MAX_CONTAINERS", "MAX_COUNTER", "MAX_COUNTERS",
-           "MAX_COUNTER_NAME", "MAX_ID_LEN", "MAX_MESSAGE_BYTES", "MAX_MISSION_AGENTS", "MAX_MISSION_BYTES",
-           "MAX_MISSION_TASKS", "MAX_QUIET_MS", "MAX_ROUNDS", "MAX_SEED", "MAX_STAMP", "Mission", "MissionMismatch",
-           "PERIOD_MS", "SCHEMA_VERSION", "SETTLE_MS", "Status", "WireError", "bid_size_bound", "decode_assignment",
-           "decode_bid", "decode_mission", "decode_status", "encode_assignment", "encode_bid", "encode_mission",
-           "encode_status", "payload_size"]
+__all__ = [
+    "DEAD_MS",
+    "HEURISTIC_NAMES",
+    "MAX_ASSIGNMENT_BYTES",
+    "MAX_CONTAINERS",
+    "MAX_COUNTER",
+    "MAX_COUNTERS",
+    "MAX_COUNTER_NAME",
+    "MAX_ID_LEN",
+    "MAX_MESSAGE_BYTES",
+    "MAX_MISSION_AGENTS",
+    "MAX_MISSION_BYTES",
+    "MAX_MISSION_TASKS",
+    "MAX_QUIET_MS",
+    "MAX_ROUNDS",
+    "MAX_SEED",
+    "MAX_STAMP",
+    "Mission",
+    "MissionMismatch",
+    "PERIOD_MS",
+    "SCHEMA_VERSION",
+    "SETTLE_MS",
+    "Status",
+    "WireError",
+    "bid_size_bound",
+    "decode_assignment",
+    "decode_bid",
+    "decode_mission",
+    "decode_status",
+    "encode_assignment",
+    "encode_bid",
+    "encode_mission",
+    "encode_status",
+    "payload_size",
+]
 
 
 # ----------------------------------------------------------------------------- bids
@@ -40,8 +100,13 @@ def encode_bid(msg: BidMessage, mission: str) -> bytes:
     """The msgpack form of a bid message of ``mission``."""
     m = len(msg.y)
     obj = {
-        "v": SCHEMA_VERSION, "kind": "bid", "mission": mission, "sender": int(msg.sender),
-        "h": str(msg.heuristic), "y": _raw(msg.y, "<f8", m, "y"), "z": _raw(msg.z, "<i4", m, "z"),
+        "v": SCHEMA_VERSION,
+        "kind": "bid",
+        "mission": mission,
+        "sender": int(msg.sender),
+        "h": str(msg.heuristic),
+        "y": _raw(msg.y, "<f8", m, "y"),
+        "z": _raw(msg.z, "<i4", m, "z"),
         "s": _raw(msg.s, "<i8", len(msg.s), "s"),
     }
     return _pack(obj, MAX_MESSAGE_BYTES)
@@ -88,9 +153,19 @@ class Mission:
 
 def encode_mission(m: Mission) -> bytes:
     """The msgpack form of a mission."""
-    obj = {"v": SCHEMA_VERSION, "kind": "mission", "mission": m.mission_id, "scenario": m.scenario,
-           "algorithm": m.algorithm, "heuristic": m.heuristic, "seed": int(m.seed), "fault": m.fault,
-           "settle_ms": float(m.settle_ms), "period_ms": float(m.period_ms), "dead_ms": float(m.dead_ms)}
+    obj = {
+        "v": SCHEMA_VERSION,
+        "kind": "mission",
+        "mission": m.mission_id,
+        "scenario": m.scenario,
+        "algorithm": m.algorithm,
+        "heuristic": m.heuristic,
+        "seed": int(m.seed),
+        "fault": m.fault,
+        "settle_ms": float(m.settle_ms),
+        "period_ms": float(m.period_ms),
+        "dead_ms": float(m.dead_ms),
+    }
     return _pack(obj, MAX_MISSION_BYTES)
 
 
@@ -118,9 +193,17 @@ def decode_mission(data: bytes) -> Mission:
     period = _ms(obj, "period_ms", *PERIOD_MS)
     settle = _ms(obj, "settle_ms", *SETTLE_MS)
     dead = _ms(obj, "dead_ms", max(DEAD_MS[0], 3 * period), DEAD_MS[1])
-    return Mission(mission_id=_get_str(obj, "mission"), scenario=scenario,
-                   algorithm=algorithm, heuristic=heuristic, seed=_get_int(obj, "seed", 0, MAX_SEED),
-                   fault=_get(obj, "fault", dict), settle_ms=settle, period_ms=period, dead_ms=dead)
+    return Mission(
+        mission_id=_get_str(obj, "mission"),
+        scenario=scenario,
+        algorithm=algorithm,
+        heuristic=heuristic,
+        seed=_get_int(obj, "seed", 0, MAX_SEED),
+        fault=_get(obj, "fault", dict),
+        settle_ms=settle,
+        period_ms=period,
+        dead_ms=dead,
+    )
 
 
 # ----------------------------------------------------------------------------- status
@@ -154,18 +237,34 @@ class Status:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Status):
             return NotImplemented
-        return all(np.array_equal(getattr(self, f.name), getattr(other, f.name)) if f.name in ("y", "z")
-                   else getattr(self, f.name) == getattr(other, f.name) for f in fields(self))
+        return all(
+            np.array_equal(getattr(self, f.name), getattr(other, f.name))
+            if f.name in ("y", "z")
+            else getattr(self, f.name) == getattr(other, f.name)
+            for f in fields(self)
+        )
 
 
 def encode_status(st: Status) -> bytes:
     """The msgpack form of a status report."""
     m = len(st.y)
-    obj = {"v": SCHEMA_VERSION, "kind": "status", "mission": st.mission_id, "agent": st.agent,
-           "index": int(st.index), "digest": st.digest, "rounds": int(st.rounds),
-           "settled": bool(st.settled), "h": st.heuristic, "path": [int(j) for j in st.path],
-           "counters": {k: int(v) for k, v in st.counters.items()}, "quiet_ms": int(st.quiet_ms),
-           "live": [int(i) for i in st.live], "y": _raw(st.y, "<f8", m, "y"), "z": _raw(st.z, "<i4", m, "z")}
+    obj = {
+        "v": SCHEMA_VERSION,
+        "kind": "status",
+        "mission": st.mission_id,
+        "agent": st.agent,
+        "index": int(st.index),
+        "digest": st.digest,
+        "rounds": int(st.rounds),
+        "settled": bool(st.settled),
+        "h": st.heuristic,
+        "path": [int(j) for j in st.path],
+        "counters": {k: int(v) for k, v in st.counters.items()},
+        "quiet_ms": int(st.quiet_ms),
+        "live": [int(i) for i in st.live],
+        "y": _raw(st.y, "<f8", m, "y"),
+        "z": _raw(st.z, "<i4", m, "z"),
+    }
     return _pack(obj, MAX_MESSAGE_BYTES)
 
 
@@ -202,10 +301,21 @@ def decode_status(data: bytes, *, mission: str, n_agents: int, n_tasks: int) -> 
         raise WireError("digest: does not match (y, z)")
     if set(path) != set(np.flatnonzero(z == index).tolist()):
         raise WireError("path: must hold exactly the tasks whose winner in z is the agent")
-    return Status(mission_id=mission, agent=_get_str(obj, "agent"), index=index, digest=dig,
-                  rounds=_get_int(obj, "rounds", 0, MAX_ROUNDS), settled=_get(obj, "settled", bool),
-                  heuristic=h, path=tuple(path), counters=_counters(obj),
-                  quiet_ms=_get_int(obj, "quiet_ms", 0, MAX_QUIET_MS), live=tuple(live), y=y, z=z)
+    return Status(
+        mission_id=mission,
+        agent=_get_str(obj, "agent"),
+        index=index,
+        digest=dig,
+        rounds=_get_int(obj, "rounds", 0, MAX_ROUNDS),
+        settled=_get(obj, "settled", bool),
+        heuristic=h,
+        path=tuple(path),
+        counters=_counters(obj),
+        quiet_ms=_get_int(obj, "quiet_ms", 0, MAX_QUIET_MS),
+        live=tuple(live),
+        y=y,
+        z=z,
+    )
 
 
 # ----------------------------------------------------------------------------- assignment
@@ -213,8 +323,9 @@ def decode_status(data: bytes, *, mission: str, n_agents: int, n_tasks: int) -> 
 
 def encode_assignment(mission: str, result: dict[str, Any]) -> bytes:
     """The final assignment (the contract's result document) as published by the orchestrator."""
-    return _pack({"v": SCHEMA_VERSION, "kind": "assignment", "mission": mission, "result": result},
-                 MAX_ASSIGNMENT_BYTES)
+    return _pack(
+        {"v": SCHEMA_VERSION, "kind": "assignment", "mission": mission, "result": result}, MAX_ASSIGNMENT_BYTES
+    )
 
 
 def decode_assignment(data: bytes, *, mission: str) -> dict[str, Any]:

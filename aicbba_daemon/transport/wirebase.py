@@ -92,9 +92,18 @@ def _unpack(data: bytes, kind: str, cap: int) -> dict[str, Any]:
         return x
 
     try:
-        obj = msgpack.unpackb(data, raw=False, strict_map_key=True, list_hook=count, object_hook=count,
-                              max_bin_len=cap, max_str_len=cap, max_array_len=MAX_ARRAY_LEN[kind],
-                              max_map_len=MAX_MAP_LEN, max_ext_len=0)
+        obj = msgpack.unpackb(
+            data,
+            raw=False,
+            strict_map_key=True,
+            list_hook=count,
+            object_hook=count,
+            max_bin_len=cap,
+            max_str_len=cap,
+            max_array_len=MAX_ARRAY_LEN[kind],
+            max_map_len=MAX_MAP_LEN,
+            max_ext_len=0,
+        )
     except _TooMany:
         raise WireError(f"payload: more than {MAX_CONTAINERS[kind]} maps and lists") from None
     except Exception as exc:  # msgpack raises a zoo of exception types

@@ -4,7 +4,8 @@ Configuration follows the precedence of zenoh's programs: the ``-c`` config file
 flags (``-m``, ``-e``, ``-l``, ``--no-multicast-scouting``), then each ``--cfg KEY:VALUE``
 (VALUE is JSON5). Relative file paths inside a config file (certificates, keys, the user/password
 dictionary) resolve against the config file's folder, so ``aicbba router -c DIR/router.json5``
-works from any working directory (``$ZENOH_CONFIG`` is not read: pass ``-c``). A client waits for its router (``connect/timeout_ms`` and a fast
+works from any working directory (``$ZENOH_CONFIG`` is not read: pass ``-c``). A client waits for its router
+(``connect/timeout_ms`` and a fast
 ``connect/retry``) unless the config file or ``--cfg`` says otherwise; without a config file
 zenoh's shared-memory transport is off (``--cfg transport/shared_memory/enabled:true`` to enable).
 """
@@ -61,7 +62,7 @@ class ZenohOptions:
             if not sep or not key:
                 raise ValueError(f"cfg: expected KEY:VALUE (got '{item}')")
 
-    def with_defaults(self, **kw: Any) -> "ZenohOptions":
+    def with_defaults(self, **kw: Any) -> ZenohOptions:
         """A copy with unset fields filled from ``kw``."""
         vals = {k: (getattr(self, k) or v) for k, v in kw.items()}
         return ZenohOptions(**{**self.__dict__, **vals})
@@ -75,13 +76,13 @@ def _insert(conf: zenoh.Config, key: str, value: Any, field: str, *, raw: bool =
         raise ValueError(f"{field}: cannot set '{key}' ({exc})") from None
 
 
-def _unset(conf: "zenoh.Config", key: str) -> bool:
+def _unset(conf: zenoh.Config, key: str) -> bool:
     """Whether ``key`` is unset (zenoh's ``get_json`` gives the text ``null`` for an unset key)."""
     value = conf.get_json(key)
     return value is None or value == "null"
 
 
-def resolve_paths(conf: "zenoh.Config", folder: str) -> None:
+def resolve_paths(conf: zenoh.Config, folder: str) -> None:
     """Rewrite the relative paths of :data:`PATH_KEYS` in ``conf`` to absolute ones under ``folder``."""
     for key in PATH_KEYS:
         try:
@@ -92,7 +93,7 @@ def resolve_paths(conf: "zenoh.Config", folder: str) -> None:
             _insert(conf, key, os.path.normpath(os.path.join(folder, value)), "config")
 
 
-def build_config(opts: ZenohOptions, default_mode: str = "client") -> "zenoh.Config":
+def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Config:
     """The session config: file, then flags, then ``--cfg`` (zenoh's precedence)."""
     import zenoh  # imported when a session is built, so that ``aicbba --help`` stays light
 
@@ -120,12 +121,12 @@ def build_config(opts: ZenohOptions, default_mode: str = "client") -> "zenoh.Con
     if opts.no_multicast_scouting:
         _insert(conf, "scouting/multicast/enabled", False, "no-multicast-scouting")
     for item in opts.cfg:
-        key, _, value = item.partition(":")
-        _insert(conf, key, value, "cfg", raw=True)
+        key, _, text = item.partition(":")
+        _insert(conf, key, text, "cfg", raw=True)
     return conf
 
 
-def open_session(opts: ZenohOptions, default_mode: str = "client") -> "zenoh.Session":
+def open_session(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Session:
     """Open a session; a failure becomes a ConnectionError naming the endpoints."""
     import zenoh
 
@@ -140,7 +141,7 @@ def open_session(opts: ZenohOptions, default_mode: str = "client") -> "zenoh.Ses
 class ZenohTransport:
     """:class:`~aicbba_daemon.transport.memory.Transport` over one Zenoh session (owned: closed by us)."""
 
-    def __init__(self, session: "zenoh.Session") -> None:
+    def __init__(self, session: zenoh.Session) -> None:
         import zenoh
 
         self._zenoh = zenoh
@@ -150,7 +151,7 @@ class ZenohTransport:
         self.closed = False
 
     @classmethod
-    def open(cls, opts: ZenohOptions, default_mode: str = "client") -> "ZenohTransport":
+    def open(cls, opts: ZenohOptions, default_mode: str = "client") -> ZenohTransport:
         return cls(open_session(opts, default_mode))
 
     def put(self, key: str, payload: bytes) -> None:

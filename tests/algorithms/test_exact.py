@@ -19,8 +19,10 @@ from aicbba_daemon.core.scoring import evaluate, path_problems, path_score
 def make(agents: list[dict], tasks: list[tuple[float, float, float] | tuple[float, float, float, str]]) -> Scenario:
     """A scenario from agent documents and (x, y, reward[, requires]) task tuples."""
     docs = [{"id": f"a{i}", **a} for i, a in enumerate(agents)]
-    tdocs = [{"id": f"t{j}", "position": [t[0], t[1]], "reward": t[2], **({"requires": t[3]} if len(t) > 3 else {})}
-             for j, t in enumerate(tasks)]
+    tdocs = [
+        {"id": f"t{j}", "position": [t[0], t[1]], "reward": t[2], **({"requires": t[3]} if len(t) > 3 else {})}
+        for j, t in enumerate(tasks)
+    ]
     return scenario_from_dict({"version": 1, "name": "hand", "agents": docs, "tasks": tdocs})
 
 
@@ -32,8 +34,11 @@ def brute_force(scn: Scenario) -> float:
         table = {}
         for k in range(m + 1):
             for subset in itertools.combinations(range(m), k):
-                scores = [path_score(p, i, order) for order in itertools.permutations(subset)
-                          if not path_problems(p, i, order)]
+                scores = [
+                    path_score(p, i, order)
+                    for order in itertools.permutations(subset)
+                    if not path_problems(p, i, order)
+                ]
                 table[frozenset(subset)] = max(scores) if scores else (path_score(p, i, []) if k == 0 else None)
         best_path.append(table)
     best = -float("inf")
@@ -110,8 +115,13 @@ def test_refuses_too_many_tasks():
 
 
 @settings(max_examples=40, deadline=None)
-@given(family=st.sampled_from(FAMILIES), n=st.integers(1, 3), m=st.integers(0, 5),
-       seed=st.integers(0, 10**6), dim=st.sampled_from([2, 3]))
+@given(
+    family=st.sampled_from(FAMILIES),
+    n=st.integers(1, 3),
+    m=st.integers(0, 5),
+    seed=st.integers(0, 10**6),
+    dim=st.sampled_from([2, 3]),
+)
 def test_matches_brute_force(family, n, m, seed, dim):
     """On random tiny scenarios of every family, solve_exact reaches the brute-force optimum, feasibly."""
     scn = generate(family, n, m, seed, dim=dim)

@@ -41,7 +41,9 @@ def test_removal_impact_is_reward_minus_saved_energy():
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.sampled_from(FAMILIES), st.integers(1, 4), st.integers(0, 10), st.integers(0, 999), st.sampled_from(HEURISTICS))
+@given(
+    st.sampled_from(FAMILIES), st.integers(1, 4), st.integers(0, 10), st.integers(0, 999), st.sampled_from(HEURISTICS)
+)
 def test_icba_is_never_worse_than_cbba(family, n, m, seed, heuristic):
     """ICBA starts from CBBA's allocation and keeps a change only when the team score rises."""
     scn = generate(family, n, m, seed)

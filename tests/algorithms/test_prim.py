@@ -14,8 +14,10 @@ from aicbba_daemon.core.scoring import evaluate
 def make(agents: list[dict], tasks: list[tuple]) -> Scenario:
     """A scenario from agent documents and (x, y, reward[, requires]) task tuples."""
     docs = [{"id": f"a{i}", **a} for i, a in enumerate(agents)]
-    tdocs = [{"id": f"t{j}", "position": [t[0], t[1]], "reward": t[2], **({"requires": t[3]} if len(t) > 3 else {})}
-             for j, t in enumerate(tasks)]
+    tdocs = [
+        {"id": f"t{j}", "position": [t[0], t[1]], "reward": t[2], **({"requires": t[3]} if len(t) > 3 else {})}
+        for j, t in enumerate(tasks)
+    ]
     return scenario_from_dict({"version": 1, "name": "hand", "agents": docs, "tasks": tdocs})
 
 
@@ -54,8 +56,10 @@ def test_end_point_counts_in_the_budget():
 
 def test_capacity_and_capability():
     """Capacity stops a tree from growing; a task needing 'lift' goes only to the robot that has it."""
-    agents = [{"start": [0, 0], "capacity": 1, "capabilities": ["survey"]},
-              {"start": [50, 0], "capabilities": ["survey", "lift"]}]
+    agents = [
+        {"start": [0, 0], "capacity": 1, "capabilities": ["survey"]},
+        {"start": [50, 0], "capabilities": ["survey", "lift"]},
+    ]
     scn = make(agents, [(1, 0, 1), (2, 0, 1), (3, 0, 1, "lift")])
     paths = solve_prim(scn)
     assert paths[0] == [0]

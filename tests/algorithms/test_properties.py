@@ -104,8 +104,13 @@ def reference(doc: dict[str, Any], assignment: dict[str, list[str]]) -> dict[str
                 problems.append(f"{aid}: lacks {need} for {t}")
         total += d
         score += sum(tasks[t]["reward"] for t in tids) - energy
-    return {"score": score, "total_distance": total, "average_distance": total / len(doc["agents"]),
-            "tasks_assigned": len(owners), "problems": problems}
+    return {
+        "score": score,
+        "total_distance": total,
+        "average_distance": total / len(doc["agents"]),
+        "tasks_assigned": len(owners),
+        "problems": problems,
+    }
 
 
 def doc_of(scn: Scenario) -> dict[str, Any]:
@@ -256,12 +261,17 @@ def non_dmg_scenario() -> Scenario:
     in the path, B's detour is 100->101->0 minus 100->0 = 2, so B's H1 score rises to 208 > 8.
     a1 (open path at (100, 60)) competes for both, so conflicts are possible.
     """
-    return scenario_from_dict({
-        "version": 1, "name": "non-dmg",
-        "agents": [{"id": "a0", "start": [0, 0], "end": [0, 0]}, {"id": "a1", "start": [100, 60]}],
-        "tasks": [{"id": "A", "position": [100, 0], "reward": 250.0},
-                  {"id": "B", "position": [101, 0], "reward": 210.0}],
-    })
+    return scenario_from_dict(
+        {
+            "version": 1,
+            "name": "non-dmg",
+            "agents": [{"id": "a0", "start": [0, 0], "end": [0, 0]}, {"id": "a1", "start": [100, 60]}],
+            "tasks": [
+                {"id": "A", "position": [100, 0], "reward": 250.0},
+                {"id": "B", "position": [101, 0], "reward": 210.0},
+            ],
+        }
+    )
 
 
 def test_h1_raw_scores_that_break_dmg_are_reported_and_stay_conflict_free() -> None:

@@ -21,8 +21,11 @@ def test_cbba_with_dmg_bids_equals_sequential_greedy(family, seed):
     assert solve(scn, "cbba", "H2")["assignment"] == solve(scn, "greedy", "H2")["assignment"]
 
 
-@pytest.mark.parametrize("faults", [{"drop": 0.3}, {"delay": 3}, {"drop": 0.3, "delay": 2, "topology": "ring"}],
-                         ids=["drop", "delay", "drop-delay-ring"])
+@pytest.mark.parametrize(
+    "faults",
+    [{"drop": 0.3}, {"delay": 3}, {"drop": 0.3, "delay": 2, "topology": "ring"}],
+    ids=["drop", "delay", "drop-delay-ring"],
+)
 @pytest.mark.parametrize("family", ["uniform", "depot", "hetero"])
 def test_faults_do_not_change_the_dmg_allocation(family, faults):
     """Under loss and delay CBBA with H2 still converges, conflict-free, to the fault-free allocation."""

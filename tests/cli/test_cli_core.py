@@ -21,8 +21,19 @@ from aicbba_daemon.core.generate import FAMILIES, default_scenario_path
 from aicbba_daemon.core.model import load_scenario
 from cli.main import app
 
-RESULT_KEYS = {"scenario", "algorithm", "heuristic", "assignment", "score", "total_distance", "average_distance",
-               "tasks_assigned", "converged", "conflicts", "metrics"}
+RESULT_KEYS = {
+    "scenario",
+    "algorithm",
+    "heuristic",
+    "assignment",
+    "score",
+    "total_distance",
+    "average_distance",
+    "tasks_assigned",
+    "converged",
+    "conflicts",
+    "metrics",
+}
 METRIC_KEYS = {"rounds", "messages_sent", "messages_dropped", "bytes_sent", "wall_s", "time_to_converge_s"}
 TIMING_KEYS = ("wall_s", "time_to_converge_s")
 
@@ -51,7 +62,8 @@ def without_timing(result: dict[str, Any]) -> dict[str, Any]:
 
 def base() -> dict[str, Any]:
     return {
-        "version": 1, "name": "base",
+        "version": 1,
+        "name": "base",
         "agents": [{"id": "a0", "start": [0, 0], "energy": 100.0}, {"id": "a1", "start": [5, 5], "end": [5, 5]}],
         "tasks": [{"id": "t0", "position": [1, 2], "reward": 10.0}, {"id": "t1", "position": [3, 4], "reward": 20.0}],
     }
@@ -78,13 +90,12 @@ MALFORMED = [
     ("mixed 2-D/3-D", broken(lambda d: d["tasks"][1].update(position=[3, 4, 5])), "tasks[1].position"),
     ("unknown version", broken(lambda d: d.update(version=7)), "version"),
     ("missing version", broken(lambda d: _pop(d, "version")), "version"),
-    ("unknown field", broken(lambda d: d["agents"][0].update(enrgy=d["agents"][0].pop("energy"))),
-     "agents[0].enrgy"),
+    ("unknown field", broken(lambda d: d["agents"][0].update(enrgy=d["agents"][0].pop("energy"))), "agents[0].enrgy"),
     ("string position", broken(lambda d: d["tasks"][0].update(position="1,2")), "tasks[0].position"),
     ("boolean reward", broken(lambda d: d["tasks"][0].update(reward=True)), "tasks[0].reward"),
     ("missing start", broken(lambda d: _pop(d["agents"][0], "start")), "agents[0].start"),
     ("missing reward", broken(lambda d: _pop(d["tasks"][1], "reward")), "tasks[1].reward"),
-    ("huge integer", broken(lambda d: d["agents"][0].update(energy=10 ** 400)), "agents[0].energy"),
+    ("huge integer", broken(lambda d: d["agents"][0].update(energy=10**400)), "agents[0].energy"),
     ("invalid JSON", '{"version": 1, "agents": [', "scenario"),
 ]
 
@@ -125,10 +136,12 @@ def test_solve_json_prints_the_contract_result(runner: CliRunner) -> None:
     assert m["wall_s"] >= m["time_to_converge_s"] > 0
 
 
-@pytest.mark.parametrize("algorithm, heuristic", [("cbba", "H3"), ("icba", "H2"), ("greedy", "H4"),
-                                                  ("prim", None), ("exact", None)])
-def test_solve_json_for_each_algorithm(runner: CliRunner, algorithm: str, heuristic: str | None,
-                                       tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "algorithm, heuristic", [("cbba", "H3"), ("icba", "H2"), ("greedy", "H4"), ("prim", None), ("exact", None)]
+)
+def test_solve_json_for_each_algorithm(
+    runner: CliRunner, algorithm: str, heuristic: str | None, tmp_path: Path
+) -> None:
     """Each algorithm answers ``--json`` with its own name and a parseable contract result
     (``-H`` only where the algorithm bids with a heuristic: prim and exact refuse it)."""
     res = run(runner, "solve", "--algorithm", algorithm, *(("--heuristic", heuristic) if heuristic else ()), "--json")
@@ -155,8 +168,9 @@ def test_solve_out_writes_the_same_json(runner: CliRunner, tmp_path: Path) -> No
 
 
 @pytest.mark.parametrize("case, text, field", MALFORMED, ids=[m[0] for m in MALFORMED])
-def test_solve_malformed_scenario_exits_2_with_one_line(runner: CliRunner, tmp_path: Path, case: str, text: str,
-                                                         field: str) -> None:
+def test_solve_malformed_scenario_exits_2_with_one_line(
+    runner: CliRunner, tmp_path: Path, case: str, text: str, field: str
+) -> None:
     """A malformed scenario file gives exit code 2, exactly one line on stderr naming the field,
     nothing on stdout and no ``--out`` file."""
     src = tmp_path / "bad.json"
@@ -171,8 +185,9 @@ def test_solve_malformed_scenario_exits_2_with_one_line(runner: CliRunner, tmp_p
 
 
 @pytest.mark.parametrize("case, text, field", MALFORMED, ids=[m[0] for m in MALFORMED])
-def test_validate_malformed_scenario_exits_2_with_one_line(runner: CliRunner, tmp_path: Path, case: str, text: str,
-                                                            field: str) -> None:
+def test_validate_malformed_scenario_exits_2_with_one_line(
+    runner: CliRunner, tmp_path: Path, case: str, text: str, field: str
+) -> None:
     """``scenario validate`` rejects the same files the same way: exit 2, one stderr line naming
     the field (with ``--json`` too)."""
     src = tmp_path / "bad.json"
@@ -183,15 +198,18 @@ def test_validate_malformed_scenario_exits_2_with_one_line(runner: CliRunner, tm
         assert field in one_error_line(res.stderr)
 
 
-@pytest.mark.parametrize("args, option", [
-    (["--algorithm", "bogus"], "--algorithm"),
-    (["--heuristic", "H9"], "--heuristic"),
-    (["--topology", "mesh"], "--topology"),
-    (["--topology", "geometric:far"], "--topology"),
-    (["--drop", "1.5"], "--drop"),
-    (["--drop", "-0.1"], "--drop"),
-    (["--delay", "-1"], "--delay"),
-])
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["--algorithm", "bogus"], "--algorithm"),
+        (["--heuristic", "H9"], "--heuristic"),
+        (["--topology", "mesh"], "--topology"),
+        (["--topology", "geometric:far"], "--topology"),
+        (["--drop", "1.5"], "--drop"),
+        (["--drop", "-0.1"], "--drop"),
+        (["--delay", "-1"], "--delay"),
+    ],
+)
 def test_solve_bad_option_exits_2_naming_it(runner: CliRunner, tmp_path: Path, args: list[str], option: str) -> None:
     """A bad option value gives exit 2 with one line on stderr naming the option, and no --out."""
     out = tmp_path / "res.json"
@@ -245,8 +263,9 @@ def test_generate_every_family_validates(runner: CliRunner, tmp_path: Path, fami
     """``scenario generate --family F -o FILE`` writes a file that ``scenario validate`` accepts,
     in text and ``--json`` form, with the requested sizes; ``solve`` then runs on it."""
     f = tmp_path / f"{family}.json"
-    res = run(runner, "scenario", "generate", "--agents", "3", "--tasks", "5", "--seed", "9", "--family", family,
-              "-o", str(f))
+    res = run(
+        runner, "scenario", "generate", "--agents", "3", "--tasks", "5", "--seed", "9", "--family", family, "-o", str(f)
+    )
     assert res.exit_code == 0, res.stderr
     assert f.is_file() and res.stdout == ""
     assert json.loads(f.read_text())["meta"] == {"family": family, "seed": 9}
@@ -265,8 +284,12 @@ def test_generate_same_seed_same_bytes(runner: CliRunner, tmp_path: Path) -> Non
     gives a different file."""
     a, b, c = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "c.json"
     for path, seed in ((a, "5"), (b, "5"), (c, "6")):
-        assert run(runner, "scenario", "generate", "--family", "hetero", "--seed", seed, "--dim", "3",
-                   "-o", str(path)).exit_code == 0
+        assert (
+            run(
+                runner, "scenario", "generate", "--family", "hetero", "--seed", seed, "--dim", "3", "-o", str(path)
+            ).exit_code
+            == 0
+        )
     assert a.read_bytes() == b.read_bytes()
     assert a.read_bytes() != c.read_bytes()
     stdout = run(runner, "scenario", "generate", "--family", "hetero", "--seed", "5", "--dim", "3")
@@ -290,8 +313,9 @@ def test_generate_bad_family_exits_2(runner: CliRunner) -> None:
     assert one_error_line(res.stderr).startswith("error: --family:")
 
 
-@pytest.mark.parametrize("args, option", [(["--agents", "0"], "--agents"), (["--tasks", "-1"], "--tasks"),
-                                          (["--dim", "4"], "--dim")])
+@pytest.mark.parametrize(
+    "args, option", [(["--agents", "0"], "--agents"), (["--tasks", "-1"], "--tasks"), (["--dim", "4"], "--dim")]
+)
 def test_generate_bad_size_names_the_option(runner: CliRunner, args: list[str], option: str) -> None:
     """Out-of-range generator options give exit 2 with one line naming the option as typed."""
     res = run(runner, "scenario", "generate", *args)
@@ -312,8 +336,13 @@ def test_console_script_solve_json(tmp_path: Path) -> None:
     """The real ``aicbba`` executable: ``solve --json --out`` exits 0, prints the contract result
     and writes the same JSON; a malformed file exits 2 with one stderr line and no traceback."""
     out = tmp_path / "r.json"
-    proc = subprocess.run(console() + ["solve", "--json", "--out", str(out), "--heuristic", "H2"],
-                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    proc = subprocess.run(
+        console() + ["solve", "--json", "--out", str(out), "--heuristic", "H2"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert RESULT_KEYS <= set(doc) and METRIC_KEYS <= set(doc["metrics"])
@@ -331,9 +360,14 @@ def test_console_script_solve_json(tmp_path: Path) -> None:
 def test_console_script_generate_then_validate(tmp_path: Path) -> None:
     """The real executable generates a scenario file that it then validates (exit 0)."""
     f = tmp_path / "g.json"
-    gen = subprocess.run(console() + ["scenario", "generate", "--family", "depot", "--seed", "2", "-o", str(f)],
-                         capture_output=True, text=True, timeout=120)
+    gen = subprocess.run(
+        console() + ["scenario", "generate", "--family", "depot", "--seed", "2", "-o", str(f)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert gen.returncode == 0, gen.stderr
-    val = subprocess.run(console() + ["scenario", "validate", str(f), "--json"], capture_output=True, text=True,
-                         timeout=120)
+    val = subprocess.run(
+        console() + ["scenario", "validate", str(f), "--json"], capture_output=True, text=True, timeout=120
+    )
     assert val.returncode == 0 and json.loads(val.stdout)["valid"] is True

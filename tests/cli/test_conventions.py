@@ -40,6 +40,7 @@ def every_command_path() -> list[list[str]]:
             paths.append(prefix + [name])
             if hasattr(cmd, "commands"):
                 walk(prefix + [name], cmd)
+
     walk([], typer.main.get_command(app))
     return paths
 
@@ -57,16 +58,18 @@ def test_shell_completion_is_offered_and_completes() -> None:
     script = run("--show-completion", "bash")
     assert script.exit_code == 0 and "_aicbba_completion" in script.stdout
     env = {**os.environ, "_AICBBA_COMPLETE": "complete_bash", "COMP_WORDS": "aicbba sol", "COMP_CWORD": "1"}
-    proc = subprocess.run([sys.executable, "-m", "cli.main"], capture_output=True, text=True, cwd=ROOT, env=env,
-                          timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "cli.main"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=60
+    )
     assert proc.stdout.split() == ["solve"]
 
 
 @pytest.mark.parametrize("args", [[], ["swarm"], ["scenario"], ["experiment"]])
 def test_a_bare_group_prints_its_help_and_no_empty_error_line(args: list[str]) -> None:
     """``aicbba`` and ``aicbba swarm`` used to print the help, then ``error: `` with nothing after."""
-    proc = subprocess.run([sys.executable, "-m", "cli.main", *args], capture_output=True, text=True, cwd=ROOT,
-                          timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "cli.main", *args], capture_output=True, text=True, cwd=ROOT, timeout=60
+    )
     assert "Usage: aicbba" in proc.stdout + proc.stderr
     assert not re.search(r"^error:", proc.stdout + proc.stderr, re.M), proc.stderr
 
@@ -110,7 +113,9 @@ def test_router_in_client_mode_is_refused_in_one_line() -> None:
 
 
 def test_zenoh_error_text_loses_its_rust_source_path() -> None:
-    raw = ("connect: cannot open a zenoh session (tcp/0.0.0.0:7447): timeout at "
-           "/root/.cargo/git/checkouts/zenoh-9c599d5ef3e0480e/cc83980/zenoh/src/net/runtime/orchestrator.rs:1253.")
+    raw = (
+        "connect: cannot open a zenoh session (tcp/0.0.0.0:7447): timeout at "
+        "/root/.cargo/git/checkouts/zenoh-9c599d5ef3e0480e/cc83980/zenoh/src/net/runtime/orchestrator.rs:1253."
+    )
     assert without_source_paths(raw) == "connect: cannot open a zenoh session (tcp/0.0.0.0:7447): timeout"
     assert without_source_paths("plain message") == "plain message"

@@ -18,10 +18,13 @@ def run(*args: str):
     return CliRunner().invoke(app, list(args), catch_exceptions=False)
 
 
-@pytest.mark.parametrize("name, args, header", [
-    ("fig3", ("-n", "2"), "Pearson r"),
-    ("optimality", ("--per-family", "1"), "exact mean"),
-])
+@pytest.mark.parametrize(
+    "name, args, header",
+    [
+        ("fig3", ("-n", "2"), "Pearson r"),
+        ("optimality", ("--per-family", "1"), "exact mean"),
+    ],
+)
 def test_experiment_prints_a_table_and_names_every_file(tmp_path: Path, name: str, args, header: str) -> None:
     res = run("experiment", name, "--out", str(tmp_path), *args)
     assert res.exit_code == 0, res.stderr

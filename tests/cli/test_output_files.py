@@ -45,12 +45,15 @@ def temporaries(folder: Path) -> list[Path]:
     return [p for p in folder.iterdir() if p.name.startswith(TMP_PREFIX)]
 
 
-@pytest.mark.parametrize("args", [
-    ("solve", "{s}", "--out", "{d}"),
-    ("solve", "{s}", "-o", "{d}"),
-    ("scenario", "generate", "-o", "{d}"),
-    ("dataset", "generate", "-n", "2", "-j", "1", "-o", "{d}"),
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("solve", "{s}", "--out", "{d}"),
+        ("solve", "{s}", "-o", "{d}"),
+        ("scenario", "generate", "-o", "{d}"),
+        ("dataset", "generate", "-n", "2", "-j", "1", "-o", "{d}"),
+    ],
+)
 def test_a_directory_where_a_file_is_expected_is_one_line(tmp_path: Path, scenario: Path, args) -> None:
     """It used to be IsADirectoryError; now exit 2 naming the option, and nothing is written."""
     d = tmp_path / "folder"
@@ -97,6 +100,7 @@ def test_save_weights_writes_exactly_the_named_file(tmp_path: Path) -> None:
 def test_an_interrupted_dataset_leaves_no_file_and_a_partial_one_is_refused(tmp_path: Path) -> None:
     """KeyboardInterrupt in the middle of the records leaves neither the dataset nor a temporary;
     a file with fewer records than its header's count (an old partial file) is refused on read."""
+
     def records():
         yield {"scenario": generate("uniform", 2, 2, 0).to_json(), "scores": [1, 2, 3, 4]}
         raise KeyboardInterrupt
@@ -119,15 +123,22 @@ def test_ctrl_c_during_dataset_generate_removes_the_temporary(tmp_path: Path, wo
     target = tmp_path / "d.jsonl.gz"
     # Ctrl-C handled even when this test runs with SIGINT ignored (a background job inherits that)
     boot = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); from cli.main import main; main()"
-    proc = subprocess.Popen([sys.executable, "-c", boot, "dataset", "generate", "-n", "5000", "-j", workers,
-                             "--json", "-o", str(target)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, cwd=Path(__file__).resolve().parents[2])
+    proc = subprocess.Popen(
+        [sys.executable, "-c", boot, "dataset", "generate", "-n", "5000", "-j", workers, "--json", "-o", str(target)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=Path(__file__).resolve().parents[2],
+    )
     try:
         deadline = time.monotonic() + 60
         # records flowing into the temporary (so the workers are up: a worker still being born
         # when its pool is torn down prints the standard library's own traceback)
-        while time.monotonic() < deadline and proc.poll() is None and not any(
-                p.stat().st_size > 0 for p in temporaries(tmp_path)):
+        while (
+            time.monotonic() < deadline
+            and proc.poll() is None
+            and not any(p.stat().st_size > 0 for p in temporaries(tmp_path))
+        ):
             time.sleep(0.05)
         assert temporaries(tmp_path), "the temporary never appeared"
         proc.send_signal(signal.SIGINT)
@@ -193,11 +204,17 @@ def test_validate_json_reports_an_invalid_file_on_stdout(tmp_path: Path) -> None
 def test_a_real_sigkill_leftover_is_cleaned_by_the_next_run(tmp_path: Path, scenario: Path) -> None:
     """A process killed with SIGKILL inside ``atomic_path`` leaves its temporary; the next ``solve -o``
     into that folder removes it."""
-    code = ("import sys, time; from aicbba_daemon.core.atomic import atomic_path\n"
-            "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'x' * 100000); print('ready', flush=True)\n"
-            "    time.sleep(120)\n")
-    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "big.json")], stdout=subprocess.PIPE,
-                            text=True, cwd=Path(__file__).resolve().parents[2])
+    code = (
+        "import sys, time; from aicbba_daemon.core.atomic import atomic_path\n"
+        "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'x' * 100000); print('ready', flush=True)\n"
+        "    time.sleep(120)\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, str(tmp_path / "big.json")],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=Path(__file__).resolve().parents[2],
+    )
     try:
         assert proc.stdout.readline().strip() == "ready"
     finally:
@@ -211,11 +228,17 @@ def test_a_real_sigkill_leftover_is_cleaned_by_the_next_run(tmp_path: Path, scen
 
 def test_sigterm_inside_atomic_path_removes_the_temporary(tmp_path: Path) -> None:
     """SIGTERM (the default of ``kill``) unwinds a write in progress: exit 143, nothing left."""
-    code = ("import sys, time; from aicbba_daemon.core.atomic import atomic_path\n"
-            "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'x'); print('ready', flush=True)\n"
-            "    time.sleep(120)\n")
-    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "r.json")], stdout=subprocess.PIPE,
-                            text=True, cwd=Path(__file__).resolve().parents[2])
+    code = (
+        "import sys, time; from aicbba_daemon.core.atomic import atomic_path\n"
+        "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'x'); print('ready', flush=True)\n"
+        "    time.sleep(120)\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, str(tmp_path / "r.json")],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=Path(__file__).resolve().parents[2],
+    )
     try:
         assert proc.stdout.readline().strip() == "ready"
         assert len(temporaries(tmp_path)) == 1

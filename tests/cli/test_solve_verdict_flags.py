@@ -34,12 +34,15 @@ def scenario(tmp_path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("args, code", [
-    ((), 0),
-    (("--topology", "geometric:40"), 3),
-    (("--topology", "geometric:40", "--max-rounds", "2"), 1),
-    (("--max-rounds", "1"), 1),
-])
+@pytest.mark.parametrize(
+    "args, code",
+    [
+        ((), 0),
+        (("--topology", "geometric:40"), 3),
+        (("--topology", "geometric:40", "--max-rounds", "2"), 1),
+        (("--max-rounds", "1"), 1),
+    ],
+)
 def test_solve_exits_with_the_verdicts_code(scenario: Path, args: tuple[str, ...], code: int) -> None:
     """0 converged on one component; 3 when every component of a disconnected topology agreed on its
     own; 1 when the round cap stopped the run (it used to exit 0 with "converged NO")."""
@@ -58,18 +61,21 @@ def test_the_table_output_exits_with_the_verdict_too(scenario: Path) -> None:
     assert res.exit_code == 1 and "converged NO" in res.stdout and "not converged" in res.stderr
 
 
-@pytest.mark.parametrize("args, named", [
-    (("-a", "ai-cbba", "-H", "H2"), "-H/--heuristic H2"),
-    (("-a", "oracle", "-H", "H3"), "-H/--heuristic H3"),
-    (("-a", "exact", "-H", "H3"), "-H/--heuristic H3"),
-    (("-a", "prim", "-H", "H1"), "-H/--heuristic H1"),
-    (("-a", "greedy", "-H", "auto"), "-H/--heuristic auto"),
-    (("-a", "greedy", "--topology", "ring", "--drop", "0.5"), "--topology/--drop"),
-    (("-a", "prim", "--drop", "0.5", "--delay", "3"), "--drop/--delay"),
-    (("-a", "exact", "--seed", "4"), "--seed"),
-    (("-a", "greedy", "--max-rounds", "3"), "--max-rounds"),
-    (("-a", "cbba", "--weights", str(DEFAULT_WEIGHTS)), "--weights"),
-])
+@pytest.mark.parametrize(
+    "args, named",
+    [
+        (("-a", "ai-cbba", "-H", "H2"), "-H/--heuristic H2"),
+        (("-a", "oracle", "-H", "H3"), "-H/--heuristic H3"),
+        (("-a", "exact", "-H", "H3"), "-H/--heuristic H3"),
+        (("-a", "prim", "-H", "H1"), "-H/--heuristic H1"),
+        (("-a", "greedy", "-H", "auto"), "-H/--heuristic auto"),
+        (("-a", "greedy", "--topology", "ring", "--drop", "0.5"), "--topology/--drop"),
+        (("-a", "prim", "--drop", "0.5", "--delay", "3"), "--drop/--delay"),
+        (("-a", "exact", "--seed", "4"), "--seed"),
+        (("-a", "greedy", "--max-rounds", "3"), "--max-rounds"),
+        (("-a", "cbba", "--weights", str(DEFAULT_WEIGHTS)), "--weights"),
+    ],
+)
 def test_contradictory_flags_are_refused_naming_them(scenario: Path, args: tuple[str, ...], named: str) -> None:
     """A flag the algorithm would not use exits 2 with one line naming it (it used to be ignored)."""
     res = run("solve", str(scenario), *args)
@@ -77,9 +83,16 @@ def test_contradictory_flags_are_refused_naming_them(scenario: Path, args: tuple
     assert one_line(res.stderr).startswith(f"error: {named}:")
 
 
-@pytest.mark.parametrize("args", [("-a", "greedy", "-H", "H2"), ("-a", "icba", "-H", "H3", "--drop", "0.2"),
-                                  ("-a", "cbba", "-H", "auto"), ("-a", "ai-cbba", "-H", "auto"),
-                                  ("-a", "oracle", "--topology", "ring")])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("-a", "greedy", "-H", "H2"),
+        ("-a", "icba", "-H", "H3", "--drop", "0.2"),
+        ("-a", "cbba", "-H", "auto"),
+        ("-a", "ai-cbba", "-H", "auto"),
+        ("-a", "oracle", "--topology", "ring"),
+    ],
+)
 def test_flags_the_algorithm_uses_are_accepted(scenario: Path, args: tuple[str, ...]) -> None:
     res = run("solve", str(scenario), "--json", *args)
     assert res.exit_code == 0, res.stderr
@@ -127,10 +140,13 @@ def test_the_selector_names_a_non_finite_prediction_instead_of_stopiteration() -
         choose({"H1": float("inf"), "H2": 1.0, "H3": float("-inf"), "H4": 0.5})
 
 
-@pytest.mark.parametrize("field, value, named", [
-    ("reward", 1e308, "tasks[0].reward"),
-    ("position", [1e300, 0.0], "tasks[0].position[0]"),
-])
+@pytest.mark.parametrize(
+    "field, value, named",
+    [
+        ("reward", 1e308, "tasks[0].reward"),
+        ("position", [1e300, 0.0], "tasks[0].position[0]"),
+    ],
+)
 def test_huge_numbers_are_refused_by_validate_and_solve(tmp_path: Path, field: str, value, named: str) -> None:
     """A reward of 1e308 or a position of 1e300 used to validate, then crash the selector or print
     ``nan`` scores; now validation refuses it naming the field."""
@@ -138,8 +154,11 @@ def test_huge_numbers_are_refused_by_validate_and_solve(tmp_path: Path, field: s
     doc["tasks"][0][field] = value
     path = tmp_path / "huge.json"
     path.write_text(json.dumps(doc))
-    for args in (("scenario", "validate", str(path)), ("solve", str(path), "-a", "ai-cbba"),
-                 ("solve", str(path), "-a", "exact")):
+    for args in (
+        ("scenario", "validate", str(path)),
+        ("solve", str(path), "-a", "ai-cbba"),
+        ("solve", str(path), "-a", "exact"),
+    ):
         res = run(*args)
         assert res.exit_code == 2, res.stdout
         assert one_line(res.stderr).startswith(f"error: {path}: {named}: must be at most")

@@ -25,16 +25,20 @@ def test_importing_the_console_script_loads_nothing_heavy():
 
 def test_solve_loads_numpy_and_msgpack_but_not_scipy_zenoh_torch_or_rich_help():
     """The bundled scenario on the full topology needs no graph analysis, hence no scipy."""
-    code = ("import contextlib, io\nfrom cli.main import app\nwith contextlib.redirect_stdout(io.StringIO()):\n"
-            "    app(['solve', '--json'], standalone_mode=False)")
+    code = (
+        "import contextlib, io\nfrom cli.main import app\nwith contextlib.redirect_stdout(io.StringIO()):\n"
+        "    app(['solve', '--json'], standalone_mode=False)"
+    )
     assert loaded_after(code) == ["numpy", "msgpack"]  # msgpack: the simulator counts bid bytes
 
 
 def test_an_error_still_comes_as_one_line_after_the_lazy_patch():
-    out = subprocess.run([sys.executable, "-m", "cli.main", "solve", "--bogus"], cwd=ROOT, capture_output=True,
-                         text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-m", "cli.main", "solve", "--bogus"], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
-        "error: No such option: --bogus (see aicbba solve --help)"]
+        "error: No such option: --bogus (see aicbba solve --help)"
+    ]
 
 
 def test_the_catalog_is_the_one_home_of_the_names():

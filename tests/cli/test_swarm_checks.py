@@ -30,11 +30,14 @@ def lines(stderr: str) -> list[str]:
     return [ln for ln in stderr.splitlines() if ln.strip()]
 
 
-@pytest.mark.parametrize("args, named", [
-    (("--resume", "a1@1"), "resume"),
-    (("--kill", "a1@2", "--restart", "a1@1"), "restart"),
-    (("--restart", "a1@1"), "restart"),
-])
+@pytest.mark.parametrize(
+    "args, named",
+    [
+        (("--resume", "a1@1"), "resume"),
+        (("--kill", "a1@2", "--restart", "a1@1"), "restart"),
+        (("--restart", "a1@1"), "restart"),
+    ],
+)
 def test_a_schedule_that_cannot_happen_is_refused(args, named: str) -> None:
     """``--resume a1@1`` without a hang and a restart scheduled before its kill were accepted."""
     res = run("swarm", "run", *args)
@@ -77,11 +80,14 @@ def test_agents_100000_is_refused_before_anything_is_spawned() -> None:
     assert res.exit_code == 2 and lines(res.stderr)[-1].startswith("error: --agents: 100000 agent processes")
 
 
-@pytest.mark.parametrize("args, says", [
-    (("--weights", str(DEFAULT_WEIGHTS)), "only with -a ai-cbba"),
-    (("-a", "ai-cbba", "--no-spawn", "--weights", str(DEFAULT_WEIGHTS)), "only for agents this run spawns"),
-    (("-a", "ai-cbba", "--weights", "/nonexistent.npz"), "no such file"),
-])
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (("--weights", str(DEFAULT_WEIGHTS)), "only with -a ai-cbba"),
+        (("-a", "ai-cbba", "--no-spawn", "--weights", str(DEFAULT_WEIGHTS)), "only for agents this run spawns"),
+        (("-a", "ai-cbba", "--weights", "/nonexistent.npz"), "no such file"),
+    ],
+)
 def test_weights_refused_where_it_cannot_apply(args, says: str, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv(WEIGHTS_ENV, raising=False)
     res = run("swarm", "run", *args)
@@ -121,9 +127,27 @@ def test_swarm_run_weights_reach_every_spawned_agent(tmp_path: Path) -> None:
     favour = next(h for h in HEURISTICS if h != shipped)
     path = _biased_weights(tmp_path, favour)
     env = {k: v for k, v in os.environ.items() if k != WEIGHTS_ENV}
-    proc = subprocess.run([sys.executable, "-m", "cli.main", "swarm", "run", "-a", "ai-cbba", "--weights",
-                           str(path), "--json", "--timeout", "60"], capture_output=True, text=True, cwd=ROOT,
-                          env=env, timeout=180)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cli.main",
+            "swarm",
+            "run",
+            "-a",
+            "ai-cbba",
+            "--weights",
+            str(path),
+            "--json",
+            "--timeout",
+            "60",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=180,
+    )
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
     assert result["heuristic"] == favour and result["converged"]

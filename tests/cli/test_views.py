@@ -19,10 +19,29 @@ def render(renderable: Any, width: int = 80) -> str:
 
 
 def metrics(conv: float | None, detect: float | None) -> dict[str, Any]:
-    per_agent = {f"a{i}": {"alive": True, "settled": True, "rounds": 5, "bids_sent": 100, "bytes_sent": 12345,
-                           "dropped": 1, "digest": "abcdef123456"} for i in range(3)}
-    return {"metrics": {"startup_s": 1.234, "time_to_converge_s": conv, "time_to_detect_s": detect,
-                        "agreement": 0.5, "messages_dropped": 3, "invalid_messages": 0, "per_agent": per_agent}}
+    per_agent = {
+        f"a{i}": {
+            "alive": True,
+            "settled": True,
+            "rounds": 5,
+            "bids_sent": 100,
+            "bytes_sent": 12345,
+            "dropped": 1,
+            "digest": "abcdef123456",
+        }
+        for i in range(3)
+    }
+    return {
+        "metrics": {
+            "startup_s": 1.234,
+            "time_to_converge_s": conv,
+            "time_to_detect_s": detect,
+            "agreement": 0.5,
+            "messages_dropped": 3,
+            "invalid_messages": 0,
+            "per_agent": per_agent,
+        }
+    }
 
 
 def test_the_swarm_footer_without_convergence_says_so() -> None:
@@ -38,8 +57,19 @@ def test_the_swarm_footer_gives_every_time_a_unit_and_breaks_between_phrases() -
 
 
 def test_table2_keeps_every_header_whole_at_80_columns() -> None:
-    rows = [{"agents": a, "min": 0.031, "avg": 0.037, "max": 0.051, "std": 0.004, "converged": 10, "runs": 10,
-             "paper": {"min": 0.5, "avg": 0.54, "max": 0.6, "std": 0.02}} for a in (2, 10)]
+    rows = [
+        {
+            "agents": a,
+            "min": 0.031,
+            "avg": 0.037,
+            "max": 0.051,
+            "std": 0.004,
+            "converged": 10,
+            "runs": 10,
+            "paper": {"min": 0.5, "avg": 0.54, "max": 0.6, "std": 0.02},
+        }
+        for a in (2, 10)
+    ]
     text = render(table2_table(rows))
     assert "…" not in text and "..." not in text
     assert "agents" in text and "converged" in text and "10/10" in text and "0.051" in text

@@ -185,7 +185,7 @@ class ReferencePlanner:
         self.length += float(self.rows[pos][j])
         self.path.insert(pos, j)
         self.open[j] = False
-        self.rows[pos:pos + 1] = [self._row(pos), self._row(pos + 1)]
+        self.rows[pos : pos + 1] = [self._row(pos), self._row(pos + 1)]
 
     def best_position(self, j):
         return int(np.array(self.rows)[:, j].argmin())
@@ -266,6 +266,13 @@ def test_cbba_runs_equal_the_reference_planner(family, monkeypatch):
         for planner in (Planner, ReferencePlanner):
             monkeypatch.setattr(cbba, "Planner", planner)
             out = simulate(p, h, config)
-            runs.append((out.paths, out.rounds, out.dmg_violations, out.warped,
-                         [(s.y.tolist(), s.z.tolist(), s.bundle) for s in out.states]))
+            runs.append(
+                (
+                    out.paths,
+                    out.rounds,
+                    out.dmg_violations,
+                    out.warped,
+                    [(s.y.tolist(), s.z.tolist(), s.bundle) for s in out.states],
+                )
+            )
         assert runs[0] == runs[1], (family, seed, h)

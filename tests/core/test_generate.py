@@ -97,9 +97,11 @@ def test_hetero_has_capabilities():
 
 def test_clustered_tasks_are_clustered():
     """Clustered tasks lie closer to their nearest neighbour than uniform tasks do."""
+
     def nn(scn):
         d = scn.problem.dist_tt + np.eye(scn.n_tasks) * 1e9
         return d.min(axis=1).mean()
+
     clustered = np.mean([nn(generate("clustered", 2, 30, seed=s)) for s in range(5)])
     uniform = np.mean([nn(generate("uniform", 2, 30, seed=s)) for s in range(5)])
     assert clustered < 0.8 * uniform
@@ -112,13 +114,16 @@ def test_problem_non_trivial():
         assert (p.reward[None, :] < p.epd[:, None] * p.dist_st).any(), family
 
 
-@pytest.mark.parametrize("args, word", [
-    (("warehouse", 2, 3, 0), "family"),
-    (("uniform", -1, 3, 0), "n_agents"),
-    (("uniform", 0, 3, 0), "n_agents"),
-    (("uniform", 2, -3, 0), "n_tasks"),
-    (("uniform", 2, 3, -1), "seed"),
-])
+@pytest.mark.parametrize(
+    "args, word",
+    [
+        (("warehouse", 2, 3, 0), "family"),
+        (("uniform", -1, 3, 0), "n_agents"),
+        (("uniform", 0, 3, 0), "n_agents"),
+        (("uniform", 2, -3, 0), "n_tasks"),
+        (("uniform", 2, 3, -1), "seed"),
+    ],
+)
 def test_bad_arguments_raise_one_line(args, word):
     """Unknown families and negative counts raise ValueError with a one-line message naming the problem."""
     with pytest.raises(ValueError) as info:

@@ -7,26 +7,35 @@ import copy
 import dataclasses
 import json
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
 
 from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import (MAX_COORDINATE, MAX_REWARD, load_scenario, loads_scenario, scenario_from_dict,
-                                      scenario_warnings)
+from aicbba_daemon.core.model import (
+    MAX_COORDINATE,
+    MAX_REWARD,
+    load_scenario,
+    loads_scenario,
+    scenario_from_dict,
+    scenario_warnings,
+)
 from aicbba_daemon.core.scoring import evaluate, path_length, path_problems, path_score
 
 
 def base() -> dict[str, Any]:
     """A valid two-agent, two-task scenario document that each malformed case breaks once."""
     return {
-        "version": 1, "name": "base",
-        "agents": [{"id": "a0", "start": [0, 0], "energy": 100.0},
-                   {"id": "a1", "start": [5, 5], "end": [5, 5]}],
-        "tasks": [{"id": "t0", "position": [1, 2], "reward": 10.0},
-                  {"id": "t1", "position": [3, 4], "reward": 20.0, "requires": "survey"}],
+        "version": 1,
+        "name": "base",
+        "agents": [{"id": "a0", "start": [0, 0], "energy": 100.0}, {"id": "a1", "start": [5, 5], "end": [5, 5]}],
+        "tasks": [
+            {"id": "t0", "position": [1, 2], "reward": 10.0},
+            {"id": "t1", "position": [3, 4], "reward": 20.0, "requires": "survey"},
+        ],
     }
 
 
@@ -46,6 +55,7 @@ def _at(path: str, act: Callable[[Any, Any], None]):
         for k in keys[:-1]:
             obj = obj[k]
         act(obj, keys[-1])
+
     return fn
 
 
@@ -67,18 +77,25 @@ MALFORMED: list[tuple[str, str, str, str]] = [
     ("duplicate agent id", edit(_set("agents.1.id", "a0")), "agents[1].id", "duplicate id 'a0'"),
     ("duplicate task id", edit(_set("tasks.1.id", "t0")), "tasks[1].id", "duplicate id 't0'"),
     ("NaN in a position", edit(_set("tasks.0.position", [1, float("nan")])), "tasks[0].position[1]", "finite"),
-    ("NaN token, raw", '{"version": 1, "agents": [{"id": "a", "start": [NaN, 0]}], "tasks": []}',
-     "agents[0].start[0]", "finite"),
+    (
+        "NaN token, raw",
+        '{"version": 1, "agents": [{"id": "a", "start": [NaN, 0]}], "tasks": []}',
+        "agents[0].start[0]",
+        "finite",
+    ),
     ("Infinity energy", edit(_set("agents.0.energy", float("inf"))), "agents[0].energy", "finite"),
     ("-Infinity reward", edit(_set("tasks.0.reward", float("-inf"))), "tasks[0].reward", "finite"),
     ("NaN end", edit(_set("agents.1.end", [float("nan"), 5])), "agents[1].end[0]", "finite"),
     ("negative reward", edit(_set("tasks.1.reward", -1)), "tasks[1].reward", ">= 0"),
     ("negative energy", edit(_set("agents.0.energy", -0.5)), "agents[0].energy", ">= 0"),
-    ("negative energy_per_distance", edit(_set("agents.0.energy_per_distance", -1)),
-     "agents[0].energy_per_distance", "> 0"),
+    (
+        "negative energy_per_distance",
+        edit(_set("agents.0.energy_per_distance", -1)),
+        "agents[0].energy_per_distance",
+        "> 0",
+    ),
     # issue 11: content that validated but should not
-    ("zero energy_per_distance", edit(_set("agents.0.energy_per_distance", 0)),
-     "agents[0].energy_per_distance", "> 0"),
+    ("zero energy_per_distance", edit(_set("agents.0.energy_per_distance", 0)), "agents[0].energy_per_distance", "> 0"),
     ("task id equal to an agent id", edit(_set("tasks.1.id", "a1")), "tasks[1].id", "also an agent id"),
     ("empty name", edit(_set("name", "")), "name", "non-empty"),
     ("blank name", edit(_set("name", "  ")), "name", "non-empty"),
@@ -93,8 +110,7 @@ MALFORMED: list[tuple[str, str, str, str]] = [
     ("string version", edit(_set("version", "1")), "version", "unknown version"),
     ("boolean version", edit(_set("version", True)), "version", "unknown version"),
     ("missing version", edit(_del("version")), "version", "missing"),
-    ("unknown agent field", edit(_rename("agents.0.energy", "enrgy")), "agents[0].enrgy",
-     "did you mean 'energy'"),
+    ("unknown agent field", edit(_rename("agents.0.energy", "enrgy")), "agents[0].enrgy", "did you mean 'energy'"),
     ("unknown task field", edit(_rename("tasks.0.reward", "rewrd")), "tasks[0].rewrd", "did you mean 'reward'"),
     ("unknown top-level field", edit(_rename("agents", "agent")), "agent", "did you mean 'agents'"),
     ("string position", edit(_set("tasks.0.position", "1,2")), "tasks[0].position", "list of 2 or 3 numbers"),
@@ -141,7 +157,7 @@ def test_huge_integer_literal_is_a_scenario_error() -> None:
     """A number too large to be a float (energy 1e400 written as a 401-digit integer) is rejected
     like Infinity: a one-line ScenarioError naming the field, not an OverflowError."""
     with pytest.raises(ScenarioError) as info:
-        loads_scenario(edit(_set("agents.0.energy", 10 ** 400)))
+        loads_scenario(edit(_set("agents.0.energy", 10**400)))
     assert info.value.field == "agents[0].energy"
     assert "finite" in str(info.value) and "\n" not in str(info.value)
 
@@ -169,15 +185,21 @@ def test_defaults_per_contract() -> None:
     """Absent/null optional fields take the contract's defaults: no end = open path, energy
     absent or null = unlimited, energy_per_distance 1.0, capacity absent or null = unlimited,
     capabilities absent = every task, requires null = anyone; the arrays follow."""
-    scn = scenario_from_dict({
-        "version": 1,
-        "agents": [{"id": "a", "start": [0, 0]},
-                   {"id": "b", "start": [1, 1], "energy": None, "capacity": None, "end": None},
-                   {"id": "c", "start": [2, 2], "capabilities": ["lift"], "capacity": 1, "energy": 5}],
-        "tasks": [{"id": "t", "position": [3, 3], "reward": 1}, {"id": "u", "position": [4, 4], "reward": 2,
-                                                                 "requires": None},
-                  {"id": "v", "position": [5, 5], "reward": 3, "requires": "survey"}],
-    })
+    scn = scenario_from_dict(
+        {
+            "version": 1,
+            "agents": [
+                {"id": "a", "start": [0, 0]},
+                {"id": "b", "start": [1, 1], "energy": None, "capacity": None, "end": None},
+                {"id": "c", "start": [2, 2], "capabilities": ["lift"], "capacity": 1, "energy": 5},
+            ],
+            "tasks": [
+                {"id": "t", "position": [3, 3], "reward": 1},
+                {"id": "u", "position": [4, 4], "reward": 2, "requires": None},
+                {"id": "v", "position": [5, 5], "reward": 3, "requires": "survey"},
+            ],
+        }
+    )
     a, b, c = scn.agents
     for ag in (a, b):
         assert ag.end is None and math.isinf(ag.energy) and ag.energy_per_distance == 1.0
@@ -253,21 +275,31 @@ def fixture(r0_end: list[float] | None = None, r1_energy: float = 12.0, r2_energ
     r0 = {"id": "r0", "start": [0, 0], "capacity": 2, "capabilities": ["survey"], "meta": {"colour": "red"}}
     if r0_end is not None:
         r0["end"] = r0_end
-    return scenario_from_dict({
-        "version": 1, "name": "hand", "meta": {"note": "hand-checkable"},
-        "agents": [
-            r0,
-            {"id": "r1", "start": [10, 0], "end": [10, 0], "energy": r1_energy, "energy_per_distance": 2.0,
-             "capabilities": ["lift"]},
-            {"id": "r2", "start": [0, 10], "end": [6, 18], "energy": r2_energy, "energy_per_distance": 0.5},
-        ],
-        "tasks": [
-            {"id": "t0", "position": [3, 4], "reward": 20.0},
-            {"id": "t1", "position": [3, 0], "reward": 10.0, "requires": None},
-            {"id": "t2", "position": [10, 3], "reward": 30.0, "requires": "lift"},
-            {"id": "t3", "position": [50, 50], "reward": 100.0, "meta": {"hard": True}},
-        ],
-    })
+    return scenario_from_dict(
+        {
+            "version": 1,
+            "name": "hand",
+            "meta": {"note": "hand-checkable"},
+            "agents": [
+                r0,
+                {
+                    "id": "r1",
+                    "start": [10, 0],
+                    "end": [10, 0],
+                    "energy": r1_energy,
+                    "energy_per_distance": 2.0,
+                    "capabilities": ["lift"],
+                },
+                {"id": "r2", "start": [0, 10], "end": [6, 18], "energy": r2_energy, "energy_per_distance": 0.5},
+            ],
+            "tasks": [
+                {"id": "t0", "position": [3, 4], "reward": 20.0},
+                {"id": "t1", "position": [3, 0], "reward": 10.0, "requires": None},
+                {"id": "t2", "position": [10, 3], "reward": 30.0, "requires": "lift"},
+                {"id": "t3", "position": [50, 50], "reward": 100.0, "meta": {"hard": True}},
+            ],
+        }
+    )
 
 
 def test_path_length_open_and_with_end() -> None:

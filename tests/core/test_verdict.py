@@ -2,8 +2,7 @@
 
 import pytest
 
-from aicbba_daemon.core.verdict import (EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, exit_code,
-                                        make_verdict)
+from aicbba_daemon.core.verdict import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, exit_code, make_verdict
 
 
 def test_clean_run_is_ok_with_exit_0():
@@ -12,13 +11,16 @@ def test_clean_run_is_ok_with_exit_0():
     assert set(v) >= {"ok", "reasons", "silent", "departed", "revision"}
 
 
-@pytest.mark.parametrize("kw, reason", [
-    ({"converged": False}, "not converged"),
-    ({"conflicts": 2}, "conflicts"),
-    ({"feasible": False}, "infeasible"),
-    ({"missing": ["a1"]}, "missing: a1"),
-    ({"reasons": ["paths rejected: a1 (3)"]}, "paths rejected"),
-])
+@pytest.mark.parametrize(
+    "kw, reason",
+    [
+        ({"converged": False}, "not converged"),
+        ({"conflicts": 2}, "conflicts"),
+        ({"feasible": False}, "infeasible"),
+        ({"missing": ["a1"]}, "missing: a1"),
+        ({"reasons": ["paths rejected: a1 (3)"]}, "paths rejected"),
+    ],
+)
 def test_failures_exit_1_and_say_why(kw, reason):
     base = {"converged": True, "conflicts": 0, "feasible": True}
     v = make_verdict(**{**base, **kw})

@@ -92,8 +92,9 @@ class Watcher:
             if self.mission is None:
                 return
             try:
-                st = decode_status(payload, mission=self.mission.mission_id, n_agents=self.scn.n_agents,
-                                   n_tasks=self.scn.n_tasks)
+                st = decode_status(
+                    payload, mission=self.mission.mission_id, n_agents=self.scn.n_agents, n_tasks=self.scn.n_tasks
+                )
             except MissionMismatch:  # a late status of the previous mission
                 return
             except WireError as exc:
@@ -113,8 +114,12 @@ class Watcher:
         with self.lock:
             sts = list(self.latest.values())
             n = self.scn.n_agents
-        return (len(sts) == n and all(s.settled for s in sts) and len({s.digest for s in sts}) == 1
-                and all(set(s.live) == set(range(n)) for s in sts))
+        return (
+            len(sts) == n
+            and all(s.settled for s in sts)
+            and len({s.digest for s in sts}) == 1
+            and all(set(s.live) == set(range(n)) for s in sts)
+        )
 
     def wait(self, timeout: float) -> bool:
         t0 = time.monotonic()
@@ -128,8 +133,9 @@ class Watcher:
 def flood(procs: list, agent_pids: list[int], args: list[str], env: dict) -> tuple[float, float, list[int]]:
     """Run the flooder with ``args`` until it ends, sampling the agents' VmRSS every 0.1 s: (puts per
     second, seconds, peak kB per agent)."""
-    flooder = subprocess.Popen([sys.executable, "-c", FLOODER, *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                               text=True)
+    flooder = subprocess.Popen(
+        [sys.executable, "-c", FLOODER, *args], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True
+    )
     procs.append(flooder)
     peak = [0] * len(agent_pids)
     while flooder.poll() is None:
@@ -157,9 +163,25 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
         watcher = Watcher(endpoint, keys)
         watcher.publish(scn, f"flooded-{secrets.token_hex(4)}")
         for aid in scn.agent_ids:
-            procs.append(subprocess.Popen(
-                [sys.executable, "-m", "aicbba_daemon.daemon.entry", "--id", aid, "--swarm", name, "-e", endpoint,
-                 "--no-multicast-scouting"], cwd=ROOT, env=env, stderr=subprocess.DEVNULL))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        "aicbba_daemon.daemon.entry",
+                        "--id",
+                        aid,
+                        "--swarm",
+                        name,
+                        "-e",
+                        endpoint,
+                        "--no-multicast-scouting",
+                    ],
+                    cwd=ROOT,
+                    env=env,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
         pids = [p.pid for p in procs]
         assert watcher.wait(60.0), "the swarm did not converge before the flood"
         mid, sizes = watcher.mission.mission_id, [str(scn.n_agents), str(scn.n_tasks)]
@@ -176,13 +198,20 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
             after = {a: dict(st.counters) for a, st in watcher.latest.items()}
         hwm = [rss_kb(pid, "VmHWM") for pid in pids]
         received = {a: sum(v for k, v in c.items() if k.endswith("/a1")) for a, c in counters.items()}
-        for key, value in (("bid_flood_puts_per_s", round(rate)), ("bid_flood_received_by_a0", received.get("a0")),
-                           ("mission_flood_puts_per_s", round(m_rate)), ("peak_rss_kb", [peak, m_peak]),
-                           ("vm_hwm_kb", hwm), ("flooded_mission_converged", flooded_converged)):
+        for key, value in (
+            ("bid_flood_puts_per_s", round(rate)),
+            ("bid_flood_received_by_a0", received.get("a0")),
+            ("mission_flood_puts_per_s", round(m_rate)),
+            ("peak_rss_kb", [peak, m_peak]),
+            ("vm_hwm_kb", hwm),
+            ("flooded_mission_converged", flooded_converged),
+        ):
             record_property(key, value)
-        print(f"\nbid flood {rate:.0f} puts/s for {secs:.1f} s; a0 counted {received.get('a0')} on bid/a1 "
-              f"({counters.get('a0', {}).get('rate_limited_bid/a1')} rate-limited); converged after it: "
-              f"{flooded_converged}; mission flood {m_rate:.0f} puts/s; peak RSS kB {peak} then {m_peak}, HWM {hwm}")
+        print(
+            f"\nbid flood {rate:.0f} puts/s for {secs:.1f} s; a0 counted {received.get('a0')} on bid/a1 "
+            f"({counters.get('a0', {}).get('rate_limited_bid/a1')} rate-limited); converged after it: "
+            f"{flooded_converged}; mission flood {m_rate:.0f} puts/s; peak RSS kB {peak} then {m_peak}, HWM {hwm}"
+        )
         assert max(hwm + peak + m_peak) <= RSS_LIMIT_KB
         for a in ("a0", "a2"):
             c = counters[a]

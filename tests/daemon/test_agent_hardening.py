@@ -20,8 +20,17 @@ from aicbba_daemon.daemon.agent import AgentDaemon
 from aicbba_daemon.daemon.config import AgentConfig
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.memory import MemoryBus
-from aicbba_daemon.transport.wire import (Mission, WireError, decode_assignment, decode_bid, decode_mission,
-                                          decode_status, encode_assignment, encode_bid, encode_mission)
+from aicbba_daemon.transport.wire import (
+    Mission,
+    WireError,
+    decode_assignment,
+    decode_bid,
+    decode_mission,
+    decode_status,
+    encode_assignment,
+    encode_bid,
+    encode_mission,
+)
 
 KEYS = SwarmKeys("hard")
 EPOCH = 1_800_000_000.0
@@ -52,8 +61,12 @@ class TickedSwarm:
         self.orch.serve(KEYS.mission, lambda: self.payload)
         self.daemons = {}
         for aid in scn.agent_ids:
-            d = AgentDaemon(AgentConfig(id=aid, swarm=KEYS.swarm), self.bus.open(), clock=self.clock,
-                            wall=lambda aid=aid: EPOCH + self.clock.t)
+            d = AgentDaemon(
+                AgentConfig(id=aid, swarm=KEYS.swarm),
+                self.bus.open(),
+                clock=self.clock,
+                wall=lambda aid=aid: EPOCH + self.clock.t,
+            )
             d.start()
             self.daemons[aid] = d
 
@@ -97,9 +110,14 @@ def check_statuses(sw: TickedSwarm) -> int:
     return len(sw.statuses)
 
 
-@pytest.mark.parametrize("heuristic, fault, seed", [
-    ("H2", {}, 3), ("H1", {"drop": 0.3, "latency_ms": 20.0, "jitter_ms": 10.0, "duplicate": 0.2, "seed": 5}, 4),
-    ("H4", {"drop": 0.2, "seed": 1}, 7)])
+@pytest.mark.parametrize(
+    "heuristic, fault, seed",
+    [
+        ("H2", {}, 3),
+        ("H1", {"drop": 0.3, "latency_ms": 20.0, "jitter_ms": 10.0, "duplicate": 0.2, "seed": 5}, 4),
+        ("H4", {"drop": 0.2, "seed": 1}, 7),
+    ],
+)
 def test_status_path_equals_own_winners_at_every_status(heuristic, fault, seed):
     """On real runs (faults, a departure and the re-auction after it) every status published
     holds exactly the tasks its z gives the agent, with the digest of its (y, z)."""
@@ -124,26 +142,54 @@ def settled():
 
 def snapshot(d: AgentDaemon):
     r = d.run_
-    return (id(r), r.mission.mission_id, r.state.y.tobytes(), r.state.z.tobytes(), r.state.s.tobytes(),
-            r.state.bundle, r.state.path, r.state.steps, tuple(r.members.heard), tuple(r.members.token),
-            len(r.heap), dict(r.last_delivered), tuple(d.mission_ids), frozenset(d.tokens), r.group,
-            frozenset(r.departed), r.injector.config)
+    return (
+        id(r),
+        r.mission.mission_id,
+        r.state.y.tobytes(),
+        r.state.z.tobytes(),
+        r.state.s.tobytes(),
+        r.state.bundle,
+        r.state.path,
+        r.state.steps,
+        tuple(r.members.heard),
+        tuple(r.members.token),
+        len(r.heap),
+        dict(r.last_delivered),
+        tuple(d.mission_ids),
+        frozenset(d.tokens),
+        r.group,
+        frozenset(r.departed),
+        r.injector.config,
+    )
 
 
-_VALUES = st.none() | st.booleans() | st.integers(-(2**63), 2**64 - 1) | st.floats() | st.text(max_size=8) \
-    | st.binary(max_size=40) | st.lists(st.integers(-3, 10), max_size=4)
+_VALUES = (
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**63), 2**64 - 1)
+    | st.floats()
+    | st.text(max_size=8)
+    | st.binary(max_size=40)
+    | st.lists(st.integers(-3, 10), max_size=4)
+)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(kind=st.sampled_from(["bid", "mission", "assignment"]), how=st.sampled_from(["field", "bytes", "random"]),
-       data=st.data())
+@given(
+    kind=st.sampled_from(["bid", "mission", "assignment"]),
+    how=st.sampled_from(["field", "bytes", "random"]),
+    data=st.data(),
+)
 def test_fuzzed_payloads_through_dispatch_change_no_state(settled, kind, how, data):
     """Random bytes and mutated valid messages handed to the daemon's dispatch: whatever is not a
     valid message (for a bid: of its key's agent; for a mission: a new one) changes no state."""
     d, scn = settled.daemons["a0"], settled.scn
     a1 = settled.daemons["a1"]
-    valid = {"bid": encode_bid(a1.run_.engine.message(a1.run_.state), "m1"), "mission": settled.payload,
-             "assignment": encode_assignment("m1", {"assignment": {"a0": []}})}[kind]
+    valid = {
+        "bid": encode_bid(a1.run_.engine.message(a1.run_.state), "m1"),
+        "mission": settled.payload,
+        "assignment": encode_assignment("m1", {"assignment": {"a0": []}}),
+    }[kind]
     if how == "field":
         obj = msgpack.unpackb(valid, raw=False)
         obj[data.draw(st.sampled_from(sorted(obj)))] = data.draw(_VALUES)
@@ -200,8 +246,9 @@ def test_flood_is_bounded_attributed_and_heartbeats_go_on():
     sw.converge()
     m = sw.scn.n_tasks
     evil = sw.bus.open()
-    forged = encode_bid(BidMessage(1, np.full(m, 1e9), np.ones(m, dtype=np.int32),
-                                   np.full(3, 2**40, dtype=np.int64), "H2"), "m1")
+    forged = encode_bid(
+        BidMessage(1, np.full(m, 1e9), np.ones(m, dtype=np.int32), np.full(3, 2**40, dtype=np.int64), "H2"), "m1"
+    )
     rng = np.random.default_rng(0)
     before = len(sw.statuses)
     for _ in range(30):
@@ -254,8 +301,9 @@ def test_stalled_agent_drops_its_claims_and_is_never_rewon_by_stale_bids():
     a1 = sw.daemons["a1"]
     assert a1.counters["stalls"] == 1 and a1.run_.state.path == () and not (a1.run_.state.z == 1).any()
     sw.converge()
-    fresh = [decode_bid(p, mission="m1", n_agents=3, n_tasks=9) for t, k, p in sw.bids
-             if k.endswith("/a1") and t > t_resume]
+    fresh = [
+        decode_bid(p, mission="m1", n_agents=3, n_tasks=9) for t, k, p in sw.bids if k.endswith("/a1") and t > t_resume
+    ]
     assert fresh and all(b.s[1] > stale_stamp for b in fresh)
     before = {a: (sw.state(a).z.copy(), sw.state(a).stale_messages) for a in ("a0", "a2")}
     sw.orch.put(KEYS.bid("a1"), stale)

@@ -64,8 +64,11 @@ class MemorySwarm:
         raise AssertionError(f"no convergence in {timeout} s: {self.monitor.snapshot()}")
 
     def assignment(self, snap):
-        return {self.scn.agent_ids[i]: [self.scn.task_ids[j] for j in st.path] for i, (st, _) in snap.statuses.items()
-                if i in snap.live}
+        return {
+            self.scn.agent_ids[i]: [self.scn.task_ids[j] for j in st.path]
+            for i, (st, _) in snap.statuses.items()
+            if i in snap.live
+        }
 
     def __exit__(self, *exc):
         for aid in list(self.daemons):

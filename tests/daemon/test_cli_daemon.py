@@ -14,8 +14,8 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from cli.daemon import agent_command, router_command, swarm_app, table2_command
 from aicbba_daemon.daemon.router import free_port
+from cli.daemon import agent_command, router_command, swarm_app, table2_command
 
 ROOT = Path(__file__).resolve().parents[2]
 app = typer.Typer()
@@ -26,25 +26,28 @@ app.command("table2")(table2_command)
 runner = CliRunner()
 
 
-@pytest.mark.parametrize("args, field", [
-    (["swarm", "run", "--drop", "1.5"], "drop"),
-    (["swarm", "run", "--latency-ms", "-1"], "latency_ms"),
-    (["swarm", "run", "--topology", "mesh"], "topology"),
-    (["swarm", "run", "--topology", "geometric:x"], "topology"),
-    (["swarm", "run", "--heuristic", "H9"], "heuristic"),
-    (["swarm", "run", "--algorithm", "sga"], "algorithm"),
-    (["swarm", "run", "--kill", "a1"], "kill"),
-    (["swarm", "run", "--kill", "zz@1"], "kill"),
-    (["swarm", "run", "--agents", "0"], "--agents"),
-    (["swarm", "run", "/nonexistent.json"], "/nonexistent.json"),
-    (["agent"], "id"),
-    (["agent", "--id", "a/b"], "id"),
-    (["agent", "--id", "a0", "--drop", "2"], "faults.drop"),
-    (["agent", "--id", "a0", "--mode", "satellite"], "mode"),
-    (["agent", "--id", "a0", "--cfg", "novalue"], "cfg"),
-    (["agent", "--id", "a0", "--settings", "/nonexistent.toml"], "settings"),
-    (["router", "--cfg", "bogus/key:1"], "cfg"),
-])
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["swarm", "run", "--drop", "1.5"], "drop"),
+        (["swarm", "run", "--latency-ms", "-1"], "latency_ms"),
+        (["swarm", "run", "--topology", "mesh"], "topology"),
+        (["swarm", "run", "--topology", "geometric:x"], "topology"),
+        (["swarm", "run", "--heuristic", "H9"], "heuristic"),
+        (["swarm", "run", "--algorithm", "sga"], "algorithm"),
+        (["swarm", "run", "--kill", "a1"], "kill"),
+        (["swarm", "run", "--kill", "zz@1"], "kill"),
+        (["swarm", "run", "--agents", "0"], "--agents"),
+        (["swarm", "run", "/nonexistent.json"], "/nonexistent.json"),
+        (["agent"], "id"),
+        (["agent", "--id", "a/b"], "id"),
+        (["agent", "--id", "a0", "--drop", "2"], "faults.drop"),
+        (["agent", "--id", "a0", "--mode", "satellite"], "mode"),
+        (["agent", "--id", "a0", "--cfg", "novalue"], "cfg"),
+        (["agent", "--id", "a0", "--settings", "/nonexistent.toml"], "settings"),
+        (["router", "--cfg", "bogus/key:1"], "cfg"),
+    ],
+)
 def test_bad_input_exits_2_naming_the_field(args, field):
     """Every bad flag is one line on stderr naming the field, and exit code 2; nothing is spawned."""
     res = runner.invoke(app, args)
@@ -58,8 +61,9 @@ def test_agent_settings_file_and_flag_precedence(tmp_path):
     from aicbba_daemon.daemon.config import load_agent_settings, merge_agent_config
 
     f = tmp_path / "agent.toml"
-    f.write_text('id = "a0"\nswarm = "s1"\n[zenoh]\nmode = "peer"\nconnect = ["tcp/127.0.0.1:1"]\n'
-                 '[faults]\ndrop = 0.1\n')
+    f.write_text(
+        'id = "a0"\nswarm = "s1"\n[zenoh]\nmode = "peer"\nconnect = ["tcp/127.0.0.1:1"]\n[faults]\ndrop = 0.1\n'
+    )
     conf = merge_agent_config(load_agent_settings(f), {"swarm": "s2", "zenoh": {"mode": None}, "faults": {}})
     assert (conf.id, conf.swarm, conf.zenoh.mode, conf.zenoh.connect) == ("a0", "s2", "peer", ("tcp/127.0.0.1:1",))
     assert conf.faults == {"drop": 0.1}
@@ -76,8 +80,15 @@ def test_zenoh_config_precedence(tmp_path):
     f.write_text('{ mode: "peer", connect: { endpoints: ["tcp/127.0.0.1:1"] } }')
     conf = build_config(ZenohOptions(config=str(f)))
     assert json.loads(conf.get_json("mode")) == "peer"
-    conf = build_config(ZenohOptions(config=str(f), mode="client", connect=("tcp/127.0.0.1:2",),
-                                     cfg=("connect/endpoints:[\"tcp/127.0.0.1:3\"]",), no_multicast_scouting=True))
+    conf = build_config(
+        ZenohOptions(
+            config=str(f),
+            mode="client",
+            connect=("tcp/127.0.0.1:2",),
+            cfg=('connect/endpoints:["tcp/127.0.0.1:3"]',),
+            no_multicast_scouting=True,
+        )
+    )
     assert json.loads(conf.get_json("mode")) == "client"
     assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:3"]
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
@@ -85,8 +96,14 @@ def test_zenoh_config_precedence(tmp_path):
 
 def _py(*args: str, **kw) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.Popen([sys.executable, "-m", "cli.daemon", *args], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "cli.daemon", *args],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        **kw,
+    )
 
 
 @pytest.mark.zenoh
@@ -97,8 +114,21 @@ def test_router_command_serves_a_swarm_and_stops_on_sigint():
     try:
         time.sleep(1.5)
         assert router.poll() is None
-        run = _py("swarm", "run", "--agents", "3", "--tasks", "6", "--heuristic", "H2", "--json",
-                  "--timeout", "30", "-e", endpoint)
+        run = _py(
+            "swarm",
+            "run",
+            "--agents",
+            "3",
+            "--tasks",
+            "6",
+            "--heuristic",
+            "H2",
+            "--json",
+            "--timeout",
+            "30",
+            "-e",
+            endpoint,
+        )
         out, err = run.communicate(timeout=90)
         assert run.returncode == 0, err.decode()
         result = json.loads(out)
@@ -119,8 +149,21 @@ def test_ctrl_c_stops_every_process():
     import secrets
 
     name = f"ctrlc-{secrets.token_hex(4)}"
-    run = _py("swarm", "run", "--agents", "3", "--tasks", "8", "--latency-ms", "3000", "--timeout", "60",
-              "--swarm", name, "--json")
+    run = _py(
+        "swarm",
+        "run",
+        "--agents",
+        "3",
+        "--tasks",
+        "8",
+        "--latency-ms",
+        "3000",
+        "--timeout",
+        "60",
+        "--swarm",
+        name,
+        "--json",
+    )
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and len(_agents_of(name)) < 3:
@@ -146,9 +189,28 @@ def test_lean_entry_parses_like_the_typer_command(tmp_path, monkeypatch):
     """``python -m aicbba_daemon.daemon.entry`` and ``aicbba agent`` build the same config."""
     from aicbba_daemon.daemon import entry
 
-    argv = ["--id", "a3", "--swarm", "s", "-m", "peer", "-e", "tcp/127.0.0.1:1", "-e", "tcp/127.0.0.1:2",
-            "-l", "tcp/127.0.0.1:3", "--no-multicast-scouting", "--cfg", "a/b:1", "--drop", "0.2",
-            "--latency-ms", "5", "--once"]
+    argv = [
+        "--id",
+        "a3",
+        "--swarm",
+        "s",
+        "-m",
+        "peer",
+        "-e",
+        "tcp/127.0.0.1:1",
+        "-e",
+        "tcp/127.0.0.1:2",
+        "-l",
+        "tcp/127.0.0.1:3",
+        "--no-multicast-scouting",
+        "--cfg",
+        "a/b:1",
+        "--drop",
+        "0.2",
+        "--latency-ms",
+        "5",
+        "--once",
+    ]
     seen = {}
     monkeypatch.setattr(entry, "run_agent", lambda conf: seen.setdefault("conf", conf) and 0)
     res = runner.invoke(app, ["agent", *argv])

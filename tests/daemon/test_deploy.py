@@ -25,7 +25,9 @@ def test_compose_agents_parse_with_the_daemon_flags():
     from aicbba_daemon.core.model import load_scenario
 
     services = yaml.safe_load((DEPLOY / "docker-compose.yml").read_text())["services"]
-    agents = {name: s for name, s in services.items() if s.get("entrypoint", [None])[-1:] == ["aicbba_daemon.daemon.entry"]}
+    agents = {
+        name: s for name, s in services.items() if s.get("entrypoint", [None])[-1:] == ["aicbba_daemon.daemon.entry"]
+    }
     ids = {entry.build_config(entry.parser().parse_args(s["command"])).id for s in agents.values()}
     assert ids == set(load_scenario(default_scenario_path()).agent_ids)
     assert "--no-spawn" in services["orchestrator"]["command"]
@@ -37,8 +39,11 @@ def test_compose_mounts_each_container_only_its_own_identity(tmp_path):
     from aicbba_daemon.deploy import init
 
     services = yaml.safe_load((DEPLOY / "docker-compose.yml").read_text())["services"]
-    written = set(init([s for s in services if s not in ("router", "orchestrator")], "tls/router:7447", tmp_path,
-                       swarm="fleet")["files"])
+    written = set(
+        init([s for s in services if s not in ("router", "orchestrator")], "tls/router:7447", tmp_path, swarm="fleet")[
+            "files"
+        ]
+    )
     for name, svc in services.items():
         mounts = {v.split(":")[0].removeprefix("./identities/"): v.split(":")[1] for v in svc["volumes"]}
         assert set(mounts) == {"ca.pem", f"{name}.pem", f"{name}.key", f"{name}.json5"} and set(mounts) <= written
@@ -46,7 +51,8 @@ def test_compose_mounts_each_container_only_its_own_identity(tmp_path):
         assert mounts[f"{name}.json5"] == cmd[cmd.index("-c") + 1]
         assert "--swarm" not in cmd or cmd[cmd.index("--swarm") + 1] == "fleet"
     assert json.loads((tmp_path / "a0.json5").read_text().split("\n", 2)[2])["connect"]["endpoints"] == [
-        "tls/router:7447"]
+        "tls/router:7447"
+    ]
 
 
 @pytest.mark.parametrize("name", ["router-usrpwd", "agent-usrpwd", "router-tls", "agent-tls"])
@@ -61,16 +67,22 @@ def test_usrpwd_sample_admits_the_right_password_only(tmp_path, monkeypatch):
     against the config file's folder): the listed password connects, a wrong one is refused."""
     monkeypatch.chdir(tmp_path)
     ep = f"tcp/127.0.0.1:{free_port()}"
-    router = ZenohTransport.open(ZenohOptions(config=str(DEPLOY / "zenoh" / "router-usrpwd.json5"), listen=(ep,)),
-                                 default_mode="router")
+    router = ZenohTransport.open(
+        ZenohOptions(config=str(DEPLOY / "zenoh" / "router-usrpwd.json5"), listen=(ep,)), default_mode="router"
+    )
     agent_conf = str(DEPLOY / "zenoh" / "agent-usrpwd.json5")
     try:
         ok = ZenohTransport.open(ZenohOptions(config=agent_conf, connect=(ep,), cfg=("connect/timeout_ms:3000",)))
         assert ok.session.info.routers_zid()
         ok.close()
         with pytest.raises(ConnectionError):
-            ZenohTransport.open(ZenohOptions(config=agent_conf, connect=(ep,),
-                                             cfg=("connect/timeout_ms:1000", 'transport/auth/usrpwd/password:"wrong"')))
+            ZenohTransport.open(
+                ZenohOptions(
+                    config=agent_conf,
+                    connect=(ep,),
+                    cfg=("connect/timeout_ms:1000", 'transport/auth/usrpwd/password:"wrong"'),
+                )
+            )
     finally:
         router.close()
 
@@ -101,9 +113,16 @@ def test_flags_override_the_file_and_cfg_overrides_flags(tmp_path):
     plain = build_config(ZenohOptions(config=str(f)))
     assert get(plain, "mode") == "peer" and get(plain, "connect/endpoints") == ["tcp/10.0.0.1:7447"]
     assert get(plain, "scouting/multicast/enabled") is True
-    flagged = build_config(ZenohOptions(config=str(f), mode="client", connect=("tcp/127.0.0.1:1",),
-                                        listen=("tcp/127.0.0.1:2",), no_multicast_scouting=True,
-                                        cfg=('connect/endpoints:["tcp/127.0.0.1:3"]',)))
+    flagged = build_config(
+        ZenohOptions(
+            config=str(f),
+            mode="client",
+            connect=("tcp/127.0.0.1:1",),
+            listen=("tcp/127.0.0.1:2",),
+            no_multicast_scouting=True,
+            cfg=('connect/endpoints:["tcp/127.0.0.1:3"]',),
+        )
+    )
     assert get(flagged, "mode") == "client" and get(flagged, "listen/endpoints") == ["tcp/127.0.0.1:2"]
     assert get(flagged, "connect/endpoints") == ["tcp/127.0.0.1:3"]
     assert get(flagged, "scouting/multicast/enabled") is False
@@ -115,15 +134,24 @@ def test_router_command_loads_the_usrpwd_sample_from_the_repository_root(tmp_pat
     """``aicbba router -c deploy/zenoh/router-usrpwd.json5`` from the repository root stays up (it
     used to exit 1: credentials.txt was looked up in the working directory)."""
     ep = f"tcp/127.0.0.1:{free_port()}"
-    proc = subprocess.Popen([sys.executable, "-m", "cli.main", "router", "-c", "deploy/zenoh/router-usrpwd.json5",
-                             "-l", ep], cwd=DEPLOY.parent, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "router", "-c", "deploy/zenoh/router-usrpwd.json5", "-l", ep],
+        cwd=DEPLOY.parent,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         client = None
         deadline = time.monotonic() + 20
         while client is None and proc.poll() is None and time.monotonic() < deadline:
             try:
-                client = ZenohTransport.open(ZenohOptions(config=str(DEPLOY / "zenoh" / "agent-usrpwd.json5"),
-                                                          connect=(ep,), cfg=("connect/timeout_ms:1000",)))
+                client = ZenohTransport.open(
+                    ZenohOptions(
+                        config=str(DEPLOY / "zenoh" / "agent-usrpwd.json5"),
+                        connect=(ep,),
+                        cfg=("connect/timeout_ms:1000",),
+                    )
+                )
             except ConnectionError:
                 time.sleep(0.2)
         assert proc.poll() is None, proc.stderr.read()

@@ -5,8 +5,15 @@ from __future__ import annotations
 import pytest
 
 from aicbba_daemon.daemon.config import SwarmOptions
-from aicbba_daemon.daemon.faultplan import (check_order, load_fault_plan, mission_schedule, parse_partition,
-                                            parse_skew, partition_at, skew_list)
+from aicbba_daemon.daemon.faultplan import (
+    check_order,
+    load_fault_plan,
+    mission_schedule,
+    parse_partition,
+    parse_skew,
+    partition_at,
+    skew_list,
+)
 from cli.swarm_opts import swarm_options
 
 TOML = """
@@ -60,16 +67,19 @@ def test_toml_plan_holds_every_kind(tmp_path):
     assert plan.clock_skew == (("a1", -600000.0),)
 
 
-@pytest.mark.parametrize("text, field", [
-    ("[[event]]\nkill = 'a1'\n", "faults.event[0].at"),
-    ("[[event]]\nat = 1\nkill = 'a1'\nhang = 'a2'\n", "faults.event[0]"),
-    ("[[event]]\nat = 1\nbogus = 1\n", "faults.event[0].bogus"),
-    ("[[event]]\nat = 1\ndrop = 1.5\n", "faults.event[0].drop"),
-    ("[[event]]\nat = 1\nheal = false\n", "faults.event[0].heal"),
-    ("[other]\n", "faults.other"),
-    ("[clock_skew]\na1 = 'x'\n", "clock-skew"),
-    ("not toml [", "faults"),
-])
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("[[event]]\nkill = 'a1'\n", "faults.event[0].at"),
+        ("[[event]]\nat = 1\nkill = 'a1'\nhang = 'a2'\n", "faults.event[0]"),
+        ("[[event]]\nat = 1\nbogus = 1\n", "faults.event[0].bogus"),
+        ("[[event]]\nat = 1\ndrop = 1.5\n", "faults.event[0].drop"),
+        ("[[event]]\nat = 1\nheal = false\n", "faults.event[0].heal"),
+        ("[other]\n", "faults.other"),
+        ("[clock_skew]\na1 = 'x'\n", "clock-skew"),
+        ("not toml [", "faults"),
+    ],
+)
 def test_bad_toml_names_the_field(tmp_path, text, field):
     f = tmp_path / "f.toml"
     f.write_text(text)
@@ -78,22 +88,28 @@ def test_bad_toml_names_the_field(tmp_path, text, field):
     assert str(exc.value).startswith(field + ":"), str(exc.value)
 
 
-@pytest.mark.parametrize("process, partitions, heals, message", [
-    ([(1.0, "restart", "a1")], [], [], "restart: a1@1 has no kill"),
-    ([(2.0, "kill", "a1"), (1.0, "restart", "a1")], [], [], "restart: a1@1 has no kill"),
-    ([(1.0, "resume", "a1")], [], [], "resume: a1@1 has no hang"),
-    ([(1.0, "kill", "a1"), (2.0, "hang", "a1")], [], [], "hang: a1@2 comes after"),
-    ([], [], [2.0], "heal: 2 s has no partition"),
-    ([], [((("a0",), ("a1",)), 3.0)], [2.0], "heal: 2 s has no partition"),
-])
+@pytest.mark.parametrize(
+    "process, partitions, heals, message",
+    [
+        ([(1.0, "restart", "a1")], [], [], "restart: a1@1 has no kill"),
+        ([(2.0, "kill", "a1"), (1.0, "restart", "a1")], [], [], "restart: a1@1 has no kill"),
+        ([(1.0, "resume", "a1")], [], [], "resume: a1@1 has no hang"),
+        ([(1.0, "kill", "a1"), (2.0, "hang", "a1")], [], [], "hang: a1@2 comes after"),
+        ([], [], [2.0], "heal: 2 s has no partition"),
+        ([], [((("a0",), ("a1",)), 3.0)], [2.0], "heal: 2 s has no partition"),
+    ],
+)
 def test_impossible_schedules_are_refused(process, partitions, heals, message):
     with pytest.raises(ValueError, match=message):
         check_order(process, partitions, heals)
 
 
 def test_possible_schedule_passes():
-    check_order([(0.5, "kill", "a1"), (1.0, "restart", "a1"), (0.2, "hang", "a2"), (0.4, "resume", "a2")],
-                [((("a0",), ("a1",)), 1.0)], [2.0])
+    check_order(
+        [(0.5, "kill", "a1"), (1.0, "restart", "a1"), (0.2, "hang", "a2"), (0.4, "resume", "a2")],
+        [((("a0",), ("a1",)), 1.0)],
+        [2.0],
+    )
 
 
 def test_swarm_options_refuse_a_resume_without_hang():
@@ -104,8 +120,11 @@ def test_swarm_options_refuse_a_resume_without_hang():
 def test_mission_schedule_uses_indices_and_sorts():
     index = {"a0": 0, "a1": 1, "a2": 2, "a3": 3}
     sched = mission_schedule(index, [((("a0", "a1"), ("a2", "a3")), 1.0)], [3.0], [(2.0, (("drop", 0.2),))])
-    assert sched == [{"at_s": 1.0, "partition": [[0, 1], [2, 3]]}, {"at_s": 2.0, "drop": 0.2},
-                     {"at_s": 3.0, "heal": True}]
+    assert sched == [
+        {"at_s": 1.0, "partition": [[0, 1], [2, 3]]},
+        {"at_s": 2.0, "drop": 0.2},
+        {"at_s": 3.0, "heal": True},
+    ]
     assert partition_at(sched, 0.5) is None and partition_at(sched, 1.5) == [[0, 1], [2, 3]]
     assert partition_at(sched, 3.5) is None
     with pytest.raises(ValueError, match="partition: unknown agent 'b9'"):
@@ -122,10 +141,14 @@ def test_skew_list():
 def test_cli_flags_merge_with_the_file(tmp_path):
     f = tmp_path / "faults.toml"
     f.write_text(TOML)
-    none = dict(kill=None, restart=None, hang=None, resume=None, partition=None, heal=None, clock_skew=None,
-                linger=None)
-    opts = swarm_options(faults_file=f, zenoh={"connect": ()}, **{**none, "kill": ["a3@4.0"], "heal": [5.0],
-                                                                  "partition": ["a0|a1,a2,a3@4.5"]})
+    none = dict(
+        kill=None, restart=None, hang=None, resume=None, partition=None, heal=None, clock_skew=None, linger=None
+    )
+    opts = swarm_options(
+        faults_file=f,
+        zenoh={"connect": ()},
+        **{**none, "kill": ["a3@4.0"], "heal": [5.0], "partition": ["a0|a1,a2,a3@4.5"]},
+    )
     assert (4.0, "kill", "a3") in opts.schedule and (0.5, "hang", "a2") in opts.schedule
     assert opts.heals == (5.0, 3.0) and len(opts.partitions) == 2 and opts.zenoh is None
     z = swarm_options(faults_file=None, zenoh={"mode": "client", "connect": ("tcp/127.0.0.1:7447",)}, **none)

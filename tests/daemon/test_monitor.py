@@ -17,11 +17,14 @@ from aicbba_daemon.transport.memory import MemoryBus
 from aicbba_daemon.transport.wire import Mission, Status, encode_status
 
 KEYS = SwarmKeys("mon")
-SCN = scenario_from_dict({
-    "version": 1, "name": "mon",
-    "agents": [{"id": f"a{i}", "start": [0, 0], "energy": 80.0 if i == 2 else None} for i in range(3)],
-    "tasks": [{"id": f"t{j}", "position": [10 * (j + 1), 0], "reward": 50.0} for j in range(4)],
-})
+SCN = scenario_from_dict(
+    {
+        "version": 1,
+        "name": "mon",
+        "agents": [{"id": f"a{i}", "start": [0, 0], "energy": 80.0 if i == 2 else None} for i in range(3)],
+        "tasks": [{"id": f"t{j}", "position": [10 * (j + 1), 0], "reward": 50.0} for j in range(4)],
+    }
+)
 Z = np.array([0, 0, 1, 1], dtype=np.int32)  # a0: t0 t1, a1: t2 t3, a2: nothing
 Y = np.array([40.0, 30.0, 20.0, 10.0])
 
@@ -36,8 +39,9 @@ class Clock:
 
 def status(i: int, *, mission="m1", z=Z, y=Y, path=None, settled=True, live=(0, 1, 2), rounds=5, key_id=None):
     path = tuple(int(j) for j in np.flatnonzero(z == i)) if path is None else tuple(path)
-    st = Status(mission, key_id or f"a{i}", i, digest(_State(z, y)), rounds, settled, "H1", path, {}, 10,
-                tuple(live), y, z)
+    st = Status(
+        mission, key_id or f"a{i}", i, digest(_State(z, y)), rounds, settled, "H1", path, {}, 10, tuple(live), y, z
+    )
     return encode_status(st)
 
 

@@ -9,8 +9,11 @@ from aicbba_daemon.daemon.mission import MissionRun
 from aicbba_daemon.daemon.schedule import FaultSchedule, parse_schedule, parse_skews
 from aicbba_daemon.transport.wire import Mission
 
-SCHEDULE = [{"at_s": 0.5, "partition": [[0, 1], [2]]}, {"at_s": 1.0, "drop": 0.5, "latency_ms": 20},
-            {"at_s": 2.0, "heal": True}]
+SCHEDULE = [
+    {"at_s": 0.5, "partition": [[0, 1], [2]]},
+    {"at_s": 1.0, "drop": 0.5, "latency_ms": 20},
+    {"at_s": 2.0, "heal": True},
+]
 
 
 def test_schedule_parsed_and_handed_out_in_order():
@@ -23,13 +26,26 @@ def test_schedule_parsed_and_handed_out_in_order():
     assert sched.next_at == float("inf")
 
 
-@pytest.mark.parametrize("spec", [
-    "x", [{"partition": [[0]]}], [{"at_s": -1, "heal": True}], [{"at_s": 2, "heal": True}, {"at_s": 1, "heal": True}],
-    [{"at_s": 1, "heal": False}], [{"at_s": 1, "partition": [[0, 1], [1, 2]]}], [{"at_s": 1, "partition": [[0, 9]]}],
-    [{"at_s": 1, "partition": []}], [{"at_s": 1, "drop": 1.0}], [{"at_s": 1, "latency_ms": 1e9}],
-    [{"at_s": 1, "drop": True}], [{"at_s": 1, "heal": True, "drop": 0.1}], [{"at_s": 1}],
-    [{"at_s": float("nan"), "heal": True}], [{"at_s": 1, "partition": [[True]]}],
-])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "x",
+        [{"partition": [[0]]}],
+        [{"at_s": -1, "heal": True}],
+        [{"at_s": 2, "heal": True}, {"at_s": 1, "heal": True}],
+        [{"at_s": 1, "heal": False}],
+        [{"at_s": 1, "partition": [[0, 1], [1, 2]]}],
+        [{"at_s": 1, "partition": [[0, 9]]}],
+        [{"at_s": 1, "partition": []}],
+        [{"at_s": 1, "drop": 1.0}],
+        [{"at_s": 1, "latency_ms": 1e9}],
+        [{"at_s": 1, "drop": True}],
+        [{"at_s": 1, "heal": True, "drop": 0.1}],
+        [{"at_s": 1}],
+        [{"at_s": float("nan"), "heal": True}],
+        [{"at_s": 1, "partition": [[True]]}],
+    ],
+)
 def test_bad_schedules_refused(spec):
     """Unsorted, out-of-range, overlapping or mixed events refuse the schedule (and so the mission)."""
     with pytest.raises(ValueError, match="fault.schedule"):

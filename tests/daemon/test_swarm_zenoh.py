@@ -128,9 +128,13 @@ def test_garbage_on_the_swarm_keys_changes_nothing(scn, fault_free_h2):
     transport, endpoint = loopback_router()
     name = f"test-{secrets.token_hex(4)}"
     keys, stop = SwarmKeys(name), threading.Event()
-    junk = [b"", b"\xff\xfe garbage", msgpack.packb({"v": 99, "kind": "bid"}),
-            msgpack.packb({"v": 1, "kind": "bid", "mission": "x", "sender": 0}),
-            msgpack.packb({"v": 1, "kind": "status", "mission": "x"})]
+    junk = [
+        b"",
+        b"\xff\xfe garbage",
+        msgpack.packb({"v": 99, "kind": "bid"}),
+        msgpack.packb({"v": 1, "kind": "bid", "mission": "x", "sender": 0}),
+        msgpack.packb({"v": 1, "kind": "status", "mission": "x"}),
+    ]
     oversized = b"\x00" * 300_000  # over the size cap
 
     def spam() -> None:
@@ -146,15 +150,18 @@ def test_garbage_on_the_swarm_keys_changes_nothing(scn, fault_free_h2):
     spammer = threading.Thread(target=spam, daemon=True)
     spammer.start()
     try:
-        result, code = run_swarm(scn, SwarmOptions(heuristic="H2", swarm=name, connect=(endpoint,),
-                                                   timeout_s=40.0, progress=False))
+        result, code = run_swarm(
+            scn, SwarmOptions(heuristic="H2", swarm=name, connect=(endpoint,), timeout_s=40.0, progress=False)
+        )
     finally:
         stop.set()
         spammer.join(5)
         transport.close()
     assert processes_of(name) == []
-    assert code == 0 and result["assignment"] == fault_free_h2[0]["assignment"], (result["verdict"],
-                                                                                  result.get("components"))
+    assert code == 0 and result["assignment"] == fault_free_h2[0]["assignment"], (
+        result["verdict"],
+        result.get("components"),
+    )
     assert result["metrics"]["invalid_messages"] > 0
 
 
@@ -212,12 +219,32 @@ def test_external_daemons_in_peer_and_client_mode_with_once(scn, fault_free_h2):
     try:
         for i, aid in enumerate(scn.agent_ids):
             mode = "peer" if i < 2 else "client"
-            procs.append(subprocess.Popen(
-                [sys.executable, "-m", "aicbba_daemon.daemon.entry", "--id", aid, "--swarm", name, "-m", mode,
-                 "-e", endpoint, "--no-multicast-scouting", "--once"],
-                cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, stderr=subprocess.PIPE))
-        result, code = run_swarm(scn, SwarmOptions(heuristic="H2", swarm=name, connect=(endpoint,), spawn=False,
-                                                   timeout_s=40.0, progress=False))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        "aicbba_daemon.daemon.entry",
+                        "--id",
+                        aid,
+                        "--swarm",
+                        name,
+                        "-m",
+                        mode,
+                        "-e",
+                        endpoint,
+                        "--no-multicast-scouting",
+                        "--once",
+                    ],
+                    cwd=root,
+                    env={**os.environ, "PYTHONPATH": str(root)},
+                    stderr=subprocess.PIPE,
+                )
+            )
+        result, code = run_swarm(
+            scn,
+            SwarmOptions(heuristic="H2", swarm=name, connect=(endpoint,), spawn=False, timeout_s=40.0, progress=False),
+        )
         assert code == 0 and result["assignment"] == fault_free_h2[0]["assignment"]
         assert [p.wait(timeout=20) for p in procs] == [0] * len(procs)
     finally:

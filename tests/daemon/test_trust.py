@@ -19,6 +19,7 @@ from pathlib import Path
 import msgpack
 import numpy as np
 import pytest
+from test_swarm_zenoh import processes_of  # tests/daemon is on sys.path (pytest prepend)
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.config import SwarmOptions
@@ -26,8 +27,6 @@ from aicbba_daemon.daemon.orchestrator import run_swarm
 from aicbba_daemon.daemon.router import loopback_router
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
-
-from test_swarm_zenoh import processes_of  # tests/daemon is on sys.path (pytest prepend)
 
 pytestmark = pytest.mark.zenoh
 ROOT = Path(__file__).resolve().parents[2]
@@ -58,8 +57,9 @@ class Listener:
         self.assignments: list[dict] = []
         self.statuses: dict[str, dict] = {}
         self.t.subscribe(self.keys.assignment, lambda k, p: self.assignments.append(msgpack.unpackb(p)["result"]))
-        self.t.subscribe(self.keys.status(), lambda k, p: self.statuses.__setitem__(SwarmKeys.last_chunk(k),
-                                                                                   msgpack.unpackb(p)))
+        self.t.subscribe(
+            self.keys.status(), lambda k, p: self.statuses.__setitem__(SwarmKeys.last_chunk(k), msgpack.unpackb(p))
+        )
 
     def close(self) -> None:
         self.t.close()
@@ -69,9 +69,29 @@ def test_orchestrator_sigkill_leaves_no_agent():
     """SIGKILL ``swarm run`` mid-mission (a kill is still scheduled 60 s ahead): every agent it
     spawned exits within 5 s, found by the swarm name in /proc."""
     name = f"test-{secrets.token_hex(4)}"
-    orch = subprocess.Popen([sys.executable, "-m", "cli.main", "swarm", "run", "--agents", "4", "--tasks", "12",
-                             "--swarm", name, "--kill", "a0@60", "--timeout", "90", "--json"],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    orch = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cli.main",
+            "swarm",
+            "run",
+            "--agents",
+            "4",
+            "--tasks",
+            "12",
+            "--swarm",
+            name,
+            "--kill",
+            "a0@60",
+            "--timeout",
+            "90",
+            "--json",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 60
         while len([p for p in processes_of(name) if p != orch.pid]) < 4 and time.monotonic() < deadline:
@@ -99,8 +119,10 @@ def test_partition_by_a_dead_middle_agent_exits_3_with_the_components():
     agreement. Exit 3, ``converged`` false, the components listed, a0..a1 and a3..a4 apart."""
     scn = generate("uniform", 5, 15, seed=3)
     name = f"test-{secrets.token_hex(4)}"
-    result, code = run_swarm(scn, SwarmOptions(heuristic="H2", topology="line", kills=(("a2", 0.5),), swarm=name,
-                                               timeout_s=40.0, progress=False))
+    result, code = run_swarm(
+        scn,
+        SwarmOptions(heuristic="H2", topology="line", kills=(("a2", 0.5),), swarm=name, timeout_s=40.0, progress=False),
+    )
     assert processes_of(name) == []
     assert code == 3, result["verdict"]
     assert not result["converged"] and not result["verdict"]["ok"] and result["verdict"]["exit_code"] == 3
@@ -114,8 +136,14 @@ def test_partition_then_heal_gives_one_conflict_free_agreement():
     one agreement: exit 0, no conflict (checked here), every agent present."""
     scn = generate("uniform", 4, 12, seed=4)
     name = f"test-{secrets.token_hex(4)}"
-    opts = SwarmOptions(heuristic="H2", partitions=(((("a0", "a1"), ("a2", "a3")), 0.5),), heals=(2.5,),
-                        swarm=name, timeout_s=40.0, progress=False)
+    opts = SwarmOptions(
+        heuristic="H2",
+        partitions=(((("a0", "a1"), ("a2", "a3")), 0.5),),
+        heals=(2.5,),
+        swarm=name,
+        timeout_s=40.0,
+        progress=False,
+    )
     result, code = run_swarm(scn, opts)
     assert processes_of(name) == []
     assert code == 0, result["verdict"]
@@ -142,15 +170,22 @@ def test_forged_status_never_gives_exit_0_with_conflicts():
             model = seen.get("a0")
             if model is None:
                 continue
-            fake = {**model, "agent": "a1", "index": 1, "settled": True, "quiet_ms": 5000,
-                    "path": list(range(scn.n_tasks))}
+            fake = {
+                **model,
+                "agent": "a1",
+                "index": 1,
+                "settled": True,
+                "quiet_ms": 5000,
+                "path": list(range(scn.n_tasks)),
+            }
             forger.put(keys.status("a1"), msgpack.packb(fake, use_bin_type=True))
 
     thread = threading.Thread(target=forge, daemon=True)
     thread.start()
     try:
-        result, code = run_swarm(scn, SwarmOptions(heuristic="H2", swarm=name, connect=(endpoint,), timeout_s=30.0,
-                                                   progress=False))
+        result, code = run_swarm(
+            scn, SwarmOptions(heuristic="H2", swarm=name, connect=(endpoint,), timeout_s=30.0, progress=False)
+        )
     finally:
         stop.set()
         thread.join(5)
@@ -172,10 +207,28 @@ def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
     scn = generate("uniform", 5, 15, seed=6)
     router, endpoint = loopback_router()
     name = f"test-{secrets.token_hex(4)}"
-    procs = [subprocess.Popen([sys.executable, "-m", "aicbba_daemon.daemon.entry", "--id", aid, "--swarm", name,
-                               "-m", "client", "-e", endpoint, "--no-multicast-scouting"], cwd=ROOT,
-                              env={**os.environ, "PYTHONPATH": str(ROOT)}, stderr=subprocess.DEVNULL)
-             for aid in scn.agent_ids]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "aicbba_daemon.daemon.entry",
+                "--id",
+                aid,
+                "--swarm",
+                name,
+                "-m",
+                "client",
+                "-e",
+                endpoint,
+                "--no-multicast-scouting",
+            ],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            stderr=subprocess.DEVNULL,
+        )
+        for aid in scn.agent_ids
+    ]
     listener = Listener(endpoint, name)
     a1 = procs[1]
 
@@ -190,8 +243,9 @@ def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
         a1.send_signal(signal.SIGCONT)
 
     try:
-        opts = SwarmOptions(heuristic="H2", swarm=name, connect=(endpoint,), spawn=False, timeout_s=40.0,
-                            linger_s=8.0, progress=False)
+        opts = SwarmOptions(
+            heuristic="H2", swarm=name, connect=(endpoint,), spawn=False, timeout_s=40.0, linger_s=8.0, progress=False
+        )
         from aicbba_daemon.daemon.orchestrator import Swarm
 
         with Swarm(scn.agent_ids, opts) as sw:

@@ -36,7 +36,10 @@ def swarm(stack: ExitStack, d: Path, ids: list[str], secure: bool) -> Driver:
     else:
         ep = f"tcp/127.0.0.1:{free_port()}"
         procs.start("router", router_cmd(["-l", ep, "--no-multicast-scouting"]))
-        opts, flags = ZenohOptions(connect=(ep,), no_multicast_scouting=True), lambda a: ["-e", ep, "--no-multicast-scouting"]
+        opts, flags = (
+            ZenohOptions(connect=(ep,), no_multicast_scouting=True),
+            lambda a: ["-e", ep, "--no-multicast-scouting"],
+        )
     t = open_client(opts)
     stack.callback(t.close)
     driver = Driver(t, name, tuple(ids))
@@ -57,9 +60,11 @@ def main() -> None:
     expected = solve(scn, "cbba", "H2")["assignment"]
     times: dict[str, list[float]] = {"open": [], "tls_acl": []}
     with ExitStack() as stack, tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
-        drivers = {"open": swarm(stack, Path(a), list(scn.agent_ids), False),
-                   "tls_acl": swarm(stack, Path(b), list(scn.agent_ids), True)}
-        for name, drv in drivers.items():
+        drivers = {
+            "open": swarm(stack, Path(a), list(scn.agent_ids), False),
+            "tls_acl": swarm(stack, Path(b), list(scn.agent_ids), True),
+        }
+        for drv in drivers.values():
             drv.run(scn, options(), timeout_s=120)  # warm-up, not counted
         for _ in range(ns.runs):
             for name, drv in drivers.items():
@@ -68,8 +73,16 @@ def main() -> None:
                 times[name].append(r.time_to_converge_s)
     for name, ts in times.items():
         print(f"{name:8s} median {statistics.median(ts):.3f} s  min {min(ts):.3f}  max {max(ts):.3f}  ({len(ts)} runs)")
-    print(json.dumps({"agents": ns.agents, "tasks": ns.tasks, "runs": ns.runs,
-                      **{k: [round(t, 4) for t in v] for k, v in times.items()}}))
+    print(
+        json.dumps(
+            {
+                "agents": ns.agents,
+                "tasks": ns.tasks,
+                "runs": ns.runs,
+                **{k: [round(t, 4) for t in v] for k, v in times.items()},
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

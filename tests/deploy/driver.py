@@ -12,9 +12,10 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from aicbba_daemon.core.model import Scenario
 from aicbba_daemon.daemon.config import SwarmOptions

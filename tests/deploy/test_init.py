@@ -79,14 +79,23 @@ def test_rules_give_each_agent_only_its_own_keys():
     acl = access_control(IDS, "fleet")
     rules = {r["id"]: r for r in acl["rules"]}
     policy = {p["id"]: p for p in acl["policies"]}
-    a1_puts = [k for rid in policy["a1-own-keys"]["rules"] for k in rules[rid]["key_exprs"]
-               if "put" in rules[rid]["messages"]]
+    a1_puts = [
+        k for rid in policy["a1-own-keys"]["rules"] for k in rules[rid]["key_exprs"] if "put" in rules[rid]["messages"]
+    ]
     assert sorted(a1_puts) == ["aicbba/fleet/bid/a1", "aicbba/fleet/status/a1"]
     assert policy["routers"]["subjects"] == ["router"] and policy["routers"]["rules"] == ["routers-relay"]
-    ingress_puts = {k for r in acl["rules"] if "put" in r["messages"] and "ingress" in r["flows"]
-                    and r["id"] != "routers-relay" for k in r["key_exprs"]}
-    orch = {k for rid in policy["orchestrator"]["rules"] for k in rules[rid]["key_exprs"]
-            if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]}
+    ingress_puts = {
+        k
+        for r in acl["rules"]
+        if "put" in r["messages"] and "ingress" in r["flows"] and r["id"] != "routers-relay"
+        for k in r["key_exprs"]
+    }
+    orch = {
+        k
+        for rid in policy["orchestrator"]["rules"]
+        for k in rules[rid]["key_exprs"]
+        if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]
+    }
     assert orch == {"aicbba/fleet/mission", "aicbba/fleet/assignment"}
     assert ingress_puts - orch == {f"aicbba/fleet/{f}/{a}" for a in IDS for f in ("bid", "status")}
     assert all(len(r["key_exprs"]) == 1 for r in acl["rules"])
@@ -104,16 +113,25 @@ def test_endpoints_parse():
     assert parse_endpoint("tls/router.lan:1") == ("router.lan", 1)
 
 
-@pytest.mark.parametrize("agents, problem", [("", "at least one"), ("a0,a0", "twice"), ("a0,router", "reserved"),
-                                             ("a0,a/1", "must be"), ("orchestrator", "reserved")])
+@pytest.mark.parametrize(
+    "agents, problem",
+    [
+        ("", "at least one"),
+        ("a0,a0", "twice"),
+        ("a0,router", "reserved"),
+        ("a0,a/1", "must be"),
+        ("orchestrator", "reserved"),
+    ],
+)
 def test_bad_agent_lists_are_refused(agents, problem):
     with pytest.raises(ValueError, match=problem):
         parse_agents(agents)
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "cli.main", "deploy", "init", *args], capture_output=True,
-                          text=True, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "cli.main", "deploy", "init", *args], capture_output=True, text=True, timeout=60
+    )
 
 
 def test_cli_refuses_to_overwrite_without_force(tmp_path):
@@ -132,9 +150,14 @@ def test_cli_refuses_to_overwrite_without_force(tmp_path):
     assert forced.returncode == 0 and (tmp_path / "a0.pem").read_bytes() != before
 
 
-@pytest.mark.parametrize("args, option", [(["--agents", "a0", "--endpoint", "tcp/h:1"], "--endpoint"),
-                                          (["--agents", "a0,a0", "--endpoint", "tls/h:1"], "--agents"),
-                                          (["--agents", "a0", "--endpoint", "tls/h:1", "--swarm", "a b"], "--swarm")])
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["--agents", "a0", "--endpoint", "tcp/h:1"], "--endpoint"),
+        (["--agents", "a0,a0", "--endpoint", "tls/h:1"], "--agents"),
+        (["--agents", "a0", "--endpoint", "tls/h:1", "--swarm", "a b"], "--swarm"),
+    ],
+)
 def test_cli_errors_are_one_line(tmp_path, args, option):
     res = run_cli(*args, "--out", str(tmp_path / "x"))
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and res.stderr.startswith(f"error: {option}: ")
@@ -163,9 +186,12 @@ def test_deploy_package_sits_below_the_daemons_and_the_cli():
                 assert (node.module or "").startswith("transport"), f"{f.name}: from {'.' * node.level}{node.module}"
             if isinstance(node, (ast.Import, ast.ImportFrom)):
                 names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
-                assert not any(n.split(".")[0] in ("cli", "torch") or n.startswith("aicbba_daemon.daemon")
-                               for n in names), f.name
-    code = ("import sys, aicbba_daemon.deploy; bad = [m for m in sys.modules if m.split('.')[0] in "
-            "('zenoh', 'torch', 'cli') or m.startswith('aicbba_daemon.daemon')]; print(bad); sys.exit(bool(bad))")
+                assert not any(
+                    n.split(".")[0] in ("cli", "torch") or n.startswith("aicbba_daemon.daemon") for n in names
+                ), f.name
+    code = (
+        "import sys, aicbba_daemon.deploy; bad = [m for m in sys.modules if m.split('.')[0] in "
+        "('zenoh', 'torch', 'cli') or m.startswith('aicbba_daemon.daemon')]; print(bad); sys.exit(bool(bad))"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr

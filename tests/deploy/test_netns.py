@@ -52,8 +52,13 @@ def namespaces(prefix: str) -> list[str]:
 def demo():
     """The demo's JSON figures; afterwards none of its namespaces is left."""
     prefix = f"aicbbat{secrets.token_hex(2)}"
-    proc = subprocess.Popen(["bash", str(SCRIPT), "--json", "--prefix", prefix], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHON": sys.executable})
+    proc = subprocess.Popen(
+        ["bash", str(SCRIPT), "--json", "--prefix", prefix],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHON": sys.executable},
+    )
     try:
         out, err = proc.communicate(timeout=400)
     except subprocess.TimeoutExpired:

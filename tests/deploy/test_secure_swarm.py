@@ -118,8 +118,16 @@ def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
     """What a1's identity tries: a2 claiming every task, a2's settled status, a mission of its own."""
     m, n = SCN.n_tasks, SCN.n_agents
     now = int(time.time() * 1000)
-    bid = encode_bid(BidMessage(sender=2, y=np.full(m, 1e9), z=np.full(m, 2, dtype=np.int32),
-                                s=np.full(n, now, dtype=np.int64), heuristic="H2"), mission_id)
+    bid = encode_bid(
+        BidMessage(
+            sender=2,
+            y=np.full(m, 1e9),
+            z=np.full(m, 2, dtype=np.int32),
+            s=np.full(n, now, dtype=np.int64),
+            heuristic="H2",
+        ),
+        mission_id,
+    )
     status = encode_status(Status(mission_id, "a2", 2, "0" * 16, 1, True, "H2"))
     own = make_mission(generate("uniform", 4, 12, seed=99), options())
     k = SwarmKeys(swarm)
@@ -208,9 +216,29 @@ def swarm_run_cli(scenario_file, *flags: str) -> tuple[int, dict, str]:
     import subprocess
     import sys
 
-    res = subprocess.run([sys.executable, "-m", "cli.main", "swarm", "run", str(scenario_file), "--no-spawn",
-                          "--heuristic", "H2", "--json", "--timeout", "60", "--startup-timeout", "30", *flags],
-                         capture_output=True, text=True, timeout=150, cwd=str(ROOT))
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cli.main",
+            "swarm",
+            "run",
+            str(scenario_file),
+            "--no-spawn",
+            "--heuristic",
+            "H2",
+            "--json",
+            "--timeout",
+            "60",
+            "--startup-timeout",
+            "30",
+            *flags,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=150,
+        cwd=str(ROOT),
+    )
     return res.returncode, (json.loads(res.stdout) if res.stdout.strip() else {}), res.stderr
 
 
@@ -228,5 +256,9 @@ def test_swarm_run_cli_with_the_orchestrator_identity(secure, open_swarm, tmp_pa
     assert open_result["assignment"] == result["assignment"]
     for name, r in (("tls_acl", result), ("open", open_result)):
         record_property(f"cli_time_to_converge_s_{name}", r["metrics"]["time_to_converge_s"])
-    print("swarm run time_to_converge_s: tls_acl", result["metrics"]["time_to_converge_s"],
-          "open", open_result["metrics"]["time_to_converge_s"])
+    print(
+        "swarm run time_to_converge_s: tls_acl",
+        result["metrics"]["time_to_converge_s"],
+        "open",
+        open_result["metrics"]["time_to_converge_s"],
+    )

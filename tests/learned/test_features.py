@@ -9,8 +9,14 @@ import pytest
 
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.model import scenario_from_dict
-from aicbba_daemon.learned.features import (FEATURE_VERSION, N_GRAPH, N_NODE, NODE_FEATURES, mission_graph,
-                                            normalise_adjacency)
+from aicbba_daemon.learned.features import (
+    FEATURE_VERSION,
+    N_GRAPH,
+    N_NODE,
+    NODE_FEATURES,
+    mission_graph,
+    normalise_adjacency,
+)
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -60,9 +66,11 @@ def test_adjacency_normalisation() -> None:
 
 
 def test_agent_edges_follow_reachability() -> None:
-    doc = {"version": 1, "agents": [{"id": "a", "start": [0, 0], "energy": 10.0}],
-           "tasks": [{"id": "near", "position": [5, 0], "reward": 1.0},
-                     {"id": "far", "position": [50, 0], "reward": 1.0}]}
+    doc = {
+        "version": 1,
+        "agents": [{"id": "a", "start": [0, 0], "energy": 10.0}],
+        "tasks": [{"id": "near", "position": [5, 0], "reward": 1.0}, {"id": "far", "position": [50, 0], "reward": 1.0}],
+    }
     g = mission_graph(scenario_from_dict(doc))
     assert g.a_hat[2, 0] > 0 and g.a_hat[2, 1] == 0
     assert g.a_hat[0, 1] > 0  # task-task nearest neighbours

@@ -17,8 +17,14 @@ def _random_graph(rng: np.random.Generator) -> MissionGraph:
     a = (rng.random((n, n)) < 0.2).astype(float)
     a = np.triu(a, 1)
     a = a + a.T
-    return MissionGraph(x=rng.normal(size=(n, N_NODE)), a_hat=normalise_adjacency(a), g=rng.normal(size=N_GRAPH),
-                        scale=1.0, n_tasks=n - 1, n_agents=1)
+    return MissionGraph(
+        x=rng.normal(size=(n, N_NODE)),
+        a_hat=normalise_adjacency(a),
+        g=rng.normal(size=N_GRAPH),
+        scale=1.0,
+        n_tasks=n - 1,
+        n_agents=1,
+    )
 
 
 def _model(seed: int) -> TorchGCN:

@@ -54,9 +54,11 @@ def test_bad_weights_are_rejected(tmp_path) -> None:
 
 
 def test_inference_never_imports_torch() -> None:
-    code = ("import sys; from aicbba_daemon.core.generate import generate; "
-            "from aicbba_daemon.learned import select_heuristic; select_heuristic(generate('uniform', 3, 9, 1)); "
-            "assert 'torch' not in sys.modules, 'torch imported'")
+    code = (
+        "import sys; from aicbba_daemon.core.generate import generate; "
+        "from aicbba_daemon.learned import select_heuristic; select_heuristic(generate('uniform', 3, 9, 1)); "
+        "assert 'torch' not in sys.modules, 'torch imported'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

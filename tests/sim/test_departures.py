@@ -110,13 +110,20 @@ def test_link_delays_and_skipping_agreeing_messages_still_converge() -> None:
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), n=st.integers(3, 7), m=st.integers(4, 14),
-       topology=st.sampled_from(["full", "ring", "line", "star", "geometric:40"]),
-       heuristic=st.sampled_from(["H1", "H2", "H3", "H4"]), data=st.data())
+@given(
+    seed=st.integers(0, 10_000),
+    n=st.integers(3, 7),
+    m=st.integers(4, 14),
+    topology=st.sampled_from(["full", "ring", "line", "star", "geometric:40"]),
+    heuristic=st.sampled_from(["H1", "H2", "H3", "H4"]),
+    data=st.data(),
+)
 def test_random_departures_leave_conflict_free_agreement_among_survivors(
-        seed: int, n: int, m: int, topology: str, heuristic: str, data: st.DataObject) -> None:
+    seed: int, n: int, m: int, topology: str, heuristic: str, data: st.DataObject
+) -> None:
     """Random kills (one or two agents, at random rounds, released with a random spread, some
-    rejoining) under 30 % drop, per-link delays and daemon-style skipping: every component of survivors ends in one conflict-free,
+    rejoining) under 30 % drop, per-link delays and daemon-style skipping: every component of survivors ends in one
+    conflict-free,
     feasible view, and no survivor's view names a still-departed agent as a winner."""
     scn = generate(data.draw(st.sampled_from(["uniform", "clustered", "tight", "hetero"])), n, m, seed)
     agents = data.draw(st.lists(st.integers(0, n - 1), min_size=1, max_size=2, unique=True))
@@ -125,8 +132,14 @@ def test_random_departures_leave_conflict_free_agreement_among_survivors(
         at, spread = data.draw(st.integers(1, 12)), data.draw(st.integers(0, 4))
         back = data.draw(st.booleans())
         deps.append(Departure(k, at, release=1, spread=spread, rejoin=at + spread + 3 if back else None))
-    cfg = SimConfig(topology=topology, drop=0.3, seed=seed, departures=tuple(deps),
-                    link_delay=data.draw(st.integers(0, 2)), skip_agreeing=data.draw(st.booleans()))
+    cfg = SimConfig(
+        topology=topology,
+        drop=0.3,
+        seed=seed,
+        departures=tuple(deps),
+        link_delay=data.draw(st.integers(0, 2)),
+        skip_agreeing=data.draw(st.booleans()),
+    )
     out = simulate(scn.problem, heuristic, cfg)
     assert out.settled
     assert component_problems(scn.problem, out) == []

@@ -66,7 +66,9 @@ def test_thousand_runs_at_half_drop_agree_within_every_component() -> None:
         if problems:
             failures.append((seed, info, problems[:3]))
     wall = time.perf_counter() - t0
-    print(f"\n{RUNS} runs at drop 0.5: {RUNS - len(failures)} conflict-free agreements per component, "
-          f"{len(failures)} failures; {split} disconnected graphs; topologies {dict(kinds)}; {wall:.1f} s")
+    print(
+        f"\n{RUNS} runs at drop 0.5: {RUNS - len(failures)} conflict-free agreements per component, "
+        f"{len(failures)} failures; {split} disconnected graphs; topologies {dict(kinds)}; {wall:.1f} s"
+    )
     assert failures == []
     assert split > 50 and len(kinds) == 4  # the campaign covers both kinds of graph

@@ -26,15 +26,19 @@ def chain(n: int = 4, spacing: float = 25.0, gap_after: int | None = None) -> Sc
         xs.append(x)
         x += spacing + (1000.0 if gap_after == i else 0.0)
     agents = [{"id": f"a{i}", "start": [xi, 0.0], "energy": 300.0} for i, xi in enumerate(xs)]
-    tasks = [{"id": f"t{2 * i + k}", "position": [xi + 3.0 * (k + 1), 4.0], "reward": 40.0 + 3 * i + k}
-             for i, xi in enumerate(xs) for k in range(2)]
+    tasks = [
+        {"id": f"t{2 * i + k}", "position": [xi + 3.0 * (k + 1), 4.0], "reward": 40.0 + 3 * i + k}
+        for i, xi in enumerate(xs)
+        for k in range(2)
+    ]
     return scenario_from_dict({"version": 1, "name": "chain", "agents": agents, "tasks": tasks})
 
 
 def message_size(n_agents: int, n_tasks: int, mission: str, sender: int = 0, heuristic: str = "H1") -> int:
     """The msgpack size of one bid message (fixed for a given problem size, mission and heuristic)."""
-    msg = BidMessage(sender, np.zeros(n_tasks), np.full(n_tasks, -1, dtype=np.int32),
-                     np.zeros(n_agents, dtype=np.int64), heuristic)
+    msg = BidMessage(
+        sender, np.zeros(n_tasks), np.full(n_tasks, -1, dtype=np.int32), np.zeros(n_agents, dtype=np.int64), heuristic
+    )
     return len(encode_bid(msg, mission))
 
 
@@ -91,11 +95,14 @@ def test_disconnected_geometric_graph_is_reported_and_terminates() -> None:
 def test_disconnected_graph_with_competing_components_is_not_called_converged() -> None:
     """When two components both want a task they cannot negotiate over, the run is not reported as
     converged (agents of different components disagree) and the double claim is counted."""
-    scn = scenario_from_dict({
-        "version": 1, "name": "split",
-        "agents": [{"id": "a0", "start": [0, 0]}, {"id": "a1", "start": [100, 0]}],
-        "tasks": [{"id": "mid", "position": [50, 0], "reward": 80}],
-    })
+    scn = scenario_from_dict(
+        {
+            "version": 1,
+            "name": "split",
+            "agents": [{"id": "a0", "start": [0, 0]}, {"id": "a1", "start": [100, 0]}],
+            "tasks": [{"id": "mid", "position": [50, 0], "reward": 80}],
+        }
+    )
     res = solve(scn, "cbba", "H1", topology="geometric:10")
     assert res["metrics"]["connected"] is False
     assert res["converged"] is False and res["metrics"]["agree"] is False
@@ -122,8 +129,13 @@ def test_round_cap_reports_not_converged() -> None:
 
 def test_simconfig_rejects_bad_values() -> None:
     """Out-of-range simulator parameters are refused with a message naming the parameter."""
-    for kwargs, name in (({"drop": 1.0}, "drop"), ({"drop": -0.1}, "drop"), ({"duplicate": 1.5}, "duplicate"),
-                         ({"delay": -1}, "delay"), ({"max_rounds": 0}, "max_rounds")):
+    for kwargs, name in (
+        ({"drop": 1.0}, "drop"),
+        ({"drop": -0.1}, "drop"),
+        ({"duplicate": 1.5}, "duplicate"),
+        ({"delay": -1}, "delay"),
+        ({"max_rounds": 0}, "max_rounds"),
+    ):
         with pytest.raises(ValueError, match=f"^{name}:"):
             SimConfig(**kwargs)
 
@@ -193,11 +205,17 @@ def test_same_seed_same_drops_different_seed_different_drops() -> None:
     scn = generate("uniform", 5, 9, 6)
     cfg = SimConfig(drop=0.3, delay=1, seed=11)
     a, b = simulate(scn.problem, "H1", cfg), simulate(scn.problem, "H1", cfg)
-    assert (a.messages_dropped, a.rounds, a.paths, a.messages_sent) == (b.messages_dropped, b.rounds, b.paths,
-                                                                        b.messages_sent)
+    assert (a.messages_dropped, a.rounds, a.paths, a.messages_sent) == (
+        b.messages_dropped,
+        b.rounds,
+        b.paths,
+        b.messages_sent,
+    )
     assert all(np.array_equal(x.y, y.y) and np.array_equal(x.z, y.z) for x, y in zip(a.states, b.states))
-    runs = {(o.messages_dropped, o.rounds) for o in
-            (simulate(scn.problem, "H1", SimConfig(drop=0.3, delay=1, seed=s)) for s in range(6))}
+    runs = {
+        (o.messages_dropped, o.rounds)
+        for o in (simulate(scn.problem, "H1", SimConfig(drop=0.3, delay=1, seed=s)) for s in range(6))
+    }
     assert len(runs) > 1
 
 

@@ -7,10 +7,19 @@ import pytest
 from aicbba_daemon.transport.memory import MemoryBus, key_matches
 
 
-@pytest.mark.parametrize("expr, key, ok", [
-    ("a/b", "a/b", True), ("a/*", "a/b", True), ("a/*", "a/b/c", False), ("a/**", "a/b/c", True),
-    ("a/**", "a", True), ("a/*/c", "a/x/c", True), ("a/*/c", "a/x/d", False), ("b/*", "a/b", False),
-])
+@pytest.mark.parametrize(
+    "expr, key, ok",
+    [
+        ("a/b", "a/b", True),
+        ("a/*", "a/b", True),
+        ("a/*", "a/b/c", False),
+        ("a/**", "a/b/c", True),
+        ("a/**", "a", True),
+        ("a/*/c", "a/x/c", True),
+        ("a/*/c", "a/x/d", False),
+        ("b/*", "a/b", False),
+    ],
+)
 def test_key_matches(expr, key, ok):
     """``*`` matches one chunk, ``**`` any number of chunks."""
     assert key_matches(expr, key) is ok

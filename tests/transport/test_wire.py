@@ -9,18 +9,38 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aicbba_daemon.core.cbba import BidMessage, digest
-from aicbba_daemon.transport.wire import (MAX_MESSAGE_BYTES, MAX_MISSION_AGENTS, MAX_MISSION_BYTES,
-                                          MAX_MISSION_TASKS, SCHEMA_VERSION, Mission,
-                                          MissionMismatch, Status, WireError, bid_size_bound, decode_assignment,
-                                          decode_bid, decode_mission, decode_status, encode_assignment,
-                                          encode_bid, encode_mission, encode_status)
+from aicbba_daemon.transport.wire import (
+    MAX_MESSAGE_BYTES,
+    MAX_MISSION_AGENTS,
+    MAX_MISSION_BYTES,
+    MAX_MISSION_TASKS,
+    SCHEMA_VERSION,
+    Mission,
+    MissionMismatch,
+    Status,
+    WireError,
+    bid_size_bound,
+    decode_assignment,
+    decode_bid,
+    decode_mission,
+    decode_status,
+    encode_assignment,
+    encode_bid,
+    encode_mission,
+    encode_status,
+)
 
 N, M = 3, 4
 
 
 def bid(**kw) -> BidMessage:
-    base = dict(sender=1, y=np.array([3.0, 0.0, 2.5, 1.0]), z=np.array([1, -1, 0, 2], dtype=np.int32),
-                s=np.array([10, 20, 30], dtype=np.int64), heuristic="H2")
+    base = dict(
+        sender=1,
+        y=np.array([3.0, 0.0, 2.5, 1.0]),
+        z=np.array([1, -1, 0, 2], dtype=np.int32),
+        s=np.array([10, 20, 30], dtype=np.int64),
+        heuristic="H2",
+    )
     base.update(kw)
     return BidMessage(**base)
 
@@ -46,36 +66,39 @@ def test_bid_round_trip():
     assert msg.z.dtype == np.int32 and msg.s.dtype == np.int64 and msg.y.dtype == np.float64
 
 
-@pytest.mark.parametrize("data, field", [
-    (b"", "payload"),
-    (b"\xc1\xc1\xc1", "payload"),
-    (msgpack.packb([1, 2, 3]), "payload"),
-    (b"\x00" * (MAX_MESSAGE_BYTES + 1), "size"),
-    (raw_bid(v=SCHEMA_VERSION + 1), "v"),
-    (raw_bid(v=True), "v"),
-    (raw_bid(v=1.0), "v"),
-    (raw_bid(v="1"), "v"),
-    (raw_bid(v=None), "v"),
-    (raw_bid(kind="status"), "kind"),
-    (raw_bid(mission="other"), "mission"),
-    (raw_bid(sender=3), "sender"),
-    (raw_bid(sender=-1), "sender"),
-    (raw_bid(sender=True), "sender"),
-    (raw_bid(sender="1"), "sender"),
-    (raw_bid(h="H9"), "h"),
-    (raw_bid(y=np.array([1.0, 2.0]).tobytes()), "y"),
-    (raw_bid(y=np.array([1.0, np.nan, 0, 0]).tobytes()), "y"),
-    (raw_bid(y=np.array([1.0, -1.0, 0, 0]).tobytes()), "y"),
-    (raw_bid(y=np.array([1.0, np.inf, 0, 0]).tobytes()), "y"),
-    (raw_bid(z=np.array([0, 1, 2, 3], dtype="<i4").tobytes()), "z"),
-    (raw_bid(z=np.array([0, 1, 2, -2], dtype="<i4").tobytes()), "z"),
-    (raw_bid(s=np.array([1, 2], dtype="<i8").tobytes()), "s"),
-    (raw_bid(s=np.array([1, -2, 3], dtype="<i8").tobytes()), "s"),
-    (raw_bid(s=np.array([1, 2**53 + 1, 3], dtype="<i8").tobytes()), "s"),
-    (raw_bid(extra=[[1], [2]]), "payload"),
-    (raw_bid(y=None), "y"),
-    (raw_bid(y=[1.0, 2.0, 3.0, 4.0]), "y"),
-])
+@pytest.mark.parametrize(
+    "data, field",
+    [
+        (b"", "payload"),
+        (b"\xc1\xc1\xc1", "payload"),
+        (msgpack.packb([1, 2, 3]), "payload"),
+        (b"\x00" * (MAX_MESSAGE_BYTES + 1), "size"),
+        (raw_bid(v=SCHEMA_VERSION + 1), "v"),
+        (raw_bid(v=True), "v"),
+        (raw_bid(v=1.0), "v"),
+        (raw_bid(v="1"), "v"),
+        (raw_bid(v=None), "v"),
+        (raw_bid(kind="status"), "kind"),
+        (raw_bid(mission="other"), "mission"),
+        (raw_bid(sender=3), "sender"),
+        (raw_bid(sender=-1), "sender"),
+        (raw_bid(sender=True), "sender"),
+        (raw_bid(sender="1"), "sender"),
+        (raw_bid(h="H9"), "h"),
+        (raw_bid(y=np.array([1.0, 2.0]).tobytes()), "y"),
+        (raw_bid(y=np.array([1.0, np.nan, 0, 0]).tobytes()), "y"),
+        (raw_bid(y=np.array([1.0, -1.0, 0, 0]).tobytes()), "y"),
+        (raw_bid(y=np.array([1.0, np.inf, 0, 0]).tobytes()), "y"),
+        (raw_bid(z=np.array([0, 1, 2, 3], dtype="<i4").tobytes()), "z"),
+        (raw_bid(z=np.array([0, 1, 2, -2], dtype="<i4").tobytes()), "z"),
+        (raw_bid(s=np.array([1, 2], dtype="<i8").tobytes()), "s"),
+        (raw_bid(s=np.array([1, -2, 3], dtype="<i8").tobytes()), "s"),
+        (raw_bid(s=np.array([1, 2**53 + 1, 3], dtype="<i8").tobytes()), "s"),
+        (raw_bid(extra=[[1], [2]]), "payload"),
+        (raw_bid(y=None), "y"),
+        (raw_bid(y=[1.0, 2.0, 3.0, 4.0]), "y"),
+    ],
+)
 def test_bad_bids_rejected(data, field):
     """Each malformed bid raises WireError whose message starts with the offending field."""
     with pytest.raises(WireError) as exc:
@@ -87,9 +110,12 @@ def test_bad_bids_rejected(data, field):
 @given(st.binary(max_size=300))
 def test_random_bytes_only_raise_wire_error(data):
     """Arbitrary bytes never crash a decoder with anything but WireError."""
-    for decode in (lambda d: decode_bid(d, mission="m1", n_agents=N, n_tasks=M),
-                   lambda d: decode_status(d, mission="m1", n_agents=N, n_tasks=M),
-                   decode_mission, lambda d: decode_assignment(d, mission="m1")):
+    for decode in (
+        lambda d: decode_bid(d, mission="m1", n_agents=N, n_tasks=M),
+        lambda d: decode_status(d, mission="m1", n_agents=N, n_tasks=M),
+        decode_mission,
+        lambda d: decode_assignment(d, mission="m1"),
+    ):
         with pytest.raises(WireError):
             decode(data)
 
@@ -120,8 +146,17 @@ def test_cap_fits_100_agents_1000_tasks():
 
 
 def mission(**kw) -> Mission:
-    base = dict(mission_id="m1", scenario={"version": 1}, algorithm="cbba", heuristic="auto", seed=7,
-                fault={"drop": 0.1}, settle_ms=50.0, period_ms=80.0, dead_ms=900.0)
+    base = dict(
+        mission_id="m1",
+        scenario={"version": 1},
+        algorithm="cbba",
+        heuristic="auto",
+        seed=7,
+        fault={"drop": 0.1},
+        settle_ms=50.0,
+        period_ms=80.0,
+        dead_ms=900.0,
+    )
     base.update(kw)
     return Mission(**base)
 
@@ -136,12 +171,22 @@ def test_mission_round_trip_and_checks():
             decode_mission(encode_mission(bad))
 
 
-@pytest.mark.parametrize("change, field", [
-    ({"period_ms": 0.001}, "period_ms"), ({"period_ms": 9.99}, "period_ms"), ({"period_ms": 10_001.0}, "period_ms"),
-    ({"period_ms": float("nan")}, "period_ms"), ({"settle_ms": 5.0}, "settle_ms"),
-    ({"settle_ms": 60_001.0}, "settle_ms"), ({"dead_ms": 239.0}, "dead_ms"), ({"dead_ms": 600_001.0}, "dead_ms"),
-    ({"dead_ms": float("inf")}, "dead_ms"), ({"seed": -1}, "seed"), ({"seed": 2**63}, "seed"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"period_ms": 0.001}, "period_ms"),
+        ({"period_ms": 9.99}, "period_ms"),
+        ({"period_ms": 10_001.0}, "period_ms"),
+        ({"period_ms": float("nan")}, "period_ms"),
+        ({"settle_ms": 5.0}, "settle_ms"),
+        ({"settle_ms": 60_001.0}, "settle_ms"),
+        ({"dead_ms": 239.0}, "dead_ms"),
+        ({"dead_ms": 600_001.0}, "dead_ms"),
+        ({"dead_ms": float("inf")}, "dead_ms"),
+        ({"seed": -1}, "seed"),
+        ({"seed": 2**63}, "seed"),
+    ],
+)
 def test_mission_timing_and_seed_bounds(change, field):
     """Timing outside the documented bounds (period 10..10 000 ms, settle 10..60 000 ms, dead
     3 periods..600 000 ms) and seeds outside 0..2**63-1 are refused, naming the field."""
@@ -152,8 +197,11 @@ def test_mission_timing_and_seed_bounds(change, field):
 
 def test_mission_bounds_are_inclusive():
     """The bounds themselves are accepted (dead_ms exactly 3 periods)."""
-    for kw in ({"period_ms": 10.0, "settle_ms": 10.0, "dead_ms": 30.0},
-               {"period_ms": 10_000.0, "settle_ms": 60_000.0, "dead_ms": 30_000.0}, {"dead_ms": 600_000.0}):
+    for kw in (
+        {"period_ms": 10.0, "settle_ms": 10.0, "dead_ms": 30.0},
+        {"period_ms": 10_000.0, "settle_ms": 60_000.0, "dead_ms": 30_000.0},
+        {"dead_ms": 600_000.0},
+    ):
         assert decode_mission(encode_mission(mission(**kw))) == mission(**kw)
 
 
@@ -179,8 +227,21 @@ def status(**kw) -> Status:
     """A consistent status of agent 1: path = the tasks z gives to agent 1, digest of (y, z)."""
     y, z = np.array([3.0, 0.0, 2.5, 1.0]), np.array([1, -1, 0, 1], dtype=np.int32)
     d = digest(bid(y=y, z=z))
-    base = dict(mission_id="m1", agent="a1", index=1, digest=d, rounds=5, settled=True, heuristic="H1", path=(3, 0),
-                counters={"bids_sent": 3}, quiet_ms=12, live=(0, 1, 2), y=y, z=z)
+    base = dict(
+        mission_id="m1",
+        agent="a1",
+        index=1,
+        digest=d,
+        rounds=5,
+        settled=True,
+        heuristic="H1",
+        path=(3, 0),
+        counters={"bids_sent": 3},
+        quiet_ms=12,
+        live=(0, 1, 2),
+        y=y,
+        z=z,
+    )
     base.update(kw)
     return Status(**base)
 
@@ -204,21 +265,33 @@ def test_status_round_trip_and_checks():
     assert exc.value.got == "m1"
 
 
-@pytest.mark.parametrize("changes, field", [
-    ({"v": True}, "v"), ({"v": 1.0}, "v"),
-    ({"quiet_ms": -1}, "quiet_ms"), ({"quiet_ms": 10**15}, "quiet_ms"), ({"quiet_ms": 86_400_001}, "quiet_ms"),
-    ({"quiet_ms": 1.5}, "quiet_ms"), ({"rounds": -1}, "rounds"), ({"rounds": 10**9 + 1}, "rounds"),
-    ({"counters": {"x": -1}}, "counters"), ({"counters": {"x": 2**53 + 1}}, "counters"),
-    ({"counters": {"x": True}}, "counters"), ({"counters": {f"c{i}": 1 for i in range(129)}}, "counters"),
-    ({"counters": {"x" * 161: 1}}, "counters"),
-    ({"digest": "0" * 16}, "digest"),
-    ({"path": [3]}, "path"),  # z gives tasks 0 and 3 to agent 1: a path of task 3 alone contradicts it
-    ({"path": [3, 0, 2]}, "path"),  # task 2 is agent 0's in z
-    ({"z": np.array([1, -1, 0, 3], dtype="<i4").tobytes()}, "z"),
-    ({"y": np.array([1.0, np.nan, 0, 0]).tobytes()}, "y"),
-    ({"y": b"\x00" * 8}, "y"),
-    ({"live": [0, 0]}, "live"), ({"index": 3}, "index"), ({"h": "H7"}, "h"),
-])
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"v": True}, "v"),
+        ({"v": 1.0}, "v"),
+        ({"quiet_ms": -1}, "quiet_ms"),
+        ({"quiet_ms": 10**15}, "quiet_ms"),
+        ({"quiet_ms": 86_400_001}, "quiet_ms"),
+        ({"quiet_ms": 1.5}, "quiet_ms"),
+        ({"rounds": -1}, "rounds"),
+        ({"rounds": 10**9 + 1}, "rounds"),
+        ({"counters": {"x": -1}}, "counters"),
+        ({"counters": {"x": 2**53 + 1}}, "counters"),
+        ({"counters": {"x": True}}, "counters"),
+        ({"counters": {f"c{i}": 1 for i in range(129)}}, "counters"),
+        ({"counters": {"x" * 161: 1}}, "counters"),
+        ({"digest": "0" * 16}, "digest"),
+        ({"path": [3]}, "path"),  # z gives tasks 0 and 3 to agent 1: a path of task 3 alone contradicts it
+        ({"path": [3, 0, 2]}, "path"),  # task 2 is agent 0's in z
+        ({"z": np.array([1, -1, 0, 3], dtype="<i4").tobytes()}, "z"),
+        ({"y": np.array([1.0, np.nan, 0, 0]).tobytes()}, "y"),
+        ({"y": b"\x00" * 8}, "y"),
+        ({"live": [0, 0]}, "live"),
+        ({"index": 3}, "index"),
+        ({"h": "H7"}, "h"),
+    ],
+)
 def test_bad_statuses_rejected(changes, field):
     """Each malformed or inconsistent status raises WireError naming the offending field: strict
     v, bounded quiet_ms, rounds and counters, the digest of (y, z), the path against z."""
@@ -229,10 +302,12 @@ def test_bad_statuses_rejected(changes, field):
 
 def test_strict_version_in_every_decoder():
     """``v`` equal to True or 1.0 (equal to 1 in Python) is refused by every decoder."""
-    valid = {"bid": (encode_bid(bid(), "m1"), lambda d: decode_bid(d, mission="m1", n_agents=N, n_tasks=M)),
-             "status": (encode_status(status()), lambda d: decode_status(d, mission="m1", n_agents=N, n_tasks=M)),
-             "mission": (encode_mission(mission()), decode_mission),
-             "assignment": (encode_assignment("m1", {"assignment": {}}), lambda d: decode_assignment(d, mission="m1"))}
+    valid = {
+        "bid": (encode_bid(bid(), "m1"), lambda d: decode_bid(d, mission="m1", n_agents=N, n_tasks=M)),
+        "status": (encode_status(status()), lambda d: decode_status(d, mission="m1", n_agents=N, n_tasks=M)),
+        "mission": (encode_mission(mission()), decode_mission),
+        "assignment": (encode_assignment("m1", {"assignment": {}}), lambda d: decode_assignment(d, mission="m1")),
+    }
     for data, decode in valid.values():
         decode(data)
         for v in (True, 1.0, 2, -1, None):
@@ -243,8 +318,13 @@ def test_strict_version_in_every_decoder():
 def test_bid_size_bound_holds_for_valid_bids():
     """Every valid bid is within the bound receivers apply before storing a payload."""
     for n, m in ((1, 1), (3, 4), (100, 1000)):
-        msg = bid(sender=n - 1, y=np.full(m, 1e300), z=np.full(m, n - 1, dtype=np.int32),
-                  s=np.full(n, 2**53, dtype=np.int64), heuristic="H4")
+        msg = bid(
+            sender=n - 1,
+            y=np.full(m, 1e300),
+            z=np.full(m, n - 1, dtype=np.int32),
+            s=np.full(n, 2**53, dtype=np.int64),
+            heuristic="H4",
+        )
         mid = "scenario-name-that-is-long-" + "x" * 200
         assert len(encode_bid(msg, mid)) <= bid_size_bound(mid, n, m)
 
@@ -260,17 +340,24 @@ def test_assignment_round_trip():
 # ----------------------------------------------------------------------------- fuzzing
 
 _VALUES = st.recursive(
-    st.none() | st.booleans() | st.integers(-(2**63), 2**64 - 1) | st.floats(allow_nan=True) | st.text(max_size=20)
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**63), 2**64 - 1)
+    | st.floats(allow_nan=True)
+    | st.text(max_size=20)
     | st.binary(max_size=64),
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
-    max_leaves=12)
+    max_leaves=12,
+)
 
 DECODERS = {
     "bid": (lambda: encode_bid(bid(), "m1"), lambda d: decode_bid(d, mission="m1", n_agents=N, n_tasks=M)),
     "status": (lambda: encode_status(status()), lambda d: decode_status(d, mission="m1", n_agents=N, n_tasks=M)),
     "mission": (lambda: encode_mission(mission(scenario={"agents": [{"id": "a0"}], "version": 1})), decode_mission),
-    "assignment": (lambda: encode_assignment("m1", {"assignment": {"a0": ["t1"]}, "score": 1.5}),
-                   lambda d: decode_assignment(d, mission="m1")),
+    "assignment": (
+        lambda: encode_assignment("m1", {"assignment": {"a0": ["t1"]}, "score": 1.5}),
+        lambda d: decode_assignment(d, mission="m1"),
+    ),
 }
 
 
@@ -297,9 +384,14 @@ def test_mutated_fields_only_raise_wire_error(kind, data):
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.sampled_from(sorted(DECODERS)), st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255),
-                                                               st.sampled_from(["flip", "insert", "delete"])),
-                                                     min_size=1, max_size=6))
+@given(
+    st.sampled_from(sorted(DECODERS)),
+    st.lists(
+        st.tuples(st.integers(0, 10**6), st.integers(0, 255), st.sampled_from(["flip", "insert", "delete"])),
+        min_size=1,
+        max_size=6,
+    ),
+)
 def test_mutated_bytes_only_raise_wire_error(kind, edits):
     """A valid message with bytes flipped, inserted or deleted: accepted or WireError, nothing else."""
     make, decode = DECODERS[kind]
