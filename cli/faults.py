@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any
 
 import typer
 from rich.table import Table
@@ -28,9 +28,11 @@ def _classes(spec: str | None) -> list[str]:
 def _progress(row: dict[str, Any], done: int, total: int) -> None:
     mark = "[green]ok[/]" if row["verdict_right"] and row["check_passed"] else "[red]WRONG[/]"
     ttc = row["time_to_converge_s"]
-    line = (f"faults {done}/{total}: {row['class']} seed {row['seed']}: exit {row['exit_code']} "
-            f"(expected {row['expected']}) {mark}, converge {'-' if ttc is None else f'{ttc:.3f} s'}, "
-            f"wall {row['wall_s']:.1f} s")
+    line = (
+        f"faults {done}/{total}: {row['class']} seed {row['seed']}: exit {row['exit_code']} "
+        f"(expected {row['expected']}) {mark}, converge {'-' if ttc is None else f'{ttc:.3f} s'}, "
+        f"wall {row['wall_s']:.1f} s"
+    )
     if row["problems"]:
         line += f" [{row['problems']}]"
     err.print(line, soft_wrap=True, markup=True, highlight=False)
@@ -38,8 +40,11 @@ def _progress(row: dict[str, Any], done: int, total: int) -> None:
 
 def summary_table(summary: dict[str, dict[str, Any]]) -> Table:
     """The per-class summary as a rich table."""
-    table = Table(title="fault campaign", caption="exp: expected exit; right: verdicts right; check: independent "
-                  "checks passed; p50/p90: time to converge")
+    table = Table(
+        title="fault campaign",
+        caption="exp: expected exit; right: verdicts right; check: independent "
+        "checks passed; p50/p90: time to converge",
+    )
     for col in ("class", "runs", "exp", "exits", "right", "check", "p50 s", "p90 s"):
         table.add_column(col, justify="left" if col in ("class", "exits") else "right", no_wrap=True)
     for cls, s in summary.items():
@@ -47,8 +52,16 @@ def summary_table(summary: dict[str, dict[str, Any]]) -> Table:
         style = None if good else "red"
         codes = " ".join(f"{k}:{n}" for k, n in s["exit_codes"].items())
         ttc = ["-" if s[k] is None else f"{s[k]:.3f}" for k in ("ttc_median_s", "ttc_p90_s")]
-        table.add_row(cls, str(s["runs"]), str(s["expected"]), codes, f"{s['verdict_right']}/{s['runs']}",
-                      f"{s['checks_passed']}/{s['runs']}", *ttc, style=style)
+        table.add_row(
+            cls,
+            str(s["runs"]),
+            str(s["expected"]),
+            codes,
+            f"{s['verdict_right']}/{s['runs']}",
+            f"{s['checks_passed']}/{s['runs']}",
+            *ttc,
+            style=style,
+        )
     return table
 
 
@@ -58,9 +71,13 @@ def faults_command(
     agents: Annotated[int, typer.Option(help="Agents per swarm (>= 2).")] = 10,
     tasks: Annotated[int, typer.Option(help="Tasks per scenario.")] = 50,
     seed: Annotated[int, typer.Option(help="Seed of the first run (scenario, victims, groups, drops).")] = 0,
-    classes: Annotated[Optional[str], typer.Option(
-        help="Comma-separated fault classes: drop, kill, kill-restart, hang-resume, partition-heal, "
-             "clock-skew, hang, partition (default: all).")] = None,
+    classes: Annotated[
+        str | None,
+        typer.Option(
+            help="Comma-separated fault classes: drop, kill, kill-restart, hang-resume, partition-heal, "
+            "clock-skew, hang, partition (default: all)."
+        ),
+    ] = None,
     timeout: Annotated[float, typer.Option(help="Seconds each swarm may take to agree after its mission.")] = 40.0,
     json_out: Annotated[bool, typer.Option("--json", help="Print the per-class summary as JSON.")] = False,
 ) -> None:
@@ -79,8 +96,9 @@ def faults_command(
     make_out_dir(out_dir)
     from aicbba_daemon.daemon.campaign import all_right, run_campaign, summarize, write_outputs
 
-    rows = run_campaign(classes=names, runs=runs, agents=agents, tasks=tasks, seed=seed, timeout_s=timeout,
-                        on_row=_progress)
+    rows = run_campaign(
+        classes=names, runs=runs, agents=agents, tasks=tasks, seed=seed, timeout_s=timeout, on_row=_progress
+    )
     config = {"classes": names, "runs": runs, "agents": agents, "tasks": tasks, "seed": seed, "timeout_s": timeout}
     files = write_outputs(rows, out_dir, config)
     summary = summarize(rows)

@@ -29,8 +29,9 @@ import os
 import secrets
 import time
 from collections import Counter
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -42,8 +43,21 @@ from .orchestrator import run_swarm
 
 CLASSES = ("drop", "kill", "kill-restart", "hang-resume", "partition-heal", "clock-skew", "hang", "partition")
 TEN_MINUTES_MS = 600_000.0
-CSV_FIELDS = ("class", "seed", "exit_code", "expected", "verdict_ok", "verdict_right", "reasons", "check_passed",
-              "problems", "time_to_converge_s", "wall_s", "revisions", "swarm")
+CSV_FIELDS = (
+    "class",
+    "seed",
+    "exit_code",
+    "expected",
+    "verdict_ok",
+    "verdict_right",
+    "reasons",
+    "check_passed",
+    "problems",
+    "time_to_converge_s",
+    "wall_s",
+    "revisions",
+    "swarm",
+)
 
 
 def plan(cls: str, agent_ids: Sequence[str], seed: int) -> tuple[dict[str, Any], Expected]:
@@ -73,8 +87,11 @@ def plan(cls: str, agent_ids: Sequence[str], seed: int) -> tuple[dict[str, Any],
     if cls == "hang":
         return {"hangs": ((victim, 0.3),)}, Expected(3, live=rest, gone=(victim,), silent=(victim,))
     if cls == "clock-skew":  # ``other`` leads by 10 min, ``victim`` lags by 10 min and restarts
-        return {"clock_skew": ((other, TEN_MINUTES_MS), (victim, -TEN_MINUTES_MS)),
-                "kills": ((victim, at),), "restarts": ((victim, at + 1.0),)}, everyone
+        return {
+            "clock_skew": ((other, TEN_MINUTES_MS), (victim, -TEN_MINUTES_MS)),
+            "kills": ((victim, at),),
+            "restarts": ((victim, at + 1.0),),
+        }, everyone
     if cls == "partition-heal":
         return {"partitions": ((groups, 0.5),), "heals": (2.5,)}, everyone
     return {"partitions": ((groups, 0.5),)}, Expected(3, live=ids, components=groups)
@@ -82,7 +99,7 @@ def plan(cls: str, agent_ids: Sequence[str], seed: int) -> tuple[dict[str, Any],
 
 def leftovers(swarm: str) -> list[int]:
     """Pids of live (not zombie) processes whose command line names ``swarm`` (Linux /proc)."""
-    out = []
+    out: list[int] = []
     if not os.path.isdir("/proc"):
         return out
     for pid in filter(str.isdigit, os.listdir("/proc")):
@@ -122,18 +139,35 @@ def run_one(cls: str, *, agents: int, tasks: int, seed: int, timeout_s: float = 
         check_problems.append(f"{len(left)} processes of the swarm left running")
     verdict = (result or {}).get("verdict", {})
     metrics = (result or {}).get("metrics", {})
-    return {"class": cls, "seed": seed, "exit_code": code, "expected": expected.exit_code,
-            "verdict_ok": verdict.get("ok"), "verdict_right": not verdict_problems,
-            "reasons": "; ".join(verdict.get("reasons", [])), "check_passed": not check_problems,
-            "problems": "; ".join(verdict_problems + check_problems),
-            "time_to_converge_s": metrics.get("time_to_converge_s"), "wall_s": round(wall, 3),
-            "revisions": " ".join(str(r.get("exit_code")) for r in metrics.get("revisions", [])),
-            "swarm": name, "events": metrics.get("events", []), "result": result}
+    return {
+        "class": cls,
+        "seed": seed,
+        "exit_code": code,
+        "expected": expected.exit_code,
+        "verdict_ok": verdict.get("ok"),
+        "verdict_right": not verdict_problems,
+        "reasons": "; ".join(verdict.get("reasons", [])),
+        "check_passed": not check_problems,
+        "problems": "; ".join(verdict_problems + check_problems),
+        "time_to_converge_s": metrics.get("time_to_converge_s"),
+        "wall_s": round(wall, 3),
+        "revisions": " ".join(str(r.get("exit_code")) for r in metrics.get("revisions", [])),
+        "swarm": name,
+        "events": metrics.get("events", []),
+        "result": result,
+    }
 
 
-def run_campaign(*, classes: Sequence[str] = CLASSES, runs: int = 20, agents: int = 10, tasks: int = 50,
-                 seed: int = 0, timeout_s: float = 40.0,
-                 on_row: Callable[[dict[str, Any], int, int], None] | None = None) -> list[dict[str, Any]]:
+def run_campaign(
+    *,
+    classes: Sequence[str] = CLASSES,
+    runs: int = 20,
+    agents: int = 10,
+    tasks: int = 50,
+    seed: int = 0,
+    timeout_s: float = 40.0,
+    on_row: Callable[[dict[str, Any], int, int], None] | None = None,
+) -> list[dict[str, Any]]:
     """``runs`` seeds x ``classes``, interleaved (seed by seed) so a stopped campaign covers every
     class; ``on_row(row, done, total)`` after each run. Stops early when a run is interrupted."""
     for cls in classes:
@@ -161,13 +195,21 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     for cls in dict.fromkeys(r["class"] for r in rows):
         mine = [r for r in rows if r["class"] == cls]
         ttc = [r["time_to_converge_s"] for r in mine if r["time_to_converge_s"] is not None]
-        out[cls] = {"runs": len(mine), "verdict_right": sum(r["verdict_right"] for r in mine),
-                    "checks_passed": sum(r["check_passed"] for r in mine),
-                    "expected": mine[0]["expected"],
-                    "exit_codes": {str(k): n for k, n in sorted(Counter(r["exit_code"] for r in mine).items(),
-                                                                key=lambda kv: (kv[0] is None, kv[0] or 0))},
-                    "ttc_median_s": _p(ttc, 50), "ttc_p90_s": _p(ttc, 90),
-                    "wall_median_s": _p([r["wall_s"] for r in mine], 50)}
+        out[cls] = {
+            "runs": len(mine),
+            "verdict_right": sum(r["verdict_right"] for r in mine),
+            "checks_passed": sum(r["check_passed"] for r in mine),
+            "expected": mine[0]["expected"],
+            "exit_codes": {
+                str(k): n
+                for k, n in sorted(
+                    Counter(r["exit_code"] for r in mine).items(), key=lambda kv: (kv[0] is None, kv[0] or 0)
+                )
+            },
+            "ttc_median_s": _p(ttc, 50),
+            "ttc_p90_s": _p(ttc, 90),
+            "wall_median_s": _p([r["wall_s"] for r in mine], 50),
+        }
     return out
 
 
@@ -208,10 +250,12 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> Path | None:
     except ImportError:
         return None
     classes = list(dict.fromkeys(r["class"] for r in rows))
-    kinds = (("right, checked", "tab:green", lambda r: r["verdict_right"] and r["check_passed"]),
-             ("verdict wrong", "tab:red", lambda r: not r["verdict_right"] and r["result"] is not None),
-             ("check failed", "tab:orange", lambda r: r["verdict_right"] and not r["check_passed"]),
-             ("no result", "tab:gray", lambda r: r["result"] is None))
+    kinds = (
+        ("right, checked", "tab:green", lambda r: r["verdict_right"] and r["check_passed"]),
+        ("verdict wrong", "tab:red", lambda r: not r["verdict_right"] and r["result"] is not None),
+        ("check failed", "tab:orange", lambda r: r["verdict_right"] and not r["check_passed"]),
+        ("no result", "tab:gray", lambda r: r["result"] is None),
+    )
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
     x = np.arange(len(classes))
     bottom = np.zeros(len(classes))
@@ -224,8 +268,10 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> Path | None:
     ax1.set_ylabel("runs")
     ax1.set_title("outcome per fault class")
     ax1.legend(fontsize=8)
-    data = [[r["time_to_converge_s"] for r in rows if r["class"] == c and r["time_to_converge_s"] is not None]
-            for c in classes]
+    data = [
+        [r["time_to_converge_s"] for r in rows if r["class"] == c and r["time_to_converge_s"] is not None]
+        for c in classes
+    ]
     ax2.boxplot([d or [np.nan] for d in data])
     ax2.set_xticks(x + 1, classes, rotation=30, ha="right")
     ax2.set_ylabel("time to converge (s)")

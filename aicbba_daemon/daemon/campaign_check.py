@@ -12,8 +12,9 @@ what the fault class must give (exit code, silent and departed agents, component
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 #: Relative and absolute tolerance of the score and distance comparisons.
 TOL = 1e-6
@@ -90,10 +91,16 @@ def recompute(scenario: Mapping[str, Any], assignment: Mapping[str, Sequence[str
             total += path_length(agent, [])  # an idle agent with an end still travels start -> end
             score -= float(agent.get("energy_per_distance", 1.0)) * path_length(agent, [])
     conflicts = sorted(t for t, who in holders.items() if len(who) > 1)
-    return {"score": score, "total_distance": total, "average_distance": total / max(1, len(agents)),
-            "tasks_assigned": len(holders), "conflicts": len(conflicts),
-            "extra_holdings": sum(len(who) - 1 for who in holders.values()), "holders": holders,
-            "problems": problems}
+    return {
+        "score": score,
+        "total_distance": total,
+        "average_distance": total / max(1, len(agents)),
+        "tasks_assigned": len(holders),
+        "conflicts": len(conflicts),
+        "extra_holdings": sum(len(who) - 1 for who in holders.values()),
+        "holders": holders,
+        "problems": problems,
+    }
 
 
 def conflicts_within(holders: Mapping[str, Sequence[str]], groups: Iterable[Iterable[str]]) -> list[str]:
@@ -119,8 +126,9 @@ def _agreement(result: Mapping[str, Any], expected: Expected) -> list[str]:
                 continue
             row = rows.get(aid, {})
             if row.get("state") != "live" or not row.get("reported") or not row.get("settled"):
-                out.append(f"not agreed: {aid} is {row.get('state', 'absent')}"
-                           + ("" if row.get("settled") else ", unsettled"))
+                out.append(
+                    f"not agreed: {aid} is {row.get('state', 'absent')}" + ("" if row.get("settled") else ", unsettled")
+                )
             else:
                 digests.add(row.get("digest"))
         if len(digests) > 1:
@@ -142,8 +150,9 @@ def check_result(scenario: Mapping[str, Any], result: Mapping[str, Any], expecte
         if not isinstance(result.get(key), (int, float)) or not _close(result[key], ours[key]):
             problems.append(f"{key}: result says {result.get(key)!r}, recomputed {ours[key]:.6f}")
     if result.get("tasks_assigned") != ours["tasks_assigned"]:
-        problems.append(f"tasks_assigned: result says {result.get('tasks_assigned')!r}, "
-                        f"recomputed {ours['tasks_assigned']}")
+        problems.append(
+            f"tasks_assigned: result says {result.get('tasks_assigned')!r}, recomputed {ours['tasks_assigned']}"
+        )
     if result.get("conflicts") not in (ours["conflicts"], ours["extra_holdings"]):  # tasks, or extra holdings
         problems.append(f"conflicts: result says {result.get('conflicts')!r}, recomputed {ours['conflicts']}")
     feasible = not any(p.startswith("infeasible") for p in ours["problems"]) and not ours["conflicts"]
@@ -166,7 +175,8 @@ def _ids(values: Iterable[str]) -> list[str]:
 
 def check_verdict(result: Mapping[str, Any], code: int | None, expected: Expected) -> list[str]:
     """Every way the verdict of ``result`` (and the exit ``code``) differs from ``expected``."""
-    verdict = result.get("verdict") if isinstance(result.get("verdict"), Mapping) else {}
+    raw = result.get("verdict")
+    verdict: Mapping[str, Any] = raw if isinstance(raw, Mapping) else {}
     out = []
     if code != expected.exit_code:
         out.append(f"exit {code}, expected {expected.exit_code}")
@@ -176,8 +186,9 @@ def check_verdict(result: Mapping[str, Any], code: int | None, expected: Expecte
         out.append(f"verdict ok is {verdict.get('ok')}")
     history = result.get("metrics", {}).get("revisions") or []
     if history and history[-1].get("revision") != verdict.get("revision"):
-        out.append(f"verdict revision {verdict.get('revision')} but the last published is "
-                   f"{history[-1].get('revision')}")
+        out.append(
+            f"verdict revision {verdict.get('revision')} but the last published is {history[-1].get('revision')}"
+        )
     for key in ("silent", "departed"):
         got, want = _ids(verdict.get(key, [])), _ids(getattr(expected, key))
         if got != want:
@@ -185,8 +196,10 @@ def check_verdict(result: Mapping[str, Any], code: int | None, expected: Expecte
     if expected.components is not None:
         got_c = {frozenset(g) for g in result.get("components") or []}
         if got_c != {frozenset(g) for g in expected.components}:
-            out.append(f"components {sorted(sorted(g) for g in got_c)}, expected "
-                       f"{sorted(sorted(g) for g in expected.components)}")
+            out.append(
+                f"components {sorted(sorted(g) for g in got_c)}, expected "
+                f"{sorted(sorted(g) for g in expected.components)}"
+            )
     elif result.get("components"):
         out.append(f"components {result['components']}, expected one")
     return out

@@ -17,7 +17,8 @@ from aicbba_daemon.daemon.config import SwarmOptions
 from cli.main import app
 
 DOC = {
-    "version": 1, "name": "hand",
+    "version": 1,
+    "name": "hand",
     "agents": [
         {"id": "a0", "start": [0, 0], "end": [0, 0], "energy": 100.0, "capacity": 2},
         {"id": "a1", "start": [10, 0], "energy_per_distance": 2.0, "capabilities": ["lift"]},
@@ -37,11 +38,17 @@ def result_of(assignment: dict[str, list[str]]) -> dict:
     """A result as the project builds it (scored by the project's code), every agent live and agreed."""
     scn = scenario_from_dict(DOC)
     paths = [[scn.task_index[t] for t in assignment.get(a, [])] for a in scn.agent_ids]
-    per_agent = {a: {"state": "live", "alive": True, "reported": True, "settled": True, "digest": "d1"}
-                 for a in scn.agent_ids}
-    return make_result(scn, "cbba", "H1", paths, metrics={"per_agent": per_agent},
-                       extra={"verdict": {"ok": True, "reasons": [], "silent": [], "departed": [], "revision": 0,
-                                          "exit_code": 0}})
+    per_agent = {
+        a: {"state": "live", "alive": True, "reported": True, "settled": True, "digest": "d1"} for a in scn.agent_ids
+    }
+    return make_result(
+        scn,
+        "cbba",
+        "H1",
+        paths,
+        metrics={"per_agent": per_agent},
+        extra={"verdict": {"ok": True, "reasons": [], "silent": [], "departed": [], "revision": 0, "exit_code": 0}},
+    )
 
 
 GOOD = {"a0": ["t0"], "a1": ["t1"], "a2": ["t2"]}
@@ -64,15 +71,20 @@ def test_checker_finds_a_conflict():
     # a partitioned swarm allocates per component: a task may repeat across components, not within one
     split = Expected(3, live=("a0", "a1", "a2"), components=(("a0",), ("a1", "a2")))
     assert not any("conflict" in p for p in check_result(DOC, result_of({"a0": ["t0"], "a2": ["t0"]}), split))
-    assert any(p.startswith("conflict: t2 held by a1, a2")
-               for p in check_result(DOC, result_of({"a1": ["t2"], "a2": ["t2"]}), split))
+    assert any(
+        p.startswith("conflict: t2 held by a1, a2")
+        for p in check_result(DOC, result_of({"a1": ["t2"], "a2": ["t2"]}), split)
+    )
 
 
-@pytest.mark.parametrize("assignment, what", [
-    ({"a0": ["t2", "t3"]}, "energy"),  # 0,0 -> 0,20 -> 40,0 -> 0,0 = 20 + 44.7 + 40 > 100
-    ({"a0": ["t0", "t2", "t3"]}, "capacity"),  # 3 tasks, capacity 2
-    ({"a2": ["t1"]}, "lacks 'lift'"),  # a2 can only survey
-])
+@pytest.mark.parametrize(
+    "assignment, what",
+    [
+        ({"a0": ["t2", "t3"]}, "energy"),  # 0,0 -> 0,20 -> 40,0 -> 0,0 = 20 + 44.7 + 40 > 100
+        ({"a0": ["t0", "t2", "t3"]}, "capacity"),  # 3 tasks, capacity 2
+        ({"a2": ["t1"]}, "lacks 'lift'"),  # a2 can only survey
+    ],
+)
 def test_checker_finds_an_infeasible_path(assignment, what):
     problems = check_result(DOC, result_of(assignment), ALL)
     assert any(p.startswith("infeasible") and what in p for p in problems), problems
@@ -128,9 +140,12 @@ def test_every_class_plans_valid_swarm_options(cls):
     if cls in ("kill", "hang"):
         assert len(expected.gone) == 1 and len(opts.schedule) == 1
     if cls.startswith("partition"):
-        (groups, at), = opts.partitions
-        assert at == 0.5 and sorted(a for g in groups for a in g) == sorted(ids) and opts.heals == \
-            ((2.5,) if cls == "partition-heal" else ())
+        ((groups, at),) = opts.partitions
+        assert (
+            at == 0.5
+            and sorted(a for g in groups for a in g) == sorted(ids)
+            and opts.heals == ((2.5,) if cls == "partition-heal" else ())
+        )
     if cls == "clock-skew":
         assert sorted(ms for _, ms in opts.clock_skew) == [-600000.0, 600000.0]
         lagging = next(a for a, ms in opts.clock_skew if ms < 0)
@@ -140,10 +155,23 @@ def test_every_class_plans_valid_swarm_options(cls):
 
 
 def _row(cls, seed, right, ttc):
-    return {"class": cls, "seed": seed, "exit_code": 0 if right else 1, "expected": 0, "verdict_ok": right,
-            "verdict_right": right, "reasons": "", "check_passed": True, "problems": "" if right else "exit 1",
-            "time_to_converge_s": ttc, "wall_s": 1.0, "revisions": "0", "swarm": "s", "events": [],
-            "result": {"verdict": {}}}
+    return {
+        "class": cls,
+        "seed": seed,
+        "exit_code": 0 if right else 1,
+        "expected": 0,
+        "verdict_ok": right,
+        "verdict_right": right,
+        "reasons": "",
+        "check_passed": True,
+        "problems": "" if right else "exit 1",
+        "time_to_converge_s": ttc,
+        "wall_s": 1.0,
+        "revisions": "0",
+        "swarm": "s",
+        "events": [],
+        "result": {"verdict": {}},
+    }
 
 
 def test_summary_and_outputs(tmp_path):
@@ -159,13 +187,16 @@ def test_summary_and_outputs(tmp_path):
     assert (tmp_path / "runs" / "kill-s0.json").is_file() and not (tmp_path / "runs" / "drop-s0.json").exists()
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--classes", "drop,meteor"], "--classes: unknown class 'meteor'"),
-    (["--runs", "0"], "--runs/--tasks"),
-    (["--agents", "1"], "--agents"),
-    (["--timeout", "0"], "--timeout"),
-    (["--out", "FILE"], "is a file"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--classes", "drop,meteor"], "--classes: unknown class 'meteor'"),
+        (["--runs", "0"], "--runs/--tasks"),
+        (["--agents", "1"], "--agents"),
+        (["--timeout", "0"], "--timeout"),
+        (["--out", "FILE"], "is a file"),
+    ],
+)
 def test_bad_flags_are_one_line_errors(tmp_path, args, message):
     (tmp_path / "FILE").write_text("x")
     args = [str(tmp_path / a) if a == "FILE" else a for a in args]
@@ -179,8 +210,24 @@ def test_bad_flags_are_one_line_errors(tmp_path, args, message):
 @pytest.mark.zenoh
 def test_tiny_campaign_end_to_end(tmp_path):
     """Two classes, one seed, 4 agents x 12 tasks: real swarms, all three files, the summary as JSON."""
-    res = CliRunner().invoke(app, ["experiment", "faults", "--out", str(tmp_path), "--runs", "1", "--agents", "4",
-                                   "--tasks", "12", "--classes", "drop,kill", "--json"])
+    res = CliRunner().invoke(
+        app,
+        [
+            "experiment",
+            "faults",
+            "--out",
+            str(tmp_path),
+            "--runs",
+            "1",
+            "--agents",
+            "4",
+            "--tasks",
+            "12",
+            "--classes",
+            "drop,kill",
+            "--json",
+        ],
+    )
     summary = json.loads(res.stdout)
     rows = list(csv.DictReader((tmp_path / "faults.csv").open()))
     assert [r["class"] for r in rows] == ["drop", "kill"]
