@@ -35,6 +35,17 @@ from .router import loopback_router
 POLL_S = 0.005
 
 
+def faults_settle_by(mission: Mission, opts: SwarmOptions) -> float:
+    """Seconds after the mission until every scheduled fault can have shown: a hang or a
+    partition is seen only after ``dead_ms`` without heartbeats (plus two periods for the
+    survivors' releases to be reported), so an agreement reached before then is not final."""
+    silent = [t for t, what, _ in opts.schedule if what == "hang"]
+    silent += [e["at_s"] for e in mission.fault.get("schedule", ()) if "partition" in e]
+    last_net = max((e["at_s"] for e in mission.fault.get("schedule", ())), default=0.0)
+    lag = (mission.dead_ms + 2 * mission.period_ms) / 1000.0
+    return max([last_net, *(t + lag for t in silent)])
+
+
 def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
     """The mission of ``scn`` under ``opts``: the topology as neighbour lists, the network
     schedule (partitions, heals, drop and latency changes) and the clock skews."""
@@ -77,7 +88,7 @@ class RunState:
     revisions: list[dict[str, Any]] = field(default_factory=list)
     published_key: tuple | None = None
     last_result: dict[str, Any] | None = None
-    net_until: float = 0.0  # seconds after the mission when its last network event is due
+    net_until: float = 0.0  # seconds after the mission until every scheduled fault can have shown
     degraded_since: float | None = None  # when the current partial agreement began
     degraded_key: tuple | None = None
 
@@ -260,7 +271,7 @@ class Swarm:
             t_spawn=self.t_spawn,
             t_alive=self.t_alive,
             t_publish=time.monotonic(),
-            net_until=max((e["at_s"] for e in mission.fault.get("schedule", ())), default=0.0),
+            net_until=faults_settle_by(mission, opts),
         )
         hold_s = mission.dead_ms / 1000.0
         publish = self._publisher(scn, opts, mission.mission_id, run, predictions)

@@ -272,3 +272,34 @@ def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
     assert listener.assignments[-1]["assignment"] == result["assignment"]
     assert len(digests) == 1 and agreed == result["assignment"]
     assert conflicts_and_feasible(scn, result["assignment"]) == (0, True)
+
+
+def test_a_hang_after_convergence_still_gives_exit_3_naming_the_agent():
+    """``--hang a1@0.3`` with no resume, on a swarm that agrees in about 0.1 s: the run must not
+    publish that early agreement as final; a1 is silent, its tasks reallocated, exit 3."""
+    scn = generate("uniform", 5, 15, seed=2)
+    name = f"test-{secrets.token_hex(4)}"
+    result, code = run_swarm(
+        scn,
+        SwarmOptions(heuristic="H2", hangs=(("a1", 0.3),), swarm=name, timeout_s=40.0, linger_s=0.0, progress=False),
+    )
+    assert processes_of(name) == []
+    assert code == 3 and result["verdict"]["silent"] == ["a1"], result["verdict"]
+    assert result["assignment"]["a1"] == [] and conflicts_and_feasible(scn, result["assignment"]) == (0, True)
+
+
+def test_a_partition_after_convergence_still_gives_exit_3_with_the_groups():
+    """``--partition a0,a1|a2,a3,a4@0.5`` with no heal: exit 3 and the two groups as components."""
+    scn = generate("uniform", 5, 15, seed=2)
+    name = f"test-{secrets.token_hex(4)}"
+    opts = SwarmOptions(
+        heuristic="H2",
+        partitions=(((("a0", "a1"), ("a2", "a3", "a4")), 0.5),),
+        swarm=name,
+        timeout_s=40.0,
+        progress=False,
+    )
+    result, code = run_swarm(scn, opts)
+    assert processes_of(name) == []
+    assert code == 3, result["verdict"]
+    assert sorted(result["components"]) == [["a0", "a1"], ["a2", "a3", "a4"]]
