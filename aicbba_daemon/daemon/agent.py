@@ -24,6 +24,9 @@ from ..core.model import Scenario, scenario_from_dict
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.wire import (
+    MAX_ASSIGNMENT_BYTES,
+    MAX_MESSAGE_BYTES,
+    MAX_MISSION_BYTES,
     MAX_QUIET_MS,
     MAX_ROUNDS,
     Mission,
@@ -93,9 +96,9 @@ class AgentDaemon:
     def start(self) -> None:
         """Subscribe, declare the liveliness token, and fetch a mission already announced."""
         t, k, box = self.transport, self.keys, self.inbox
-        t.subscribe(k.mission, box.on_event("mission"))
-        t.subscribe(k.bid(), box.on_bid)
-        t.subscribe(k.assignment, box.on_event("assignment"))
+        t.subscribe(k.mission, box.on_event("mission"), max_bytes=MAX_MISSION_BYTES)
+        t.subscribe(k.bid(), box.on_bid, max_bytes=MAX_MESSAGE_BYTES)
+        t.subscribe(k.assignment, box.on_event("assignment"), max_bytes=MAX_ASSIGNMENT_BYTES)
         t.watch_tokens(k.alive(), box.on_token)
         t.declare_token(k.alive(self.config.id))
         for payload in t.fetch(k.mission, 2.0):

@@ -27,7 +27,7 @@ from ..core.model import Scenario
 from ..core.scoring import path_problems
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
-from ..transport.wire import Mission, MissionMismatch, Status, WireError, decode_status
+from ..transport.wire import MAX_MESSAGE_BYTES, Mission, MissionMismatch, Status, WireError, decode_status
 from .membership import Membership
 
 #: Statuses accepted per agent key and second (bursts up to :data:`STATUS_BURST`); the rest are
@@ -122,7 +122,7 @@ class SwarmMonitor:
         self.past_missions: set[str] = set()
         self.buckets: dict[str, _Bucket] = {}
         transport.watch_tokens(keys.alive(), self._on_token)
-        transport.subscribe(keys.status(), self._on_status)
+        transport.subscribe(keys.status(), self._on_status, max_bytes=MAX_MESSAGE_BYTES)
 
     @property
     def invalid(self) -> int:

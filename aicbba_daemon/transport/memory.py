@@ -25,12 +25,19 @@ class Transport(Protocol):
     """
 
     def put(self, key: str, payload: bytes) -> None: ...
-    def subscribe(self, key_expr: str, callback: Callback) -> None: ...
+    def subscribe(self, key_expr: str, callback: Callback, max_bytes: int | None = None) -> None: ...
     def declare_token(self, key: str) -> None: ...
     def watch_tokens(self, key_expr: str, callback: TokenCallback) -> None: ...
     def serve(self, key: str, handler: Handler) -> None: ...
     def fetch(self, key_expr: str, timeout_s: float) -> list[bytes]: ...
     def close(self) -> None: ...
+
+
+def oversize_marker(max_bytes: int) -> bytes:
+    """What a subscription with ``max_bytes`` hands its callback for any larger payload: one shared
+    buffer of ``max_bytes + 1`` zero bytes, so the receiver counts it as oversize while the large
+    payload itself is never copied out of the transport (a flood of 1 MB messages stays cheap)."""
+    return bytes(max_bytes + 1)
 
 
 def key_matches(expr: str, key: str) -> bool:
@@ -100,7 +107,13 @@ class MemoryTransport:
         if not self.closed:
             self.bus.deliver(key, bytes(payload))
 
-    def subscribe(self, key_expr: str, callback: Callback) -> None:
+    def subscribe(self, key_expr: str, callback: Callback, max_bytes: int | None = None) -> None:
+        if max_bytes is not None:
+            marker, inner = oversize_marker(max_bytes), callback
+
+            def callback(key: str, payload: bytes) -> None:
+                inner(key, marker if len(payload) > max_bytes else payload)
+
         self.subs.append((key_expr, callback))
 
     def declare_token(self, key: str) -> None:

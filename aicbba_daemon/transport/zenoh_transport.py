@@ -17,7 +17,7 @@ import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from .memory import Callback, Handler, TokenCallback
+from .memory import Callback, Handler, TokenCallback, oversize_marker
 
 if TYPE_CHECKING:
     import zenoh
@@ -160,9 +160,17 @@ class ZenohTransport:
             pub = self._publishers[key] = self.session.declare_publisher(key)
         pub.put(payload)
 
-    def subscribe(self, key_expr: str, callback: Callback) -> None:
+    def subscribe(self, key_expr: str, callback: Callback, max_bytes: int | None = None) -> None:
+        """Deliver each sample's payload; one over ``max_bytes`` is never copied out of zenoh: the
+        callback gets the shared :func:`~.memory.oversize_marker` instead."""
+        marker = None if max_bytes is None else oversize_marker(max_bytes)
+
         def on_sample(sample: Any) -> None:
-            callback(str(sample.key_expr), sample.payload.to_bytes())
+            payload = sample.payload
+            if marker is not None and len(payload) > len(marker) - 1:
+                callback(str(sample.key_expr), marker)
+            else:
+                callback(str(sample.key_expr), payload.to_bytes())
 
         self._entities.append(self.session.declare_subscriber(key_expr, on_sample))
 

@@ -51,3 +51,18 @@ def test_fetch_from_queryable():
     a.serve("n", lambda: None)
     assert b.fetch("m") == [b"mission"]
     assert b.fetch("n") == []
+
+
+def test_a_payload_over_max_bytes_reaches_the_callback_as_the_shared_marker():
+    """Oversize payloads are never handed over (nor, over Zenoh, copied): the callback gets one
+    shared buffer one byte over the cap, which the receiver counts as oversize."""
+    from aicbba_daemon.transport.memory import MemoryBus
+
+    bus = MemoryBus()
+    a, b = bus.open(), bus.open()
+    got: list[bytes] = []
+    b.subscribe("k/**", lambda key, p: got.append(p), max_bytes=8)
+    a.put("k/x", b"12345678")
+    a.put("k/x", b"x" * 1000)
+    a.put("k/x", b"y" * 2000)
+    assert got[0] == b"12345678" and len(got[1]) == 9 and got[1] is got[2]
