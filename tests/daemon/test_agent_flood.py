@@ -19,6 +19,7 @@ from pathlib import Path
 
 import msgpack
 import pytest
+from hand_agents import start_agent, stop_agents  # tests/daemon is on sys.path (pytest prepend)
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.router import loopback_router
@@ -162,26 +163,7 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
     try:
         watcher = Watcher(endpoint, keys)
         watcher.publish(scn, f"flooded-{secrets.token_hex(4)}")
-        for aid in scn.agent_ids:
-            procs.append(
-                subprocess.Popen(
-                    [
-                        sys.executable,
-                        "-m",
-                        "aicbba_daemon.daemon.entry",
-                        "--id",
-                        aid,
-                        "--swarm",
-                        name,
-                        "-e",
-                        endpoint,
-                        "--no-multicast-scouting",
-                    ],
-                    cwd=ROOT,
-                    env=env,
-                    stderr=subprocess.DEVNULL,
-                )
-            )
+        procs += [start_agent(aid, name, endpoint) for aid in scn.agent_ids]
         pids = [p.pid for p in procs]
         assert watcher.wait(60.0), "the swarm did not converge before the flood"
         mid, sizes = watcher.mission.mission_id, [str(scn.n_agents), str(scn.n_tasks)]
@@ -228,15 +210,7 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
         assert all(c.get("invalid", 0) == 0 for c in clean.values()), clean
         assert watcher.invalid_status == []
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(10)
+        stop_agents(procs)
         if watcher is not None:
             watcher.session.close()
         router.close()

@@ -6,12 +6,13 @@ the result against the in-process CBBA, then that no process of the swarm is lef
 
 from __future__ import annotations
 
-import os
 import secrets
+import subprocess
 import threading
 import time
 
 import pytest
+from hand_agents import processes_of, start_agent, stop_agents  # tests/daemon is on sys.path (pytest prepend)
 
 from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.generate import generate
@@ -21,22 +22,6 @@ from aicbba_daemon.daemon.router import loopback_router
 from aicbba_daemon.transport.keys import SwarmKeys
 
 pytestmark = pytest.mark.zenoh
-
-
-def processes_of(swarm: str) -> list[int]:
-    """Pids of live processes whose command line names ``swarm``."""
-    out = []
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            with open(f"/proc/{pid}/cmdline", "rb") as f:
-                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
-            with open(f"/proc/{pid}/stat") as f:
-                zombie = f.read().rsplit(")", 1)[1].split()[0] == "Z"
-        except OSError:
-            continue
-        if swarm in cmd and not zombie:
-            out.append(int(pid))
-    return out
 
 
 def swarm(scn, **kw):
@@ -208,38 +193,13 @@ def test_external_daemons_in_peer_and_client_mode_with_once(scn, fault_free_h2):
     """Daemons started on their own (as on other hosts): two in peer mode, three as clients, all
     ``--once``; ``swarm run --no-spawn`` finds them, they converge, and they exit 0 by themselves
     after the final assignment."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[2]
     transport, endpoint = loopback_router()
     name = f"test-{secrets.token_hex(4)}"
     procs = []
     try:
         for i, aid in enumerate(scn.agent_ids):
-            mode = "peer" if i < 2 else "client"
             procs.append(
-                subprocess.Popen(
-                    [
-                        sys.executable,
-                        "-m",
-                        "aicbba_daemon.daemon.entry",
-                        "--id",
-                        aid,
-                        "--swarm",
-                        name,
-                        "-m",
-                        mode,
-                        "-e",
-                        endpoint,
-                        "--no-multicast-scouting",
-                        "--once",
-                    ],
-                    cwd=root,
-                    env={**os.environ, "PYTHONPATH": str(root)},
-                    stderr=subprocess.PIPE,
-                )
+                start_agent(aid, name, endpoint, "--once", mode="peer" if i < 2 else "client", stderr=subprocess.PIPE)
             )
         result, code = run_swarm(
             scn,
@@ -248,9 +208,6 @@ def test_external_daemons_in_peer_and_client_mode_with_once(scn, fault_free_h2):
         assert code == 0 and result["assignment"] == fault_free_h2[0]["assignment"]
         assert [p.wait(timeout=20) for p in procs] == [0] * len(procs)
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait(10)
+        stop_agents(procs)
         transport.close()
     assert processes_of(name) == []

@@ -19,7 +19,7 @@ from pathlib import Path
 import msgpack
 import numpy as np
 import pytest
-from test_swarm_zenoh import processes_of  # tests/daemon is on sys.path (pytest prepend)
+from hand_agents import processes_of, start_agent, stop_agents  # tests/daemon is on sys.path (pytest prepend)
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.config import SwarmOptions
@@ -207,28 +207,7 @@ def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
     scn = generate("uniform", 5, 15, seed=6)
     router, endpoint = loopback_router()
     name = f"test-{secrets.token_hex(4)}"
-    procs = [
-        subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "aicbba_daemon.daemon.entry",
-                "--id",
-                aid,
-                "--swarm",
-                name,
-                "-m",
-                "client",
-                "-e",
-                endpoint,
-                "--no-multicast-scouting",
-            ],
-            cwd=ROOT,
-            env={**os.environ, "PYTHONPATH": str(ROOT)},
-            stderr=subprocess.DEVNULL,
-        )
-        for aid in scn.agent_ids
-    ]
+    procs = [start_agent(aid, name, endpoint) for aid in scn.agent_ids]
     listener = Listener(endpoint, name)
     a1 = procs[1]
 
@@ -255,15 +234,7 @@ def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
         agreed = {aid: [scn.task_ids[j] for j in st["path"]] for aid, st in listener.statuses.items()}
         digests = {st["digest"] for st in listener.statuses.values()}
     finally:
-        for p in procs:
-            p.send_signal(signal.SIGCONT)
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(10)
+        stop_agents(procs)
         listener.close()
         router.close()
     revs = result["metrics"]["revisions"]
