@@ -28,6 +28,7 @@ from ..core.scoring import path_problems
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.wire import MAX_MESSAGE_BYTES, Mission, MissionMismatch, Status, WireError, decode_status
+from .inbox import TokenBucket
 from .membership import Membership
 
 #: Statuses accepted per agent key and second (bursts up to :data:`STATUS_BURST`); the rest are
@@ -82,21 +83,6 @@ def live_components(
     return sorted(out)
 
 
-class _Bucket:
-    """A token bucket: ``rate`` per second, ``burst`` at most."""
-
-    def __init__(self, rate: float, burst: float, now: float) -> None:
-        self.rate, self.burst, self.level, self.t = rate, burst, burst, now
-
-    def take(self, now: float) -> bool:
-        self.level = min(self.burst, self.level + (now - self.t) * self.rate)
-        self.t = now
-        if self.level < 1.0:
-            return False
-        self.level -= 1.0
-        return True
-
-
 class SwarmMonitor:
     """Tracks the agents ``agent_ids`` of swarm ``keys`` on ``transport`` (thread-safe)."""
 
@@ -120,7 +106,7 @@ class SwarmMonitor:
         self.history: dict[int, Status] = {}
         self.suspicious: Counter[str] = Counter()
         self.past_missions: set[str] = set()
-        self.buckets: dict[str, _Bucket] = {}
+        self.buckets: dict[str, TokenBucket] = {}
         transport.watch_tokens(keys.alive(), self._on_token)
         transport.subscribe(keys.status(), self._on_status, max_bytes=MAX_MESSAGE_BYTES)
 
@@ -159,7 +145,7 @@ class SwarmMonitor:
                 return
             bucket = self.buckets.get(key)
             if bucket is None:
-                bucket = self.buckets[key] = _Bucket(STATUS_RATE, STATUS_BURST, now)
+                bucket = self.buckets[key] = TokenBucket(STATUS_RATE, STATUS_BURST, now)
             if not bucket.take(now):
                 self._count("rate_limited_status", key)
                 return
