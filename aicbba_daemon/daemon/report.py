@@ -18,7 +18,7 @@ from collections import Counter
 from typing import Any
 
 from ..core.model import Scenario
-from ..core.scoring import evaluate, make_result, path_problems
+from ..core.scoring import make_result, path_problems
 from ..core.verdict import make_verdict
 from .config import SwarmOptions
 
@@ -111,10 +111,17 @@ def derive_paths(scn: Scenario, monitor: Any, snap: Any) -> list[list[int]]:
 
 
 def verdict_of(
-    scn: Scenario, monitor: Any, snap: Any, paths: list[list[int]], revision: int, timed_out: bool
+    scn: Scenario,
+    monitor: Any,
+    snap: Any,
+    paths: list[list[int]],
+    revision: int,
+    timed_out: bool,
+    suspicious: dict[str, dict[str, int]] | None = None,
 ) -> dict[str, Any]:
-    """The verdict of ``paths`` under ``snap`` (see :func:`aicbba_daemon.core.verdict.make_verdict`)."""
-    ev = evaluate(scn.problem, paths)
+    """The verdict of ``paths`` under ``snap`` (see :func:`aicbba_daemon.core.verdict.make_verdict`);
+    ``suspicious`` is :func:`suspicious_traffic`, computed here when not given."""
+    held = [j for path in paths for j in path]
     feasible = not any(path_problems(scn.problem, i, path) for i, path in enumerate(paths))  # conflicts apart
     ids = scn.agent_ids
     reasons = ["timeout: no agreement within the timeout"] if timed_out and not snap.agreed else []
@@ -122,7 +129,7 @@ def verdict_of(
     return make_verdict(
         converged=snap.converged,
         agreed_per_component=snap.agreed,
-        conflicts=ev.conflicts,
+        conflicts=len(held) - len(set(held)),  # every extra claim of a task, as evaluate counts them
         feasible=feasible,
         components=max(1, len(snap.groups)),
         silent=[ids[i] for i in snap.silent],
@@ -130,7 +137,7 @@ def verdict_of(
         missing=missing,
         revision=revision,
         reasons=reasons,
-        warnings=_warnings(suspicious_traffic(monitor, scn)),
+        warnings=_warnings(suspicious if suspicious is not None else suspicious_traffic(monitor, scn)),
     )
 
 
@@ -174,7 +181,7 @@ def collect_result(
     if run.events and done:
         metrics["reconverge_s"] = round(snap.converged_at - run.events[-1][0], 4)
         metrics["redetect_s"] = round(now - run.events[-1][0], 4)
-    verdict = verdict_of(scn, monitor, snap, paths, run.revision, timed_out=not converged)
+    verdict = verdict_of(scn, monitor, snap, paths, run.revision, timed_out=not converged, suspicious=suspicious)
     extra = {
         "swarm": monitor.keys.swarm,
         "topology": opts.topology,
