@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..transport.keys import check_chunk
+from ..transport.zenoh_transport import TX_QUEUE_DATA
 from .acl import ORCHESTRATOR, ROUTER, access_control
 from .certs import issue, make_ca
 
@@ -65,7 +66,8 @@ def router_config(endpoint: str, agent_ids: list[str], swarm: str | None) -> dic
         "mode": "router",
         "listen": {"endpoints": [endpoint]},
         "scouting": {"multicast": {"enabled": False}},
-        "transport": {"link": {"tls": _tls("router", ROUTER)}},
+        # the queue our sessions use anyway (zenoh_transport.TX_QUEUE_DATA), for a zenohd reading this file
+        "transport": {"link": {"tls": _tls("router", ROUTER), "tx": {"queue": {"size": {"data": TX_QUEUE_DATA}}}}},
         "access_control": access_control(agent_ids, swarm),
     }
 

@@ -8,6 +8,8 @@ works from any working directory (``$ZENOH_CONFIG`` is not read: pass ``-c``). A
 (``connect/timeout_ms`` and a fast
 ``connect/retry``) unless the config file or ``--cfg`` says otherwise; without a config file
 zenoh's shared-memory transport is off (``--cfg transport/shared_memory/enabled:true`` to enable).
+Each link queues :data:`TX_QUEUE_DATA` batches of data before zenoh drops (zenoh's default of 2
+collapsed 50-agent swarms on a small machine; see the constant).
 """
 
 from __future__ import annotations
@@ -29,6 +31,15 @@ DEFAULT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_
 #: Defaults of our own when no config file is given: zenoh's shared-memory transport is off (its
 #: 16 MB pool per process would be a third of an agent's memory, and bids are a few KB).
 DEFAULTS_WITHOUT_FILE = {"transport/shared_memory/enabled": False}
+#: Batches each link may queue at the data priority before zenoh drops (zenoh's default is 2).
+#: Bid broadcasts are data: when 50 agents share 2 cores, a receiver descheduled for a few tens
+#: of milliseconds let the router's 2 batches to it fill, zenoh dropped about half of all bids,
+#: heartbeats went missing, agents released each other, and the churn fed itself (a 50 x 200
+#: ``swarm run`` converged in 1 run of 3). With 16 batches it converged in every run. A config
+#: file's own value is kept when it is not zenoh's default; ``--cfg`` overrides everything.
+TX_QUEUE_DATA = 16
+TX_QUEUE_KEY = "transport/link/tx/queue/size/data"
+ZENOH_TX_QUEUE_DEFAULT = 2
 #: Config keys that hold file paths (zenoh 1.x); relative ones resolve against the file's folder.
 PATH_KEYS = (
     "transport/auth/usrpwd/dictionary_file",
@@ -108,6 +119,8 @@ def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Conf
         conf = zenoh.Config()
         for key, value in DEFAULTS_WITHOUT_FILE.items():
             _insert(conf, key, value, "config")
+    if _unset(conf, TX_QUEUE_KEY) or json.loads(conf.get_json(TX_QUEUE_KEY)) == ZENOH_TX_QUEUE_DEFAULT:
+        _insert(conf, TX_QUEUE_KEY, TX_QUEUE_DATA, "config")
     if opts.mode or not path or _unset(conf, "mode"):
         _insert(conf, "mode", opts.mode or default_mode, "mode")
     if _unset(conf, "connect/timeout_ms"):

@@ -129,6 +129,21 @@ def test_flags_override_the_file_and_cfg_overrides_flags(tmp_path):
     assert get(flagged, "connect/timeout_ms") == 10_000  # our client default, when neither sets it
 
 
+def test_links_queue_16_data_batches_unless_a_file_or_cfg_says_otherwise(tmp_path):
+    """zenoh's default of 2 batches collapsed 50-agent swarms (half of all bids dropped): every
+    session we build queues 16; a config file's own non-default value and ``--cfg`` win."""
+    key = "transport/link/tx/queue/size/data"
+    get = lambda conf: json.loads(conf.get_json(key))  # noqa: E731
+    assert get(build_config(ZenohOptions())) == 16
+    assert get(build_config(ZenohOptions(mode="router"), default_mode="router")) == 16
+    plain, own = tmp_path / "plain.json5", tmp_path / "own.json5"
+    plain.write_text('{ mode: "client" }')
+    own.write_text("{ transport: { link: { tx: { queue: { size: { data: 8 } } } } } }")
+    assert get(build_config(ZenohOptions(config=str(plain)))) == 16
+    assert get(build_config(ZenohOptions(config=str(own)))) == 8
+    assert get(build_config(ZenohOptions(config=str(own), cfg=(f"{key}:4",)))) == 4
+
+
 @pytest.mark.zenoh
 def test_router_command_loads_the_usrpwd_sample_from_the_repository_root(tmp_path):
     """``aicbba router -c deploy/zenoh/router-usrpwd.json5`` from the repository root stays up (it

@@ -150,6 +150,17 @@ def test_garbage_on_the_swarm_keys_changes_nothing(scn, fault_free_h2):
     assert result["metrics"]["invalid_messages"] > 0
 
 
+def test_fifty_agents_on_two_cores_converge_without_false_departures():
+    """50 x 200 on this machine: every agent's heartbeats reach the others (with zenoh's default
+    tx queue of 2 batches, half of the bids were dropped and 2 runs in 3 timed out in churn, with
+    thousands of departures; now a rare single false departure under load, 1 run in 12)."""
+    scn = generate("uniform", 50, 200, seed=1)
+    result, code = swarm(scn, timeout_s=60.0)
+    assert code == 0, result["verdict"]
+    assert result["conflicts"] == 0 and result["metrics"]["departures_seen"] <= 5
+    assert result["metrics"]["live_agents"] == 50
+
+
 def test_timeout_exits_1_and_reaps():
     """A timeout too short to converge: exit code 1, converged false, every process gone."""
     scn = generate("uniform", 3, 30, seed=1)
