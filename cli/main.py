@@ -10,6 +10,7 @@ import difflib
 import importlib.abc
 import importlib.util
 import sys
+import types
 from typing import Annotated, Any
 
 import typer
@@ -44,9 +45,20 @@ def _no_such_option(exc: Any) -> str:
     return f"No such option: {name}{hint}"
 
 
-def _flag_type(self: Any, ctx: Any) -> str | None:
-    """The help's type column: nothing for a flag (``--json``, ``--help``), as they take no value."""
-    return None if getattr(self, "is_flag", False) else _option_type(self, ctx)
+#: What ``typer.rich_utils`` imports but uses only for markdown help (we use rich markup) and for
+#: pretty tracebacks (off): markdown_it and pygments, about 80 ms of every ``--help``.
+_DEFERRED = {"rich.markdown": "Markdown", "rich.traceback": "Traceback"}
+
+
+def _deferred(modname: str, clsname: str) -> types.ModuleType:
+    """A stand-in module whose class builds the real one on first use (importing it then)."""
+
+    def new(cls: type, *args: Any, **kwargs: Any) -> Any:
+        return getattr(importlib.import_module(modname), clsname)(*args, **kwargs)
+
+    stub = types.ModuleType(modname)
+    setattr(stub, clsname, type(clsname, (), {"__new__": new}))
+    return stub
 
 
 class _OneLineErrors(importlib.abc.MetaPathFinder):
@@ -54,6 +66,8 @@ class _OneLineErrors(importlib.abc.MetaPathFinder):
 
     Typer imports its rich formatting (about 0.1 s, markdown and syntax highlighting included)
     only to print help or an error; patching it on import keeps it out of every other start-up.
+    While it loads, :data:`_DEFERRED` modules not loaded yet are stand-ins (removed right after,
+    so any later import gets the real module).
     """
 
     def find_spec(self, name: str, path: Any, target: Any = None) -> Any:
@@ -70,7 +84,13 @@ class _OneLineErrors(importlib.abc.MetaPathFinder):
                 return inner.create_module(spec)
 
             def exec_module(self, module: Any) -> None:
-                inner.exec_module(module)
+                stubs = [m for m in _DEFERRED if m not in sys.modules]
+                sys.modules.update({m: _deferred(m, _DEFERRED[m]) for m in stubs})
+                try:
+                    inner.exec_module(module)
+                finally:
+                    for m in stubs:
+                        del sys.modules[m]
                 module.rich_format_error = _one_line_error
 
         spec.loader = Loader()
@@ -81,8 +101,6 @@ if "typer.rich_utils" in sys.modules:  # already loaded (by a test, say): patch 
     sys.modules["typer.rich_utils"].rich_format_error = _one_line_error  # type: ignore[attr-defined]
 else:
     sys.meta_path.insert(0, _OneLineErrors())
-_option_type = typer.core.TyperOption.display_type_rich
-typer.core.TyperOption.display_type_rich = _flag_type  # type: ignore[method-assign]
 
 
 def _version(value: bool) -> None:

@@ -49,3 +49,22 @@ def test_the_catalog_is_the_one_home_of_the_names():
 
     assert (ALGORITHMS, FAMILIES, HEURISTICS) == (catalog.ALGORITHMS, catalog.FAMILIES, catalog.HEURISTICS)
     assert default_scenario_path().is_file()
+
+
+def test_help_does_not_load_markdown_or_syntax_highlighting_yet_both_still_work():
+    """``--help`` renders without markdown_it and pygments (typer imports them for markdown help
+    and pretty tracebacks, neither of which the CLI uses); a later use builds the real classes."""
+    code = (
+        "import sys\nsys.argv = ['aicbba', '--help']\nfrom cli.main import main\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "light = [m for m in ('markdown_it', 'pygments', 'rich.markdown', 'rich.traceback') if m in sys.modules]\n"
+        "import typer.rich_utils as r\n"
+        "md = r._make_rich_text(text='**x**', style='', markup_mode='markdown')\n"
+        "import rich.markdown, rich.traceback\n"
+        "assert isinstance(md, rich.markdown.Markdown)\n"
+        "try:\n    1 / 0\nexcept ZeroDivisionError:\n    assert isinstance(r.Traceback(), rich.traceback.Traceback)\n"
+        "print(light, file=sys.stderr)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "Usage: aicbba" in out.stdout and out.stderr.strip().splitlines()[-1] == "[]"
