@@ -113,8 +113,49 @@ def encode_bid(msg: BidMessage, mission: str) -> bytes:
 
 
 def decode_bid(data: bytes, *, mission: str, n_agents: int, n_tasks: int) -> BidMessage:
-    """Validate and decode a bid message; raise :class:`WireError` on anything wrong."""
+    """Validate and decode a bid message; raise :class:`WireError` on anything wrong.
+
+    A well-formed bid takes the fast path: the same checks as :func:`_decode_bid_checked` as a
+    few plain comparisons and one min/max per array (every agent decodes every neighbour's bids,
+    about 800 per agent in a 50 x 200 swarm). Anything the fast path does not accept goes
+    through the checked path, which raises the error naming the field."""
     obj = _unpack(data, "bid", MAX_MESSAGE_BYTES)
+    g = obj.get
+    mid, sender, h, yb, zb, sb = g("mission"), g("sender"), g("h"), g("y"), g("z"), g("s")
+    if (
+        type(mid) is str
+        and mid == mission
+        and type(sender) is int
+        and 0 <= sender < n_agents
+        and type(h) is str
+        and h in HEURISTIC_NAMES
+        and type(yb) is bytes
+        and type(zb) is bytes
+        and type(sb) is bytes
+        and len(yb) == 8 * n_tasks
+        and len(zb) == 4 * n_tasks
+        and len(sb) == 8 * n_agents
+        and n_tasks > 0
+    ):
+        y = np.frombuffer(yb, dtype="<f8").astype(np.float64)
+        z = np.frombuffer(zb, dtype="<i4").astype(np.int32)
+        s = np.frombuffer(sb, dtype="<i8").astype(np.int64)
+        # NaN fails every comparison, so these also refuse NaN bids
+        if (
+            y.min() >= 0.0
+            and y.max() < math.inf
+            and z.min() >= -1
+            and z.max() < n_agents
+            and s.min() >= 0
+            and s.max() <= MAX_STAMP
+        ):
+            return BidMessage(sender=sender, y=y, z=z, s=s, heuristic=h)
+    return _decode_bid_checked(obj, mission=mission, n_agents=n_agents, n_tasks=n_tasks)
+
+
+def _decode_bid_checked(obj: dict[str, Any], *, mission: str, n_agents: int, n_tasks: int) -> BidMessage:
+    """Decode an unpacked bid field by field, raising the :class:`WireError` that names the first
+    bad field."""
     _check_mission(obj, mission)
     sender = _index(obj, "sender", n_agents)
     h = _get_str(obj, "h")

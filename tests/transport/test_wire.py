@@ -414,3 +414,51 @@ def test_random_bytes_in_every_decoder(kind, raw):
     decode = DECODERS[kind][1]
     for data in (raw, b"\x8f" + raw, b"\xdf\xff\xff\xff\xff" + raw, memoryview(raw)):
         _only_wire_errors(decode, data)
+
+
+def _outcome(decode, data: bytes):
+    try:
+        m = decode(data)
+    except WireError as exc:
+        return type(exc).__name__, str(exc)
+    return m.sender, m.heuristic, m.y.tobytes(), m.y.dtype, m.z.tobytes(), m.z.dtype, m.s.tobytes(), m.s.dtype
+
+
+def _packed(values, dtype: str, n: int):
+    """Arrays of length n (sometimes n +- 1) drawn from boundary ``values``, as raw bytes."""
+    exact = st.lists(st.sampled_from(values), min_size=n, max_size=n)
+    return (exact | exact | exact | st.lists(st.sampled_from(values), min_size=n - 1, max_size=n + 1)).map(
+        lambda v: np.array(v, dtype=dtype).tobytes()
+    )
+
+
+_BID_FIELDS = {
+    "mission": st.sampled_from(["m1", "m1", "m2", ""]) | _VALUES,
+    "sender": st.sampled_from([-1, 0, N - 1, N, True]) | _VALUES,
+    "h": st.sampled_from(["H1", "H4", "H9", ""]) | _VALUES,
+    "y": _packed([0.0, -0.0, 1.5, -1e-300, np.inf, np.nan, 1e308], "<f8", M) | _VALUES,
+    "z": _packed([-2, -1, 0, N - 1, N], "<i4", M) | _VALUES,
+    "s": _packed([0, -1, 7, 2**53, 2**53 + 1], "<i8", N) | _VALUES,
+}
+
+
+@settings(max_examples=600, deadline=None)
+@given(st.data())
+def test_the_fast_bid_path_decides_exactly_as_the_checked_one(data):
+    """decode_bid's fast path accepts exactly what the field-by-field decoder accepts, with the same
+    arrays and dtypes, and otherwise raises the same error."""
+    from aicbba_daemon.transport.wire import _decode_bid_checked
+    from aicbba_daemon.transport.wirebase import _unpack
+
+    obj = msgpack.unpackb(encode_bid(bid(), "m1"), raw=False)
+    for key in data.draw(st.sets(st.sampled_from(sorted(_BID_FIELDS)), max_size=3)):
+        if data.draw(st.integers(0, 9)) == 0:
+            obj.pop(key)
+        else:
+            obj[key] = data.draw(_BID_FIELDS[key])
+    raw = msgpack.packb(obj, use_bin_type=True)
+    fast = _outcome(lambda d: decode_bid(d, mission="m1", n_agents=N, n_tasks=M), raw)
+    checked = _outcome(
+        lambda d: _decode_bid_checked(_unpack(d, "bid", MAX_MESSAGE_BYTES), mission="m1", n_agents=N, n_tasks=M), raw
+    )
+    assert fast == checked
