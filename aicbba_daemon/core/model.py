@@ -181,6 +181,20 @@ def _pairwise(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
 
 
+def _eligible(scn: Scenario) -> np.ndarray:
+    """``[i, j]``: whether agent i can do task j (:meth:`Agent.can_do`), one column block per
+    distinct requirement instead of one call per pair (50 x 200 is 10 000 calls per agent daemon)."""
+    out = np.ones((scn.n_agents, scn.n_tasks), dtype=bool)
+    needs: dict[str, list[int]] = {}
+    for j, t in enumerate(scn.tasks):
+        if t.requires is not None:
+            needs.setdefault(t.requires, []).append(j)
+    for req, cols in needs.items():
+        able = [a.capabilities is None or req in a.capabilities for a in scn.agents]
+        out[:, cols] = np.array(able, dtype=bool)[:, None]
+    return out
+
+
 def build_problem(scn: Scenario) -> Problem:
     """Compute the array form (and every distance matrix) of ``scn`` once."""
     d = scn.dim
@@ -191,7 +205,7 @@ def build_problem(scn: Scenario) -> Problem:
     end = np.array([a.end if a.end is not None else a.start for a in scn.agents], dtype=float).reshape(n, d)
     dist_te = _pairwise(end, task_pos) * has_end[:, None]
     dist_se = np.linalg.norm(start - end, axis=1) * has_end if n else np.zeros(0)
-    eligible = np.array([[a.can_do(t) for t in scn.tasks] for a in scn.agents], dtype=bool).reshape(n, m)
+    eligible = _eligible(scn)
     return Problem(
         task_pos=task_pos,
         reward=np.array([t.reward for t in scn.tasks], dtype=float),

@@ -407,3 +407,25 @@ def test_the_bounds_keep_every_derived_figure_finite() -> None:
     ev = evaluate(scn.problem, [[0, 1], []])
     assert math.isfinite(ev.score) and math.isfinite(ev.total_distance)
     assert np.isfinite(scn.problem.dist_tt).all()
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_CAPS = st.sampled_from(["cam", "arm", "lift"])
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.none() | st.frozensets(_CAPS), min_size=0, max_size=5),
+    st.lists(st.none() | _CAPS, min_size=0, max_size=8),
+)
+def test_eligibility_matrix_equals_can_do_on_every_pair(capabilities, requires):
+    """build_problem's eligibility (one block per requirement) is Agent.can_do of each pair."""
+    from aicbba_daemon.core.model import Agent, Scenario, Task, build_problem
+
+    agents = tuple(Agent(f"a{i}", (0.0, 0.0), capabilities=c) for i, c in enumerate(capabilities))
+    tasks = tuple(Task(f"t{j}", (1.0, float(j)), 1.0, requires=r) for j, r in enumerate(requires))
+    scn = Scenario(name="caps", agents=agents, tasks=tasks)
+    expect = np.array([[a.can_do(t) for t in tasks] for a in agents], dtype=bool).reshape(len(agents), len(tasks))
+    np.testing.assert_array_equal(build_problem(scn).eligible, expect)
