@@ -17,9 +17,10 @@ import numpy as np
 from .bundle import NONE, BuildStats, Planner, build_bundle, greedy_cut
 from .consensus import apply_message, release_outbid
 from .heuristics import DMG_HEURISTICS, HEURISTICS, check_heuristic
+from .inbox import apply_inboxes
 from .model import Problem
 
-__all__ = ["HEURISTICS", "NONE", "AgentState", "BidMessage", "CbbaEngine", "changed", "digest"]
+__all__ = ["HEURISTICS", "NONE", "AgentState", "BidMessage", "CbbaEngine", "Heard", "changed", "digest", "step_all"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,6 +51,18 @@ class AgentState:
     heuristic_mismatches: int = 0
     stale_messages: int = 0
     needs_build: bool = True  # the view changed outside a step (initial state, a released agent)
+
+
+@dataclass(frozen=True, eq=False)
+class Heard:
+    """An agent's view after consensus on its inbox, before it rebuilds (see :meth:`CbbaEngine.finish`)."""
+
+    y: np.ndarray
+    z: np.ndarray
+    s: np.ndarray
+    touched: bool  # consensus updated or reset an entry
+    mismatches: int  # messages of another heuristic
+    stale: int  # messages skipped as not newer about their sender
 
 
 def digest(state: AgentState | BidMessage) -> str:
@@ -116,20 +129,40 @@ class CbbaEngine:
         heard them later than this agent did) are reset again, so a departed winner never returns.
         """
         i = self.index
+        heard, mismatches = self.heard(inbox, departed)
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
-        mismatches, stale = state.heuristic_mismatches, state.stale_messages
-        touched = state.needs_build
-        for msg in inbox:
+        touched, stale = False, 0
+        for msg in heard:
             k = msg.sender
-            if k == i or k in departed:
-                continue
-            if msg.heuristic != self.heuristic:
-                mismatches += 1
-                continue
             if msg.s[k] <= s[k]:  # not newer than what we know of k: a duplicate, reordered or from a past life
                 stale += 1
                 continue
             touched |= apply_message(i, y, z, s, k, msg.y, msg.z, msg.s)
+        return self.finish(state, Heard(y, z, s, touched, mismatches, stale), now, departed)
+
+    def heard(self, inbox: Sequence[BidMessage], departed: frozenset[int]) -> tuple[list[BidMessage], int]:
+        """The messages consensus reads (not its own, not from departed agents, same heuristic) and
+        how many were of another heuristic."""
+        kept, mismatches = [], 0
+        for msg in inbox:
+            if msg.sender == self.index or msg.sender in departed:
+                continue
+            if msg.heuristic != self.heuristic:
+                mismatches += 1
+                continue
+            kept.append(msg)
+        return kept, mismatches
+
+    def finish(
+        self, state: AgentState, view: Heard, now: int, departed: frozenset[int] = frozenset()
+    ) -> tuple[AgentState, BidMessage]:
+        """The rest of :meth:`step` after consensus: mask departed claims, release, rebuild, stamp.
+
+        ``view`` holds the arrays consensus produced (owned by the new state from here on).
+        """
+        i = self.index
+        y, z, s = view.y, view.z, view.s
+        touched = view.touched or state.needs_build
         if departed:
             back = np.isin(z, np.fromiter(departed, dtype=np.int32, count=len(departed)))
             if back.any():
@@ -158,8 +191,8 @@ class CbbaEngine:
             state.steps + 1,
             state.dmg_violations + stats.dmg_violations,
             state.warped + stats.warped,
-            mismatches,
-            stale,
+            state.heuristic_mismatches + view.mismatches,
+            state.stale_messages + view.stale,
             False,
         )
         return new, self.message(new)
@@ -205,3 +238,24 @@ class CbbaEngine:
         y[mine] = 0.0
         z[mine] = NONE
         return replace(state, y=y, z=z, bundle=(), path=self.base_path, bids=(), needs_build=True)
+
+
+def step_all(
+    engines: Sequence[CbbaEngine],
+    states: Sequence[AgentState],
+    inboxes: Sequence[Sequence[BidMessage]],
+    nows: Sequence[int],
+    departed: Sequence[frozenset[int]],
+) -> list[tuple[AgentState, BidMessage]]:
+    """``[engines[r].step(states[r], inboxes[r], nows[r], departed[r]) for r ...]``, with the consensus
+    of all of them vectorised across agents (:func:`~.inbox.apply_inboxes`); the results are equal."""
+    heard = [e.heard(box, d) for e, box, d in zip(engines, inboxes, departed)]
+    y = np.stack([st.y for st in states])
+    z = np.stack([st.z for st in states])
+    s = np.stack([st.s for st in states])
+    who = np.fromiter((e.index for e in engines), dtype=np.intp, count=len(engines))
+    touched, stale = apply_inboxes(who, y, z, s, [h[0] for h in heard])
+    return [
+        e.finish(st, Heard(y[r], z[r], s[r], bool(touched[r]), heard[r][1], int(stale[r])), nows[r], departed[r])
+        for r, (e, st) in enumerate(zip(engines, states))
+    ]

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed
+from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, step_all
 from ..core.model import Problem
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.topology import adjacency, components, diameter
@@ -190,13 +190,18 @@ def simulate(
         if any_change:
             comps = live_components(adj, live)
             diam = _diameter(adj, comps)
-        for i, eng in enumerate(engines):
-            if not live[i]:
-                continue
-            inbox = inboxes[i]
-            if config.skip_agreeing:
-                inbox = [m for m in inbox if not _agrees(m, states[i])]
-            new, msg = _step(eng, states[i], inbox, rounds + clock[i], gone[i])
+        up = [i for i in range(n) if live[i]]
+        boxes = [inboxes[i] for i in up]
+        if config.skip_agreeing:
+            boxes = [[m for m in box if not _agrees(m, states[i])] for i, box in zip(up, boxes)]
+        stepped = step_all(
+            [engines[i] for i in up],
+            [states[i] for i in up],
+            boxes,
+            [rounds + clock[i] for i in up],
+            [frozenset(gone[i]) for i in up],
+        )
+        for i, (new, msg) in zip(up, stepped):
             any_change |= changed(states[i], new)
             states[i] = new
             size = sizes[i]
@@ -243,12 +248,6 @@ def _events(
         for i in range(len(gone)):
             gone[i].discard(k)
     return happened
-
-
-def _step(
-    eng: CbbaEngine, state: AgentState, inbox: list[BidMessage], now: int, departed: set[int]
-) -> tuple[AgentState, BidMessage]:
-    return eng.step(state, inbox, now, departed=frozenset(departed))
 
 
 def _agrees(msg: BidMessage, state: AgentState) -> bool:
