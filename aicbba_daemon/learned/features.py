@@ -69,10 +69,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..algorithms.greedy import solve_greedy
+from ..algorithms.rollouts import sga_scores
 from ..core.heuristics import HEURISTICS
 from ..core.model import Scenario
-from ..core.scoring import path_score
 
 #: Bump whenever a feature, an edge rule or the normalisation changes (weights record it).
 FEATURE_VERSION = 2
@@ -335,16 +334,11 @@ def _graph_features(scn: Scenario, x: np.ndarray, ctx: dict) -> np.ndarray:
 def rollout_scores(scn: Scenario) -> np.ndarray:
     """Real score of sequential greedy assignment (SGA) with each heuristic (``HEURISTICS`` order).
 
-    With every budget unlimited H4 equals H1 (``core.heuristics``), so its rollout is reused.
+    With every budget unlimited H4 equals H1 (``core.heuristics``), so its rollout is reused. The
+    rollouts run on the lean SGA kernel of ``algorithms.rollouts`` (the same paths and scores as
+    ``algorithms.greedy.solve_greedy`` and ``core.scoring.path_score``, bit for bit).
     """
-    p = scn.problem
-    out = np.zeros(len(HEURISTICS))
-    for k, h in enumerate(HEURISTICS):
-        if h == "H4" and not np.isfinite(p.energy).any():
-            out[k] = out[HEURISTICS.index("H1")]
-            continue
-        out[k] = sum(path_score(p, i, path) for i, path in enumerate(solve_greedy(p, h)))
-    return out
+    return sga_scores(scn.problem, HEURISTICS)
 
 
 def _rollout_features(scn: Scenario, g: np.ndarray, scale: float) -> None:

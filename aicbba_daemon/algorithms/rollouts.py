@@ -1,0 +1,240 @@
+"""A lean sequential greedy assignment (SGA) kernel: the learned selector's four rollouts.
+
+:func:`sga_paths` assigns exactly what the Planner-based SGA assigns (``core.bundle.Planner``:
+the same float operations in the same order, the same ties); :func:`sga_scores` scores each
+heuristic's rollout as ``sum(core.scoring.path_score)`` does, bit for bit. What makes it cheaper
+(about 8-12 numpy calls per assignment instead of 25-30):
+
+- Whatever does not depend on the heuristic is computed once for all of them
+  (:class:`SgaSetup`): every agent's first detour row ``dist_st + dist_te - dist_se`` as one
+  (N, M) array and its energy, and the rewards with ``-inf`` where an agent may never bid.
+- All scores live in one (N, M) matrix with ``-inf`` where no bid is possible (task taken, not
+  eligible, over budget). Its flat ``argmax`` is the step's winner: row-major order gives the
+  lowest agent, then the lowest task, among equal best bids, which is SGA's tie rule. The
+  Planner's 0 for an impossible bid never wins either (a bid must be positive), so the
+  winners are the same. An agent at its capacity gets a row of ``-inf``.
+- An agent's detour rows sit in slots of one array (``order`` maps path position to slot), so
+  an insertion writes two rows and moves none; the least detours are one ``min`` over the rows
+  while they are few (``FULL_MIN_SIZE``), else the two new rows are folded in and a full
+  ``min`` is taken only when a task lost its only best row.
+- A path's score is summed in Python floats while the path is shorter than numpy's pairwise
+  summation block (8), which numpy sums in the same order; longer paths go to ``path_score``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.catalog import HEURISTICS
+from ..core.heuristics import EPS, check_heuristic
+from ..core.model import Problem
+from ..core.scoring import path_score
+
+#: Up to this many detour-row entries (rows x tasks), the least detours are one ``min`` over all rows.
+FULL_MIN_SIZE = 1000
+#: numpy sums fewer than this many floats one after the other (its pairwise block is 8 wide).
+SEQUENTIAL_SUM = 8
+NEG = -np.inf
+
+
+@dataclass(frozen=True)
+class SgaSetup:
+    """The heuristic-independent start of SGA, shared by the rollouts of every heuristic.
+
+    ``row0[i]``: agent i's detour row with an empty path; ``de0 = row0 * epd`` its energy;
+    ``gain``: the rewards, ``-inf`` where agent i may never bid (not eligible, capacity 0);
+    ``left0[i]``: the energy left with an empty path (``inf`` without a budget).
+    """
+
+    problem: Problem
+    row0: np.ndarray
+    de0: np.ndarray
+    gain: np.ndarray
+    left0: np.ndarray
+
+    @classmethod
+    def of(cls, problem: Problem) -> SgaSetup:
+        p = problem
+        row0 = (p.dist_st + p.dist_te) - p.dist_se[:, None]  # open paths: dist_te = dist_se = 0
+        ok = p.eligible & (p.capacity >= 1)[:, None]
+        return cls(
+            problem=p,
+            row0=row0,
+            de0=row0 * p.epd[:, None],
+            gain=np.where(ok, p.reward[None, :], NEG),
+            left0=p.energy - p.epd * p.dist_se,
+        )
+
+    def scores(self, heuristic: str) -> np.ndarray:
+        """(N, M) raw scores with empty paths, ``-inf`` where no bid is possible."""
+        de0, gain = self.de0, self.gain
+        if heuristic == "H1":
+            c = gain - de0
+        elif heuristic == "H2":
+            c = gain.copy()
+        elif heuristic == "H3":
+            c = gain / np.maximum(de0, EPS)
+        else:
+            denom = np.where(np.isinf(self.left0), 1.0, np.maximum(self.left0, EPS))
+            c = (gain - de0) / denom[:, None]
+        c[de0 > self.left0[:, None]] = NEG
+        return c
+
+
+def sga_paths(problem: Problem, heuristic: str, setup: SgaSetup | None = None) -> list[list[int]]:
+    """SGA paths (task indices in execution order, one list per agent) under ``heuristic``."""
+    check_heuristic(heuristic)
+    paths: list[list[int]] = [[] for _ in range(problem.n_agents)]
+    if problem.n_tasks and problem.n_agents:
+        _run(setup or SgaSetup.of(problem), heuristic, paths)
+    return paths
+
+
+def sga_scores(problem: Problem, heuristics: Sequence[str] = HEURISTICS) -> np.ndarray:
+    """The real score of each heuristic's SGA (``sum(path_score)``, bit for bit), in order.
+
+    With every budget unlimited H4 equals H1 (``core.heuristics``), so its rollout is reused.
+    """
+    setup = SgaSetup.of(problem) if problem.n_tasks and problem.n_agents else None
+    done: dict[str, float] = {}
+    for h in heuristics:
+        key = "H1" if h == "H4" and not np.isfinite(problem.energy).any() else h
+        if key not in done:
+            done[key] = paths_score(problem, sga_paths(problem, key, setup))
+        done[h] = done[key]
+    return np.array([done[h] for h in heuristics], dtype=float)
+
+
+def paths_score(problem: Problem, paths: Sequence[Sequence[int]]) -> float:
+    """``sum(path_score(problem, i, path) for i, path in enumerate(paths))``, the same bits."""
+    p = problem
+    total = 0.0
+    for i, path in enumerate(paths):
+        k = len(path)
+        if k >= SEQUENTIAL_SUM:
+            total += path_score(p, i, path)
+            continue
+        epd = float(p.epd[i])
+        if not k:
+            total += 0.0 - epd * float(p.dist_se[i])
+            continue
+        reward = legs = 0.0
+        for j in path:
+            reward += p.reward[j]
+        for a, b in zip(path, path[1:]):
+            legs += p.dist_tt[a, b]
+        length = float((p.dist_st[i, path[0]] + legs) + p.dist_te[i, path[-1]])
+        total += float(reward) - epd * length
+    return float(total)
+
+
+def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
+    """SGA until no positive bid is left; fills ``paths``.
+
+    One loop with local names: the kernel runs a few hundred steps per rollout, each costing a
+    few microseconds, so attribute lookups and calls are a visible share of the time.
+    """
+    p = setup.problem
+    n, m = p.n_agents, p.n_tasks
+    both = np.stack((setup.scores(heuristic), setup.gain))  # scores and gains, columns killed together
+    raw, gain = both[0], both[1]
+    best_d = setup.row0.copy()
+    dtt, dst = p.dist_tt, p.dist_st
+    rows: list[np.ndarray] = [np.empty(0)] * n
+    order: list[list[int]] = [[0] for _ in range(n)]
+    length = p.dist_se.tolist()
+    energy, epd, cap = p.energy.tolist(), p.epd.tolist(), p.capacity.tolist()
+    budgeted, has_end = np.isfinite(p.energy).tolist(), p.has_end.tolist()
+    h2, h3, h4 = heuristic == "H2", heuristic == "H3", heuristic == "H4"
+    tmp = np.empty(m)
+    while True:
+        i, j = divmod(int(raw.argmax()), m)  # the lowest agent, then task, among equal best bids
+        if not raw[i, j] > 0:
+            return
+        path, rw, od = paths[i], rows[i], order[i]
+        k = len(path)
+        if k + 2 > len(rw):
+            rw = rows[i] = _grow(rw, k, setup.row0[i], cap[i])
+        if k:
+            col = rw[: k + 1, j].tolist()
+            vals = [col[s] for s in od]
+            pos = vals.index(min(vals))  # the first best position, in path order
+            slot = od[pos]
+        else:
+            pos = slot = 0
+        od.insert(pos + 1, k + 1)
+        length[i] += float(rw[slot, j])
+        _leg_row(p, i, j, path[pos] if pos < k else -1, has_end[i], rw[k + 1])
+        if pos:
+            from_prev, direct = dtt[path[pos - 1]], float(dtt[path[pos - 1], j])
+        else:
+            from_prev, direct = dst[i], float(dst[i, j])
+        _fold(rw, k, slot, from_prev, dtt[j], direct, best_d[i])
+        path.insert(pos, j)
+        both[:, :, j] = NEG
+        row = raw[i]
+        if k + 1 >= cap[i]:
+            row[:] = NEG
+            continue
+        e = epd[i]
+        de = best_d[i] * e if e != 1.0 else best_d[i]
+        left = energy[i] - e * length[i]
+        if h2:
+            row[:] = gain[i]
+        elif h3:
+            np.divide(gain[i], np.maximum(de, EPS, out=tmp), out=row)
+        else:
+            np.subtract(gain[i], de, out=row)
+            if h4 and budgeted[i]:
+                row /= max(left, EPS)
+        if budgeted[i]:
+            np.putmask(row, de > left, NEG)
+
+
+def _grow(rw: np.ndarray, k: int, row0: np.ndarray, cap: int) -> np.ndarray:
+    """Agent rows with room for ``k + 2`` (the first time: row 0 of the empty path)."""
+    if not len(rw):
+        out = np.empty((min(cap, 6) + 2, row0.shape[0]))
+        out[0] = row0
+        return out
+    out = np.empty((2 * len(rw), rw.shape[1]))
+    out[: k + 1] = rw[: k + 1]
+    return out
+
+
+def _leg_row(p: Problem, i: int, j: int, nxt: int, has_end: bool, out: np.ndarray) -> None:
+    """Into ``out``: the detour row from the new stop j to ``nxt`` (-1: the end, or nowhere)."""
+    dtt = p.dist_tt
+    if nxt >= 0:
+        np.add(dtt[j], dtt[nxt], out=out)
+        out -= float(dtt[j, nxt])
+    elif has_end:
+        np.add(dtt[j], p.dist_te[i], out=out)
+        out -= float(p.dist_te[i, j])
+    else:  # an open path's last leg leads nowhere
+        out[:] = dtt[j]
+
+
+def _fold(rw: np.ndarray, k: int, slot: int, a: np.ndarray, b: np.ndarray, c: float, d: np.ndarray) -> None:
+    """Write the row into the new stop (``a + b - c``) over ``slot`` and update the least detours ``d``.
+
+    The row out of the new stop is already in slot ``k + 1``.
+    """
+    if (k + 2) * rw.shape[1] <= FULL_MIN_SIZE:
+        r0 = rw[slot]
+        np.add(a, b, out=r0)
+        r0 -= c
+        np.minimum.reduce(rw[: k + 2], axis=0, out=d)
+        return
+    r0 = a + b
+    r0 -= c
+    low = np.minimum(r0, rw[k + 1])
+    stale = np.count_nonzero((rw[slot] == d) & (low > d))  # tasks that lost their only best row
+    rw[slot] = r0
+    if stale:
+        np.minimum.reduce(rw[: k + 2], axis=0, out=d)
+    else:
+        np.minimum(d, low, out=d)

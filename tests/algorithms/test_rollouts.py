@@ -1,0 +1,167 @@
+"""The lean SGA kernel of the selector's rollouts equals the straightforward SGA, bit for bit.
+
+The reference here recomputes every agent's whole detour matrix at every step and picks the
+best (agent, task) pair by a plain scan, with the Planner's arithmetic (the same float operations
+in the same order), so the kernel must assign the very same paths, ties included, and its scores
+must equal ``sum(path_score)`` exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from aicbba_daemon.algorithms import rollouts
+from aicbba_daemon.algorithms.greedy import solve_greedy
+from aicbba_daemon.algorithms.rollouts import paths_score, sga_paths, sga_scores
+from aicbba_daemon.core.generate import FAMILIES, generate
+from aicbba_daemon.core.heuristics import HEURISTICS, bid_scores
+from aicbba_daemon.core.model import Problem, Scenario, scenario_from_dict
+from aicbba_daemon.core.scoring import path_score
+
+SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _detours(p: Problem, i: int, path: list[int]) -> np.ndarray:
+    """(len(path)+1, M): row n is the extra distance of visiting each task between stops n-1 and n."""
+    out = []
+    for n in range(len(path) + 1):
+        from_prev = p.dist_st[i] if n == 0 else p.dist_tt[path[n - 1]]
+        if n < len(path):
+            direct = p.dist_st[i, path[n]] if n == 0 else p.dist_tt[path[n - 1], path[n]]
+            out.append(from_prev + p.dist_tt[path[n]] - float(direct))
+        elif p.has_end[i]:
+            direct = p.dist_se[i] if n == 0 else p.dist_te[i, path[n - 1]]
+            out.append(from_prev + p.dist_te[i] - float(direct))
+        else:
+            out.append(from_prev.copy())
+    return np.array(out)
+
+
+def reference_sga(p: Problem, heuristic: str) -> list[list[int]]:
+    """SGA by the book: every step scans every agent's scores, recomputed from its whole path."""
+    paths: list[list[int]] = [[] for _ in range(p.n_agents)]
+    length = [float(d) for d in p.dist_se]
+    free = np.ones(p.n_tasks, dtype=bool)
+    while p.n_tasks:
+        best = (0.0, -1, -1, -1)
+        for i, path in enumerate(paths):
+            if len(path) >= p.capacity[i]:
+                continue
+            det = _detours(p, i, path)
+            d_energy = det.min(axis=0) * float(p.epd[i])
+            left = float(p.energy[i]) - float(p.epd[i]) * length[i]
+            ok = free & p.eligible[i] & (d_energy <= left if np.isfinite(p.energy[i]) else True)
+            c = bid_scores(heuristic, p.reward, d_energy, left)
+            for j in np.flatnonzero(ok):
+                if c[j] > best[0]:  # strict: the lowest agent, then task, keeps a tie
+                    best = (float(c[j]), i, int(j), int(det[:, j].argmin()))
+        _, i, j, pos = best
+        if i < 0:
+            return paths
+        length[i] += float(_detours(p, i, paths[i])[pos, j])
+        paths[i].insert(pos, j)
+        free[j] = False
+    return paths
+
+
+def _variant(scn: Scenario, kind: str, seed: int) -> Scenario:
+    """The scenario as drawn, without budgets, with half the budgets, or on a coarse grid (ties)."""
+    doc = scn.to_json()
+    rng = np.random.default_rng(seed)
+    if kind == "unbudgeted":
+        for a in doc["agents"]:
+            a.update(energy=None, end=None, capacity=int(rng.integers(1, 9)))
+    elif kind == "mixed":
+        for a in doc["agents"]:
+            if rng.random() < 0.5:
+                a["energy"] = None
+    elif kind == "ties":
+        snap = lambda xs: [float(round(x / 25.0) * 25.0) for x in xs]  # noqa: E731
+        for t in doc["tasks"]:
+            t["position"], t["reward"] = snap(t["position"]), float(rng.choice([20.0, 40.0, 60.0]))
+        for a in doc["agents"]:
+            a["start"] = snap(a["start"])
+            if a.get("end") is not None:
+                a["end"] = list(a["start"])
+    return scenario_from_dict(doc)
+
+
+missions = st.builds(
+    lambda family, n, m, seed, dim, kind: _variant(generate(family, n, m, seed, dim=dim), kind, seed),
+    family=st.sampled_from(FAMILIES),
+    n=st.integers(1, 6),
+    m=st.integers(0, 30),
+    seed=st.integers(0, 100_000),
+    dim=st.sampled_from([2, 2, 3]),
+    kind=st.sampled_from(["drawn", "unbudgeted", "mixed", "ties"]),
+)
+
+
+@SETTINGS
+@given(scn=missions, full_min=st.booleans())
+def test_kernel_assigns_the_reference_paths(scn: Scenario, full_min: bool) -> None:
+    """Every heuristic: the kernel's paths are the book SGA's and solve_greedy's, with both ways of
+    updating the least detours (one min over all rows, or folding in the two new rows)."""
+    p = scn.problem
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rollouts, "FULL_MIN_SIZE", 10**9 if full_min else 0)
+        for h in HEURISTICS:
+            ref = reference_sga(p, h)
+            assert sga_paths(p, h) == ref, h
+            assert [list(x) for x in solve_greedy(p, h)] == ref, h
+
+
+@SETTINGS
+@given(scn=missions)
+def test_kernel_scores_are_the_path_scores_bit_for_bit(scn: Scenario) -> None:
+    """sga_scores equals the sum of path_score over solve_greedy's paths exactly (no tolerance),
+    H4 reusing H1 only when no agent has a budget."""
+    p = scn.problem
+    want = [sum(path_score(p, i, path) for i, path in enumerate(solve_greedy(p, h))) for h in HEURISTICS]
+    assert sga_scores(p).tolist() == want
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 10**6), k=st.integers(0, 20), scale=st.sampled_from([1e-3, 1.0, 1e3]))
+def test_paths_score_sums_as_numpy_does(seed: int, k: int, scale: float) -> None:
+    """Short paths are summed in Python floats: the same bits as path_score's numpy sums (which add
+    fewer than 8 numbers one after the other), at every length around the pairwise block."""
+    doc = generate("hetero", 3, 25, seed).to_json()
+    rng = np.random.default_rng(seed)
+    for t in doc["tasks"]:
+        t["reward"] = float(rng.uniform(0, 100) * scale)
+    p = scenario_from_dict(doc).problem
+    paths = [[int(j) for j in rng.permutation(25)[: min(k, 25)]], [], [int(rng.integers(25))]]
+    assert paths_score(p, paths) == sum(path_score(p, i, path) for i, path in enumerate(paths))
+
+
+def _two_twins() -> Scenario:
+    """Two agents at the same start, four tasks in mirrored pairs with equal rewards: every bid ties."""
+    agents = [{"id": f"a{i}", "start": [0.0, 0.0], "energy": 100.0} for i in range(2)]
+    spots = [[10.0, 0.0], [0.0, 10.0], [-10.0, 0.0], [0.0, -10.0]]
+    tasks = [{"id": f"t{j}", "position": xy, "reward": 30.0} for j, xy in enumerate(spots)]
+    return scenario_from_dict({"version": 1, "name": "twins", "agents": agents, "tasks": tasks})
+
+
+@pytest.mark.parametrize("heuristic", HEURISTICS)
+def test_ties_go_to_the_lower_agent_then_the_lower_task(heuristic: str) -> None:
+    """With every bid equal, agent 0 takes task 0 first; the paths are the book SGA's and
+    solve_greedy's."""
+    p = _two_twins().problem
+    paths = sga_paths(p, heuristic)
+    assert 0 in paths[0]
+    assert paths == reference_sga(p, heuristic) == [list(x) for x in solve_greedy(p, heuristic)]
+
+
+def test_zero_tasks_and_zero_capacity() -> None:
+    """No task: empty paths, each score minus the start-to-end energy; capacity 0 never bids."""
+    p = generate("uniform", 3, 0, 1).problem
+    assert sga_paths(p, "H1") == [[], [], []]
+    assert sga_scores(p).tolist() == [sum(path_score(p, i, []) for i in range(3))] * 4
+    doc = generate("tight", 2, 5, 2).to_json()
+    doc["agents"][0]["capacity"] = 0
+    p = scenario_from_dict(doc).problem
+    assert all(sga_paths(p, h)[0] == [] for h in HEURISTICS)
