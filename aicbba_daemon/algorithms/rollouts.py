@@ -34,9 +34,13 @@ from ..core.model import Problem
 from ..core.scoring import path_score
 
 #: Up to this many detour-row entries (rows x tasks), the least detours are one ``min`` over all rows.
-FULL_MIN_SIZE = 1000
+FULL_MIN_SIZE = 4000
 #: numpy sums fewer than this many floats one after the other (its pairwise block is 8 wide).
 SEQUENTIAL_SUM = 8
+#: Up to this many scores (agents x tasks) each step's winner is one ``argmax`` over all of them;
+#: beyond, each agent's best bid is cached and refreshed when its task has gone (not for H2: with
+#: bare rewards as bids every agent's best is the same task, so all caches would go stale at once).
+FLAT_ARGMAX_SIZE = 20_000
 NEG = -np.inf
 
 
@@ -139,6 +143,7 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
     """
     p = setup.problem
     n, m = p.n_agents, p.n_tasks
+    h2, h3, h4 = heuristic == "H2", heuristic == "H3", heuristic == "H4"
     both = np.stack((setup.scores(heuristic), setup.gain))  # scores and gains, columns killed together
     raw, gain = both[0], both[1]
     best_d = setup.row0.copy()
@@ -148,16 +153,25 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
     length = p.dist_se.tolist()
     energy, epd, cap = p.energy.tolist(), p.epd.tolist(), p.capacity.tolist()
     budgeted, has_end = np.isfinite(p.energy).tolist(), p.has_end.tolist()
-    h2, h3, h4 = heuristic == "H2", heuristic == "H3", heuristic == "H4"
     tmp = np.empty(m)
+    share = 4 + m // n
+    lazy = n * m > FLAT_ARGMAX_SIZE and not h2  # H2: every agent's best is the same task
+    if lazy:
+        task = raw.argmax(axis=1)
+        value = raw[np.arange(n), task]
     while True:
-        i, j = divmod(int(raw.argmax()), m)  # the lowest agent, then task, among equal best bids
-        if not raw[i, j] > 0:
-            return
+        if not lazy:
+            i, j = divmod(int(raw.argmax()), m)  # the lowest agent, then task, among equal best bids
+            if not raw[i, j] > 0:
+                return
+        else:
+            i, j = _winner(raw, task, value)
+            if i < 0:
+                return
         path, rw, od = paths[i], rows[i], order[i]
         k = len(path)
         if k + 2 > len(rw):
-            rw = rows[i] = _grow(rw, k, setup.row0[i], cap[i])
+            rw = rows[i] = _grow(rw, k, setup.row0[i], cap[i], share)
         if k:
             col = rw[: k + 1, j].tolist()
             vals = [col[s] for s in od]
@@ -178,6 +192,8 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
         row = raw[i]
         if k + 1 >= cap[i]:
             row[:] = NEG
+            if lazy:
+                value[i] = NEG
             continue
         e = epd[i]
         de = best_d[i] * e if e != 1.0 else best_d[i]
@@ -192,12 +208,33 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
                 row /= max(left, EPS)
         if budgeted[i]:
             np.putmask(row, de > left, NEG)
+        if lazy:
+            task[i] = t = row.argmax()
+            value[i] = row[t]
 
 
-def _grow(rw: np.ndarray, k: int, row0: np.ndarray, cap: int) -> np.ndarray:
-    """Agent rows with room for ``k + 2`` (the first time: row 0 of the empty path)."""
+def _winner(raw: np.ndarray, task: np.ndarray, value: np.ndarray) -> tuple[int, int]:
+    """The step's (agent, task), or (-1, -1) when no bid is positive, from each agent's cached best.
+
+    A cached best is an upper bound (a row only loses tasks between its agent's wins), and exact
+    while its task is still there: the highest cache that is exact wins, the lowest agent first.
+    """
+    while True:
+        i = int(value.argmax())
+        v = value[i]
+        if not v > 0:
+            return -1, -1
+        j = int(task[i])
+        if raw[i, j] == v:
+            return i, j
+        task[i] = t = raw[i].argmax()
+        value[i] = raw[i, t]
+
+
+def _grow(rw: np.ndarray, k: int, row0: np.ndarray, cap: int, share: int) -> np.ndarray:
+    """Agent rows with room for ``k + 2``; the first time, room for about ``share`` tasks and row 0."""
     if not len(rw):
-        out = np.empty((min(cap, 6) + 2, row0.shape[0]))
+        out = np.empty((min(cap, share) + 2, row0.shape[0]))
         out[0] = row0
         return out
     out = np.empty((2 * len(rw), rw.shape[1]))

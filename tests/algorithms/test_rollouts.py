@@ -101,13 +101,15 @@ missions = st.builds(
 
 
 @SETTINGS
-@given(scn=missions, full_min=st.booleans())
-def test_kernel_assigns_the_reference_paths(scn: Scenario, full_min: bool) -> None:
+@given(scn=missions, full_min=st.booleans(), flat=st.booleans())
+def test_kernel_assigns_the_reference_paths(scn: Scenario, full_min: bool, flat: bool) -> None:
     """Every heuristic: the kernel's paths are the book SGA's and solve_greedy's, with both ways of
-    updating the least detours (one min over all rows, or folding in the two new rows)."""
+    updating the least detours (one min over all rows, or folding in the two new rows) and both
+    ways of finding each step's winner (one argmax over all scores, or cached per agent)."""
     p = scn.problem
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(rollouts, "FULL_MIN_SIZE", 10**9 if full_min else 0)
+        mp.setattr(rollouts, "FLAT_ARGMAX_SIZE", 10**9 if flat else 0)
         for h in HEURISTICS:
             ref = reference_sga(p, h)
             assert sga_paths(p, h) == ref, h
