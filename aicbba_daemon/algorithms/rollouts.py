@@ -115,6 +115,7 @@ def sga_scores(problem: Problem, heuristics: Sequence[str] = HEURISTICS) -> np.n
 def paths_score(problem: Problem, paths: Sequence[Sequence[int]]) -> float:
     """``sum(path_score(problem, i, path) for i, path in enumerate(paths))``, the same bits."""
     p = problem
+    rewards, item = p.reward.tolist(), p.dist_tt.item
     total = 0.0
     for i, path in enumerate(paths):
         k = len(path)
@@ -127,12 +128,12 @@ def paths_score(problem: Problem, paths: Sequence[Sequence[int]]) -> float:
             continue
         reward = legs = 0.0
         for j in path:
-            reward += p.reward[j]
+            reward += rewards[j]
         for a, b in zip(path, path[1:]):
-            legs += p.dist_tt[a, b]
-        length = float((p.dist_st[i, path[0]] + legs) + p.dist_te[i, path[-1]])
-        total += float(reward) - epd * length
-    return float(total)
+            legs += item(a, b)
+        length = (p.dist_st.item(i, path[0]) + legs) + p.dist_te.item(i, path[-1])
+        total += reward - epd * length
+    return total
 
 
 def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
@@ -147,7 +148,8 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
     both = np.stack((setup.scores(heuristic), setup.gain))  # scores and gains, columns killed together
     raw, gain = both[0], both[1]
     best_d = setup.row0.copy()
-    dtt, dst = p.dist_tt, p.dist_st
+    dtt, dst, dte = p.dist_tt, p.dist_st, p.dist_te
+    full_min = FULL_MIN_SIZE
     rows: list[np.ndarray] = [np.empty(0)] * n
     order: list[list[int]] = [[0] for _ in range(n)]
     length = p.dist_se.tolist()
@@ -181,12 +183,28 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
             pos = slot = 0
         od.insert(pos + 1, k + 1)
         length[i] += float(rw[slot, j])
-        _leg_row(p, i, j, path[pos] if pos < k else -1, has_end[i], rw[k + 1])
-        if pos:
+        r1 = rw[k + 1]  # the row out of j, into a new slot
+        if pos < k:
+            nxt = path[pos]
+            np.add(dtt[j], dtt[nxt], out=r1)
+            r1 -= float(dtt[j, nxt])
+        elif has_end[i]:
+            np.add(dtt[j], dte[i], out=r1)
+            r1 -= float(dte[i, j])
+        else:  # an open path's last leg leads nowhere
+            r1[:] = dtt[j]
+        if pos:  # the row into j, over the replaced row's slot
             from_prev, direct = dtt[path[pos - 1]], float(dtt[path[pos - 1], j])
         else:
             from_prev, direct = dst[i], float(dst[i, j])
-        _fold(rw, k, slot, from_prev, dtt[j], direct, best_d[i])
+        d = best_d[i]
+        if (k + 2) * m <= full_min:
+            r0 = rw[slot]
+            np.add(from_prev, dtt[j], out=r0)
+            r0 -= direct
+            np.minimum.reduce(rw[: k + 2], axis=0, out=d)
+        else:
+            _fold(rw, k, slot, from_prev + dtt[j] - direct, d)
         path.insert(pos, j)
         both[:, :, j] = NEG
         row = raw[i]
@@ -242,34 +260,12 @@ def _grow(rw: np.ndarray, k: int, row0: np.ndarray, cap: int, share: int) -> np.
     return out
 
 
-def _leg_row(p: Problem, i: int, j: int, nxt: int, has_end: bool, out: np.ndarray) -> None:
-    """Into ``out``: the detour row from the new stop j to ``nxt`` (-1: the end, or nowhere)."""
-    dtt = p.dist_tt
-    if nxt >= 0:
-        np.add(dtt[j], dtt[nxt], out=out)
-        out -= float(dtt[j, nxt])
-    elif has_end:
-        np.add(dtt[j], p.dist_te[i], out=out)
-        out -= float(p.dist_te[i, j])
-    else:  # an open path's last leg leads nowhere
-        out[:] = dtt[j]
-
-
-def _fold(rw: np.ndarray, k: int, slot: int, a: np.ndarray, b: np.ndarray, c: float, d: np.ndarray) -> None:
-    """Write the row into the new stop (``a + b - c``) over ``slot`` and update the least detours ``d``.
-
-    The row out of the new stop is already in slot ``k + 1``.
-    """
-    if (k + 2) * rw.shape[1] <= FULL_MIN_SIZE:
-        r0 = rw[slot]
-        np.add(a, b, out=r0)
-        r0 -= c
-        np.minimum.reduce(rw[: k + 2], axis=0, out=d)
-        return
-    r0 = a + b
-    r0 -= c
+def _fold(rw: np.ndarray, k: int, slot: int, r0: np.ndarray, d: np.ndarray) -> None:
+    """Put ``r0`` (the row into the new stop) over ``slot`` and update the least detours ``d``
+    without a min over every row unless a task lost its only best row (the row out of the new
+    stop is already in slot ``k + 1``)."""
     low = np.minimum(r0, rw[k + 1])
-    stale = np.count_nonzero((rw[slot] == d) & (low > d))  # tasks that lost their only best row
+    stale = np.count_nonzero((rw[slot] == d) & (low > d))
     rw[slot] = r0
     if stale:
         np.minimum.reduce(rw[: k + 2], axis=0, out=d)
