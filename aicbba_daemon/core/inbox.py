@@ -6,7 +6,9 @@ every receiver at once, its first message, then its second, and so on: T vectori
 (receivers x tasks) instead of receivers x T steps over tasks. Each step is the per-message rule:
 only entries where the message differs from the receiver's view are decided (the table leaves
 agreeing entries alone), a message not newer about its sender than the receiver's clock is stale
-and skipped, and the clocks merge by element-wise maximum after the decisions.
+and skipped, and the clocks merge by element-wise maximum after the decisions. Tasks on which
+every message and every receiver already agree are left out of the steps altogether (late in a
+run, nearly all of them).
 """
 
 from __future__ import annotations
@@ -49,17 +51,33 @@ def apply_inboxes(
         return touched, stale
     ks = np.fromiter((m.sender for m in table), dtype=np.intp, count=len(table))
     ys, zs, ss = (np.stack([getattr(m, f) for m in table]) for f in ("y", "z", "s"))
+    cols = _contested(y, z, ys, zs)
+    yc, zc, ys, zs = (np.take(a, cols, axis=1) for a in (y, z, ys, zs))  # C-ordered, as _apply needs
     for pos in range(slot.shape[1]):
         rows = np.flatnonzero(slot[:, pos] >= 0)
         u = slot[rows, pos]
         k = ks[u]
         fresh = ss[u, k] > s[rows, k]
         if not fresh.all():
-            np.add.at(stale, rows[~fresh], 1)
+            stale[rows[~fresh]] += 1
             rows, u, k = rows[fresh], u[fresh], k[fresh]
         if rows.size:
-            touched[rows] |= _apply(receivers[rows], rows, k, y, z, s, ys[u], zs[u], ss[u])
+            touched[rows] |= _apply(receivers[rows], rows, k, yc, zc, s, ys[u], zs[u], ss[u])
+    y[:, cols], z[:, cols] = yc, zc
     return touched, stale
+
+
+def _contested(y: np.ndarray, z: np.ndarray, ys: np.ndarray, zs: np.ndarray) -> np.ndarray:
+    """The tasks on which some message or receiver differs from the first message.
+
+    Elsewhere every message equals every receiver's entry, so no message is ever decided there
+    (an entry only moves at a message that differs from it): those columns are left out.
+    """
+    same = (zs == zs[0]).all(axis=0)
+    same &= (ys == ys[0]).all(axis=0)
+    same &= (z == zs[0]).all(axis=0)
+    same &= (y == ys[0]).all(axis=0)
+    return np.flatnonzero(~same)
 
 
 def _message_table(inboxes: Sequence[Sequence[Bids]]) -> tuple[list[Bids], np.ndarray]:
@@ -107,9 +125,8 @@ def _apply(
     m = y.shape[1]
     r = flat // m
     zkf, ykf, zif, yif = zk.ravel()[flat], yk.ravel()[flat], zi.ravel()[flat], yi.ravel()[flat]
-    width = snd.shape[1]
-    base = r * width
-    idx = snd.ravel()[base + zkf % width] + rcv.ravel()[base + zif % width]
+    base = r * snd.shape[1] + 1  # column z + 1 of row r
+    idx = snd.ravel()[base + zkf] + rcv.ravel()[base + zif]
     beats = ykf > yif
     beats |= (ykf == yif) & (zkf.astype(np.uint32) < zif.astype(np.uint32))
     idx += beats.view(np.int8) * np.int16(8)
@@ -119,36 +136,38 @@ def _apply(
     out = np.zeros(rows.size, dtype=bool)
     if moves.size:
         upd = act[moves] == _UPDATE
-        at = flat[moves]
-        yi.ravel()[at] = np.where(upd, ykf[moves], 0.0)
-        zi.ravel()[at] = np.where(upd, zkf[moves], NONE)
+        at_r, at_j = r[moves], flat[moves] - r[moves] * m
+        yi[at_r, at_j] = np.where(upd, ykf[moves], 0.0)
+        zi[at_r, at_j] = np.where(upd, zkf[moves], NONE)
         out[r[moves]] = True
         if not full:
             y[rows], z[rows] = yi, zi
     return out
 
 
+#: Code offsets by sign(s_k - s_i) + 1 (older, same, newer): see :func:`~.consensus.decide`.
+_SND = np.array([2 * 320 + 2, 2 * 320, 2 * 320 + 1], dtype=np.int16)
+_RCV = np.array([3 * 64 + 32, 3 * 64, 3 * 64 + 4], dtype=np.int16)
+
+
 def _codes(recv: np.ndarray, k: np.ndarray, before: np.ndarray, sk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per row, the table-index codes of every winner index as :func:`~.consensus.decide` builds them.
 
-    Rows are (receiver i, sender k) pairs, columns agents plus a last one for "no winner".
+    Rows are (receiver i, sender k) pairs; column 0 codes "no winner", column a + 1 agent a, so
+    a winner index z reads column z + 1.
     """
-    t, n = sk.shape
-    newer = (sk > before).view(np.int8)
-    older = (before > sk).view(np.int8)
+    t = sk.shape[0]
+    cmp = np.sign(sk - before)
+    cmp += 1
     seq = np.arange(t)
-    snd = np.empty((t, n + 1), dtype=np.int16)
-    snd[:, :n] = newer
-    snd[:, :n] += 2 * older
-    snd[:, :n] += 2 * 320
-    snd[seq, k] -= 2 * 320
-    snd[seq, recv] = 320
-    snd[:, n] = 3 * 320
-    rcv = np.empty((t, n + 1), dtype=np.int16)
-    rcv[:, :n] = 4 * newer
-    rcv[:, :n] += 32 * older
-    rcv[:, :n] += 3 * 64
-    rcv[seq, recv] = 0
-    rcv[seq, k] = 64
-    rcv[:, n] = 4 * 64
+    snd = np.empty((t, sk.shape[1] + 1), dtype=np.int16)
+    snd[:, 0] = 3 * 320
+    snd[:, 1:] = _SND[cmp]
+    snd[seq, k + 1] -= 2 * 320
+    snd[seq, recv + 1] = 320
+    rcv = np.empty_like(snd)
+    rcv[:, 0] = 4 * 64
+    rcv[:, 1:] = _RCV[cmp]
+    rcv[seq, recv + 1] = 0
+    rcv[seq, k + 1] = 64
     return snd, rcv
