@@ -143,15 +143,9 @@ class CbbaEngine:
     def heard(self, inbox: Sequence[BidMessage], departed: frozenset[int]) -> tuple[list[BidMessage], int]:
         """The messages consensus reads (not its own, not from departed agents, same heuristic) and
         how many were of another heuristic."""
-        kept, mismatches = [], 0
-        for msg in inbox:
-            if msg.sender == self.index or msg.sender in departed:
-                continue
-            if msg.heuristic != self.heuristic:
-                mismatches += 1
-                continue
-            kept.append(msg)
-        return kept, mismatches
+        others = [m for m in inbox if m.sender != self.index and m.sender not in departed]
+        kept = [m for m in others if m.heuristic == self.heuristic]
+        return kept, len(others) - len(kept)
 
     def finish(
         self, state: AgentState, view: Heard, now: int, departed: frozenset[int] = frozenset()

@@ -85,16 +85,12 @@ def _message_table(inboxes: Sequence[Sequence[Bids]]) -> tuple[list[Bids], np.nd
 
     ``slot[r, p]`` is the table index of row r's p-th message, -1 past the end of its inbox.
     """
-    table: list[Bids] = []
     seen: dict[int, int] = {}
-    slot = np.full((len(inboxes), max(map(len, inboxes), default=0)), -1, dtype=np.intp)
-    for r, inbox in enumerate(inboxes):
-        for p, m in enumerate(inbox):
-            u = seen.get(id(m))
-            if u is None:
-                u = seen[id(m)] = len(table)
-                table.append(m)
-            slot[r, p] = u
+    order = [seen.setdefault(id(m), len(seen)) for inbox in inboxes for m in inbox]
+    table = list({id(m): m for inbox in inboxes for m in inbox}.values())  # first occurrences, in order
+    lens = np.fromiter(map(len, inboxes), dtype=np.intp, count=len(inboxes))
+    slot = np.full((len(inboxes), int(lens.max(initial=0))), -1, dtype=np.intp)
+    slot[np.arange(slot.shape[1]) < lens[:, None]] = order
     return table, slot
 
 

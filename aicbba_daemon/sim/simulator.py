@@ -172,7 +172,7 @@ def simulate(
         np.random.default_rng([config.seed, 0x11AC]).integers(0, config.link_delay + 1, size=(n, n))
         if config.link_delay
         else np.zeros((n, n), dtype=np.int64)
-    )
+    ).tolist()
 
     states = [e.initial_state() for e in engines]
     gone: list[set[int]] = [set() for _ in range(n)]  # whom each agent has released
@@ -207,11 +207,12 @@ def simulate(
             size = sizes[i]
             if size is None:  # fixed per agent: same fields, same array lengths every round
                 size = sizes[i] = len(encode_bid(msg, mission))
+            sent += len(nbrs[i])
+            nbytes += size * len(nbrs[i])
+            delay = base[i]
             for k in nbrs[i]:
-                sent += 1
-                nbytes += size
                 for d in links[k].round_deliveries() if faulty else (0,):
-                    when = rnd + 1 + d + int(base[i, k])
+                    when = rnd + 1 + d + delay[k]
                     if when not in pending:
                         pending[when] = [[] for _ in range(n)]
                     pending[when][k].append(msg)
