@@ -238,7 +238,7 @@ class AgentDaemon:
             run.apply(ev)
             log.info("scheduled %s at %.2f s", ev.kind, ev.at_s)
         self._membership(run, now)
-        inbox = run.due(now, self.loop_counters)
+        inbox = run.due(now, self.loop_counters) if run.gather_until(now) <= now else []
         if (inbox or run.dirty) and now >= run.hold_until:
             new = self._step(run, inbox)
             moved = run.state.steps == 0 or changed(run.state, new)

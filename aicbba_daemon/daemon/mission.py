@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 from collections import Counter
 from dataclasses import replace
 from typing import Any
@@ -18,6 +19,11 @@ from .schedule import Event, FaultSchedule, check_delays, parse_schedule, parse_
 
 #: Payload bytes a delivery heap may hold (messages delayed by the injected latency).
 MAX_HEAP_BYTES = 8 * 1024 * 1024
+#: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
+#: least this fraction of the live neighbours, or until the oldest due bid has waited
+#: :data:`GATHER_PERIODS` of a period; a first step, a release or a stall never waits.
+GATHER_FRACTION = 0.5
+GATHER_PERIODS = 0.1
 _FAULT_FIELDS = {"drop": "drop", "latency_ms": "latency", "jitter_ms": "jitter", "duplicate": "duplicate"}
 
 
@@ -112,6 +118,20 @@ class MissionRun:
             self.heap_bytes += len(payload)
             heapq.heappush(self.heap, (now + delay / 1000.0, next(self.seq), msg, payload))
 
+    def gather_until(self, now: float) -> float:
+        """When the due bids should be stepped on: ``now`` once enough senders are due (or
+        nothing waits: a first step, a release), else when the oldest due bid has waited
+        long enough (inf when nothing is due)."""
+        if not self.heap or self.heap[0][0] > now:
+            return math.inf
+        if self.dirty or not self.state.steps:
+            return now
+        senders = {msg.sender for at, _, msg, _ in self.heap if at <= now}
+        live = len(self.neighbors & self.members.live)
+        if len(senders) >= GATHER_FRACTION * live:
+            return now
+        return self.heap[0][0] + GATHER_PERIODS * self.mission.period_ms / 1000.0
+
     def due(self, now: float, counters: Counter[str]) -> list[BidMessage]:
         """Pop the deliveries that are due, skipping exact repeats of a sender's last delivery and
         messages that agree with this agent's own (y, z): those carry nothing but newer clock
@@ -150,7 +170,8 @@ class MissionRun:
         a scheduled event)."""
         nxt = min(self.next_bid, self.next_status, self.t0 + self.schedule.next_at)
         if self.heap:
-            nxt = min(nxt, self.heap[0][0])
+            wait = GATHER_PERIODS * self.mission.period_ms / 1000.0 if self.state.steps and not self.dirty else 0.0
+            nxt = min(nxt, self.heap[0][0] + wait)
         if not self.settled:
             nxt = min(nxt, self.quiet_since() + self.mission.settle_ms / 1000.0)
         return min(nxt, self.hold_until) if self.dirty else nxt

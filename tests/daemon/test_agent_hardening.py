@@ -8,6 +8,8 @@ an earlier mission, a stalled (SIGSTOP-like) agent, the fault schedule and clock
 
 from __future__ import annotations
 
+import math
+
 import msgpack
 import numpy as np
 import pytest
@@ -359,3 +361,31 @@ def test_mission_with_a_bad_schedule_is_refused():
     sw = TickedSwarm(scn, fault={"schedule": [{"at_s": 1.0, "partition": [[0, 5]]}]})
     sw.run(0.1)
     assert all(d.run_ is None and d.counters["invalid_mission"] == 1 for d in sw.daemons.values())
+
+
+def test_a_step_gathers_bids_from_half_the_live_neighbours_or_waits_a_tenth_of_a_period():
+    """Gathering (docs/protocol.md): one due bid of 4 live neighbours waits 0.1 period; bids of 2
+    are stepped on at once; a first step or a pending release never waits; nothing due is inf."""
+    from collections import Counter
+
+    from aicbba_daemon.daemon.mission import MissionRun
+
+    scn = generate("uniform", 5, 10, seed=1)
+    mission = Mission("m1", scn.to_json(), "cbba", "H1", 0, {}, settle_ms=100.0, period_ms=200.0, dead_ms=1000.0)
+    run = MissionRun(mission, scn, 0, "H1", {}, set(scn.agent_ids), now=0.0)
+    run.members.sweep(0.0)
+    assert run.neighbors & run.members.live == {1, 2, 3, 4}
+    engines = [run.engine.__class__(scn.problem, k, "H1") for k in range(5)]
+    bids = [e.message(e.step(e.initial_state(), [], 5)[0]) for e in engines]
+    run.enqueue(bids[1], b"1", 1.0, Counter())
+    assert run.gather_until(1.0) == 1.0  # the first step does not wait
+    run.state = run.engine.step(run.state, [], 10)[0]
+    run.dirty = False
+    assert run.gather_until(0.5) == math.inf  # nothing due yet
+    assert run.gather_until(1.0) == pytest.approx(1.02)
+    assert run.next_deadline() <= 1.02 + 1e-9
+    run.enqueue(bids[2], b"2", 1.01, Counter())
+    assert run.gather_until(1.01) == 1.01
+    run.dirty = True
+    run.heap = run.heap[:1]
+    assert run.gather_until(1.0) == 1.0
