@@ -174,10 +174,13 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
         k = len(path)
         if k + 2 > len(rw):
             rw = rows[i] = _grow(rw, k, setup.row0[i], cap[i], share)
-        if k:
+        if k >= 16:
+            pos = int(rw[od, j].argmin())  # the first best position, in path order
+            slot = od[pos]
+        elif k:
             col = rw[: k + 1, j].tolist()
             vals = [col[s] for s in od]
-            pos = vals.index(min(vals))  # the first best position, in path order
+            pos = vals.index(min(vals))
             slot = od[pos]
         else:
             pos = slot = 0
@@ -204,7 +207,7 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
             r0 -= direct
             np.minimum.reduce(rw[: k + 2], axis=0, out=d)
         else:
-            _fold(rw, k, slot, from_prev + dtt[j] - direct, d)
+            _fold(rw, k, slot, from_prev + dtt[j] - direct, d, gain[i] > NEG)
         path.insert(pos, j)
         both[:, :, j] = NEG
         row = raw[i]
@@ -260,14 +263,18 @@ def _grow(rw: np.ndarray, k: int, row0: np.ndarray, cap: int, share: int) -> np.
     return out
 
 
-def _fold(rw: np.ndarray, k: int, slot: int, r0: np.ndarray, d: np.ndarray) -> None:
-    """Put ``r0`` (the row into the new stop) over ``slot`` and update the least detours ``d``
-    without a min over every row unless a task lost its only best row (the row out of the new
-    stop is already in slot ``k + 1``)."""
+def _fold(rw: np.ndarray, k: int, slot: int, r0: np.ndarray, d: np.ndarray, live: np.ndarray) -> None:
+    """Put ``r0`` (the row into the new stop) over ``slot`` and update the least detours ``d``.
+
+    The row out of the new stop is already in slot ``k + 1``. Only the ``live`` tasks (those the
+    agent may still bid on) whose only best row was replaced are rescored over every row: the
+    others' least detours stay finite, and their scores are ``-inf`` whatever they are.
+    """
     low = np.minimum(r0, rw[k + 1])
-    stale = np.count_nonzero((rw[slot] == d) & (low > d))
+    stale = ((rw[slot] == d) & (low > d) & live).nonzero()[0]
     rw[slot] = r0
-    if stale:
+    np.minimum(d, low, out=d)
+    if 8 * stale.size >= d.shape[0]:
         np.minimum.reduce(rw[: k + 2], axis=0, out=d)
-    else:
-        np.minimum(d, low, out=d)
+    elif stale.size:
+        d[stale] = np.minimum.reduce(np.take(rw[: k + 2], stale, axis=1), axis=0)

@@ -167,3 +167,19 @@ def test_zero_tasks_and_zero_capacity() -> None:
     doc["agents"][0]["capacity"] = 0
     p = scenario_from_dict(doc).problem
     assert all(sga_paths(p, h)[0] == [] for h in HEURISTICS)
+
+
+@pytest.mark.parametrize("full_min", [True, False])
+@pytest.mark.parametrize("kind", ["drawn", "ties"])
+@pytest.mark.parametrize(("n", "m"), [(1, 45), (2, 60)])
+def test_long_paths(n: int, m: int, kind: str, full_min: bool) -> None:
+    """Unlimited agents build paths of dozens of tasks (rows regrown, positions found over many
+    rows, equal detours at several positions on the coarse grid, few or many tasks rescored after
+    an insertion): still the book SGA's paths."""
+    p = _variant(generate("loose", n, m, 7), kind, 7).problem
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rollouts, "FULL_MIN_SIZE", 10**9 if full_min else 0)
+        for h in HEURISTICS:
+            paths = sga_paths(p, h)
+            assert max(map(len, paths)) >= 16
+            assert paths == reference_sga(p, h), h
