@@ -7,6 +7,9 @@ without them, (c) the whole mission graph, (d) the GCN forward pass, (e) the who
 ``select_heuristic``, on a scenario whose problem arrays (distance matrices, shared by every
 algorithm) already exist. ``--sizes`` also times the rollouts against the CBBA solve they precede
 (H1, in-process) at 10 x 60, 30 x 300 and 100 x 1000 (``uniform``, fastest of three runs).
+The targets (issue 10): the four rollouts <= 3 ms at 10 x 60 in every family and <= 10 % of the
+CBBA solve at every size, the GCN alone (graph without rollouts + forward) <= 1 ms. The rollouts
+run on ``algorithms.rollouts`` (see ``docs/learned.md``); the summary lines say which targets hold.
 """
 
 from __future__ import annotations
@@ -67,6 +70,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
             figures[f"{family}.{label}.p95_ms"] = float(np.percentile(t, 95))
     worst = max(v for k, v in figures.items() if k.endswith("select.median_ms"))
     figures["worst_family_select_median_ms"] = worst
+    roll = max(v for k, v in figures.items() if k.endswith("rollouts.median_ms"))
+    figures["worst_family_rollouts_median_ms"] = roll
     no_rollouts = max(
         figures[f"{f}.graph_without_rollouts.median_ms"] + figures[f"{f}.forward.median_ms"] for f in FAMILIES
     )
@@ -82,8 +87,15 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
             f"10 agents x 60 tasks, select_heuristic median (worst family): {worst:.3f} ms "
             f"({'within' if worst <= 3.0 else 'OVER'} the 3 ms target); the GCN alone (graph "
             f"without the SGA rollouts + forward) {no_rollouts:.3f} ms "
-            f"({'within' if no_rollouts <= 1.0 else 'OVER'} the 1 ms target)"
+            f"({'within' if no_rollouts <= 1.0 else 'OVER'} the 1 ms target); the four SGA rollouts "
+            f"{roll:.3f} ms ({'within' if roll <= 3.0 else 'OVER'} the 3 ms target)"
         )
+        for key in (k for k in figures if k.endswith("rollouts_over_cbba")):
+            share = figures[key]
+            print(
+                f"{key.split('.')[0]}: rollouts {100 * share:.1f} % of the CBBA solve "
+                f"({'within' if share <= 0.10 else 'OVER'} the 10 % target)"
+            )
     assert "torch" not in sys.modules
     return figures
 
