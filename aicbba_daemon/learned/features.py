@@ -55,8 +55,9 @@ budget, team budget over the tour estimate (capped at 4), team capacity over ``M
 share of reachable tasks, share of tasks whose reward exceeds their cheapest reach cost, share of
 returning agents, mean capability match, mean nearest-task distance over ``L``, and the rest
 listed in ``GRAPH_FEATURES``; then (version 2) the rollout features: for each heuristic the real
-score of sequential greedy assignment (``algorithms.greedy``) over the total reward, its
-shortfall from the best of the four, and 1 where it is the best (``_rollout_features``). The
+score of sequential greedy assignment (``algorithms.greedy``, computed by the lean kernel of
+``algorithms.rollouts``) over the total reward, its shortfall from the best of the four, and 1
+where it is the best (``_rollout_features``). The
 winner among the heuristics follows the greedy dynamics, which mission statistics cannot resolve
 (``docs/learned.md``, "What limits the selection").
 """
