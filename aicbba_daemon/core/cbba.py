@@ -16,8 +16,8 @@ import numpy as np
 
 from .bundle import NONE, BuildStats, Planner, build_bundle, greedy_cut
 from .consensus import apply_message, release_outbid
+from .consensus_many import apply_inboxes
 from .heuristics import DMG_HEURISTICS, HEURISTICS, check_heuristic
-from .inbox import apply_inboxes
 from .model import Problem
 
 __all__ = ["HEURISTICS", "NONE", "AgentState", "BidMessage", "CbbaEngine", "Heard", "changed", "digest", "step_all"]
@@ -242,7 +242,7 @@ def step_all(
     departed: Sequence[frozenset[int]],
 ) -> list[tuple[AgentState, BidMessage]]:
     """``[engines[r].step(states[r], inboxes[r], nows[r], departed[r]) for r ...]``, with the consensus
-    of all of them vectorised across agents (:func:`~.inbox.apply_inboxes`); the results are equal."""
+    of all of them vectorised across agents (:func:`~.consensus_many.apply_inboxes`); the results are equal."""
     heard = [e.heard(box, d) for e, box, d in zip(engines, inboxes, departed)]
     y = np.stack([st.y for st in states])
     z = np.stack([st.z for st in states])

@@ -1,4 +1,4 @@
-"""Consensus for many receivers at once (``core/inbox.py``) against the message-by-message reference."""
+"""Consensus for many receivers at once (``core/consensus_many.py``) against the message-by-message reference."""
 
 from dataclasses import dataclass
 
@@ -8,8 +8,8 @@ from hypothesis import strategies as st
 
 from aicbba_daemon.core.cbba import CbbaEngine, step_all
 from aicbba_daemon.core.consensus import NONE, apply_message
+from aicbba_daemon.core.consensus_many import apply_inboxes
 from aicbba_daemon.core.generate import generate
-from aicbba_daemon.core.inbox import apply_inboxes
 
 N_AGENTS = 5
 
