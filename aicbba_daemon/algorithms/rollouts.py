@@ -148,7 +148,8 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
     both = np.stack((setup.scores(heuristic), setup.gain))  # scores and gains, columns killed together
     raw, gain = both[0], both[1]
     best_d = setup.row0.copy()
-    dtt, dst, dte = p.dist_tt, p.dist_st, p.dist_te
+    dtt, item = list(p.dist_tt), p.dist_tt.item  # row views in lists: cheaper to index
+    dst, dte, raws, gains, bests = list(p.dist_st), list(p.dist_te), list(raw), list(gain), list(best_d)
     full_min = FULL_MIN_SIZE
     rows: list[np.ndarray] = [np.empty(0)] * n
     order: list[list[int]] = [[0] for _ in range(n)]
@@ -156,6 +157,8 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
     energy, epd, cap = p.energy.tolist(), p.epd.tolist(), p.capacity.tolist()
     budgeted, has_end = np.isfinite(p.energy).tolist(), p.has_end.tolist()
     tmp = np.empty(m)
+    add, subtract, divide, maximum, putmask = np.add, np.subtract, np.divide, np.maximum, np.putmask
+    min_rows = np.minimum.reduce
     share = 4 + m // n
     lazy = n * m > FLAT_ARGMAX_SIZE and not h2  # H2: every agent's best is the same task
     if lazy:
@@ -164,7 +167,7 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
     while True:
         if not lazy:
             i, j = divmod(int(raw.argmax()), m)  # the lowest agent, then task, among equal best bids
-            if not raw[i, j] > 0:
+            if not raw.item(i, j) > 0:
                 return
         else:
             i, j = _winner(raw, task, value)
@@ -185,50 +188,49 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
         else:
             pos = slot = 0
         od.insert(pos + 1, k + 1)
-        length[i] += float(rw[slot, j])
+        length[i] += rw.item(slot, j)
         r1 = rw[k + 1]  # the row out of j, into a new slot
         if pos < k:
             nxt = path[pos]
-            np.add(dtt[j], dtt[nxt], out=r1)
-            r1 -= float(dtt[j, nxt])
+            add(dtt[j], dtt[nxt], out=r1)
+            r1 -= item(j, nxt)
         elif has_end[i]:
-            np.add(dtt[j], dte[i], out=r1)
-            r1 -= float(dte[i, j])
+            add(dtt[j], dte[i], out=r1)
+            r1 -= dte[i].item(j)
         else:  # an open path's last leg leads nowhere
             r1[:] = dtt[j]
         if pos:  # the row into j, over the replaced row's slot
-            from_prev, direct = dtt[path[pos - 1]], float(dtt[path[pos - 1], j])
+            from_prev, direct = dtt[path[pos - 1]], item(path[pos - 1], j)
         else:
-            from_prev, direct = dst[i], float(dst[i, j])
-        d = best_d[i]
+            from_prev, direct = dst[i], dst[i].item(j)
+        d, row, g = bests[i], raws[i], gains[i]
         if (k + 2) * m <= full_min:
             r0 = rw[slot]
-            np.add(from_prev, dtt[j], out=r0)
+            add(from_prev, dtt[j], out=r0)
             r0 -= direct
-            np.minimum.reduce(rw[: k + 2], axis=0, out=d)
+            min_rows(rw[: k + 2], axis=0, out=d)
         else:
-            _fold(rw, k, slot, from_prev + dtt[j] - direct, d, gain[i] > NEG)
+            _fold(rw, k, slot, from_prev + dtt[j] - direct, d, g > NEG)
         path.insert(pos, j)
         both[:, :, j] = NEG
-        row = raw[i]
         if k + 1 >= cap[i]:
             row[:] = NEG
             if lazy:
                 value[i] = NEG
             continue
         e = epd[i]
-        de = best_d[i] * e if e != 1.0 else best_d[i]
+        de = d * e if e != 1.0 else d
         left = energy[i] - e * length[i]
         if h2:
-            row[:] = gain[i]
+            row[:] = g
         elif h3:
-            np.divide(gain[i], np.maximum(de, EPS, out=tmp), out=row)
+            divide(g, maximum(de, EPS, out=tmp), out=row)
         else:
-            np.subtract(gain[i], de, out=row)
+            subtract(g, de, out=row)
             if h4 and budgeted[i]:
                 row /= max(left, EPS)
         if budgeted[i]:
-            np.putmask(row, de > left, NEG)
+            putmask(row, de > left, NEG)
         if lazy:
             task[i] = t = row.argmax()
             value[i] = row[t]
