@@ -34,7 +34,7 @@ from ..core.model import Problem
 from ..core.scoring import path_score
 
 #: Up to this many detour-row entries (rows x tasks), the least detours are one ``min`` over all rows.
-FULL_MIN_SIZE = 4000
+FULL_MIN_SIZE = 8000
 #: numpy sums fewer than this many floats one after the other (its pairwise block is 8 wide).
 SEQUENTIAL_SUM = 8
 #: Up to this many scores (agents x tasks) each step's winner is one ``argmax`` over all of them;
