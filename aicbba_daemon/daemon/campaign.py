@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from ..core.atomic import atomic_path, write_text
+from ..core.figures import pyplot, save_png
 from ..core.generate import generate
 from .campaign_check import Expected, check_result, check_verdict
 from .config import SwarmOptions
@@ -242,12 +243,8 @@ def write_outputs(rows: list[dict[str, Any]], out_dir: Path, config: dict[str, A
 
 
 def _plot(rows: list[dict[str, Any]], path: Path) -> Path | None:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot()
+    if plt is None:
         return None
     classes = list(dict.fromkeys(r["class"] for r in rows))
     kinds = (
@@ -277,7 +274,4 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> Path | None:
     ax2.set_ylabel("time to converge (s)")
     ax2.set_title("time to converge per fault class")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=120)

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.atomic import atomic_path, write_text
+from ..core.figures import pyplot, save_png
 from ..core.generate import generate
 from .config import SwarmOptions
 from .orchestrator import Swarm
@@ -109,12 +110,8 @@ def write_outputs(rows: list[dict[str, Any]], out_dir: Path) -> list[Path]:
 
 
 def _plot(rows: list[dict[str, Any]], path: Path) -> Path | None:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot()
+    if plt is None:
         return None
     n = [r["agents"] for r in rows]
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -131,7 +128,4 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> Path | None:
     ax.set_title("Table II: allocation time by swarm size")
     ax.legend()
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=120)

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..core.atomic import atomic_path
+from ..core.figures import pyplot, save_png
 from ..core.model import Scenario, scenario_from_dict
 from . import predict
 from .dataset import generate_records, selection_metrics
@@ -31,28 +32,6 @@ def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
         w.writeheader()
         w.writerows(rows)
     return path
-
-
-def save_png(fig: Any, path: Path) -> Path:
-    """Save a matplotlib figure as PNG through a temporary file and a rename, and close it."""
-    import matplotlib.pyplot as plt
-
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
-
-
-def _pyplot() -> Any:
-    """matplotlib.pyplot with a file-only backend, or None when matplotlib is absent."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return None
-    return plt
 
 
 def fig3_data(
@@ -82,7 +61,7 @@ def _r2(pred: np.ndarray, real: np.ndarray) -> float:
 def plot_fig3(data: dict[str, Any], out: Path, bars: int = 10) -> list[Path]:
     """Bars of real vs predicted for the first ``bars`` scenarios per heuristic, and scatters of both
     divided by the mission's total reward (so that one large mission does not squash the rest)."""
-    plt = _pyplot()
+    plt = pyplot()
     if plt is None:
         return []
     rows = data["rows"]
@@ -142,7 +121,7 @@ def fig4_data(count: int, seed: int, workers: int | None = None, progress: Progr
 
 def plot_fig4(data: dict[str, Any], out: Path) -> list[Path]:
     """Two panels as the paper's Figure 4: AI-CBBA vs real best, CBBA-H1 vs real best."""
-    plt = _pyplot()
+    plt = pyplot()
     if plt is None:
         return []
     rows = data["rows"]
@@ -215,7 +194,7 @@ def fig5_data(tasks: Sequence[int], seeds: int, n_agents: int, progress: Progres
 
 def plot_fig5(data: dict[str, Any], out: Path) -> list[Path]:
     """Average distance vs tasks (as the paper's Figure 5), with score and tasks assigned beside."""
-    plt = _pyplot()
+    plt = pyplot()
     if plt is None:
         return []
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
@@ -271,7 +250,7 @@ def optimality_data(per_family: int, seed: int, progress: Progress = None) -> di
 
 def plot_optimality(data: dict[str, Any], out: Path) -> list[Path]:
     """Bars of the mean score over the exact optimum per family, for AI-CBBA, CBBA-H1 and the oracle."""
-    plt = _pyplot()
+    plt = pyplot()
     if plt is None:
         return []
     fams = list(data["metrics"])
