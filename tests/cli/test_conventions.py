@@ -14,22 +14,12 @@ from pathlib import Path
 
 import pytest
 import typer.main
-from typer.testing import CliRunner
+from cli_runs import one_line, run  # tests/cli is on sys.path (pytest prepend)
 
 from cli.main import app
 from cli.swarm_checks import agent_flag_error, without_source_paths
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def run(*args: str):
-    return CliRunner().invoke(app, list(args), catch_exceptions=False)
-
-
-def one_line(stderr: str) -> str:
-    lines = [ln for ln in stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, stderr
-    return lines[0]
 
 
 def every_command_path() -> list[list[str]]:

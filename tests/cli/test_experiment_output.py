@@ -7,15 +7,9 @@ import json
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
-
-from cli.main import app
+from cli_runs import run  # tests/cli is on sys.path (pytest prepend)
 
 pytest.importorskip("matplotlib")
-
-
-def run(*args: str):
-    return CliRunner().invoke(app, list(args), catch_exceptions=False)
 
 
 @pytest.mark.parametrize(

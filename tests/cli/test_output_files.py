@@ -15,23 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
+from cli_runs import one_line, run  # tests/cli is on sys.path (pytest prepend)
 
 from aicbba_daemon.core.atomic import TMP_PREFIX, _host_tag, atomic_path, clean_stale
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.learned.dataset import read_dataset, write_dataset
 from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS, load_weights, save_weights
-from cli.main import app
-
-
-def run(*args: str):
-    return CliRunner().invoke(app, list(args), catch_exceptions=False)
-
-
-def one_line(stderr: str) -> str:
-    lines = [ln for ln in stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, stderr
-    return lines[0]
 
 
 @pytest.fixture

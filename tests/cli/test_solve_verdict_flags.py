@@ -8,22 +8,11 @@ import json
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from cli_runs import one_line, run  # tests/cli is on sys.path (pytest prepend)
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.learned import choose
 from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS
-from cli.main import app
-
-
-def run(*args: str, stdin: str | None = None):
-    return CliRunner().invoke(app, list(args), input=stdin, catch_exceptions=False)
-
-
-def one_line(stderr: str) -> str:
-    lines = [ln for ln in stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, stderr
-    return lines[0]
 
 
 @pytest.fixture

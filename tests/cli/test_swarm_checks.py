@@ -12,18 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
+from cli_runs import run  # tests/cli is on sys.path (pytest prepend)
 
 import cli.swarm_checks as checks
 from aicbba_daemon.learned import WEIGHTS_ENV
 from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS, HEURISTICS, load_weights, save_weights
-from cli.main import app
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def run(*args: str):
-    return CliRunner().invoke(app, list(args), catch_exceptions=False)
 
 
 def lines(stderr: str) -> list[str]:
