@@ -118,19 +118,26 @@ class MissionRun:
             self.heap_bytes += len(payload)
             heapq.heappush(self.heap, (now + delay / 1000.0, next(self.seq), msg, payload))
 
+    def gather_wait(self) -> float:
+        """How long (s) the oldest due bid may wait for others: none for a first step or after a
+        release or a stall (``dirty``), else :data:`GATHER_PERIODS` of a period."""
+        if self.dirty or not self.state.steps:
+            return 0.0
+        return GATHER_PERIODS * self.mission.period_ms / 1000.0
+
     def gather_until(self, now: float) -> float:
         """When the due bids should be stepped on: ``now`` once enough senders are due (or
-        nothing waits: a first step, a release), else when the oldest due bid has waited
-        long enough (inf when nothing is due)."""
+        nothing may wait), else when the oldest due bid has waited :meth:`gather_wait`
+        (inf when nothing is due)."""
         if not self.heap or self.heap[0][0] > now:
             return math.inf
-        if self.dirty or not self.state.steps:
+        wait = self.gather_wait()
+        if not wait:
             return now
         senders = {msg.sender for at, _, msg, _ in self.heap if at <= now}
-        live = len(self.neighbors & self.members.live)
-        if len(senders) >= GATHER_FRACTION * live:
+        if len(senders) >= GATHER_FRACTION * len(self.neighbors & self.members.live):
             return now
-        return self.heap[0][0] + GATHER_PERIODS * self.mission.period_ms / 1000.0
+        return self.heap[0][0] + wait
 
     def due(self, now: float, counters: Counter[str]) -> list[BidMessage]:
         """Pop the deliveries that are due, skipping exact repeats of a sender's last delivery and
@@ -170,8 +177,7 @@ class MissionRun:
         a scheduled event)."""
         nxt = min(self.next_bid, self.next_status, self.t0 + self.schedule.next_at)
         if self.heap:
-            wait = GATHER_PERIODS * self.mission.period_ms / 1000.0 if self.state.steps and not self.dirty else 0.0
-            nxt = min(nxt, self.heap[0][0] + wait)
+            nxt = min(nxt, self.heap[0][0] + self.gather_wait())
         if not self.settled:
             nxt = min(nxt, self.quiet_since() + self.mission.settle_ms / 1000.0)
         return min(nxt, self.hold_until) if self.dirty else nxt
