@@ -47,15 +47,10 @@ they run, else the shipped weights, so `--weights` is refused with `--no-spawn`)
 """
 
 
-def _type_name(p, ctx) -> str:
-    """The value's type as help shows it (the metavar without its brackets)."""
-    return p.make_metavar(ctx).strip("<>")
-
-
 def _param_row(p, ctx) -> str:
     is_arg = p.param_type_name == "argument"
     names = f"`{p.name.upper()}`" if is_arg else ", ".join(f"`{o}`" for o in (p.opts + p.secondary_opts))
-    kind = "flag" if getattr(p, "is_flag", False) else _type_name(p, ctx)
+    kind = "flag" if getattr(p, "is_flag", False) else p.make_metavar(ctx).strip("<>")
     if getattr(p, "multiple", False):
         kind += ", repeatable"
     default = p.default if not callable(p.default) else None
