@@ -2,8 +2,14 @@
 
 :func:`sga_paths` assigns exactly what the Planner-based SGA assigns (``core.bundle.Planner``:
 the same float operations in the same order, the same ties); :func:`sga_scores` scores each
-heuristic's rollout as ``sum(core.scoring.path_score)`` does, bit for bit. What makes it cheaper
-(about 8-12 numpy calls per assignment instead of 25-30):
+heuristic's rollout as ``sum(core.scoring.path_score)`` does, bit for bit.
+
+Two kernels do the assigning, with the same paths: ``_sga.c`` (``NATIVE``), which setup.py
+builds when a C compiler is there and which runs every heuristic of a call in one C call, and
+``_run`` below in numpy, which is used without it. At 10 x 60 a numpy step is 8-10 us of fixed
+per-call costs (about 14 calls of 0.3-1.3 us), which is why C: the four rollouts then take a
+sixth of the time (docs/learned.md). What makes the numpy kernel cheaper than the Planner
+(about 8-12 numpy calls per assignment instead of 25-30), and what the C kernel does alike:
 
 - Whatever does not depend on the heuristic is computed once for all of them
   (:class:`SgaSetup`): every agent's first detour row ``dist_st + dist_te - dist_se`` as one
@@ -12,11 +18,12 @@ heuristic's rollout as ``sum(core.scoring.path_score)`` does, bit for bit. What 
   eligible, over budget). Its flat ``argmax`` is the step's winner: row-major order gives the
   lowest agent, then the lowest task, among equal best bids, which is SGA's tie rule. The
   Planner's 0 for an impossible bid never wins either (a bid must be positive), so the
-  winners are the same. An agent at its capacity gets a row of ``-inf``.
+  winners are the same. An agent at its capacity gets a row of ``-inf``. (C: each agent's
+  first best is cached, an upper bound refreshed when its agent comes out on top.)
 - An agent's detour rows sit in slots of one array (``order`` maps path position to slot), so
   an insertion writes two rows and moves none; the least detours are one ``min`` over the rows
   while they are few (``FULL_MIN_SIZE``), else the two new rows are folded in and a full
-  ``min`` is taken only when a task lost its only best row.
+  ``min`` is taken only when a task lost its only best row. (C: always folded.)
 - A path's score is summed in Python floats while the path is shorter than numpy's pairwise
   summation block (8), which numpy sums in the same order; longer paths go to ``path_score``.
 """
@@ -25,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
@@ -32,6 +40,12 @@ from ..core.catalog import HEURISTICS
 from ..core.heuristics import EPS, check_heuristic
 from ..core.model import Problem
 from ..core.scoring import path_score
+
+NATIVE: ModuleType | None
+try:  # built by setup.py when a C compiler is there
+    from . import _sga as NATIVE
+except ImportError:  # pragma: no cover - the numpy kernel below assigns the same paths
+    NATIVE = None
 
 #: Up to this many detour-row entries (rows x tasks), the least detours are one ``min`` over all rows.
 FULL_MIN_SIZE = 8000
@@ -42,6 +56,8 @@ SEQUENTIAL_SUM = 8
 #: bare rewards as bids every agent's best is the same task, so all caches would go stale at once).
 FLAT_ARGMAX_SIZE = 20_000
 NEG = -np.inf
+#: The C kernel's heuristic codes.
+CODES = {"H1": 1, "H2": 2, "H3": 3, "H4": 4}
 
 
 @dataclass(frozen=True)
@@ -91,10 +107,37 @@ class SgaSetup:
 def sga_paths(problem: Problem, heuristic: str, setup: SgaSetup | None = None) -> list[list[int]]:
     """SGA paths (task indices in execution order, one list per agent) under ``heuristic``."""
     check_heuristic(heuristic)
-    paths: list[list[int]] = [[] for _ in range(problem.n_agents)]
-    if problem.n_tasks and problem.n_agents:
-        _run(setup or SgaSetup.of(problem), heuristic, paths)
-    return paths
+    if not (problem.n_tasks and problem.n_agents):
+        return [[] for _ in range(problem.n_agents)]
+    return _paths_of(setup or SgaSetup.of(problem), [heuristic])[0]
+
+
+def _paths_of(setup: SgaSetup, heuristics: Sequence[str]) -> list[list[list[int]]]:
+    """Each heuristic's SGA paths: in one call of the C kernel when it is built, else ``_run``."""
+    p = setup.problem
+    if NATIVE is None:
+        out = []
+        for h in heuristics:
+            paths: list[list[int]] = [[] for _ in range(p.n_agents)]
+            _run(setup, h, paths)
+            out.append(paths)
+        return out
+    n, m, lanes = p.n_agents, p.n_tasks, len(heuristics)
+    room = np.clip(p.capacity, 0, m).astype(np.int64)
+    flat = np.empty(lanes * int(room.sum()), dtype=np.int64)
+    plen = np.empty(lanes * n, dtype=np.int64)
+    raw = np.stack([setup.scores(h) for h in heuristics])
+    f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+    NATIVE.run(
+        n, m, EPS, np.array([CODES[h] for h in heuristics], dtype=np.int64),
+        f64(p.dist_st), f64(p.dist_te), f64(p.dist_tt), f64(setup.row0), f64(setup.gain),
+        f64(p.dist_se), f64(p.energy), f64(p.epd),
+        np.ascontiguousarray(p.capacity, dtype=np.int64), np.ascontiguousarray(p.has_end, dtype=np.uint8),
+        raw, flat, plen,
+    )  # fmt: skip
+    starts = np.concatenate(([0], np.cumsum(room)[:-1])).tolist()
+    lanes_flat, lens = flat.reshape(lanes, -1).tolist(), plen.reshape(lanes, n).tolist()
+    return [[lf[s : s + k] for s, k in zip(starts, ln)] for lf, ln in zip(lanes_flat, lens)]
 
 
 def sga_scores(problem: Problem, heuristics: Sequence[str] = HEURISTICS) -> np.ndarray:
@@ -102,14 +145,16 @@ def sga_scores(problem: Problem, heuristics: Sequence[str] = HEURISTICS) -> np.n
 
     With every budget unlimited H4 equals H1 (``core.heuristics``), so its rollout is reused.
     """
-    setup = SgaSetup.of(problem) if problem.n_tasks and problem.n_agents else None
-    done: dict[str, float] = {}
-    for h in heuristics:
-        key = "H1" if h == "H4" and not np.isfinite(problem.energy).any() else h
-        if key not in done:
-            done[key] = paths_score(problem, sga_paths(problem, key, setup))
-        done[h] = done[key]
-    return np.array([done[h] for h in heuristics], dtype=float)
+    keys = ["H1" if h == "H4" and not np.isfinite(problem.energy).any() else h for h in heuristics]
+    todo = list(dict.fromkeys(keys))
+    for h in todo:
+        check_heuristic(h)
+    if problem.n_tasks and problem.n_agents:
+        runs = _paths_of(SgaSetup.of(problem), todo)
+    else:
+        runs = [[[] for _ in range(problem.n_agents)]] * len(todo)
+    done = {h: paths_score(problem, paths) for h, paths in zip(todo, runs)}
+    return np.array([done[k] for k in keys], dtype=float)
 
 
 def paths_score(problem: Problem, paths: Sequence[Sequence[int]]) -> float:

@@ -1,12 +1,16 @@
-"""The lean SGA kernel of the selector's rollouts equals the straightforward SGA, bit for bit.
+"""The selector's SGA rollouts equal the straightforward SGA, bit for bit, in both kernels.
 
 The reference here recomputes every agent's whole detour matrix at every step and picks the
 best (agent, task) pair by a plain scan, with the Planner's arithmetic (the same float operations
-in the same order), so the kernel must assign the very same paths, ties included, and its scores
-must equal ``sum(path_score)`` exactly.
+in the same order), so each kernel (the C one, ``_sga.c``, and the numpy one it falls back to)
+must assign the very same paths, ties included, and its scores must equal ``sum(path_score)``
+exactly.
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -22,6 +26,28 @@ from aicbba_daemon.core.model import Problem, Scenario, scenario_from_dict
 from aicbba_daemon.core.scoring import path_score
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+KERNELS = ["c", "numpy"]
+
+
+@contextmanager
+def kernel(name: str, full_min: bool = True, flat: bool = True) -> Iterator[None]:
+    """Run the rollouts on one kernel; for numpy, with one way of updating the least detours (one
+    min over all rows, or folding in the two new rows) and of finding each step's winner (one
+    argmax over all scores, or cached per agent)."""
+    with pytest.MonkeyPatch.context() as mp:
+        if name == "numpy":
+            mp.setattr(rollouts, "NATIVE", None)
+            mp.setattr(rollouts, "FULL_MIN_SIZE", 10**9 if full_min else 0)
+            mp.setattr(rollouts, "FLAT_ARGMAX_SIZE", 10**9 if flat else 0)
+        else:
+            assert rollouts.NATIVE is not None, "the C kernel is not built: pip install -e . needs a C compiler"
+        yield
+
+
+def test_the_c_kernel_is_built() -> None:
+    """setup.py builds _sga.c; without a compiler the build goes on and the numpy kernel runs, so
+    only this test says the fast one is missing."""
+    assert rollouts.NATIVE is not None, "the C kernel is not built: pip install -e . needs a C compiler"
 
 
 def _detours(p: Problem, i: int, path: list[int]) -> np.ndarray:
@@ -100,30 +126,31 @@ missions = st.builds(
 )
 
 
+@pytest.mark.parametrize("name", KERNELS)
 @SETTINGS
 @given(scn=missions, full_min=st.booleans(), flat=st.booleans())
-def test_kernel_assigns_the_reference_paths(scn: Scenario, full_min: bool, flat: bool) -> None:
-    """Every heuristic: the kernel's paths are the book SGA's and solve_greedy's, with both ways of
-    updating the least detours (one min over all rows, or folding in the two new rows) and both
-    ways of finding each step's winner (one argmax over all scores, or cached per agent)."""
+def test_kernel_assigns_the_reference_paths(name: str, scn: Scenario, full_min: bool, flat: bool) -> None:
+    """Every heuristic: the kernel's paths are the book SGA's and solve_greedy's (for numpy, with
+    each way of updating the least detours and of finding the winner)."""
     p = scn.problem
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(rollouts, "FULL_MIN_SIZE", 10**9 if full_min else 0)
-        mp.setattr(rollouts, "FLAT_ARGMAX_SIZE", 10**9 if flat else 0)
+    with kernel(name, full_min, flat):
         for h in HEURISTICS:
             ref = reference_sga(p, h)
             assert sga_paths(p, h) == ref, h
             assert [list(x) for x in solve_greedy(p, h)] == ref, h
 
 
+@pytest.mark.parametrize("name", KERNELS)
 @SETTINGS
 @given(scn=missions)
-def test_kernel_scores_are_the_path_scores_bit_for_bit(scn: Scenario) -> None:
+def test_kernel_scores_are_the_path_scores_bit_for_bit(name: str, scn: Scenario) -> None:
     """sga_scores equals the sum of path_score over solve_greedy's paths exactly (no tolerance),
-    H4 reusing H1 only when no agent has a budget."""
+    H4 reusing H1 only when no agent has a budget; any subset and order of heuristics too."""
     p = scn.problem
     want = [sum(path_score(p, i, path) for i, path in enumerate(solve_greedy(p, h))) for h in HEURISTICS]
-    assert sga_scores(p).tolist() == want
+    with kernel(name):
+        assert sga_scores(p).tolist() == want
+        assert sga_scores(p, ["H3", "H1", "H3"]).tolist() == [want[2], want[0], want[2]]
 
 
 @settings(max_examples=200, deadline=None)
@@ -148,18 +175,26 @@ def _two_twins() -> Scenario:
     return scenario_from_dict({"version": 1, "name": "twins", "agents": agents, "tasks": tasks})
 
 
+@pytest.mark.parametrize("name", KERNELS)
 @pytest.mark.parametrize("heuristic", HEURISTICS)
-def test_ties_go_to_the_lower_agent_then_the_lower_task(heuristic: str) -> None:
+def test_ties_go_to_the_lower_agent_then_the_lower_task(name: str, heuristic: str) -> None:
     """With every bid equal, agent 0 takes task 0 first; the paths are the book SGA's and
     solve_greedy's."""
     p = _two_twins().problem
-    paths = sga_paths(p, heuristic)
+    with kernel(name):
+        paths = sga_paths(p, heuristic)
     assert 0 in paths[0]
     assert paths == reference_sga(p, heuristic) == [list(x) for x in solve_greedy(p, heuristic)]
 
 
-def test_zero_tasks_and_zero_capacity() -> None:
+@pytest.mark.parametrize("name", KERNELS)
+def test_zero_tasks_and_zero_capacity(name: str) -> None:
     """No task: empty paths, each score minus the start-to-end energy; capacity 0 never bids."""
+    with kernel(name):
+        _zero_tasks_and_zero_capacity()
+
+
+def _zero_tasks_and_zero_capacity() -> None:
     p = generate("uniform", 3, 0, 1).problem
     assert sga_paths(p, "H1") == [[], [], []]
     assert sga_scores(p).tolist() == [sum(path_score(p, i, []) for i in range(3))] * 4
@@ -169,17 +204,70 @@ def test_zero_tasks_and_zero_capacity() -> None:
     assert all(sga_paths(p, h)[0] == [] for h in HEURISTICS)
 
 
-@pytest.mark.parametrize("full_min", [True, False])
+@pytest.mark.parametrize(("name", "full_min"), [("c", True), ("numpy", True), ("numpy", False)])
 @pytest.mark.parametrize("kind", ["drawn", "ties"])
 @pytest.mark.parametrize(("n", "m"), [(1, 45), (2, 60)])
-def test_long_paths(n: int, m: int, kind: str, full_min: bool) -> None:
+def test_long_paths(n: int, m: int, kind: str, name: str, full_min: bool) -> None:
     """Unlimited agents build paths of dozens of tasks (rows regrown, positions found over many
     rows, equal detours at several positions on the coarse grid, few or many tasks rescored after
     an insertion): still the book SGA's paths."""
     p = _variant(generate("loose", n, m, 7), kind, 7).problem
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(rollouts, "FULL_MIN_SIZE", 10**9 if full_min else 0)
+    with kernel(name, full_min):
         for h in HEURISTICS:
             paths = sga_paths(p, h)
             assert max(map(len, paths)) >= 16
             assert paths == reference_sga(p, h), h
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_c_and_numpy_kernels_agree_at_larger_sizes(family: str) -> None:
+    """30 x 300 in every family (the numpy kernel then caches each agent's best and folds rows
+    in): both kernels assign the same paths under every heuristic, so the same scores."""
+    p = generate(family, 30, 300, seed=3).problem
+    with kernel("c"):
+        fast = [sga_paths(p, h) for h in HEURISTICS]
+        fast_scores = sga_scores(p).tolist()
+    with kernel("numpy", full_min=False, flat=False):
+        assert fast == [sga_paths(p, h) for h in HEURISTICS]
+        assert fast_scores == sga_scores(p).tolist()
+
+
+def _native_args(p: Problem, lanes: int = 1) -> list:
+    """A valid argument list of ``_sga.run`` for ``p`` (the order rollouts._paths_of passes)."""
+    setup = rollouts.SgaSetup.of(p)
+    room = int(np.clip(p.capacity, 0, p.n_tasks).sum())
+    return [
+        p.n_agents, p.n_tasks, 1e-9, np.arange(1, lanes + 1, dtype=np.int64),
+        p.dist_st, p.dist_te, p.dist_tt, setup.row0, setup.gain, p.dist_se, p.energy, p.epd,
+        p.capacity.astype(np.int64), p.has_end.astype(np.uint8),
+        np.stack([setup.scores(f"H{k + 1}") for k in range(lanes)]),
+        np.empty(lanes * room, dtype=np.int64), np.empty(lanes * p.n_agents, dtype=np.int64),
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("at", "bad", "says"),
+    [
+        (6, lambda a: a.astype(np.float32), "dist_tt"),  # the wrong type
+        (6, lambda a: a[:-1], "dist_tt"),  # too short
+        (14, lambda a: a[:, :-1], "raw"),  # not contiguous
+        (15, lambda a: a[1:], "paths"),  # no room for every path
+        (16, lambda a: a.astype(np.int32), "plen"),
+        (3, lambda a: a + 4, "heuristic code"),
+    ],
+)
+def test_the_c_kernel_refuses_a_malformed_buffer(at: int, bad, says: str) -> None:
+    """Every buffer's type, length and layout is checked in C before a single write."""
+    assert rollouts.NATIVE is not None
+    args = _native_args(generate("uniform", 4, 9, 0).problem, lanes=2)
+    args[at] = bad(args[at])
+    with pytest.raises((ValueError, BufferError), match=None if at == 14 else says):
+        rollouts.NATIVE.run(*args)
+
+
+def test_the_c_kernel_refuses_read_only_outputs() -> None:
+    assert rollouts.NATIVE is not None
+    args = _native_args(generate("uniform", 4, 9, 0).problem)
+    args[14].flags.writeable = False
+    with pytest.raises((ValueError, BufferError)):
+        rollouts.NATIVE.run(*args)
