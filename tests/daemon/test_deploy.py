@@ -178,10 +178,18 @@ def test_router_command_loads_the_usrpwd_sample_from_the_repository_root(tmp_pat
 
 
 def test_image_installs_runtime_dependencies_only():
-    """The Dockerfile installs the package with the deploy extra and nothing that pulls torch."""
+    """The Dockerfile installs the package with the deploy extra and nothing that pulls torch; it
+    builds the C kernel (setup.py and a compiler are there, and the RUN fails if the kernel does
+    not import) from sources the .dockerignore keeps free of a host's build."""
     import tomllib
 
-    runs = [line for line in (DEPLOY / "Dockerfile").read_text().splitlines() if line.startswith("RUN")]
+    text = (DEPLOY / "Dockerfile").read_text().replace("\\\n", " ")
+    runs = [line for line in text.splitlines() if line.startswith("RUN")]
     assert any('pip install ".[deploy]"' in line for line in runs)
+    assert any("setup.py" in line for line in text.splitlines() if line.startswith("COPY"))
+    build = next(line for line in runs if "pip install" in line)
+    assert "gcc" in build and "import aicbba_daemon.algorithms._sga" in build
+    ignored = (DEPLOY.parent / ".dockerignore").read_text().split()
+    assert "**/*.so" in ignored and "build" in ignored
     extras = tomllib.loads((DEPLOY.parent / "pyproject.toml").read_text())["project"]["optional-dependencies"]
     assert not any("torch" in dep for dep in extras["deploy"]) and not any("torch" in line for line in runs)
