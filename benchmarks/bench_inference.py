@@ -9,7 +9,9 @@ algorithm) already exist. ``--sizes`` also times the rollouts against the CBBA s
 (H1, in-process) at 10 x 60, 30 x 300 and 100 x 1000 (``uniform``, fastest of three runs).
 The targets (issue 10): the four rollouts <= 3 ms at 10 x 60 in every family and <= 10 % of the
 CBBA solve at every size, the GCN alone (graph without rollouts + forward) <= 1 ms. The rollouts
-run on ``algorithms.rollouts`` (see ``docs/learned.md``); the summary lines say which targets hold.
+run on ``algorithms.rollouts`` (see ``docs/learned.md``): its C kernel, or with ``--kernel numpy``
+the numpy one it falls back to without a compiler; the summary lines say which kernel ran and
+which targets hold.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from aicbba_daemon.algorithms import rollouts
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.learned import select_heuristic, shipped_weights
 from aicbba_daemon.learned.features import mission_graph, rollout_scores
@@ -50,7 +53,12 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--runs", type=int, default=200)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--sizes", action="store_true", help="rollouts versus the CBBA solve at three sizes")
+    ap.add_argument("--kernel", choices=["c", "numpy"], default="c", help="the rollouts' kernel (default c)")
     args = ap.parse_args(argv)
+    if args.kernel == "numpy":
+        rollouts.NATIVE = None
+    elif rollouts.NATIVE is None:
+        ap.error("the C kernel is not built (pip install -e . needs a C compiler); try --kernel numpy")
     w = shipped_weights()
     figures: dict[str, float] = {}
     for family in FAMILIES:
@@ -70,7 +78,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
             figures[f"{family}.{label}.p95_ms"] = float(np.percentile(t, 95))
     worst = max(v for k, v in figures.items() if k.endswith("select.median_ms"))
     figures["worst_family_select_median_ms"] = worst
-    roll = max(v for k, v in figures.items() if k.endswith("rollouts.median_ms"))
+    roll = max(v for k, v in figures.items() if k.endswith(".rollouts.median_ms"))
     figures["worst_family_rollouts_median_ms"] = roll
     no_rollouts = max(
         figures[f"{f}.graph_without_rollouts.median_ms"] + figures[f"{f}.forward.median_ms"] for f in FAMILIES
@@ -79,10 +87,11 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     if args.sizes:
         figures.update(rollouts_versus_solve())
     if args.json:
-        print(json.dumps(figures, indent=2))
+        print(json.dumps({"kernel": args.kernel, **figures}, indent=2))
     else:
         for k, v in figures.items():
             print(f"{k:50s} {v:8.4f}")
+        print(f"rollout kernel: {args.kernel}")
         print(
             f"10 agents x 60 tasks, select_heuristic median (worst family): {worst:.3f} ms "
             f"({'within' if worst <= 3.0 else 'OVER'} the 3 ms target); the GCN alone (graph "
