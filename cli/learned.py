@@ -206,7 +206,9 @@ def model_info(
     weights: Path | None = typer.Option(None, "--weights", "-w", help="Weights file (default: shipped)."),
     as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
 ) -> None:
-    """What model ships: feature version, architecture, data description, test metrics."""
+    """What model ships: feature version, architecture, data description, test metrics, and which
+    kernel runs the SGA rollouts (C, or numpy where no C compiler was there at install)."""
+    from aicbba_daemon.algorithms.rollouts import kernel_name
     from aicbba_daemon.learned.features import FEATURE_VERSION, GRAPH_FEATURES, NODE_FEATURES
     from aicbba_daemon.learned.gcn import CONV_SIZES, DEFAULT_WEIGHTS, DENSE_SIZES, WeightsError, load_weights
 
@@ -231,14 +233,20 @@ def model_info(
             "parameters": n_params,
         },
         **w.meta,
+        "rollout_kernel": kernel_name(),
     }
     m = w.meta.get("test_metrics")
+    kernel = (
+        "SGA rollouts on the C kernel"
+        if info["rollout_kernel"] == "c"
+        else "SGA rollouts on the numpy kernel (same results, slower: no C compiler when aicbba was installed)"
+    )
     text = (
         f"weights {path} ({info['bytes']} bytes, {n_params} parameters, feature version {FEATURE_VERSION})\n"
         f"GCN {CONV_SIZES} -> mean pool (+{len(GRAPH_FEATURES)} graph features) -> dense {DENSE_SIZES} -> 4, "
         f"added to the SGA rollout scores\n"
         f"data: {json.dumps({k: v for k, v in w.meta.get('data', {}).items() if k != 'distribution'})}\n"
-        + (_fmt_metrics(m) if m else "no test metrics recorded")
+        f"{kernel}\n" + (_fmt_metrics(m) if m else "no test metrics recorded")
     )
     _emit(info, as_json, text)
 

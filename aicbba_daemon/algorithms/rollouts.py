@@ -104,6 +104,11 @@ class SgaSetup:
         return c
 
 
+def kernel_name() -> str:
+    """``"c"`` when the rollouts run on ``_sga.c``, ``"numpy"`` when it was not built."""
+    return "numpy" if NATIVE is None else "c"
+
+
 def sga_paths(problem: Problem, heuristic: str, setup: SgaSetup | None = None) -> list[list[int]]:
     """SGA paths (task indices in execution order, one list per agent) under ``heuristic``."""
     check_heuristic(heuristic)
