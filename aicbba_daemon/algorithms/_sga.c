@@ -75,9 +75,10 @@ static void row_best(const double *row, Py_ssize_t m, Py_ssize_t *t_out, double 
 }
 
 /* One rollout under heuristic code h (1..4). raw: (n, m) the scores with empty paths, -inf where
- * no bid is possible; paths: agent i's path at offset[i], plen[i] long. 0, or -1 out of memory. */
+ * no bid is possible; paths: agent i's path at offset[i], room[i] = min(capacity, m) long at most,
+ * plen[i] long. An agent without room never bids, whatever raw says. 0, or -1 out of memory. */
 static int rollout(const Problem *p, Work *w, int h, double *raw, int64_t *paths,
-                   const Py_ssize_t *offset, int64_t *plen) {
+                   const Py_ssize_t *offset, const Py_ssize_t *room, int64_t *plen) {
     const Py_ssize_t n = p->n, m = p->m;
     const double eps = p->eps;
     w->used = 0;
@@ -86,6 +87,8 @@ static int rollout(const Problem *p, Work *w, int h, double *raw, int64_t *paths
     memset(w->taken, 0, (size_t)m);
     for (Py_ssize_t i = 0; i < n; i++) {
         plen[i] = 0;
+        if (room[i] < 1)
+            for (Py_ssize_t t = 0; t < m; t++) raw[i * m + t] = -INFINITY;
         row_best(raw + i * m, m, &w->best_t[i], &w->best_v[i]);
     }
     for (;;) {
@@ -108,7 +111,7 @@ static int rollout(const Problem *p, Work *w, int h, double *raw, int64_t *paths
         }
         const Py_ssize_t j = w->best_t[i], k = (Py_ssize_t)plen[i];
         int64_t *path = paths + offset[i];
-        Py_ssize_t *od = w->od + offset[i] + i; /* k + 1 rows, room for min(cap, m) + 1 */
+        Py_ssize_t *od = w->od + offset[i] + i; /* k + 1 rows, room for room[i] + 1 */
         if (k == 0) {
             Py_ssize_t r = new_row(w, m);
             if (r < 0) return -1;
@@ -187,7 +190,7 @@ static int rollout(const Problem *p, Work *w, int h, double *raw, int64_t *paths
 
         /* The winner's new scores (rollouts._run's arithmetic). */
         double *row = raw + i * m;
-        if (k + 1 >= p->cap[i]) {
+        if (k + 1 >= room[i]) { /* the capacity, or every task: the same stop */
             for (Py_ssize_t t = 0; t < m; t++) row[t] = -INFINITY;
             w->best_t[i] = 0;
             w->best_v[i] = -INFINITY;
@@ -257,7 +260,7 @@ static PyObject *run(PyObject *self, PyObject *args) {
     PyObject *result = NULL;
     Work w;
     memset(&w, 0, sizeof(w));
-    Py_ssize_t *offset = NULL;
+    Py_ssize_t *offset = NULL, *room = NULL;
     /* codes (L), then the problem, then raw (L n m), paths (L total), plen (L n) */
     if (take(o[0], &b[0], "lq", 8, -1, 0, "codes") < 0) return NULL;
     held = 1;
@@ -295,6 +298,7 @@ static PyObject *run(PyObject *self, PyObject *args) {
     Problem p = {n, m, eps, b[1].buf, b[2].buf, b[3].buf, b[4].buf, b[5].buf, b[6].buf, b[7].buf, b[8].buf,
                  b[9].buf, b[10].buf};
     offset = malloc((size_t)n * sizeof(Py_ssize_t));
+    room = malloc((size_t)n * sizeof(Py_ssize_t));
     const Py_ssize_t rows_max = (n < m ? n : m) + m;
     w.limit = rows_max;
     w.size = 2 * (n < m ? n : m) + 2 < rows_max ? 2 * (n < m ? n : m) + 2 : rows_max;
@@ -306,21 +310,22 @@ static PyObject *run(PyObject *self, PyObject *args) {
     w.best_v = malloc((size_t)n * sizeof(double));
     w.stale = malloc((size_t)m * sizeof(Py_ssize_t));
     w.taken = malloc((size_t)m);
-    if (!offset || !w.pool || !w.d || !w.length || !w.od || !w.best_t || !w.best_v || !w.stale || !w.taken) {
+    if (!offset || !room || !w.pool || !w.d || !w.length || !w.od || !w.best_t || !w.best_v || !w.stale || !w.taken) {
         PyErr_NoMemory();
         goto done;
     }
     Py_ssize_t at = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
         offset[i] = at;
-        at += p.cap[i] < 0 ? 0 : (p.cap[i] < m ? (Py_ssize_t)p.cap[i] : m);
+        room[i] = p.cap[i] < 0 ? 0 : (p.cap[i] < m ? (Py_ssize_t)p.cap[i] : m);
+        at += room[i];
     }
     int failed = 0;
     double *raw = b[11].buf;
     int64_t *paths = b[12].buf, *plen = b[13].buf;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t l = 0; l < lanes && !failed; l++)
-        failed = rollout(&p, &w, (int)codes[l], raw + l * n * m, paths + l * total, offset, plen + l * n);
+        failed = rollout(&p, &w, (int)codes[l], raw + l * n * m, paths + l * total, offset, room, plen + l * n);
     Py_END_ALLOW_THREADS
     if (failed) {
         PyErr_NoMemory();
@@ -331,6 +336,7 @@ static PyObject *run(PyObject *self, PyObject *args) {
 done:
     work_free(&w);
     free(offset);
+    free(room);
     for (int q = 0; q < held; q++) PyBuffer_Release(&b[q]);
     return result;
 }

@@ -271,3 +271,23 @@ def test_the_c_kernel_refuses_read_only_outputs() -> None:
     args[14].flags.writeable = False
     with pytest.raises((ValueError, BufferError)):
         rollouts.NATIVE.run(*args)
+
+
+def test_the_c_kernel_never_fills_an_agent_without_room() -> None:
+    """Called directly with finite bids for an agent of capacity 0 (the Python side always gives it
+    -inf), the kernel still gives it no task and writes nothing outside the paths buffer: the other
+    agents' paths are those of a run where its bids are -inf."""
+    assert rollouts.NATIVE is not None
+    p = generate("uniform", 4, 9, 0).problem
+    args = _native_args(p, lanes=4)
+    args[12] = args[12].copy()
+    args[12][3] = 0  # the last agent: its paths region is empty and ends the buffer
+    room = int(np.clip(args[12], 0, p.n_tasks).sum())
+    args[15], args[16] = np.full(4 * room, -7, dtype=np.int64), np.empty(16, dtype=np.int64)
+    want = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+    want[14][:, 3, :] = -np.inf
+    rollouts.NATIVE.run(*args)
+    rollouts.NATIVE.run(*want)
+    assert args[16].reshape(4, 4)[:, 3].tolist() == [0, 0, 0, 0]
+    assert args[16].tolist() == want[16].tolist() and args[15].tolist() == want[15].tolist()
+    assert args[16].reshape(4, 4).sum() > 0
