@@ -291,3 +291,35 @@ def test_the_c_kernel_never_fills_an_agent_without_room() -> None:
     assert args[16].reshape(4, 4)[:, 3].tolist() == [0, 0, 0, 0]
     assert args[16].tolist() == want[16].tolist() and args[15].tolist() == want[15].tolist()
     assert args[16].reshape(4, 4).sum() > 0
+
+
+floats = st.floats(allow_nan=True, allow_infinity=True, width=64) | st.sampled_from([0.0, -1.0, 1e-9, 5.0])
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), n=st.integers(1, 5), m=st.integers(1, 12), lanes=st.integers(0, 4))
+def test_the_c_kernel_survives_any_numbers(data, n: int, m: int, lanes: int) -> None:
+    """Whatever the numbers (NaN, infinities, negative distances or capacities), the kernel ends
+    and its paths are well formed: each agent within its room, each task at most once per lane."""
+    assert rollouts.NATIVE is not None
+
+    def arr(*shape: int) -> np.ndarray:
+        size = int(np.prod(shape))
+        return np.array(data.draw(st.lists(floats, min_size=size, max_size=size)), dtype=float).reshape(shape)
+
+    cap = np.array(data.draw(st.lists(st.integers(-2, 15), min_size=n, max_size=n)), dtype=np.int64)
+    room = np.clip(cap, 0, m)
+    codes = np.array(data.draw(st.lists(st.integers(1, 4), min_size=lanes, max_size=lanes)), dtype=np.int64)
+    flat, plen = np.full(lanes * int(room.sum()), -1, dtype=np.int64), np.full(lanes * n, -1, dtype=np.int64)
+    rollouts.NATIVE.run(
+        n, m, 1e-9, codes, arr(n, m), arr(n, m), arr(m, m), arr(n, m), arr(n, m), arr(n), arr(n), arr(n),
+        cap, np.array(data.draw(st.lists(st.booleans(), min_size=n, max_size=n)), dtype=np.uint8),
+        arr(lanes, n, m), flat, plen,
+    )  # fmt: skip
+    starts = np.concatenate(([0], np.cumsum(room)[:-1]))
+    for lane in range(lanes):
+        lens = plen[lane * n : (lane + 1) * n]
+        assert ((lens >= 0) & (lens <= room)).all()
+        got = flat[lane * int(room.sum()) :][: int(room.sum())]
+        tasks = [int(t) for s, k in zip(starts, lens) for t in got[s : s + k]]
+        assert len(tasks) == len(set(tasks)) and all(0 <= t < m for t in tasks)
