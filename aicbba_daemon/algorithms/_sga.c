@@ -19,7 +19,6 @@ typedef struct {
     Py_ssize_t n, m;
     double eps;
     const double *dst, *dte, *dtt, *row0, *gain, *dist_se, *energy, *epd;
-    const int64_t *cap;
     const uint8_t *has_end;
 } Problem;
 
@@ -283,11 +282,21 @@ static PyObject *run(PyObject *self, PyObject *args) {
         {"has_end", "B?", 1, n, 0},    {"raw", "d", 8, lanes * n * m, 1}, {"paths", "lq", 8, -1, 1},
         {"plen", "lq", 8, lanes * n, 1},
     };
+    offset = malloc((size_t)n * sizeof(Py_ssize_t));
+    room = malloc((size_t)n * sizeof(Py_ssize_t));
+    if (!offset || !room) {
+        PyErr_NoMemory();
+        goto done;
+    }
     Py_ssize_t total = 0;
     for (int q = 0; q < N_BUF - 1; q++) {
-        if (q == 11) { /* paths: room for min(capacity, m) tasks per agent and lane */
+        if (q == 11) { /* paths: each agent's room, min(capacity, m) tasks, in every lane */
             const int64_t *cap = b[9].buf;
-            for (Py_ssize_t i = 0; i < n; i++) total += cap[i] < 0 ? 0 : (cap[i] < m ? (Py_ssize_t)cap[i] : m);
+            for (Py_ssize_t i = 0; i < n; i++) {
+                offset[i] = total;
+                room[i] = cap[i] < 0 ? 0 : (cap[i] < m ? (Py_ssize_t)cap[i] : m);
+                total += room[i];
+            }
             spec[q].count = lanes * total;
         }
         if (take(o[q + 1], &b[q + 1], spec[q].formats, spec[q].itemsize, spec[q].count, spec[q].writable,
@@ -296,9 +305,7 @@ static PyObject *run(PyObject *self, PyObject *args) {
         held++;
     }
     Problem p = {n, m, eps, b[1].buf, b[2].buf, b[3].buf, b[4].buf, b[5].buf, b[6].buf, b[7].buf, b[8].buf,
-                 b[9].buf, b[10].buf};
-    offset = malloc((size_t)n * sizeof(Py_ssize_t));
-    room = malloc((size_t)n * sizeof(Py_ssize_t));
+                 b[10].buf};
     const Py_ssize_t rows_max = (n < m ? n : m) + m;
     w.limit = rows_max;
     w.size = 2 * (n < m ? n : m) + 2 < rows_max ? 2 * (n < m ? n : m) + 2 : rows_max;
@@ -310,15 +317,9 @@ static PyObject *run(PyObject *self, PyObject *args) {
     w.best_v = malloc((size_t)n * sizeof(double));
     w.stale = malloc((size_t)m * sizeof(Py_ssize_t));
     w.taken = malloc((size_t)m);
-    if (!offset || !room || !w.pool || !w.d || !w.length || !w.od || !w.best_t || !w.best_v || !w.stale || !w.taken) {
+    if (!w.pool || !w.d || !w.length || !w.od || !w.best_t || !w.best_v || !w.stale || !w.taken) {
         PyErr_NoMemory();
         goto done;
-    }
-    Py_ssize_t at = 0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        offset[i] = at;
-        room[i] = p.cap[i] < 0 ? 0 : (p.cap[i] < m ? (Py_ssize_t)p.cap[i] : m);
-        at += room[i];
     }
     int failed = 0;
     double *raw = b[11].buf;

@@ -127,22 +127,31 @@ def _paths_of(setup: SgaSetup, heuristics: Sequence[str]) -> list[list[list[int]
             _run(setup, h, paths)
             out.append(paths)
         return out
+    args = _native_args(setup, heuristics)
+    NATIVE.run(*args)
+    flat, plen = args[-2:]
+    n, lanes = p.n_agents, len(heuristics)
+    starts = np.concatenate(([0], np.cumsum(np.clip(p.capacity, 0, p.n_tasks))[:-1])).tolist()
+    lanes_flat, lens = flat.reshape(lanes, -1).tolist(), plen.reshape(lanes, n).tolist()
+    return [[lf[s : s + k] for s, k in zip(starts, ln)] for lf, ln in zip(lanes_flat, lens)]
+
+
+def _native_args(setup: SgaSetup, heuristics: Sequence[str]) -> list:
+    """``NATIVE.run``'s arguments for these rollouts, its outputs last: ``raw`` (each heuristic's
+    scores with empty paths, overwritten), ``paths`` (room for min(capacity, M) tasks per agent and
+    heuristic) and ``plen`` (each path's length)."""
+    p = setup.problem
     n, m, lanes = p.n_agents, p.n_tasks, len(heuristics)
-    room = np.clip(p.capacity, 0, m).astype(np.int64)
-    flat = np.empty(lanes * int(room.sum()), dtype=np.int64)
-    plen = np.empty(lanes * n, dtype=np.int64)
-    raw = np.stack([setup.scores(h) for h in heuristics])
+    room = int(np.clip(p.capacity, 0, m).sum())
     f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-    NATIVE.run(
+    return [
         n, m, EPS, np.array([CODES[h] for h in heuristics], dtype=np.int64),
         f64(p.dist_st), f64(p.dist_te), f64(p.dist_tt), f64(setup.row0), f64(setup.gain),
         f64(p.dist_se), f64(p.energy), f64(p.epd),
         np.ascontiguousarray(p.capacity, dtype=np.int64), np.ascontiguousarray(p.has_end, dtype=np.uint8),
-        raw, flat, plen,
-    )  # fmt: skip
-    starts = np.concatenate(([0], np.cumsum(room)[:-1])).tolist()
-    lanes_flat, lens = flat.reshape(lanes, -1).tolist(), plen.reshape(lanes, n).tolist()
-    return [[lf[s : s + k] for s, k in zip(starts, ln)] for lf, ln in zip(lanes_flat, lens)]
+        np.stack([setup.scores(h) for h in heuristics]),
+        np.empty(lanes * room, dtype=np.int64), np.empty(lanes * n, dtype=np.int64),
+    ]  # fmt: skip
 
 
 def sga_scores(problem: Problem, heuristics: Sequence[str] = HEURISTICS) -> np.ndarray:

@@ -233,16 +233,8 @@ def test_c_and_numpy_kernels_agree_at_larger_sizes(family: str) -> None:
 
 
 def _native_args(p: Problem, lanes: int = 1) -> list:
-    """A valid argument list of ``_sga.run`` for ``p`` (the order rollouts._paths_of passes)."""
-    setup = rollouts.SgaSetup.of(p)
-    room = int(np.clip(p.capacity, 0, p.n_tasks).sum())
-    return [
-        p.n_agents, p.n_tasks, 1e-9, np.arange(1, lanes + 1, dtype=np.int64),
-        p.dist_st, p.dist_te, p.dist_tt, setup.row0, setup.gain, p.dist_se, p.energy, p.epd,
-        p.capacity.astype(np.int64), p.has_end.astype(np.uint8),
-        np.stack([setup.scores(f"H{k + 1}") for k in range(lanes)]),
-        np.empty(lanes * room, dtype=np.int64), np.empty(lanes * p.n_agents, dtype=np.int64),
-    ]  # fmt: skip
+    """A valid argument list of ``_sga.run`` for ``p`` and H1..H``lanes``, as the rollouts pass it."""
+    return rollouts._native_args(rollouts.SgaSetup.of(p), HEURISTICS[:lanes])
 
 
 @pytest.mark.parametrize(
