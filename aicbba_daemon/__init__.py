@@ -4,11 +4,14 @@ Architecture (each a subpackage):
 
 - ``core``: the pure allocation engine (problem model, scoring, bundle building, consensus);
   numpy and the standard library only.
-- ``algorithms``: the ``solve`` entry point and the baselines (greedy, icba, prim, exact).
-- ``sim``: the in-process network simulator that drives engine agents over a graph.
+- ``files``: output files written whole or not at all.
 - ``transport``: wire messages, fault injection, in-memory and Zenoh transports.
+- ``sim``: the in-process network simulator that drives engine agents over a graph.
+- ``algorithms``: the baselines (greedy, icba, prim, exact) and the selector's SGA rollouts.
 - ``learned``: the GCN heuristic selector (numpy inference; torch only for training).
+- ``solve``: the ``solve`` entry point of every algorithm.
 - ``daemon``: the agent daemon loop, the router and the swarm orchestrator.
+- ``experiments``: the paper's figures and tables, and the fault campaign.
 - ``metrics``: convergence and result metrics.
 """
 

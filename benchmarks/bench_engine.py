@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.model import Problem, scenario_from_dict
 from aicbba_daemon.sim.simulator import SimConfig, simulate
+from aicbba_daemon.solve import solve
 
 #: (kind, agents, tasks, seeds)
 SIZES = [

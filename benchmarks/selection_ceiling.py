@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.model import scenario_from_dict
 from aicbba_daemon.learned import HEURISTICS, select_heuristic
 from aicbba_daemon.learned.dataset import build_scenario, specs, ties
 from aicbba_daemon.learned.parallel import imap
+from aicbba_daemon.solve import solve
 
 
 def _copy(doc: dict[str, Any], jitter: float, rng: np.random.Generator) -> dict[str, Any]:

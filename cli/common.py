@@ -12,8 +12,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from aicbba_daemon.core.atomic import check_target, write_text
 from aicbba_daemon.core.errors import ScenarioError
+from aicbba_daemon.files.atomic import check_target, write_text
 
 if TYPE_CHECKING:  # the model (numpy) loads when a scenario does, not when the CLI starts
     from aicbba_daemon.core.model import Scenario

@@ -342,7 +342,7 @@ def table2_command(
     json_out: Annotated[bool, typer.Option("--json", help="Print the table as JSON.")] = False,
 ) -> None:
     """The paper's Table II (allocation time by number of agents) from real swarm runs, beside the paper's."""
-    from aicbba_daemon.daemon.table2 import run_table2, write_outputs
+    from aicbba_daemon.experiments.table2 import run_table2, write_outputs
 
     if runs < 1 or tasks < 1:
         die("--runs/--tasks: must be >= 1")

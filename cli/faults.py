@@ -1,4 +1,4 @@
-"""``aicbba experiment faults``: the fault campaign of issue 8 (see :mod:`aicbba_daemon.daemon.campaign`)."""
+"""``aicbba experiment faults``: the fault campaign of issue 8 (see :mod:`aicbba_daemon.experiments.campaign`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from .common import die, err, make_out_dir, out, to_json
 
 
 def _classes(spec: str | None) -> list[str]:
-    from aicbba_daemon.daemon.campaign import CLASSES
+    from aicbba_daemon.experiments.campaign import CLASSES
 
     if spec is None:
         return list(CLASSES)
@@ -94,7 +94,7 @@ def faults_command(
     if not timeout > 0:
         die("--timeout: must be > 0")
     make_out_dir(out_dir)
-    from aicbba_daemon.daemon.campaign import all_right, run_campaign, summarize, write_outputs
+    from aicbba_daemon.experiments.campaign import all_right, run_campaign, summarize, write_outputs
 
     rows = run_campaign(
         classes=names, runs=runs, agents=agents, tasks=tasks, seed=seed, timeout_s=timeout, on_row=_progress

@@ -253,8 +253,8 @@ def model_info(
 
 def _experiment(name: str, out: Path, as_json: bool, data: dict[str, Any], plot: Any) -> None:
     """Write NAME.csv, NAME.json and the PNG plots (each atomically), then print a table or the JSON."""
-    from aicbba_daemon.core.atomic import write_text
-    from aicbba_daemon.learned.experiments import write_csv
+    from aicbba_daemon.experiments.figures import write_csv
+    from aicbba_daemon.files.atomic import write_text
 
     from .common import out as console
     from .experiment_view import experiment_table
@@ -279,7 +279,7 @@ def fig3(
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
 ) -> None:
     """Real vs predicted score per heuristic (the paper's Figure 3) with scatter and R^2."""
-    from aicbba_daemon.learned import experiments as ex
+    from aicbba_daemon.experiments import figures as ex
 
     _positive(count, "count", 2)
     _positive(seed, "seed", 0)
@@ -297,7 +297,7 @@ def fig4(
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
 ) -> None:
     """AI-CBBA vs CBBA with H1 vs the real best score (the paper's Figure 4)."""
-    from aicbba_daemon.learned import experiments as ex
+    from aicbba_daemon.experiments import figures as ex
 
     _positive(count, "count")
     _positive(seed, "seed", 0)
@@ -316,7 +316,7 @@ def fig5(
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
 ) -> None:
     """Average distance vs number of tasks for cbba, icba, prim, ai-cbba (the paper's Figure 5)."""
-    from aicbba_daemon.learned import experiments as ex
+    from aicbba_daemon.experiments import figures as ex
 
     _positive(agents, "agents")
     _positive(seeds, "seeds")
@@ -336,7 +336,7 @@ def optimality(
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
 ) -> None:
     """AI-CBBA's mean optimality ratio against ``exact`` on small scenarios, per family."""
-    from aicbba_daemon.learned import experiments as ex
+    from aicbba_daemon.experiments import figures as ex
 
     _positive(per_family, "per-family")
     _positive(seed, "seed", 0)

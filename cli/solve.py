@@ -118,7 +118,7 @@ def solve_command(
     check_out_file(out_file)
     w = _load_weights(weights)
     scn = load_or_die(file or default_scenario_path())
-    from aicbba_daemon.algorithms.solve import solve
+    from aicbba_daemon.solve import solve
 
     try:
         result = solve(

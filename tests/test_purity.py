@@ -7,7 +7,7 @@ import sys
 CODE = """
 import json, sys
 from aicbba_daemon.core.generate import generate
-from aicbba_daemon.algorithms.solve import solve
+from aicbba_daemon.solve import solve
 scn = generate("uniform", 4, 10, 0)
 for alg in ("cbba", "greedy", "icba", "prim", "exact"):
     solve(scn, alg, "H1")

@@ -1,1 +1,1 @@
-"""Allocation algorithms: the ``solve`` entry point and the baselines (greedy, icba, prim, exact)."""
+"""Allocation algorithms: the baselines (greedy, icba, prim, exact) and the selector's SGA rollouts."""

@@ -1,7 +1,7 @@
 """Names and places that cost nothing to import (no numpy): what the CLI needs to start.
 
 The console script builds its help and checks its flags from these; the modules that do the work
-(``core.generate``, ``core.heuristics``, ``algorithms.solve``) import them from here, so each name
+(``core.generate``, ``core.heuristics``, ``solve``) import them from here, so each name
 list has one home and a test holds the modules to it.
 """
 

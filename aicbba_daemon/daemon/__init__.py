@@ -5,5 +5,4 @@
 - :mod:`.agent`: the daemon loop around the engine's pure step.
 - :mod:`.router`: a Zenoh router as a Python session in router mode.
 - :mod:`.orchestrator`: ``swarm run``: spawn, publish the mission, detect convergence, collect.
-- :mod:`.table2`: the paper's Table II from real swarm runs.
 """

@@ -108,7 +108,7 @@ def build_scenario(spec: dict[str, Any]) -> Scenario:
 def heuristic_results(scn: Scenario, solver: Callable | None = None) -> list[dict[str, Any]]:
     """The engine's CBBA result with each heuristic (``HEURISTICS`` order)."""
     if solver is None:
-        from ..algorithms.solve import solve
+        from ..solve import solve
 
         solver = solve
     return [solver(scn, "cbba", h) for h in HEURISTICS]
@@ -147,7 +147,7 @@ def write_dataset(path: str | Path, records: Iterable[dict[str, Any]], header: d
     The file appears only once every record is written (a temporary file and a rename): an
     interrupted run leaves no partial dataset behind.
     """
-    from ..core.atomic import atomic_path
+    from ..files.atomic import atomic_path
 
     n = 0
     with atomic_path(path) as tmp, gzip.open(tmp, "wt", encoding="utf-8") as fh:

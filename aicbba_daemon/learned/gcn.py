@@ -124,7 +124,7 @@ def load_weights(path: str | Path | None = None) -> GCNWeights:
 def save_weights(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
     """Write ``arrays`` (float32, compressed) to exactly ``path`` and the sidecar ``meta`` (with the
     feature version) beside it, each through a temporary file and a rename."""
-    from ..core.atomic import atomic_path, write_text
+    from ..files.atomic import atomic_path, write_text
 
     npz = Path(path)
     npz.parent.mkdir(parents=True, exist_ok=True)

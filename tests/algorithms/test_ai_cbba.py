@@ -2,12 +2,12 @@
 
 import pytest
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.core.heuristics import HEURISTICS
 from aicbba_daemon.core.model import loads_scenario
 from aicbba_daemon.learned import select_heuristic
 from aicbba_daemon.sim.simulator import simulate
+from aicbba_daemon.solve import solve
 
 
 @pytest.mark.parametrize("family", ["uniform", "depot", "hetero"])

@@ -7,8 +7,8 @@ agent can extend its bundle while a better task is held elsewhere for a while (t
 
 import pytest
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.generate import FAMILIES, generate
+from aicbba_daemon.solve import solve
 
 # (family, seed) pairs that settled away from SGA before the rival release existed, plus others
 CASES = [("uniform", 10), ("tight", 7), ("hetero", 0), ("hetero", 11)] + [(f, 3) for f in FAMILIES]

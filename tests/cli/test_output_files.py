@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from cli_runs import one_line, run  # tests/cli is on sys.path (pytest prepend)
 
-from aicbba_daemon.core.atomic import TMP_PREFIX, _host_tag, atomic_path, clean_stale
 from aicbba_daemon.core.generate import generate
+from aicbba_daemon.files.atomic import TMP_PREFIX, _host_tag, atomic_path, clean_stale
 from aicbba_daemon.learned.dataset import read_dataset, write_dataset
 from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS, load_weights, save_weights
 
@@ -194,7 +194,7 @@ def test_a_real_sigkill_leftover_is_cleaned_by_the_next_run(tmp_path: Path, scen
     """A process killed with SIGKILL inside ``atomic_path`` leaves its temporary; the next ``solve -o``
     into that folder removes it."""
     code = (
-        "import sys, time; from aicbba_daemon.core.atomic import atomic_path\n"
+        "import sys, time; from aicbba_daemon.files.atomic import atomic_path\n"
         "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'x' * 100000); print('ready', flush=True)\n"
         "    time.sleep(120)\n"
     )
@@ -218,7 +218,7 @@ def test_a_real_sigkill_leftover_is_cleaned_by_the_next_run(tmp_path: Path, scen
 def test_sigterm_inside_atomic_path_removes_the_temporary(tmp_path: Path) -> None:
     """SIGTERM (the default of ``kill``) unwinds a write in progress: exit 143, nothing left."""
     code = (
-        "import sys, time; from aicbba_daemon.core.atomic import atomic_path\n"
+        "import sys, time; from aicbba_daemon.files.atomic import atomic_path\n"
         "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'x'); print('ready', flush=True)\n"
         "    time.sleep(120)\n"
     )

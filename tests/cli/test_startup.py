@@ -42,10 +42,10 @@ def test_an_error_still_comes_as_one_line_after_the_lazy_patch():
 
 
 def test_the_catalog_is_the_one_home_of_the_names():
-    from aicbba_daemon.algorithms.solve import ALGORITHMS
     from aicbba_daemon.core import catalog
     from aicbba_daemon.core.generate import FAMILIES, default_scenario_path
     from aicbba_daemon.core.heuristics import HEURISTICS
+    from aicbba_daemon.solve import ALGORITHMS
 
     assert (ALGORITHMS, FAMILIES, HEURISTICS) == (catalog.ALGORITHMS, catalog.FAMILIES, catalog.HEURISTICS)
     assert default_scenario_path().is_file()

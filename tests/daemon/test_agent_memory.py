@@ -8,12 +8,12 @@ import time
 import numpy as np
 import pytest
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.core.scoring import evaluate, paths_from_assignment
 from aicbba_daemon.daemon.agent import AgentDaemon
 from aicbba_daemon.daemon.config import AgentConfig
 from aicbba_daemon.daemon.monitor import SwarmMonitor
+from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.memory import MemoryBus
 from aicbba_daemon.transport.wire import Mission, encode_mission

@@ -222,7 +222,7 @@ def test_lean_entry_parses_like_the_typer_command(tmp_path, monkeypatch):
 @pytest.mark.zenoh
 def test_table2_outputs(tmp_path):
     """Table II from real swarms (one small size here): rows with the paper's figures, CSV and JSON."""
-    from aicbba_daemon.daemon.table2 import PAPER_TABLE2, run_table2, write_outputs
+    from aicbba_daemon.experiments.table2 import PAPER_TABLE2, run_table2, write_outputs
 
     rows = run_table2(runs=2, tasks=6, heuristic="H2", sizes=(2,))
     assert rows[0]["converged"] == 2 and 0 < rows[0]["min"] <= rows[0]["avg"] <= rows[0]["max"]

@@ -14,11 +14,11 @@ import time
 import pytest
 from hand_agents import processes_of, start_agent, stop_agents  # tests/daemon is on sys.path (pytest prepend)
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.config import SwarmOptions
 from aicbba_daemon.daemon.orchestrator import run_swarm
 from aicbba_daemon.daemon.router import loopback_router
+from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.keys import SwarmKeys
 
 pytestmark = pytest.mark.zenoh

@@ -12,12 +12,12 @@ import time
 import numpy as np
 import pytest
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.cbba import BidMessage
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.orchestrator import make_mission
 from aicbba_daemon.daemon.router import free_port, loopback_router
 from aicbba_daemon.deploy import init
+from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.wire import Status, encode_bid, encode_mission, encode_status
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport

@@ -9,10 +9,10 @@ import time
 
 import pytest
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.router import free_port
 from aicbba_daemon.deploy import init
+from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions
 

@@ -105,8 +105,8 @@ def test_permutation_invariant_graph_features() -> None:
 
 @pytest.mark.parametrize("family", ["uniform", "depot", "hetero"])
 def test_rollout_features_are_the_sga_scores(family: str) -> None:
-    from aicbba_daemon.algorithms.solve import solve
     from aicbba_daemon.learned.features import GRAPH_FEATURES, HEURISTICS
+    from aicbba_daemon.solve import solve
 
     scn = generate(family, 4, 18, seed=11)
     g = mission_graph(scn)
@@ -119,8 +119,8 @@ def test_rollout_features_are_the_sga_scores(family: str) -> None:
 
 
 def test_rollout_reuses_h1_for_h4_only_when_every_budget_is_unlimited() -> None:
-    from aicbba_daemon.algorithms.solve import solve
     from aicbba_daemon.learned.features import rollout_scores
+    from aicbba_daemon.solve import solve
 
     doc = generate("uniform", 4, 20, seed=4).to_json()
     for a in doc["agents"]:

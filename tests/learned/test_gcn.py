@@ -75,10 +75,10 @@ def test_save_load_roundtrip(tmp_path) -> None:
 
 def test_output_is_a_residual_on_the_sga_rollouts() -> None:
     """With the output layer zeroed the prediction is exactly each heuristic's SGA score."""
-    from aicbba_daemon.algorithms.solve import solve
     from aicbba_daemon.core.generate import generate
     from aicbba_daemon.learned.features import HEURISTICS, mission_graph
     from aicbba_daemon.learned.gcn import predict_graph
+    from aicbba_daemon.solve import solve
 
     arrays = export_arrays(_model(4))
     arrays["out_w"][:] = 0.0

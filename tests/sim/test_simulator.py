@@ -8,11 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.cbba import BidMessage
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.core.model import Scenario, scenario_from_dict
 from aicbba_daemon.sim.simulator import SimConfig, default_round_cap, simulate
+from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.faults import FaultConfig, FaultInjector
 from aicbba_daemon.transport.topology import adjacency, diameter
 from aicbba_daemon.transport.wire import encode_bid

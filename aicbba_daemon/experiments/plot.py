@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from .atomic import atomic_path
+from ..files.atomic import atomic_path
 
 
 def pyplot() -> Any:

@@ -12,16 +12,16 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from ..core.catalog import ALGORITHMS
-from ..core.heuristics import HEURISTICS, check_heuristic
-from ..core.model import Scenario, scenario_warnings
-from ..core.scoring import make_result
-from ..core.verdict import make_verdict
-from ..sim.simulator import SimConfig, all_agree, simulate
-from .exact import solve_exact
-from .greedy import solve_greedy
-from .icba import improve
-from .prim import solve_prim
+from .algorithms.exact import solve_exact
+from .algorithms.greedy import solve_greedy
+from .algorithms.icba import improve
+from .algorithms.prim import solve_prim
+from .core.catalog import ALGORITHMS
+from .core.heuristics import HEURISTICS, check_heuristic
+from .core.model import Scenario, scenario_warnings
+from .core.scoring import make_result
+from .core.verdict import make_verdict
+from .sim.simulator import SimConfig, all_agree, simulate
 
 
 def check_algorithm(name: str) -> str:
@@ -67,7 +67,7 @@ def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, sim: dic
     if algorithm == "cbba":
         return _cbba(scn, heuristic, config, "cbba")
     if algorithm == "ai-cbba":
-        from ..learned import select_heuristic
+        from .learned import select_heuristic
 
         chosen, predictions = select_heuristic(scn, weights)
         res = _cbba(scn, chosen, config, "ai-cbba")

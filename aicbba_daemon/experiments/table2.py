@@ -17,11 +17,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..core.atomic import atomic_path, write_text
-from ..core.figures import pyplot, save_png
 from ..core.generate import generate
-from .config import SwarmOptions
-from .orchestrator import Swarm
+from ..daemon.config import SwarmOptions
+from ..daemon.orchestrator import Swarm
+from ..files.atomic import atomic_path, write_text
+from .plot import pyplot, save_png
 
 SIZES = (2, 4, 6, 8, 10)
 #: The paper's Table II: agents -> (min, avg, max, std) allocation time in seconds.

@@ -35,12 +35,12 @@ from typing import Any
 
 import numpy as np
 
-from ..core.atomic import atomic_path, write_text
-from ..core.figures import pyplot, save_png
 from ..core.generate import generate
+from ..daemon.config import SwarmOptions
+from ..daemon.orchestrator import run_swarm
+from ..files.atomic import atomic_path, write_text
 from .campaign_check import Expected, check_result, check_verdict
-from .config import SwarmOptions
-from .orchestrator import run_swarm
+from .plot import pyplot, save_png
 
 CLASSES = ("drop", "kill", "kill-restart", "hang-resume", "partition-heal", "clock-skew", "hang", "partition")
 TEN_MINUTES_MS = 600_000.0

@@ -11,9 +11,9 @@ from typer.testing import CliRunner
 
 from aicbba_daemon.core.model import scenario_from_dict
 from aicbba_daemon.core.scoring import make_result
-from aicbba_daemon.daemon.campaign import CLASSES, plan, summarize, write_outputs
-from aicbba_daemon.daemon.campaign_check import Expected, check_result, check_verdict, recompute
 from aicbba_daemon.daemon.config import SwarmOptions
+from aicbba_daemon.experiments.campaign import CLASSES, plan, summarize, write_outputs
+from aicbba_daemon.experiments.campaign_check import Expected, check_result, check_verdict, recompute
 from cli.main import app
 
 DOC = {

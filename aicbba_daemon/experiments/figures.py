@@ -13,12 +13,12 @@ from typing import Any
 
 import numpy as np
 
-from ..core.atomic import atomic_path
-from ..core.figures import pyplot, save_png
 from ..core.model import Scenario, scenario_from_dict
-from . import predict
-from .dataset import generate_records, selection_metrics
-from .gcn import HEURISTICS, GCNWeights
+from ..files.atomic import atomic_path
+from ..learned import predict
+from ..learned.dataset import generate_records, selection_metrics
+from ..learned.gcn import HEURISTICS, GCNWeights
+from .plot import pyplot, save_png
 
 FIG5_ALGORITHMS = ("cbba", "icba", "prim", "ai-cbba")
 Progress = Callable[[int], None] | None
@@ -91,7 +91,7 @@ def plot_fig3(data: dict[str, Any], out: Path, bars: int = 10) -> list[Path]:
 
 def fig4_data(count: int, seed: int, workers: int | None = None, progress: Progress = None) -> dict[str, Any]:
     """AI-CBBA vs CBBA with H1 vs the real best score (oracle) over ``count`` unseen scenarios."""
-    from ..algorithms.solve import solve
+    from ..solve import solve
 
     rows = []
     for rec in generate_records(count, seed, workers, progress):
@@ -156,7 +156,7 @@ def fig5_scenario(n_agents: int, n_tasks: int, seed: int) -> Scenario:
 
 def fig5_data(tasks: Sequence[int], seeds: int, n_agents: int, progress: Progress = None) -> dict[str, Any]:
     """Average distance, score and tasks assigned per algorithm against the number of tasks."""
-    from ..algorithms.solve import solve
+    from ..solve import solve
 
     rows = []
     for m in tasks:
@@ -212,8 +212,8 @@ def plot_fig5(data: dict[str, Any], out: Path) -> list[Path]:
 
 def optimality_data(per_family: int, seed: int, progress: Progress = None) -> dict[str, Any]:
     """AI-CBBA's and CBBA-H1's mean score over the exact optimum on small scenarios, per family."""
-    from ..algorithms.solve import solve
     from ..core.generate import FAMILIES, generate
+    from ..solve import solve
 
     rng = np.random.default_rng(seed)
     rows = []

@@ -1,0 +1,1 @@
+"""Output files written whole or not at all (:mod:`.atomic`); the standard library only."""
