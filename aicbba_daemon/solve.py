@@ -18,8 +18,9 @@ from .algorithms.icba import improve
 from .algorithms.prim import solve_prim
 from .core.catalog import ALGORITHMS
 from .core.heuristics import HEURISTICS, check_heuristic
-from .core.model import Scenario, scenario_warnings
+from .core.model import Scenario
 from .core.scoring import make_result
+from .core.validate import scenario_warnings
 from .core.verdict import make_verdict
 from .sim.simulator import SimConfig, all_agree, simulate
 

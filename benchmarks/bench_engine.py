@@ -24,7 +24,8 @@ import time
 import numpy as np
 
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import Problem, scenario_from_dict
+from aicbba_daemon.core.model import Problem
+from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.sim.simulator import SimConfig, simulate
 from aicbba_daemon.solve import solve
 

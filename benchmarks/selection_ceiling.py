@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from aicbba_daemon.core.model import scenario_from_dict
+from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.learned import HEURISTICS, select_heuristic
 from aicbba_daemon.learned.dataset import build_scenario, specs, ties
 from aicbba_daemon.learned.parallel import imap

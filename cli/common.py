@@ -45,7 +45,7 @@ def load_or_die(path: Path | str, *, warn: bool = True) -> Scenario:
 
     Legal but suspicious content (a task no agent can do) gives one ``warning:`` line on stderr.
     """
-    from aicbba_daemon.core.model import load_scenario, loads_scenario, scenario_warnings
+    from aicbba_daemon.core.validate import load_scenario, loads_scenario, scenario_warnings
 
     try:
         if str(path) == "-":

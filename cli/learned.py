@@ -105,6 +105,7 @@ def dataset_generate(
         scores_of,
         write_dataset,
     )
+    from aicbba_daemon.solve import solve
 
     _positive(count, "count")
     _positive(seed, "seed", 0)
@@ -113,7 +114,11 @@ def dataset_generate(
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         with progress_bar("dataset", count, as_json) as advance:
-            write_dataset(out, generate_records(count, seed, workers or None, advance), {"seed": seed, "count": count})
+            write_dataset(
+                out,
+                generate_records(count, seed, workers or None, advance, solver=solve),
+                {"seed": seed, "count": count},
+            )
     except KeyboardInterrupt:
         typer.echo(f"interrupted: {out} not written (no partial file left)", err=True)
         raise typer.Exit(130) from None
@@ -179,11 +184,14 @@ def train_command(
 
 def _generate_quiet(data: Path, count: int, quiet: bool) -> None:
     from aicbba_daemon.learned.dataset import generate_records, write_dataset
+    from aicbba_daemon.solve import solve
 
     data.parent.mkdir(parents=True, exist_ok=True)
     with progress_bar("dataset", count, quiet) as advance:
         write_dataset(
-            data, generate_records(count, DEFAULT_SEED, None, advance), {"seed": DEFAULT_SEED, "count": count}
+            data,
+            generate_records(count, DEFAULT_SEED, None, advance, solver=solve),
+            {"seed": DEFAULT_SEED, "count": count},
         )
 
 

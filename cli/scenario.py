@@ -58,7 +58,7 @@ def validate_command(
         scn = load_or_die(file)
         out.print(f"[green]valid[/green] {file}: '{scn.name}', {scn.n_agents} agents, {scn.n_tasks} tasks, {scn.dim}-D")
         return
-    from aicbba_daemon.core.model import load_scenario, loads_scenario, scenario_warnings
+    from aicbba_daemon.core.validate import load_scenario, loads_scenario, scenario_warnings
 
     try:
         scn = loads_scenario(sys.stdin.read()) if str(file) == "-" else load_scenario(file)

@@ -13,7 +13,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from aicbba_daemon.daemon.config import SwarmOptions, check_nonneg, parse_event
+from aicbba_daemon.daemon.checks import check_nonneg
+from aicbba_daemon.daemon.config import SwarmOptions, parse_event
 from aicbba_daemon.daemon.faultplan import FaultPlan, load_fault_plan, parse_partition, parse_skew
 
 

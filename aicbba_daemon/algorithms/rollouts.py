@@ -203,7 +203,7 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
     """
     p = setup.problem
     n, m = p.n_agents, p.n_tasks
-    h2, h3, h4 = heuristic == "H2", heuristic == "H3", heuristic == "H4"
+    h2 = heuristic == "H2"
     both = np.stack((setup.scores(heuristic), setup.gain))  # scores and gains, columns killed together
     raw, gain = both[0], both[1]
     best_d = setup.row0.copy()
@@ -216,7 +216,7 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
     energy, epd, cap = p.energy.tolist(), p.epd.tolist(), p.capacity.tolist()
     budgeted, has_end = np.isfinite(p.energy).tolist(), p.has_end.tolist()
     tmp = np.empty(m)
-    add, subtract, divide, maximum, putmask = np.add, np.subtract, np.divide, np.maximum, np.putmask
+    add = np.add
     min_rows = np.minimum.reduce
     share = 4 + m // n
     lazy = n * m > FLAT_ARGMAX_SIZE and not h2  # H2: every agent's best is the same task
@@ -236,16 +236,7 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
         k = len(path)
         if k + 2 > len(rw):
             rw = rows[i] = _grow(rw, k, setup.row0[i], cap[i], share)
-        if k >= 16:
-            pos = int(rw[od, j].argmin())  # the first best position, in path order
-            slot = od[pos]
-        elif k:
-            col = rw[: k + 1, j].tolist()
-            vals = [col[s] for s in od]
-            pos = vals.index(min(vals))
-            slot = od[pos]
-        else:
-            pos = slot = 0
+        pos, slot = _best_position(rw, od, k, j)
         od.insert(pos + 1, k + 1)
         length[i] += rw.item(slot, j)
         r1 = rw[k + 1]  # the row out of j, into a new slot
@@ -279,20 +270,41 @@ def _run(setup: SgaSetup, heuristic: str, paths: list[list[int]]) -> None:
             continue
         e = epd[i]
         de = d * e if e != 1.0 else d
-        left = energy[i] - e * length[i]
-        if h2:
-            row[:] = g
-        elif h3:
-            divide(g, maximum(de, EPS, out=tmp), out=row)
-        else:
-            subtract(g, de, out=row)
-            if h4 and budgeted[i]:
-                row /= max(left, EPS)
-        if budgeted[i]:
-            putmask(row, de > left, NEG)
+        _rescore(heuristic, row, g, de, energy[i] - e * length[i] if budgeted[i] else None, tmp)
         if lazy:
             task[i] = t = row.argmax()
             value[i] = row[t]
+
+
+def _best_position(rw: np.ndarray, od: list[int], k: int, j: int) -> tuple[int, int]:
+    """Where task ``j`` goes in a path of ``k`` tasks: (the first best position in path order,
+    the slot of the detour row it replaces), from the agent's detour rows ``rw``."""
+    if k >= 16:
+        pos = int(rw[od, j].argmin())
+        return pos, od[pos]
+    if k:
+        col = rw[: k + 1, j].tolist()
+        vals = [col[s] for s in od]
+        pos = vals.index(min(vals))
+        return pos, od[pos]
+    return 0, 0
+
+
+def _rescore(
+    heuristic: str, row: np.ndarray, g: np.ndarray, de: np.ndarray, left: float | None, tmp: np.ndarray
+) -> None:
+    """Write an agent's new scores into ``row`` from its gains ``g`` and least detour energies
+    ``de``; ``left`` is the energy left on its budget (None without a budget)."""
+    if heuristic == "H2":
+        row[:] = g
+    elif heuristic == "H3":
+        np.divide(g, np.maximum(de, EPS, out=tmp), out=row)
+    else:
+        np.subtract(g, de, out=row)
+        if heuristic == "H4" and left is not None:
+            row /= max(left, EPS)
+    if left is not None:
+        np.putmask(row, de > left, NEG)
 
 
 def _winner(raw: np.ndarray, task: np.ndarray, value: np.ndarray) -> tuple[int, int]:

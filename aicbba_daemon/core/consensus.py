@@ -73,27 +73,42 @@ def decide_one(
             return Action.LEAVE
         return Action.RESET if newer_zi else Action.LEAVE  # row 7
     if z_kj >= 0:  # the sender thinks m
-        older_zk = s_i[z_kj] > s_k[z_kj]
-        same_zk = not newer_zk and not older_zk  # both heard the same of m (see "Equal news" above)
-        if z_ij == i:  # row 9
-            return Action.UPDATE if (newer_zk or same_zk) and beats else Action.LEAVE
-        if z_ij == k:  # row 10
-            return Action.UPDATE if newer_zk else Action.RESET
-        if z_ij == z_kj:  # row 11
-            return Action.UPDATE if newer_zk or (same_zk and beats) else Action.LEAVE
-        if z_ij < 0:  # row 13
-            return Action.UPDATE if newer_zk or same_zk else Action.LEAVE
-        older_zi = s_i[z_ij] > s_k[z_ij]
-        if newer_zk and (newer_zi or beats):  # row 12
-            return Action.UPDATE
-        if not older_zk and not older_zi and (newer_zk or newer_zi or beats):  # row 12, equal news
-            return Action.UPDATE
-        return Action.RESET if newer_zi and older_zk else Action.LEAVE
+        return _sender_thinks_m(i, k, z_ij, z_kj, s_i, s_k, beats, newer_zk, newer_zi)
     if z_ij == k:  # row 15
         return Action.UPDATE
     if z_ij == i or z_ij < 0:  # rows 14, 17
         return Action.LEAVE
     return Action.UPDATE if newer_zi else Action.LEAVE  # row 16
+
+
+def _sender_thinks_m(
+    i: int,
+    k: int,
+    z_ij: int,
+    z_kj: int,
+    s_i: np.ndarray,
+    s_k: np.ndarray,
+    beats: bool,
+    newer_zk: bool,
+    newer_zi: bool,
+) -> Action:
+    """Rows 9-13 of :func:`decide_one`: the sender k thinks a third agent m wins (``z_kj = m``)."""
+    older_zk = s_i[z_kj] > s_k[z_kj]
+    same_zk = not newer_zk and not older_zk  # both heard the same of m (see "Equal news" above)
+    if z_ij == i:  # row 9
+        return Action.UPDATE if (newer_zk or same_zk) and beats else Action.LEAVE
+    if z_ij == k:  # row 10
+        return Action.UPDATE if newer_zk else Action.RESET
+    if z_ij == z_kj:  # row 11
+        return Action.UPDATE if newer_zk or (same_zk and beats) else Action.LEAVE
+    if z_ij < 0:  # row 13
+        return Action.UPDATE if newer_zk or same_zk else Action.LEAVE
+    older_zi = s_i[z_ij] > s_k[z_ij]
+    if newer_zk and (newer_zi or beats):  # row 12
+        return Action.UPDATE
+    if not older_zk and not older_zi and (newer_zk or newer_zi or beats):  # row 12, equal news
+        return Action.UPDATE
+    return Action.RESET if newer_zi and older_zk else Action.LEAVE
 
 
 def _build_table() -> np.ndarray:

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from .catalog import default_scenario_path  # noqa: F401  (re-exported: its home is the light catalog)
-from .model import Scenario, scenario_from_dict
+from .model import Scenario
+from .validate import scenario_from_dict
 
 #: Side of the square (cube) every family places agents and tasks in.
 SIZE = 100.0

@@ -1,7 +1,7 @@
 """The problem model of CONTRACT.md sections 1-2: scenario dataclasses and their array form.
 
 Loading and validation (``load_scenario``, ``loads_scenario``, ``scenario_from_dict``,
-``scenario_warnings``) live in :mod:`.validate` and are re-exported here.
+``scenario_warnings``) live in :mod:`.validate`, which builds these classes.
 
 A :class:`Scenario` is the validated, immutable form of a scenario file. Its :attr:`Scenario.problem`
 holds the numpy arrays (positions, budgets, distance matrices) every algorithm works on; they are
@@ -222,19 +222,12 @@ def build_problem(scn: Scenario) -> Problem:
     )
 
 
-# Validation lives in .validate (it builds the classes above); re-exported here, where callers import it.
-from .validate import load_scenario, loads_scenario, scenario_from_dict, scenario_warnings  # noqa: E402
-
 __all__ = [
     "Agent",
     "Task",
     "Problem",
     "Scenario",
     "build_problem",
-    "load_scenario",
-    "loads_scenario",
-    "scenario_from_dict",
-    "scenario_warnings",
     "SCENARIO_VERSION",
     "MAX_COORDINATE",
     "MAX_REWARD",

@@ -20,7 +20,8 @@ from collections import Counter
 from collections.abc import Callable
 
 from ..core.cbba import AgentState, BidMessage, changed, digest
-from ..core.model import Scenario, scenario_from_dict
+from ..core.model import Scenario
+from ..core.validate import scenario_from_dict
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.wire import (

@@ -26,22 +26,10 @@ import tomllib
 
 from ..transport.keys import check_chunk
 from ..transport.zenoh_transport import ZenohOptions
+from .checks import check_nonneg, check_probability
+from .faultplan import check_order
 
 FAULT_KEYS = ("drop", "latency_ms", "jitter_ms", "duplicate", "seed")
-
-
-def check_probability(value: float, name: str) -> float:
-    """``value`` if it is a probability in [0, 1)."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0.0 <= value < 1.0:
-        raise ValueError(f"{name}: must be a probability in [0, 1) (got {value!r})")
-    return float(value)
-
-
-def check_nonneg(value: float, name: str) -> float:
-    """``value`` if it is a finite number >= 0."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not (math.isfinite(value) and value >= 0):
-        raise ValueError(f"{name}: must be a finite number >= 0 (got {value!r})")
-    return float(value)
 
 
 def check_faults(faults: Mapping[str, Any], where: str = "faults") -> dict[str, Any]:
@@ -209,8 +197,6 @@ class SwarmOptions:
             )
         if self.linger_s is not None:
             check_nonneg(self.linger_s, "linger")
-        from .faultplan import check_order
-
         check_order(self.schedule, self.partitions, self.heals)
 
     @property

@@ -35,6 +35,8 @@ from typing import Any
 
 import tomllib
 
+from .checks import check_nonneg, check_probability
+
 PROCESS_EVENTS = ("kill", "restart", "hang", "resume")
 NET_KEYS = ("drop", "latency_ms", "jitter_ms", "duplicate")
 #: Largest clock skew accepted (one day), in milliseconds.
@@ -105,8 +107,6 @@ class FaultPlan:
 
 
 def _net_event(ev: Mapping[str, Any], name: str) -> tuple[tuple[str, float], ...]:
-    from .config import check_nonneg, check_probability
-
     out = []
     for key in NET_KEYS:
         if key in ev:

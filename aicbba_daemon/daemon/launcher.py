@@ -41,7 +41,7 @@ def preload() -> None:
     import numpy.random  # noqa: F401
     import zenoh  # noqa: F401
 
-    from ..core.model import scenario_from_dict
+    from ..core.validate import scenario_from_dict
     from ..transport import zenoh_transport  # noqa: F401
     from ..transport.wire import Mission, decode_bid, decode_mission, encode_bid, encode_mission
     from . import agent, entry  # noqa: F401

@@ -13,11 +13,13 @@ from typing import Any
 
 import numpy as np
 
-from ..core.model import Scenario, scenario_from_dict
+from ..core.model import Scenario
+from ..core.validate import scenario_from_dict
 from ..files.atomic import atomic_path
 from ..learned import predict
 from ..learned.dataset import generate_records, selection_metrics
 from ..learned.gcn import HEURISTICS, GCNWeights
+from ..solve import solve
 from .plot import pyplot, save_png
 
 FIG5_ALGORITHMS = ("cbba", "icba", "prim", "ai-cbba")
@@ -39,7 +41,7 @@ def fig3_data(
 ) -> dict[str, Any]:
     """Real (CBBA) and predicted score per heuristic on ``count`` unseen scenarios."""
     rows = []
-    for rec in generate_records(count, seed, workers, progress):
+    for rec in generate_records(count, seed, workers, progress, solver=solve):
         scn = scenario_from_dict(rec["scenario"])
         pred = predict(scn, weights)
         row: dict[str, Any] = {"scenario": scn.name, "total_reward": float(scn.problem.reward.sum())}
@@ -91,10 +93,8 @@ def plot_fig3(data: dict[str, Any], out: Path, bars: int = 10) -> list[Path]:
 
 def fig4_data(count: int, seed: int, workers: int | None = None, progress: Progress = None) -> dict[str, Any]:
     """AI-CBBA vs CBBA with H1 vs the real best score (oracle) over ``count`` unseen scenarios."""
-    from ..solve import solve
-
     rows = []
-    for rec in generate_records(count, seed, workers, progress):
+    for rec in generate_records(count, seed, workers, progress, solver=solve):
         scn = scenario_from_dict(rec["scenario"])
         ai = solve(scn, "ai-cbba", "auto")
         rows.append(
@@ -156,8 +156,6 @@ def fig5_scenario(n_agents: int, n_tasks: int, seed: int) -> Scenario:
 
 def fig5_data(tasks: Sequence[int], seeds: int, n_agents: int, progress: Progress = None) -> dict[str, Any]:
     """Average distance, score and tasks assigned per algorithm against the number of tasks."""
-    from ..solve import solve
-
     rows = []
     for m in tasks:
         acc: dict[str, list[list[float]]] = {a: [] for a in FIG5_ALGORITHMS}
@@ -213,7 +211,6 @@ def plot_fig5(data: dict[str, Any], out: Path) -> list[Path]:
 def optimality_data(per_family: int, seed: int, progress: Progress = None) -> dict[str, Any]:
     """AI-CBBA's and CBBA-H1's mean score over the exact optimum on small scenarios, per family."""
     from ..core.generate import FAMILIES, generate
-    from ..solve import solve
 
     rng = np.random.default_rng(seed)
     rows = []

@@ -19,12 +19,14 @@ import json
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..core.model import Scenario, scenario_from_dict
+from ..core.model import Scenario
+from ..core.validate import scenario_from_dict
 from .gcn import HEURISTICS
 
 DATASET_KIND = "aicbba-dataset"
@@ -105,18 +107,19 @@ def build_scenario(spec: dict[str, Any]) -> Scenario:
     return scenario_from_dict(doc)
 
 
-def heuristic_results(scn: Scenario, solver: Callable | None = None) -> list[dict[str, Any]]:
-    """The engine's CBBA result with each heuristic (``HEURISTICS`` order)."""
-    if solver is None:
-        from ..solve import solve
+#: ``solve(scn, algorithm, heuristic) -> result``: the caller's solver (``aicbba_daemon.solve.solve``,
+#: which sits above this room: it runs the selector that this data trains).
+Solver = Callable[[Scenario, str, str], dict[str, Any]]
 
-        solver = solve
+
+def heuristic_results(scn: Scenario, solver: Solver) -> list[dict[str, Any]]:
+    """The engine's CBBA result with each heuristic (``HEURISTICS`` order)."""
     return [solver(scn, "cbba", h) for h in HEURISTICS]
 
 
-def _worker(spec: dict[str, Any]) -> dict[str, Any]:
+def _worker(spec: dict[str, Any], solver: Solver) -> dict[str, Any]:
     scn = build_scenario(spec)
-    res = heuristic_results(scn)
+    res = heuristic_results(scn, solver)
     return {
         "scenario": scn.to_json(),
         "spec": spec,
@@ -133,12 +136,18 @@ def specs(count: int, seed: int) -> list[dict[str, Any]]:
 
 
 def generate_records(
-    count: int, seed: int, workers: int | None = None, progress: Callable[[int], None] | None = None
+    count: int,
+    seed: int,
+    workers: int | None = None,
+    progress: Callable[[int], None] | None = None,
+    *,
+    solver: Solver,
 ) -> Iterator[dict[str, Any]]:
-    """Yield raw records in spec order, computed over ``workers`` processes (default: all cores)."""
+    """Yield raw records in spec order, computed over ``workers`` processes (default: all cores);
+    ``solver`` (a module-level function, for the workers to find it) runs CBBA."""
     from .parallel import imap
 
-    yield from imap(_worker, specs(count, seed), workers, chunksize=4, progress=progress)
+    yield from imap(partial(_worker, solver=solver), specs(count, seed), workers, chunksize=4, progress=progress)
 
 
 def write_dataset(path: str | Path, records: Iterable[dict[str, Any]], header: dict[str, Any]) -> int:

@@ -4,7 +4,7 @@ import pytest
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.core.heuristics import HEURISTICS
-from aicbba_daemon.core.model import loads_scenario
+from aicbba_daemon.core.validate import loads_scenario
 from aicbba_daemon.learned import select_heuristic
 from aicbba_daemon.sim.simulator import simulate
 from aicbba_daemon.solve import solve

@@ -12,8 +12,9 @@ from hypothesis import strategies as st
 from aicbba_daemon.algorithms.exact import solve_exact
 from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import Scenario, scenario_from_dict
+from aicbba_daemon.core.model import Scenario
 from aicbba_daemon.core.scoring import evaluate, path_problems, path_score
+from aicbba_daemon.core.validate import scenario_from_dict
 
 
 def make(agents: list[dict], tasks: list[tuple[float, float, float] | tuple[float, float, float, str]]) -> Scenario:

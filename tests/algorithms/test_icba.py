@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 from aicbba_daemon.algorithms.icba import removal_impacts, two_opt
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.heuristics import HEURISTICS
-from aicbba_daemon.core.model import scenario_from_dict
 from aicbba_daemon.core.scoring import path_length, path_score
+from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.solve import solve
 
 

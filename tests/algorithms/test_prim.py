@@ -7,8 +7,9 @@ import pytest
 from aicbba_daemon.algorithms.exact import solve_exact
 from aicbba_daemon.algorithms.prim import solve_prim
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import Scenario, loads_scenario, scenario_from_dict
+from aicbba_daemon.core.model import Scenario
 from aicbba_daemon.core.scoring import evaluate
+from aicbba_daemon.core.validate import loads_scenario, scenario_from_dict
 
 
 def make(agents: list[dict], tasks: list[tuple]) -> Scenario:

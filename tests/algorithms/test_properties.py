@@ -21,8 +21,9 @@ from hypothesis import strategies as st
 import aicbba_daemon
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.heuristics import HEURISTICS
-from aicbba_daemon.core.model import Scenario, scenario_from_dict
+from aicbba_daemon.core.model import Scenario
 from aicbba_daemon.core.scoring import evaluate, paths_from_assignment
+from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.solve import solve
 
 #: (algorithm, heuristic) pairs every property runs over.

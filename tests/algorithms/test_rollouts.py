@@ -22,8 +22,9 @@ from aicbba_daemon.algorithms.greedy import solve_greedy
 from aicbba_daemon.algorithms.rollouts import paths_score, sga_paths, sga_scores
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.heuristics import HEURISTICS, bid_scores
-from aicbba_daemon.core.model import Problem, Scenario, scenario_from_dict
+from aicbba_daemon.core.model import Problem, Scenario
 from aicbba_daemon.core.scoring import path_score
+from aicbba_daemon.core.validate import scenario_from_dict
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 KERNELS = ["c", "numpy"]

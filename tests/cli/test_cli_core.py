@@ -18,7 +18,7 @@ import pytest
 from typer.testing import CliRunner
 
 from aicbba_daemon.core.generate import FAMILIES, default_scenario_path
-from aicbba_daemon.core.model import load_scenario
+from aicbba_daemon.core.validate import load_scenario
 from cli.main import app
 
 RESULT_KEYS = {

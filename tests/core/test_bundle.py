@@ -11,8 +11,8 @@ from aicbba_daemon.algorithms.greedy import solve_greedy
 from aicbba_daemon.core.bundle import NONE, Planner, build_bundle
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.heuristics import EPS, HEURISTICS, bid_scores
-from aicbba_daemon.core.model import scenario_from_dict
 from aicbba_daemon.core.scoring import path_length
+from aicbba_daemon.core.validate import scenario_from_dict
 
 
 def line_scenario(end=None, energy=None, capacity=None):

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from aicbba_daemon.core.generate import FAMILIES, default_scenario_path, generate
-from aicbba_daemon.core.model import load_scenario, loads_scenario, scenario_from_dict
+from aicbba_daemon.core.validate import load_scenario, loads_scenario, scenario_from_dict
 
 REQUIRED = {"uniform", "clustered", "depot", "tight", "loose", "hetero"}
 

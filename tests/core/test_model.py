@@ -15,15 +15,9 @@ import pytest
 
 from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import (
-    MAX_COORDINATE,
-    MAX_REWARD,
-    load_scenario,
-    loads_scenario,
-    scenario_from_dict,
-    scenario_warnings,
-)
+from aicbba_daemon.core.model import MAX_COORDINATE, MAX_REWARD
 from aicbba_daemon.core.scoring import evaluate, path_length, path_problems, path_score
+from aicbba_daemon.core.validate import load_scenario, loads_scenario, scenario_from_dict, scenario_warnings
 
 
 def base() -> dict[str, Any]:

@@ -22,7 +22,7 @@ DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 def test_compose_agents_parse_with_the_daemon_flags():
     """Every agent service's command is a valid agent config; the ids are the default scenario's."""
     from aicbba_daemon.core.generate import default_scenario_path
-    from aicbba_daemon.core.model import load_scenario
+    from aicbba_daemon.core.validate import load_scenario
 
     services = yaml.safe_load((DEPLOY / "docker-compose.yml").read_text())["services"]
     agents = {

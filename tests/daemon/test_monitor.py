@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from aicbba_daemon.core.cbba import digest
-from aicbba_daemon.core.model import scenario_from_dict
+from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.daemon.monitor import SwarmMonitor
 from aicbba_daemon.daemon.report import derive_paths, verdict_of
 from aicbba_daemon.transport.keys import SwarmKeys

@@ -9,8 +9,8 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from aicbba_daemon.core.model import scenario_from_dict
 from aicbba_daemon.core.scoring import make_result
+from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.daemon.config import SwarmOptions
 from aicbba_daemon.experiments.campaign import CLASSES, plan, summarize, write_outputs
 from aicbba_daemon.experiments.campaign_check import Expected, check_result, check_verdict, recompute

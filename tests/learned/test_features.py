@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import scenario_from_dict
+from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.learned.features import (
     FEATURE_VERSION,
     N_GRAPH,

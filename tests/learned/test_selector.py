@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.model import loads_scenario
+from aicbba_daemon.core.validate import loads_scenario
 from aicbba_daemon.learned import HEURISTICS, choose, predict, select_heuristic, shipped_weights
 from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS, WeightsError, load_weights, sidecar_path
 

@@ -56,8 +56,9 @@ def test_dataset_file_roundtrip(tmp_path) -> None:
 
 def test_generation_is_seeded_and_worker_independent() -> None:
     from aicbba_daemon.learned.dataset import generate_records
+    from aicbba_daemon.solve import solve
 
-    one = list(generate_records(4, 5, workers=1))
-    two = list(generate_records(4, 5, workers=2))
+    one = list(generate_records(4, 5, workers=1, solver=solve))
+    two = list(generate_records(4, 5, workers=2, solver=solve))
     assert [r["scores"] for r in one] == [r["scores"] for r in two]
     assert all(len(r["scores"]) == 4 and np.isfinite(r["scores"]).all() for r in one)

@@ -10,7 +10,8 @@ import pytest
 
 from aicbba_daemon.core.cbba import BidMessage
 from aicbba_daemon.core.generate import generate
-from aicbba_daemon.core.model import Scenario, scenario_from_dict
+from aicbba_daemon.core.model import Scenario
+from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.sim.simulator import SimConfig, default_round_cap, simulate
 from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.faults import FaultConfig, FaultInjector
