@@ -1,13 +1,18 @@
 """The one compiled part: the selector's SGA rollouts in C (aicbba_daemon/algorithms/_sga.c).
 
 Optional: without a C compiler the build goes on and ``algorithms.rollouts`` uses its numpy
-kernel, which assigns the same paths (slower; see docs/learned.md). Everything else is in
-pyproject.toml.
+kernel, which assigns the same paths (slower; see docs/learned.md).
+
+The packages are listed here too: the ``cli/`` folder installs as ``aicbba_cli`` (a top-level
+``cli`` would clash with other distributions), which ``packages.find`` in pyproject.toml cannot
+express. Everything else is in pyproject.toml.
 """
 
-from setuptools import Extension, setup
+from setuptools import Extension, find_namespace_packages, setup
 
 setup(
+    packages=[*find_namespace_packages(include=["aicbba_daemon*"], exclude=["*.__pycache__"]), "aicbba_cli"],
+    package_dir={"aicbba_cli": "cli"},
     ext_modules=[
         Extension(
             "aicbba_daemon.algorithms._sga",

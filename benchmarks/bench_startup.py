@@ -3,9 +3,9 @@
     python benchmarks/bench_startup.py            # 15 runs per command, medians and minimums
     python benchmarks/bench_startup.py --runs 5 --json
 
-Each command runs as ``python -m cli.main ...`` (what the ``aicbba`` script runs, without a
+Each command runs as ``python -m aicbba_cli.main ...`` (what the ``aicbba`` script runs, without a
 shim such as pyenv's in front). Reported: median and minimum wall time of the whole process, and
-the modules that dominate the import of ``cli.main`` (``-X importtime``, cumulative microseconds).
+the modules that dominate the import of ``aicbba_cli.main`` (``-X importtime``, cumulative microseconds).
 On a shared machine the minimum is the better estimate of the cost itself.
 """
 
@@ -34,7 +34,7 @@ COMMANDS = {
 def wall(args: list[str]) -> float:
     t0 = time.perf_counter()
     subprocess.run(
-        [sys.executable, "-m", "cli.main", *args],
+        [sys.executable, "-m", "aicbba_cli.main", *args],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -44,9 +44,9 @@ def wall(args: list[str]) -> float:
 
 
 def heaviest_imports(top: int = 8) -> list[tuple[str, int]]:
-    """The top-level imports under ``cli.main`` with the largest cumulative import time (us)."""
+    """The top-level imports under ``aicbba_cli.main`` with the largest cumulative import time (us)."""
     out = subprocess.run(
-        [sys.executable, "-X", "importtime", "-c", "import cli.main"], cwd=ROOT, capture_output=True, text=True
+        [sys.executable, "-X", "importtime", "-c", "import aicbba_cli.main"], cwd=ROOT, capture_output=True, text=True
     ).stderr
     rows = []
     for line in out.splitlines():
@@ -76,7 +76,7 @@ def main() -> None:
     for label, row in report.items():
         if label != "imports_us":
             print(f"{label:40s} median {row['median_s']:.3f} s  min {row['min_s']:.3f} s")
-    print("heaviest imports under cli.main (cumulative):")
+    print("heaviest imports under aicbba_cli.main (cumulative):")
     for name, us in report["imports_us"].items():
         print(f"  {name:40s} {us / 1000:7.1f} ms")
 

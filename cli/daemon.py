@@ -2,7 +2,7 @@
 
 The agent and router take zenoh's own flags (``-m -e -l -c --no-multicast-scouting --cfg``) with
 zenoh's precedence. The commands parse and delegate to :mod:`aicbba_daemon.daemon`.
-``python -m cli.daemon ...`` runs them without the main console script (the orchestrator spawns
+``python -m aicbba_cli.daemon ...`` runs them without the main console script (the orchestrator spawns
 agents that way).
 """
 

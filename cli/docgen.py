@@ -1,20 +1,19 @@
 """Write docs/cli.md from the console script itself, so the reference never drifts from the code.
 
-    python -m cli.docgen > docs/cli.md
+    python -m aicbba_cli.docgen > docs/cli.md
 
 A test regenerates it and compares with the committed file.
 """
 
 from __future__ import annotations
 
-import typer.main
 from typer._click.core import Context  # typer vendors click: its Context renders option types
 
-from .main import app
+from .main import full_command
 
 HEADER = """# Command reference
 
-Generated from the `aicbba` console script by `python -m cli.docgen > docs/cli.md`; a test keeps
+Generated from the `aicbba` console script by `python -m aicbba_cli.docgen > docs/cli.md`; a test keeps
 it in sync. `aicbba --version` (`-V`) prints the version; `aicbba --install-completion` installs
 shell completion (`--show-completion` prints it). Commands that report take `--json`.
 
@@ -86,7 +85,7 @@ def _walk(prefix: str, group) -> list[tuple[str, object]]:
 
 def render() -> str:
     """The whole reference as markdown."""
-    root = typer.main.get_command(app)
+    root = full_command()
     lines = [HEADER]
     for path, cmd in _walk("", root):
         lines += _command(path, cmd)

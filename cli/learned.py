@@ -1,5 +1,5 @@
 """CLI of the learned selector: ``aicbba dataset generate``, ``aicbba train``, ``aicbba model info``,
-``aicbba experiment fig3|fig4|fig5|optimality``. Registered by ``cli.main``.
+``aicbba experiment fig3|fig4|fig5|optimality``. Registered by ``aicbba_cli.main``.
 
 Bad input exits with code 2 and one line on stderr naming the field; long work shows a rich
 progress bar on stderr; every reporting command takes ``--json``.

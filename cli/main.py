@@ -1,121 +1,144 @@
-"""The ``aicbba`` console script: command groups joined with ``add_typer``.
+"""The ``aicbba`` console script: a root group that imports a command's module only when it runs.
 
-Heavy dependencies stay out of start-up: zenoh is imported by the daemon commands when they run,
-torch only by ``aicbba train``, matplotlib only by the experiments that plot.
+Start-up stays light (``python benchmarks/bench_startup.py`` measures it): ``aicbba --help`` lists
+the commands from :data:`COMMANDS` without importing them, and ``aicbba solve`` imports the solve
+command's module, not the daemon's or the learned selector's. Heavy dependencies go further out:
+zenoh is imported by the daemon commands when they run, torch only by ``aicbba train``,
+matplotlib only by the experiments that plot.
+
+Usage errors (bad option values, unknown options) come as one ``error:`` line, exit code 2: the
+root group runs typer with ``standalone_mode=False`` and prints the usage errors itself.
 """
 
 from __future__ import annotations
 
 import difflib
-import importlib.abc
-import importlib.util
+import importlib
 import sys
-import types
+from collections.abc import Sequence
 from typing import Annotated, Any
 
 import typer
 import typer.core
+import typer.main
+from typer._click import Command, Context  # typer vendors click (0.28 on): its classes, not click's
+from typer._click.exceptions import ClickException, NoArgsIsHelpError, NoSuchOption, UsageError
 
-from . import scenario
-from .daemon import agent_command, router_command, swarm_app, table2_command
-from .learned import dataset_app, experiment_app, model_app, train_command
-from .solve import solve_command
+#: Each top-level command: (module, attribute, the one line ``aicbba --help`` shows). The attribute
+#: is a ``typer.Typer`` (a group) or a command function; a test checks the lines against the help
+#: the loaded commands give. Order: as ``aicbba --help`` lists them.
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "solve": (".solve", "solve_command", "Allocate the scenario's tasks in-process and print who does what (or the result JSON)."),
+    "agent": (".daemon", "agent_command", "Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default)."),
+    "router": (".daemon", "router_command", "Run a Zenoh router (a Python session in router mode; default listen tcp/0.0.0.0:7447)."),
+    "train": (".learned", "train_command", "Train the heuristic-score GCN (torch) and write weights plus their metrics."),
+    "scenario": (".scenario", "app", "Generate and validate scenario files."),
+    "swarm": (".daemon", "swarm_app", "Swarms of agent processes over Zenoh."),
+    "deploy": (".deploy", "deploy_app", "Deployment identities: mutual TLS and access control for a swarm."),
+    "dataset": (".learned", "dataset_app", "Training data for the heuristic selector."),
+    "model": (".learned", "model_app", "The shipped heuristic-selector model."),
+    "experiment": (".experiments", "experiment_app", "The paper's figures 3-5, Table II and an optimality table."),
+}  # fmt: skip
 
 
-def _one_line_error(exc: Any) -> None:
-    """Usage errors (bad option values, unknown options) as one ``error:`` line, exit code 2.
+def _one_line_error(exc: ClickException) -> None:
+    """A usage error as one ``error:`` line on stderr.
 
     A bare group (``aicbba``, ``aicbba swarm``) has already printed its help: nothing to add.
     """
-    if type(exc).__name__ == "NoArgsIsHelpError":
+    if isinstance(exc, NoArgsIsHelpError):
         return
-    message = exc.format_message()
-    if type(exc).__name__ == "NoSuchOption":
-        message = _no_such_option(exc)
+    message = _no_such_option(exc) if isinstance(exc, NoSuchOption) else exc.format_message()
     typer.echo(f"error: {message}", err=True)
 
 
-def _no_such_option(exc: Any) -> str:
+def _no_such_option(exc: NoSuchOption) -> str:
     """``No such option: --x``, suggesting only a near spelling (click suggests any weak match)."""
     name = exc.option_name
     options = sorted(exc.possibilities or ())
     near = difflib.get_close_matches(name.lstrip("-"), [o.lstrip("-") for o in options], n=1, cutoff=0.75)
-    ctx = getattr(exc, "ctx", None)
+    ctx = exc.ctx
     hint = f" (did you mean --{near[0]}?)" if near else (f" (see {ctx.command_path} --help)" if ctx else "")
     return f"No such option: {name}{hint}"
 
 
-#: What ``typer.rich_utils`` imports but uses only for markdown help (we use rich markup) and for
-#: pretty tracebacks (off): markdown_it and pygments, about 80 ms of every ``--help``.
-_DEFERRED = {"rich.markdown": "Markdown", "rich.traceback": "Traceback"}
+def _build(name: str, obj: Any) -> Command:
+    """The click command typer makes of ``obj`` (a ``typer.Typer`` or a command function) as ``name``."""
+    holder = typer.Typer(add_completion=False)
+    holder.callback()(lambda: None)  # a group, so that the command keeps its name
+    if isinstance(obj, typer.Typer):
+        holder.add_typer(obj, name=name)
+    else:
+        holder.command(name)(obj)
+    group = typer.main.get_command(holder)
+    assert isinstance(group, typer.core.TyperGroup)
+    return group.commands[name]
 
 
-def _deferred(modname: str, clsname: str) -> types.ModuleType:
-    """A stand-in module whose class builds the real one on first use (importing it then)."""
+class LazyRoot(typer.core.TyperGroup):
+    """The root group: lists :data:`COMMANDS` without importing them, imports one when it is used."""
 
-    def new(cls: type, *args: Any, **kwargs: Any) -> Any:
-        return getattr(importlib.import_module(modname), clsname)(*args, **kwargs)
+    def list_commands(self, ctx: Context) -> list[str]:
+        return list(COMMANDS)
 
-    stub = types.ModuleType(modname)
-    setattr(stub, clsname, type(clsname, (), {"__new__": new}))
-    return stub
+    def load(self, name: str) -> Command | None:
+        """The real command ``name`` (imported on first use), or None for an unknown name."""
+        if name not in self.commands and name in COMMANDS:
+            module, attribute, _ = COMMANDS[name]
+            self.commands[name] = _build(name, getattr(importlib.import_module(module, __package__), attribute))
+        return self.commands.get(name)
 
+    def get_command(self, ctx: Context, cmd_name: str) -> Command | None:
+        """For listing (help, completion of names): the loaded command, else a stand-in with its line."""
+        if cmd_name in self.commands or cmd_name not in COMMANDS:
+            return self.commands.get(cmd_name)
+        return typer.core.TyperCommand(cmd_name, help=COMMANDS[cmd_name][2])
 
-class _OneLineErrors(importlib.abc.MetaPathFinder):
-    """Patch typer's boxed error into the contract's one line when ``typer.rich_utils`` loads.
+    def resolve_command(self, ctx: Context, args: list[str]) -> tuple[str | None, Command | None, list[str]]:
+        """Import the command named first (typer's "did you mean" looks among the loaded ones only)."""
+        if args:
+            self.load(args[0])
+        try:
+            return super().resolve_command(ctx, args)
+        except UsageError as exc:
+            near = difflib.get_close_matches(args[0], list(COMMANDS)) if args and self.suggest_commands else []
+            if near and "Did you mean" not in exc.message:
+                exc.message = f"{exc.message.rstrip('.')}. Did you mean {', '.join(repr(m) for m in near)}?"
+            raise
 
-    Typer imports its rich formatting (about 0.1 s, markdown and syntax highlighting included)
-    only to print help or an error; patching it on import keeps it out of every other start-up.
-    While it loads, :data:`_DEFERRED` modules not loaded yet are stand-ins (removed right after,
-    so any later import gets the real module).
-    """
-
-    def find_spec(self, name: str, path: Any, target: Any = None) -> Any:
-        if name != "typer.rich_utils":
-            return None
-        sys.meta_path.remove(self)
-        spec = importlib.util.find_spec(name)
-        if spec is None or spec.loader is None:
-            return spec
-        inner = spec.loader
-
-        class Loader(importlib.abc.Loader):
-            def create_module(self, spec: Any) -> Any:
-                return inner.create_module(spec)
-
-            def exec_module(self, module: Any) -> None:
-                stubs = [m for m in _DEFERRED if m not in sys.modules]
-                sys.modules.update({m: _deferred(m, _DEFERRED[m]) for m in stubs})
-                try:
-                    inner.exec_module(module)
-                finally:
-                    for m in stubs:
-                        del sys.modules[m]
-                module.rich_format_error = _one_line_error
-
-        spec.loader = Loader()
-        return spec
-
-
-if "typer.rich_utils" in sys.modules:  # already loaded (by a test, say): patch it now
-    sys.modules["typer.rich_utils"].rich_format_error = _one_line_error  # type: ignore[attr-defined]
-else:
-    sys.meta_path.insert(0, _OneLineErrors())
+    def main(  # type: ignore[override]
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        **extra: Any,
+    ) -> Any:
+        """typer's ``main``; in standalone mode, usage errors as one line and the exit code as exit."""
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except ClickException as exc:
+            _one_line_error(exc)
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            typer.echo("Aborted!", err=True)
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)  # an int is a typer.Exit's code
 
 
 def _version(value: bool) -> None:
     if value:
-        from importlib.metadata import PackageNotFoundError, version
+        from aicbba_daemon import __version__  # the one place the version is written (pyproject reads it)
 
-        try:
-            typer.echo(f"aicbba {version('aicbba')}")
-        except PackageNotFoundError:
-            typer.echo("aicbba (not installed: version unknown)")
+        typer.echo(f"aicbba {__version__}")
         raise typer.Exit(0)
 
 
 app = typer.Typer(
     name="aicbba",
+    cls=LazyRoot,
     help="Distributed multi-robot task allocation: CBBA, AI-CBBA and agent daemons over Zenoh.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -132,26 +155,17 @@ def _root(
     """Distributed multi-robot task allocation: CBBA, AI-CBBA and agent daemons over Zenoh."""
 
 
-app.add_typer(scenario.app, name="scenario")
-app.command("solve")(solve_command)
-app.add_typer(swarm_app, name="swarm")
-app.command("agent")(agent_command)
-app.command("router")(router_command)
-from .deploy import deploy_app  # noqa: E402  (aicbba deploy init: identities and access control)
-
-app.add_typer(deploy_app, name="deploy")
-app.add_typer(dataset_app, name="dataset")
-app.command("train")(train_command)
-app.add_typer(model_app, name="model")
-experiment_app.command("table2")(table2_command)
-from .faults import faults_command  # noqa: E402  (aicbba experiment faults: the fault campaign)
-
-experiment_app.command("faults")(faults_command)
-app.add_typer(experiment_app, name="experiment")
+def full_command() -> LazyRoot:
+    """The root click group with every command loaded (for walking the whole tree: docs, tests)."""
+    root = typer.main.get_command(app)
+    assert isinstance(root, LazyRoot)
+    for name in COMMANDS:
+        root.load(name)
+    return root
 
 
 def main() -> None:
-    """Entry point of the console script (also ``python -m cli.main``, under the same name)."""
+    """Entry point of the console script (also ``python -m aicbba_cli.main``, under the same name)."""
     app(prog_name="aicbba")
 
 

@@ -17,12 +17,16 @@ An agent TOML file (``aicbba agent --settings FILE``) looks like::
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-import tomllib
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, published as tomli (a dependency there)
+    import tomli as tomllib
 
 from ..transport.keys import check_chunk
 from ..transport.zenoh_transport import ZenohOptions

@@ -31,7 +31,7 @@ WATCHDOG_S = 0.5
 
 
 def parser() -> argparse.ArgumentParser:
-    """The agent's flags (kept identical to ``cli.daemon.agent_command``; a test checks)."""
+    """The agent's flags (kept identical to ``aicbba_cli.daemon.agent_command``; a test checks)."""
     p = argparse.ArgumentParser(prog="aicbba agent", description="One CBBA agent daemon over Zenoh.")
     p.add_argument("--id")
     p.add_argument("--swarm")

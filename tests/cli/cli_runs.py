@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typer.testing import CliRunner
 
-from cli.main import app
+from aicbba_cli.main import app
 
 
 def run(*args: str, stdin: str | None = None):

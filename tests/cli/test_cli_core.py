@@ -1,6 +1,6 @@
 """Tests of the core CLI: ``aicbba solve`` and ``aicbba scenario generate|validate``.
 
-Mostly in-process through ``typer.testing.CliRunner`` on ``cli.main.app`` (stdout and stderr
+Mostly in-process through ``typer.testing.CliRunner`` on ``aicbba_cli.main.app`` (stdout and stderr
 apart), plus real subprocess runs of the installed ``aicbba`` console script.
 """
 
@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 
 from aicbba_daemon.core.generate import FAMILIES, default_scenario_path
 from aicbba_daemon.core.validate import load_scenario
-from cli.main import app
+from aicbba_cli.main import app
 
 RESULT_KEYS = {
     "scenario",
@@ -329,7 +329,7 @@ def test_generate_bad_size_names_the_option(runner: CliRunner, args: list[str], 
 def console() -> list[str]:
     """The installed console script (falls back to running the CLI module with this Python)."""
     exe = shutil.which("aicbba")
-    return [exe] if exe else [sys.executable, "-c", "from cli.main import main; main()"]
+    return [exe] if exe else [sys.executable, "-c", "from aicbba_cli.main import main; main()"]
 
 
 def test_console_script_solve_json(tmp_path: Path) -> None:

@@ -13,11 +13,10 @@ from importlib.metadata import version
 from pathlib import Path
 
 import pytest
-import typer.main
 from cli_runs import one_line, run  # tests/cli is on sys.path (pytest prepend)
 
-from cli.main import app
-from cli.swarm_checks import agent_flag_error, without_source_paths
+from aicbba_cli.main import full_command
+from aicbba_cli.swarm_checks import agent_flag_error, without_source_paths
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -31,14 +30,18 @@ def every_command_path() -> list[list[str]]:
             if hasattr(cmd, "commands"):
                 walk(prefix + [name], cmd)
 
-    walk([], typer.main.get_command(app))
+    walk([], full_command())
     return paths
 
 
 @pytest.mark.parametrize("flag", ["--version", "-V"])
-def test_version_prints_the_installed_version(flag: str) -> None:
+def test_version_prints_the_one_version_the_package_and_its_metadata_give(flag: str) -> None:
+    """pyproject.toml reads ``aicbba_daemon.__version__`` (dynamic); the installed metadata agrees."""
+    import aicbba_daemon
+
     res = run(flag)
-    assert res.exit_code == 0 and res.stdout.strip() == f"aicbba {version('aicbba')}"
+    assert res.exit_code == 0 and res.stdout.strip() == f"aicbba {aicbba_daemon.__version__}"
+    assert version("aicbba") == aicbba_daemon.__version__
 
 
 def test_shell_completion_is_offered_and_completes() -> None:
@@ -49,7 +52,7 @@ def test_shell_completion_is_offered_and_completes() -> None:
     assert script.exit_code == 0 and "_aicbba_completion" in script.stdout
     env = {**os.environ, "_AICBBA_COMPLETE": "complete_bash", "COMP_WORDS": "aicbba sol", "COMP_CWORD": "1"}
     proc = subprocess.run(
-        [sys.executable, "-m", "cli.main"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=60
+        [sys.executable, "-m", "aicbba_cli.main"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=60
     )
     assert proc.stdout.split() == ["solve"]
 
@@ -58,7 +61,7 @@ def test_shell_completion_is_offered_and_completes() -> None:
 def test_a_bare_group_prints_its_help_and_no_empty_error_line(args: list[str]) -> None:
     """``aicbba`` and ``aicbba swarm`` used to print the help, then ``error: `` with nothing after."""
     proc = subprocess.run(
-        [sys.executable, "-m", "cli.main", *args], capture_output=True, text=True, cwd=ROOT, timeout=60
+        [sys.executable, "-m", "aicbba_cli.main", *args], capture_output=True, text=True, cwd=ROOT, timeout=60
     )
     assert "Usage: aicbba" in proc.stdout + proc.stderr
     assert not re.search(r"^error:", proc.stdout + proc.stderr, re.M), proc.stderr

@@ -3,14 +3,14 @@
 import re
 from pathlib import Path
 
-from cli.docgen import render
+from aicbba_cli.docgen import render
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_command_reference_is_up_to_date():
-    """docs/cli.md equals what `python -m cli.docgen` renders from the console script now."""
-    assert (ROOT / "docs" / "cli.md").read_text() == render(), "run: python -m cli.docgen > docs/cli.md"
+    """docs/cli.md equals what `python -m aicbba_cli.docgen` renders from the console script now."""
+    assert (ROOT / "docs" / "cli.md").read_text() == render(), "run: python -m aicbba_cli.docgen > docs/cli.md"
 
 
 def test_ci_runs_the_readme_test_command():
@@ -43,9 +43,7 @@ def _rows(command: str) -> dict[str, list[str]]:
 def test_the_reference_shows_every_default_the_help_shows() -> None:
     """Zero defaults were left empty (``0 in (None, False)`` is true in Python) while ``--help``
     shows ``[default: 0.0]``."""
-    import typer.main
-
-    from cli.main import app
+    from aicbba_cli.main import full_command
 
     def walk(prefix, group):
         for name, cmd in group.commands.items():
@@ -53,7 +51,7 @@ def test_the_reference_shows_every_default_the_help_shows() -> None:
             yield from walk(path, cmd) if hasattr(cmd, "commands") else [(path, cmd)]
 
     checked = 0
-    for path, cmd in walk("", typer.main.get_command(app)):
+    for path, cmd in walk("", full_command()):
         rows = _rows(path)
         for p in cmd.params:
             if p.param_type_name != "option" or p.name == "help" or getattr(p, "is_flag", False):

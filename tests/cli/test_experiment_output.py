@@ -45,7 +45,7 @@ def test_fig3_rows_carry_the_mission_scale_the_scatter_divides_by(tmp_path: Path
 
 def test_the_experiment_group_help_lists_table2() -> None:
     """The group's own description (in ``aicbba --help``) used to say only figures 3-5 and optimality."""
-    from cli.learned import experiment_app
+    from aicbba_cli.learned import experiment_app
 
     assert "Table II" in (experiment_app.info.help or "")
     assert "table2" in run("experiment", "--help").stdout

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from cli_runs import run  # tests/cli is on sys.path (pytest prepend)
 
-import cli.swarm_checks as checks
+import aicbba_cli.swarm_checks as checks
 from aicbba_daemon.learned import WEIGHTS_ENV
 from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS, HEURISTICS, load_weights, save_weights
 
@@ -126,7 +126,7 @@ def test_swarm_run_weights_reach_every_spawned_agent(tmp_path: Path) -> None:
         [
             sys.executable,
             "-m",
-            "cli.main",
+            "aicbba_cli.main",
             "swarm",
             "run",
             "-a",

@@ -8,8 +8,8 @@ from typing import Any
 
 from rich.console import Console
 
-from cli.common import phrase_lines
-from cli.swarm_view import metrics_table, table2_table
+from aicbba_cli.common import phrase_lines
+from aicbba_cli.swarm_view import metrics_table, table2_table
 
 
 def render(renderable: Any, width: int = 80) -> str:

@@ -15,7 +15,7 @@ import typer
 from typer.testing import CliRunner
 
 from aicbba_daemon.daemon.router import free_port
-from cli.daemon import agent_command, router_command, swarm_app, table2_command
+from aicbba_cli.daemon import agent_command, router_command, swarm_app, table2_command
 
 ROOT = Path(__file__).resolve().parents[2]
 app = typer.Typer()
@@ -97,7 +97,7 @@ def test_zenoh_config_precedence(tmp_path):
 def _py(*args: str, **kw) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.Popen(
-        [sys.executable, "-m", "cli.daemon", *args],
+        [sys.executable, "-m", "aicbba_cli.daemon", *args],
         cwd=ROOT,
         env=env,
         stdout=subprocess.PIPE,

@@ -13,6 +13,7 @@ import yaml
 import zenoh
 
 from aicbba_daemon.daemon import entry
+from aicbba_daemon.daemon.config import tomllib  # tomli on Python 3.10
 from aicbba_daemon.daemon.router import free_port
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport, build_config
 
@@ -150,7 +151,7 @@ def test_router_command_loads_the_usrpwd_sample_from_the_repository_root(tmp_pat
     used to exit 1: credentials.txt was looked up in the working directory)."""
     ep = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cli.main", "router", "-c", "deploy/zenoh/router-usrpwd.json5", "-l", ep],
+        [sys.executable, "-m", "aicbba_cli.main", "router", "-c", "deploy/zenoh/router-usrpwd.json5", "-l", ep],
         cwd=DEPLOY.parent,
         stderr=subprocess.PIPE,
         text=True,
@@ -181,8 +182,6 @@ def test_image_installs_runtime_dependencies_only():
     """The Dockerfile installs the package with the deploy extra and nothing that pulls torch; it
     builds the C kernel (setup.py and a compiler are there, and the RUN fails if the kernel does
     not import) from sources the .dockerignore keeps free of a host's build."""
-    import tomllib
-
     text = (DEPLOY / "Dockerfile").read_text().replace("\\\n", " ")
     runs = [line for line in text.splitlines() if line.startswith("RUN")]
     assert any('pip install ".[deploy]"' in line for line in runs)

@@ -14,7 +14,7 @@ from aicbba_daemon.daemon.faultplan import (
     partition_at,
     skew_list,
 )
-from cli.swarm_opts import swarm_options
+from aicbba_cli.swarm_opts import swarm_options
 
 TOML = """
 [[event]]

@@ -73,7 +73,7 @@ def test_orchestrator_sigkill_leaves_no_agent():
         [
             sys.executable,
             "-m",
-            "cli.main",
+            "aicbba_cli.main",
             "swarm",
             "run",
             "--agents",

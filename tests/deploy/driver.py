@@ -83,7 +83,7 @@ class Processes:
 
 
 def router_cmd(flags: list[str]) -> list[str]:
-    return [sys.executable, "-m", "cli.main", "router", *flags]
+    return [sys.executable, "-m", "aicbba_cli.main", "router", *flags]
 
 
 def agent_cmd(aid: str, swarm: str, flags: list[str]) -> list[str]:

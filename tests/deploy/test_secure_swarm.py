@@ -220,7 +220,7 @@ def swarm_run_cli(scenario_file, *flags: str) -> tuple[int, dict, str]:
         [
             sys.executable,
             "-m",
-            "cli.main",
+            "aicbba_cli.main",
             "swarm",
             "run",
             str(scenario_file),
