@@ -21,5 +21,5 @@ setup(
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
         )
-    ]
+    ],
 )

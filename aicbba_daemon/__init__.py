@@ -11,8 +11,8 @@ Architecture (each a subpackage):
 - ``learned``: the GCN heuristic selector (numpy inference; torch only for training).
 - ``solve``: the ``solve`` entry point of every algorithm.
 - ``daemon``: the agent daemon loop, the router and the swarm orchestrator.
+- ``deploy``: deployment identities (``aicbba deploy init``): mutual TLS and access control.
 - ``experiments``: the paper's figures and tables, and the fault campaign.
-- ``metrics``: convergence and result metrics.
 """
 
 __version__ = "0.1.0"

@@ -7,7 +7,7 @@ without them, (c) the whole mission graph, (d) the GCN forward pass, (e) the who
 ``select_heuristic``, on a scenario whose problem arrays (distance matrices, shared by every
 algorithm) already exist. ``--sizes`` also times the rollouts against the CBBA solve they precede
 (H1, in-process) at 10 x 60, 30 x 300 and 100 x 1000 (``uniform``, fastest of three runs).
-The targets (issue 10): the four rollouts <= 3 ms at 10 x 60 in every family and <= 10 % of the
+The targets: the four rollouts <= 3 ms at 10 x 60 in every family and <= 10 % of the
 CBBA solve at every size, the GCN alone (graph without rollouts + forward) <= 1 ms. The rollouts
 run on ``algorithms.rollouts`` (see ``docs/learned.md``): its C kernel, or with ``--kernel numpy``
 the numpy one it falls back to without a compiler; the summary lines say which kernel ran and

@@ -1,4 +1,4 @@
-"""``aicbba experiment faults``: the fault campaign of issue 8 (see :mod:`aicbba_daemon.experiments.campaign`)."""
+"""``aicbba experiment faults``: the fault campaign (see :mod:`aicbba_daemon.experiments.campaign`)."""
 
 from __future__ import annotations
 

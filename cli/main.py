@@ -28,17 +28,33 @@ from typer._click.exceptions import ClickException, NoArgsIsHelpError, NoSuchOpt
 #: is a ``typer.Typer`` (a group) or a command function; a test checks the lines against the help
 #: the loaded commands give. Order: as ``aicbba --help`` lists them.
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "solve": (".solve", "solve_command", "Allocate the scenario's tasks in-process and print who does what (or the result JSON)."),
-    "agent": (".daemon", "agent_command", "Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default)."),
-    "router": (".daemon", "router_command", "Run a Zenoh router (a Python session in router mode; default listen tcp/0.0.0.0:7447)."),
-    "train": (".learned", "train_command", "Train the heuristic-score GCN (torch) and write weights plus their metrics."),
+    "solve": (
+        ".solve",
+        "solve_command",
+        "Allocate the scenario's tasks in-process and print who does what (or the result JSON).",
+    ),
+    "agent": (
+        ".daemon",
+        "agent_command",
+        "Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default).",
+    ),
+    "router": (
+        ".daemon",
+        "router_command",
+        "Run a Zenoh router (a Python session in router mode; default listen tcp/0.0.0.0:7447).",
+    ),
+    "train": (
+        ".learned",
+        "train_command",
+        "Train the heuristic-score GCN (torch) and write weights plus their metrics.",
+    ),
     "scenario": (".scenario", "app", "Generate and validate scenario files."),
     "swarm": (".daemon", "swarm_app", "Swarms of agent processes over Zenoh."),
     "deploy": (".deploy", "deploy_app", "Deployment identities: mutual TLS and access control for a swarm."),
     "dataset": (".learned", "dataset_app", "Training data for the heuristic selector."),
     "model": (".learned", "model_app", "The shipped heuristic-selector model."),
     "experiment": (".experiments", "experiment_app", "The paper's figures 3-5, Table II and an optimality table."),
-}  # fmt: skip
+}
 
 
 def _one_line_error(exc: ClickException) -> None:

@@ -18,7 +18,9 @@ import typer
 
 from .common import check_out_file, die
 
-#: Resident memory of one agent daemon with headroom (measured: 51-55 MB, README).
+#: Resident memory of one agent daemon, with headroom over the largest agent's peak (VmHWM): 41-44 MB
+#: in swarms of 10 x 50 and 50 x 200 (``python benchmarks/bench_swarm.py``), 56-57 MB under a bid
+#: flood (tests/daemon/test_agent_flood.py); the README's table holds the current figures.
 AGENT_MEMORY_BYTES = 60 * 2**20
 #: Share of the available memory a spawned swarm may take.
 MEMORY_SHARE = 0.8

@@ -113,7 +113,7 @@ def _split(thetas: list[np.ndarray], m: int) -> list[int]:
 
 
 def solve_exact(scn: Scenario, max_tasks: int = MAX_TASKS) -> list[list[int]]:
-    """The allocation of maximum total score (CONTRACT.md section 1), by exhaustive DP.
+    """The allocation of maximum total score (docs/formats.md, "The problem"), by exhaustive DP.
 
     Parameters
     ----------

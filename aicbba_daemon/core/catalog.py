@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-#: The bidding heuristics of the paper (CONTRACT section 1).
+#: The bidding heuristics of the paper (docs/formats.md, "The problem").
 HEURISTICS: tuple[str, ...] = ("H1", "H2", "H3", "H4")
 #: The in-process algorithms of ``solve``.
 ALGORITHMS: tuple[str, ...] = ("cbba", "ai-cbba", "oracle", "icba", "greedy", "prim", "exact")

@@ -15,7 +15,7 @@ Equal news (a departure from the published table, rows 9, 11, 12 and 13). The ta
 entry about a third agent m only on strictly newer news of m (``s_km > s_im``). Once m can no
 longer be heard, because it departed or sits in another component after a split, its stamp stops
 rising and is soon equal everywhere; two agents whose entries about m differed at that moment
-then never reconcile and the run never settles (the line-topology alternation of issue 8). So,
+then never reconcile and the run never settles (the line-topology alternation, docs/algorithms.md "Equal news"). So,
 when both sides have the same news of m: row 9 yields to m's claim if it beats the receiver's
 own, row 11 keeps the higher of two bids of m, row 13 takes m's claim over none, and row 12
 updates when the sender's news is at least as new about both m and n and newer about one of

@@ -1,4 +1,4 @@
-"""The problem model of CONTRACT.md sections 1-2: scenario dataclasses and their array form.
+"""The problem model of docs/formats.md ("The problem", "Scenario"): scenario dataclasses and their array form.
 
 Loading and validation (``load_scenario``, ``loads_scenario``, ``scenario_from_dict``,
 ``scenario_warnings``) live in :mod:`.validate`, which builds these classes.
@@ -116,7 +116,7 @@ class Problem:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario: agents and tasks in 2-D or 3-D space (CONTRACT.md section 2)."""
+    """A validated scenario: agents and tasks in 2-D or 3-D space (docs/formats.md, "Scenario")."""
 
     name: str
     agents: tuple[Agent, ...]

@@ -1,4 +1,4 @@
-"""Scoring by the contract's definition (CONTRACT.md section 1) and the result document (section 3).
+"""Scoring as docs/formats.md defines it ("The problem") and the result document ("Result").
 
 Whatever heuristic drives the bids, an allocation is judged here: path score
 ``Theta_i = sum(rewards) - energy_per_distance_i * D_i``, the allocation's score is their sum.

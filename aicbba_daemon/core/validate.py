@@ -1,4 +1,4 @@
-"""Validation of scenario documents (CONTRACT.md section 2): every check names the offending field.
+"""Validation of scenario documents (docs/formats.md, "Scenario"): every check names the offending field.
 
 ``scenario_from_dict`` turns a decoded document into a :class:`~.model.Scenario` or raises
 :class:`~.errors.ScenarioError` (``"<field>: <problem>"``, one line); ``loads_scenario`` and

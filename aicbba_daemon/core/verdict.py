@@ -1,7 +1,7 @@
 """The verdict of an allocation run: whether its result can be trusted, and the exit code.
 
 A verdict is derived from checks on the result (agreement, conflicts, feasibility, who took
-part), never taken on any agent's word. Exit codes (CONTRACT section 5, docs/cli.md):
+part), never taken on any agent's word. Exit codes (docs/cli.md, "Exit codes"):
 
 ==== =====================================================================================
 code meaning

@@ -141,8 +141,9 @@ class SwarmOptions:
     (heartbeat timeout) travel in the mission so every agent uses the same, as do the
     partitions, heals, network changes and clock skews (see :mod:`.faultplan`). ``zenoh``: the
     orchestrator's own session (zenoh's flags; None = an embedded loopback router, or a client
-    of ``connect``). ``linger_s``: how long to keep watching after the result while agents are
-    silent, publishing superseding revisions (default: 0 with spawned agents, 10 s without)."""
+    of ``connect``). ``linger_s``: how long to keep watching after a result that names silent
+    agents, publishing superseding revisions (default: two heartbeat timeouts, ``2 * dead_ms``;
+    no watching when no agent is silent)."""
 
     algorithm: str = "cbba"
     heuristic: str = "H1"

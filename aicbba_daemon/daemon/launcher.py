@@ -1,7 +1,7 @@
 """The agent launcher: import once, fork every agent before any Zenoh session exists.
 
-``swarm run`` used to pay a Python interpreter and its imports (numpy, zenoh, msgpack, the engine:
-about 0.5 s of CPU) once per agent; on two cores ten agents took 2-3 s to come alive. The
+A fresh Python interpreter and its imports (numpy, zenoh, msgpack, the engine) cost about 0.5 s
+of CPU; paid once per agent, ten agents on two cores would take 2-3 s to come alive. The
 launcher, ``python -m aicbba_daemon.daemon.launcher --exit-with-parent PID``, imports all of it
 once and forks one child per agent on request. A child holds no session of the launcher's (the
 launcher never opens one): it opens its own, declares its own liveliness token and runs

@@ -23,11 +23,25 @@ def free_port(host: str = "127.0.0.1") -> int:
         return int(s.getsockname()[1])
 
 
+#: Free ports tried by :func:`loopback_router` before it gives up.
+LOOPBACK_ATTEMPTS = 8
+
+
 def loopback_router(port: int | None = None) -> tuple[ZenohTransport, str]:
-    """A router on ``tcp/127.0.0.1:PORT`` (a free port by default), multicast off; and its endpoint."""
-    endpoint = f"tcp/127.0.0.1:{port or free_port()}"
-    opts = ZenohOptions(mode="router", listen=(endpoint,), no_multicast_scouting=True)
-    return ZenohTransport.open(opts, default_mode="router"), endpoint
+    """A router on ``tcp/127.0.0.1:PORT``, multicast off; and its endpoint.
+
+    Without ``port``, a free one: another process may take the port between :func:`free_port`
+    and the router's bind, so a failed bind is retried on a new port.
+    """
+    for attempt in range(1 if port else LOOPBACK_ATTEMPTS):
+        endpoint = f"tcp/127.0.0.1:{port or free_port()}"
+        opts = ZenohOptions(mode="router", listen=(endpoint,), no_multicast_scouting=True)
+        try:
+            return ZenohTransport.open(opts, default_mode="router"), endpoint
+        except ConnectionError:
+            if port or attempt == LOOPBACK_ATTEMPTS - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
 def router_options(opts: ZenohOptions) -> ZenohOptions:

@@ -1,4 +1,4 @@
-"""A fault campaign: every fault class of issue 8 on real swarms, each result checked independently.
+"""A fault campaign: every fault class on real swarms, each result checked independently.
 
 For each seed (``seed``, ``seed + 1``, ...) and each class, one fresh swarm (its own name, its own
 router and agent processes) allocates the uniform scenario of that seed under the class's faults;

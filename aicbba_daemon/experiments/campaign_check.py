@@ -1,4 +1,4 @@
-"""An independent check of a swarm result, written from CONTRACT section 1 alone.
+"""An independent check of a swarm result, written from docs/formats.md ("The problem") alone.
 
 Nothing here uses the project's scoring, model or verdict code: the scenario is read as its JSON
 document (``Scenario.to_json()`` or the file), path lengths, energy, capacity, capabilities,
@@ -42,7 +42,7 @@ def _dist(a: Sequence[float], b: Sequence[float]) -> float:
 
 
 def path_length(agent: Mapping[str, Any], positions: Sequence[Sequence[float]]) -> float:
-    """D of CONTRACT section 1: start -> t1 -> ... -> tk, plus tk -> end when the agent has one."""
+    """D of docs/formats.md ("The problem"): start -> t1 -> ... -> tk, plus tk -> end when the agent has one."""
     points = [agent["start"], *positions] + ([agent["end"]] if agent.get("end") is not None else [])
     return sum(_dist(p, q) for p, q in zip(points, points[1:]))
 

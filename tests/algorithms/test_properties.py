@@ -1,6 +1,6 @@
 """Property tests of every allocation algorithm on random scenarios of every family.
 
-Each result is checked against an independent scorer written here from CONTRACT.md section 1
+Each result is checked against an independent scorer written here from docs/formats.md, "The problem"
 (``math.dist`` over the scenario JSON; the project's scoring is only used as a second opinion
 on feasibility), and CBBA is checked against the theory of Choi, Brunet, How (2009): with a
 DMG score (H2 = reward) it reaches the sequential greedy (SGA) assignment on any connected

@@ -17,9 +17,9 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
+from aicbba_cli.main import app
 from aicbba_daemon.core.generate import FAMILIES, default_scenario_path
 from aicbba_daemon.core.validate import load_scenario
-from aicbba_cli.main import app
 
 RESULT_KEYS = {
     "scenario",

@@ -111,7 +111,10 @@ def test_ctrl_c_during_dataset_generate_removes_the_temporary(tmp_path: Path, wo
     exit 130 with one line and no traceback, no dataset, no temporary left in the folder."""
     target = tmp_path / "d.jsonl.gz"
     # Ctrl-C handled even when this test runs with SIGINT ignored (a background job inherits that)
-    boot = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); from aicbba_cli.main import main; main()"
+    boot = (
+        "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "from aicbba_cli.main import main; main()"
+    )
     proc = subprocess.Popen(
         [sys.executable, "-c", boot, "dataset", "generate", "-n", "5000", "-j", workers, "--json", "-o", str(target)],
         stdout=subprocess.DEVNULL,

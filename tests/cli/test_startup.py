@@ -33,10 +33,9 @@ def test_solve_loads_numpy_and_msgpack_but_not_scipy_zenoh_torch_or_rich_help():
     assert loaded_after(code) == ["numpy", "msgpack"]  # msgpack: the simulator counts bid bytes
 
 
-def test_an_error_still_comes_as_one_line_after_the_lazy_patch():
-    out = subprocess.run(
-        [sys.executable, "-m", "aicbba_cli.main", "solve", "--bogus"], cwd=ROOT, capture_output=True, text=True, timeout=120
-    )
+def test_an_error_comes_as_one_line():
+    cmd = [sys.executable, "-m", "aicbba_cli.main", "solve", "--bogus"]
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
         "error: No such option: --bogus (see aicbba solve --help)"
     ]

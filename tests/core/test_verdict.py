@@ -1,4 +1,4 @@
-"""The verdict object and its exit codes (CONTRACT section 5)."""
+"""The verdict object and its exit codes (docs/cli.md, "Exit codes")."""
 
 import pytest
 

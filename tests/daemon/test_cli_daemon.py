@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 import typer
+from listening import router_process  # tests/daemon is on sys.path (pytest prepend)
 from typer.testing import CliRunner
 
-from aicbba_daemon.daemon.router import free_port
 from aicbba_cli.daemon import agent_command, router_command, swarm_app, table2_command
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -107,13 +107,15 @@ def _py(*args: str, **kw) -> subprocess.Popen:
 
 
 @pytest.mark.zenoh
-def test_router_command_serves_a_swarm_and_stops_on_sigint():
+def test_router_command_serves_a_swarm_and_stops_on_sigint(tmp_path):
     """``router`` on a loopback port carries a ``swarm run --connect``; SIGINT stops it with exit 0."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = _py("router", "-l", endpoint, "--no-multicast-scouting")
+    router, endpoint = router_process(
+        lambda ep: [sys.executable, "-m", "aicbba_cli.daemon", "router", "-l", ep, "--no-multicast-scouting"],
+        tmp_path / "router.log",
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     try:
-        time.sleep(1.5)
-        assert router.poll() is None
         run = _py(
             "swarm",
             "run",
@@ -144,33 +146,31 @@ def test_router_command_serves_a_swarm_and_stops_on_sigint():
 
 
 @pytest.mark.zenoh
-def test_ctrl_c_stops_every_process():
-    """SIGINT to ``swarm run`` mid-run: it stops its agents and router and exits 130."""
+def test_ctrl_c_stops_every_process(tmp_path):
+    """SIGINT to ``swarm run`` mid-mission (every agent has logged that it took the mission; a bid
+    takes 3 s to arrive): it stops its agents and router and exits 130."""
+    import re
     import secrets
 
     name = f"ctrlc-{secrets.token_hex(4)}"
-    run = _py(
-        "swarm",
-        "run",
-        "--agents",
-        "3",
-        "--tasks",
-        "8",
-        "--latency-ms",
-        "3000",
-        "--timeout",
-        "60",
-        "--swarm",
-        name,
-        "--json",
-    )
+    log = tmp_path / "run.log"
+    args = ["--agents", "3", "--tasks", "8", "--latency-ms", "3000", "--timeout", "60", "--swarm", name, "--json"]
+    with open(log, "wb") as err:
+        run = subprocess.Popen(
+            [sys.executable, "-m", "aicbba_cli.daemon", "swarm", "run", *args, "--verbose"],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+        )
     try:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and len(_agents_of(name)) < 3:
-            time.sleep(0.1)
-        time.sleep(2.0)
+        deadline = time.monotonic() + 60
+        while len(re.findall(r"mission \S+: agent \d+ of 3", log.read_text(errors="replace"))) < 3:
+            assert run.poll() is None and time.monotonic() < deadline, log.read_text()[-2000:]
+            time.sleep(0.05)
+        assert len(_agents_of(name)) >= 3  # the agents (with swarm run and its launcher)
         run.send_signal(signal.SIGINT)
-        run.communicate(timeout=30)
+        run.wait(timeout=30)
         assert run.returncode == 130
         assert _agents_of(name) == []
     finally:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -11,13 +10,14 @@ from pathlib import Path
 import pytest
 import yaml
 import zenoh
+from listening import on_free_port, router_process  # tests/daemon is on sys.path (pytest prepend)
 
 from aicbba_daemon.daemon import entry
 from aicbba_daemon.daemon.config import tomllib  # tomli on Python 3.10
-from aicbba_daemon.daemon.router import free_port
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport, build_config
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
+USRPWD_ROUTER = "deploy/zenoh/router-usrpwd.json5"  # relative to the repository root
 
 
 def test_compose_agents_parse_with_the_daemon_flags():
@@ -67,9 +67,10 @@ def test_usrpwd_sample_admits_the_right_password_only(tmp_path, monkeypatch):
     """Router and agent samples on loopback, run from another folder (the dictionary file resolves
     against the config file's folder): the listed password connects, a wrong one is refused."""
     monkeypatch.chdir(tmp_path)
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    router = ZenohTransport.open(
-        ZenohOptions(config=str(DEPLOY / "zenoh" / "router-usrpwd.json5"), listen=(ep,)), default_mode="router"
+    router, ep = on_free_port(
+        lambda ep: ZenohTransport.open(
+            ZenohOptions(config=str(DEPLOY / "zenoh" / "router-usrpwd.json5"), listen=(ep,)), default_mode="router"
+        )
     )
     agent_conf = str(DEPLOY / "zenoh" / "agent-usrpwd.json5")
     try:
@@ -149,12 +150,20 @@ def test_links_queue_16_data_batches_unless_a_file_or_cfg_says_otherwise(tmp_pat
 def test_router_command_loads_the_usrpwd_sample_from_the_repository_root(tmp_path):
     """``aicbba router -c deploy/zenoh/router-usrpwd.json5`` from the repository root stays up (it
     used to exit 1: credentials.txt was looked up in the working directory)."""
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "aicbba_cli.main", "router", "-c", "deploy/zenoh/router-usrpwd.json5", "-l", ep],
+    log = tmp_path / "router.log"
+    proc, ep = router_process(
+        lambda ep: [
+            sys.executable,
+            "-m",
+            "aicbba_cli.main",
+            "router",
+            "-c",
+            "deploy/zenoh/router-usrpwd.json5",
+            "-l",
+            ep,
+        ],
+        log,
         cwd=DEPLOY.parent,
-        stderr=subprocess.PIPE,
-        text=True,
     )
     try:
         client = None
@@ -170,7 +179,7 @@ def test_router_command_loads_the_usrpwd_sample_from_the_repository_root(tmp_pat
                 )
             except ConnectionError:
                 time.sleep(0.2)
-        assert proc.poll() is None, proc.stderr.read()
+        assert proc.poll() is None, log.read_text()
         assert client is not None and client.session.info.routers_zid()
         client.close()
     finally:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from aicbba_cli.swarm_opts import swarm_options
 from aicbba_daemon.daemon.config import SwarmOptions
 from aicbba_daemon.daemon.faultplan import (
     check_order,
@@ -14,7 +15,6 @@ from aicbba_daemon.daemon.faultplan import (
     partition_at,
     skew_list,
 )
-from aicbba_cli.swarm_opts import swarm_options
 
 TOML = """
 [[event]]

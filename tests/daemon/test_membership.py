@@ -20,4 +20,4 @@ def test_token_and_heartbeat_rules():
     assert m.sweep(1.7) == ([], [2])  # 2 speaks again: back
     m.set_token(1, True, 2.0)
     assert m.sweep(2.0) == ([], [1])  # a new token restarts the grace period
-    assert m.live == {0, 1, 2} or m.live == {1, 2}
+    assert m.live == {0, 1, 2}  # 0 beat 0.8 s ago, 1 has a new token, 2 beat 0.3 s ago

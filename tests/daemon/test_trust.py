@@ -8,6 +8,7 @@ and the processes are looked up in /proc.
 from __future__ import annotations
 
 import os
+import re
 import secrets
 import signal
 import subprocess
@@ -65,10 +66,13 @@ class Listener:
         self.t.close()
 
 
-def test_orchestrator_sigkill_leaves_no_agent():
-    """SIGKILL ``swarm run`` mid-mission (a kill is still scheduled 60 s ahead): every agent it
-    spawned exits within 5 s, found by the swarm name in /proc."""
+def test_orchestrator_sigkill_leaves_no_agent(tmp_path):
+    """SIGKILL ``swarm run`` mid-mission (every agent has logged that it took the mission; a kill is
+    still scheduled 60 s ahead): every agent it spawned exits within 5 s, found by the swarm name
+    in /proc."""
     name = f"test-{secrets.token_hex(4)}"
+    log = tmp_path / "run.log"
+    err = open(log, "wb")
     orch = subprocess.Popen(
         [
             sys.executable,
@@ -87,18 +91,20 @@ def test_orchestrator_sigkill_leaves_no_agent():
             "--timeout",
             "90",
             "--json",
+            "--verbose",
         ],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=err,
     )
+    err.close()
     try:
         deadline = time.monotonic() + 60
-        while len([p for p in processes_of(name) if p != orch.pid]) < 4 and time.monotonic() < deadline:
-            time.sleep(0.1)
+        while len(re.findall(r"mission \S+: agent \d+ of 4", log.read_text(errors="replace"))) < 4:
+            assert orch.poll() is None and time.monotonic() < deadline, log.read_text()[-2000:]
+            time.sleep(0.05)
         agents = [p for p in processes_of(name) if p != orch.pid]  # the agents (and their launcher)
         assert len(agents) >= 4, "the agents never started"
-        time.sleep(1.0)  # mid-mission
         orch.send_signal(signal.SIGKILL)
         orch.wait(10)
         t0 = time.monotonic()
@@ -154,9 +160,9 @@ def test_partition_then_heal_gives_one_conflict_free_agreement():
 
 def test_forged_status_never_gives_exit_0_with_conflicts():
     """A stranger puts, every 10 ms, a status for a1 with ``settled: true``, the digest and the
-    (y, z) another agent reported, and ``path`` = every task. The orchestrator must not publish
-    a1 holding every task: the result is conflict-free and feasible (checked here) or not exit 0,
-    and the forgery is counted against a1."""
+    (y, z) another agent reported, and ``path`` = every task. The orchestrator rejects it (the
+    path is not one a1 can hold) and goes on with the real a1's statuses: exit 0, conflict-free
+    and feasible, a1 not holding every task, and the forgery counted against a1."""
     scn = generate("uniform", 6, 20, seed=5)
     router, endpoint = loopback_router()
     name = f"test-{secrets.token_hex(4)}"
@@ -193,7 +199,7 @@ def test_forged_status_never_gives_exit_0_with_conflicts():
         router.close()
     assert processes_of(name) == []
     conflicts, feasible = conflicts_and_feasible(scn, result["assignment"])
-    assert code != 0 or (conflicts == 0 and feasible), (code, conflicts, feasible)
+    assert (code, conflicts, feasible) == (0, 0, True), result["verdict"]  # the forgery is rejected: no effect
     assert len(result["assignment"]["a1"]) < scn.n_tasks
     forged = result["metrics"]["suspicious"]
     assert sum(forged.get("rejected_path", {}).values()) > 0 and "a1" in forged["rejected_path"], forged
@@ -230,9 +236,13 @@ def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
         with Swarm(scn.agent_ids, opts) as sw:
             threading.Thread(target=hang_resume, daemon=True).start()
             result, code = sw.run(scn, opts)
-        time.sleep(1.0)  # the agents keep reporting their state
-        agreed = {aid: [scn.task_ids[j] for j in st["path"]] for aid, st in listener.statuses.items()}
-        digests = {st["digest"] for st in listener.statuses.values()}
+        deadline = time.monotonic() + 10  # the agents keep reporting their state: poll for the agreement
+        while True:
+            agreed = {aid: [scn.task_ids[j] for j in st["path"]] for aid, st in listener.statuses.items()}
+            digests = {st["digest"] for st in listener.statuses.values()}
+            if (len(digests) == 1 and agreed == result["assignment"]) or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
     finally:
         stop_agents(procs)
         listener.close()

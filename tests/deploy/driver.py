@@ -21,6 +21,7 @@ from aicbba_daemon.core.model import Scenario
 from aicbba_daemon.daemon.config import SwarmOptions
 from aicbba_daemon.daemon.monitor import Snapshot, SwarmMonitor
 from aicbba_daemon.daemon.orchestrator import make_mission
+from aicbba_daemon.daemon.router import free_port
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.wire import encode_mission
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
@@ -39,6 +40,25 @@ def open_client(opts: ZenohOptions, wait_s: float = 20.0) -> ZenohTransport:
             if time.monotonic() > deadline:
                 raise
             time.sleep(0.2)
+
+
+def until_heard(heard: list, item: tuple[str, bytes], put: Callable[[], None], timeout_s: float = 30.0) -> None:
+    """Call ``put`` every 50 ms until ``item`` is in ``heard`` (a subscriber's list): a new
+    subscription takes a moment to reach the routers, and what is put before that is lost."""
+    deadline = time.monotonic() + timeout_s
+    while item not in heard:
+        assert time.monotonic() < deadline, f"never heard {item!r}"
+        put()
+        time.sleep(0.05)
+
+
+def heard_after(attacker: ZenohTransport, heard: list, key: str, puts: Callable[[], None]) -> None:
+    """Once ``heard`` hears ``key`` from ``attacker`` (the subscription is live): ``puts()``, then a
+    closing put on ``key`` that is waited for. One session's puts arrive in order, so everything
+    ``puts()`` sent that the routers let through has arrived once the closing put has."""
+    until_heard(heard, (key, b"marker-from-a1"), lambda: attacker.put(key, b"marker-from-a1"))
+    puts()
+    until_heard(heard, (key, b"closing-from-a1"), lambda: attacker.put(key, b"closing-from-a1"))
 
 
 @dataclass
@@ -80,6 +100,26 @@ class Processes:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(timeout=10)
+
+
+def start_listening(
+    procs: Processes, name: str, cmd: Callable[[str], list[str]], scheme: str = "tcp", timeout_s: float = 60.0
+) -> str:
+    """Start ``cmd(endpoint)`` (a router) on a free loopback port until its log says it listens.
+
+    Another process may take the port between :func:`free_port` and the router's bind; the router
+    then exits, and it is started again on another port (up to 5 times). The endpoint.
+    """
+    for _ in range(5):
+        endpoint = f"{scheme}/127.0.0.1:{free_port()}"
+        proc = procs.start(name, cmd(endpoint))
+        deadline = time.monotonic() + timeout_s
+        while proc.poll() is None:
+            if " listening on " in procs.log(name):
+                return endpoint
+            assert time.monotonic() < deadline, f"{name} did not listen within {timeout_s} s: {procs.log(name)}"
+            time.sleep(0.02)
+    raise AssertionError(f"{name} exited 5 times: {procs.log(name)}")
 
 
 def router_cmd(flags: list[str]) -> list[str]:

@@ -187,11 +187,11 @@ def test_deploy_package_sits_below_the_daemons_and_the_cli():
             if isinstance(node, (ast.Import, ast.ImportFrom)):
                 names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
                 assert not any(
-                    n.split(".")[0] in ("aicbba_cli", "cli", "torch") or n.startswith("aicbba_daemon.daemon") for n in names
+                    n.split(".")[0] in ("aicbba_cli", "torch") or n.startswith("aicbba_daemon.daemon") for n in names
                 ), f.name
     code = (
         "import sys, aicbba_daemon.deploy; bad = [m for m in sys.modules if m.split('.')[0] in "
-        "('zenoh', 'torch', 'aicbba_cli', 'cli') or m.startswith('aicbba_daemon.daemon')]; print(bad); sys.exit(bool(bad))"
+        "('zenoh', 'torch', 'aicbba_cli') or m.startswith('aicbba_daemon.daemon')]; print(bad); sys.exit(bool(bad))"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr

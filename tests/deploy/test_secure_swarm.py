@@ -15,14 +15,24 @@ import pytest
 from aicbba_daemon.core.cbba import BidMessage
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.orchestrator import make_mission
-from aicbba_daemon.daemon.router import free_port, loopback_router
+from aicbba_daemon.daemon.router import loopback_router
 from aicbba_daemon.deploy import init
 from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.wire import Status, encode_bid, encode_mission, encode_status
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
 
-from .driver import ROOT, Driver, Processes, agent_cmd, open_client, options, router_cmd
+from .driver import (
+    ROOT,
+    Driver,
+    Processes,
+    agent_cmd,
+    heard_after,
+    open_client,
+    options,
+    router_cmd,
+    start_listening,
+)
 
 pytestmark = pytest.mark.zenoh
 SCN = generate("uniform", 4, 12, seed=3)
@@ -35,12 +45,15 @@ def secure(tmp_path_factory):
     """A router with router.json5, the four agents with their own identities, the orchestrator session."""
     d = tmp_path_factory.mktemp("ids")
     swarm = f"sec-{secrets.token_hex(3)}"
-    ep = f"tls/127.0.0.1:{free_port()}"
-    init(IDS, ep, d, swarm=swarm)
     procs = Processes(d)
     transport = None
+
+    def router(endpoint: str) -> list[str]:
+        init(IDS, endpoint, d, swarm=swarm, force=True)
+        return router_cmd(["-c", str(d / "router.json5")])
+
     try:
-        procs.start("router", router_cmd(["-c", str(d / "router.json5")]))
+        ep = start_listening(procs, "router", router, scheme="tls")
         transport = open_client(ZenohOptions(config=str(d / "orchestrator.json5")))
         driver = Driver(transport, swarm, tuple(IDS))
         for aid in IDS:
@@ -58,12 +71,11 @@ def open_swarm(tmp_path_factory):
     """The same four agents on a plain TCP router without access control (the comparison)."""
     d = tmp_path_factory.mktemp("open")
     swarm = f"open-{secrets.token_hex(3)}"
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    flags = ["-e", ep, "--no-multicast-scouting"]
     procs = Processes(d)
     transport = None
     try:
-        procs.start("router", router_cmd(["-l", ep, "--no-multicast-scouting"]))
+        ep = start_listening(procs, "router", lambda e: router_cmd(["-l", e, "--no-multicast-scouting"]))
+        flags = ["-e", ep, "--no-multicast-scouting"]
         transport = open_client(ZenohOptions(connect=(ep,), no_multicast_scouting=True))
         driver = Driver(transport, swarm, tuple(IDS))
         driver.endpoint = ep
@@ -134,20 +146,40 @@ def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
     return {k.bid("a2"): bid, k.status("a2"): status, k.mission: encode_mission(own)}
 
 
-def attack(attacker: ZenohTransport, listener: ZenohTransport, forged: dict[str, bytes], rounds: int = 20) -> list:
-    """The attacker puts every forgery ``rounds`` times (and on its own bid key a marker, which must
-    arrive); the listener hears mission, bids and statuses. Returns what it heard."""
+def attack(
+    attacker: ZenohTransport,
+    listener: ZenohTransport,
+    forged: dict[str, bytes],
+    rounds: int = 20,
+    marker_listener: ZenohTransport | None = None,
+) -> list:
+    """The attacker puts every forgery ``rounds`` times, between markers on its own bid key that
+    must arrive (at ``marker_listener``, default the listener: the orchestrator's identity hears
+    no bids); the listener hears mission, bids and statuses. Returns what it heard.
+
+    With a separate marker listener, the closing marker shows the router has taken in every
+    forgery; then the listener waits for a status of every agent sent after that, so that any
+    forgery the router had let through to it would have arrived before."""
     heard: list = []
     keys = SwarmKeys(next(iter(forged)).split("/")[1])
     for expr in (keys.mission, keys.bid(), keys.status()):
         listener.subscribe(expr, lambda key, p: heard.append((key, p)))
-    time.sleep(0.5)
-    for _ in range(rounds):
-        for key, payload in forged.items():
-            attacker.put(key, payload)
-        attacker.put(keys.bid("a1"), b"marker-from-a1")
-        time.sleep(0.05)
-    time.sleep(0.5)
+    markers = heard
+    if marker_listener is not None:
+        markers = []
+        marker_listener.subscribe(keys.bid("a1"), lambda key, p: markers.append((key, p)))
+
+    def forge() -> None:
+        for _ in range(rounds):
+            for key, payload in forged.items():
+                attacker.put(key, payload)
+
+    heard_after(attacker, markers, keys.bid("a1"), forge)
+    if marker_listener is not None:
+        since, deadline = len(heard), time.monotonic() + 30
+        while not {keys.status(a) for a in IDS} <= {key for key, _ in heard[since:]}:
+            assert time.monotonic() < deadline, "the agents' statuses stopped"
+            time.sleep(0.05)
     return heard
 
 
@@ -166,7 +198,7 @@ def test_a1_cannot_speak_for_a2_or_announce_a_mission(secure):
     try:
         forged = forgeries(swarm, mission_id)
         attacker.serve(SwarmKeys(swarm).mission, lambda: forged[SwarmKeys(swarm).mission])
-        heard = attack(attacker, listener, forged)
+        heard = attack(attacker, listener, forged, marker_listener=late_joiner)
         fetched = late_joiner.fetch(SwarmKeys(swarm).mission, 1.0)
     finally:
         for t in (attacker, listener, late_joiner):

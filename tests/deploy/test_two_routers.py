@@ -5,18 +5,16 @@ The mission converges across both; each router still filters its own clients."""
 from __future__ import annotations
 
 import secrets
-import time
 
 import pytest
 
 from aicbba_daemon.core.generate import generate
-from aicbba_daemon.daemon.router import free_port
 from aicbba_daemon.deploy import init
 from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions
 
-from .driver import Driver, Processes, agent_cmd, open_client, options, router_cmd
+from .driver import Driver, Processes, agent_cmd, heard_after, open_client, options, router_cmd, start_listening
 
 pytestmark = pytest.mark.zenoh
 SCN = generate("uniform", 4, 12, seed=4)
@@ -25,14 +23,17 @@ SCN = generate("uniform", 4, 12, seed=4)
 def test_two_routers_one_mission_and_each_filters_its_clients(tmp_path):
     ids = list(SCN.agent_ids)
     swarm = f"two-{secrets.token_hex(3)}"
-    ep0, ep1 = f"tls/127.0.0.1:{free_port()}", f"tls/127.0.0.1:{free_port()}"
-    init(ids, ep0, tmp_path, swarm=swarm)
     procs = Processes(tmp_path)
     conf = str(tmp_path / "router.json5")
     sessions = []
+
+    def first(endpoint: str) -> list[str]:
+        init(ids, endpoint, tmp_path, swarm=swarm, force=True)
+        return router_cmd(["-c", conf])
+
     try:
-        procs.start("r0", router_cmd(["-c", conf]))
-        procs.start("r1", router_cmd(["-c", conf, "-l", ep1, "-e", ep0]))
+        ep0 = start_listening(procs, "r0", first, scheme="tls")
+        ep1 = start_listening(procs, "r1", lambda e: router_cmd(["-c", conf, "-l", e, "-e", ep0]), scheme="tls")
         orch = open_client(ZenohOptions(config=str(tmp_path / "orchestrator.json5")))
         sessions.append(orch)
         driver = Driver(orch, swarm, tuple(ids))
@@ -48,12 +49,13 @@ def test_two_routers_one_mission_and_each_filters_its_clients(tmp_path):
         attacker = open_client(ZenohOptions(config=str(tmp_path / "a1.json5"), connect=(ep1,)))  # on r1
         sessions += [listener, attacker]
         listener.subscribe(keys.bid(), lambda key, p: heard.append((key, p)))
-        time.sleep(0.5)
-        for _ in range(10):
-            attacker.put(keys.bid("a2"), b"forged-a2")
-            attacker.put(keys.bid("a1"), b"own-a1")
-            time.sleep(0.05)
-        time.sleep(0.5)
+
+        def forge() -> None:
+            for _ in range(10):
+                attacker.put(keys.bid("a2"), b"forged-a2")
+                attacker.put(keys.bid("a1"), b"own-a1")
+
+        heard_after(attacker, heard, keys.bid("a1"), forge)
         assert (keys.bid("a1"), b"own-a1") in heard  # relayed r1 -> r0
         assert (keys.bid("a2"), b"forged-a2") not in heard  # dropped by r1, a1's router
     finally:

@@ -9,12 +9,12 @@ import json
 import pytest
 from typer.testing import CliRunner
 
+from aicbba_cli.main import app
 from aicbba_daemon.core.scoring import make_result
 from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.daemon.config import SwarmOptions
 from aicbba_daemon.experiments.campaign import CLASSES, plan, summarize, write_outputs
 from aicbba_daemon.experiments.campaign_check import Expected, check_result, check_verdict, recompute
-from aicbba_cli.main import app
 
 DOC = {
     "version": 1,
