@@ -49,9 +49,15 @@ they run, else the shipped weights, so `--weights` is refused with `--no-spawn`)
 def _param_row(p, ctx) -> str:
     is_arg = p.param_type_name == "argument"
     names = f"`{p.name.upper()}`" if is_arg else ", ".join(f"`{o}`" for o in (p.opts + p.secondary_opts))
-    kind = "flag" if getattr(p, "is_flag", False) else p.make_metavar(ctx).strip("<>")
+    # the type as --help shows it: display_type on typer 0.29; make_metavar on 0.28 (which gives an
+    # argument's name there, hence its type's name)
+    if hasattr(p, "display_type"):
+        shown_type = p.display_type(ctx)
+    else:
+        shown_type = p.type.name if is_arg else p.make_metavar(ctx)
+    kind = "flag" if getattr(p, "is_flag", False) else shown_type.strip("<>")
     if getattr(p, "multiple", False):
-        kind += ", repeatable"
+        kind = kind.removeprefix("list[").removesuffix("]") + ", repeatable"  # 0.29: list[str]; 0.28: str
     default = p.default if not callable(p.default) else None
     unset = default is None or default is False or (isinstance(default, (tuple, list)) and not default)
     shown = "" if unset or getattr(p, "is_flag", False) else f"`{default}`"

@@ -88,7 +88,18 @@ def _build(name: str, obj: Any) -> Command:
         holder.command(name)(obj)
     group = typer.main.get_command(holder)
     assert isinstance(group, typer.core.TyperGroup)
-    return group.commands[name]
+    return _flags_take_no_value(group.commands[name])
+
+
+def _flags_take_no_value(cmd: Command) -> Command:
+    """``cmd`` (and its subcommands) with an empty metavar on every flag: typer 0.29 shows one,
+    ``--json <bool>``, even on its own ``--install-completion``; 0.28 shows none."""
+    for p in [*cmd.params, cmd.get_help_option(Context(cmd))]:
+        if getattr(p, "is_flag", False) and p is not None and p.metavar is None:
+            p.metavar = ""
+    for sub in getattr(cmd, "commands", {}).values():
+        _flags_take_no_value(sub)
+    return cmd
 
 
 class LazyRoot(typer.core.TyperGroup):
@@ -96,6 +107,13 @@ class LazyRoot(typer.core.TyperGroup):
 
     def list_commands(self, ctx: Context) -> list[str]:
         return list(COMMANDS)
+
+    def get_params(self, ctx: Context) -> list[Any]:
+        params = super().get_params(ctx)  # typer adds --install-completion and --show-completion here
+        for p in params:
+            if getattr(p, "is_flag", False) and p.metavar is None:
+                p.metavar = ""
+        return params
 
     def load(self, name: str) -> Command | None:
         """The real command ``name`` (imported on first use), or None for an unknown name."""

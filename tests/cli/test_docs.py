@@ -14,12 +14,15 @@ def test_command_reference_is_up_to_date():
 
 
 def test_ci_runs_the_readme_test_command():
-    """The README's second quick-start command is the last command of .ci/run, verbatim."""
+    """The README's second quick-start command is a command of .ci/run, verbatim; after it only
+    the same suite on the lowest supported Python, in a venv of its own."""
     blocks = re.findall(r"```bash\n(.*?)\n```", (ROOT / "README.md").read_text(), re.S)
     main_job, test_cmd = blocks[0].strip(), blocks[1].strip()
     assert main_job.startswith("pip install .") and "aicbba" in main_job
-    ci_lines = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines() if ln and not ln.startswith("#")]
-    assert ci_lines[-1].strip() == test_cmd
+    lines = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines() if ln and not ln.startswith("#")]
+    assert test_cmd in lines
+    after = lines[lines.index(test_cmd) + 1 :]
+    assert [ln for ln in after if "pytest" in ln] == ['env -u PYTHONPATH "$venv/bin/python" -m pytest']
 
 
 def test_every_doc_link_in_the_readme_exists():
