@@ -6,13 +6,15 @@
 Each command runs as ``python -m aicbba_cli.main ...`` (what the ``aicbba`` script runs, without a
 shim such as pyenv's in front). Reported: median and minimum wall time of the whole process, and
 the modules that dominate the import of ``aicbba_cli.main`` (``-X importtime``, cumulative microseconds).
-On a shared machine the minimum is the better estimate of the cost itself.
+Also the CPU time (user + system) of each process, which a shared machine's load inflates less
+than the wall time. On a shared machine the minimum is the better estimate of the cost itself.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -31,16 +33,18 @@ COMMANDS = {
 }
 
 
-def wall(args: list[str]) -> float:
+def wall(args: list[str]) -> tuple[float, float]:
+    """Wall time and CPU time (user + system) of one whole ``aicbba ARGS`` process, in seconds."""
     t0 = time.perf_counter()
-    subprocess.run(
+    proc = subprocess.Popen(
         [sys.executable, "-m", "aicbba_cli.main", *args],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
-        check=False,
     )
-    return time.perf_counter() - t0
+    _, _, usage = os.wait4(proc.pid, 0)
+    proc.returncode = 0  # reaped here
+    return time.perf_counter() - t0, usage.ru_utime + usage.ru_stime
 
 
 def heaviest_imports(top: int = 8) -> list[tuple[str, int]]:
@@ -67,15 +71,24 @@ def main() -> None:
     report = {}
     for label, args in COMMANDS.items():
         wall(args)  # warm the OS caches
-        times = [wall(args) for _ in range(ns.runs)]
-        report[label] = {"median_s": round(statistics.median(times), 3), "min_s": round(min(times), 3)}
+        runs = [wall(args) for _ in range(ns.runs)]
+        times, cpu = [w for w, _ in runs], [c for _, c in runs]
+        report[label] = {
+            "median_s": round(statistics.median(times), 3),
+            "min_s": round(min(times), 3),
+            "cpu_median_s": round(statistics.median(cpu), 3),
+            "cpu_min_s": round(min(cpu), 3),
+        }
     report["imports_us"] = dict(heaviest_imports())
     if ns.json:
         print(json.dumps(report, indent=2))
         return
     for label, row in report.items():
         if label != "imports_us":
-            print(f"{label:40s} median {row['median_s']:.3f} s  min {row['min_s']:.3f} s")
+            print(
+                f"{label:40s} median {row['median_s']:.3f} s  min {row['min_s']:.3f} s"
+                f"  cpu median {row['cpu_median_s']:.3f} s  min {row['cpu_min_s']:.3f} s"
+            )
     print("heaviest imports under aicbba_cli.main (cumulative):")
     for name, us in report["imports_us"].items():
         print(f"  {name:40s} {us / 1000:7.1f} ms")

@@ -17,8 +17,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def pytest_configure(config: pytest.Config) -> None:
     for name, folder in (("aicbba_cli", "cli"), ("aicbba_daemon", "aicbba_daemon")):
         spec = importlib.util.find_spec(name)
-        where = Path(spec.origin).parent if spec is not None and spec.origin else None
-        if where != ROOT / folder:
+        where = Path(spec.origin).resolve().parent if spec is not None and spec.origin else None
+        if where != (ROOT / folder).resolve():  # a symlink aicbba_cli -> cli in the checkout is fine
             raise pytest.UsageError(
                 f'{name} imports from {where or "nowhere"}, not from {ROOT / folder}: run pip install -e ".[test]" here'
             )
