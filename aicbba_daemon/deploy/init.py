@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..transport.keys import check_chunk
-from ..transport.zenoh_transport import TX_QUEUE_DATA
+from ..transport.zenoh_transport import RX_MAX_MESSAGE_BYTES, TX_QUEUE_DATA
 from .acl import ORCHESTRATOR, ROUTER, access_control
 from .certs import issue, make_ca
 
@@ -60,14 +60,25 @@ def _tls(role: str, ident: str) -> dict[str, Any]:
     return {**out, "enable_mtls": True}
 
 
+def _transport(role: str, ident: str) -> dict[str, Any]:
+    """The ``transport`` block: TLS, and the memory settings our sessions apply anyway (written out
+    for a zenohd or another zenoh program reading the file; docs/daemon.md, "Memory"): no shared
+    memory, reassembled messages bounded, 16 data batches queued per link."""
+    link = {
+        "tls": _tls(role, ident),
+        "rx": {"max_message_size": RX_MAX_MESSAGE_BYTES},
+        "tx": {"queue": {"size": {"data": TX_QUEUE_DATA}}},
+    }
+    return {"link": link, "shared_memory": {"enabled": False}}
+
+
 def router_config(endpoint: str, agent_ids: list[str], swarm: str | None) -> dict[str, Any]:
     """The router's zenoh config: listen on ``endpoint``, mutual TLS, access control."""
     return {
         "mode": "router",
         "listen": {"endpoints": [endpoint]},
         "scouting": {"multicast": {"enabled": False}},
-        # the queue our sessions use anyway (zenoh_transport.TX_QUEUE_DATA), for a zenohd reading this file
-        "transport": {"link": {"tls": _tls("router", ROUTER), "tx": {"queue": {"size": {"data": TX_QUEUE_DATA}}}}},
+        "transport": _transport("router", ROUTER),
         "access_control": access_control(agent_ids, swarm),
     }
 
@@ -78,7 +89,7 @@ def client_config(endpoint: str, ident: str) -> dict[str, Any]:
         "mode": "client",
         "connect": {"endpoints": [endpoint]},
         "scouting": {"multicast": {"enabled": False}},
-        "transport": {"link": {"tls": _tls("client", ident)}},
+        "transport": _transport("client", ident),
     }
 
 

@@ -6,10 +6,10 @@ flags (``-m``, ``-e``, ``-l``, ``--no-multicast-scouting``), then each ``--cfg K
 dictionary) resolve against the config file's folder, so ``aicbba router -c DIR/router.json5``
 works from any working directory (``$ZENOH_CONFIG`` is not read: pass ``-c``). A client waits for its router
 (``connect/timeout_ms`` and a fast
-``connect/retry``) unless the config file or ``--cfg`` says otherwise; without a config file
-zenoh's shared-memory transport is off (``--cfg transport/shared_memory/enabled:true`` to enable).
-Each link queues :data:`TX_QUEUE_DATA` batches of data before zenoh drops (zenoh's default of 2
-collapsed 50-agent swarms on a small machine; see the constant).
+``connect/retry``) unless the config file or ``--cfg`` says otherwise. :data:`OUR_DEFAULTS` replace
+three of zenoh's defaults wherever a config file holds zenoh's value (or none): shared memory off,
+a bound on reassembled messages, and :data:`TX_QUEUE_DATA` batches queued per link (see each
+constant and docs/daemon.md, "Memory"); ``--cfg`` overrides everything.
 """
 
 from __future__ import annotations
@@ -28,18 +28,32 @@ MODES = ("client", "peer", "router")
 #: How long a client waits for its router when opening (ms), and the retry schedule.
 DEFAULT_CONNECT_TIMEOUT_MS = 10_000
 DEFAULT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
-#: Defaults of our own when no config file is given: zenoh's shared-memory transport is off (its
-#: 16 MB pool per process would be a third of an agent's memory, and bids are a few KB).
-DEFAULTS_WITHOUT_FILE = {"transport/shared_memory/enabled": False}
+#: Zenoh's shared-memory transport is off: with it on, every session maps the 16 MB pool of each
+#: local peer it exchanges data with (``/dev/shm/*.zenoh``, resident and never returned): hand-started
+#: agents behind ``deploy init``'s configs went from 54 to 224 MB in one 6 x 700 mission, and bids
+#: are a few KB (``benchmarks/bench_memory.py``).
+SHM_KEY = "transport/shared_memory/enabled"
+#: The largest message zenoh reassembles from fragments (zenoh's default is 1 GiB, which a junk
+#: put could make every subscriber allocate): twice the largest message of the wire (an assignment,
+#: 1 MiB: docs/formats.md); bigger ones are dropped inside zenoh. Not imported from the wire module,
+#: which loads numpy (``aicbba --help`` imports this one).
+RX_MAX_MESSAGE_KEY = "transport/link/rx/max_message_size"
+RX_MAX_MESSAGE_BYTES = 2 * 1024 * 1024
 #: Batches each link may queue at the data priority before zenoh drops (zenoh's default is 2).
 #: Bid broadcasts are data: when 50 agents share 2 cores, a receiver descheduled for a few tens
 #: of milliseconds let the router's 2 batches to it fill, zenoh dropped about half of all bids,
 #: heartbeats went missing, agents released each other, and the churn fed itself (a 50 x 200
-#: ``swarm run`` converged in 1 run of 3). With 16 batches it converged in every run. A config
-#: file's own value is kept when it is not zenoh's default; ``--cfg`` overrides everything.
+#: ``swarm run`` converged in 1 run of 3). With 16 batches it converged in every run.
 TX_QUEUE_DATA = 16
 TX_QUEUE_KEY = "transport/link/tx/queue/size/data"
 ZENOH_TX_QUEUE_DEFAULT = 2
+#: key -> (zenoh's default, ours). Ours applies where the config file leaves the key unset or at
+#: zenoh's default (zenoh cannot tell the two apart); a file's other value is kept; ``--cfg`` wins.
+OUR_DEFAULTS: dict[str, tuple[Any, Any]] = {
+    SHM_KEY: (True, False),
+    RX_MAX_MESSAGE_KEY: (1 << 30, RX_MAX_MESSAGE_BYTES),
+    TX_QUEUE_KEY: (ZENOH_TX_QUEUE_DEFAULT, TX_QUEUE_DATA),
+}
 #: Config keys that hold file paths (zenoh 1.x); relative ones resolve against the file's folder.
 PATH_KEYS = (
     "transport/auth/usrpwd/dictionary_file",
@@ -117,10 +131,9 @@ def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Conf
         resolve_paths(conf, os.path.dirname(os.path.abspath(path)))
     else:
         conf = zenoh.Config()
-        for key, value in DEFAULTS_WITHOUT_FILE.items():
-            _insert(conf, key, value, "config")
-    if _unset(conf, TX_QUEUE_KEY) or json.loads(conf.get_json(TX_QUEUE_KEY)) == ZENOH_TX_QUEUE_DEFAULT:
-        _insert(conf, TX_QUEUE_KEY, TX_QUEUE_DATA, "config")
+    for key, (theirs, ours) in OUR_DEFAULTS.items():
+        if _unset(conf, key) or json.loads(conf.get_json(key)) == theirs:
+            _insert(conf, key, ours, "config")
     if opts.mode or not path or _unset(conf, "mode"):
         _insert(conf, "mode", opts.mode or default_mode, "mode")
     if _unset(conf, "connect/timeout_ms"):

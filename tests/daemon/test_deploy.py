@@ -146,6 +146,32 @@ def test_links_queue_16_data_batches_unless_a_file_or_cfg_says_otherwise(tmp_pat
     assert get(build_config(ZenohOptions(config=str(own), cfg=(f"{key}:4",)))) == 4
 
 
+@pytest.mark.parametrize(
+    ("key", "zenohs", "ours", "own"),
+    [
+        ("transport/shared_memory/enabled", True, False, True),
+        ("transport/link/rx/max_message_size", 1 << 30, 2 * 1024 * 1024, 8 * 1024 * 1024),
+    ],
+)
+def test_memory_settings_replace_zenohs_defaults_unless_cfg_says_otherwise(tmp_path, key, zenohs, ours, own):
+    """Shared memory off and reassembled messages bounded, with or without a config file (one that
+    leaves the key unset or at zenoh's value); ``--cfg`` wins; a file's other value is kept."""
+    get = lambda conf: json.loads(conf.get_json(key))  # noqa: E731
+    assert json.loads(zenoh.Config().get_json(key)) == zenohs  # the default we replace
+    plain, at_default, other = tmp_path / "plain.json5", tmp_path / "default.json5", tmp_path / "other.json5"
+    plain.write_text('{ mode: "client" }')
+    nested = lambda v: "{ " + ": { ".join(key.split("/")) + f": {json.dumps(v)} " + "}" * key.count("/") + " }"  # noqa: E731
+    at_default.write_text(nested(zenohs))
+    assert get(build_config(ZenohOptions())) == ours
+    assert get(build_config(ZenohOptions(mode="router"), default_mode="router")) == ours
+    assert get(build_config(ZenohOptions(config=str(plain)))) == ours
+    assert get(build_config(ZenohOptions(config=str(at_default)))) == ours
+    assert get(build_config(ZenohOptions(cfg=(f"{key}:{json.dumps(zenohs)}",)))) == zenohs
+    if own != zenohs:
+        other.write_text(nested(own))
+        assert get(build_config(ZenohOptions(config=str(other)))) == own
+
+
 @pytest.mark.zenoh
 def test_router_command_loads_the_usrpwd_sample_from_the_repository_root(tmp_path):
     """``aicbba router -c deploy/zenoh/router-usrpwd.json5`` from the repository root stays up (it

@@ -73,6 +73,18 @@ def test_configs_are_zenoh_configs_with_mtls_and_default_deny(made):
         assert json.loads(conf.get_json("transport/link/tls/connect_certificate")) == f"{ident}.pem"
 
 
+def test_configs_carry_the_memory_settings(made):
+    """Every file says itself what our sessions apply anyway (docs/daemon.md, "Memory"), for zenoh
+    programs other than ours: no shared memory (its pools took an agent from 54 to 224 MB over TLS),
+    reassembled messages bounded to 2 MiB, 16 data batches per link."""
+    out, _ = made
+    for name in ["router", *IDS, "orchestrator"]:
+        conf = zenoh.Config.from_file(str(out / f"{name}.json5"))
+        assert json.loads(conf.get_json("transport/shared_memory/enabled")) is False, name
+        assert json.loads(conf.get_json("transport/link/rx/max_message_size")) == 2 * 1024 * 1024, name
+        assert json.loads(conf.get_json("transport/link/tx/queue/size/data")) == 16, name
+
+
 def test_rules_give_each_agent_only_its_own_keys():
     """One rule per key family; agent a1's puts cover bid/a1 and status/a1 only; only the
     orchestrator's rules name mission and assignment puts; only the routers' identity relays all."""
