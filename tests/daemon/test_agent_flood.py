@@ -29,7 +29,12 @@ from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
 
 pytestmark = pytest.mark.zenoh
 ROOT = Path(__file__).resolve().parents[2]
-RSS_LIMIT_KB = 80 * 1024
+#: How far above its baseline (its VmRSS once the first mission converged) an agent may go during
+#: the floods, and what it may keep after them. Measured: 9-33 MB peak (samples zenoh queues for
+#: the agent's callbacks: docs/daemon.md, "Memory"), about 1 MB kept. An agent that kept each
+#: flooded 200-byte bid payload (tens of thousands received) keeps 10-20 MB and fails.
+PEAK_GROWTH_KB = 48 * 1024
+GROWTH_KB = 4 * 1024
 FLOOD_S = 4.0
 
 FLOODER = r"""
@@ -131,8 +136,28 @@ class Watcher:
         return False
 
 
+def settled_kb(pids: list[int], window_s: float = 1.5) -> list[int]:
+    """Each pid's smallest VmRSS over ``window_s`` (the agents give free heap back every second)."""
+    low = [rss_kb(pid) for pid in pids]
+    deadline = time.monotonic() + window_s
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        low = [min(k, rss_kb(pid)) for k, pid in zip(low, pids)]
+    return low
+
+
+def growth_within(pids: list[int], base: list[int], limit_kb: int, timeout_s: float = 6.0) -> list[int]:
+    """Poll until every pid is within ``limit_kb`` of its ``base`` (or ``timeout_s``): the growths."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        growth = [rss_kb(pid) - b for pid, b in zip(pids, base)]
+        if max(growth) <= limit_kb or time.monotonic() > deadline:
+            return growth
+        time.sleep(0.05)
+
+
 def flood(procs: list, agent_pids: list[int], args: list[str], env: dict) -> tuple[float, float, list[int]]:
-    """Run the flooder with ``args`` until it ends, sampling the agents' VmRSS every 0.1 s: (puts per
+    """Run the flooder with ``args`` until it ends, sampling the agents' VmRSS every 20 ms: (puts per
     second, seconds, peak kB per agent)."""
     flooder = subprocess.Popen(
         [sys.executable, "-c", FLOODER, *args], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True
@@ -141,14 +166,15 @@ def flood(procs: list, agent_pids: list[int], args: list[str], env: dict) -> tup
     peak = [0] * len(agent_pids)
     while flooder.poll() is None:
         peak = [max(k, rss_kb(pid)) for k, pid in zip(peak, agent_pids)]
-        time.sleep(0.1)
+        time.sleep(0.02)
     out, _ = flooder.communicate(timeout=30)
     sent, secs = out.split()
     return int(sent) / float(secs), float(secs), peak
 
 
 def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
-    """Flood bid/a1 for 4 s, then the mission key for 3 s: every agent stays <= 80 MB resident, a0
+    """Flood bid/a1 for 4 s, then the mission key for 3 s: every agent stays within 48 MB above its
+    baseline after the first convergence and settles back within 4 MB of it, a0
     and a2 count the flood on bid/a1 (rate_limited_bid, invalid_bid), a stranger's period_ms=0.001
     mission and the mission flood (noise, a container bomb, a 200 x 1000 mission over the agents'
     limit) are refused and counted; the following clean mission converges with all agents and no
@@ -166,6 +192,7 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
         procs += [start_agent(aid, name, endpoint) for aid in scn.agent_ids]
         pids = [p.pid for p in procs]
         assert watcher.wait(60.0), "the swarm did not converge before the flood"
+        base = settled_kb(pids)
         mid, sizes = watcher.mission.mission_id, [str(scn.n_agents), str(scn.n_tasks)]
         bad = {**msgpack.unpackb(encode_mission(watcher.mission), raw=False), "mission": "evil-1", "period_ms": 0.001}
         watcher.session.put(keys.mission, msgpack.packb(bad))
@@ -179,12 +206,16 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
         with watcher.lock:
             after = {a: dict(st.counters) for a, st in watcher.latest.items()}
         hwm = [rss_kb(pid, "VmHWM") for pid in pids]
+        growth = growth_within(pids, base, GROWTH_KB)
+        peak_growth = [max(a, b) - k for a, b, k in zip(peak, m_peak, base)]
         received = {a: sum(v for k, v in c.items() if k.endswith("/a1")) for a, c in counters.items()}
         for key, value in (
             ("bid_flood_puts_per_s", round(rate)),
             ("bid_flood_received_by_a0", received.get("a0")),
             ("mission_flood_puts_per_s", round(m_rate)),
-            ("peak_rss_kb", [peak, m_peak]),
+            ("baseline_kb", base),
+            ("peak_growth_kb", peak_growth),
+            ("growth_after_kb", growth),
             ("vm_hwm_kb", hwm),
             ("flooded_mission_converged", flooded_converged),
         ):
@@ -192,9 +223,11 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
         print(
             f"\nbid flood {rate:.0f} puts/s for {secs:.1f} s; a0 counted {received.get('a0')} on bid/a1 "
             f"({counters.get('a0', {}).get('rate_limited_bid/a1')} rate-limited); converged after it: "
-            f"{flooded_converged}; mission flood {m_rate:.0f} puts/s; peak RSS kB {peak} then {m_peak}, HWM {hwm}"
+            f"{flooded_converged}; mission flood {m_rate:.0f} puts/s; baseline kB {base}, peak growth {peak_growth}, "
+            f"growth after {growth}, HWM {hwm}"
         )
-        assert max(hwm + peak + m_peak) <= RSS_LIMIT_KB
+        assert max(peak_growth) <= PEAK_GROWTH_KB, (base, peak, m_peak)
+        assert max(growth) <= GROWTH_KB, (base, growth)
         for a in ("a0", "a2"):
             c = counters[a]
             assert c.get("rate_limited_bid/a1", 0) > 0 and c.get("invalid_bid/a1", 0) > 0, c
