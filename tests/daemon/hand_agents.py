@@ -4,6 +4,8 @@ Shared by the Zenoh tests: :func:`start_agent` runs ``python -m aicbba_daemon.da
 (without ``--exit-with-parent``, like an operator's daemon), :func:`stop_agents` ends exactly the
 processes given (SIGCONT first, a stopped one could not act on SIGTERM, then SIGKILL after 10 s),
 and :func:`processes_of` finds every live process whose command line names a swarm.
+:func:`settled_kb` and :func:`growth_within` measure an agent's resident memory as growth over
+its own baseline (docs/daemon.md, "Memory").
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -68,3 +71,29 @@ def processes_of(swarm: str) -> list[int]:
         if swarm in cmd and not zombie:
             out.append(int(pid))
     return out
+
+
+def rss_kb(pid: int, field: str = "VmRSS") -> int:
+    """``field`` of ``/proc/PID/status`` (kB)."""
+    with open(f"/proc/{pid}/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith(field))
+
+
+def settled_kb(pids: list[int], window_s: float = 1.5) -> list[int]:
+    """Each pid's smallest VmRSS over ``window_s`` (the agents give free heap back every second)."""
+    low = [rss_kb(pid) for pid in pids]
+    deadline = time.monotonic() + window_s
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        low = [min(k, rss_kb(pid)) for k, pid in zip(low, pids)]
+    return low
+
+
+def growth_within(pids: list[int], base: list[int], limit_kb: int, timeout_s: float = 6.0) -> list[int]:
+    """Poll until every pid is within ``limit_kb`` of its ``base`` (or ``timeout_s``): the growths (kB)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        growth = [rss_kb(pid) - b for pid, b in zip(pids, base)]
+        if max(growth) <= limit_kb or time.monotonic() > deadline:
+            return growth
+        time.sleep(0.05)

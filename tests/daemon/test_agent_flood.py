@@ -19,7 +19,7 @@ from pathlib import Path
 
 import msgpack
 import pytest
-from hand_agents import start_agent, stop_agents  # tests/daemon is on sys.path (pytest prepend)
+from hand_agents import growth_within, rss_kb, settled_kb, start_agent, stop_agents  # tests/daemon is on sys.path
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.router import loopback_router
@@ -71,11 +71,6 @@ print(sent, time.monotonic() - t0, flush=True)
 pub.undeclare()
 session.close()
 """
-
-
-def rss_kb(pid: int, field: str = "VmRSS") -> int:
-    with open(f"/proc/{pid}/status") as f:
-        return next(int(line.split()[1]) for line in f if line.startswith(field))
 
 
 class Watcher:
@@ -134,26 +129,6 @@ class Watcher:
                 return True
             time.sleep(0.05)
         return False
-
-
-def settled_kb(pids: list[int], window_s: float = 1.5) -> list[int]:
-    """Each pid's smallest VmRSS over ``window_s`` (the agents give free heap back every second)."""
-    low = [rss_kb(pid) for pid in pids]
-    deadline = time.monotonic() + window_s
-    while time.monotonic() < deadline:
-        time.sleep(0.05)
-        low = [min(k, rss_kb(pid)) for k, pid in zip(low, pids)]
-    return low
-
-
-def growth_within(pids: list[int], base: list[int], limit_kb: int, timeout_s: float = 6.0) -> list[int]:
-    """Poll until every pid is within ``limit_kb`` of its ``base`` (or ``timeout_s``): the growths."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        growth = [rss_kb(pid) - b for pid, b in zip(pids, base)]
-        if max(growth) <= limit_kb or time.monotonic() > deadline:
-            return growth
-        time.sleep(0.05)
 
 
 def flood(procs: list, agent_pids: list[int], args: list[str], env: dict) -> tuple[float, float, list[int]]:

@@ -12,7 +12,13 @@ import threading
 import time
 
 import pytest
-from hand_agents import processes_of, start_agent, stop_agents  # tests/daemon is on sys.path (pytest prepend)
+from hand_agents import (  # tests/daemon is on sys.path (pytest prepend)
+    growth_within,
+    processes_of,
+    settled_kb,
+    start_agent,
+    stop_agents,
+)
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.config import SwarmOptions
@@ -171,21 +177,22 @@ def test_timeout_exits_1_and_reaps():
     assert time.monotonic() - t0 < 30
 
 
-def test_one_swarm_takes_mission_after_mission_in_little_memory():
+def test_one_swarm_takes_mission_after_mission_without_keeping_memory():
     """A swarm's daemons take each newly published mission (here two sizes of scenario on the
-    same processes; an agent missing from a mission idles) and stay under 60 MB resident."""
+    same processes; an agent missing from a mission idles); after the first mission converged,
+    two more leave each agent within 4 MB of its resident memory then (measured: under 1 MB)."""
     from aicbba_daemon.daemon.orchestrator import Swarm
 
     big, small = generate("uniform", 4, 12, seed=8), generate("uniform", 3, 6, seed=9)
     opts = SwarmOptions(heuristic="H2", swarm=f"test-{secrets.token_hex(4)}", timeout_s=40.0, progress=False)
     with Swarm(big.agent_ids, opts) as sw:
+        pids, base = [p.pid for p in sw.procs.procs.values()], None
         for scn in (big, small, big):
             result, code = sw.run(scn, opts)
             assert code == 0 and result["assignment"] == solve(scn, "cbba", "H2")["assignment"]
-        for proc in sw.procs.procs.values():
-            with open(f"/proc/{proc.pid}/status") as f:
-                hwm = next(int(line.split()[1]) for line in f if line.startswith("VmHWM"))
-            assert hwm < 60 * 1024, f"agent peak RSS {hwm} kB"
+            base = base or settled_kb(pids)
+        growth = growth_within(pids, base, 4 * 1024)
+        assert max(growth) <= 4 * 1024, f"resident kB over the baseline {base}: {growth}"
     assert processes_of(opts.swarm) == []
 
 
