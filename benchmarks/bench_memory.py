@@ -4,6 +4,7 @@
     python benchmarks/bench_memory.py --quick          # one mission per transport, no flood
     python benchmarks/bench_memory.py --json
     python benchmarks/bench_memory.py --agent-cfg KEY:VALUE   # try a zenoh setting on the agents
+    python benchmarks/bench_memory.py --router-cfg KEY:VALUE  # ... on the router
 
 Each case starts, as an operator would, a router (``aicbba router``), ``--agents`` agent daemons
 (``aicbba agent``) and, for each mission, an orchestrator (``aicbba swarm run --no-spawn``), all
@@ -12,9 +13,10 @@ control), over TCP with plain endpoints. Every agent's VmRSS is sampled every 50
 
 - ``idle``: after every agent is connected and has been idle for 2 s;
 - ``peak``: the largest VmRSS during the missions (and VmHWM at the end);
-- ``after``: 3 s after each mission ended;
-- ``flood``: after 250 KiB payloads of noise put on the mission and bid keys for 3 s (TLS only:
-  an identity's own keys, as the ACL allows), 3 s later.
+- ``after``: 3 s after each mission ended (and, by kind of mapping, what the first agent holds);
+- ``junk_flood`` / ``oversize_flood``: 250 KiB / 32 MiB payloads of noise put on the mission and
+  ``bid/a0`` keys for 3 s (over TLS by the identities the access control lets put there: the
+  orchestrator's and a0's): the peak during it and VmRSS 3 s later.
 
 Targets: peak <= 100 MB and after - idle <= 10 MB for every agent, over TLS and TCP alike.
 """
