@@ -6,7 +6,8 @@
 and ``orchestrator``: ``DIR/<id>.pem``, ``DIR/<id>.key`` (v3, CN = id, subjectAltName = id) and
 ``DIR/<id>.json5`` (client mode, connects to the endpoint, mutual TLS with its own certificate);
 ``DIR/router.json5`` listens on the endpoint with mutual TLS and the access control of
-:mod:`.acl`. Paths inside the configs are relative: aicbba resolves them against the config
+:mod:`.acl`. Every config also carries the memory settings of our sessions (docs/daemon.md,
+"Memory"). Paths inside the configs are relative: aicbba resolves them against the config
 file's folder, so the folder can be moved or mounted anywhere whole.
 """
 

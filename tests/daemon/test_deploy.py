@@ -146,6 +146,14 @@ def test_links_queue_16_data_batches_unless_a_file_or_cfg_says_otherwise(tmp_pat
     assert get(build_config(ZenohOptions(config=str(own), cfg=(f"{key}:4",)))) == 4
 
 
+def test_the_rx_bound_is_twice_the_largest_wire_message():
+    """Zenoh's bound on reassembled messages leaves room for every message of the wire (docs/formats.md)."""
+    from aicbba_daemon.transport.wirebase import MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES
+    from aicbba_daemon.transport.zenoh_transport import RX_MAX_MESSAGE_BYTES
+
+    assert RX_MAX_MESSAGE_BYTES == 2 * max(MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES)
+
+
 @pytest.mark.parametrize(
     ("key", "zenohs", "ours", "own"),
     [
