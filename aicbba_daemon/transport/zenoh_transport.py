@@ -35,7 +35,7 @@ DEFAULT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_
 SHM_KEY = "transport/shared_memory/enabled"
 #: The largest message zenoh reassembles from fragments (zenoh's default is 1 GiB, which a junk
 #: put could make every subscriber allocate): twice the largest message of the wire (an assignment,
-#: 1 MiB: docs/formats.md); bigger ones are dropped inside zenoh. Not imported from the wire module,
+#: 1 MiB: docs/protocol.md); bigger ones are dropped inside zenoh. Not imported from the wire module,
 #: which loads numpy (``aicbba --help`` imports this one).
 RX_MAX_MESSAGE_KEY = "transport/link/rx/max_message_size"
 RX_MAX_MESSAGE_BYTES = 2 * 1024 * 1024

@@ -147,7 +147,7 @@ def test_links_queue_16_data_batches_unless_a_file_or_cfg_says_otherwise(tmp_pat
 
 
 def test_the_rx_bound_is_twice_the_largest_wire_message():
-    """Zenoh's bound on reassembled messages leaves room for every message of the wire (docs/formats.md)."""
+    """Zenoh's bound on reassembled messages leaves room for every message of the wire (docs/protocol.md)."""
     from aicbba_daemon.transport.wirebase import MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES
     from aicbba_daemon.transport.zenoh_transport import RX_MAX_MESSAGE_BYTES
 
