@@ -19,6 +19,7 @@ from .consensus import apply_message, release_outbid
 from .consensus_many import apply_inboxes
 from .heuristics import DMG_HEURISTICS, HEURISTICS, check_heuristic
 from .model import Problem
+from .stamps import saturate
 
 __all__ = ["HEURISTICS", "NONE", "AgentState", "BidMessage", "CbbaEngine", "Heard", "changed", "digest", "step_all"]
 
@@ -173,7 +174,7 @@ class CbbaEngine:
             self._planner.set_path([j for j in state.path if j in kept])
             stats = build_bundle(self._planner, self.heuristic, y, z, bundle, bids)
             path = tuple(self._planner.path)
-        s[i] = max(int(s[i]) + 1, int(now))
+        s[i] = saturate(max(int(s[i]) + 1, int(now)))  # never past the wire's range (docs/protocol.md)
         new = AgentState(
             i,
             y,
@@ -220,7 +221,7 @@ class CbbaEngine:
         gone = z == k
         y[gone] = 0.0
         z[gone] = NONE
-        s[k] = int(s[k]) + 1
+        s[k] = saturate(int(s[k]) + 1)
         return replace(state, y=y, z=z, s=s, needs_build=True)
 
     def release_own(self, state: AgentState) -> AgentState:

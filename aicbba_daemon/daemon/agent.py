@@ -58,6 +58,15 @@ TRIM_PERIOD_S = 1.0
 class ForgedSender(WireError):
     """A well-formed bid whose sender index is not the agent of the key it was put on."""
 
+    counter = "forged_sender"
+
+
+class ForgedStamp(WireError):
+    """A well-formed bid of its own sender claiming another agent's stamp past the stamp bound
+    (docs/protocol.md, "Stamp bound"): refused whole, counted against the key it came on."""
+
+    counter = "forged_stamp"
+
 
 class AgentDaemon:
     """One agent daemon on ``transport``; call :meth:`start` then :meth:`run` (or :meth:`tick`).
@@ -142,7 +151,7 @@ class AgentDaemon:
         except MissionMismatch as exc:
             self.inbox.count("stale_mission" if exc.got in self.mission_ids else "foreign_mission", key)
         except Exception as exc:  # never let a message crash the daemon: count it and drop it
-            self.inbox.count("forged_sender" if isinstance(exc, ForgedSender) else f"invalid_{kind}", key)
+            self.inbox.count(getattr(exc, "counter", f"invalid_{kind}"), key)
             quiet = kind != "mission" and isinstance(exc, (WireError, ValueError))
             self._log(logging.DEBUG if quiet else logging.WARNING, "dropped a bad %s message on %s: %s", kind, key, exc)
 
@@ -200,7 +209,9 @@ class AgentDaemon:
     def _on_bid(self, key: str, payload: bytes) -> None:
         """A bid arrived: on this side of a partition it is the sender's heartbeat; a repeat of
         the last delivered one is skipped undecoded; others are decoded, checked against the key
-        (a forged sender is refused), filtered by topology and passed to the fault injector."""
+        (a forged sender is refused), held to the stamp bound (a bid claiming another agent's stamp past
+        it is refused, see :meth:`MissionRun.check_stamps`), filtered by topology and passed to the
+        fault injector."""
         run = self.run_
         k = None if run is None else run.scn.agent_index.get(SwarmKeys.last_chunk(key))
         if run is None or k is None or k == run.index:
@@ -218,6 +229,12 @@ class AgentDaemon:
             raise ForgedSender(f"sender: index {msg.sender} does not match key '{key}'")
         run.members.beat(k, now)
         self.loop_counters["bids_received"] += 1
+        msg, res = run.check_stamps(msg, now, int((self.wall() + run.skew_s) * 1000))
+        if res.ahead:
+            self.inbox.count("stamp_ahead", key)
+        if res.culprit is not None:
+            who = run.scn.agent_ids[res.culprit]
+            raise ForgedStamp(f"s: stamp {res.claimed} of agent '{who}' is past its bound {res.bound}")
         if k not in run.neighbors:
             self.loop_counters["filtered"] += 1
             return

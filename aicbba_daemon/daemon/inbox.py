@@ -38,7 +38,7 @@ MAX_KEYED = 32
 BID_RATE_PER_S = 200.0
 BID_BURST = 100.0
 #: Counters that say something is wrong (their sum is reported as ``invalid``).
-INVALID_KINDS = ("invalid_bid", "invalid_mission", "invalid_assignment", "forged_sender", "oversize")
+INVALID_KINDS = ("invalid_bid", "invalid_mission", "invalid_assignment", "forged_sender", "forged_stamp", "oversize")
 Snapshot = tuple[Counter, Counter]  # (counts, keyed counts) at one instant
 
 

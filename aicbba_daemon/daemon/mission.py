@@ -12,6 +12,7 @@ from typing import Any
 
 from ..core.cbba import BidMessage, CbbaEngine, digest
 from ..core.model import Scenario
+from ..core.stamps import ADOPT_MARGIN_MS, StampCheck, StampGuard
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.wire import MAX_COUNTER, MAX_COUNTERS, Mission
 from .membership import Membership
@@ -40,6 +41,16 @@ def _neighbors(fault: dict[str, Any], index: int, n: int) -> set[int]:
     return set(mine)
 
 
+def _stamp_margin(fault: dict[str, Any], schedule: FaultSchedule) -> int:
+    """The stamp bound's adopt margin (ms): :data:`ADOPT_MARGIN_MS` plus twice the largest injected
+    delay (latency and jitter, the mission's own or a scheduled change's)."""
+    delay = float(fault.get("latency_ms", 0.0)) + float(fault.get("jitter_ms", 0.0))
+    for ev in schedule.events:
+        net = dict(ev.net)
+        delay = max(delay, float(net.get("latency_ms", 0.0)) + float(net.get("jitter_ms", 0.0)))
+    return ADOPT_MARGIN_MS + int(2 * delay)
+
+
 class MissionRun:
     """One agent's part in one mission: engine state, fault injector, neighbours, liveness.
 
@@ -61,7 +72,11 @@ class MissionRun:
         self.mission, self.scn, self.index, self.heuristic = mission, scn, index, heuristic
         check_delays(fault, "fault")
         self.schedule = FaultSchedule(parse_schedule(fault.get("schedule"), n))
-        self.skew_s = parse_skews(fault.get("clock_skew_ms"), n)[index] / 1000.0
+        skews = parse_skews(fault.get("clock_skew_ms"), n)
+        self.skew_s = skews[index] / 1000.0
+        self.stamps = StampGuard(
+            n, index, margin_ms=_stamp_margin(fault, self.schedule), offset_ms=max(skews) - skews[index]
+        )
         self.engine = CbbaEngine(scn.problem, index, heuristic)
         self.state = self.engine.initial_state()
         self.neighbors = _neighbors(fault, index, n)
@@ -104,6 +119,14 @@ class MissionRun:
         self.last_delivered.clear()
         self.dirty, self.last_change = True, now
         self.hold_until = self.last_bid_at = now + self.mission.period_ms / 1000.0
+
+    def check_stamps(self, msg: BidMessage, now: float, clock_ms: int) -> tuple[BidMessage, StampCheck]:
+        """The stamp bound on a bid of its authenticated sender (:class:`~..core.stamps.StampGuard`):
+        the sender's own stamp is heard, the others checked; the bid to deliver (stamps past the
+        adopt bound clamped) and the check (a culprit means: refuse the bid whole)."""
+        self.stamps.hear(msg.sender, int(msg.s[msg.sender]), now)
+        res = self.stamps.check(msg.sender, msg.s, now, int(self.state.s[self.index]), clock_ms)
+        return (msg if res.s is msg.s else replace(msg, s=res.s)), res
 
     def hears(self, k: int) -> bool:
         """Whether agent k is on this side of the current partition."""

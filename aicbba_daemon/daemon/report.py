@@ -44,9 +44,14 @@ SUSPICIOUS_AGENT = (
     "invalid_assignment",
     "rate_limited_bid",
     "forged_sender",
+    "forged_stamp",
     "oversize",
     "foreign_mission",
 )
+#: Suspicious agent counters whose per-key form names the culprit: the sender of the refused
+#: bids (``forged_stamp``, see docs/protocol.md "Stamp bound") or of claims about the receiver's
+#: own clock that ran ahead of it (``stamp_ahead``). Summed per key into ``agents_<kind>``.
+SUSPICIOUS_NAMED = ("forged_stamp", "stamp_ahead")
 
 
 def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, dict[str, Any]]:
@@ -91,6 +96,15 @@ def suspicious_traffic(monitor: Any, scn: Scenario) -> dict[str, dict[str, int]]
     for kind, n in seen.items():
         if n:
             out.setdefault(f"agents_{kind}", {})["total"] = n
+    named: Counter[str] = Counter()
+    for st in monitor.history.values():
+        for name, n in st.counters.items():
+            kind, _, chunk = name.partition("/")
+            if kind in SUSPICIOUS_NAMED and chunk:
+                named[f"{kind}/{chunk}"] += int(n)
+    for name, n in sorted(named.items()):
+        kind, _, chunk = name.partition("/")
+        out.setdefault(f"agents_{kind}", {})[chunk] = n
     return out
 
 

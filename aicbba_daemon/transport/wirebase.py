@@ -9,6 +9,8 @@ from typing import Any
 import msgpack
 import numpy as np
 
+from ..core.stamps import MAX_STAMP as _MAX_STAMP
+
 SCHEMA_VERSION = 1
 #: Cap on a bid or status message: 100 agents x 1000 tasks is ~13 KB; this allows ~20 000 tasks.
 MAX_MESSAGE_BYTES = 256 * 1024
@@ -25,7 +27,7 @@ MAX_MAP_LEN = 4096
 MAX_ID_LEN = 256
 HEURISTIC_NAMES = ("H1", "H2", "H3", "H4")
 #: Ranges of the numeric fields (inclusive).
-MAX_STAMP = 2**53  # clock stamps (wall-clock ms, about 285 000 years)
+MAX_STAMP = _MAX_STAMP  # clock stamps (wall-clock ms, about 285 000 years; core/stamps.py)
 MAX_COUNTER = 2**53
 MAX_COUNTERS = 128
 MAX_COUNTER_NAME = 160
