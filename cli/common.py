@@ -93,6 +93,29 @@ def write_atomic(path: Path | str, text: str, option: str = "--out") -> None:
     write_text(path, text)
 
 
+def write_result(path: Path | str, text: str, option: str = "--out") -> str | None:
+    """Write a result document to ``path`` like :func:`write_atomic`; when that fails (a full or
+    read-only file system found only now, an I/O error), return the one-line error instead of
+    raising, so the caller still prints the result (see :func:`result_not_written`)."""
+    try:
+        check_target(path)
+        write_text(path, text)
+    except (OSError, ValueError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        return f"{option}: cannot write {path} ({why}); the result is on stdout"
+    return None
+
+
+def result_not_written(problem: str, text: str, printed: bool) -> NoReturn:
+    """The result could not be written: it goes to stdout (unless already printed there as JSON),
+    one error line, exit :data:`~aicbba_daemon.core.verdict.EXIT_NOT_WRITTEN`."""
+    from aicbba_daemon.core.verdict import EXIT_NOT_WRITTEN
+
+    if not printed:
+        typer.echo(text)
+    die(problem, code=EXIT_NOT_WRITTEN)
+
+
 def to_json(obj: Any) -> str:
     """JSON text for a result: numpy values made plain, infinities as null."""
     return json.dumps(_sanitize(obj), indent=2, default=_plain)

@@ -17,7 +17,17 @@ from typing import Annotated, Any
 
 import typer
 
-from .common import die, err, load_or_die, out, result_table, summary_line, to_json, write_atomic
+from .common import (
+    die,
+    err,
+    load_or_die,
+    out,
+    result_not_written,
+    result_table,
+    summary_line,
+    to_json,
+    write_result,
+)
 
 Mode = Annotated[str | None, typer.Option("--mode", "-m", help="Zenoh mode: client, peer or router.")]
 Connect = Annotated[list[str] | None, typer.Option("--connect", "-e", help="Endpoint to connect to (repeatable).")]
@@ -52,6 +62,18 @@ def _stop_on_signals() -> threading.Event:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     return stop
+
+
+def _interrupt_on_signals() -> None:
+    """SIGTERM and SIGHUP stop ``swarm run`` like Ctrl-C (a partial result), exit 143 / 129."""
+
+    from aicbba_daemon.core.verdict import Interrupted
+
+    def _raise(signum: int, frame: object) -> None:
+        raise Interrupted(signal.Signals(signum).name)
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _raise)
 
 
 def _logging(verbose: bool) -> None:
@@ -268,6 +290,7 @@ def swarm_run(
         scn, opts, file=file, agents=agents, tasks=tasks, max_agents=max_agents, weights=weights, out_file=out_file
     )
     _logging(verbose)
+    _interrupt_on_signals()
     with ProgressView(scn, enabled=not json_out) as view:
         try:
             result, code = run_swarm(scn, opts, on_tick=view.update)
@@ -275,10 +298,15 @@ def swarm_run(
             die(str(exc))
         except (TimeoutError, RuntimeError, ConnectionError) as exc:
             die(str(exc), code=1)
-        except KeyboardInterrupt:
-            die("interrupted before the mission started; every process was stopped", code=130)
-    if code == 130:
-        err.print("interrupted: the swarm was stopped; partial result follows")
+        except KeyboardInterrupt as exc:
+            from aicbba_daemon.core.verdict import INTERRUPT_EXITS
+
+            name = getattr(exc, "signal", "SIGINT")
+            die(f"interrupted by {name} before the mission started; every process was stopped", INTERRUPT_EXITS[name])
+    if result.get("interrupted"):
+        err.print(
+            f"interrupted by {result.get('interrupted_by', 'SIGINT')}: the swarm was stopped; partial result follows"
+        )
     _report(scn, result, code, json_out, out_file)
 
 
@@ -302,8 +330,7 @@ def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_fil
     from .swarm_view import metrics_table
 
     text = to_json(result)
-    if out_file is not None:
-        write_atomic(out_file, text + "\n")
+    problem = write_result(out_file, text + "\n") if out_file is not None else None
     if json_out:
         typer.echo(text)
     else:
@@ -329,6 +356,8 @@ def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_fil
             for a, r in rows.items()
         )
         err.print(f"last reports: {last}", soft_wrap=True)
+    if problem is not None:
+        result_not_written(problem, text, printed=json_out)
     if code:
         raise typer.Exit(code)
 

@@ -23,10 +23,11 @@ from .common import (
     load_or_die,
     option_error,
     out,
+    result_not_written,
     result_table,
     summary_line,
     to_json,
-    write_atomic,
+    write_result,
 )
 
 #: Algorithms run on the simulated network (the others are centralised and take no network flag).
@@ -137,8 +138,7 @@ def solve_command(
     except ValueError as exc:
         die(option_error(exc))
     text = to_json(result)
-    if out_file is not None:
-        write_atomic(out_file, text + "\n")
+    problem = write_result(out_file, text + "\n") if out_file is not None else None
     if json_out:
         typer.echo(text)
     else:
@@ -148,6 +148,8 @@ def solve_command(
             preds = ", ".join(f"{h} {v:.1f}" for h, v in result["predictions"].items())
             out.print(f"ai-cbba chose {result['heuristic']} (predicted scores: {preds})")
     _verdict_line(result)
+    if problem is not None:
+        result_not_written(problem, text, printed=json_out)
     raise typer.Exit(exit_code(result))
 
 

@@ -10,7 +10,11 @@ code meaning
 1    not converged, conflicting or infeasible
 2    bad input (file, field or flag); raised before any run, never part of a verdict
 3    converged per component, but partitioned or with silent agents
-130  interrupted (the result says ``interrupted: true``)
+4    the result could not be written to ``--out`` (it went to stdout; the run itself is judged
+     by the verdict in it)
+129  interrupted by SIGHUP (the result says ``interrupted: true``)
+130  interrupted by SIGINT, Ctrl-C (the result says ``interrupted: true``)
+143  interrupted by SIGTERM (the result says ``interrupted: true``)
 ==== =====================================================================================
 """
 
@@ -20,6 +24,18 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_DEGRADED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_NOT_WRITTEN = 4
+#: Exit code of a run interrupted by each signal (the shell's 128 + signal number).
+INTERRUPT_EXITS = {"SIGINT": 130, "SIGHUP": 129, "SIGTERM": 143}
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by a signal other than SIGINT (SIGTERM, SIGHUP): handled like Ctrl-C, a
+    partial result, with ``signal`` (its name) deciding the exit code (:data:`INTERRUPT_EXITS`)."""
+
+    def __init__(self, signal: str) -> None:
+        super().__init__(signal)
+        self.signal = signal
 
 
 def _ids(values: Iterable[str]) -> list[str]:
@@ -87,9 +103,10 @@ def make_verdict(
 
 
 def exit_code(result: Mapping[str, Any]) -> int:
-    """The exit code of a result document: 130 when interrupted, else its verdict's code."""
+    """The exit code of a result document: 130 when interrupted (129 or 143 when its
+    ``interrupted_by`` is SIGHUP or SIGTERM), else its verdict's code."""
     if result.get("interrupted"):
-        return EXIT_INTERRUPTED
+        return INTERRUPT_EXITS.get(str(result.get("interrupted_by", "SIGINT")), EXIT_INTERRUPTED)
     verdict = result.get("verdict")
     if not isinstance(verdict, Mapping):
         return EXIT_FAILED

@@ -84,6 +84,7 @@ class RunState:
     awaiting: dict[str, float] = field(default_factory=dict)  # restarted/resumed agent -> since when
     snapshot: Snapshot | None = None
     interrupted: bool = False
+    interrupted_by: str = "SIGINT"
     revision: int = -1  # of the last published assignment (-1: none yet)
     revisions: list[dict[str, Any]] = field(default_factory=list)
     published_key: tuple | None = None
@@ -285,8 +286,8 @@ class Swarm:
             if run.last_result["verdict"]["silent"]:
                 wait = 2 * hold_s if opts.linger_s is None else opts.linger_s
                 linger(self.monitor, run, publish, time.monotonic() + wait, hold_s)
-        except KeyboardInterrupt:
-            run.interrupted = True
+        except KeyboardInterrupt as exc:
+            run.interrupted, run.interrupted_by = True, getattr(exc, "signal", "SIGINT")
             publish(run.snapshot or self.monitor.snapshot(), False)
         result = run.last_result
         assert result is not None

@@ -132,13 +132,17 @@ def verdict_of(
     revision: int,
     timed_out: bool,
     suspicious: dict[str, dict[str, int]] | None = None,
+    interrupted: str | None = None,
 ) -> dict[str, Any]:
     """The verdict of ``paths`` under ``snap`` (see :func:`aicbba_daemon.core.verdict.make_verdict`);
-    ``suspicious`` is :func:`suspicious_traffic`, computed here when not given."""
+    ``suspicious`` is :func:`suspicious_traffic`, computed here when not given; ``interrupted``
+    names the signal that stopped the run (its reason then, not the timeout)."""
     held = [j for path in paths for j in path]
     feasible = not any(path_problems(scn.problem, i, path) for i, path in enumerate(paths))  # conflicts apart
     ids = scn.agent_ids
     reasons = ["timeout: no agreement within the timeout"] if timed_out and not snap.agreed else []
+    if interrupted is not None:
+        reasons = [f"interrupted by {interrupted}"]
     missing = [ids[i] for i in snap.live if i not in monitor.statuses]
     return make_verdict(
         converged=snap.converged,
@@ -195,11 +199,15 @@ def collect_result(
     if run.events and done:
         metrics["reconverge_s"] = round(snap.converged_at - run.events[-1][0], 4)
         metrics["redetect_s"] = round(now - run.events[-1][0], 4)
-    verdict = verdict_of(scn, monitor, snap, paths, run.revision, timed_out=not converged, suspicious=suspicious)
+    stop = run.interrupted_by if run.interrupted else None
+    verdict = verdict_of(
+        scn, monitor, snap, paths, run.revision, timed_out=not converged, suspicious=suspicious, interrupted=stop
+    )
     extra = {
         "swarm": monitor.keys.swarm,
         "topology": opts.topology,
         "interrupted": run.interrupted,
+        **({"interrupted_by": run.interrupted_by} if run.interrupted else {}),
         "connected": len(snap.groups) <= 1,
         "verdict": verdict,
         "faults": {k: getattr(opts, k) for k in ("drop", "latency_ms", "jitter_ms", "duplicate")},

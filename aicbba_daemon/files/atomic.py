@@ -6,7 +6,9 @@ that a run killed with SIGKILL leaves something recognisable: the next run writi
 folder removes the temporaries whose process is gone (``<host>`` tags this machine, so a folder
 shared between machines or containers never loses another machine's file in progress). The
 final file gets the mode an ordinary ``open()`` would give it (``0666`` minus the umask), not
-``mkstemp``'s ``0600``.
+``mkstemp``'s ``0600``. A target that is a symbolic link is written through: the file it points
+to is replaced (the link stays); a target that exists and is not a regular file (a character
+device such as ``/dev/stdout``, a FIFO, a socket) is opened and written directly, never replaced.
 Standard library only.
 """
 
@@ -78,8 +80,10 @@ def clean_stale(folder: Path | str) -> list[Path]:
 
 
 def check_target(path: Path | str) -> Path:
-    """Raise ``ValueError`` (one line) when ``path`` cannot be an output file: a directory, or its
-    folder missing or not a folder. Return it as a ``Path``."""
+    """Raise ``ValueError`` (one line) when ``path`` cannot be an output file: a directory, its
+    folder missing or not a folder, or not writable (a read-only file system, say: the folder
+    for a file replaced by a rename, the target itself for a device or a FIFO). Return it as a
+    ``Path``."""
     p = Path(path)
     if p.is_dir():
         raise ValueError(f"{p} is a directory (expected a file name)")
@@ -88,6 +92,10 @@ def check_target(path: Path | str) -> Path:
         raise ValueError(f"directory {parent} does not exist")
     if not parent.is_dir():
         raise ValueError(f"{parent} is not a directory")
+    direct = p.exists() and not p.is_file()
+    where = p if direct else (p.resolve() if p.is_symlink() else p).parent
+    if not os.access(where, os.W_OK if direct else os.W_OK | os.X_OK):
+        raise ValueError(f"cannot write {'to' if direct else 'in'} {where} (read-only or not permitted)")
     return p
 
 
@@ -111,13 +119,19 @@ def _sigterm_as_exit() -> Iterator[None]:
 
 @contextmanager
 def atomic_path(path: Path | str) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; when the block ends normally, rename it onto ``path``.
+    """Yield a temporary path beside ``path``; when the block ends normally, rename it onto ``path``
+    (onto a symbolic link's target; ``path`` itself when it is a device or a FIFO).
 
     On any exception (``KeyboardInterrupt`` and SIGTERM included) the temporary is removed and
     ``path`` is left as it was. Raises ``ValueError`` before anything is written when ``path`` is a
     directory or its folder is missing. Cleans the folder's stale temporaries first.
     """
     p = check_target(path)
+    if p.exists() and not p.is_file():  # a device, a FIFO (or a link to one): written directly
+        yield p
+        return
+    if p.is_symlink():
+        p = check_target(p.resolve())  # write through the link: its target is the output file
     folder = p.parent
     clean_stale(folder)
     fd, tmp_name = tempfile.mkstemp(
