@@ -12,7 +12,8 @@ bound (a claim between the two bounds is taken with its stamp clamped to the ado
 refuses only past the *refuse* bound, which lies further out by more than any latency
 difference between two receivers; so what one honest receiver adopted and relays is never past
 another's refuse bound. A stamp of an agent not yet heard directly is adopted only up to this
-receiver's own clock plus the declared clock offsets and the adopt margin, and never refused.
+receiver's own clock plus the declared clock offsets (no margin: a forged lead must not land
+before the agent is heard), and never refused.
 Every stamp saturates at :data:`MAX_STAMP`, the wire's range, so no arithmetic leaves it.
 
 Pure: the caller passes the clocks (monotonic seconds for when stamps were heard, and its own
@@ -85,14 +86,15 @@ class StampGuard:
         """The adopt and refuse bounds (ms) of every agent's stamp at ``now_s``.
 
         ``own_stamp`` is this agent's newest stamp, ``own_clock_ms`` its stamp clock now (what its
-        next stamp is at least). Agents never heard directly get the adopt bound on both (their
-        stamps are clamped, never refused).
+        next stamp is at least). Agents never heard directly are bounded by this clock plus
+        ``offset_ms``, clamped there and never refused.
         """
         elapsed = np.maximum(0.0, (now_s - self.since) * 1000.0)
         known = self.heard >= 0
         base = np.where(known, self.heard.astype(np.float64) + elapsed, float(own_clock_ms + self.offset_ms))
         base[self.me] = float(max(own_stamp, own_clock_ms))
-        adopt = np.minimum(base + self.margin_ms, float(MAX_STAMP))
+        adopt = np.minimum(base + np.where(known, self.margin_ms, 0), float(MAX_STAMP))
+        adopt[self.me] = min(base[self.me] + self.margin_ms, float(MAX_STAMP))
         refuse = np.where(known, np.minimum(base + 2 * self.margin_ms, float(MAX_STAMP)), float(MAX_STAMP))
         refuse[self.me] = min(base[self.me] + 2 * self.margin_ms, float(MAX_STAMP))
         return adopt.astype(np.int64), refuse.astype(np.int64)

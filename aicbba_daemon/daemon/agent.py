@@ -53,6 +53,7 @@ MAX_EVENTS_PER_TICK = 2  # a mission may take milliseconds to decode and check
 MAX_TOKENS = 4096
 RECENT_MISSIONS = 64
 TRIM_PERIOD_S = 1.0
+TOKEN_QUERY_S = 1.0  # how long the start waits for a reply to "is alive/<id> held already?"
 
 
 class ForgedSender(WireError):
@@ -66,6 +67,10 @@ class ForgedStamp(WireError):
     (docs/protocol.md, "Stamp bound"): refused whole, counted against the key it came on."""
 
     counter = "forged_stamp"
+
+
+class DuplicateId(RuntimeError):
+    """Another daemon holds this agent's id in the swarm (docs/protocol.md, "One daemon per id")."""
 
 
 class AgentDaemon:
@@ -94,6 +99,7 @@ class AgentDaemon:
         self.stop = threading.Event()
         self._last_warning = -1e9
         self._base: Snapshot | None = None
+        self.twin = False
 
     @property
     def counters(self) -> Counter[str]:
@@ -104,8 +110,11 @@ class AgentDaemon:
 
     # ------------------------------------------------------------------ wiring
     def start(self) -> None:
-        """Subscribe, declare the liveliness token, and fetch a mission already announced."""
+        """Refuse to start when another daemon holds this id's liveliness token (:class:`DuplicateId`);
+        subscribe, declare the token, and fetch a mission already announced."""
         t, k, box = self.transport, self.keys, self.inbox
+        if t.token_live(k.alive(self.config.id), TOKEN_QUERY_S):  # asked first: see docs/protocol.md
+            raise DuplicateId(f"--id: agent '{self.config.id}' is already live in swarm '{self.config.swarm}'")
         t.subscribe(k.mission, box.on_event("mission"), max_bytes=MAX_MISSION_BYTES)
         t.subscribe(k.bid(), box.on_bid, max_bytes=MAX_MESSAGE_BYTES)
         t.subscribe(k.assignment, box.on_event("assignment"), max_bytes=MAX_ASSIGNMENT_BYTES)
@@ -120,6 +129,12 @@ class AgentDaemon:
         next_trim = self.clock()
         while not stop.is_set() and not self.stop.is_set():
             self.tick()
+            if self.inbox.twin_bids:  # started at the same time as another daemon of this id
+                self.twin = True
+                log.error(
+                    "another daemon of agent '%s' bids in swarm '%s': stopping", self.config.id, self.config.swarm
+                )
+                break
             if self.clock() >= next_trim:  # floods of large payloads must not leave memory behind
                 malloc.trim()
                 next_trim = self.clock() + TRIM_PERIOD_S
@@ -306,6 +321,7 @@ class AgentDaemon:
 
     def _broadcast(self, run: MissionRun, now: float) -> None:
         data = encode_bid(run.engine.message(run.state), run.mission.mission_id)
+        self.inbox.sending(data)
         self.transport.put(self.keys.bid(self.config.id), data)
         self.loop_counters["bids_sent"] += 1
         self.loop_counters["bytes_sent"] += len(data)

@@ -105,7 +105,7 @@ def build_config(ns: Any) -> AgentConfig:
 def run_agent(conf: AgentConfig) -> int:
     """Open the session and run the daemon until SIGTERM/SIGINT (or ``--once``); the exit code."""
     from ..transport.zenoh_transport import ZenohTransport
-    from .agent import serve
+    from .agent import DuplicateId, serve
 
     logging.basicConfig(
         level=logging.INFO if conf.verbose else logging.WARNING,
@@ -123,7 +123,14 @@ def run_agent(conf: AgentConfig) -> int:
     except ConnectionError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    serve(conf, transport, stop)
+    try:
+        daemon = serve(conf, transport, stop)
+    except DuplicateId as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if daemon.twin:
+        print(f"error: --id: another daemon of agent '{conf.id}' runs in swarm '{conf.swarm}'", file=sys.stderr)
+        return EXIT_BAD_INPUT
     return 0
 
 

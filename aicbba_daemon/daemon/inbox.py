@@ -39,6 +39,8 @@ BID_RATE_PER_S = 200.0
 BID_BURST = 100.0
 #: Counters that say something is wrong (their sum is reported as ``invalid``).
 INVALID_KINDS = ("invalid_bid", "invalid_mission", "invalid_assignment", "forged_sender", "forged_stamp", "oversize")
+#: How many of its own last bids a daemon remembers (their echoes are not a twin's).
+SENT_REMEMBERED = 64
 Snapshot = tuple[Counter, Counter]  # (counts, keyed counts) at one instant
 
 
@@ -95,6 +97,8 @@ class Inbox:
         self.tokens: dict[str, list[bool]] = {}
         self.counts: Counter[str] = Counter()
         self.keyed: Counter[str] = Counter()
+        self.sent: dict[bytes, None] = {}  # the last bids this daemon put on its own key
+        self.twin_bids = 0  # bids on our own key that we did not put
 
     # ------------------------------------------------------------------ counting
     def _count(self, kind: str, chunk: str | None = None) -> None:
@@ -132,11 +136,21 @@ class Inbox:
                 self.counts, self.keyed = self.counts - base[0], self.keyed - base[1]
             self.buckets = {a: b for a, b in self.buckets.items() if a in self.senders}
 
+    def sending(self, payload: bytes) -> None:
+        """This daemon is about to put ``payload`` on its own bid key (so its echo is not a twin's)."""
+        with self.lock:
+            self.sent[payload] = None
+            while len(self.sent) > SENT_REMEMBERED:
+                del self.sent[next(iter(self.sent))]
+
     # ------------------------------------------------------------------ callbacks
     def on_bid(self, key: str, payload: bytes) -> None:
         """A bid arrived on ``key``: refuse, count or store it (the newest per sender)."""
         aid = _chunk(key)
-        if aid == self.own:
+        if aid == self.own:  # our own bids come back; another's on our key means a twin daemon
+            with self.lock:
+                if payload not in self.sent:
+                    self.twin_bids += 1
             return
         size = payload_size(payload)
         now = self.clock()

@@ -199,6 +199,11 @@ class ZenohTransport:
         sub = self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True)
         self._entities.append(sub)
 
+    def token_live(self, key: str, timeout_s: float = 1.0) -> bool:
+        """Whether some session holds a liveliness token on ``key`` (a liveliness query; ask before
+        declaring one of this session's own, which would answer too)."""
+        return any(reply.ok is not None for reply in self.session.liveliness().get(key, timeout=timeout_s))
+
     def serve(self, key: str, handler: Handler) -> None:
         def on_query(query: Any) -> None:
             reply = handler()

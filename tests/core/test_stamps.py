@@ -79,7 +79,7 @@ def test_an_agent_never_heard_directly_is_clamped_never_refused():
     g.hear(1, T0, 1.0)
     s = np.array([T0, T0, MAX_STAMP], dtype=np.int64)
     res = g.check(1, s, 1.0, T0, T0)
-    assert res.culprit is None and res.s[2] == T0 + 5000 + ADOPT_MARGIN_MS
+    assert res.culprit is None and res.s[2] == T0 + 5000
 
 
 def test_claims_about_the_receivers_own_clock():
