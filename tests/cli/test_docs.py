@@ -72,6 +72,6 @@ def test_the_reference_marks_required_options_and_lists_the_exit_codes() -> None
         assert _rows(f"experiment {name}")["--out"][3].startswith("**required**"), name
     text = (ROOT / "docs" / "cli.md").read_text()
     codes = text.split("## Exit codes", 1)[1].split("\n## ", 1)[0]
-    for code in ("0", "1", "2", "3", "130"):
+    for code in ("0", "1", "2", "3", "4", "129", "130", "143"):
         assert f"\n| {code} | " in codes, code
     assert "verdict" in codes and "AICBBA_WEIGHTS" in text and "umask" in text
