@@ -25,7 +25,7 @@ shell completion (`--show-completion` prints it). Commands that report take `--j
 | 1 | `solve`, `swarm run`: not converged, conflicting or infeasible (see `verdict.reasons`); could not start |
 | 2 | bad input: a file, field or flag, one `error:` line on stderr naming it; contradictory or ignored flags |
 | 3 | `solve`, `swarm run`: converged per component only (a disconnected topology, a partition, silent agents) |
-| 4 | `solve`, `swarm run`: the result could not be written to `--out` (a full or failing file system): it is on stdout instead, with one `error:` line; the run itself is judged by the verdict in it |
+| 4 | `solve`, `swarm run`: the result could not be written to `--out` (a full disk): it is on stdout |
 | 129 | `swarm run` interrupted by SIGHUP: the partial result, `interrupted: true`, `interrupted_by: "SIGHUP"` |
 | 130 | interrupted (Ctrl-C, SIGINT); `swarm run` prints the partial result with `interrupted: true` |
 | 143 | `swarm run` interrupted by SIGTERM: the partial result, `interrupted: true`, `interrupted_by: "SIGTERM"` |
@@ -46,7 +46,9 @@ removed by the next run writing into that folder, and the file's mode follows th
 under umask 022). A directory given where a file is expected (or the reverse), or a folder that
 cannot be written (a read-only file system), is one error line, exit 2, before anything runs.
 An output naming a symbolic link replaces the link's target (the link stays); one naming a
-device or a FIFO (`/dev/stdout`, a named pipe) is written through, never replaced. `--weights FILE` on `solve -a ai-cbba` and `swarm run -a ai-cbba` uses other selector
+device or a FIFO (`/dev/stdout`, a named pipe) is written through, never replaced. A result that
+cannot be written at the end (exit 4) is printed on stdout instead, with one `error:` line.
+`--weights FILE` on `solve -a ai-cbba` and `swarm run -a ai-cbba` uses other selector
 weights than the shipped ones; `swarm run` passes them to the agents it spawns in the environment
 variable `AICBBA_WEIGHTS` (daemons started elsewhere load whatever `AICBBA_WEIGHTS` names where
 they run, else the shipped weights, so `--weights` is refused with `--no-spawn`).

@@ -26,16 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ADOPT_MARGIN_MS", "MAX_STAMP", "NOTICE_MS", "StampCheck", "StampGuard", "saturate"]
+__all__ = ["ADOPT_MARGIN_MS", "MAX_STAMP", "StampCheck", "StampGuard", "saturate"]
 
 #: The largest stamp on the wire (``docs/protocol.md``): wall-clock ms, about 285 000 years.
 MAX_STAMP = 2**53
 #: How far (ms) a relayed stamp may run ahead of the bound's base before it is clamped.
 ADOPT_MARGIN_MS = 3000
-#: How far (ms) a claim about the receiver's own clock may run ahead of its own newest stamp (or
-#: its stamp clock) before it is noticed: honest relays of it are its own stamps, or one more
-#: where another agent released it (a tombstone).
-NOTICE_MS = 1000
 
 
 def saturate(stamp: int) -> int:
@@ -47,16 +43,13 @@ def saturate(stamp: int) -> int:
 class StampCheck:
     """What :meth:`StampGuard.check` found: ``culprit`` is the agent whose stamp the sender claimed
     past the refuse bound (None: the bid is accepted), ``s`` the clock vector to adopt (the
-    bid's own array when nothing was clamped), ``clamped`` how many entries were clamped;
-    ``ahead`` says the sender claimed this agent's own stamp more than :data:`NOTICE_MS` past
-    what it has said (within the bounds: adopted, but a sign of a slow forgery)."""
+    bid's own array when nothing was clamped), ``clamped`` how many entries were clamped."""
 
     culprit: int | None
     claimed: int
     bound: int
     s: np.ndarray
     clamped: int = 0
-    ahead: bool = False
 
 
 class StampGuard:
@@ -108,8 +101,7 @@ class StampGuard:
         if over.any():
             m = int(np.argmax(np.where(over, s - refuse, -1)))
             return StampCheck(m, int(s[m]), int(refuse[m]), s)
-        noticed = sender != self.me and int(s[self.me]) > max(own_stamp, own_clock_ms) + NOTICE_MS
         clamp = s > adopt
         if not clamp.any():
-            return StampCheck(None, 0, 0, s, ahead=noticed)
-        return StampCheck(None, 0, 0, np.minimum(s, adopt), int(clamp.sum()), noticed)
+            return StampCheck(None, 0, 0, s)
+        return StampCheck(None, 0, 0, np.minimum(s, adopt), int(clamp.sum()))

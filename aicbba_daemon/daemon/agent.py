@@ -43,7 +43,7 @@ from ..transport.wire import (
 )
 from . import malloc
 from .config import AgentConfig, check_faults
-from .inbox import Inbox, Snapshot
+from .inbox import Inbox, Snapshot, UnknownMissions
 from .mission import MissionRun
 
 log = logging.getLogger("aicbba.agent")
@@ -100,6 +100,7 @@ class AgentDaemon:
         self._last_warning = -1e9
         self._base: Snapshot | None = None
         self.twin = False
+        self.unknown = UnknownMissions(clock)
 
     @property
     def counters(self) -> Counter[str]:
@@ -149,6 +150,8 @@ class AgentDaemon:
             self.dispatch(kind, key, payload)
         self._base = None
         self.inbox.read()
+        for key in self.unknown.expired():
+            self.inbox.count("foreign_mission", key)
         for aid, alive in self.inbox.take_tokens():
             self._on_token(aid, alive)
         for aid, payload in self.inbox.take_bids(MAX_BIDS_PER_TICK):
@@ -164,7 +167,10 @@ class AgentDaemon:
         try:
             getattr(self, f"_on_{kind}")(key, payload)
         except MissionMismatch as exc:
-            self.inbox.count("stale_mission" if exc.got in self.mission_ids else "foreign_mission", key)
+            if exc.got in self.mission_ids:
+                self.inbox.count("stale_mission", key)
+            else:  # held: its mission may arrive within a grace (then it was early, not foreign)
+                self.unknown.hold(exc.got, key)
         except Exception as exc:  # never let a message crash the daemon: count it and drop it
             self.inbox.count(getattr(exc, "counter", f"invalid_{kind}"), key)
             quiet = kind != "mission" and isinstance(exc, (WireError, ValueError))
@@ -192,6 +198,7 @@ class AgentDaemon:
         mission = decode_mission(payload)
         if mission.mission_id in self.mission_ids:
             return
+        early = self.unknown.arrived(mission.mission_id)
         scn = scenario_from_dict(mission.scenario)
         fault = check_faults({**mission.fault, **self.config.faults}, "fault")
         index = scn.agent_index.get(self.config.id)
@@ -208,6 +215,7 @@ class AgentDaemon:
             self._base,
         )
         self.run_ = run
+        self.inbox.count_n("early", early)  # its bids came before it: not suspicious
         if run is None:
             log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
             return
@@ -245,8 +253,6 @@ class AgentDaemon:
         run.members.beat(k, now)
         self.loop_counters["bids_received"] += 1
         msg, res = run.check_stamps(msg, now, int((self.wall() + run.skew_s) * 1000))
-        if res.ahead:
-            self.inbox.count("stamp_ahead", key)
         if res.culprit is not None:
             who = run.scn.agent_ids[res.culprit]
             raise ForgedStamp(f"s: stamp {res.claimed} of agent '{who}' is past its bound {res.bound}")

@@ -90,7 +90,7 @@ class Inbox:
         self.senders: frozenset[str] = frozenset()
         self.reading = False  # missions were taken and are being read (see :meth:`read`)
         self.previous: frozenset[str] = frozenset()
-        self.bid_cap = MAX_MESSAGE_BYTES
+        self.bid_cap = self.previous_cap = MAX_MESSAGE_BYTES
         self.bids: dict[str, bytes] = {}
         self.buckets: dict[str, TokenBucket] = {}
         self.events: dict[str, deque[tuple[str, bytes, Snapshot]]] = {"mission": deque(), "assignment": deque()}
@@ -114,6 +114,11 @@ class Inbox:
         with self.lock:
             self._count(kind, None if key is None else _chunk(key))
 
+    def count_n(self, kind: str, n: int) -> None:
+        """Count ``n`` messages of ``kind`` (not per key)."""
+        with self.lock:
+            self.counts[kind] += n
+
     def counters(self) -> dict[str, int]:
         """The counters so far, keyed ones included, and ``invalid``: the sum of :data:`INVALID_KINDS`."""
         with self.lock:
@@ -129,7 +134,7 @@ class Inbox:
         bid of the new mission that came early is read, one of the old counted as stale."""
         with self.lock:
             self.previous, self.senders = self.senders, frozenset(senders) - {self.own}
-            self.bid_cap = min(bid_cap, MAX_MESSAGE_BYTES)
+            self.previous_cap, self.bid_cap = self.bid_cap, min(bid_cap, MAX_MESSAGE_BYTES)
             if base is None:
                 self.counts, self.keyed = Counter(), Counter()
             else:
@@ -161,8 +166,9 @@ class Inbox:
                 else:
                     self._count("stale_mission" if aid in self.previous else "invalid_bid", aid)
                 return
-            if size < 0 or size > self.bid_cap:
-                self._count("oversize", aid)
+            if size < 0 or size > self.bid_cap:  # a late bid of a bigger previous mission is stale, not oversize
+                late = aid in self.previous and 0 <= size <= self.previous_cap
+                self._count("stale_mission" if late else "oversize", aid)
                 return
             if not _map_header(payload):  # most noise fails here, before it can take a slot or a token
                 self._count("invalid_bid", aid)
@@ -258,3 +264,42 @@ class Inbox:
         if more:
             self.ready.set()
         return out
+
+
+#: How long a message of an unknown mission waits for that mission before it counts as foreign.
+FOREIGN_GRACE_S = 2.0
+MAX_UNKNOWN_MISSIONS = 16
+
+
+class UnknownMissions:
+    """Well-formed messages of missions not read yet, held for :data:`FOREIGN_GRACE_S`: a new
+    mission's first bids can overtake the mission itself (they were only early), anything else
+    is a stranger's (``foreign_mission``). Keys are counted per message (thread: the loop's)."""
+
+    def __init__(self, clock: Callable[[], float]) -> None:
+        self.clock = clock
+        self.held: dict[str, tuple[float, list[str]]] = {}
+
+    def hold(self, mission_id: str, key: str) -> None:
+        entry = self.held.get(mission_id)
+        if entry is None:
+            if len(self.held) >= MAX_UNKNOWN_MISSIONS:
+                mission_id = "*"  # too many strangers: one bucket, counted foreign at its expiry
+                entry = self.held.get(mission_id)
+            if entry is None:
+                entry = self.held[mission_id] = (self.clock(), [])
+        if len(entry[1]) < MAX_KEYED * 64:
+            entry[1].append(key)
+
+    def arrived(self, mission_id: str) -> int:
+        """That mission was read: how many of its messages were held (they were early)."""
+        entry = self.held.pop(mission_id, None)
+        return 0 if entry is None else len(entry[1])
+
+    def expired(self) -> list[str]:
+        """The keys of held messages whose mission did not come within the grace: foreign."""
+        if not self.held:
+            return []
+        now = self.clock()
+        gone = [m for m, (t, _) in self.held.items() if now - t >= FOREIGN_GRACE_S]
+        return [key for m in gone for key in self.held.pop(m)[1]]

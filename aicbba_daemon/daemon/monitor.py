@@ -35,6 +35,9 @@ from .membership import Membership
 #: counted as ``rate_limited_status`` and not decoded. Agents send one per period plus changes.
 STATUS_RATE = 200.0
 STATUS_BURST = 100.0
+#: Seconds after our publication before agents that never reported our mission, all reporting
+#: another one, mean ours was superseded (a slow agent may still be reading ours).
+SUPERSEDED_S = 5.0
 
 
 @dataclass
@@ -53,6 +56,7 @@ class Snapshot:
     silent: set[int] = field(default_factory=set)
     departed: set[int] = field(default_factory=set)
     state_key: tuple | None = None
+    superseded_by: str | None = None  # the mission the agents run instead of ours (see SwarmMonitor)
 
 
 def live_components(
@@ -106,6 +110,9 @@ class SwarmMonitor:
         self.history: dict[int, Status] = {}
         self.suspicious: Counter[str] = Counter()
         self.past_missions: set[str] = set()
+        self.others: dict[int, tuple[str, float]] = {}  # agent -> (another mission it reported, when)
+        self.moved_on: Counter[str] = Counter()  # statuses of agents that left our mission for another
+        self.t_begin = clock()
         self.buckets: dict[str, TokenBucket] = {}
         transport.watch_tokens(keys.alive(), self._on_token)
         transport.subscribe(keys.status(), self._on_status, max_bytes=MAX_MESSAGE_BYTES)
@@ -151,8 +158,15 @@ class SwarmMonitor:
                 return
             try:
                 st = decode_status(payload, mission=mission.mission_id, n_agents=scn.n_agents, n_tasks=scn.n_tasks)
-            except MissionMismatch as exc:
-                self._count("stale_mission" if exc.got in self.past_missions else "foreign_mission", key)
+            except MissionMismatch as exc:  # the key is a scenario agent's (checked above)
+                i = scn.agent_index[SwarmKeys.last_chunk(key)]
+                if exc.got not in self.past_missions and i in self.history:
+                    self.others[i] = (exc.got, now)  # it moved on to another mission: not suspicious
+                    self.moved_on[exc.got] += 1
+                    return
+                if exc.got not in self.past_missions:
+                    self.others[i] = (exc.got, now)  # still its previous mission, or one that superseded ours
+                self._count("stale_mission", key)
                 return
             except WireError as exc:
                 self._refused(key, str(exc))
@@ -190,7 +204,9 @@ class SwarmMonitor:
             self.statuses.clear()
             self.history.clear()
             self.suspicious.clear()
-            now = self.clock()
+            self.others.clear()
+            self.moved_on.clear()
+            now = self.t_begin = self.clock()
             self.members = Membership(scn.n_agents, mission.dead_ms / 1000.0, since=now)
             for aid in self.tokens:
                 if aid in scn.agent_index:
@@ -238,7 +254,30 @@ class SwarmMonitor:
                 silent,
                 departed,
                 key,
+                self._superseded(now, n),
             )
+
+    def _superseded(self, now: float, n: int) -> str | None:
+        """The mission every agent holding a token runs instead of ours, once that is clear: each
+        reported it within ``dead_ms`` and after its last status of ours, ``dead_ms`` after it left
+        ours (its mission came after ours), or :data:`SUPERSEDED_S` after ours was published when
+        it never reported ours (a mission published just after ours, or ours never reached it)."""
+        if self.mission is None:
+            return None
+        dead_s = self.mission.dead_ms / 1000.0
+        holders = [i for i in range(n) if self.members.token[i]]
+        ids = set()
+        for i in holders:
+            other = self.others.get(i)
+            if other is None or now - other[1] > dead_s:
+                return None
+            ours = self.statuses.get(i)
+            if ours is not None and ours[1] >= other[1]:
+                return None
+            if i not in self.history and now - self.t_begin < max(SUPERSEDED_S, 3 * dead_s):
+                return None
+            ids.add(other[0])
+        return ids.pop() if len(ids) == 1 and now - self.t_begin >= dead_s else None
 
     @staticmethod
     def _agreed(group: list[int], sts: dict[int, tuple[Status, float]], live: set[int]) -> bool:

@@ -85,6 +85,7 @@ class RunState:
     snapshot: Snapshot | None = None
     interrupted: bool = False
     interrupted_by: str = "SIGINT"
+    superseded_by: str | None = None  # the agents run this mission instead of ours
     revision: int = -1  # of the last published assignment (-1: none yet)
     revisions: list[dict[str, Any]] = field(default_factory=list)
     published_key: tuple | None = None
@@ -145,6 +146,9 @@ def watch(
         run.snapshot = snap = monitor.snapshot()
         if on_tick is not None:
             on_tick(run)
+        if snap.superseded_by is not None:  # the swarm runs another mission: ours is over
+            run.superseded_by = snap.superseded_by
+            return False
         pending = bool(schedule) or bool(run.awaiting) or now - run.t_publish < run.net_until
         if _final(snap, run, now, hold_s) and not pending:
             return True
@@ -280,7 +284,10 @@ class Swarm:
         try:
             converged = watch(self.monitor, self.procs, run, opts, on_tick, hold_s)
             snap = run.snapshot or self.monitor.snapshot()
-            if not converged or snap.state_key != run.published_key:
+            if run.superseded_by is not None:  # no assignment of ours: the agents run another mission
+                run.snapshot, run.revision = snap, run.revision + 1
+                run.last_result = collect_result(scn, opts, self.monitor, run, False, time.monotonic())
+            elif not converged or snap.state_key != run.published_key:
                 publish(snap, converged)
             assert run.last_result is not None
             if run.last_result["verdict"]["silent"]:

@@ -49,9 +49,8 @@ SUSPICIOUS_AGENT = (
     "foreign_mission",
 )
 #: Suspicious agent counters whose per-key form names the culprit: the sender of the refused
-#: bids (``forged_stamp``, see docs/protocol.md "Stamp bound") or of claims about the receiver's
-#: own clock that ran ahead of it (``stamp_ahead``). Summed per key into ``agents_<kind>``.
-SUSPICIOUS_NAMED = ("forged_stamp", "stamp_ahead")
+#: bids (``forged_stamp``, see docs/protocol.md "Stamp bound"). Summed per key into ``agents_<kind>``.
+SUSPICIOUS_NAMED = ("forged_stamp",)
 
 
 def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, dict[str, Any]]:
@@ -133,6 +132,7 @@ def verdict_of(
     timed_out: bool,
     suspicious: dict[str, dict[str, int]] | None = None,
     interrupted: str | None = None,
+    superseded: str | None = None,
 ) -> dict[str, Any]:
     """The verdict of ``paths`` under ``snap`` (see :func:`aicbba_daemon.core.verdict.make_verdict`);
     ``suspicious`` is :func:`suspicious_traffic`, computed here when not given; ``interrupted``
@@ -143,6 +143,8 @@ def verdict_of(
     reasons = ["timeout: no agreement within the timeout"] if timed_out and not snap.agreed else []
     if interrupted is not None:
         reasons = [f"interrupted by {interrupted}"]
+    if superseded is not None:  # the agents are busy with another mission, not silent
+        reasons = [f"superseded by mission {superseded}"]
     missing = [ids[i] for i in snap.live if i not in monitor.statuses]
     return make_verdict(
         converged=snap.converged,
@@ -150,7 +152,7 @@ def verdict_of(
         conflicts=len(held) - len(set(held)),  # every extra claim of a task, as evaluate counts them
         feasible=feasible,
         components=max(1, len(snap.groups)),
-        silent=[ids[i] for i in snap.silent],
+        silent=[] if superseded is not None else [ids[i] for i in snap.silent],
         departed=[ids[i] for i in snap.departed],
         missing=missing,
         revision=revision,
@@ -201,13 +203,22 @@ def collect_result(
         metrics["redetect_s"] = round(now - run.events[-1][0], 4)
     stop = run.interrupted_by if run.interrupted else None
     verdict = verdict_of(
-        scn, monitor, snap, paths, run.revision, timed_out=not converged, suspicious=suspicious, interrupted=stop
+        scn,
+        monitor,
+        snap,
+        paths,
+        run.revision,
+        timed_out=not converged,
+        suspicious=suspicious,
+        interrupted=stop,
+        superseded=getattr(run, "superseded_by", None),
     )
     extra = {
         "swarm": monitor.keys.swarm,
         "topology": opts.topology,
         "interrupted": run.interrupted,
         **({"interrupted_by": run.interrupted_by} if run.interrupted else {}),
+        **({"superseded_by": run.superseded_by} if getattr(run, "superseded_by", None) else {}),
         "connected": len(snap.groups) <= 1,
         "verdict": verdict,
         "faults": {k: getattr(opts, k) for k in ("drop", "latency_ms", "jitter_ms", "duplicate")},

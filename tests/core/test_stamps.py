@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from aicbba_daemon.core.cbba import CbbaEngine
 from aicbba_daemon.core.generate import generate
-from aicbba_daemon.core.stamps import ADOPT_MARGIN_MS, MAX_STAMP, NOTICE_MS, StampGuard, saturate
+from aicbba_daemon.core.stamps import ADOPT_MARGIN_MS, MAX_STAMP, StampGuard, saturate
 from aicbba_daemon.transport.wire import MAX_STAMP as WIRE_MAX_STAMP
 from aicbba_daemon.transport.wire import decode_bid, encode_bid
 
@@ -85,11 +85,9 @@ def test_an_agent_never_heard_directly_is_clamped_never_refused():
 def test_claims_about_the_receivers_own_clock():
     g = guard_with_all_heard()
     s = np.full(4, T0, dtype=np.int64)
-    s[0] = T0 + NOTICE_MS + 1
-    res = g.check(1, s, 10.0, T0, T0)
-    assert res.culprit is None and res.ahead
     s[0] = T0 + 1  # a tombstone: one past our own stamp
-    assert not g.check(1, s, 10.0, T0, T0).ahead
+    res = g.check(1, s, 10.0, T0, T0)
+    assert res.culprit is None and res.s is s
     s[0] = T0 + 2 * ADOPT_MARGIN_MS + 1
     assert g.check(1, s, 10.0, T0, T0).culprit == 0
 

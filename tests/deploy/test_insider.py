@@ -29,7 +29,7 @@ pytestmark = pytest.mark.zenoh
 SCN = generate("uniform", 4, 12, seed=3)
 IDS = list(SCN.agent_ids)
 INSIDER = str(Path(__file__).with_name("insider_agent.py"))
-NAMED = ("agents_forged_stamp", "agents_stamp_ahead")
+NAMED = ("agents_forged_stamp",)
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +93,7 @@ def run_attack(secure, variant: str, count: int):
 def test_an_insider_forging_stamps_is_refused_and_named(secure, variant, count):
     """a1 sends its first bids with a0's (or every other agent's) stamp at or just under 2**53,
     or ramping ahead of the victims' clocks: the swarm converges to the in-process assignment,
-    a1 is the only agent named (``forged_stamp/a1``, ``stamp_ahead/a1``), and no other traffic
+    a1 is the only agent named (``forged_stamp/a1``), and no other traffic
     is refused or invalid."""
     result, sus = run_attack(secure, variant, count)
     assert result.converged, (result.snapshot, sus)
