@@ -109,12 +109,34 @@ def test_strangers_keys_share_one_counter_and_floods_are_rate_capped():
     assert mon.statuses[0][1] == clock.t  # the cap refills
 
 
-def test_stale_and_foreign_missions_are_told_apart():
+def test_statuses_of_other_missions_are_stale_or_moved_on_never_suspicious():
+    """Before an agent reports our mission, a status of another is its previous mission's (stale,
+    also when another orchestrator ran it); after, the agent moved on (counted apart)."""
     mon, agents, _ = world()
     mon.begin(SCN, Mission("m2", SCN.to_json(), dead_ms=1000.0, period_ms=100.0))
     agents[0].put(KEYS.status("a0"), status(0, mission="m1"))
     agents[0].put(KEYS.status("a0"), status(0, mission="zz"))
-    assert mon.suspicious["stale_mission:a0"] == 1 and mon.suspicious["foreign_mission:a0"] == 1
+    assert mon.suspicious["stale_mission:a0"] == 2 and "foreign_mission:a0" not in mon.suspicious
+    agents[0].put(KEYS.status("a0"), status(0, mission="m2"))
+    agents[0].put(KEYS.status("a0"), status(0, mission="zz"))
+    assert mon.moved_on["zz"] == 1 and mon.suspicious["stale_mission:a0"] == 2
+
+
+def test_a_mission_every_agent_left_for_another_is_superseded():
+    mon, agents, clock = world(dead_ms=1000.0)
+    mon.begin(SCN, Mission("m2", SCN.to_json(), dead_ms=1000.0, period_ms=100.0))
+    for i, t in enumerate(agents):
+        t.put(KEYS.status(f"a{i}"), status(i, mission="m2"))
+    clock.t += 0.5
+    for i, t in enumerate(agents[:2]):
+        t.put(KEYS.status(f"a{i}"), status(i, mission="mx"))
+    assert mon.snapshot().superseded_by is None  # a2 still runs ours
+    agents[2].put(KEYS.status("a2"), status(2, mission="mx"))
+    assert mon.snapshot().superseded_by is None  # not a heartbeat timeout since we published yet
+    clock.t += 0.6
+    for i, t in enumerate(agents):
+        t.put(KEYS.status(f"a{i}"), status(i, mission="mx"))
+    assert mon.snapshot().superseded_by == "mx"
 
 
 def test_silent_and_departed_are_told_apart():
