@@ -99,7 +99,6 @@ class AgentDaemon:
         self.stop = threading.Event()
         self._last_warning = -1e9
         self._base: Snapshot | None = None
-        self.twin = False
         self.unknown = UnknownMissions(clock)
 
     @property
@@ -130,12 +129,6 @@ class AgentDaemon:
         next_trim = self.clock()
         while not stop.is_set() and not self.stop.is_set():
             self.tick()
-            if self.inbox.twin_bids:  # started at the same time as another daemon of this id
-                self.twin = True
-                log.error(
-                    "another daemon of agent '%s' bids in swarm '%s': stopping", self.config.id, self.config.swarm
-                )
-                break
             if self.clock() >= next_trim:  # floods of large payloads must not leave memory behind
                 malloc.trim()
                 next_trim = self.clock() + TRIM_PERIOD_S
@@ -156,6 +149,9 @@ class AgentDaemon:
             self._on_token(aid, alive)
         for aid, payload in self.inbox.take_bids(MAX_BIDS_PER_TICK):
             self.dispatch("bid", self.keys.bid(aid), payload)
+        own = self.inbox.take_own()
+        if own is not None and self.run_ is not None:
+            self._twin_bid(self.run_, own)
         if self.run_ is not None:
             self._work(self.run_, self.clock())
 
@@ -260,6 +256,20 @@ class AgentDaemon:
             self.loop_counters["filtered"] += 1
             return
         run.enqueue(msg, payload, now, self.loop_counters)
+
+    def _twin_bid(self, run: MissionRun, payload: bytes) -> None:
+        """A well-formed bid of this mission and this agent's index that this daemon did not put:
+        another daemon runs with this id (started at the same time: see docs/protocol.md, "One
+        daemon per id"), or a holder of its identity forges; counted ``twin_bid`` on our key."""
+        try:
+            msg = decode_bid(
+                payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents, n_tasks=run.scn.n_tasks
+            )
+        except WireError:
+            return
+        if msg.sender == run.index:
+            self.inbox.count("twin_bid", self.keys.bid(self.config.id))
+            self._log(logging.WARNING, "another daemon bids as agent '%s' in this swarm", self.config.id)
 
     def _on_assignment(self, key: str, payload: bytes) -> None:
         run = self.run_

@@ -17,9 +17,11 @@ import argparse
 import ctypes
 import logging
 import os
+import random
 import signal
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -28,6 +30,10 @@ from .config import AgentConfig, load_agent_settings, merge_agent_config
 EXIT_BAD_INPUT = 2
 PR_SET_PDEATHSIG = 1
 WATCHDOG_S = 0.5
+
+#: A daemon waits up to this long (uniformly random) before it asks whether its id is live, so
+#: two started at the same instant rarely ask at once (docs/protocol.md, "One daemon per id").
+START_JITTER_S = 0.3
 
 
 def parser() -> argparse.ArgumentParser:
@@ -123,13 +129,11 @@ def run_agent(conf: AgentConfig) -> int:
     except ConnectionError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    time.sleep(random.uniform(0.0, START_JITTER_S))  # two started at once ask for the id at different times
     try:
-        daemon = serve(conf, transport, stop)
+        serve(conf, transport, stop)
     except DuplicateId as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if daemon.twin:
-        print(f"error: --id: another daemon of agent '{conf.id}' runs in swarm '{conf.swarm}'", file=sys.stderr)
         return EXIT_BAD_INPUT
     return 0
 

@@ -98,7 +98,7 @@ class Inbox:
         self.counts: Counter[str] = Counter()
         self.keyed: Counter[str] = Counter()
         self.sent: dict[bytes, None] = {}  # the last bids this daemon put on its own key
-        self.twin_bids = 0  # bids on our own key that we did not put
+        self.own_slot: bytes | None = None  # the newest payload on our own key that we did not put
 
     # ------------------------------------------------------------------ counting
     def _count(self, kind: str, chunk: str | None = None) -> None:
@@ -113,6 +113,12 @@ class Inbox:
         """Count one message of ``kind`` (per key too when ``key`` is given)."""
         with self.lock:
             self._count(kind, None if key is None else _chunk(key))
+
+    def take_own(self) -> bytes | None:
+        """The newest payload on this daemon's own bid key that it did not put (None: none since)."""
+        with self.lock:
+            payload, self.own_slot = self.own_slot, None
+        return payload
 
     def count_n(self, kind: str, n: int) -> None:
         """Count ``n`` messages of ``kind`` (not per key)."""
@@ -152,10 +158,10 @@ class Inbox:
     def on_bid(self, key: str, payload: bytes) -> None:
         """A bid arrived on ``key``: refuse, count or store it (the newest per sender)."""
         aid = _chunk(key)
-        if aid == self.own:  # our own bids come back; another's on our key means a twin daemon
+        if aid == self.own:  # our own bids come back; another's on our key may be a twin daemon's
             with self.lock:
-                if payload not in self.sent:
-                    self.twin_bids += 1
+                if payload not in self.sent and payload_size(payload) <= self.bid_cap:
+                    self.own_slot = payload  # the loop decodes it (see AgentDaemon.tick)
             return
         size = payload_size(payload)
         now = self.clock()

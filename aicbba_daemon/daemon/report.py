@@ -49,8 +49,9 @@ SUSPICIOUS_AGENT = (
     "foreign_mission",
 )
 #: Suspicious agent counters whose per-key form names the culprit: the sender of the refused
-#: bids (``forged_stamp``, see docs/protocol.md "Stamp bound"). Summed per key into ``agents_<kind>``.
-SUSPICIOUS_NAMED = ("forged_stamp",)
+#: bids (``forged_stamp``, see docs/protocol.md "Stamp bound"), the id another daemon bids as
+#: (``twin_bid``, "One daemon per id"). Summed per key into ``agents_<kind>``.
+SUSPICIOUS_NAMED = ("forged_stamp", "twin_bid")
 
 
 def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, dict[str, Any]]:
