@@ -143,6 +143,7 @@ class AgentDaemon:
             self.dispatch(kind, key, payload)
         self._base = None
         self.inbox.read()
+        self.inbox.judge_oversize()
         for key in self.unknown.expired():
             self.inbox.count("foreign_mission", key)
         for aid, alive in self.inbox.take_tokens():

@@ -98,6 +98,7 @@ class Inbox:
         self.counts: Counter[str] = Counter()
         self.keyed: Counter[str] = Counter()
         self.sent: dict[bytes, None] = {}  # the last bids this daemon put on its own key
+        self.oversize_held: list[tuple[float, str]] = []  # (when, sender) of bids over the cap, not judged yet
         self.own_slot: bytes | None = None  # the newest payload on our own key that we did not put
 
     # ------------------------------------------------------------------ counting
@@ -146,6 +147,9 @@ class Inbox:
             else:
                 self.counts, self.keyed = self.counts - base[0], self.keyed - base[1]
             self.buckets = {a: b for a, b in self.buckets.items() if a in self.senders}
+            if self.oversize_held:  # a bigger new mission's first bids overtook it: early
+                self.counts["early"] += len(self.oversize_held)
+                self.oversize_held = []
 
     def sending(self, payload: bytes) -> None:
         """This daemon is about to put ``payload`` on its own bid key (so its echo is not a twin's)."""
@@ -174,7 +178,12 @@ class Inbox:
                 return
             if size < 0 or size > self.bid_cap:  # a late bid of a bigger previous mission is stale, not oversize
                 late = aid in self.previous and 0 <= size <= self.previous_cap
-                self._count("stale_mission" if late else "oversize", aid)
+                if late:
+                    self._count("stale_mission", aid)
+                elif 0 <= size <= MAX_MESSAGE_BYTES and len(self.oversize_held) < MAX_KEYED * 64:
+                    self.oversize_held.append((now, aid))  # maybe a bigger next mission's: see take_oversize
+                else:
+                    self._count("oversize", aid)
                 return
             if not _map_header(payload):  # most noise fails here, before it can take a slot or a token
                 self._count("invalid_bid", aid)
@@ -259,6 +268,18 @@ class Inbox:
         """The missions taken by :meth:`take_events` have been read (accepted or refused)."""
         with self.lock:
             self.reading = False
+
+    def judge_oversize(self) -> None:
+        """Bids over the mission's cap held for :data:`FOREIGN_GRACE_S` with no new mission since
+        (which would have made them early, see :meth:`set_mission`): counted ``oversize``."""
+        if not self.oversize_held:
+            return
+        now = self.clock()
+        with self.lock:
+            old = [aid for t, aid in self.oversize_held if now - t >= FOREIGN_GRACE_S]
+            self.oversize_held = [(t, aid) for t, aid in self.oversize_held if now - t < FOREIGN_GRACE_S]
+            for aid in old:
+                self._count("oversize", aid)
 
     def take_bids(self, limit: int) -> list[tuple[str, bytes]]:
         """At most ``limit`` stored bids ``(agent id, payload)``, the longest-waiting senders first."""

@@ -7,7 +7,7 @@ from collections import Counter
 
 from aicbba_daemon.core.cbba import digest
 from aicbba_daemon.core.generate import generate
-from aicbba_daemon.daemon.inbox import MAX_EVENTS, MAX_KEYED, Inbox, TokenBucket
+from aicbba_daemon.daemon.inbox import FOREIGN_GRACE_S, MAX_EVENTS, MAX_KEYED, Inbox, TokenBucket
 from aicbba_daemon.daemon.mission import MissionRun
 from aicbba_daemon.transport.wire import MAX_COUNTERS, MAX_MISSION_BYTES, Mission, Status, decode_status, encode_status
 
@@ -65,11 +65,14 @@ def test_rate_cap_per_key_counts_and_drops_before_storing():
 def test_size_bound_and_strangers_are_refused_and_attributed():
     """Oversize payloads, keys of agents outside the mission, and non-bytes are counted per key
     and never stored; our own key is ignored; keys of the previous mission count as stale."""
-    box, _ = inbox()
+    box, clock = inbox()
     box.on_bid("aicbba/s/bid/a1", b"\x00" * 1001)
     box.on_bid("aicbba/s/bid/zz", b"abc")
     box.on_bid("aicbba/s/bid/a0", b"mine")
     box.on_bid("aicbba/s/bid/a2", "not bytes")  # type: ignore[arg-type]
+    assert "oversize/a1" not in box.counters()  # held: a bigger next mission's bid may overtake it
+    clock.t += FOREIGN_GRACE_S
+    box.judge_oversize()
     c = box.counters()
     assert c["oversize/a1"] == 1 and c["oversize/a2"] == 1 and c["invalid_bid/zz"] == 1
     assert c["invalid"] == 3 and box.take_bids(10) == []

@@ -83,3 +83,18 @@ def test_a_late_big_bid_after_a_small_mission_is_stale_not_oversize():
     sw.run(0.05)
     c = sw.daemons[receiver].counters
     assert c.get("oversize", 0) == 0 and c[f"stale_mission/{sender}"] >= 1
+
+
+def test_a_bigger_next_missions_first_bid_before_its_mission_is_early_not_oversize():
+    sw = TickedSwarm(generate("uniform", 3, 4, seed=2))
+    sw.converge()
+    big = generate("uniform", 3, 80, seed=3)
+    m = big.n_tasks
+    s = np.full(3, 10**12, dtype=np.int64)
+    early = encode_bid(BidMessage(1, np.zeros(m), np.full(m, -1, dtype=np.int32), s, "H2"), "m2")
+    sw.orch.put(KEYS.bid("a1"), early)  # over the small mission's cap
+    sw.run(0.05)
+    sw.publish(Mission("m2", big.to_json(), "cbba", "H2", 0, {}, 100.0, 100.0, 500.0))
+    sw.run(2.5)
+    c = sw.daemons["a0"].counters
+    assert c.get("oversize", 0) == 0 and c["early"] >= 1
