@@ -110,7 +110,7 @@ def test_dev_stdout_gets_the_result(scenario: Path) -> None:
 @pytest.mark.zenoh
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
 def test_sigterm_and_sighup_give_a_partial_result(sig: signal.Signals, code: int) -> None:
-    """A mission that cannot agree soon (3 s latency) is stopped by the signal: the partial
+    """A mission that cannot agree soon (6 s latency) is stopped by the signal: the partial
     result is on stdout with ``interrupted: true``, ``interrupted_by`` the signal, and the reason
     says interrupted (not the timeout); the exit code is 128 + the signal."""
     import secrets
@@ -128,7 +128,7 @@ def test_sigterm_and_sighup_give_a_partial_result(sig: signal.Signals, code: int
             "--tasks",
             "8",
             "--latency-ms",
-            "3000",
+            "6000",
             "--timeout",
             "60",
             "--swarm",
@@ -144,7 +144,7 @@ def test_sigterm_and_sighup_give_a_partial_result(sig: signal.Signals, code: int
         deadline = time.monotonic() + 60
         while len(_processes_of(name)) < 4 and time.monotonic() < deadline:  # the agents are up
             time.sleep(0.1)
-        time.sleep(2.0)  # mid-mission: no agreement under 3 s latency yet
+        time.sleep(4.0)  # mid-mission (published; no agreement under 6 s latency yet)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)
     finally:
