@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -185,3 +186,15 @@ def summary_line(scn: Scenario, result: dict[str, Any]) -> str:
     if "wall_s" in m:
         parts.append(f"{m['wall_s'] * 1000:.1f} ms")
     return phrase_lines(parts)
+
+
+def interrupt_on_signals() -> None:
+    """SIGTERM and SIGHUP stop ``swarm run`` like Ctrl-C (a partial result), exit 143 / 129."""
+
+    from aicbba_daemon.core.verdict import Interrupted
+
+    def _raise(signum: int, frame: object) -> None:
+        raise Interrupted(signal.Signals(signum).name)
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _raise)

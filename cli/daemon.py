@@ -20,6 +20,7 @@ import typer
 from .common import (
     die,
     err,
+    interrupt_on_signals,
     load_or_die,
     out,
     result_not_written,
@@ -62,18 +63,6 @@ def _stop_on_signals() -> threading.Event:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     return stop
-
-
-def _interrupt_on_signals() -> None:
-    """SIGTERM and SIGHUP stop ``swarm run`` like Ctrl-C (a partial result), exit 143 / 129."""
-
-    from aicbba_daemon.core.verdict import Interrupted
-
-    def _raise(signum: int, frame: object) -> None:
-        raise Interrupted(signal.Signals(signum).name)
-
-    for sig in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, _raise)
 
 
 def _logging(verbose: bool) -> None:
@@ -290,7 +279,7 @@ def swarm_run(
         scn, opts, file=file, agents=agents, tasks=tasks, max_agents=max_agents, weights=weights, out_file=out_file
     )
     _logging(verbose)
-    _interrupt_on_signals()
+    interrupt_on_signals()
     with ProgressView(scn, enabled=not json_out) as view:
         try:
             result, code = run_swarm(scn, opts, on_tick=view.update)
