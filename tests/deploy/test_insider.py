@@ -17,11 +17,11 @@ from pathlib import Path
 
 import pytest
 
-from aicbba_daemon.algorithms.solve import solve
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.report import suspicious_traffic
 from aicbba_daemon.daemon.router import free_port
 from aicbba_daemon.deploy import init
+from aicbba_daemon.solve import solve
 
 from .driver import Driver, Processes, agent_cmd, open_client, options, router_cmd
 
