@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -93,6 +94,29 @@ def write_atomic(path: Path | str, text: str, option: str = "--out") -> None:
     write_text(path, text)
 
 
+def write_result(path: Path | str, text: str, option: str = "--out") -> str | None:
+    """Write a result document to ``path`` like :func:`write_atomic`; when that fails (a full or
+    read-only file system found only now, an I/O error), return the one-line error instead of
+    raising, so the caller still prints the result (see :func:`result_not_written`)."""
+    try:
+        check_target(path)
+        write_text(path, text)
+    except (OSError, ValueError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        return f"{option}: cannot write {path} ({why}); the result is on stdout"
+    return None
+
+
+def result_not_written(problem: str, text: str, printed: bool) -> NoReturn:
+    """The result could not be written: it goes to stdout (unless already printed there as JSON),
+    one error line, exit :data:`~aicbba_daemon.core.verdict.EXIT_NOT_WRITTEN`."""
+    from aicbba_daemon.core.verdict import EXIT_NOT_WRITTEN
+
+    if not printed:
+        typer.echo(text)
+    die(problem, code=EXIT_NOT_WRITTEN)
+
+
 def to_json(obj: Any) -> str:
     """JSON text for a result: numpy values made plain, infinities as null."""
     return json.dumps(_sanitize(obj), indent=2, default=_plain)
@@ -162,3 +186,15 @@ def summary_line(scn: Scenario, result: dict[str, Any]) -> str:
     if "wall_s" in m:
         parts.append(f"{m['wall_s'] * 1000:.1f} ms")
     return phrase_lines(parts)
+
+
+def interrupt_on_signals() -> None:
+    """SIGTERM and SIGHUP stop ``swarm run`` like Ctrl-C (a partial result), exit 143 / 129."""
+
+    from aicbba_daemon.core.verdict import Interrupted
+
+    def _raise(signum: int, frame: object) -> None:
+        raise Interrupted(signal.Signals(signum).name)
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _raise)

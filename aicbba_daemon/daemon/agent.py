@@ -43,7 +43,7 @@ from ..transport.wire import (
 )
 from . import malloc
 from .config import AgentConfig, check_faults
-from .inbox import Inbox, Snapshot
+from .inbox import Inbox, Snapshot, UnknownMissions
 from .mission import MissionRun
 
 log = logging.getLogger("aicbba.agent")
@@ -53,10 +53,24 @@ MAX_EVENTS_PER_TICK = 2  # a mission may take milliseconds to decode and check
 MAX_TOKENS = 4096
 RECENT_MISSIONS = 64
 TRIM_PERIOD_S = 1.0
+TOKEN_QUERY_S = 1.0  # how long the start waits for a reply to "is alive/<id> held already?"
 
 
 class ForgedSender(WireError):
     """A well-formed bid whose sender index is not the agent of the key it was put on."""
+
+    counter = "forged_sender"
+
+
+class ForgedStamp(WireError):
+    """A well-formed bid of its own sender claiming another agent's stamp past the stamp bound
+    (docs/protocol.md, "Stamp bound"): refused whole, counted against the key it came on."""
+
+    counter = "forged_stamp"
+
+
+class DuplicateId(RuntimeError):
+    """Another daemon holds this agent's id in the swarm (docs/protocol.md, "One daemon per id")."""
 
 
 class AgentDaemon:
@@ -85,6 +99,7 @@ class AgentDaemon:
         self.stop = threading.Event()
         self._last_warning = -1e9
         self._base: Snapshot | None = None
+        self.unknown = UnknownMissions(clock)
 
     @property
     def counters(self) -> Counter[str]:
@@ -95,8 +110,11 @@ class AgentDaemon:
 
     # ------------------------------------------------------------------ wiring
     def start(self) -> None:
-        """Subscribe, declare the liveliness token, and fetch a mission already announced."""
+        """Refuse to start when another daemon holds this id's liveliness token (:class:`DuplicateId`);
+        subscribe, declare the token, and fetch a mission already announced."""
         t, k, box = self.transport, self.keys, self.inbox
+        if t.token_live(k.alive(self.config.id), TOKEN_QUERY_S):  # asked first: see docs/protocol.md
+            raise DuplicateId(f"--id: agent '{self.config.id}' is already live in swarm '{self.config.swarm}'")
         t.subscribe(k.mission, box.on_event("mission"), max_bytes=MAX_MISSION_BYTES)
         t.subscribe(k.bid(), box.on_bid, max_bytes=MAX_MESSAGE_BYTES)
         t.subscribe(k.assignment, box.on_event("assignment"), max_bytes=MAX_ASSIGNMENT_BYTES)
@@ -125,10 +143,16 @@ class AgentDaemon:
             self.dispatch(kind, key, payload)
         self._base = None
         self.inbox.read()
+        self.inbox.judge_oversize()
+        for key in self.unknown.expired():
+            self.inbox.count("foreign_mission", key)
         for aid, alive in self.inbox.take_tokens():
             self._on_token(aid, alive)
         for aid, payload in self.inbox.take_bids(MAX_BIDS_PER_TICK):
             self.dispatch("bid", self.keys.bid(aid), payload)
+        own = self.inbox.take_own()
+        if own is not None and self.run_ is not None:
+            self._twin_bid(self.run_, own)
         if self.run_ is not None:
             self._work(self.run_, self.clock())
 
@@ -140,9 +164,12 @@ class AgentDaemon:
         try:
             getattr(self, f"_on_{kind}")(key, payload)
         except MissionMismatch as exc:
-            self.inbox.count("stale_mission" if exc.got in self.mission_ids else "foreign_mission", key)
+            if exc.got in self.mission_ids:
+                self.inbox.count("stale_mission", key)
+            else:  # held: its mission may arrive within a grace (then it was early, not foreign)
+                self.unknown.hold(exc.got, key)
         except Exception as exc:  # never let a message crash the daemon: count it and drop it
-            self.inbox.count("forged_sender" if isinstance(exc, ForgedSender) else f"invalid_{kind}", key)
+            self.inbox.count(getattr(exc, "counter", f"invalid_{kind}"), key)
             quiet = kind != "mission" and isinstance(exc, (WireError, ValueError))
             self._log(logging.DEBUG if quiet else logging.WARNING, "dropped a bad %s message on %s: %s", kind, key, exc)
 
@@ -168,6 +195,7 @@ class AgentDaemon:
         mission = decode_mission(payload)
         if mission.mission_id in self.mission_ids:
             return
+        early = self.unknown.arrived(mission.mission_id)
         scn = scenario_from_dict(mission.scenario)
         fault = check_faults({**mission.fault, **self.config.faults}, "fault")
         index = scn.agent_index.get(self.config.id)
@@ -184,6 +212,7 @@ class AgentDaemon:
             self._base,
         )
         self.run_ = run
+        self.inbox.count_n("early", early)  # its bids came before it: not suspicious
         if run is None:
             log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
             return
@@ -200,7 +229,9 @@ class AgentDaemon:
     def _on_bid(self, key: str, payload: bytes) -> None:
         """A bid arrived: on this side of a partition it is the sender's heartbeat; a repeat of
         the last delivered one is skipped undecoded; others are decoded, checked against the key
-        (a forged sender is refused), filtered by topology and passed to the fault injector."""
+        (a forged sender is refused), held to the stamp bound (a bid claiming another agent's stamp past
+        it is refused, see :meth:`MissionRun.check_stamps`), filtered by topology and passed to the
+        fault injector."""
         run = self.run_
         k = None if run is None else run.scn.agent_index.get(SwarmKeys.last_chunk(key))
         if run is None or k is None or k == run.index:
@@ -218,10 +249,28 @@ class AgentDaemon:
             raise ForgedSender(f"sender: index {msg.sender} does not match key '{key}'")
         run.members.beat(k, now)
         self.loop_counters["bids_received"] += 1
+        msg, res = run.check_stamps(msg, now, int((self.wall() + run.skew_s) * 1000))
+        if res.culprit is not None:
+            who = run.scn.agent_ids[res.culprit]
+            raise ForgedStamp(f"s: stamp {res.claimed} of agent '{who}' is past its bound {res.bound}")
         if k not in run.neighbors:
             self.loop_counters["filtered"] += 1
             return
         run.enqueue(msg, payload, now, self.loop_counters)
+
+    def _twin_bid(self, run: MissionRun, payload: bytes) -> None:
+        """A well-formed bid of this mission and this agent's index that this daemon did not put:
+        another daemon runs with this id (started at the same time: see docs/protocol.md, "One
+        daemon per id"), or a holder of its identity forges; counted ``twin_bid`` on our key."""
+        try:
+            msg = decode_bid(
+                payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents, n_tasks=run.scn.n_tasks
+            )
+        except WireError:
+            return
+        if msg.sender == run.index:
+            self.inbox.count("twin_bid", self.keys.bid(self.config.id))
+            self._log(logging.WARNING, "another daemon bids as agent '%s' in this swarm", self.config.id)
 
     def _on_assignment(self, key: str, payload: bytes) -> None:
         run = self.run_
@@ -289,6 +338,7 @@ class AgentDaemon:
 
     def _broadcast(self, run: MissionRun, now: float) -> None:
         data = encode_bid(run.engine.message(run.state), run.mission.mission_id)
+        self.inbox.sending(data)
         self.transport.put(self.keys.bid(self.config.id), data)
         self.loop_counters["bids_sent"] += 1
         self.loop_counters["bytes_sent"] += len(data)

@@ -38,7 +38,9 @@ MAX_KEYED = 32
 BID_RATE_PER_S = 200.0
 BID_BURST = 100.0
 #: Counters that say something is wrong (their sum is reported as ``invalid``).
-INVALID_KINDS = ("invalid_bid", "invalid_mission", "invalid_assignment", "forged_sender", "oversize")
+INVALID_KINDS = ("invalid_bid", "invalid_mission", "invalid_assignment", "forged_sender", "forged_stamp", "oversize")
+#: How many of its own last bids a daemon remembers (their echoes are not a twin's).
+SENT_REMEMBERED = 64
 Snapshot = tuple[Counter, Counter]  # (counts, keyed counts) at one instant
 
 
@@ -88,13 +90,16 @@ class Inbox:
         self.senders: frozenset[str] = frozenset()
         self.reading = False  # missions were taken and are being read (see :meth:`read`)
         self.previous: frozenset[str] = frozenset()
-        self.bid_cap = MAX_MESSAGE_BYTES
+        self.bid_cap = self.previous_cap = MAX_MESSAGE_BYTES
         self.bids: dict[str, bytes] = {}
         self.buckets: dict[str, TokenBucket] = {}
         self.events: dict[str, deque[tuple[str, bytes, Snapshot]]] = {"mission": deque(), "assignment": deque()}
         self.tokens: dict[str, list[bool]] = {}
         self.counts: Counter[str] = Counter()
         self.keyed: Counter[str] = Counter()
+        self.sent: dict[bytes, None] = {}  # the last bids this daemon put on its own key
+        self.oversize_held: list[tuple[float, str]] = []  # (when, sender) of bids over the cap, not judged yet
+        self.own_slot: bytes | None = None  # the newest payload on our own key that we did not put
 
     # ------------------------------------------------------------------ counting
     def _count(self, kind: str, chunk: str | None = None) -> None:
@@ -109,6 +114,17 @@ class Inbox:
         """Count one message of ``kind`` (per key too when ``key`` is given)."""
         with self.lock:
             self._count(kind, None if key is None else _chunk(key))
+
+    def take_own(self) -> bytes | None:
+        """The newest payload on this daemon's own bid key that it did not put (None: none since)."""
+        with self.lock:
+            payload, self.own_slot = self.own_slot, None
+        return payload
+
+    def count_n(self, kind: str, n: int) -> None:
+        """Count ``n`` messages of ``kind`` (not per key)."""
+        with self.lock:
+            self.counts[kind] += n
 
     def counters(self) -> dict[str, int]:
         """The counters so far, keyed ones included, and ``invalid``: the sum of :data:`INVALID_KINDS`."""
@@ -125,18 +141,31 @@ class Inbox:
         bid of the new mission that came early is read, one of the old counted as stale."""
         with self.lock:
             self.previous, self.senders = self.senders, frozenset(senders) - {self.own}
-            self.bid_cap = min(bid_cap, MAX_MESSAGE_BYTES)
+            self.previous_cap, self.bid_cap = self.bid_cap, min(bid_cap, MAX_MESSAGE_BYTES)
             if base is None:
                 self.counts, self.keyed = Counter(), Counter()
             else:
                 self.counts, self.keyed = self.counts - base[0], self.keyed - base[1]
             self.buckets = {a: b for a, b in self.buckets.items() if a in self.senders}
+            if self.oversize_held:  # a bigger new mission's first bids overtook it: early
+                self.counts["early"] += len(self.oversize_held)
+                self.oversize_held = []
+
+    def sending(self, payload: bytes) -> None:
+        """This daemon is about to put ``payload`` on its own bid key (so its echo is not a twin's)."""
+        with self.lock:
+            self.sent[payload] = None
+            while len(self.sent) > SENT_REMEMBERED:
+                del self.sent[next(iter(self.sent))]
 
     # ------------------------------------------------------------------ callbacks
     def on_bid(self, key: str, payload: bytes) -> None:
         """A bid arrived on ``key``: refuse, count or store it (the newest per sender)."""
         aid = _chunk(key)
-        if aid == self.own:
+        if aid == self.own:  # our own bids come back; another's on our key may be a twin daemon's
+            with self.lock:
+                if payload not in self.sent and payload_size(payload) <= self.bid_cap:
+                    self.own_slot = payload  # the loop decodes it (see AgentDaemon.tick)
             return
         size = payload_size(payload)
         now = self.clock()
@@ -147,8 +176,14 @@ class Inbox:
                 else:
                     self._count("stale_mission" if aid in self.previous else "invalid_bid", aid)
                 return
-            if size < 0 or size > self.bid_cap:
-                self._count("oversize", aid)
+            if size < 0 or size > self.bid_cap:  # a late bid of a bigger previous mission is stale, not oversize
+                late = aid in self.previous and 0 <= size <= self.previous_cap
+                if late:
+                    self._count("stale_mission", aid)
+                elif 0 <= size <= MAX_MESSAGE_BYTES and len(self.oversize_held) < MAX_KEYED * 64:
+                    self.oversize_held.append((now, aid))  # maybe a bigger next mission's: see take_oversize
+                else:
+                    self._count("oversize", aid)
                 return
             if not _map_header(payload):  # most noise fails here, before it can take a slot or a token
                 self._count("invalid_bid", aid)
@@ -234,6 +269,18 @@ class Inbox:
         with self.lock:
             self.reading = False
 
+    def judge_oversize(self) -> None:
+        """Bids over the mission's cap held for :data:`FOREIGN_GRACE_S` with no new mission since
+        (which would have made them early, see :meth:`set_mission`): counted ``oversize``."""
+        if not self.oversize_held:
+            return
+        now = self.clock()
+        with self.lock:
+            old = [aid for t, aid in self.oversize_held if now - t >= FOREIGN_GRACE_S]
+            self.oversize_held = [(t, aid) for t, aid in self.oversize_held if now - t < FOREIGN_GRACE_S]
+            for aid in old:
+                self._count("oversize", aid)
+
     def take_bids(self, limit: int) -> list[tuple[str, bytes]]:
         """At most ``limit`` stored bids ``(agent id, payload)``, the longest-waiting senders first."""
         with self.lock:
@@ -244,3 +291,42 @@ class Inbox:
         if more:
             self.ready.set()
         return out
+
+
+#: How long a message of an unknown mission waits for that mission before it counts as foreign.
+FOREIGN_GRACE_S = 2.0
+MAX_UNKNOWN_MISSIONS = 16
+
+
+class UnknownMissions:
+    """Well-formed messages of missions not read yet, held for :data:`FOREIGN_GRACE_S`: a new
+    mission's first bids can overtake the mission itself (they were only early), anything else
+    is a stranger's (``foreign_mission``). Keys are counted per message (thread: the loop's)."""
+
+    def __init__(self, clock: Callable[[], float]) -> None:
+        self.clock = clock
+        self.held: dict[str, tuple[float, list[str]]] = {}
+
+    def hold(self, mission_id: str, key: str) -> None:
+        entry = self.held.get(mission_id)
+        if entry is None:
+            if len(self.held) >= MAX_UNKNOWN_MISSIONS:
+                mission_id = "*"  # too many strangers: one bucket, counted foreign at its expiry
+                entry = self.held.get(mission_id)
+            if entry is None:
+                entry = self.held[mission_id] = (self.clock(), [])
+        if len(entry[1]) < MAX_KEYED * 64:
+            entry[1].append(key)
+
+    def arrived(self, mission_id: str) -> int:
+        """That mission was read: how many of its messages were held (they were early)."""
+        entry = self.held.pop(mission_id, None)
+        return 0 if entry is None else len(entry[1])
+
+    def expired(self) -> list[str]:
+        """The keys of held messages whose mission did not come within the grace: foreign."""
+        if not self.held:
+            return []
+        now = self.clock()
+        gone = [m for m, (t, _) in self.held.items() if now - t >= FOREIGN_GRACE_S]
+        return [key for m in gone for key in self.held.pop(m)[1]]

@@ -44,9 +44,14 @@ SUSPICIOUS_AGENT = (
     "invalid_assignment",
     "rate_limited_bid",
     "forged_sender",
+    "forged_stamp",
     "oversize",
     "foreign_mission",
 )
+#: Suspicious agent counters whose per-key form names the culprit: the sender of the refused
+#: bids (``forged_stamp``, see docs/protocol.md "Stamp bound"), the id another daemon bids as
+#: (``twin_bid``, "One daemon per id"). Summed per key into ``agents_<kind>``.
+SUSPICIOUS_NAMED = ("forged_stamp", "twin_bid")
 
 
 def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, dict[str, Any]]:
@@ -91,6 +96,15 @@ def suspicious_traffic(monitor: Any, scn: Scenario) -> dict[str, dict[str, int]]
     for kind, n in seen.items():
         if n:
             out.setdefault(f"agents_{kind}", {})["total"] = n
+    named: Counter[str] = Counter()
+    for st in monitor.history.values():
+        for name, n in st.counters.items():
+            kind, _, chunk = name.partition("/")
+            if kind in SUSPICIOUS_NAMED and chunk:
+                named[f"{kind}/{chunk}"] += int(n)
+    for name, n in sorted(named.items()):
+        kind, _, chunk = name.partition("/")
+        out.setdefault(f"agents_{kind}", {})[chunk] = n
     return out
 
 
@@ -118,13 +132,20 @@ def verdict_of(
     revision: int,
     timed_out: bool,
     suspicious: dict[str, dict[str, int]] | None = None,
+    interrupted: str | None = None,
+    superseded: str | None = None,
 ) -> dict[str, Any]:
     """The verdict of ``paths`` under ``snap`` (see :func:`aicbba_daemon.core.verdict.make_verdict`);
-    ``suspicious`` is :func:`suspicious_traffic`, computed here when not given."""
+    ``suspicious`` is :func:`suspicious_traffic`, computed here when not given; ``interrupted``
+    names the signal that stopped the run (its reason then, not the timeout)."""
     held = [j for path in paths for j in path]
     feasible = not any(path_problems(scn.problem, i, path) for i, path in enumerate(paths))  # conflicts apart
     ids = scn.agent_ids
     reasons = ["timeout: no agreement within the timeout"] if timed_out and not snap.agreed else []
+    if interrupted is not None:
+        reasons = [f"interrupted by {interrupted}"]
+    if superseded is not None:  # the agents are busy with another mission, not silent
+        reasons = [f"superseded by mission {superseded}"]
     missing = [ids[i] for i in snap.live if i not in monitor.statuses]
     return make_verdict(
         converged=snap.converged,
@@ -132,7 +153,7 @@ def verdict_of(
         conflicts=len(held) - len(set(held)),  # every extra claim of a task, as evaluate counts them
         feasible=feasible,
         components=max(1, len(snap.groups)),
-        silent=[ids[i] for i in snap.silent],
+        silent=[] if superseded is not None else [ids[i] for i in snap.silent],
         departed=[ids[i] for i in snap.departed],
         missing=missing,
         revision=revision,
@@ -181,11 +202,24 @@ def collect_result(
     if run.events and done:
         metrics["reconverge_s"] = round(snap.converged_at - run.events[-1][0], 4)
         metrics["redetect_s"] = round(now - run.events[-1][0], 4)
-    verdict = verdict_of(scn, monitor, snap, paths, run.revision, timed_out=not converged, suspicious=suspicious)
+    stop = run.interrupted_by if run.interrupted else None
+    verdict = verdict_of(
+        scn,
+        monitor,
+        snap,
+        paths,
+        run.revision,
+        timed_out=not converged,
+        suspicious=suspicious,
+        interrupted=stop,
+        superseded=getattr(run, "superseded_by", None),
+    )
     extra = {
         "swarm": monitor.keys.swarm,
         "topology": opts.topology,
         "interrupted": run.interrupted,
+        **({"interrupted_by": run.interrupted_by} if run.interrupted else {}),
+        **({"superseded_by": run.superseded_by} if getattr(run, "superseded_by", None) else {}),
         "connected": len(snap.groups) <= 1,
         "verdict": verdict,
         "faults": {k: getattr(opts, k) for k in ("drop", "latency_ms", "jitter_ms", "duplicate")},
