@@ -1,7 +1,8 @@
-"""The one compiled part: the selector's SGA rollouts in C (aicbba_daemon/algorithms/_sga.c).
+"""The one compiled part: the SGA kernel in C (aicbba_daemon/algorithms/_sga.c): the greedy
+baseline and the selector's rollouts.
 
-Optional: without a C compiler the build goes on and ``algorithms.rollouts`` uses its numpy
-kernel, which assigns the same paths (slower; see docs/learned.md).
+Optional: without a C compiler the build goes on and ``algorithms.sga`` uses its numpy kernel
+(``algorithms.sga_numpy``), which assigns the same paths (slower; see docs/learned.md).
 
 The packages are listed here too: the ``cli/`` folder installs as ``aicbba_cli`` (a top-level
 ``cli`` would clash with other distributions), which ``packages.find`` in pyproject.toml cannot

@@ -7,7 +7,7 @@ Architecture (each a subpackage):
 - ``files``: output files written whole or not at all.
 - ``transport``: wire messages, fault injection, in-memory and Zenoh transports.
 - ``sim``: the in-process network simulator that drives engine agents over a graph.
-- ``algorithms``: the baselines (greedy, icba, prim, exact) and the selector's SGA rollouts.
+- ``algorithms``: the baselines (icba, prim, exact) and the one SGA (the greedy baseline, the selector's rollouts).
 - ``learned``: the GCN heuristic selector (numpy inference; torch only for training).
 - ``solve``: the ``solve`` entry point of every algorithm.
 - ``daemon``: the agent daemon loop, the router and the swarm orchestrator.

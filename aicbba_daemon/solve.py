@@ -13,9 +13,9 @@ import time
 from typing import Any
 
 from .algorithms.exact import solve_exact
-from .algorithms.greedy import solve_greedy
 from .algorithms.icba import improve
 from .algorithms.prim import solve_prim
+from .algorithms.sga import solve_greedy
 from .core.catalog import ALGORITHMS
 from .core.heuristics import HEURISTICS, check_heuristic
 from .core.model import Scenario

@@ -9,7 +9,7 @@ algorithm) already exist. ``--sizes`` also times the rollouts against the CBBA s
 (H1, in-process) at 10 x 60, 30 x 300 and 100 x 1000 (``uniform``, fastest of three runs).
 The targets: the four rollouts <= 3 ms at 10 x 60 in every family and <= 10 % of the
 CBBA solve at every size, the GCN alone (graph without rollouts + forward) <= 1 ms. The rollouts
-run on ``algorithms.rollouts`` (see ``docs/learned.md``): its C kernel, or with ``--kernel numpy``
+run on ``algorithms.sga`` (see ``docs/learned.md``): its C kernel, or with ``--kernel numpy``
 the numpy one it falls back to without a compiler; the summary lines say which kernel ran and
 which targets hold.
 """
@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from aicbba_daemon.algorithms import rollouts
+from aicbba_daemon.algorithms import sga
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.learned import select_heuristic, shipped_weights
 from aicbba_daemon.learned.features import mission_graph, rollout_scores
@@ -56,8 +56,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--kernel", choices=["c", "numpy"], default="c", help="the rollouts' kernel (default c)")
     args = ap.parse_args(argv)
     if args.kernel == "numpy":
-        rollouts.NATIVE = None
-    elif rollouts.NATIVE is None:
+        sga.NATIVE = None
+    elif sga.NATIVE is None:
         ap.error("the C kernel is not built (pip install -e . needs a C compiler); try --kernel numpy")
     w = shipped_weights()
     figures: dict[str, float] = {}

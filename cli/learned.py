@@ -216,7 +216,7 @@ def model_info(
 ) -> None:
     """What model ships: feature version, architecture, data description, test metrics, and which
     kernel runs the SGA rollouts (C, or numpy where no C compiler was there at install)."""
-    from aicbba_daemon.algorithms.rollouts import kernel_name
+    from aicbba_daemon.algorithms.sga import kernel_name
     from aicbba_daemon.learned.features import FEATURE_VERSION, GRAPH_FEATURES, NODE_FEATURES
     from aicbba_daemon.learned.gcn import CONV_SIZES, DEFAULT_WEIGHTS, DENSE_SIZES, WeightsError, load_weights
 

@@ -1,1 +1,2 @@
-"""Allocation algorithms: the baselines (greedy, icba, prim, exact) and the selector's SGA rollouts."""
+"""Allocation algorithms: the baselines (icba, prim, exact) and the one SGA (``sga``: the greedy
+baseline and the selector's rollouts, in C with a numpy fallback)."""

@@ -1,7 +1,8 @@
-/* The selector's SGA rollouts in C: the float operations of rollouts._run, in the same order.
+/* The SGA kernel in C (the greedy baseline, the selector's rollouts): the float operations of
+ * sga_numpy.run, in the same order.
  *
  * run() assigns, for each heuristic code it is given (1..4 for H1..H4), exactly the paths the
- * numpy kernel (rollouts._run) and the Planner-based SGA assign: every detour row is
+ * numpy kernel (sga_numpy.run) and the book SGA assign: every detour row is
  * (a + b) - c as numpy computes it, the least detours are exact minimums, each step's winner
  * is the first best bid in agent-then-task order, and a bid must be positive. The build adds
  * -ffp-contract=off, so no multiply-add is fused. Every buffer's type and length is checked
@@ -187,7 +188,7 @@ static int rollout(const Problem *p, Work *w, int h, double *raw, int64_t *paths
 
         for (Py_ssize_t a = 0; a < n; a++) raw[a * m + j] = -INFINITY; /* task j is gone for everyone */
 
-        /* The winner's new scores (rollouts._run's arithmetic). */
+        /* The winner's new scores (sga_numpy.run's arithmetic). */
         double *row = raw + i * m;
         if (k + 1 >= room[i]) { /* the capacity, or every task: the same stop */
             for (Py_ssize_t t = 0; t < m; t++) row[t] = -INFINITY;

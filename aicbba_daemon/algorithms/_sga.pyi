@@ -1,4 +1,4 @@
-"""The selector's SGA rollouts in C (``_sga.c``); ``rollouts._paths_of`` is its one caller.
+"""The SGA kernel in C (``_sga.c``); ``sga.NativeCall.run`` is its one caller (by name, ``sga.NativeCall``).
 
 Any C-contiguous buffer of the right type and length is taken: float64 for distances, scores
 and budgets, int64 for codes, capacities and the outputs, uint8 or bool for ``has_end``.

@@ -56,7 +56,7 @@ share of reachable tasks, share of tasks whose reward exceeds their cheapest rea
 returning agents, mean capability match, mean nearest-task distance over ``L``, and the rest
 listed in ``GRAPH_FEATURES``; then (version 2) the rollout features: for each heuristic the real
 score of sequential greedy assignment (``algorithms.greedy``, computed by the lean kernel of
-``algorithms.rollouts``) over the total reward, its shortfall from the best of the four, and 1
+``algorithms.sga``) over the total reward, its shortfall from the best of the four, and 1
 where it is the best (``_rollout_features``). The
 winner among the heuristics follows the greedy dynamics, which mission statistics cannot resolve
 (``docs/learned.md``, "What limits the selection").
@@ -70,7 +70,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..algorithms.rollouts import sga_scores
+from ..algorithms.sga import sga_scores
 from ..core.heuristics import HEURISTICS
 from ..core.model import Scenario
 
@@ -336,7 +336,7 @@ def rollout_scores(scn: Scenario) -> np.ndarray:
     """Real score of sequential greedy assignment (SGA) with each heuristic (``HEURISTICS`` order).
 
     With every budget unlimited H4 equals H1 (``core.heuristics``), so its rollout is reused. The
-    rollouts run on the lean SGA kernel of ``algorithms.rollouts`` (the same paths and scores as
+    rollouts run on the lean SGA kernel of ``algorithms.sga`` (the same paths and scores as
     ``algorithms.greedy.solve_greedy`` and ``core.scoring.path_score``, bit for bit).
     """
     return sga_scores(scn.problem, HEURISTICS)

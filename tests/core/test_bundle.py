@@ -7,7 +7,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from aicbba_daemon.algorithms.greedy import solve_greedy
 from aicbba_daemon.core.bundle import NONE, Planner, build_bundle
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.heuristics import EPS, HEURISTICS, bid_scores
@@ -200,22 +199,6 @@ class ReferencePlanner:
         return bid_scores(heuristic, p.reward, d_energy, e_rem) * feasible
 
 
-def reference_sga(problem, heuristic):
-    """SGA as algorithms.greedy did it before, on the reference planner: one pair per step."""
-    planners = [ReferencePlanner(problem, i) for i in range(problem.n_agents)]
-    free = np.ones(problem.n_tasks, dtype=bool)
-    while problem.n_tasks:
-        best = [(float(np.where(free, pl.raw_scores(heuristic), 0.0).max()), -a) for a, pl in enumerate(planners)]
-        value, a = max(best)
-        if value <= 0:
-            break
-        pl = planners[-a]
-        j = int(np.where(free, pl.raw_scores(heuristic), 0.0).argmax())
-        pl.insert(j, pl.best_position(j))
-        free[j] = False
-    return [pl.path for pl in planners]
-
-
 def _seeded(family, seed):
     """A seeded scenario of 1-8 agents and 0-40 tasks; every third one unbudgeted with capacities 3-8."""
     rng = np.random.default_rng([seed, 5])
@@ -231,7 +214,7 @@ def _seeded(family, seed):
 def test_incremental_bundles_equal_the_reference_on_seeded_scenarios(family):
     """On 250 seeded scenarios per family, with random rival bids and random base paths, the
     incremental planner builds the very bundles, bids, paths, DMG counts and detours of the
-    full-min reference (exact equality), and the SGA built on it assigns the reference's paths."""
+    full-min reference (exact equality)."""
     for seed in range(250):
         p = _seeded(family, seed).problem
         rng = np.random.default_rng(seed)
@@ -247,8 +230,6 @@ def test_incremental_bundles_equal_the_reference_on_seeded_scenarios(family):
             stats = build_bundle(planner, h, y, z, bundle, bids)
             out.append((bundle, bids, list(planner.path), y.tolist(), z.tolist(), stats, planner.length))
         assert out[0] == out[1], (family, seed, h)
-        if seed % 5 == 0:
-            assert [list(x) for x in solve_greedy(p, h)] == reference_sga(p, h), (family, seed, h)
 
 
 @pytest.mark.parametrize("family", FAMILIES)

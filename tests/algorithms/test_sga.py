@@ -1,14 +1,14 @@
-"""The selector's SGA rollouts equal the straightforward SGA, bit for bit, in both kernels.
+"""The SGA (the greedy baseline and the selector's rollouts) equals the book SGA, bit for bit, in both kernels.
 
-The reference here recomputes every agent's whole detour matrix at every step and picks the
-best (agent, task) pair by a plain scan, with the Planner's arithmetic (the same float operations
-in the same order), so each kernel (the C one, ``_sga.c``, and the numpy one it falls back to)
-must assign the very same paths, ties included, and its scores must equal ``sum(path_score)``
-exactly.
+Each kernel (the C one, ``_sga.c``, and the numpy one it falls back to, ``sga_numpy``) must
+assign the very paths of the book SGA (``sga_reference.reference_sga``), ties included, and its
+scores must equal ``sum(path_score)`` exactly. The tests of the C kernel alone skip where it did
+not build, except in CI (``CI=true``), where a missing kernel fails them.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from sga_reference import C_MISSING, IN_CI, needs_c, reference_sga  # tests/algorithms is on sys.path (pytest prepend)
 
-from aicbba_daemon.algorithms import rollouts
-from aicbba_daemon.algorithms.greedy import solve_greedy
-from aicbba_daemon.algorithms.rollouts import paths_score, sga_paths, sga_scores
+from aicbba_daemon.algorithms import sga, sga_numpy
+from aicbba_daemon.algorithms.sga import NativeCall, SgaSetup, paths_score, sga_paths, sga_scores, solve_greedy
 from aicbba_daemon.core.generate import FAMILIES, generate
-from aicbba_daemon.core.heuristics import HEURISTICS, bid_scores
+from aicbba_daemon.core.heuristics import HEURISTICS
 from aicbba_daemon.core.model import Problem, Scenario
 from aicbba_daemon.core.scoring import path_score
 from aicbba_daemon.core.validate import scenario_from_dict
@@ -32,66 +32,43 @@ KERNELS = ["c", "numpy"]
 
 @contextmanager
 def kernel(name: str, full_min: bool = True, flat: bool = True) -> Iterator[None]:
-    """Run the rollouts on one kernel; for numpy, with one way of updating the least detours (one
-    min over all rows, or folding in the two new rows) and of finding each step's winner (one
-    argmax over all scores, or cached per agent)."""
+    """Run the SGA on one kernel; for numpy, with one way of updating the least detours (one min
+    over all rows, or folding in the two new rows) and of finding each step's winner (one argmax
+    over all scores, or cached per agent)."""
     with pytest.MonkeyPatch.context() as mp:
         if name == "numpy":
-            mp.setattr(rollouts, "NATIVE", None)
-            mp.setattr(rollouts, "FULL_MIN_SIZE", 10**9 if full_min else 0)
-            mp.setattr(rollouts, "FLAT_ARGMAX_SIZE", 10**9 if flat else 0)
-        else:
-            assert rollouts.NATIVE is not None, "the C kernel is not built: pip install -e . needs a C compiler"
+            mp.setattr(sga, "NATIVE", None)
+            mp.setattr(sga, "_warned", True)  # its one warning is tested on its own
+            mp.setattr(sga_numpy, "FULL_MIN_SIZE", 10**9 if full_min else 0)
+            mp.setattr(sga_numpy, "FLAT_ARGMAX_SIZE", 10**9 if flat else 0)
+        elif sga.NATIVE is None:
+            if not IN_CI:
+                pytest.skip(C_MISSING)
+            pytest.fail(C_MISSING)
         yield
 
 
 def test_the_c_kernel_is_built() -> None:
-    """setup.py builds _sga.c; without a compiler the build goes on and the numpy kernel runs, so
-    only this test says the fast one is missing."""
-    assert rollouts.NATIVE is not None, "the C kernel is not built: pip install -e . needs a C compiler"
+    """setup.py builds _sga.c; without a compiler the build goes on and the numpy kernel runs.
+    In CI a missing C kernel fails here; elsewhere this test is skipped with the reason."""
+    if sga.NATIVE is None and not IN_CI:
+        pytest.skip(C_MISSING)
+    assert sga.NATIVE is not None, C_MISSING
 
 
-def _detours(p: Problem, i: int, path: list[int]) -> np.ndarray:
-    """(len(path)+1, M): row n is the extra distance of visiting each task between stops n-1 and n."""
-    out = []
-    for n in range(len(path) + 1):
-        from_prev = p.dist_st[i] if n == 0 else p.dist_tt[path[n - 1]]
-        if n < len(path):
-            direct = p.dist_st[i, path[n]] if n == 0 else p.dist_tt[path[n - 1], path[n]]
-            out.append(from_prev + p.dist_tt[path[n]] - float(direct))
-        elif p.has_end[i]:
-            direct = p.dist_se[i] if n == 0 else p.dist_te[i, path[n - 1]]
-            out.append(from_prev + p.dist_te[i] - float(direct))
-        else:
-            out.append(from_prev.copy())
-    return np.array(out)
-
-
-def reference_sga(p: Problem, heuristic: str) -> list[list[int]]:
-    """SGA by the book: every step scans every agent's scores, recomputed from its whole path."""
-    paths: list[list[int]] = [[] for _ in range(p.n_agents)]
-    length = [float(d) for d in p.dist_se]
-    free = np.ones(p.n_tasks, dtype=bool)
-    while p.n_tasks:
-        best = (0.0, -1, -1, -1)
-        for i, path in enumerate(paths):
-            if len(path) >= p.capacity[i]:
-                continue
-            det = _detours(p, i, path)
-            d_energy = det.min(axis=0) * float(p.epd[i])
-            left = float(p.energy[i]) - float(p.epd[i]) * length[i]
-            ok = free & p.eligible[i] & (d_energy <= left if np.isfinite(p.energy[i]) else True)
-            c = bid_scores(heuristic, p.reward, d_energy, left)
-            for j in np.flatnonzero(ok):
-                if c[j] > best[0]:  # strict: the lowest agent, then task, keeps a tie
-                    best = (float(c[j]), i, int(j), int(det[:, j].argmin()))
-        _, i, j, pos = best
-        if i < 0:
-            return paths
-        length[i] += float(_detours(p, i, paths[i])[pos, j])
-        paths[i].insert(pos, j)
-        free[j] = False
-    return paths
+def test_the_numpy_kernel_says_once_that_it_is_the_slow_path(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Without the C kernel the first SGA logs one warning naming the cause; later ones stay quiet."""
+    monkeypatch.setattr(sga, "NATIVE", None)
+    monkeypatch.setattr(sga, "_warned", False)
+    p = generate("uniform", 3, 8, 0).problem
+    with caplog.at_level("WARNING", logger=sga.__name__):
+        sga_paths(p, "H1")
+        sga_scores(p)
+        solve_greedy(p, "H2")
+    said = [r.getMessage() for r in caplog.records if r.name == sga.__name__]
+    assert len(said) == 1 and "numpy kernel" in said[0] and "_sga.c was not built" in said[0]
 
 
 def _variant(scn: Scenario, kind: str, seed: int) -> Scenario:
@@ -233,68 +210,68 @@ def test_c_and_numpy_kernels_agree_at_larger_sizes(family: str) -> None:
         assert fast_scores == sga_scores(p).tolist()
 
 
-def _native_args(p: Problem, lanes: int = 1) -> list:
-    """A valid argument list of ``_sga.run`` for ``p`` and H1..H``lanes``, as the rollouts pass it."""
-    return rollouts._native_args(rollouts.SgaSetup.of(p), HEURISTICS[:lanes])
+def _native_call(p: Problem, lanes: int = 1) -> NativeCall:
+    """A valid call of ``_sga.run`` for ``p`` and H1..H``lanes``, as the SGA makes it."""
+    return NativeCall.of(SgaSetup.of(p), HEURISTICS[:lanes])
 
 
+@needs_c
 @pytest.mark.parametrize(
-    ("at", "bad", "says"),
+    ("name", "bad", "says"),
     [
-        (6, lambda a: a.astype(np.float32), "dist_tt"),  # the wrong type
-        (6, lambda a: a[:-1], "dist_tt"),  # too short
-        (14, lambda a: a[:, :-1], "raw"),  # not contiguous
-        (15, lambda a: a[1:], "paths"),  # no room for every path
-        (16, lambda a: a.astype(np.int32), "plen"),
-        (3, lambda a: a + 4, "heuristic code"),
+        ("dist_tt", lambda a: a.astype(np.float32), "dist_tt"),  # the wrong type
+        ("dist_tt", lambda a: a[:-1], "dist_tt"),  # too short
+        ("raw", lambda a: a[:, :-1], None),  # not contiguous
+        ("paths", lambda a: a[1:], "paths"),  # no room for every path
+        ("plen", lambda a: a.astype(np.int32), "plen"),
+        ("codes", lambda a: a + 4, "heuristic code"),
     ],
 )
-def test_the_c_kernel_refuses_a_malformed_buffer(at: int, bad, says: str) -> None:
+def test_the_c_kernel_refuses_a_malformed_buffer(name: str, bad, says: str | None) -> None:
     """Every buffer's type, length and layout is checked in C before a single write."""
-    assert rollouts.NATIVE is not None
-    args = _native_args(generate("uniform", 4, 9, 0).problem, lanes=2)
-    args[at] = bad(args[at])
-    with pytest.raises((ValueError, BufferError), match=None if at == 14 else says):
-        rollouts.NATIVE.run(*args)
+    call = _native_call(generate("uniform", 4, 9, 0).problem, lanes=2)
+    setattr(call, name, bad(getattr(call, name)))
+    with pytest.raises((ValueError, BufferError), match=says):
+        call.run()
 
 
+@needs_c
 def test_the_c_kernel_refuses_read_only_outputs() -> None:
-    assert rollouts.NATIVE is not None
-    args = _native_args(generate("uniform", 4, 9, 0).problem)
-    args[14].flags.writeable = False
+    call = _native_call(generate("uniform", 4, 9, 0).problem)
+    call.raw.flags.writeable = False
     with pytest.raises((ValueError, BufferError)):
-        rollouts.NATIVE.run(*args)
+        call.run()
 
 
+@needs_c
 def test_the_c_kernel_never_fills_an_agent_without_room() -> None:
     """Called directly with finite bids for an agent of capacity 0 (the Python side always gives it
     -inf), the kernel still gives it no task and writes nothing outside the paths buffer: the other
     agents' paths are those of a run where its bids are -inf."""
-    assert rollouts.NATIVE is not None
     p = generate("uniform", 4, 9, 0).problem
-    args = _native_args(p, lanes=4)
-    args[12] = args[12].copy()
-    args[12][3] = 0  # the last agent: its paths region is empty and ends the buffer
-    room = int(np.clip(args[12], 0, p.n_tasks).sum())
-    args[15], args[16] = np.full(4 * room, -7, dtype=np.int64), np.empty(16, dtype=np.int64)
-    want = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
-    want[14][:, 3, :] = -np.inf
-    rollouts.NATIVE.run(*args)
-    rollouts.NATIVE.run(*want)
-    assert args[16].reshape(4, 4)[:, 3].tolist() == [0, 0, 0, 0]
-    assert args[16].tolist() == want[16].tolist() and args[15].tolist() == want[15].tolist()
-    assert args[16].reshape(4, 4).sum() > 0
+    call = _native_call(p, lanes=4)
+    call.capacity = call.capacity.copy()
+    call.capacity[3] = 0  # the last agent: its paths region is empty and ends the buffer
+    room = int(np.clip(call.capacity, 0, p.n_tasks).sum())
+    call.paths, call.plen = np.full(4 * room, -7, dtype=np.int64), np.empty(16, dtype=np.int64)
+    want = dataclasses.replace(call, **{k: v.copy() for k, v in vars(call).items() if isinstance(v, np.ndarray)})
+    want.raw[:, 3, :] = -np.inf
+    call.run()
+    want.run()
+    assert call.plen.reshape(4, 4)[:, 3].tolist() == [0, 0, 0, 0]
+    assert call.plen.tolist() == want.plen.tolist() and call.paths.tolist() == want.paths.tolist()
+    assert call.plen.reshape(4, 4).sum() > 0
 
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64) | st.sampled_from([0.0, -1.0, 1e-9, 5.0])
 
 
+@needs_c
 @settings(max_examples=300, deadline=None)
 @given(data=st.data(), n=st.integers(1, 5), m=st.integers(1, 12), lanes=st.integers(0, 4))
 def test_the_c_kernel_survives_any_numbers(data, n: int, m: int, lanes: int) -> None:
     """Whatever the numbers (NaN, infinities, negative distances or capacities), the kernel ends
     and its paths are well formed: each agent within its room, each task at most once per lane."""
-    assert rollouts.NATIVE is not None
 
     def arr(*shape: int) -> np.ndarray:
         size = int(np.prod(shape))
@@ -304,11 +281,12 @@ def test_the_c_kernel_survives_any_numbers(data, n: int, m: int, lanes: int) -> 
     room = np.clip(cap, 0, m)
     codes = np.array(data.draw(st.lists(st.integers(1, 4), min_size=lanes, max_size=lanes)), dtype=np.int64)
     flat, plen = np.full(lanes * int(room.sum()), -1, dtype=np.int64), np.full(lanes * n, -1, dtype=np.int64)
-    rollouts.NATIVE.run(
-        n, m, 1e-9, codes, arr(n, m), arr(n, m), arr(m, m), arr(n, m), arr(n, m), arr(n), arr(n), arr(n),
-        cap, np.array(data.draw(st.lists(st.booleans(), min_size=n, max_size=n)), dtype=np.uint8),
-        arr(lanes, n, m), flat, plen,
-    )  # fmt: skip
+    NativeCall(
+        n=n, m=m, eps=1e-9, codes=codes, dist_st=arr(n, m), dist_te=arr(n, m), dist_tt=arr(m, m),
+        row0=arr(n, m), gain=arr(n, m), dist_se=arr(n), energy=arr(n), epd=arr(n), capacity=cap,
+        has_end=np.array(data.draw(st.lists(st.booleans(), min_size=n, max_size=n)), dtype=np.uint8),
+        raw=arr(lanes, n, m), paths=flat, plen=plen,
+    ).run()  # fmt: skip
     starts = np.concatenate(([0], np.cumsum(room)[:-1]))
     for lane in range(lanes):
         lens = plen[lane * n : (lane + 1) * n]
