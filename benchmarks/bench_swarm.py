@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aicbba_daemon.core.generate import generate  # noqa: E402
 from aicbba_daemon.daemon.config import SwarmOptions  # noqa: E402
+from aicbba_daemon.daemon.faultplan import FaultPlan, ProcessEvent  # noqa: E402
 from aicbba_daemon.daemon.orchestrator import Swarm, wait_alive  # noqa: E402
 
 
@@ -84,7 +85,9 @@ def case(n: int, m: int, runs: int, **fault) -> dict:
 
 def kill_case(runs: int) -> dict:
     """10x50: kill a3 one second into each mission; time from the kill to reconvergence."""
-    opts = SwarmOptions(heuristic="H2", progress=False, timeout_s=60, kills=(("a3", 1.0),))
+    opts = SwarmOptions(
+        heuristic="H2", progress=False, timeout_s=60, faults=FaultPlan(process=(ProcessEvent(1.0, "kill", "a3"),))
+    )
     recon, redetect, failed = [], [], 0
     scns = [generate("uniform", 10, 50, seed) for seed in range(runs)]
     with Swarm(scns[0].agent_ids, opts) as swarm:

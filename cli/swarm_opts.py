@@ -15,12 +15,7 @@ from typing import Any
 
 from aicbba_daemon.daemon.checks import check_nonneg
 from aicbba_daemon.daemon.config import SwarmOptions, parse_event
-from aicbba_daemon.daemon.faultplan import FaultPlan, load_fault_plan, parse_partition, parse_skew
-
-
-def _events(what: str, specs: Sequence[str] | None, plan: FaultPlan) -> tuple[tuple[str, float], ...]:
-    flags = [parse_event(s, what) for s in specs or ()]
-    return tuple(flags + [(aid, t) for t, w, aid in plan.process if w == what])
+from aicbba_daemon.daemon.faultplan import FaultPlan, ProcessEvent, load_fault_plan, parse_partition, parse_skew
 
 
 def zenoh_options(zenoh: dict[str, Any]) -> Any:
@@ -48,20 +43,23 @@ def swarm_options(
     **kw: Any,
 ) -> SwarmOptions:
     """The run's options from the parsed flags (``kw``: the plain SwarmOptions fields)."""
-    plan = load_fault_plan(faults_file) if faults_file is not None else FaultPlan()
-    heals = tuple(check_nonneg(t, "heal") for t in heal or ()) + plan.heals
+    process = [
+        ProcessEvent(t, what, aid)
+        for what, specs in (("kill", kill), ("restart", restart), ("hang", hang), ("resume", resume))
+        for aid, t in (parse_event(s, what) for s in specs or ())
+    ]
+    flags = FaultPlan(
+        process=tuple(process),
+        partitions=tuple(parse_partition(p) for p in partition or ()),
+        heals=tuple(check_nonneg(t, "heal") for t in heal or ()),
+        clock_skew=tuple(parse_skew(s) for s in clock_skew or ()),
+    )
+    plan = flags + (load_fault_plan(faults_file) if faults_file is not None else FaultPlan())
     if linger is not None:
         check_nonneg(linger, "linger")
     z = zenoh_options(zenoh)
     return SwarmOptions(
-        kills=_events("kill", kill, plan),
-        restarts=_events("restart", restart, plan),
-        hangs=_events("hang", hang, plan),
-        resumes=_events("resume", resume, plan),
-        partitions=tuple(parse_partition(p) for p in partition or ()) + plan.partitions,
-        heals=heals,
-        net_events=plan.net,
-        clock_skew=tuple(parse_skew(s) for s in clock_skew or ()) + plan.clock_skew,
+        faults=plan,
         zenoh=z,
         connect=tuple(zenoh.get("connect") or ()) if z is None else (),
         linger_s=linger,

@@ -31,7 +31,7 @@ else:  # Python 3.10: the same parser, published as tomli (a dependency there)
 from ..transport.keys import check_chunk
 from ..transport.zenoh_transport import ZenohOptions
 from .checks import check_nonneg, check_probability
-from .faultplan import check_order
+from .faultplan import FaultPlan, ProcessEvent, check_order
 
 FAULT_KEYS = ("drop", "latency_ms", "jitter_ms", "duplicate", "seed")
 
@@ -139,7 +139,7 @@ class SwarmOptions:
     """Settings of one ``swarm run``. Times: ``timeout_s`` from the mission's publication;
     ``settle_ms`` (quiet period), ``period_ms`` (rebroadcast and heartbeat) and ``dead_ms``
     (heartbeat timeout) travel in the mission so every agent uses the same, as do the
-    partitions, heals, network changes and clock skews (see :mod:`.faultplan`). ``zenoh``: the
+    partitions, heals, network changes and clock skews of ``faults`` (see :mod:`.faultplan`). ``zenoh``: the
     orchestrator's own session (zenoh's flags; None = an embedded loopback router, or a client
     of ``connect``). ``linger_s``: how long to keep watching after a result that names silent
     agents, publishing superseding revisions (default: two heartbeat timeouts, ``2 * dead_ms``;
@@ -158,14 +158,7 @@ class SwarmOptions:
     settle_ms: float | None = None
     period_ms: float | None = None
     dead_ms: float | None = None
-    kills: tuple[tuple[str, float], ...] = ()
-    restarts: tuple[tuple[str, float], ...] = ()
-    hangs: tuple[tuple[str, float], ...] = ()
-    resumes: tuple[tuple[str, float], ...] = ()
-    partitions: tuple[tuple[tuple[tuple[str, ...], ...], float], ...] = ()
-    heals: tuple[float, ...] = ()
-    net_events: tuple[tuple[float, tuple[tuple[str, float], ...]], ...] = ()
-    clock_skew: tuple[tuple[str, float], ...] = ()
+    faults: FaultPlan = FaultPlan()
     swarm: str | None = None
     connect: tuple[str, ...] = ()
     zenoh: ZenohOptions | None = None
@@ -202,23 +195,13 @@ class SwarmOptions:
             )
         if self.linger_s is not None:
             check_nonneg(self.linger_s, "linger")
-        check_order(self.schedule, self.partitions, self.heals)
+        check_order(self.faults.process, self.faults.partitions, self.faults.heals)
 
     @property
-    def schedule(self) -> list[tuple[float, str, str]]:
-        """The process events ``(seconds after the mission, what, agent id)`` in time order:
-        ``kill`` (SIGKILL), ``restart`` (start again), ``hang`` (SIGSTOP), ``resume`` (SIGCONT)."""
-        events = [
-            (t, what, a)
-            for what, evs in (
-                ("kill", self.kills),
-                ("restart", self.restarts),
-                ("hang", self.hangs),
-                ("resume", self.resumes),
-            )
-            for a, t in evs
-        ]
-        return sorted(events)
+    def schedule(self) -> list[ProcessEvent]:
+        """The process events in time order, which the orchestrator carries out: ``kill``
+        (SIGKILL), ``restart`` (start again), ``hang`` (SIGSTOP), ``resume`` (SIGCONT)."""
+        return self.faults.schedule
 
     def timing(self, n_agents: int) -> tuple[float, float, float]:
         """``(settle_ms, period_ms, dead_ms)``, the unset ones scaled to the swarm size: the period

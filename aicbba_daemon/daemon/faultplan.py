@@ -30,9 +30,9 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -47,6 +47,35 @@ NET_KEYS = ("drop", "latency_ms", "jitter_ms", "duplicate")
 MAX_SKEW_MS = 86_400_000
 
 Groups = tuple[tuple[str, ...], ...]
+
+
+class ProcessEvent(NamedTuple):
+    """``what`` (kill, restart, hang or resume) happens to ``agent`` ``at`` seconds after the mission."""
+
+    at: float
+    what: str
+    agent: str
+
+
+class Partition(NamedTuple):
+    """From ``at`` seconds on, only agents of one group hear each other (until a heal)."""
+
+    groups: Groups
+    at: float
+
+
+class NetChange(NamedTuple):
+    """From ``at`` seconds on, these network settings (``NET_KEYS``) hold, by name."""
+
+    at: float
+    settings: tuple[tuple[str, float], ...]
+
+
+class ClockSkew(NamedTuple):
+    """Milliseconds added to ``agent``'s wall clock."""
+
+    agent: str
+    ms: float
 
 
 def _time(value: Any, name: str) -> float:
@@ -75,8 +104,8 @@ def parse_groups(spec: Any, name: str) -> Groups:
     return groups
 
 
-def parse_partition(spec: str) -> tuple[Groups, float]:
-    """``GROUPS@SECONDS`` as ``(groups, seconds)``."""
+def parse_partition(spec: str) -> Partition:
+    """``GROUPS@SECONDS`` as a :class:`Partition`."""
     groups, sep, when = spec.rpartition("@")
     if not sep:
         raise ValueError(f"partition: expected 'a0,a1|a2,a3@SECONDS' (got '{spec}')")
@@ -84,11 +113,11 @@ def parse_partition(spec: str) -> tuple[Groups, float]:
         t = float(when)
     except ValueError:
         raise ValueError(f"partition: expected 'a0,a1|a2,a3@SECONDS' (got '{spec}')") from None
-    return parse_groups(groups, "partition"), _time(t, "partition")
+    return Partition(parse_groups(groups, "partition"), _time(t, "partition"))
 
 
-def parse_skew(spec: str) -> tuple[str, float]:
-    """``ID=+MS`` (or ``ID=-MS``) as ``(id, milliseconds)``."""
+def parse_skew(spec: str) -> ClockSkew:
+    """``ID=+MS`` (or ``ID=-MS``) as a :class:`ClockSkew`."""
     aid, sep, ms = spec.partition("=")
     try:
         value = float(ms)
@@ -96,18 +125,28 @@ def parse_skew(spec: str) -> tuple[str, float]:
         value = math.nan
     if not sep or not aid or not math.isfinite(value) or abs(value) > MAX_SKEW_MS:
         raise ValueError(f"clock-skew: expected ID=+MS within +-{MAX_SKEW_MS} ms (got '{spec}')")
-    return aid, value
+    return ClockSkew(aid, value)
 
 
 @dataclass(frozen=True)
 class FaultPlan:
-    """Everything a ``--faults`` file (or the flags) schedules, agents named by id."""
+    """Everything a ``--faults`` file (or the flags) schedules, agents named by id; ``heals``:
+    the seconds at which a partition ends."""
 
-    process: tuple[tuple[float, str, str], ...] = ()
-    partitions: tuple[tuple[Groups, float], ...] = ()
+    process: tuple[ProcessEvent, ...] = ()
+    partitions: tuple[Partition, ...] = ()
     heals: tuple[float, ...] = ()
-    net: tuple[tuple[float, tuple[tuple[str, float], ...]], ...] = ()
-    clock_skew: tuple[tuple[str, float], ...] = ()
+    net: tuple[NetChange, ...] = ()
+    clock_skew: tuple[ClockSkew, ...] = ()
+
+    def __add__(self, other: FaultPlan) -> FaultPlan:
+        """Both plans' events (the flags' and a file's), each kind in this order."""
+        return FaultPlan(*(getattr(self, f.name) + getattr(other, f.name) for f in fields(self)))
+
+    @property
+    def schedule(self) -> list[ProcessEvent]:
+        """The process events in time order (then by kind and agent)."""
+        return sorted(self.process)
 
 
 def _net_event(ev: Mapping[str, Any], name: str) -> tuple[tuple[str, float], ...]:
@@ -137,17 +176,17 @@ def _event(ev: Any, name: str, plan: dict[str, list]) -> None:
         )
     kind = kinds[0]
     if kind == "partition":
-        plan["partitions"].append((parse_groups(ev["partition"], f"{name}.partition"), t))
+        plan["partitions"].append(Partition(parse_groups(ev["partition"], f"{name}.partition"), t))
     elif kind == "heal":
         if ev["heal"] is not True:
             raise ValueError(f"{name}.heal: must be true")
         plan["heals"].append(t)
     elif kind == "net":
-        plan["net"].append((t, _net_event(ev, name)))
+        plan["net"].append(NetChange(t, _net_event(ev, name)))
     else:
         if not isinstance(ev[kind], str) or not ev[kind]:
             raise ValueError(f"{name}.{kind}: must be an agent id")
-        plan["process"].append((t, kind, ev[kind]))
+        plan["process"].append(ProcessEvent(t, kind, ev[kind]))
 
 
 def load_fault_plan(path: str | Path) -> FaultPlan:
@@ -175,9 +214,7 @@ def load_fault_plan(path: str | Path) -> FaultPlan:
     return FaultPlan(tuple(plan["process"]), tuple(plan["partitions"]), tuple(plan["heals"]), tuple(plan["net"]), skew)
 
 
-def check_order(
-    process: Sequence[tuple[float, str, str]], partitions: Sequence[tuple[Groups, float]], heals: Sequence[float]
-) -> None:
+def check_order(process: Sequence[ProcessEvent], partitions: Sequence[Partition], heals: Sequence[float]) -> None:
     """Refuse schedules that cannot happen: a restart before a kill of that agent, a resume
     before a hang, a heal with no partition before it."""
     state: dict[str, str] = {}
@@ -198,9 +235,9 @@ def check_order(
 
 def mission_schedule(
     agent_index: Mapping[str, int],
-    partitions: Sequence[tuple[Groups, float]],
+    partitions: Sequence[Partition],
     heals: Sequence[float],
-    net: Sequence[tuple[float, Sequence[tuple[str, float]]]],
+    net: Sequence[NetChange],
 ) -> list[dict]:
     """The ``fault.schedule`` of a mission: events with agent indices, sorted by ``at_s``."""
     events: list[dict[str, Any]] = []
@@ -215,7 +252,7 @@ def mission_schedule(
     return sorted(events, key=lambda e: e["at_s"])
 
 
-def skew_list(agent_ids: Sequence[str], skews: Sequence[tuple[str, float]]) -> list[int] | None:
+def skew_list(agent_ids: Sequence[str], skews: Sequence[ClockSkew]) -> list[int] | None:
     """``fault.clock_skew_ms``: one integer per agent (None when no agent is skewed)."""
     if not skews:
         return None

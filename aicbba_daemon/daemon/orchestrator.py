@@ -51,10 +51,10 @@ def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
     schedule (partitions, heals, drop and latency changes) and the clock skews."""
     adj = adjacency(opts.topology, scn.n_agents, scn.problem.start)
     fault = {**opts.fault, "neighbors": [sorted(int(j) for j in row.nonzero()[0]) for row in adj]}
-    schedule = mission_schedule(scn.agent_index, opts.partitions, opts.heals, opts.net_events)
+    schedule = mission_schedule(scn.agent_index, opts.faults.partitions, opts.faults.heals, opts.faults.net)
     if schedule:
         fault["schedule"] = schedule
-    skew = skew_list(scn.agent_ids, opts.clock_skew)
+    skew = skew_list(scn.agent_ids, opts.faults.clock_skew)
     if skew is not None:
         fault["clock_skew_ms"] = skew
     mission_id = f"{scn.name[:40]}-{secrets.token_hex(4)}"

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..core.generate import generate
 from ..daemon.config import SwarmOptions
+from ..daemon.faultplan import ClockSkew, FaultPlan, Partition, ProcessEvent
 from ..daemon.orchestrator import run_swarm
 from ..files.atomic import atomic_path, write_text
 from .campaign_check import Expected, check_result, check_verdict
@@ -80,22 +81,25 @@ def plan(cls: str, agent_ids: Sequence[str], seed: int) -> tuple[dict[str, Any],
     if cls == "drop":
         return {"drop": 0.5, "latency_ms": 30.0, "jitter_ms": 15.0}, everyone
     if cls == "kill":
-        return {"kills": ((victim, at),)}, Expected(0, live=rest, gone=(victim,), departed=(victim,))
+        return _faults(ProcessEvent(at, "kill", victim)), Expected(0, live=rest, gone=(victim,), departed=(victim,))
     if cls == "kill-restart":
-        return {"kills": ((victim, at),), "restarts": ((victim, at + 1.0),)}, everyone
+        return _faults(ProcessEvent(at, "kill", victim), ProcessEvent(at + 1.0, "restart", victim)), everyone
     if cls == "hang-resume":
-        return {"hangs": ((victim, 0.3),), "resumes": ((victim, 2.3),)}, everyone
+        return _faults(ProcessEvent(0.3, "hang", victim), ProcessEvent(2.3, "resume", victim)), everyone
     if cls == "hang":
-        return {"hangs": ((victim, 0.3),)}, Expected(3, live=rest, gone=(victim,), silent=(victim,))
+        return _faults(ProcessEvent(0.3, "hang", victim)), Expected(3, live=rest, gone=(victim,), silent=(victim,))
     if cls == "clock-skew":  # ``other`` leads by 10 min, ``victim`` lags by 10 min and restarts
-        return {
-            "clock_skew": ((other, TEN_MINUTES_MS), (victim, -TEN_MINUTES_MS)),
-            "kills": ((victim, at),),
-            "restarts": ((victim, at + 1.0),),
-        }, everyone
+        skews = (ClockSkew(other, TEN_MINUTES_MS), ClockSkew(victim, -TEN_MINUTES_MS))
+        restart = (ProcessEvent(at, "kill", victim), ProcessEvent(at + 1.0, "restart", victim))
+        return {"faults": FaultPlan(process=restart, clock_skew=skews)}, everyone
     if cls == "partition-heal":
-        return {"partitions": ((groups, 0.5),), "heals": (2.5,)}, everyone
-    return {"partitions": ((groups, 0.5),)}, Expected(3, live=ids, components=groups)
+        return {"faults": FaultPlan(partitions=(Partition(groups, 0.5),), heals=(2.5,))}, everyone
+    return {"faults": FaultPlan(partitions=(Partition(groups, 0.5),))}, Expected(3, live=ids, components=groups)
+
+
+def _faults(*process: ProcessEvent) -> dict[str, Any]:
+    """SwarmOptions keywords of a plan of process events alone."""
+    return {"faults": FaultPlan(process=process)}
 
 
 def leftovers(swarm: str) -> list[int]:

@@ -7,6 +7,11 @@ import pytest
 from aicbba_cli.swarm_opts import swarm_options
 from aicbba_daemon.daemon.config import SwarmOptions
 from aicbba_daemon.daemon.faultplan import (
+    ClockSkew,
+    FaultPlan,
+    NetChange,
+    Partition,
+    ProcessEvent,
     check_order,
     load_fault_plan,
     mission_schedule,
@@ -60,11 +65,12 @@ def test_toml_plan_holds_every_kind(tmp_path):
     f = tmp_path / "faults.toml"
     f.write_text(TOML)
     plan = load_fault_plan(f)
-    assert plan.process == ((0.5, "hang", "a2"), (2.5, "resume", "a2"))
-    assert plan.partitions == (((("a0", "a1"), ("a2", "a3")), 1.0),)
+    assert plan.process == (ProcessEvent(0.5, "hang", "a2"), ProcessEvent(2.5, "resume", "a2"))
+    assert [e.what for e in plan.process] == ["hang", "resume"] and plan.process[0].agent == "a2"
+    assert plan.partitions == (Partition((("a0", "a1"), ("a2", "a3")), 1.0),)
     assert plan.heals == (3.0,)
-    assert plan.net == ((2.0, (("drop", 0.3), ("latency_ms", 20.0))),)
-    assert plan.clock_skew == (("a1", -600000.0),)
+    assert plan.net == (NetChange(2.0, (("drop", 0.3), ("latency_ms", 20.0))),)
+    assert plan.clock_skew == (ClockSkew("a1", -600000.0),)
 
 
 @pytest.mark.parametrize(
@@ -114,7 +120,7 @@ def test_possible_schedule_passes():
 
 def test_swarm_options_refuse_a_resume_without_hang():
     with pytest.raises(ValueError, match="^resume: "):
-        SwarmOptions(resumes=(("a1", 1.0),))
+        SwarmOptions(faults=FaultPlan(process=(ProcessEvent(1.0, "resume", "a1"),)))
 
 
 def test_mission_schedule_uses_indices_and_sorts():
@@ -149,8 +155,8 @@ def test_cli_flags_merge_with_the_file(tmp_path):
         zenoh={"connect": ()},
         **{**none, "kill": ["a3@4.0"], "heal": [5.0], "partition": ["a0|a1,a2,a3@4.5"]},
     )
-    assert (4.0, "kill", "a3") in opts.schedule and (0.5, "hang", "a2") in opts.schedule
-    assert opts.heals == (5.0, 3.0) and len(opts.partitions) == 2 and opts.zenoh is None
+    assert ProcessEvent(4.0, "kill", "a3") in opts.schedule and ProcessEvent(0.5, "hang", "a2") in opts.schedule
+    assert opts.faults.heals == (5.0, 3.0) and len(opts.faults.partitions) == 2 and opts.zenoh is None
     z = swarm_options(faults_file=None, zenoh={"mode": "client", "connect": ("tcp/127.0.0.1:7447",)}, **none)
     assert z.zenoh is not None and z.zenoh.connect == ("tcp/127.0.0.1:7447",) and z.connect == ()
 

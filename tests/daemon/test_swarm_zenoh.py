@@ -22,6 +22,7 @@ from hand_agents import (  # tests/daemon is on sys.path (pytest prepend)
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.config import SwarmOptions
+from aicbba_daemon.daemon.faultplan import FaultPlan, ProcessEvent
 from aicbba_daemon.daemon.orchestrator import run_swarm
 from aicbba_daemon.daemon.router import loopback_router
 from aicbba_daemon.solve import solve
@@ -94,7 +95,7 @@ def test_faults_converge_to_the_fault_free_assignment(scn, fault_free_h2):
 def test_killed_agent_tasks_are_reallocated(scn, fault_free_h2):
     """SIGKILL a1 after convergence: survivors take its tasks over and agree; a1 ends with nothing."""
     before = fault_free_h2[0]["assignment"]
-    result, code = swarm(scn, heuristic="H2", kills=(("a1", 0.5),))
+    result, code = swarm(scn, heuristic="H2", faults=FaultPlan(process=(ProcessEvent(0.5, "kill", "a1"),)))
     assert code == 0 and result["conflicts"] == 0 and result["metrics"]["agreement"] == 1.0
     after = result["assignment"]
     assert after["a1"] == [] and not result["metrics"]["per_agent"]["a1"]["alive"]
@@ -105,7 +106,16 @@ def test_killed_agent_tasks_are_reallocated(scn, fault_free_h2):
 
 def test_restarted_agent_rejoins(scn):
     """Kill a2, start it again: it fetches the mission, reports, and the swarm converges with it."""
-    result, code = swarm(scn, heuristic="H2", kills=(("a2", 0.3),), restarts=(("a2", 1.0),))
+    result, code = swarm(
+        scn,
+        heuristic="H2",
+        faults=FaultPlan(
+            process=(
+                ProcessEvent(0.3, "kill", "a2"),
+                ProcessEvent(1.0, "restart", "a2"),
+            )
+        ),
+    )
     assert code == 0 and result["conflicts"] == 0 and result["metrics"]["agreement"] == 1.0
     row = result["metrics"]["per_agent"]["a2"]
     assert row["alive"] and row["settled"] and result["metrics"]["live_agents"] == scn.n_agents
@@ -199,7 +209,16 @@ def test_one_swarm_takes_mission_after_mission_without_keeping_memory():
 def test_hung_agent_is_released_then_rejoins(scn, fault_free_h2):
     """SIGSTOP a1, which holds tasks (its token stays): the heartbeat timeout releases it, the
     survivors reallocate its tasks; after SIGCONT it rejoins and the swarm converges again."""
-    result, code = swarm(scn, heuristic="H2", hangs=(("a1", 0.5),), resumes=(("a1", 4.0),))
+    result, code = swarm(
+        scn,
+        heuristic="H2",
+        faults=FaultPlan(
+            process=(
+                ProcessEvent(0.5, "hang", "a1"),
+                ProcessEvent(4.0, "resume", "a1"),
+            )
+        ),
+    )
     assert code == 0 and result["conflicts"] == 0 and result["metrics"]["agreement"] == 1.0
     m = result["metrics"]
     assert m["departures_seen"] >= scn.n_agents - 1  # every survivor released a1

@@ -24,6 +24,7 @@ from hand_agents import processes_of, start_agent, stop_agents  # tests/daemon i
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.config import SwarmOptions
+from aicbba_daemon.daemon.faultplan import FaultPlan, Partition, ProcessEvent
 from aicbba_daemon.daemon.orchestrator import run_swarm
 from aicbba_daemon.daemon.router import loopback_router
 from aicbba_daemon.transport.keys import SwarmKeys
@@ -127,7 +128,14 @@ def test_partition_by_a_dead_middle_agent_exits_3_with_the_components():
     name = f"test-{secrets.token_hex(4)}"
     result, code = run_swarm(
         scn,
-        SwarmOptions(heuristic="H2", topology="line", kills=(("a2", 0.5),), swarm=name, timeout_s=40.0, progress=False),
+        SwarmOptions(
+            heuristic="H2",
+            topology="line",
+            faults=FaultPlan(process=(ProcessEvent(0.5, "kill", "a2"),)),
+            swarm=name,
+            timeout_s=40.0,
+            progress=False,
+        ),
     )
     assert processes_of(name) == []
     assert code == 3, result["verdict"]
@@ -144,8 +152,7 @@ def test_partition_then_heal_gives_one_conflict_free_agreement():
     name = f"test-{secrets.token_hex(4)}"
     opts = SwarmOptions(
         heuristic="H2",
-        partitions=(((("a0", "a1"), ("a2", "a3")), 0.5),),
-        heals=(2.5,),
+        faults=FaultPlan(partitions=(Partition((("a0", "a1"), ("a2", "a3")), 0.5),), heals=(2.5,)),
         swarm=name,
         timeout_s=40.0,
         progress=False,
@@ -262,7 +269,14 @@ def test_a_hang_after_convergence_still_gives_exit_3_naming_the_agent():
     name = f"test-{secrets.token_hex(4)}"
     result, code = run_swarm(
         scn,
-        SwarmOptions(heuristic="H2", hangs=(("a1", 0.3),), swarm=name, timeout_s=40.0, linger_s=0.0, progress=False),
+        SwarmOptions(
+            heuristic="H2",
+            faults=FaultPlan(process=(ProcessEvent(0.3, "hang", "a1"),)),
+            swarm=name,
+            timeout_s=40.0,
+            linger_s=0.0,
+            progress=False,
+        ),
     )
     assert processes_of(name) == []
     assert code == 3 and result["verdict"]["silent"] == ["a1"], result["verdict"]
@@ -275,7 +289,7 @@ def test_a_partition_after_convergence_still_gives_exit_3_with_the_groups():
     name = f"test-{secrets.token_hex(4)}"
     opts = SwarmOptions(
         heuristic="H2",
-        partitions=(((("a0", "a1"), ("a2", "a3", "a4")), 0.5),),
+        faults=FaultPlan(partitions=(Partition((("a0", "a1"), ("a2", "a3", "a4")), 0.5),)),
         swarm=name,
         timeout_s=40.0,
         progress=False,

@@ -140,16 +140,16 @@ def test_every_class_plans_valid_swarm_options(cls):
     if cls in ("kill", "hang"):
         assert len(expected.gone) == 1 and len(opts.schedule) == 1
     if cls.startswith("partition"):
-        ((groups, at),) = opts.partitions
+        ((groups, at),) = opts.faults.partitions
         assert (
             at == 0.5
             and sorted(a for g in groups for a in g) == sorted(ids)
-            and opts.heals == ((2.5,) if cls == "partition-heal" else ())
+            and opts.faults.heals == ((2.5,) if cls == "partition-heal" else ())
         )
     if cls == "clock-skew":
-        assert sorted(ms for _, ms in opts.clock_skew) == [-600000.0, 600000.0]
-        lagging = next(a for a, ms in opts.clock_skew if ms < 0)
-        assert [(w, a) for _, w, a in opts.schedule] == [("kill", lagging), ("restart", lagging)]
+        assert sorted(s.ms for s in opts.faults.clock_skew) == [-600000.0, 600000.0]
+        lagging = next(s.agent for s in opts.faults.clock_skew if s.ms < 0)
+        assert [(e.what, e.agent) for e in opts.schedule] == [("kill", lagging), ("restart", lagging)]
     with pytest.raises(ValueError, match="classes: unknown"):
         plan("meteor", ids, 0)
 
