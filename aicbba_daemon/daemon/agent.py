@@ -19,7 +19,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 
-from ..core.cbba import AgentState, BidMessage, changed, digest
+from ..core.cbba import digest
 from ..core.model import Scenario
 from ..core.validate import scenario_from_dict
 from ..transport.keys import SwarmKeys
@@ -189,7 +189,7 @@ class AgentDaemon:
             self.tokens.discard(aid)
         run = self.run_
         if run is not None and aid in run.scn.agent_index and aid != self.config.id:
-            run.members.set_token(run.scn.agent_index[aid], alive, self.clock())
+            run.session.token(run.scn.agent_index[aid], alive, self.clock())
 
     def _on_mission(self, key: str, payload: bytes) -> None:
         mission = decode_mission(payload)
@@ -236,24 +236,24 @@ class AgentDaemon:
         k = None if run is None else run.scn.agent_index.get(SwarmKeys.last_chunk(key))
         if run is None or k is None or k == run.index:
             return
-        if not run.hears(k):
+        if not run.session.hears(k):
             self.loop_counters["partitioned"] += 1
             return
-        now = self.clock()
-        if run.last_delivered.get(k) == payload:
-            run.members.beat(k, now)
+        now, session = self.clock(), run.session
+        if session.repeat(k, payload):
+            session.beat(k, now)
             self.loop_counters["repeats"] += 1
             return
         msg = decode_bid(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents, n_tasks=run.scn.n_tasks)
         if msg.sender != k:
             raise ForgedSender(f"sender: index {msg.sender} does not match key '{key}'")
-        run.members.beat(k, now)
+        session.beat(k, now)
         self.loop_counters["bids_received"] += 1
         msg, res = run.check_stamps(msg, now, int((self.wall() + run.skew_s) * 1000))
         if res.culprit is not None:
             who = run.scn.agent_ids[res.culprit]
             raise ForgedStamp(f"s: stamp {res.claimed} of agent '{who}' is past its bound {res.bound}")
-        if k not in run.neighbors:
+        if k not in session.neighbors:
             self.loop_counters["filtered"] += 1
             return
         run.enqueue(msg, payload, now, self.loop_counters)
@@ -284,91 +284,67 @@ class AgentDaemon:
 
     # ------------------------------------------------------------------ work
     def _work(self, run: MissionRun, now: float) -> None:
+        """The session's rules at ``now``: scheduled events, liveness, the step on the due bids
+        (gathered), the broadcast, the status."""
+        session = run.session
         for ev in run.schedule.due(now - run.t0):
             run.apply(ev)
             log.info("scheduled %s at %.2f s", ev.kind, ev.at_s)
         self._membership(run, now)
         inbox = run.due(now, self.loop_counters) if run.gather_until(now) <= now else []
-        if (inbox or run.dirty) and now >= run.hold_until:
-            new = self._step(run, inbox)
-            moved = run.state.steps == 0 or changed(run.state, new)
-            run.state, run.dirty = new, False
-            if moved:
-                run.last_change = now
-                self._broadcast(run, now)
-        if now >= run.next_bid and now >= run.hold_until:
+        if session.wants_step(bool(inbox), now):
+            session.step(inbox, int((self.wall() + run.skew_s) * 1000), now)  # the skewed wall-clock ms
+        if session.bid_due(now):
             self._broadcast(run, now)
         self._report(run, now)
 
-    def _step(self, run: MissionRun, inbox: list[BidMessage]) -> AgentState:
-        """The engine's pure step at this agent's (skewed) wall-clock milliseconds, with the
-        agents it released masked (a release makes the engine rebuild even with an empty inbox)."""
-        now_ms = int((self.wall() + run.skew_s) * 1000)
-        return run.engine.step(run.state, inbox, now_ms, departed=frozenset(run.departed))[0]
-
     def _membership(self, run: MissionRun, now: float) -> None:
-        gap, dead_s = now - run.last_tick, run.mission.dead_ms / 1000.0
-        run.last_tick = now
-        if gap > dead_s / 2:  # we were stalled, not the others: give them a fresh grace
-            run.members.grace(now)
-        if now - run.last_bid_at > dead_s:  # silent longer than the others' heartbeat timeout
+        swept = run.session.sweep(now)
+        if swept.stalled_s is not None:
             log.warning(
                 "stalled for %.1f s (heartbeat timeout %.1f s): claims dropped, bidding afresh",
-                now - run.last_bid_at,
-                dead_s,
+                swept.stalled_s,
+                run.session.timing.dead_s,
             )
             self.loop_counters["stalls"] += 1
-            run.stalled(now)
-        run.members.beat(run.index, now)
-        departed, joined = run.members.sweep(now)
-        for k in departed:
-            if k != run.index:
-                run.state = run.engine.release_agent(run.state, k)
-                run.departed.add(k)
-                run.nb_digest.pop(k, None)
-                run.last_delivered.pop(k, None)  # hear it afresh if it comes back
-                run.dirty, run.last_change = True, now
-                self.loop_counters["departures"] += 1
-                why = "silent %.1f s" % (now - run.members.heard[k]) if run.members.token[k] else "token gone"
-                log.info("agent %s departed (%s): its tasks are released", run.scn.agent_ids[k], why)
-        run.departed.difference_update(joined)
-        if joined and run.state.steps:
-            run.next_bid = now  # greet newcomers with our state at once
-            run.last_change = now
+            run.stalled()
+        for k, why in swept.departed:
+            self.loop_counters["departures"] += 1
+            log.info("agent %s departed (%s): its tasks are released", run.scn.agent_ids[k], why)
 
     def _broadcast(self, run: MissionRun, now: float) -> None:
-        data = encode_bid(run.engine.message(run.state), run.mission.mission_id)
+        data = encode_bid(run.session.message(), run.mission.mission_id)
         self.inbox.sending(data)
         self.transport.put(self.keys.bid(self.config.id), data)
         self.loop_counters["bids_sent"] += 1
         self.loop_counters["bytes_sent"] += len(data)
-        run.next_bid = now + run.mission.period_ms / 1000.0
-        run.last_bid_at = now
+        run.session.sent(now)
 
     def _report(self, run: MissionRun, now: float) -> None:
         """Publish the status when settlement, the live set or (once settled) the digest changed,
         and every ``period_ms`` as the heartbeat."""
-        run.settled = now - run.quiet_since() >= run.mission.settle_ms / 1000.0
-        dig = digest(run.state)
-        live = tuple(sorted(run.members.live | {run.index}))
-        report = (dig if run.settled else "", run.settled, live)
+        session = run.session
+        settled, state = session.settle(now), session.state
+        dig = digest(state)
+        live = session.live()
+        report = (dig if settled else "", settled, live)
         if report == run.last_report and now < run.next_status:
             return
-        quiet = min(max(0, int((now - run.last_change) * 1000)), MAX_QUIET_MS)
+        quiet = min(max(0, int((now - session.last_change) * 1000)), MAX_QUIET_MS)
         st = Status(
             run.mission.mission_id,
             self.config.id,
             run.index,
             dig,
-            min(run.state.steps, MAX_ROUNDS),
-            run.settled,
+            min(state.steps, MAX_ROUNDS),
+            settled,
             run.heuristic,
-            run.state.path,
+            state.path,
             run.status_counters(self.counters),
             quiet,
             live,
-            run.state.y,
-            run.state.z,
+            state.y,
+            state.z,
         )
         data = encode_status(st)
         self.transport.put(self.keys.status(self.config.id), data)

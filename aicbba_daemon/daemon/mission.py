@@ -1,30 +1,25 @@
-"""One agent's part in one mission: engine state, fault injector, neighbours, liveness, timers,
-the fault schedule (partitions, heals, network changes) and its clock skew."""
+"""One agent's part in one mission: its session (every decision, ``session/session.py``) and the
+receive-side network emulation around it: fault injector, delivery heap, fault schedule
+(partitions, heals, network changes) and its clock skew."""
 
 from __future__ import annotations
 
 import heapq
 import itertools
-import math
 from collections import Counter
 from dataclasses import replace
 from typing import Any
 
-from ..core.cbba import BidMessage, CbbaEngine, digest
+from ..core.cbba import AgentState, BidMessage, CbbaEngine
 from ..core.model import Scenario
 from ..core.stamps import ADOPT_MARGIN_MS, StampCheck, StampGuard
+from ..session.session import AgentSession, Timing
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.wire import MAX_COUNTER, MAX_COUNTERS, Mission
-from .membership import Membership
 from .schedule import Event, FaultSchedule, check_delays, parse_schedule, parse_skews
 
 #: Payload bytes a delivery heap may hold (messages delayed by the injected latency).
 MAX_HEAP_BYTES = 8 * 1024 * 1024
-#: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
-#: least this fraction of the live neighbours, or until the oldest due bid has waited
-#: :data:`GATHER_PERIODS` of a period; a first step, a release or a stall never waits.
-GATHER_FRACTION = 0.5
-GATHER_PERIODS = 0.1
 _FAULT_FIELDS = {"drop": "drop", "latency_ms": "latency", "jitter_ms": "jitter", "duplicate": "duplicate"}
 
 
@@ -52,10 +47,10 @@ def _stamp_margin(fault: dict[str, Any], schedule: FaultSchedule) -> int:
 
 
 class MissionRun:
-    """One agent's part in one mission: engine state, fault injector, neighbours, liveness.
-
-    ``group`` is the set of agents this one can hear under the current partition (None: no
-    partition); ``departed`` the agents it released and has not heard from since.
+    """One agent's part in one mission: its :class:`~aicbba_daemon.session.session.AgentSession`
+    (every decision) and around it what emulates the network on the receive side: the fault
+    injector, the delivery heap, the fault schedule (partitions, heals, network changes) and the
+    clock skew.
     """
 
     def __init__(
@@ -77,48 +72,46 @@ class MissionRun:
         self.stamps = StampGuard(
             n, index, margin_ms=_stamp_margin(fault, self.schedule), offset_ms=max(skews) - skews[index]
         )
-        self.engine = CbbaEngine(scn.problem, index, heuristic)
-        self.state = self.engine.initial_state()
-        self.neighbors = _neighbors(fault, index, n)
+        self.session = AgentSession(
+            CbbaEngine(scn.problem, index, heuristic),
+            now=now,
+            timing=Timing(mission.period_ms / 1000.0, mission.dead_ms / 1000.0, mission.settle_ms / 1000.0),
+            neighbors=_neighbors(fault, index, n),
+            tokens=[scn.agent_index[aid] for aid in tokens if aid in scn.agent_index],
+        )
+        self.engine = self.session.engine
         faults = FaultConfig(**{f: fault.get(k, 0.0) for k, f in _FAULT_FIELDS.items()})
         self.injector = FaultInjector(faults, int(fault.get("seed", mission.seed)), stream=index)
-        self.members = Membership(n, mission.dead_ms / 1000.0, since=now)
-        for aid in tokens:
-            if aid in scn.agent_index:
-                self.members.set_token(scn.agent_index[aid], True, now)
-        self.members.set_token(index, True, now)
-        self.group: frozenset[int] | None = None
-        self.departed: set[int] = set()
         self.heap: list[tuple[float, int, BidMessage, bytes]] = []
         self.heap_bytes = 0
         self.seq = itertools.count()
-        self.last_delivered: dict[int, bytes] = {}
-        self.nb_digest: dict[int, tuple[str, float]] = {}
-        self.t0 = self.last_change = self.last_tick = self.last_bid_at = now
-        self.dirty = True
-        self.next_bid = self.next_status = self.hold_until = now
+        self.t0 = now
+        self.next_status = now
         self.last_report: tuple | None = None
-        self.settled = False
+
+    @property
+    def state(self) -> AgentState:
+        """The session's engine state."""
+        return self.session.state
+
+    @property
+    def settled(self) -> bool:
+        """Whether the session's view settled."""
+        return self.session.settled
 
     def apply(self, ev: Event) -> None:
         """Apply one scheduled event: a partition, a heal, or new fault-injection settings."""
         if ev.kind == "partition":
-            self.group = next(g for g in ev.groups if self.index in g)
+            self.session.group = next(g for g in ev.groups if self.index in g)
         elif ev.kind == "heal":
-            self.group = None
+            self.session.group = None
         else:
             self.injector.config = replace(self.injector.config, **{_FAULT_FIELDS[k]: v for k, v in ev.net})
 
-    def stalled(self, now: float) -> None:
-        """This agent sent no heartbeat for longer than the others' timeout: they have released it.
-        Drop its claims, forget what was in flight, and re-bid after one period, from the view
-        its bids have refreshed meanwhile (the silence is measured afresh from then)."""
-        self.state = self.engine.release_own(self.state)
+    def stalled(self) -> None:
+        """The session found itself stalled: what was in flight to it is forgotten too."""
         self.heap.clear()
         self.heap_bytes = 0
-        self.last_delivered.clear()
-        self.dirty, self.last_change = True, now
-        self.hold_until = self.last_bid_at = now + self.mission.period_ms / 1000.0
 
     def check_stamps(self, msg: BidMessage, now: float, clock_ms: int) -> tuple[BidMessage, StampCheck]:
         """The stamp bound on a bid of its authenticated sender (:class:`~..core.stamps.StampGuard`):
@@ -127,10 +120,6 @@ class MissionRun:
         self.stamps.hear(msg.sender, int(msg.s[msg.sender]), now)
         res = self.stamps.check(msg.sender, msg.s, now, int(self.state.s[self.index]), clock_ms)
         return (msg if res.s is msg.s else replace(msg, s=res.s)), res
-
-    def hears(self, k: int) -> bool:
-        """Whether agent k is on this side of the current partition."""
-        return self.group is None or k in self.group
 
     def enqueue(self, msg: BidMessage, payload: bytes, now: float, counters: Counter[str]) -> None:
         """Pass a received bid through the fault injector into the delivery heap (bounded in bytes)."""
@@ -141,69 +130,33 @@ class MissionRun:
             self.heap_bytes += len(payload)
             heapq.heappush(self.heap, (now + delay / 1000.0, next(self.seq), msg, payload))
 
-    def gather_wait(self) -> float:
-        """How long (s) the oldest due bid may wait for others: none for a first step or after a
-        release or a stall (``dirty``), else :data:`GATHER_PERIODS` of a period."""
-        if self.dirty or not self.state.steps:
-            return 0.0
-        return GATHER_PERIODS * self.mission.period_ms / 1000.0
-
     def gather_until(self, now: float) -> float:
-        """When the due bids should be stepped on: ``now`` once enough senders are due (or
-        nothing may wait), else when the oldest due bid has waited :meth:`gather_wait`
-        (inf when nothing is due)."""
-        if not self.heap or self.heap[0][0] > now:
-            return math.inf
-        wait = self.gather_wait()
-        if not wait:
-            return now
-        senders = {msg.sender for at, _, msg, _ in self.heap if at <= now}
-        if len(senders) >= GATHER_FRACTION * len(self.neighbors & self.members.live):
-            return now
-        return self.heap[0][0] + wait
+        """When the due bids should be stepped on (the session's gathering rule; inf when
+        nothing is due)."""
+        oldest = self.heap[0][0] if self.heap and self.heap[0][0] <= now else None
+        return self.session.gather_until(oldest, lambda: {msg.sender for at, _, msg, _ in self.heap if at <= now}, now)
 
     def due(self, now: float, counters: Counter[str]) -> list[BidMessage]:
-        """Pop the deliveries that are due, skipping exact repeats of a sender's last delivery and
-        messages that agree with this agent's own (y, z): those carry nothing but newer clock
-        stamps, and skipping them lets a settled swarm fall silent; the next disagreeing message
-        of that sender brings its whole clock vector anyway."""
+        """Pop the deliveries that are due; those the session skips (repeats, agreeing) are counted."""
         inbox: list[BidMessage] = []
-        mine = digest(self.state) if self.state.steps else ""
         while self.heap and self.heap[0][0] <= now:
             _, _, msg, payload = heapq.heappop(self.heap)
             self.heap_bytes -= len(payload)
-            if self.last_delivered.get(msg.sender) == payload:
-                counters["repeats"] += 1
-                continue
-            self.last_delivered[msg.sender] = payload
-            d = digest(msg)
-            if self.nb_digest.get(msg.sender, ("",))[0] != d:
-                self.nb_digest[msg.sender] = (d, now)
-            if d == mine:
-                counters["agreeing"] += 1
-                continue
-            inbox.append(msg)
+            skipped = self.session.accept(msg, payload, now)
+            if skipped:
+                counters[skipped] += 1
+            else:
+                inbox.append(msg)
         counters["delivered"] += len(inbox)
         return inbox
-
-    def quiet_since(self) -> float:
-        """When this agent's view last changed: its own state or a live neighbour's bids (inf
-        while some live neighbour has not been heard yet)."""
-        live_nb = {j for j in self.neighbors & self.members.live if self.hears(j)}
-        changes = [self.nb_digest[j][1] for j in live_nb if j in self.nb_digest]
-        if len(changes) < len(live_nb):
-            return float("inf")
-        return max([self.last_change, *changes])
 
     def next_deadline(self) -> float:
         """The earliest time something is due (a rebroadcast, a status, a delivery, settlement,
         a scheduled event)."""
-        nxt = min(self.next_bid, self.next_status, self.t0 + self.schedule.next_at)
+        nxt = min(self.next_status, self.t0 + self.schedule.next_at)
         if self.heap:
-            nxt = min(nxt, self.heap[0][0] + self.gather_wait())
-        if not self.settled:
-            nxt = min(nxt, self.quiet_since() + self.mission.settle_ms / 1000.0)
-        return min(nxt, self.hold_until) if self.dirty else nxt
+            nxt = min(nxt, self.heap[0][0] + self.session.gather_wait())
+        return self.session.next_deadline(nxt)
 
     def status_counters(self, base: Counter[str]) -> dict[str, int]:
         """The counters a status carries: ``base`` (the loop's and the inbox's) and the fault

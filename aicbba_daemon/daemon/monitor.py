@@ -25,11 +25,11 @@ from dataclasses import dataclass, field
 
 from ..core.model import Scenario
 from ..core.scoring import path_problems
+from ..session.membership import Membership
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.wire import MAX_MESSAGE_BYTES, Mission, MissionMismatch, Status, WireError, decode_status
 from .inbox import TokenBucket
-from .membership import Membership
 
 #: Statuses accepted per agent key and second (bursts up to :data:`STATUS_BURST`); the rest are
 #: counted as ``rate_limited_status`` and not decoded. Agents send one per period plus changes.

@@ -24,8 +24,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, step_all
+from ..core.cbba import AgentState, BidMessage, CbbaEngine
 from ..core.model import Problem
+from ..session.session import AgentSession, Rules, step_sessions
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.topology import adjacency, components, diameter
 from ..transport.wire import encode_bid
@@ -108,6 +109,17 @@ class SimOutcome:
         }
 
 
+@dataclass
+class Tally:
+    """A run's figures, collected in one place as the rounds go."""
+
+    rounds: int = 0
+    messages_sent: int = 0
+    bytes_sent: int = 0
+    quiet: int = 0  # rounds in a row without a change
+    converged_at: float | None = None  # seconds from the start, when it converged
+
+
 def default_round_cap(problem: Problem, diam: int, delay: int) -> int:
     """Rounds allowed before a run is declared not converged (Theorem 1's bound, with slack)."""
     return max(100, 2 * (problem.n_tasks + 5) * (diam + 1) * (delay + 1))
@@ -141,6 +153,163 @@ def _diameter(adj: np.ndarray, comps: list[list[int]]) -> int:
     return max((diameter(adj[np.ix_(c, c)]) or 0 for c in comps), default=0)
 
 
+class Simulation:
+    """CBBA for every agent of ``problem`` in synchronous rounds: :meth:`step` runs one round,
+    :meth:`run` rounds until convergence or the round cap, :meth:`outcome` the result so far.
+
+    Each agent is an :class:`~aicbba_daemon.session.session.AgentSession` (the daemon's own), and
+    the round's figures are kept in one place, :attr:`tally`. ``graph``: an explicit symmetric
+    boolean (N, N) adjacency, used instead of ``config.topology``.
+    """
+
+    def __init__(
+        self,
+        problem: Problem,
+        heuristic: str | Sequence[str],
+        config: SimConfig = SimConfig(),
+        *,
+        engines: Sequence[CbbaEngine] | None = None,
+        mission: str = "sim",
+        graph: np.ndarray | None = None,
+    ) -> None:
+        self.t0 = time.perf_counter()
+        n = problem.n_agents
+        heur = [heuristic] * n if isinstance(heuristic, str) else list(heuristic)
+        engines = list(engines) if engines is not None else [CbbaEngine(problem, i, heur[i]) for i in range(n)]
+        self.config, self.mission, self.n = config, mission, n
+        self.adj = adjacency(config.topology, n, problem.start) if graph is None else _check_graph(graph, n)
+        self.schedule = Schedule(config.departures, n, config.seed)
+        self.live = [True] * n
+        self.comps = live_components(self.adj, self.live)
+        self.diam = _diameter(self.adj, self.comps)
+        delays = config.delay + config.link_delay
+        self.cap = config.max_rounds or default_round_cap(problem, self.diam, delays) + self.schedule.last_event
+        self.nbrs = [np.flatnonzero(self.adj[i]).tolist() for i in range(n)]
+        rules = Rules(skip_repeats=False, skip_agreeing=config.skip_agreeing)
+        self.filtered = rules.skip_repeats or rules.skip_agreeing
+        self.sessions = [AgentSession(e, rules=rules, neighbors=self.nbrs[i]) for i, e in enumerate(engines)]
+        faults = FaultConfig(drop=config.drop, latency=config.delay, duplicate=config.duplicate)
+        self.links = [FaultInjector(faults, config.seed, stream=i) for i in range(n)] if faults.active else []
+        self.base = (
+            np.random.default_rng([config.seed, 0x11AC]).integers(0, config.link_delay + 1, size=(n, n))
+            if config.link_delay
+            else np.zeros((n, n), dtype=np.int64)
+        ).tolist()
+        self.clock = [0] * n  # a rejoined agent's clock has moved on past its previous life
+        self.sizes: list[int | None] = [None] * n
+        self.pending: dict[int, list[list[BidMessage]]] = {}
+        self.tally = Tally()
+
+    @property
+    def states(self) -> list[AgentState]:
+        """Every agent's current state (a departed agent's last one)."""
+        return [s.state for s in self.sessions]
+
+    @property
+    def done(self) -> bool:
+        """Converged (every component agreed and was quiet after the last event) or at the cap."""
+        return self.tally.converged_at is not None or self.tally.rounds >= self.cap
+
+    def step(self) -> bool:
+        """One round: the scheduled events, every live agent's step on what reached it, its
+        broadcast, the convergence test; whether another round follows."""
+        if self.done:
+            return False
+        tally = self.tally
+        rnd, rounds = tally.rounds, tally.rounds + 1
+        tally.rounds = rounds
+        inboxes = self.pending.pop(rnd, [[] for _ in range(self.n)])
+        any_change = self._events(rounds)
+        if any_change:
+            self.comps = live_components(self.adj, self.live)
+            self.diam = _diameter(self.adj, self.comps)
+        up = [i for i in range(self.n) if self.live[i]]
+        sessions = [self.sessions[i] for i in up]
+        boxes = [inboxes[i] for i in up]
+        if self.filtered:
+            boxes = [[m for m in box if s.accept(m, m, rounds) is None] for s, box in zip(sessions, boxes)]
+        moved = step_sessions(sessions, boxes, [rounds + self.clock[i] for i in up], rounds)
+        for i, s in zip(up, sessions):
+            self._broadcast(rnd, i, s.message())
+        tally.quiet = 0 if any_change or any(moved) else tally.quiet + 1
+        if rounds > self.schedule.last_event and tally.quiet >= self.diam + 1 and self.agreed():
+            tally.converged_at = time.perf_counter() - self.t0
+        return not self.done
+
+    def run(self) -> SimOutcome:
+        """Rounds until convergence or the round cap; the outcome."""
+        while self.step():
+            pass
+        return self.outcome()
+
+    def agreed(self) -> bool:
+        """Whether every component of live agents holds the same winners and bids."""
+        states = self.states
+        return all(all_agree(states, c) for c in self.comps)
+
+    def _broadcast(self, rnd: int, i: int, msg: BidMessage) -> None:
+        """Agent i's message to each neighbour, through its link's faults and fixed delay."""
+        nbrs, size = self.nbrs[i], self.sizes[i]
+        if size is None:  # fixed per agent: same fields, same array lengths every round
+            size = self.sizes[i] = len(encode_bid(msg, self.mission))
+        self.tally.messages_sent += len(nbrs)
+        self.tally.bytes_sent += size * len(nbrs)
+        delay, pending = self.base[i], self.pending
+        for k in nbrs:
+            for d in self.links[k].round_deliveries() if self.links else (0,):
+                when = rnd + 1 + d + delay[k]
+                if when not in pending:
+                    pending[when] = [[] for _ in range(self.n)]
+                pending[when][k].append(msg)
+
+    def _events(self, rnd: int) -> bool:
+        """Apply the departures, releases and rejoins due at round ``rnd``; whether any happened."""
+        happened, live, sessions = False, self.live, self.sessions
+        for k in self.schedule.leaving(rnd):
+            live[k], happened = False, True
+        for i, k in self.schedule.released(rnd):
+            if live[i]:
+                sessions[i].release(k, rnd)
+                happened = True
+        for k in self.schedule.rejoining(rnd):
+            live[k], happened = True, True
+            sessions[k].restart(j for j, up in enumerate(live) if not up)  # as a restarted daemon
+            self.clock[k] += rnd + self.cap
+            for s in sessions:
+                s.join((k,))
+        return happened
+
+    def outcome(self) -> SimOutcome:
+        """The run so far as a :class:`SimOutcome`."""
+        states, live, tally = self.states, self.live, self.tally
+        up = [s for s, a in zip(states, live) if a]
+        agree = all_agree(up)
+        paths, conflicts = resolve_conflicts(up)
+        it = iter(paths)
+        converged_at = tally.converged_at
+        return SimOutcome(
+            states=states,
+            paths=[next(it) if a else [] for a in live],
+            converged=converged_at is not None and agree,
+            agree=agree,
+            connected=len(self.comps) == 1,
+            rounds=tally.rounds,
+            messages_sent=tally.messages_sent,
+            messages_dropped=sum(link.dropped for link in self.links),
+            bytes_sent=tally.bytes_sent,
+            conflicts=conflicts,
+            wall_s=time.perf_counter() - self.t0,
+            time_to_converge_s=converged_at if agree else None,
+            dmg_violations=sum(s.dmg_violations for s in states),
+            warped=sum(s.warped for s in states),
+            heuristic_mismatches=sum(s.heuristic_mismatches for s in states),
+            stale_messages=sum(s.stale_messages for s in states),
+            components=self.comps,
+            departed=[i for i, a in enumerate(live) if not a],
+            settled=converged_at is not None,
+        )
+
+
 def simulate(
     problem: Problem,
     heuristic: str | Sequence[str],
@@ -150,138 +319,8 @@ def simulate(
     mission: str = "sim",
     graph: np.ndarray | None = None,
 ) -> SimOutcome:
-    """Run CBBA for every agent of ``problem`` until convergence or the round cap.
-
-    ``graph``: an explicit symmetric boolean (N, N) adjacency, used instead of ``config.topology``.
-    """
-    t0 = time.perf_counter()
-    n = problem.n_agents
-    heur = [heuristic] * n if isinstance(heuristic, str) else list(heuristic)
-    engines = list(engines) if engines is not None else [CbbaEngine(problem, i, heur[i]) for i in range(n)]
-    adj = adjacency(config.topology, n, problem.start) if graph is None else _check_graph(graph, n)
-    sched = Schedule(config.departures, n, config.seed)
-    live = [True] * n
-    comps = live_components(adj, live)
-    diam = _diameter(adj, comps)
-    cap = config.max_rounds or default_round_cap(problem, diam, config.delay + config.link_delay) + sched.last_event
-    nbrs = [np.flatnonzero(adj[i]).tolist() for i in range(n)]
-    faults = FaultConfig(drop=config.drop, latency=config.delay, duplicate=config.duplicate)
-    faulty = faults.active
-    links = [FaultInjector(faults, config.seed, stream=i) for i in range(n)] if faulty else []
-    base = (
-        np.random.default_rng([config.seed, 0x11AC]).integers(0, config.link_delay + 1, size=(n, n))
-        if config.link_delay
-        else np.zeros((n, n), dtype=np.int64)
-    ).tolist()
-
-    states = [e.initial_state() for e in engines]
-    gone: list[set[int]] = [set() for _ in range(n)]  # whom each agent has released
-    clock = [0] * n  # a rejoined agent's clock has moved on past its previous life
-    sizes: list[int | None] = [None] * n
-    pending: dict[int, list[list[BidMessage]]] = {}
-    sent = nbytes = 0
-    quiet = 0
-    rounds = 0
-    converged_at: float | None = None
-    for rnd in range(cap):
-        rounds = rnd + 1
-        inboxes = pending.pop(rnd, [[] for _ in range(n)])
-        any_change = _events(sched, rounds, engines, states, live, gone, clock, cap)
-        if any_change:
-            comps = live_components(adj, live)
-            diam = _diameter(adj, comps)
-        up = [i for i in range(n) if live[i]]
-        boxes = [inboxes[i] for i in up]
-        if config.skip_agreeing:
-            boxes = [[m for m in box if not _agrees(m, states[i])] for i, box in zip(up, boxes)]
-        stepped = step_all(
-            [engines[i] for i in up],
-            [states[i] for i in up],
-            boxes,
-            [rounds + clock[i] for i in up],
-            [frozenset(gone[i]) for i in up],
-        )
-        for i, (new, msg) in zip(up, stepped):
-            any_change |= changed(states[i], new)
-            states[i] = new
-            size = sizes[i]
-            if size is None:  # fixed per agent: same fields, same array lengths every round
-                size = sizes[i] = len(encode_bid(msg, mission))
-            sent += len(nbrs[i])
-            nbytes += size * len(nbrs[i])
-            delay = base[i]
-            for k in nbrs[i]:
-                for d in links[k].round_deliveries() if faulty else (0,):
-                    when = rnd + 1 + d + delay[k]
-                    if when not in pending:
-                        pending[when] = [[] for _ in range(n)]
-                    pending[when][k].append(msg)
-        quiet = 0 if any_change else quiet + 1
-        if rounds > sched.last_event and quiet >= diam + 1 and all(all_agree(states, c) for c in comps):
-            converged_at = time.perf_counter() - t0
-            break
-    return _outcome(states, comps, live, rounds, converged_at, sent, links, nbytes, t0)
-
-
-def _events(
-    sched: Schedule,
-    rnd: int,
-    engines: list[CbbaEngine],
-    states: list[AgentState],
-    live: list[bool],
-    gone: list[set[int]],
-    clock: list[int],
-    jump: int,
-) -> bool:
-    """Apply the departures, releases and rejoins due at round ``rnd``; whether any happened."""
-    happened = False
-    for k in sched.leaving(rnd):
-        live[k], happened = False, True
-    for i, k in sched.released(rnd):
-        if live[i]:
-            states[i] = engines[i].release_agent(states[i], k)
-            gone[i].add(k)
-            happened = True
-    for k in sched.rejoining(rnd):
-        live[k], happened = True, True
-        states[k], clock[k] = engines[k].initial_state(), clock[k] + rnd + jump
-        gone[k] = {j for j, up in enumerate(live) if not up}  # as a restarted daemon: no token, not live
-        for i in range(len(gone)):
-            gone[i].discard(k)
-    return happened
-
-
-def _agrees(msg: BidMessage, state: AgentState) -> bool:
-    return np.array_equal(msg.z, state.z) and np.array_equal(msg.y, state.y)
-
-
-def _outcome(states, comps, live, rounds, converged_at, sent, links, nbytes, t0) -> SimOutcome:
-    up = [s for s, a in zip(states, live) if a]
-    agree = all_agree(up)
-    paths, conflicts = resolve_conflicts(up)
-    it = iter(paths)
-    paths = [next(it) if a else [] for a in live]
-    return SimOutcome(
-        states=states,
-        paths=paths,
-        converged=converged_at is not None and agree,
-        agree=agree,
-        connected=len(comps) == 1,
-        rounds=rounds,
-        messages_sent=sent,
-        messages_dropped=sum(link.dropped for link in links),
-        bytes_sent=nbytes,
-        conflicts=conflicts,
-        wall_s=time.perf_counter() - t0,
-        time_to_converge_s=converged_at if agree else None,
-        dmg_violations=sum(s.dmg_violations for s in states),
-        warped=sum(s.warped for s in states),
-        heuristic_mismatches=sum(s.heuristic_mismatches for s in states),
-        stale_messages=sum(s.stale_messages for s in states),
-        components=comps,
-        departed=[i for i, a in enumerate(live) if not a],
-        settled=converged_at is not None,
-    )
+    """``Simulation(...).run()``: CBBA for every agent of ``problem`` until convergence or the round cap."""
+    return Simulation(problem, heuristic, config, engines=engines, mission=mission, graph=graph).run()
 
 
 def resolve_conflicts(states: Sequence[AgentState]) -> tuple[list[list[int]], int]:

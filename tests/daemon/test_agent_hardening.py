@@ -130,7 +130,7 @@ def test_status_path_equals_own_winners_at_every_status(heuristic, fault, seed):
     del sw.daemons["a1"]
     sw.run(1.0)
     sw.converge()
-    assert all(d.run_.departed == {1} for d in sw.daemons.values())
+    assert all(d.run_.session.departed == {1} for d in sw.daemons.values())
     assert check_statuses(sw) > 50
     assert not any((d.run_.state.z == 1).any() for d in sw.daemons.values())
 
@@ -153,14 +153,14 @@ def snapshot(d: AgentDaemon):
         r.state.bundle,
         r.state.path,
         r.state.steps,
-        tuple(r.members.heard),
-        tuple(r.members.token),
+        tuple(r.session.members.heard),
+        tuple(r.session.members.token),
         len(r.heap),
-        dict(r.last_delivered),
+        dict(r.session.last_delivered),
         tuple(d.mission_ids),
         frozenset(d.tokens),
-        r.group,
-        frozenset(r.departed),
+        r.session.group,
+        frozenset(r.session.departed),
         r.injector.config,
     )
 
@@ -295,7 +295,7 @@ def test_stalled_agent_drops_its_claims_and_is_never_rewon_by_stale_bids():
     stale_stamp = decode_bid(stale, mission="m1", n_agents=3, n_tasks=9).s[1]
     sw.run(2.0, skip=("a1",))
     for aid in ("a0", "a2"):
-        assert sw.daemons[aid].counters["departures"] == 1 and 1 in sw.daemons[aid].run_.departed
+        assert sw.daemons[aid].counters["departures"] == 1 and 1 in sw.daemons[aid].run_.session.departed
         assert not (sw.state(aid).z == 1).any()
     assert sw.agreed(among=("a0", "a2"))
     t_resume = sw.clock.t
@@ -328,11 +328,11 @@ def test_partition_then_heal_on_the_agents_own_clock():
     sw.run(2.9)
     for a, other in (("a0", {2, 3}), ("a3", {0, 1})):
         d = sw.daemons[a]
-        assert d.run_.departed == other and d.counters["partitioned"] > 0
+        assert d.run_.session.departed == other and d.counters["partitioned"] > 0
     assert sw.agreed(among=("a0", "a1")) and sw.agreed(among=("a2", "a3"))
     sw.run(0.2)
     sw.converge()
-    assert all(not d.run_.departed and d.run_.group is None for d in sw.daemons.values())
+    assert all(not d.run_.session.departed and d.run_.session.group is None for d in sw.daemons.values())
     held = [j for d in sw.daemons.values() for j in d.run_.state.path]
     assert len(held) == len(set(held)) and check_statuses(sw) > 0
 
@@ -373,19 +373,20 @@ def test_a_step_gathers_bids_from_half_the_live_neighbours_or_waits_a_tenth_of_a
     scn = generate("uniform", 5, 10, seed=1)
     mission = Mission("m1", scn.to_json(), "cbba", "H1", 0, {}, settle_ms=100.0, period_ms=200.0, dead_ms=1000.0)
     run = MissionRun(mission, scn, 0, "H1", {}, set(scn.agent_ids), now=0.0)
-    run.members.sweep(0.0)
-    assert run.neighbors & run.members.live == {1, 2, 3, 4}
+    session = run.session
+    session.members.sweep(0.0)
+    assert session.neighbors & session.members.live == {1, 2, 3, 4}
     engines = [run.engine.__class__(scn.problem, k, "H1") for k in range(5)]
     bids = [e.message(e.step(e.initial_state(), [], 5)[0]) for e in engines]
     run.enqueue(bids[1], b"1", 1.0, Counter())
     assert run.gather_until(1.0) == 1.0  # the first step does not wait
-    run.state = run.engine.step(run.state, [], 10)[0]
-    run.dirty = False
+    session.state = run.engine.step(session.state, [], 10)[0]
+    session.dirty = False
     assert run.gather_until(0.5) == math.inf  # nothing due yet
     assert run.gather_until(1.0) == pytest.approx(1.02)
     assert run.next_deadline() <= 1.02 + 1e-9
     run.enqueue(bids[2], b"2", 1.01, Counter())
     assert run.gather_until(1.01) == 1.01
-    run.dirty = True
+    session.dirty = True
     run.heap = run.heap[:1]
     assert run.gather_until(1.0) == 1.0

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from aicbba_daemon.daemon.membership import Membership
+from aicbba_daemon.session.membership import Membership
 
 
 def test_token_and_heartbeat_rules():

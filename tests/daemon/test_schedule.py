@@ -66,14 +66,14 @@ def test_mission_run_applies_partition_net_changes_and_heal():
     scn = generate("uniform", 4, 6, seed=1)
     fault = {"drop": 0.1, "jitter_ms": 3.0, "schedule": SCHEDULE, "clock_skew_ms": [0, 0, -600_000, 0]}
     run = MissionRun(Mission("m", scn.to_json()), scn, 2, "H2", fault, set(), 0.0)
-    assert run.skew_s == -600.0 and run.hears(0)
+    assert run.skew_s == -600.0 and run.session.hears(0)
     for ev in run.schedule.due(0.5):
         run.apply(ev)
-    assert run.group == frozenset({2}) and not run.hears(0) and run.hears(2)
+    assert run.session.group == frozenset({2}) and not run.session.hears(0) and run.session.hears(2)
     for ev in run.schedule.due(1.0):
         run.apply(ev)
     c = run.injector.config
     assert (c.drop, c.latency, c.jitter) == (0.5, 20.0, 3.0)
     for ev in run.schedule.due(2.0):
         run.apply(ev)
-    assert run.group is None and run.hears(0)
+    assert run.session.group is None and run.session.hears(0)

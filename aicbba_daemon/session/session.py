@@ -1,0 +1,281 @@
+"""One agent's decisions in one mission, pure (docs/protocol.md, "Lifecycle of an agent").
+
+An :class:`AgentSession` holds what one agent decides and nothing else: its engine state, the
+agents it released and has not heard from since (``departed``: their clock entries are
+tombstoned by ``CbbaEngine.release_agent``), the last delivery of each sender, when its view
+last changed, liveness (:class:`~.membership.Membership`), stall detection, gathering and
+settling. It takes bids, liveliness tokens, heartbeats and the time in (``now``: seconds on the
+agent's own clock; ``stamp``: the engine's integer clock), and gives the message to send, when
+to send it, the live set and whether it settled. No I/O, no threads, no clock reads: the daemon
+(``daemon/agent.py``) puts transport, wall clock, inbox bounds and liveliness tokens around it;
+the simulator (``sim/simulator.py``) drives the same sessions in synchronous rounds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest, step_all
+from .membership import Membership
+
+#: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
+#: least this fraction of the live neighbours, or until the oldest due bid has waited
+#: :data:`GATHER_PERIODS` of a period; a first step, a release or a stall never waits.
+GATHER_FRACTION = 0.5
+GATHER_PERIODS = 0.1
+
+
+@dataclass(frozen=True)
+class Timing:
+    """A mission's timers in seconds: the rebroadcast (heartbeat) period, the heartbeat timeout
+    after which a silent agent is released, and the quiet time after which a view is settled.
+    The simulator's rounds use none of them (the defaults never fire)."""
+
+    period_s: float = 1.0
+    dead_s: float = math.inf
+    settle_s: float = math.inf
+
+
+@dataclass(frozen=True)
+class Rules:
+    """Which deliveries a session skips before its step.
+
+    ``skip_repeats``: an exact repeat of a sender's last delivery (compared with ``==``: payload
+    bytes in the daemon). ``skip_agreeing``: a message whose winners and bids equal this agent's
+    own (after its first step): it carries nothing but newer clock stamps, and skipping it lets a
+    settled swarm fall silent. The daemon skips both; the simulator only what its config says.
+    """
+
+    skip_repeats: bool = True
+    skip_agreeing: bool = True
+
+
+@dataclass
+class Swept:
+    """What one :meth:`AgentSession.sweep` found: the agents released (with why), the agents
+    that joined, and this agent's own silence when it found itself stalled (else None)."""
+
+    departed: list[tuple[int, str]] = field(default_factory=list)
+    joined: list[int] = field(default_factory=list)
+    stalled_s: float | None = None
+
+
+class AgentSession:
+    """Agent ``engine.index``'s part in one mission, observed from ``now`` on.
+
+    ``neighbors``: the agents it may hear (all others when None); ``tokens``: agents whose
+    liveliness token is already present; ``group`` (set by the caller): the agents on this side
+    of a partition (None: no partition).
+    """
+
+    def __init__(
+        self,
+        engine: CbbaEngine,
+        *,
+        now: float = 0.0,
+        timing: Timing = Timing(),
+        rules: Rules = Rules(),
+        neighbors: Iterable[int] | None = None,
+        tokens: Iterable[int] = (),
+    ) -> None:
+        n, i = engine.problem.n_agents, engine.index
+        self.engine, self.index, self.timing, self.rules = engine, i, timing, rules
+        self.state: AgentState = engine.initial_state()
+        self.neighbors = set(range(n)) - {i} if neighbors is None else set(neighbors)
+        self.members = Membership(n, timing.dead_s, since=now)
+        for k in tokens:
+            self.members.set_token(k, True, now)
+        self.members.set_token(i, True, now)
+        self.group: frozenset[int] | None = None
+        self.departed: set[int] = set()
+        self.last_delivered: dict[int, object] = {}
+        self.nb_digest: dict[int, tuple[str, float]] = {}
+        self.last_change = self.last_tick = self.last_bid_at = now
+        self.next_bid = self.hold_until = now
+        self.dirty = True  # the view changed outside a step: step even on an empty inbox, at once
+        self.settled = False
+        self._mine: tuple[AgentState | None, str] = (None, "")
+
+    # ------------------------------------------------------------------ membership
+    def hears(self, k: int) -> bool:
+        """Whether agent k is on this side of the current partition."""
+        return self.group is None or k in self.group
+
+    def token(self, k: int, alive: bool, now: float) -> None:
+        """Agent k's liveliness token appeared or vanished."""
+        self.members.set_token(k, alive, now)
+
+    def beat(self, k: int, now: float) -> None:
+        """Agent k was heard (any bid of it, even one skipped undecoded)."""
+        self.members.beat(k, now)
+
+    def release(self, k: int, now: float) -> None:
+        """Agent k departed: free its tasks, tombstone its clock, mask it until it is heard again,
+        and forget its last delivery (it is heard afresh if it comes back)."""
+        self.state = self.engine.release_agent(self.state, k)
+        self.departed.add(k)
+        self.nb_digest.pop(k, None)
+        self.last_delivered.pop(k, None)
+        self.dirty, self.last_change = True, now
+
+    def join(self, agents: Iterable[int]) -> None:
+        """These agents are back (their token and heartbeat, or a scheduled rejoin): unmask them."""
+        self.departed.difference_update(agents)
+
+    def stall(self, now: float) -> None:
+        """This agent sent no heartbeat for longer than the others' timeout: they have released it.
+        Drop its claims, forget its last deliveries, and re-bid after one period, from the view
+        its bids have refreshed meanwhile (the silence is measured afresh from then)."""
+        self.state = self.engine.release_own(self.state)
+        self.last_delivered.clear()
+        self.dirty, self.last_change = True, now
+        self.hold_until = self.last_bid_at = now + self.timing.period_s
+
+    def restart(self, departed: Iterable[int]) -> None:
+        """A fresh life of this agent (a restarted host): initial state, ``departed`` masked."""
+        self.state = self.engine.initial_state()
+        self.departed = set(departed)
+        self.last_delivered.clear()
+        self.nb_digest.clear()
+        self.dirty = True
+
+    def sweep(self, now: float) -> Swept:
+        """The liveness rules at ``now``: a stall of its own (a gap in its own ticks longer than
+        half the timeout gives everyone a fresh grace; silence longer than the timeout drops its
+        claims), then the departures (released) and joins (unmasked, greeted at once)."""
+        dead_s, out = self.timing.dead_s, Swept()
+        gap, self.last_tick = now - self.last_tick, now
+        if gap > dead_s / 2:  # we were stalled, not the others: give them a fresh grace
+            self.members.grace(now)
+        if now - self.last_bid_at > dead_s:  # silent longer than the others' heartbeat timeout
+            out.stalled_s = now - self.last_bid_at
+            self.stall(now)
+        self.members.beat(self.index, now)
+        departed, out.joined = self.members.sweep(now)
+        for k in departed:
+            if k != self.index:
+                self.release(k, now)
+                silent = now - self.members.heard[k]
+                out.departed.append((k, f"silent {silent:.1f} s" if self.members.token[k] else "token gone"))
+        self.join(out.joined)
+        if out.joined and self.state.steps:
+            self.next_bid = self.last_change = now  # greet newcomers with our state at once
+        return out
+
+    # ------------------------------------------------------------------ bids
+    def repeat(self, k: int, key: object) -> bool:
+        """Whether ``key`` (a payload) repeats agent k's last delivery (skipped undecoded)."""
+        return self.rules.skip_repeats and self.last_delivered.get(k) == key
+
+    def accept(self, msg: BidMessage, key: object, now: float) -> str | None:
+        """A delivery due now: None when the step reads it, else why it is skipped (``repeats``,
+        ``agreeing``); either way a changed view of its sender counts as news for settling."""
+        k = msg.sender
+        if self.rules.skip_repeats:
+            if self.last_delivered.get(k) == key:
+                return "repeats"
+            self.last_delivered[k] = key
+        d = digest(msg)
+        if self.nb_digest.get(k, ("",))[0] != d:
+            self.nb_digest[k] = (d, now)
+        if self.rules.skip_agreeing and self.state.steps and d == self._digest():
+            return "agreeing"
+        return None
+
+    def _digest(self) -> str:
+        if self._mine[0] is not self.state:
+            self._mine = (self.state, digest(self.state))
+        return self._mine[1]
+
+    def gather_wait(self) -> float:
+        """How long (s) the oldest due bid may wait for others: none for a first step or after a
+        release or a stall (``dirty``), else :data:`GATHER_PERIODS` of a period."""
+        if self.dirty or not self.state.steps:
+            return 0.0
+        return GATHER_PERIODS * self.timing.period_s
+
+    def gather_until(self, oldest_due: float | None, senders: Callable[[], set[int]], now: float) -> float:
+        """When the due bids should be stepped on: ``now`` once enough senders are due (or
+        nothing may wait), else when the oldest due bid (at ``oldest_due``; None: nothing is due)
+        has waited :meth:`gather_wait`."""
+        if oldest_due is None:
+            return math.inf
+        wait = self.gather_wait()
+        if not wait or len(senders()) >= GATHER_FRACTION * len(self.neighbors & self.members.live):
+            return now
+        return oldest_due + wait
+
+    def wants_step(self, has_inbox: bool, now: float) -> bool:
+        """Whether to step now: something to read, or a view changed outside a step, and not held."""
+        return (has_inbox or self.dirty) and now >= self.hold_until
+
+    def step(self, inbox: Sequence[BidMessage], stamp: int, now: float) -> bool:
+        """The engine's step on ``inbox`` at clock ``stamp``, the released agents masked; whether
+        the winners, bids or bundle changed (see :meth:`adopt`)."""
+        return self.adopt(self.engine.step(self.state, inbox, stamp, frozenset(self.departed))[0], now)
+
+    def adopt(self, new: AgentState, now: float) -> bool:
+        """Take a stepped state; whether it changed the winners, bids or bundle. A change or a first
+        step is news: the view's quiet time restarts and the state is broadcast at once."""
+        moved = changed(self.state, new)
+        if moved or not self.state.steps:
+            self.last_change = self.next_bid = now
+        self.state, self.dirty = new, False
+        return moved
+
+    def message(self) -> BidMessage:
+        """The state as the message to broadcast."""
+        return self.engine.message(self.state)
+
+    def bid_due(self, now: float) -> bool:
+        """Whether to broadcast now (news, or the heartbeat period ran out), unless held."""
+        return now >= self.next_bid and now >= self.hold_until
+
+    def sent(self, now: float) -> None:
+        """The state was broadcast at ``now``: the next heartbeat is one period on."""
+        self.next_bid = now + self.timing.period_s
+        self.last_bid_at = now
+
+    # ------------------------------------------------------------------ settling
+    def quiet_since(self) -> float:
+        """When this agent's view last changed: its own state or a live neighbour's bids (inf
+        while some live neighbour has not been heard yet)."""
+        live_nb = {j for j in self.neighbors & self.members.live if self.hears(j)}
+        changes = [self.nb_digest[j][1] for j in live_nb if j in self.nb_digest]
+        if len(changes) < len(live_nb):
+            return math.inf
+        return max([self.last_change, *changes])
+
+    def settle(self, now: float) -> bool:
+        """Whether the view has been quiet for the settle time (kept in :attr:`settled`)."""
+        self.settled = now - self.quiet_since() >= self.timing.settle_s
+        return self.settled
+
+    def live(self) -> tuple[int, ...]:
+        """The agents this one counts as alive, itself included, sorted."""
+        return tuple(sorted(self.members.live | {self.index}))
+
+    def next_deadline(self, other: float) -> float:
+        """The earliest time something is due: a rebroadcast, settlement, or ``other`` (the
+        caller's own: a status, a delivery, a scheduled event); no sooner than a hold."""
+        nxt = min(self.next_bid, other)
+        if not self.settled:
+            nxt = min(nxt, self.quiet_since() + self.timing.settle_s)
+        return min(nxt, self.hold_until) if self.dirty else nxt
+
+
+def step_sessions(
+    sessions: Sequence[AgentSession], inboxes: Sequence[Sequence[BidMessage]], stamps: Sequence[int], now: float
+) -> list[bool]:
+    """Step every session on its inbox at once (consensus vectorised across agents by
+    ``core.cbba.step_all``; equal to stepping each); whether each changed."""
+    stepped = step_all(
+        [s.engine for s in sessions],
+        [s.state for s in sessions],
+        inboxes,
+        stamps,
+        [frozenset(s.departed) for s in sessions],
+    )
+    return [s.adopt(new, now) for s, (new, _) in zip(sessions, stepped)]
