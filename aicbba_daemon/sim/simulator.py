@@ -199,6 +199,8 @@ class Simulation:
         self.sizes: list[int | None] = [None] * n
         self.pending: dict[int, list[list[BidMessage]]] = {}
         self.tally = Tally()
+        #: What reached each agent in the last round (before its session's skips).
+        self.inboxes: list[list[BidMessage]] = [[] for _ in range(n)]
 
     @property
     def states(self) -> list[AgentState]:
@@ -218,7 +220,7 @@ class Simulation:
         tally = self.tally
         rnd, rounds = tally.rounds, tally.rounds + 1
         tally.rounds = rounds
-        inboxes = self.pending.pop(rnd, [[] for _ in range(self.n)])
+        inboxes = self.inboxes = self.pending.pop(rnd, [[] for _ in range(self.n)])
         any_change = self._events(rounds)
         if any_change:
             self.comps = live_components(self.adj, self.live)
