@@ -2,14 +2,17 @@
 
 Algorithms: ``cbba`` (the simulator, one heuristic), ``ai-cbba`` (the learned selector picks the
 heuristic, then CBBA), ``oracle`` (CBBA with each heuristic, keep the best score), ``icba``,
-``greedy`` (SGA), ``prim`` and ``exact``. The result is the contract's document with metrics and
-a ``verdict`` (``core.verdict``): exit code 0 when converged, conflict-free and feasible on one
-connected component, 3 when each component of a disconnected topology agreed on its own, else 1.
+``greedy`` (SGA), ``prim`` and ``exact``; the simulated network is a ``SimConfig`` (a frozen
+dataclass). The result is a ``core.scoring.Result`` (``to_json()``: the contract's document) with
+metrics and a ``verdict`` (``core.verdict``): exit code 0 when converged, conflict-free and
+feasible on one connected component, 3 when each component of a disconnected topology agreed on
+its own, else 1.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from .algorithms.exact import solve_exact
@@ -19,10 +22,10 @@ from .algorithms.prim import solve_prim
 from .core.catalog import ALGORITHMS
 from .core.heuristics import HEURISTICS, check_heuristic
 from .core.model import Scenario
-from .core.scoring import make_result
+from .core.scoring import Result, score_paths
 from .core.validate import scenario_warnings
 from .core.verdict import make_verdict
-from .sim.simulator import SimConfig, all_agree, simulate
+from .sim.simulator import SimConfig, SimOutcome, all_agree, simulate
 
 
 def check_algorithm(name: str) -> str:
@@ -32,38 +35,47 @@ def check_algorithm(name: str) -> str:
     return name
 
 
+@dataclass(frozen=True)
+class Split:
+    """How a simulated run's agents split: how many components, and whether each agreed on its
+    own (a run stopped by an explicit round cap counts as not agreed). Feeds the verdict."""
+
+    components: int = 1
+    agreed: bool | None = None
+
+
 def solve(
-    scn: Scenario, algorithm: str = "cbba", heuristic: str = "H1", *, weights: Any = None, **sim: Any
-) -> dict[str, Any]:
-    """Allocate ``scn``'s tasks with ``algorithm``; ``sim`` holds SimConfig fields (topology, drop, ...).
+    scn: Scenario,
+    algorithm: str = "cbba",
+    heuristic: str = "H1",
+    *,
+    network: SimConfig = SimConfig(),
+    weights: Any = None,
+) -> Result:
+    """Allocate ``scn``'s tasks with ``algorithm`` over the simulated ``network`` (topology, drop,
+    delay, seed, ...; the centralised algorithms ignore it).
 
     ``heuristic="auto"`` with ``cbba`` means ``ai-cbba``; ``weights`` (a ``GCNWeights``) replaces the
     shipped selector weights for ``ai-cbba``. The result carries a ``verdict``.
     """
-    res = _solve(scn, algorithm, heuristic, weights, sim)
-    res["verdict"] = _verdict(scn, res)
+    res, split = _solve(scn, algorithm, heuristic, weights, network)
+    res.verdict = make_verdict(
+        converged=res.converged,
+        conflicts=res.conflicts,
+        feasible=res.feasible,
+        components=split.components,
+        agreed_per_component=split.agreed,
+        warnings=scenario_warnings(scn),
+    )
     return res
 
 
-def _verdict(scn: Scenario, res: dict[str, Any]) -> dict[str, Any]:
-    comps = res.pop("_components", None) or [list(range(scn.n_agents))]
-    return make_verdict(
-        converged=res["converged"],
-        conflicts=res["conflicts"],
-        feasible=res["feasible"],
-        components=len(comps),
-        agreed_per_component=res.pop("_agreed_per_component", None),
-        warnings=scenario_warnings(scn),
-    )
-
-
-def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, sim: dict[str, Any]) -> dict[str, Any]:
+def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, config: SimConfig) -> tuple[Result, Split]:
     check_algorithm(algorithm)
     if heuristic == "auto":
         algorithm = "ai-cbba" if algorithm in ("cbba", "ai-cbba") else algorithm
     elif algorithm not in ("prim", "exact", "ai-cbba", "oracle"):
         check_heuristic(heuristic)
-    config = SimConfig(**sim)
     t0 = time.perf_counter()
     if algorithm == "cbba":
         return _cbba(scn, heuristic, config, "cbba")
@@ -71,16 +83,16 @@ def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, sim: dic
         from .learned import select_heuristic
 
         chosen, predictions = select_heuristic(scn, weights)
-        res = _cbba(scn, chosen, config, "ai-cbba")
-        res["predictions"] = predictions
-        res["metrics"]["wall_s"] = time.perf_counter() - t0
-        return res
+        res, split = _cbba(scn, chosen, config, "ai-cbba")
+        res.predictions = predictions
+        res.metrics["wall_s"] = time.perf_counter() - t0
+        return res, split
     if algorithm == "oracle":
         runs = [_cbba(scn, h, config, "oracle") for h in HEURISTICS]
-        best = max(runs, key=lambda r: (r["converged"], r["score"]))
-        best["scores"] = {h: r["score"] for h, r in zip(HEURISTICS, runs)}
-        best["metrics"]["wall_s"] = time.perf_counter() - t0
-        return best
+        best, split = max(runs, key=lambda r: (r[0].converged, r[0].score))
+        best.scores = {h: r.score for h, (r, _) in zip(HEURISTICS, runs)}
+        best.metrics["wall_s"] = time.perf_counter() - t0
+        return best, split
     if algorithm == "icba":
         return _icba(scn, heuristic, config, t0)
     paths = {
@@ -88,41 +100,33 @@ def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, sim: dic
         "prim": lambda: solve_prim(scn),
         "exact": lambda: solve_exact(scn),
     }[algorithm]()
-    return make_result(
+    res = score_paths(
         scn,
         algorithm,
         heuristic if algorithm == "greedy" else None,
         paths,
         metrics={"wall_s": time.perf_counter() - t0},
     )
+    return res, Split()
 
 
-def _cbba(scn: Scenario, heuristic: str, config: SimConfig, name: str) -> dict[str, Any]:
+def _cbba(scn: Scenario, heuristic: str, config: SimConfig, name: str) -> tuple[Result, Split]:
     out = simulate(scn.problem, heuristic, config, mission=scn.name)
-    extra = {} if out.connected else {"components": [[scn.agent_ids[i] for i in c] for c in out.components]}
-    res = make_result(
-        scn,
-        name,
-        heuristic,
-        out.paths,
-        converged=out.converged,
-        conflicts=out.conflicts,
-        metrics=out.metrics(),
-        extra=extra,
+    res = score_paths(
+        scn, name, heuristic, out.paths, converged=out.converged, conflicts=out.conflicts, metrics=out.metrics()
     )
-    return _with_components(res, out, config)
+    if not out.connected:
+        res.components = [[scn.agent_ids[i] for i in c] for c in out.components]
+    return res, _split(out, config)
 
 
-def _with_components(res: dict[str, Any], out: Any, config: SimConfig) -> dict[str, Any]:
-    """Private keys for the verdict (popped by ``solve``): the components and whether each agreed
-    on its own (a run stopped by an explicit round cap counts as not converged)."""
+def _split(out: SimOutcome, config: SimConfig) -> Split:
     capped = config.max_rounds is not None and out.rounds >= config.max_rounds
-    res["_components"] = out.components
-    res["_agreed_per_component"] = not capped and all(all_agree(out.states, c) for c in out.components)
-    return res
+    agreed = not capped and all(all_agree(out.states, c) for c in out.components)
+    return Split(max(1, len(out.components)), agreed)
 
 
-def _icba(scn: Scenario, heuristic: str, config: SimConfig, t0: float) -> dict[str, Any]:
+def _icba(scn: Scenario, heuristic: str, config: SimConfig, t0: float) -> tuple[Result, Split]:
     first = simulate(scn.problem, heuristic, config, mission=scn.name)
     paths, kept, runs = improve(scn.problem, first, config)
     metrics = first.metrics()
@@ -130,7 +134,7 @@ def _icba(scn: Scenario, heuristic: str, config: SimConfig, t0: float) -> dict[s
         for key in ("rounds", "messages_sent", "messages_dropped", "bytes_sent"):
             metrics[key] += getattr(r, key)
     metrics.update(wall_s=time.perf_counter() - t0, improvement_rounds=kept)
-    res = make_result(
+    res = score_paths(
         scn, "icba", heuristic, paths, converged=first.converged, conflicts=first.conflicts, metrics=metrics
     )
-    return _with_components(res, first, config)
+    return res, _split(first, config)

@@ -89,11 +89,11 @@ def optimality(seeds: int = 50, algorithms=("cbba", "icba", "prim", "greedy")) -
         ratios: dict = {a: [] for a in algorithms}
         for seed in range(seeds):
             scn = generate(family, 3, 9, seed)
-            best = solve(scn, "exact")["score"]
+            best = solve(scn, "exact").score
             if best <= 1e-9:
                 continue
             for a in algorithms:
-                ratios[a].append(solve(scn, a, "H1")["score"] / best)
+                ratios[a].append(solve(scn, a, "H1").score / best)
         table[family] = {a: {"mean": statistics.fmean(r), "min": min(r), "n": len(r)} for a, r in ratios.items() if r}
     return table
 

@@ -16,9 +16,10 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aicbba_daemon.algorithms.solve import solve  # noqa: E402
 from aicbba_daemon.core.generate import generate  # noqa: E402
 from aicbba_daemon.sim.events import Departure  # noqa: E402
+from aicbba_daemon.sim.simulator import SimConfig  # noqa: E402
+from aicbba_daemon.solve import solve  # noqa: E402
 
 FAMILIES = ("uniform", "clustered", "depot", "tight", "loose", "hetero")
 SIZES = ((3, 8), (5, 14), (7, 24))
@@ -45,7 +46,7 @@ def figures(res: Any) -> dict[str, Any]:
     return {**{k: doc[k] for k in keep if k in doc}, "metrics": metrics, "scores": doc.get("scores")}
 
 
-def run(net_of: Any) -> dict[str, Any]:
+def run() -> dict[str, Any]:
     """Every case, keyed by family/size/seed/algorithm/heuristic/network."""
     out: dict[str, Any] = {}
     for family in FAMILIES:
@@ -55,10 +56,12 @@ def run(net_of: Any) -> dict[str, Any]:
                 base = f"{family}/{n}x{m}/s{seed}"
                 for h in ("H1", "H2", "H3", "H4"):
                     for name, net in NETWORKS.items():
-                        out[f"{base}/cbba/{h}/{name}"] = figures(solve(scn, "cbba", h, **net_of(net)))
+                        out[f"{base}/cbba/{h}/{name}"] = figures(solve(scn, "cbba", h, network=SimConfig(**net)))
                 for alg, h in (("icba", "H1"), ("icba", "H3"), ("greedy", "H2"), ("prim", "H1"), ("oracle", "H1")):
                     for name in ("clean", "line-drop"):
-                        out[f"{base}/{alg}/{h}/{name}"] = figures(solve(scn, alg, h, **net_of(NETWORKS[name])))
+                        out[f"{base}/{alg}/{h}/{name}"] = figures(
+                            solve(scn, alg, h, network=SimConfig(**NETWORKS[name]))
+                        )
                 if seed == 0:
                     out[f"{base}/ai-cbba/auto/clean"] = figures(solve(scn, "ai-cbba", "auto"))
                     if n * m <= 40:
@@ -70,7 +73,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, help="write the JSON here (default: print it)")
     args = ap.parse_args()
-    doc = run(lambda net: net)
+    doc = run()
     text = json.dumps(doc, indent=1, sort_keys=True)
     if args.out:
         args.out.write_text(text + "\n")

@@ -40,7 +40,7 @@ def _copy(doc: dict[str, Any], jitter: float, rng: np.random.Generator) -> dict[
 
 def _scores(doc: dict[str, Any]) -> tuple[np.ndarray, str]:
     scn = scenario_from_dict(doc)
-    return np.array([solve(scn, "cbba", h)["score"] for h in HEURISTICS]), select_heuristic(scn)[0]
+    return np.array([solve(scn, "cbba", h).score for h in HEURISTICS]), select_heuristic(scn)[0]
 
 
 def _one(job: tuple[dict[str, Any], int, float]) -> dict[str, Any]:

@@ -119,20 +119,13 @@ def solve_command(
     check_out_file(out_file)
     w = _load_weights(weights)
     scn = load_or_die(file or default_scenario_path())
+    from aicbba_daemon.sim.simulator import SimConfig
     from aicbba_daemon.solve import solve
 
     try:
-        result = solve(
-            scn,
-            algorithm,
-            heuristic if algorithm in FIXED_HEURISTIC else "auto",
-            weights=w,
-            topology=topology,
-            drop=drop,
-            delay=delay,
-            seed=seed,
-            max_rounds=max_rounds,
-        )
+        network = SimConfig(topology=topology, drop=drop, delay=delay, seed=seed, max_rounds=max_rounds)
+        h = heuristic if algorithm in FIXED_HEURISTIC else "auto"
+        result = solve(scn, algorithm, h, network=network, weights=w).to_json()
     except ScenarioError as exc:
         die(str(exc))
     except ValueError as exc:

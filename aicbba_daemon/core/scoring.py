@@ -7,7 +7,7 @@ Whatever heuristic drives the bids, an allocation is judged here: path score
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -102,6 +102,69 @@ def assignment_from_paths(scn: Scenario, paths: Sequence[Sequence[int]]) -> dict
     return {aid: [scn.task_ids[j] for j in path] for aid, path in zip(scn.agent_ids, paths)}
 
 
+@dataclass
+class Result:
+    """The contract's result document (docs/formats.md) as a value; :meth:`to_json` gives the
+    document. ``components`` (agent ids) is set when the agents split into several groups,
+    ``predictions`` by ``ai-cbba``, ``scores`` by ``oracle``; ``verdict`` by ``solve``."""
+
+    scenario: str
+    algorithm: str
+    heuristic: str | None
+    assignment: dict[str, list[str]]
+    score: float
+    total_distance: float
+    average_distance: float
+    tasks_assigned: int
+    converged: bool
+    conflicts: int
+    feasible: bool
+    metrics: dict[str, Any]
+    components: list[list[str]] | None = None
+    predictions: dict[str, float] | None = None
+    scores: dict[str, float] | None = None
+    verdict: dict[str, Any] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The result document: every field in the contract's order, the unset optional ones left out."""
+        return {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if getattr(self, f.name) is not None or f.name in _ALWAYS
+        }
+
+
+_ALWAYS = frozenset(f.name for f in fields(Result) if f.default is MISSING)
+
+
+def score_paths(
+    scn: Scenario,
+    algorithm: str,
+    heuristic: str | None,
+    paths: Sequence[Sequence[int]],
+    *,
+    converged: bool = True,
+    conflicts: int | None = None,
+    metrics: Mapping[str, Any] | None = None,
+) -> Result:
+    """The result of ``paths``, with score and distances recomputed from them."""
+    ev = evaluate(scn.problem, paths)
+    return Result(
+        scenario=scn.name,
+        algorithm=algorithm,
+        heuristic=heuristic,
+        assignment=assignment_from_paths(scn, paths),
+        score=ev.score,
+        total_distance=ev.total_distance,
+        average_distance=ev.average_distance,
+        tasks_assigned=ev.tasks_assigned,
+        converged=bool(converged),
+        conflicts=ev.conflicts if conflicts is None else int(conflicts),
+        feasible=ev.feasible,
+        metrics=dict(metrics or {}),
+    )
+
+
 def make_result(
     scn: Scenario,
     algorithm: str,
@@ -113,22 +176,6 @@ def make_result(
     metrics: Mapping[str, Any] | None = None,
     extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The contract's result document, with score and distances recomputed from ``paths``."""
-    ev = evaluate(scn.problem, paths)
-    out: dict[str, Any] = {
-        "scenario": scn.name,
-        "algorithm": algorithm,
-        "heuristic": heuristic,
-        "assignment": assignment_from_paths(scn, paths),
-        "score": ev.score,
-        "total_distance": ev.total_distance,
-        "average_distance": ev.average_distance,
-        "tasks_assigned": ev.tasks_assigned,
-        "converged": bool(converged),
-        "conflicts": ev.conflicts if conflicts is None else int(conflicts),
-        "feasible": ev.feasible,
-        "metrics": dict(metrics or {}),
-    }
-    if extra:
-        out.update(extra)
-    return out
+    """The contract's result document of ``paths`` (:func:`score_paths`), with ``extra`` keys after."""
+    out = score_paths(scn, algorithm, heuristic, paths, converged=converged, conflicts=conflicts, metrics=metrics)
+    return {**out.to_json(), **(extra or {})}

@@ -100,8 +100,8 @@ def fig4_data(count: int, seed: int, workers: int | None = None, progress: Progr
         rows.append(
             {
                 "scenario": scn.name,
-                "ai_cbba": ai["score"],
-                "ai_heuristic": ai["heuristic"],
+                "ai_cbba": ai.score,
+                "ai_heuristic": ai.heuristic,
                 "cbba_h1": rec["scores"][0],
                 "real_best": max(rec["scores"]),
                 "best_heuristic": HEURISTICS[int(np.argmax(rec["scores"]))],
@@ -163,7 +163,7 @@ def fig5_data(tasks: Sequence[int], seeds: int, n_agents: int, progress: Progres
             scn = fig5_scenario(n_agents, m, 1000 + s)
             for alg in FIG5_ALGORITHMS:
                 r = solve(scn, alg, "auto" if alg == "ai-cbba" else "H1")
-                acc[alg].append([r["average_distance"], r["score"], r["tasks_assigned"]])
+                acc[alg].append([r.average_distance, r.score, r.tasks_assigned])
             if progress:
                 progress(1)
         for alg, vals in acc.items():
@@ -213,12 +213,12 @@ def optimality_data(per_family: int, seed: int, progress: Progress = None) -> di
     from ..core.generate import FAMILIES, generate
 
     rng = np.random.default_rng(seed)
-    rows = []
+    rows: list[dict[str, Any]] = []
     for fam in FAMILIES:
         for _ in range(per_family):
             scn = generate(fam, int(rng.integers(2, 4)), int(rng.integers(5, 9)), int(rng.integers(2**31 - 1)))
-            opt = solve(scn, "exact")["score"]
-            ai, h1 = solve(scn, "ai-cbba", "auto")["score"], solve(scn, "cbba", "H1")["score"]
+            opt = solve(scn, "exact").score
+            ai, h1 = solve(scn, "ai-cbba", "auto").score, solve(scn, "cbba", "H1").score
             rows.append(
                 {
                     "family": fam,
@@ -226,7 +226,7 @@ def optimality_data(per_family: int, seed: int, progress: Progress = None) -> di
                     "exact": opt,
                     "ai_cbba": ai,
                     "cbba_h1": h1,
-                    "oracle": solve(scn, "oracle")["score"],
+                    "oracle": solve(scn, "oracle").score,
                 }
             )
             if progress:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..core.model import Scenario
+from ..core.scoring import Result
 from ..core.validate import scenario_from_dict
 from .gcn import HEURISTICS
 
@@ -109,10 +110,10 @@ def build_scenario(spec: dict[str, Any]) -> Scenario:
 
 #: ``solve(scn, algorithm, heuristic) -> result``: the caller's solver (``aicbba_daemon.solve.solve``,
 #: which sits above this room: it runs the selector that this data trains).
-Solver = Callable[[Scenario, str, str], dict[str, Any]]
+Solver = Callable[[Scenario, str, str], Result]
 
 
-def heuristic_results(scn: Scenario, solver: Solver) -> list[dict[str, Any]]:
+def heuristic_results(scn: Scenario, solver: Solver) -> list[Result]:
     """The engine's CBBA result with each heuristic (``HEURISTICS`` order)."""
     return [solver(scn, "cbba", h) for h in HEURISTICS]
 
@@ -123,9 +124,9 @@ def _worker(spec: dict[str, Any], solver: Solver) -> dict[str, Any]:
     return {
         "scenario": scn.to_json(),
         "spec": spec,
-        "scores": [r["score"] for r in res],
-        "tasks_assigned": [r["tasks_assigned"] for r in res],
-        "converged": [bool(r["converged"]) for r in res],
+        "scores": [r.score for r in res],
+        "tasks_assigned": [r.tasks_assigned for r in res],
+        "converged": [bool(r.converged) for r in res],
     }
 
 

@@ -14,11 +14,11 @@ from aicbba_daemon.solve import solve
 def test_ai_cbba_runs_cbba_with_the_predicted_best_heuristic(family):
     """The result names the chosen heuristic and the four predictions; the chosen one has the top prediction."""
     scn = generate(family, 4, 15, 2)
-    res = solve(scn, "ai-cbba")
+    res = solve(scn, "ai-cbba").to_json()
     assert res["algorithm"] == "ai-cbba" and set(res["predictions"]) == set(HEURISTICS)
     assert res["heuristic"] == max(res["predictions"], key=res["predictions"].get)
-    assert res["assignment"] == solve(scn, "cbba", res["heuristic"])["assignment"]
-    assert solve(scn, "cbba", "auto")["assignment"] == res["assignment"]
+    assert res["assignment"] == solve(scn, "cbba", res["heuristic"]).assignment
+    assert solve(scn, "cbba", "auto").assignment == res["assignment"]
 
 
 def test_every_agent_computes_the_same_choice_from_the_announced_mission():
@@ -31,8 +31,8 @@ def test_every_agent_computes_the_same_choice_from_the_announced_mission():
 def test_oracle_keeps_the_best_of_the_four():
     """The oracle's score is the best CBBA score over H1..H4 and it reports all four."""
     scn = generate("tight", 4, 15, 1)
-    res = solve(scn, "oracle")
-    runs = {h: solve(scn, "cbba", h)["score"] for h in HEURISTICS}
+    res = solve(scn, "oracle").to_json()
+    runs = {h: solve(scn, "cbba", h).score for h in HEURISTICS}
     assert res["scores"] == pytest.approx(runs)
     assert res["score"] == pytest.approx(max(runs.values()))
 

@@ -47,6 +47,6 @@ def test_removal_impact_is_reward_minus_saved_energy():
 def test_icba_is_never_worse_than_cbba(family, n, m, seed, heuristic):
     """ICBA starts from CBBA's allocation and keeps a change only when the team score rises."""
     scn = generate(family, n, m, seed)
-    cbba, icba = solve(scn, "cbba", heuristic), solve(scn, "icba", heuristic)
+    cbba, icba = solve(scn, "cbba", heuristic).to_json(), solve(scn, "icba", heuristic).to_json()
     assert icba["feasible"] and icba["conflicts"] == 0
     assert icba["score"] >= cbba["score"] - 1e-9

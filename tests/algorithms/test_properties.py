@@ -24,6 +24,7 @@ from aicbba_daemon.core.heuristics import HEURISTICS
 from aicbba_daemon.core.model import Scenario
 from aicbba_daemon.core.scoring import evaluate, paths_from_assignment
 from aicbba_daemon.core.validate import scenario_from_dict
+from aicbba_daemon.sim.simulator import SimConfig
 from aicbba_daemon.solve import solve
 
 #: (algorithm, heuristic) pairs every property runs over.
@@ -159,7 +160,7 @@ def test_every_algorithm_gives_a_feasible_conflict_free_correctly_scored_result(
     whose score, distances and task count equal an independent recomputation; CBBA converges with
     all agents agreeing."""
     for algorithm, heuristic in RUNS:
-        check_result(scn, solve(scn, algorithm, heuristic))
+        check_result(scn, solve(scn, algorithm, heuristic).to_json())
 
 
 @HEAVY
@@ -168,8 +169,8 @@ def test_same_seed_gives_the_same_result(scn: Scenario) -> None:
     """Two runs with the same arguments (including a lossy, delayed network) give identical JSON
     apart from wall-clock timings."""
     for algorithm, heuristic in RUNS:
-        a = solve(scn, algorithm, heuristic, drop=0.2, delay=1, seed=7)
-        b = solve(scn, algorithm, heuristic, drop=0.2, delay=1, seed=7)
+        a = solve(scn, algorithm, heuristic, network=SimConfig(drop=0.2, delay=1, seed=7)).to_json()
+        b = solve(scn, algorithm, heuristic, network=SimConfig(drop=0.2, delay=1, seed=7)).to_json()
         assert strip_timing(a) == strip_timing(b), f"{algorithm}/{heuristic}"
 
 
@@ -177,9 +178,9 @@ def test_same_seed_gives_the_same_result(scn: Scenario) -> None:
 @given(scn=scenarios)
 def test_exact_is_at_least_as_good_as_every_other_algorithm(scn: Scenario) -> None:
     """``exact`` maximises the contract's score, so no algorithm scores more (tolerance 1e-6)."""
-    best = solve(scn, "exact")["score"]
+    best = solve(scn, "exact").score
     for algorithm, heuristic in RUNS:
-        res = solve(scn, algorithm, heuristic)
+        res = solve(scn, algorithm, heuristic).to_json()
         assert res["score"] <= best + TOL, f"{algorithm}/{heuristic} beats exact: {res['score']} > {best}"
 
 
@@ -188,8 +189,8 @@ def test_exact_is_at_least_as_good_as_every_other_algorithm(scn: Scenario) -> No
 def test_cbba_with_dmg_h2_equals_sequential_greedy(scn: Scenario, topology: str) -> None:
     """With H2 (reward only, always DMG) CBBA's assignment, including path order, equals SGA's
     (Theorem 1 of Choi et al. 2009) on every connected topology, and the run reports DMG."""
-    greedy = solve(scn, "greedy", "H2")
-    res = solve(scn, "cbba", "H2", topology=topology)
+    greedy = solve(scn, "greedy", "H2").to_json()
+    res = solve(scn, "cbba", "H2", network=SimConfig(topology=topology)).to_json()
     assert res["converged"] and res["metrics"]["agree"]
     assert res["assignment"] == greedy["assignment"]
     assert res["metrics"]["dmg"] is True
@@ -201,13 +202,13 @@ def test_cbba_with_drop_still_converges_conflict_free(scn: Scenario, topology: s
     """With 30 % of link messages dropped on a connected graph, CBBA (every heuristic) still
     converges to an agreed, conflict-free, feasible allocation; with H2 it is the loss-free one."""
     for h in HEURISTICS:
-        res = solve(scn, "cbba", h, topology=topology, drop=0.3, seed=seed)
+        res = solve(scn, "cbba", h, network=SimConfig(topology=topology, drop=0.3, seed=seed)).to_json()
         check_result(scn, res)
         assert res["metrics"]["connected"] is True
         if scn.n_agents > 1 and res["metrics"]["messages_sent"] >= 30:
             assert res["metrics"]["messages_dropped"] > 0
-    lossless = solve(scn, "cbba", "H2", topology=topology)
-    lossy = solve(scn, "cbba", "H2", topology=topology, drop=0.3, seed=seed)
+    lossless = solve(scn, "cbba", "H2", network=SimConfig(topology=topology)).to_json()
+    lossy = solve(scn, "cbba", "H2", network=SimConfig(topology=topology, drop=0.3, seed=seed)).to_json()
     assert lossy["assignment"] == lossless["assignment"]
 
 
@@ -217,9 +218,9 @@ def test_cbba_with_delay_still_converges_conflict_free(scn: Scenario, topology: 
     """With messages delayed by up to 2 extra rounds, CBBA (every heuristic) still converges to an
     agreed, conflict-free, feasible allocation; with H2 it is the undelayed (SGA) one."""
     for h in HEURISTICS:
-        check_result(scn, solve(scn, "cbba", h, topology=topology, delay=2, seed=seed))
-    prompt = solve(scn, "cbba", "H2", topology=topology)
-    late = solve(scn, "cbba", "H2", topology=topology, delay=2, seed=seed)
+        check_result(scn, solve(scn, "cbba", h, network=SimConfig(topology=topology, delay=2, seed=seed)).to_json())
+    prompt = solve(scn, "cbba", "H2", network=SimConfig(topology=topology)).to_json()
+    late = solve(scn, "cbba", "H2", network=SimConfig(topology=topology, delay=2, seed=seed)).to_json()
     assert late["assignment"] == prompt["assignment"]
 
 
@@ -227,9 +228,13 @@ def test_drop_and_delay_cost_rounds_on_average() -> None:
     """Over a fixed batch of scenarios, losing 30 % of messages (or delaying them 2 rounds) does not
     make CBBA converge in fewer rounds on average than a perfect network."""
     batch = [generate(f, 4, 8, s) for f in FAMILIES for s in range(5)]
-    base = [solve(scn, "cbba", "H1")["metrics"]["rounds"] for scn in batch]
-    lossy = [solve(scn, "cbba", "H1", drop=0.3, seed=s)["metrics"]["rounds"] for s, scn in enumerate(batch)]
-    late = [solve(scn, "cbba", "H1", delay=2, seed=s)["metrics"]["rounds"] for s, scn in enumerate(batch)]
+    base = [solve(scn, "cbba", "H1").metrics["rounds"] for scn in batch]
+    lossy = [
+        solve(scn, "cbba", "H1", network=SimConfig(drop=0.3, seed=s)).metrics["rounds"] for s, scn in enumerate(batch)
+    ]
+    late = [
+        solve(scn, "cbba", "H1", network=SimConfig(delay=2, seed=s)).metrics["rounds"] for s, scn in enumerate(batch)
+    ]
     assert sum(lossy) / len(batch) >= sum(base) / len(batch)
     assert sum(late) / len(batch) >= sum(base) / len(batch)
     assert sum(lossy) > sum(base)  # the loss is really felt somewhere
@@ -240,7 +245,7 @@ def test_greedy_with_no_tasks_assigns_nothing(heuristic: str) -> None:
     """A scenario without tasks is valid; greedy (SGA) returns an empty path for every agent
     instead of crashing on an empty argmax, scored correctly."""
     scn = generate("uniform", 2, 0, 0)
-    res = solve(scn, "greedy", heuristic)
+    res = solve(scn, "greedy", heuristic).to_json()
     assert res["assignment"] == {"a0": [], "a1": []}
     check_result(scn, res)
 
@@ -249,7 +254,7 @@ def test_other_algorithms_with_no_tasks_assign_nothing() -> None:
     """Without tasks, cbba, icba, prim and exact return empty, feasible, correctly scored results."""
     scn = generate("depot", 3, 0, 4)
     for algorithm in ("cbba", "icba", "prim", "exact"):
-        res = solve(scn, algorithm, "H1")
+        res = solve(scn, algorithm, "H1").to_json()
         assert res["assignment"] == {"a0": [], "a1": [], "a2": []}
         check_result(scn, res)
 
@@ -280,12 +285,12 @@ def test_h1_raw_scores_that_break_dmg_are_reported_and_stay_conflict_free() -> N
     ``dmg: false`` (with violations counted) and still returns a converged, conflict-free result;
     H2 on the same scenario reports ``dmg: true``."""
     scn = non_dmg_scenario()
-    res = solve(scn, "cbba", "H1")
+    res = solve(scn, "cbba", "H1").to_json()
     assert res["metrics"]["dmg"] is False
     assert res["metrics"]["dmg_violations"] >= 1
     check_result(scn, res)
     one = scenario_from_dict({**doc_of(scn), "agents": doc_of(scn)["agents"][:1]})
-    alone = solve(one, "cbba", "H1")
+    alone = solve(one, "cbba", "H1").to_json()
     assert alone["metrics"]["dmg"] is False
     assert sorted(alone["assignment"]["a0"]) == ["A", "B"]
-    assert solve(scn, "cbba", "H2")["metrics"]["dmg"] is True
+    assert solve(scn, "cbba", "H2").metrics["dmg"] is True

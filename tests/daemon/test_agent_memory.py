@@ -85,7 +85,7 @@ def test_fault_free_equals_solve(scn):
     """With DMG bids (H2) the asynchronous daemons reach the in-process CBBA (= SGA) assignment."""
     with MemorySwarm(scn, "H2") as sw:
         snap = sw.wait()
-        assert sw.assignment(snap) == solve(scn, "cbba", "H2")["assignment"]
+        assert sw.assignment(snap) == solve(scn, "cbba", "H2").assignment
 
 
 def test_faults_converge_to_the_same_assignment(scn):
@@ -93,7 +93,7 @@ def test_faults_converge_to_the_same_assignment(scn):
     fault = {"drop": 0.3, "latency_ms": 10.0, "jitter_ms": 5.0, "duplicate": 0.2, "seed": 4}
     with MemorySwarm(scn, "H2", fault) as sw:
         snap = sw.wait()
-        assert sw.assignment(snap) == solve(scn, "cbba", "H2")["assignment"]
+        assert sw.assignment(snap) == solve(scn, "cbba", "H2").assignment
         assert sum(d.run_.injector.dropped for d in sw.daemons.values()) > 0
 
 
@@ -123,7 +123,7 @@ def test_garbage_changes_nothing(scn):
             for payload in (b"", b"\xff\x00garbage", b"\x93\x01\x02\x03"):
                 evil.put(key, payload)
         snap = sw.wait()
-        assert sw.assignment(snap) == solve(scn, "cbba", "H2")["assignment"]
+        assert sw.assignment(snap) == solve(scn, "cbba", "H2").assignment
         assert all(d.counters["invalid"] > 0 or d.config.id == "a1" for d in sw.daemons.values())
         evil.close()
 
@@ -140,7 +140,7 @@ def test_heuristic_mismatch_is_counted(scn):
         sw.orch.put(KEYS.bid("a1"), encode_bid(forged, "m1"))
         time.sleep(0.3)  # a heartbeat or two carries the counters
         snap = sw.wait()
-        assert sw.assignment(snap) == solve(scn, "cbba", "H2")["assignment"]
+        assert sw.assignment(snap) == solve(scn, "cbba", "H2").assignment
         assert snap.statuses[0][0].counters["heuristic_mismatches"] >= 1
 
 
@@ -153,7 +153,7 @@ def test_restricted_topologies_reach_sga(scn, topology):
     fault = {"topology": topology, "neighbors": [sorted(int(j) for j in row.nonzero()[0]) for row in adj]}
     with MemorySwarm(scn, "H2", fault) as sw:
         snap = sw.wait()
-        assert sw.assignment(snap) == solve(scn, "cbba", "H2")["assignment"]
+        assert sw.assignment(snap) == solve(scn, "cbba", "H2").assignment
         assert sum(d.counters["filtered"] for d in sw.daemons.values()) > 0
 
 

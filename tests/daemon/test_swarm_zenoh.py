@@ -53,7 +53,7 @@ def test_fault_free_h2_equals_solve(scn, fault_free_h2):
     """DMG bids (H2): the asynchronous swarm reaches exactly the in-process CBBA (= SGA) assignment."""
     result, code = fault_free_h2
     assert code == 0 and result["converged"] and result["conflicts"] == 0
-    assert result["assignment"] == solve(scn, "cbba", "H2")["assignment"]
+    assert result["assignment"] == solve(scn, "cbba", "H2").assignment
     m = result["metrics"]
     assert m["agreement"] == 1.0 and m["messages_sent"] > 0 and m["bytes_sent"] > 0
     assert 0 < m["time_to_converge_s"] <= m["time_to_detect_s"] and m["startup_s"] > 0
@@ -72,7 +72,7 @@ def test_fault_free_h1(seed, record_property):
     result, code = swarm(scn, heuristic="H1")
     assert code == 0 and result["conflicts"] == 0 and result["feasible"]
     assert result["metrics"]["agreement"] == 1.0
-    ref = solve(scn, "cbba", "H1")
+    ref = solve(scn, "cbba", "H1").to_json()
     record_property("h1_equals_solve", result["assignment"] == ref["assignment"])
     record_property("h1_score_vs_solve", (result["score"], ref["score"]))
 
@@ -189,7 +189,7 @@ def test_one_swarm_takes_mission_after_mission_without_keeping_memory():
         pids, base = [p.pid for p in sw.procs.procs.values()], None
         for scn in (big, small, big):
             result, code = sw.run(scn, opts)
-            assert code == 0 and result["assignment"] == solve(scn, "cbba", "H2")["assignment"]
+            assert code == 0 and result["assignment"] == solve(scn, "cbba", "H2").assignment
             base = base or settled_kb(pids)
         growth = growth_within(pids, base, 4 * 1024)
         assert max(growth) <= 4 * 1024, f"resident kB over the baseline {base}: {growth}"

@@ -57,7 +57,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ns = ap.parse_args()
     scn = generate("uniform", ns.agents, ns.tasks, seed=ns.seed)
-    expected = solve(scn, "cbba", "H2")["assignment"]
+    expected = solve(scn, "cbba", "H2").assignment
     times: dict[str, list[float]] = {"open": [], "tls_acl": []}
     with ExitStack() as stack, tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
         drivers = {

@@ -93,7 +93,7 @@ def test_mission_converges_over_tls_and_access_control(secure, open_swarm, recor
     """The secured swarm reaches the in-process CBBA assignment, as the open one does on the same
     scenario; both times to converge are recorded (not asserted: the machine is shared)."""
     driver, *_ = secure
-    expected = solve(SCN, "cbba", "H2")["assignment"]
+    expected = solve(SCN, "cbba", "H2").assignment
     times = {}
     for name, drv in (("open", open_swarm), ("tls_acl", driver)):
         runs = [drv.run(SCN, options(), timeout_s=60) for _ in range(3)]
@@ -207,7 +207,7 @@ def test_a1_cannot_speak_for_a2_or_announce_a_mission(secure):
     assert not [p for _, p in heard if p in forged.values()]
     assert forged[SwarmKeys(swarm).mission] not in fetched and fetched == [driver.payload]
     result = driver.wait(timeout_s=60)
-    assert result.converged and result.assignment == solve(SCN, "cbba", "H2")["assignment"]
+    assert result.converged and result.assignment == solve(SCN, "cbba", "H2").assignment
     assert driver.mission_ids() == {mission_id}
 
 
@@ -282,7 +282,7 @@ def test_swarm_run_cli_with_the_orchestrator_identity(secure, open_swarm, tmp_pa
     f.write_text(SCN.dumps())
     code, result, err = swarm_run_cli(f, "-c", str(d / "orchestrator.json5"), "--swarm", swarm)
     assert code == 0, err[-2000:]
-    assert result["converged"] and result["assignment"] == solve(SCN, "cbba", "H2")["assignment"]
+    assert result["converged"] and result["assignment"] == solve(SCN, "cbba", "H2").assignment
     open_code, open_result, err = swarm_run_cli(f, "-e", open_swarm.endpoint, "--swarm", open_swarm.keys.swarm)
     assert open_code == 0, err[-2000:]
     assert open_result["assignment"] == result["assignment"]

@@ -42,7 +42,7 @@ def test_two_routers_one_mission_and_each_filters_its_clients(tmp_path):
             procs.start(aid, agent_cmd(aid, swarm, ["-c", str(tmp_path / f"{aid}.json5"), *via]))
         driver.wait_alive(60, procs)
         result = driver.run(SCN, options(), timeout_s=60)
-        assert result.converged and result.assignment == solve(SCN, "cbba", "H2")["assignment"]
+        assert result.converged and result.assignment == solve(SCN, "cbba", "H2").assignment
 
         keys, heard = SwarmKeys(swarm), []
         listener = open_client(ZenohOptions(config=str(tmp_path / "a0.json5")))  # on r0

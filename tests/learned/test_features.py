@@ -110,7 +110,7 @@ def test_rollout_features_are_the_sga_scores(family: str) -> None:
 
     scn = generate(family, 4, 18, seed=11)
     g = mission_graph(scn)
-    sga = np.array([solve(scn, "greedy", h)["score"] for h in HEURISTICS]) / g.scale
+    sga = np.array([solve(scn, "greedy", h).score for h in HEURISTICS]) / g.scale
     named = dict(zip(GRAPH_FEATURES, g.g))
     np.testing.assert_allclose([named[f"sga_{h}"] for h in HEURISTICS], sga, atol=1e-9)
     np.testing.assert_allclose([named[f"sga_gap_{h}"] for h in HEURISTICS], sga - sga.max(), atol=1e-9)
@@ -127,7 +127,7 @@ def test_rollout_reuses_h1_for_h4_only_when_every_budget_is_unlimited() -> None:
         a["energy"] = None
     unlimited = scenario_from_dict(doc)
     r = rollout_scores(unlimited)
-    assert r[3] == r[0] == pytest.approx(solve(unlimited, "greedy", "H4")["score"])
+    assert r[3] == r[0] == pytest.approx(solve(unlimited, "greedy", "H4").score)
     doc["agents"][0]["energy"] = 80.0  # one finite budget: H4 differs from H1 for that agent
     mixed = scenario_from_dict(doc)
-    assert rollout_scores(mixed)[3] == pytest.approx(solve(mixed, "greedy", "H4")["score"])
+    assert rollout_scores(mixed)[3] == pytest.approx(solve(mixed, "greedy", "H4").score)

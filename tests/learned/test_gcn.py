@@ -85,5 +85,5 @@ def test_output_is_a_residual_on_the_sga_rollouts() -> None:
     arrays["out_b"][:] = 0.0
     w = GCNWeights(arrays)
     scn = generate("tight", 3, 14, seed=8)
-    sga = [solve(scn, "greedy", h)["score"] for h in HEURISTICS]
+    sga = [solve(scn, "greedy", h).score for h in HEURISTICS]
     np.testing.assert_allclose(predict_graph(w, mission_graph(scn)), sga, rtol=1e-6, atol=1e-6)

@@ -54,7 +54,7 @@ def test_every_topology_converges(topology: str, heuristic: str) -> None:
     scn = chain()
     adj = adjacency(topology, scn.n_agents, scn.problem.start)
     assert diameter(adj) is not None  # connected, as the test intends
-    res = solve(scn, "cbba", heuristic, topology=topology)
+    res = solve(scn, "cbba", heuristic, network=SimConfig(topology=topology)).to_json()
     assert res["converged"] is True
     assert res["metrics"]["agree"] is True and res["metrics"]["connected"] is True
     assert res["conflicts"] == 0
@@ -67,8 +67,8 @@ def test_sparser_graphs_need_at_least_as_many_rounds_on_a_line() -> None:
     """Information needs D hops to cross a graph of diameter D: the line (D = 5 for 6 agents) never
     converges in fewer rounds than the full graph (D = 1), and both end at the same H2 assignment."""
     scn = chain(6)
-    full = solve(scn, "cbba", "H2", topology="full")
-    line = solve(scn, "cbba", "H2", topology="line")
+    full = solve(scn, "cbba", "H2", network=SimConfig(topology="full")).to_json()
+    line = solve(scn, "cbba", "H2", network=SimConfig(topology="line")).to_json()
     assert line["converged"] and full["converged"]
     assert line["metrics"]["rounds"] >= full["metrics"]["rounds"]
     assert line["assignment"] == full["assignment"]
@@ -79,7 +79,7 @@ def test_disconnected_geometric_graph_is_reported_and_terminates() -> None:
     ``connected: false`` and the components by agent id, it stops by quiescence well before the
     round cap (not by hitting it), and the result is still conflict-free after resolution."""
     scn = chain(4, gap_after=1)
-    res = solve(scn, "cbba", "H1", topology="geometric:30")
+    res = solve(scn, "cbba", "H1", network=SimConfig(topology="geometric:30")).to_json()
     m = res["metrics"]
     assert m["connected"] is False
     assert sorted(map(sorted, res["components"])) == [["a0", "a1"], ["a2", "a3"]]
@@ -104,7 +104,7 @@ def test_disconnected_graph_with_competing_components_is_not_called_converged() 
             "tasks": [{"id": "mid", "position": [50, 0], "reward": 80}],
         }
     )
-    res = solve(scn, "cbba", "H1", topology="geometric:10")
+    res = solve(scn, "cbba", "H1", network=SimConfig(topology="geometric:10")).to_json()
     assert res["metrics"]["connected"] is False
     assert res["converged"] is False and res["metrics"]["agree"] is False
     assert res["conflicts"] == 1
@@ -118,9 +118,9 @@ def test_round_cap_reports_not_converged() -> None:
     """A run stopped by ``max_rounds`` before it settles reports ``converged: false``, exactly the
     capped number of rounds and no convergence time; the uncapped run needs more rounds."""
     scn = generate("uniform", 4, 12, 1)
-    free = solve(scn, "cbba", "H1")
+    free = solve(scn, "cbba", "H1").to_json()
     assert free["converged"] and free["metrics"]["rounds"] > 1
-    capped = solve(scn, "cbba", "H1", max_rounds=1)
+    capped = solve(scn, "cbba", "H1", network=SimConfig(max_rounds=1)).to_json()
     assert capped["converged"] is False
     assert capped["metrics"]["rounds"] == 1
     assert capped["metrics"]["time_to_converge_s"] is None
@@ -162,7 +162,7 @@ def test_solve_bytes_use_the_scenario_name_as_mission() -> None:
     """Through ``solve`` the mission on the wire is the scenario's name, so bytes_sent is
     messages_sent times the size of a message carrying that name (longer name, more bytes)."""
     scn = generate("uniform", 3, 5, 2, name="a-rather-long-mission-name")
-    res = solve(scn, "cbba", "H3")
+    res = solve(scn, "cbba", "H3").to_json()
     m = res["metrics"]
     assert m["bytes_sent"] == m["messages_sent"] * message_size(3, 5, scn.name, heuristic="H3")
     assert message_size(3, 5, scn.name) > message_size(3, 5, "sim")
@@ -170,7 +170,7 @@ def test_solve_bytes_use_the_scenario_name_as_mission() -> None:
 
 def test_single_agent_sends_nothing() -> None:
     """A lone agent has no neighbours: zero messages and bytes, yet it converges with its plan."""
-    res = solve(generate("loose", 1, 4, 0), "cbba", "H1")
+    res = solve(generate("loose", 1, 4, 0), "cbba", "H1").to_json()
     m = res["metrics"]
     assert (m["messages_sent"], m["bytes_sent"], m["messages_dropped"]) == (0, 0, 0)
     assert res["converged"] and res["tasks_assigned"] > 0
