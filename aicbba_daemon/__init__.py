@@ -6,7 +6,8 @@ Architecture (each a subpackage):
   numpy and the standard library only.
 - ``files``: output files written whole or not at all.
 - ``transport``: wire messages, fault injection, in-memory and Zenoh transports.
-- ``sim``: the in-process network simulator that drives engine agents over a graph.
+- ``session``: one agent's decisions (releases, rejoins, stalls, gathering, settling), pure.
+- ``sim``: the in-process network simulator that drives agent sessions over a graph.
 - ``algorithms``: the baselines (greedy, icba, prim, exact) and the selector's SGA rollouts.
 - ``learned``: the GCN heuristic selector (numpy inference; torch only for training).
 - ``solve``: the ``solve`` entry point of every algorithm.

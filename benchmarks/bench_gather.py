@@ -41,7 +41,17 @@ def run(n_agents: int, n_tasks: int, seed: int, per_ms: int, limit_s: float = 30
     scn = generate("uniform", n_agents, n_tasks, seed)
     keys, bus, clock = SwarmKeys(f"bench{seed}"), MemoryBus(), Clock()
     settle, period, dead = SwarmOptions().timing(n_agents)
-    mission = Mission("m1", scn.to_json(), "cbba", "H1", 0, {}, settle_ms=settle, period_ms=period, dead_ms=dead)
+    mission = Mission(
+        mission_id="m1",
+        scenario=scn.to_json(),
+        algorithm="cbba",
+        heuristic="H1",
+        seed=0,
+        fault={},
+        settle_ms=settle,
+        period_ms=period,
+        dead_ms=dead,
+    )
     orch = bus.open()
     daemons = []
     for aid in scn.agent_ids:

@@ -332,19 +332,19 @@ class AgentDaemon:
             return
         quiet = min(max(0, int((now - session.last_change) * 1000)), MAX_QUIET_MS)
         st = Status(
-            run.mission.mission_id,
-            self.config.id,
-            run.index,
-            dig,
-            min(state.steps, MAX_ROUNDS),
-            settled,
-            run.heuristic,
-            state.path,
-            run.status_counters(self.counters),
-            quiet,
-            live,
-            state.y,
-            state.z,
+            mission_id=run.mission.mission_id,
+            agent=self.config.id,
+            index=run.index,
+            digest=dig,
+            rounds=min(state.steps, MAX_ROUNDS),
+            settled=settled,
+            heuristic=run.heuristic,
+            path=state.path,
+            counters=run.status_counters(self.counters),
+            quiet_ms=quiet,
+            live=live,
+            y=state.y,
+            z=state.z,
         )
         data = encode_status(st)
         self.transport.put(self.keys.status(self.config.id), data)

@@ -53,7 +53,11 @@ def preload() -> None:
         "agents": [{"id": "w0", "start": [0, 0]}, {"id": "w1", "start": [1, 0]}],
         "tasks": [{"id": "t0", "position": [2, 0], "reward": 5.0}],
     }
-    mission = decode_mission(encode_mission(Mission("warm", raw, "cbba", "H1", 0, {"drop": 0.1})))
+    mission = decode_mission(
+        encode_mission(
+            Mission(mission_id="warm", scenario=raw, algorithm="cbba", heuristic="H1", seed=0, fault={"drop": 0.1})
+        )
+    )
     run = MissionRun(mission, scenario_from_dict(mission.scenario), 0, "H1", dict(mission.fault), set(), 0.0)
     state, msg = run.engine.step(run.state, [], 1)
     decode_bid(encode_bid(msg, "warm"), mission="warm", n_agents=2, n_tasks=1)

@@ -61,12 +61,12 @@ def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
     heuristic = "auto" if opts.algorithm == "ai-cbba" else opts.heuristic
     settle, period, dead = opts.timing(scn.n_agents)
     return Mission(
-        mission_id,
-        scn.to_json(),
-        opts.algorithm,
-        heuristic,
-        opts.seed,
-        fault,
+        mission_id=mission_id,
+        scenario=scn.to_json(),
+        algorithm=opts.algorithm,
+        heuristic=heuristic,
+        seed=opts.seed,
+        fault=fault,
         settle_ms=settle,
         period_ms=period,
         dead_ms=dead,

@@ -1,6 +1,8 @@
-"""The in-process network simulator: N engine agents in synchronous rounds over a communication graph.
+"""The in-process network simulator: N agent sessions in synchronous rounds over a communication graph.
 
-Each round every agent steps on the messages that reached it, then broadcasts its state to its
+A :class:`Simulation` drives one :class:`~aicbba_daemon.session.session.AgentSession` per agent,
+the daemon's own (releases, rejoins and the skipping of agreeing messages are its rules). Each
+round every live agent steps on the messages that reached it, then broadcasts its state to its
 neighbours. Every link delivery passes the seeded :class:`~aicbba_daemon.transport.faults.FaultInjector`
 (drop, extra delay in rounds, duplicates); ``link_delay`` adds a fixed seeded delay per directed
 link, so paths of different speeds reorder information as real networks do. Scheduled

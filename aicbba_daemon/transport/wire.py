@@ -171,7 +171,7 @@ def _decode_bid_checked(obj: dict[str, Any], *, mission: str, n_agents: int, n_t
 # ----------------------------------------------------------------------------- mission
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Mission:
     """What the orchestrator publishes: the scenario, the heuristic policy and the seed.
 
@@ -250,7 +250,7 @@ def decode_mission(data: bytes) -> Mission:
 # ----------------------------------------------------------------------------- status
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, kw_only=True)
 class Status:
     """An agent's progress report: its (y, z) and their digest, rounds, settlement, counters, path.
 

@@ -61,7 +61,8 @@ else:  # missions: 1 MB of noise, 500 KB of nested empty lists, a well-formed 20
     from aicbba_daemon.core.generate import generate
     from aicbba_daemon.transport.wire import Mission, encode_mission
     payloads = [rng.bytes(1_000_000), msgpack.packb({"v": 1, "kind": "mission", "scenario": {"x": [[]] * 500_000}}),
-                encode_mission(Mission("evil-big", generate("uniform", 200, 1000, seed=1).to_json()))]
+                encode_mission(Mission(mission_id="evil-big",
+                                       scenario=generate("uniform", 200, 1000, seed=1).to_json()))]
 sent, t0 = 0, time.monotonic()
 while time.monotonic() - t0 < seconds:
     for p in payloads:
@@ -106,7 +107,17 @@ class Watcher:
     def publish(self, scn, mission_id: str) -> None:
         with self.lock:
             self.scn = scn
-            self.mission = Mission(mission_id, scn.to_json(), "cbba", "H2", 0, {}, 100.0, 100.0, 1500.0)
+            self.mission = Mission(
+                mission_id=mission_id,
+                scenario=scn.to_json(),
+                algorithm="cbba",
+                heuristic="H2",
+                seed=0,
+                fault={},
+                settle_ms=100.0,
+                period_ms=100.0,
+                dead_ms=1500.0,
+            )
             self.payload = encode_mission(self.mission)
             self.latest = {}
         self.session.put(self.keys.mission, self.payload)

@@ -58,7 +58,15 @@ class TickedSwarm:
         self.orch.subscribe(KEYS.status(), lambda k, p: self.statuses.append((k, p)))
         self.orch.subscribe(KEYS.bid(), lambda k, p: self.bids.append((self.clock.t, k, p)))
         mission_kw = {"settle_ms": 100.0, "period_ms": 100.0, "dead_ms": 500.0, **mission_kw}
-        self.mission = Mission(mission_id, scn.to_json(), "cbba", heuristic, 0, fault or {}, **mission_kw)
+        self.mission = Mission(
+            mission_id=mission_id,
+            scenario=scn.to_json(),
+            algorithm="cbba",
+            heuristic=heuristic,
+            seed=0,
+            fault=fault or {},
+            **mission_kw,
+        )
         self.payload = encode_mission(self.mission)
         self.orch.serve(KEYS.mission, lambda: self.payload)
         self.daemons = {}
@@ -272,7 +280,19 @@ def test_late_bids_of_an_earlier_mission_are_stale_not_invalid():
     sw = TickedSwarm(generate("uniform", 3, 8, seed=2))
     sw.converge()
     old = next(p for _, k, p in reversed(sw.bids) if k.endswith("/a1"))
-    sw.publish(Mission("m2", sw.scn.to_json(), "cbba", "H2", 0, {}, 100.0, 100.0, 500.0))
+    sw.publish(
+        Mission(
+            mission_id="m2",
+            scenario=sw.scn.to_json(),
+            algorithm="cbba",
+            heuristic="H2",
+            seed=0,
+            fault={},
+            settle_ms=100.0,
+            period_ms=100.0,
+            dead_ms=500.0,
+        )
+    )
     sw.run(0.05)
     sw.orch.put(KEYS.bid("a1"), old)
     sw.run(0.05)
@@ -371,7 +391,17 @@ def test_a_step_gathers_bids_from_half_the_live_neighbours_or_waits_a_tenth_of_a
     from aicbba_daemon.daemon.mission import MissionRun
 
     scn = generate("uniform", 5, 10, seed=1)
-    mission = Mission("m1", scn.to_json(), "cbba", "H1", 0, {}, settle_ms=100.0, period_ms=200.0, dead_ms=1000.0)
+    mission = Mission(
+        mission_id="m1",
+        scenario=scn.to_json(),
+        algorithm="cbba",
+        heuristic="H1",
+        seed=0,
+        fault={},
+        settle_ms=100.0,
+        period_ms=200.0,
+        dead_ms=1000.0,
+    )
     run = MissionRun(mission, scn, 0, "H1", {}, set(scn.agent_ids), now=0.0)
     session = run.session
     session.members.sweep(0.0)

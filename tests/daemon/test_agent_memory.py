@@ -28,7 +28,15 @@ class MemorySwarm:
         self.scn, self.bus = scn, MemoryBus()
         self.orch = self.bus.open()
         self.monitor = SwarmMonitor(self.orch, KEYS, scn.agent_ids)
-        self.mission = Mission("m1", scn.to_json(), "cbba", heuristic, 0, fault or {}, **mission_kw)
+        self.mission = Mission(
+            mission_id="m1",
+            scenario=scn.to_json(),
+            algorithm="cbba",
+            heuristic=heuristic,
+            seed=0,
+            fault=fault or {},
+            **mission_kw,
+        )
         self.daemons, self.stops, self.threads = {}, {}, {}
 
     def __enter__(self):

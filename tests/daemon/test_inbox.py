@@ -182,10 +182,24 @@ def test_status_counters_stay_decodable():
     """However many keyed counters pile up, a status carries at most MAX_COUNTERS (the least-hit
     keyed ones dropped), each clipped to the wire's range, and it decodes."""
     scn = generate("uniform", 2, 3, seed=1)
-    run = MissionRun(Mission("m", scn.to_json()), scn, 0, "H2", {}, set(), 0.0)
+    run = MissionRun(Mission(mission_id="m", scenario=scn.to_json()), scn, 0, "H2", {}, set(), 0.0)
     base = Counter({f"invalid_bid/x{i}": i + 1 for i in range(300)})
     base["bids_sent"] = 2**60
     c = run.status_counters(base)
     assert len(c) == MAX_COUNTERS and c["bids_sent"] == 2**53 and "invalid_bid/x299" in c and "invalid_bid/x0" not in c
-    st = Status("m", "a0", 0, digest(run.state), 0, False, "H2", (), c, 0, (0,), run.state.y, run.state.z)
+    st = Status(
+        mission_id="m",
+        agent="a0",
+        index=0,
+        digest=digest(run.state),
+        rounds=0,
+        settled=False,
+        heuristic="H2",
+        path=(),
+        counters=c,
+        quiet_ms=0,
+        live=(0,),
+        y=run.state.y,
+        z=run.state.z,
+    )
     assert decode_status(encode_status(st), mission="m", n_agents=2, n_tasks=3).counters == c

@@ -40,7 +40,19 @@ class Clock:
 def status(i: int, *, mission="m1", z=Z, y=Y, path=None, settled=True, live=(0, 1, 2), rounds=5, key_id=None):
     path = tuple(int(j) for j in np.flatnonzero(z == i)) if path is None else tuple(path)
     st = Status(
-        mission, key_id or f"a{i}", i, digest(_State(z, y)), rounds, settled, "H1", path, {}, 10, tuple(live), y, z
+        mission_id=mission,
+        agent=key_id or f"a{i}",
+        index=i,
+        digest=digest(_State(z, y)),
+        rounds=rounds,
+        settled=settled,
+        heuristic="H1",
+        path=path,
+        counters={},
+        quiet_ms=10,
+        live=tuple(live),
+        y=y,
+        z=z,
     )
     return encode_status(st)
 
@@ -57,7 +69,7 @@ def world(dead_ms=1000.0):
     agents = [bus.open() for _ in range(3)]
     for i, t in enumerate(agents):
         t.declare_token(KEYS.alive(f"a{i}"))
-    mon.begin(SCN, Mission("m1", SCN.to_json(), dead_ms=dead_ms, period_ms=100.0))
+    mon.begin(SCN, Mission(mission_id="m1", scenario=SCN.to_json(), dead_ms=dead_ms, period_ms=100.0))
     return mon, agents, clock
 
 
@@ -113,7 +125,7 @@ def test_statuses_of_other_missions_are_stale_or_moved_on_never_suspicious():
     """Before an agent reports our mission, a status of another is its previous mission's (stale,
     also when another orchestrator ran it); after, the agent moved on (counted apart)."""
     mon, agents, _ = world()
-    mon.begin(SCN, Mission("m2", SCN.to_json(), dead_ms=1000.0, period_ms=100.0))
+    mon.begin(SCN, Mission(mission_id="m2", scenario=SCN.to_json(), dead_ms=1000.0, period_ms=100.0))
     agents[0].put(KEYS.status("a0"), status(0, mission="m1"))
     agents[0].put(KEYS.status("a0"), status(0, mission="zz"))
     assert mon.suspicious["stale_mission:a0"] == 2 and "foreign_mission:a0" not in mon.suspicious

@@ -65,7 +65,7 @@ def test_mission_run_applies_partition_net_changes_and_heal():
     injector from then on (keeping what it does not name); a heal lifts the partition."""
     scn = generate("uniform", 4, 6, seed=1)
     fault = {"drop": 0.1, "jitter_ms": 3.0, "schedule": SCHEDULE, "clock_skew_ms": [0, 0, -600_000, 0]}
-    run = MissionRun(Mission("m", scn.to_json()), scn, 2, "H2", fault, set(), 0.0)
+    run = MissionRun(Mission(mission_id="m", scenario=scn.to_json()), scn, 2, "H2", fault, set(), 0.0)
     assert run.skew_s == -600.0 and run.session.hears(0)
     for ev in run.schedule.due(0.5):
         run.apply(ev)

@@ -140,7 +140,9 @@ def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
         ),
         mission_id,
     )
-    status = encode_status(Status(mission_id, "a2", 2, "0" * 16, 1, True, "H2"))
+    status = encode_status(
+        Status(mission_id=mission_id, agent="a2", index=2, digest="0" * 16, rounds=1, settled=True, heuristic="H2")
+    )
     own = make_mission(generate("uniform", 4, 12, seed=99), options())
     k = SwarmKeys(swarm)
     return {k.bid("a2"): bid, k.status("a2"): status, k.mission: encode_mission(own)}

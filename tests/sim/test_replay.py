@@ -52,7 +52,17 @@ def test_the_daemon_and_the_simulator_decide_alike_on_one_recorded_sequence(seed
 
     bus, clock, rnd = MemoryBus(), Clock(), [0]
     orch = bus.open()
-    mission = Mission("m1", scn.to_json(), "cbba", heuristic, 0, {}, settle_ms=200.0, period_ms=100.0, dead_ms=60_000.0)
+    mission = Mission(
+        mission_id="m1",
+        scenario=scn.to_json(),
+        algorithm="cbba",
+        heuristic=heuristic,
+        seed=0,
+        fault={},
+        settle_ms=200.0,
+        period_ms=100.0,
+        dead_ms=60_000.0,
+    )
     orch.serve(KEYS.mission, lambda: encode_mission(mission))
     peers = {k: bus.open() for k in range(1, scn.n_agents)}
     for k, t in peers.items():
