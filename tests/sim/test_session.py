@@ -1,0 +1,93 @@
+"""The pure agent session on its own: time passed in, no transport (``session/session.py``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aicbba_daemon.core.cbba import CbbaEngine
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.session.session import AgentSession, Rules, Timing
+
+TIMING = Timing(period_s=0.1, dead_s=1.0, settle_s=0.3)
+
+
+def _swarm(n: int = 3, m: int = 8, seed: int = 2):
+    scn = generate("uniform", n, m, seed=seed)
+    engines = [CbbaEngine(scn.problem, i, "H2") for i in range(n)]
+    return [AgentSession(e, timing=TIMING, tokens=range(n)) for e in engines]
+
+
+def _exchange(sessions, now: float) -> None:
+    msgs = [s.message() for s in sessions]
+    for s in sessions:
+        inbox = [m for m in msgs if m.sender != s.index and s.accept(m, m, now) is None]
+        if s.wants_step(bool(inbox), now):
+            s.step(inbox, int(now * 1000), now)
+
+
+def test_a_silent_agent_is_released_with_a_tombstone_and_masked_until_it_joins_again():
+    sessions = _swarm()
+    a, b = sessions[0], sessions[1]
+    for t in (0.0, 0.1, 0.2, 0.3):
+        _exchange(sessions, t)
+        for s in sessions:
+            for k in range(3):
+                s.beat(k, t)
+    assert (a.state.z == 1).any(), "agent 1 holds something before it goes silent"
+    stamp = int(a.state.s[1])
+    for r in range(4, 14):  # agent 0 keeps bidding and hears agent 2; agent 1 is silent from 0.3 on
+        a.sent(r / 10)
+        a.beat(2, r / 10)
+        assert a.sweep(r / 10).departed == []
+    a.beat(2, 1.4)
+    swept = a.sweep(1.4)  # agent 1 unheard for 1.1 s > dead_s, token present: silent
+    assert [k for k, _ in swept.departed] == [1] and swept.departed[0][1].startswith("silent")
+    assert a.departed == {1} and not (a.state.z == 1).any() and a.state.s[1] == stamp + 1 and a.dirty
+    b_msg = b.message()
+    assert a.accept(b_msg, b_msg, 1.4) is None
+    a.step([b_msg], 1400, 1.4)
+    assert not (a.state.z == 1).any(), "a claim of the departed agent does not come back"
+    a.beat(1, 1.5)
+    swept = a.sweep(1.5)
+    assert swept.joined == [1] and a.departed == set() and a.next_bid == 1.5
+
+
+def test_token_gone_releases_at_once_and_stall_drops_own_claims():
+    sessions = _swarm()
+    for t in (0.0, 0.1):
+        _exchange(sessions, t)
+        for s in sessions:
+            s.sent(t)
+    a = sessions[0]
+    a.sweep(0.1)
+    a.token(2, False, 0.15)
+    assert a.sweep(0.15).departed == [(2, "token gone")]
+    assert (a.state.z == 0).any()
+    for r in range(2, 12):
+        assert a.sweep(r / 10).stalled_s is None
+    swept = a.sweep(1.2)  # its own last bid at 0.1: silent longer than dead_s
+    assert swept.stalled_s is not None and math.isclose(swept.stalled_s, 1.1)
+    assert a.state.path == () and not (a.state.z == 0).any() and math.isclose(a.hold_until, 1.3)
+    assert a.last_bid_at == a.hold_until
+    assert not a.wants_step(True, 1.25) and not a.bid_due(1.25) and a.wants_step(False, 1.3)
+
+
+def test_repeats_and_agreeing_messages_are_skipped_but_refresh_settling():
+    sessions = _swarm()
+    for t in (0.0, 0.1, 0.2, 0.3):
+        _exchange(sessions, t)
+    a, b = sessions[0], sessions[1]
+    assert np.array_equal(a.state.z, b.state.z)
+    msg = b.message()
+    assert a.accept(msg, b"payload", 0.4) == "agreeing"
+    assert a.accept(msg, b"payload", 0.5) == "repeats"
+    plain = AgentSession(a.engine, rules=Rules(skip_repeats=False, skip_agreeing=False))
+    assert plain.accept(msg, b"payload", 0.0) is None and plain.accept(msg, b"payload", 0.0) is None
+    for s in sessions:
+        for k in range(3):
+            s.beat(k, 0.4)
+        s.sweep(0.4)
+    assert not a.settle(0.4) and a.settle(0.4 + TIMING.settle_s + 0.01)
+    assert a.live() == (0, 1, 2)
