@@ -268,9 +268,10 @@ class AgentSession:
 
 def step_sessions(
     sessions: Sequence[AgentSession], inboxes: Sequence[Sequence[BidMessage]], stamps: Sequence[int], now: float
-) -> list[bool]:
+) -> list[tuple[bool, BidMessage]]:
     """Step every session on its inbox at once (consensus vectorised across agents by
-    ``core.cbba.step_all``; equal to stepping each); whether each changed."""
+    ``core.cbba.step_all``; equal to stepping each); per session whether it changed, and the
+    message to broadcast."""
     stepped = step_all(
         [s.engine for s in sessions],
         [s.state for s in sessions],
@@ -278,4 +279,4 @@ def step_sessions(
         stamps,
         [frozenset(s.departed) for s in sessions],
     )
-    return [s.adopt(new, now) for s, (new, _) in zip(sessions, stepped)]
+    return [(s.adopt(new, now), msg) for s, (new, msg) in zip(sessions, stepped)]

@@ -232,10 +232,10 @@ class Simulation:
         boxes = [inboxes[i] for i in up]
         if self.filtered:
             boxes = [[m for m in box if s.accept(m, m, rounds) is None] for s, box in zip(sessions, boxes)]
-        moved = step_sessions(sessions, boxes, [rounds + self.clock[i] for i in up], rounds)
-        for i, s in zip(up, sessions):
-            self._broadcast(rnd, i, s.message())
-        tally.quiet = 0 if any_change or any(moved) else tally.quiet + 1
+        for i, (moved, msg) in zip(up, step_sessions(sessions, boxes, [rounds + self.clock[i] for i in up], rounds)):
+            any_change |= moved
+            self._broadcast(rnd, i, msg)
+        tally.quiet = 0 if any_change else tally.quiet + 1
         if rounds > self.schedule.last_event and tally.quiet >= self.diam + 1 and self.agreed():
             tally.converged_at = time.perf_counter() - self.t0
         return not self.done
