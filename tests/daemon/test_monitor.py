@@ -136,7 +136,7 @@ def test_statuses_of_other_missions_are_stale_or_moved_on_never_suspicious():
 
 def test_a_mission_every_agent_left_for_another_is_superseded():
     mon, agents, clock = world(dead_ms=1000.0)
-    mon.begin(SCN, Mission("m2", SCN.to_json(), dead_ms=1000.0, period_ms=100.0))
+    mon.begin(SCN, Mission(mission_id="m2", scenario=SCN.to_json(), dead_ms=1000.0, period_ms=100.0))
     for i, t in enumerate(agents):
         t.put(KEYS.status(f"a{i}"), status(i, mission="m2"))
     clock.t += 0.5

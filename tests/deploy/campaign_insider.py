@@ -55,7 +55,7 @@ def check_run(driver: Driver, seed: int) -> list[str]:
     held = [t for tasks in result.assignment.values() for t in tasks]
     if len(held) != len(set(held)):
         problems.append("a task held twice")
-    if result.assignment != solve(scn, "cbba", "H2")["assignment"]:
+    if result.assignment != solve(scn, "cbba", "H2").assignment:
         problems.append("assignment differs from in-process CBBA")
     if named(sus) != {"a1"}:
         problems.append(f"named {sorted(named(sus))}: {sus}")
