@@ -181,6 +181,8 @@ def summary_line(scn: Scenario, result: dict[str, Any]) -> str:
         f"converged {'yes' if result['converged'] else 'NO'}",
         f"conflicts {result['conflicts']}",
     ]
+    if result.get("interrupted"):
+        parts.insert(0, "INTERRUPTED (partial result)")
     if "rounds" in m:
         parts += [f"rounds {m['rounds']}", f"messages {m['messages_sent']}", f"bytes {m['bytes_sent']}"]
     if "wall_s" in m:

@@ -163,6 +163,7 @@ swarm_app = typer.Typer(help="Swarms of agent processes over Zenoh.", no_args_is
 
 @swarm_app.command("run")
 def swarm_run(
+    ctx: typer.Context,
     file: Annotated[Path | None, typer.Argument(help="Scenario JSON (default: the bundled one).")] = None,
     agents: Annotated[int | None, typer.Option(help="Without FILE: generate a uniform scenario with N agents.")] = None,
     tasks: Annotated[int | None, typer.Option(help="Without FILE: ... and M tasks.")] = None,
@@ -239,9 +240,12 @@ def swarm_run(
     """Spawn one process per agent, publish the mission, wait for convergence, print who does what."""
     from aicbba_daemon.daemon.orchestrator import run_swarm
 
+    from .swarm_checks import check_heuristic_flag, swarm_flag_error
     from .swarm_opts import swarm_options
     from .swarm_view import ProgressView
 
+    source = ctx.get_parameter_source("heuristic")
+    check_heuristic_flag(algorithm, heuristic, source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP"))
     scn = _scenario(file, agents, tasks, seed)
     try:
         opts = swarm_options(
@@ -272,7 +276,7 @@ def swarm_run(
             verbose=verbose,
         )
     except ValueError as exc:
-        die(str(exc))
+        die(swarm_flag_error(exc))
     from .swarm_checks import check_swarm
 
     check_swarm(
@@ -312,7 +316,9 @@ def _scenario(file: Path | None, agents: int | None, tasks: int | None, seed: in
     try:
         return generate("uniform", agents if agents is not None else 4, tasks if tasks is not None else 12, seed)
     except ValueError as exc:
-        die(f"--agents/--tasks: {exc}")
+        from .common import option_error
+
+        die(option_error(exc, {"n_agents": "--agents", "n_tasks": "--tasks", "seed": "--seed"}))
 
 
 def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_file: Path | None) -> None:
@@ -329,10 +335,10 @@ def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_fil
     verdict = result.get("verdict", {})
     for warning in verdict.get("warnings", []):
         err.print(f"warning: {warning}", soft_wrap=True)
-    if code in (1, 3):
+    if code in (1, 3, 130):
         reasons = "; ".join(verdict.get("reasons", [])) or "verdict not ok"
-        label = "error" if code == 1 else "degraded"
-        err.print(f"{label}: {reasons} (revision {verdict.get('revision', 0)}, exit {code})", soft_wrap=True)
+        label = {1: "error: ", 3: "degraded: ", 130: ""}[code]  # an interrupted verdict's reasons say so
+        err.print(f"{label}{reasons} (revision {verdict.get('revision', 0)}, exit {code})", soft_wrap=True)
     if code == 1 and not result.get("converged"):
         rows = result["metrics"]["per_agent"]
         last = ", ".join(
@@ -376,8 +382,8 @@ def table2_command(
     except (TimeoutError, RuntimeError, ConnectionError) as exc:
         die(str(exc), code=1)
     files = write_outputs(rows, out_dir)
-    if json_out:
-        typer.echo(to_json(rows))
+    if json_out:  # the shape of every experiment's --json: {files, metrics}
+        typer.echo(to_json({"files": [str(f) for f in files], "metrics": {"rows": rows}}))
         return
     from .swarm_view import table2_table
 

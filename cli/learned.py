@@ -139,14 +139,21 @@ def train_command(
     as_json: bool = typer.Option(False, "--json", help="Print the test metrics as JSON."),
 ) -> None:
     """Train the heuristic-score GCN (torch) and write weights plus their metrics."""
+    import importlib.util
+
     from aicbba_daemon.learned.dataset import distribution_stats, read_dataset, scores_of
 
+    if importlib.util.find_spec("torch") is None:  # checked before any dataset is generated
+        typer.echo('error: train: needs torch (pip install ".[train]" in the aicbba checkout)', err=True)
+        raise typer.Exit(2)
     _positive(epochs, "epochs")
     _positive(patience, "patience")
     source = ctx.get_parameter_source("out")
     if install and source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP"):
         fail("--install", "writes the shipped weights: give --install or --out, not both")
     _out_file(out, suffix=".npz")
+    if data is not None and data.is_dir():
+        fail("data", f"{data} is a directory (expected a dataset .jsonl.gz file)")
     if data is not None and not data.is_file():
         fail("data", f"no such file {data}")
     if data is None:
@@ -270,7 +277,7 @@ def _experiment(name: str, out: Path, as_json: bool, data: dict[str, Any], plot:
     csv_path = write_csv(out / f"{name}.csv", data["rows"])
     json_path = write_text(out / f"{name}.json", json.dumps(data["metrics"], indent=2) + "\n")
     pngs = plot(data, out)
-    note = "" if pngs else " (matplotlib absent: no PNG; pip install 'aicbba[plot]')"
+    note = "" if pngs else ' (matplotlib absent: no PNG; pip install ".[plot]" in the aicbba checkout)'
     files = [str(csv_path), str(json_path)] + [str(p) for p in pngs]
     if as_json:
         _emit({"files": files, "metrics": data["metrics"]}, True, "")

@@ -50,7 +50,23 @@ def _gb(n: float) -> str:
     return f"{n / 2**30:.1f} GB"
 
 
-def check_size(n_agents: int, spawn: bool, max_agents: int | None) -> None:
+def check_mission_caps(n_agents: int, n_tasks: int, file: Path | None) -> None:
+    """Refuse a mission over what an agent daemon takes (transport.wire ``MAX_MISSION_*``): the
+    agents would drop it and the run would wait for nothing."""
+    from aicbba_daemon.transport.wire import MAX_MISSION_AGENTS, MAX_MISSION_TASKS
+
+    for n, cap, what, flag in (
+        (n_agents, MAX_MISSION_AGENTS, "agents", "--agents"),
+        (n_tasks, MAX_MISSION_TASKS, "tasks", "--tasks"),
+    ):
+        if n > cap:
+            die(
+                f"{file if file is not None else flag}: {n} {what}: more than {cap}, "
+                "the most an agent daemon takes in one mission"
+            )
+
+
+def check_size(n_agents: int, spawn: bool, max_agents: int | None, file: Path | None = None) -> None:
     """Refuse to spawn more agents than the machine can hold, unless ``--max-agents`` allows it."""
     if not spawn:
         return
@@ -63,7 +79,8 @@ def check_size(n_agents: int, spawn: bool, max_agents: int | None) -> None:
     cap = machine_capacity()
     if cap is not None and n_agents > cap:
         die(
-            f"--agents: {n_agents} agent processes need about {_gb(n_agents * AGENT_MEMORY_BYTES)} of memory; "
+            f"{file if file is not None else '--agents'}: {n_agents} agent processes need about "
+            f"{_gb(n_agents * AGENT_MEMORY_BYTES)} of memory; "
             f"this machine has {_gb(available_memory() or 0)} available (room for about {cap}); "
             f"pass --max-agents {n_agents} to spawn them anyway"
         )
@@ -117,7 +134,8 @@ def check_swarm(
     before anything is spawned."""
     check_out_file(out_file)
     warn_implicit_size(file, agents, tasks)
-    check_size(scn.n_agents, opts.spawn, max_agents)
+    check_mission_caps(scn.n_agents, scn.n_tasks, file)
+    check_size(scn.n_agents, opts.spawn, max_agents, file)
     use_weights(weights, opts.algorithm, opts.spawn)
 
 
@@ -152,3 +170,48 @@ def check_router_mode(mode: str | None) -> None:
     """A router in client mode would only wait for some other router: refuse it in one line."""
     if mode == "client":
         die("--mode client: a router accepts connections; run it in router mode (the default) or peer mode")
+
+
+#: ``swarm run``'s flag for each SwarmOptions field (and fault-flag name) an error may start with.
+_SWARM_FLAGS = {
+    "algorithm": "-a/--algorithm",
+    "heuristic": "-H/--heuristic",
+    "seed": "--seed",
+    "drop": "--drop",
+    "duplicate": "--duplicate",
+    "latency_ms": "--latency-ms",
+    "jitter_ms": "--jitter-ms",
+    "topology": "--topology",
+    "timeout_s": "--timeout",
+    "startup_timeout_s": "--startup-timeout",
+    "settle_ms": "--settle-ms",
+    "period_ms": "--period-ms",
+    "swarm": "--swarm",
+    "linger": "--linger",
+    "config": "-c/--config",
+    "kill": "--kill",
+    "restart": "--restart",
+    "hang": "--hang",
+    "resume": "--resume",
+    "partition": "--partition",
+    "heal": "--heal",
+    "clock-skew": "--clock-skew",
+    "mode": "-m/--mode",
+    "cfg": "--cfg",
+}
+
+
+def swarm_flag_error(exc: Exception) -> str:
+    """A SwarmOptions error ``field: problem`` as ``--flag: problem`` (a faults-file field such as
+    ``faults.event[0].at`` is kept: it names the file's entry)."""
+    field, sep, problem = str(exc).partition(": ")
+    return f"{_SWARM_FLAGS[field]}: {problem}" if sep and field in _SWARM_FLAGS else str(exc)
+
+
+def check_heuristic_flag(algorithm: str, heuristic: str, heuristic_given: bool) -> None:
+    """``-a ai-cbba`` picks the heuristic itself: an explicit fixed ``-H`` would be ignored (as ``solve``)."""
+    if algorithm == "ai-cbba" and heuristic_given and heuristic != "auto":
+        die(
+            f"-H/--heuristic {heuristic}: -a ai-cbba picks the heuristic itself "
+            f"(use -a cbba -H {heuristic} for a fixed one)"
+        )

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .catalog import default_scenario_path  # noqa: F401  (re-exported: its home is the light catalog)
-from .model import Scenario
+from .model import MAX_AGENTS, MAX_TASKS, Scenario
 from .validate import scenario_from_dict
 
 #: Side of the square (cube) every family places agents and tasks in.
@@ -25,10 +25,7 @@ SIZE = 100.0
 #: The capabilities of the ``hetero`` family.
 CAPABILITIES = ("survey", "sample", "lift")
 REWARD_RANGE = (20.0, 60.0)
-#: The most agents and tasks :func:`generate` draws (beyond, the arrays would not fit in memory,
-#: and no solver here finishes: the distance matrices alone grow with the square of the tasks).
-MAX_AGENTS = 100_000
-MAX_TASKS = 100_000
+# MAX_AGENTS and MAX_TASKS are the loader's caps (model.py): the generator draws no more than it takes.
 
 Draw = Callable[[np.random.Generator, int, int, int], tuple[list[dict], list[dict]]]
 

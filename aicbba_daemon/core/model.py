@@ -28,6 +28,11 @@ MAX_COORDINATE = 1e9
 MAX_REWARD = 1e12
 MAX_ENERGY = 1e15
 MAX_ENERGY_PER_DISTANCE = 1e6
+#: The most agents and tasks a scenario may hold (the generator draws no more, the loader takes no
+#: more): the task-to-task distances are M x M float64 built through an M x M x dim temporary,
+#: and the agent-task matrices N x M, so the largest scenario's arrays take about 0.4 GB.
+MAX_AGENTS = 2_000
+MAX_TASKS = 2_000
 
 
 @dataclass(frozen=True)
@@ -233,4 +238,6 @@ __all__ = [
     "MAX_REWARD",
     "MAX_ENERGY",
     "MAX_ENERGY_PER_DISTANCE",
+    "MAX_AGENTS",
+    "MAX_TASKS",
 ]

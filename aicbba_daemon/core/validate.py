@@ -16,12 +16,15 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
+from .ids import chunk_problem
 from .model import (
     AGENT_FIELDS,
+    MAX_AGENTS,
     MAX_COORDINATE,
     MAX_ENERGY,
     MAX_ENERGY_PER_DISTANCE,
     MAX_REWARD,
+    MAX_TASKS,
     SCENARIO_FIELDS,
     SCENARIO_VERSION,
     TASK_FIELDS,
@@ -76,6 +79,15 @@ def _ident(value: Any, where: str, seen: set[str]) -> str:
     return value
 
 
+def _agent_id(value: Any, where: str, seen: set[str]) -> str:
+    """An agent id is also a key chunk and a file name (:mod:`.ids`): the same rule as the daemons'."""
+    aid = _ident(value, where, seen)
+    problem = chunk_problem(aid)
+    if problem:
+        raise ScenarioError(where, f"agent id {problem}")
+    return aid
+
+
 def _parse_agent(raw: Any, where: str, seen: set[str]) -> Agent:
     if not isinstance(raw, dict):
         raise ScenarioError(where, "must be an object")
@@ -91,7 +103,7 @@ def _parse_agent(raw: Any, where: str, seen: set[str]) -> Agent:
     if caps is not None and (not isinstance(caps, list) or not all(isinstance(c, str) for c in caps)):
         raise ScenarioError(f"{where}.capabilities", "must be a list of strings")
     return Agent(
-        id=_ident(raw["id"], f"{where}.id", seen),
+        id=_agent_id(raw["id"], f"{where}.id", seen),
         start=_point(raw["start"], f"{where}.start"),
         end=None if raw.get("end") is None else _point(raw["end"], f"{where}.end"),
         energy=math.inf if energy is None else _number(energy, f"{where}.energy", minimum=0, maximum=MAX_ENERGY),
@@ -143,6 +155,9 @@ def scenario_from_dict(raw: Any) -> Scenario:
             raise ScenarioError(key, "must be a list")
     if not raw["agents"]:
         raise ScenarioError("agents", "must hold at least one agent")
+    for key, cap in (("agents", MAX_AGENTS), ("tasks", MAX_TASKS)):
+        if len(raw[key]) > cap:
+            raise ScenarioError(key, f"{len(raw[key])} {key}: more than {cap}, the most a scenario may hold")
     agent_seen: set[str] = set()
     task_seen: set[str] = set()
     agents = tuple(_parse_agent(a, f"agents[{i}]", agent_seen) for i, a in enumerate(raw["agents"]))

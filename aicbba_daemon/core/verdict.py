@@ -1,7 +1,7 @@
 """The verdict of an allocation run: whether its result can be trusted, and the exit code.
 
 A verdict is derived from checks on the result (agreement, conflicts, feasibility, who took
-part), never taken on any agent's word. Exit codes (docs/cli.md, "Exit codes"):
+part), never taken on any agent's word. Exit codes (docs/formats.md, docs/cli.md):
 
 ==== =====================================================================================
 code meaning
@@ -55,6 +55,7 @@ def make_verdict(
     revision: int = 0,
     reasons: Iterable[str] = (),
     warnings: Iterable[str] = (),
+    interrupted: str | None = None,
 ) -> dict[str, Any]:
     """The verdict object of a result.
 
@@ -62,11 +63,14 @@ def make_verdict(
     ``agreed_per_component`` says whether each component agreed on its own (exit 3 rather than
     1 when the only faults are the partition or silent agents). ``missing`` are scenario agents
     that neither agreed nor departed (never reported, say): they make the result untrustworthy.
-    ``reasons`` are extra short strings, added to those derived here.
+    ``reasons`` are extra short strings, added to those derived here. A run ``interrupted`` by a
+    signal (its name: SIGINT for Ctrl-C, SIGTERM, SIGHUP) is never ok: its first reason is
+    ``interrupted by SIGNAL`` and its code that signal's (:data:`INTERRUPT_EXITS`), whatever it
+    had reached when it was stopped (the other reasons say what that was).
     """
     silent, departed, missing = _ids(silent), _ids(departed), _ids(missing)
     per_component = converged if agreed_per_component is None else (converged or agreed_per_component)
-    why: list[str] = []
+    why: list[str] = [f"interrupted by {interrupted}"] if interrupted else []
     if not per_component:
         why.append("not converged")
     elif not converged:
@@ -91,6 +95,8 @@ def make_verdict(
         and (conflicts == 0 or components > 1)
     )
     code = EXIT_OK if ok else (EXIT_DEGRADED if degraded else EXIT_FAILED)
+    if interrupted:
+        code = INTERRUPT_EXITS.get(interrupted, EXIT_INTERRUPTED)
     return {
         "ok": bool(ok),
         "reasons": why,

@@ -18,3 +18,10 @@ def check_nonneg(value: float, name: str) -> float:
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not (math.isfinite(value) and value >= 0):
         raise ValueError(f"{name}: must be a finite number >= 0 (got {value!r})")
     return float(value)
+
+
+def check_positive(value: float, name: str) -> float:
+    """``value`` if it is a finite number > 0 (one rule for 0 and negatives alike)."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}: must be a finite number > 0 (got {value!r})")
+    return float(value)

@@ -30,7 +30,7 @@ else:  # Python 3.10: the same parser, published as tomli (a dependency there)
 
 from ..transport.keys import check_chunk
 from ..transport.zenoh_transport import ZenohOptions
-from .checks import check_nonneg, check_probability
+from .checks import check_nonneg, check_positive, check_probability
 from .faultplan import FaultPlan, ProcessEvent, check_order
 
 FAULT_KEYS = ("drop", "latency_ms", "jitter_ms", "duplicate", "seed")
@@ -102,6 +102,17 @@ def load_agent_settings(path: str | Path) -> dict[str, Any]:
     for key in raw:
         if key not in known:
             raise ValueError(f"settings.{key}: unknown setting (known: {', '.join(known)})")
+    for key, kind, what in (
+        ("id", str, "a string"),
+        ("swarm", str, "a string"),
+        ("once", bool, "true or false"),
+        ("verbose", bool, "true or false"),
+    ):
+        if key in raw and not isinstance(raw[key], kind):
+            raise ValueError(f"settings.{key}: must be {what} (got {raw[key]!r})")
+    for key in ("zenoh", "faults"):
+        if key in raw and not isinstance(raw[key], dict):
+            raise ValueError(f"settings.{key}: must be a table ([{key}])")
     if "zenoh" in raw:
         raw["zenoh"] = _zenoh_from(raw["zenoh"])
     return raw
@@ -179,8 +190,8 @@ class SwarmOptions:
         for name in ("latency_ms", "jitter_ms"):
             check_nonneg(getattr(self, name), name)
         for name in ("timeout_s", "startup_timeout_s", "settle_ms", "period_ms", "dead_ms"):
-            if getattr(self, name) is not None and not check_nonneg(getattr(self, name), name) > 0:
-                raise ValueError(f"{name}: must be > 0")
+            if getattr(self, name) is not None:
+                check_positive(getattr(self, name), name)
         from ..transport.topology import parse_topology
 
         parse_topology(self.topology)

@@ -128,6 +128,13 @@ def parse_skew(spec: str) -> ClockSkew:
     return ClockSkew(aid, value)
 
 
+def _file_skew(aid: str, value: Any) -> tuple[str, float]:
+    """One ``[clock_skew]`` entry of a faults file, its bad value shown as written."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not abs(value) <= MAX_SKEW_MS:
+        raise ValueError(f"faults.clock_skew.{aid}: must be milliseconds within +-{MAX_SKEW_MS} (got {value!r})")
+    return parse_skew(f"{aid}={value}")
+
+
 @dataclass(frozen=True)
 class FaultPlan:
     """Everything a ``--faults`` file (or the flags) schedules, agents named by id; ``heals``:
@@ -207,10 +214,7 @@ def load_fault_plan(path: str | Path) -> FaultPlan:
     skews = raw.get("clock_skew", {})
     if not isinstance(skews, dict):
         raise ValueError("faults.clock_skew: must be a table of ID = MS")
-    skew = tuple(
-        parse_skew(f"{a}={v}") if isinstance(v, (int, float)) and not isinstance(v, bool) else parse_skew(f"{a}=?")
-        for a, v in skews.items()
-    )
+    skew = tuple(_file_skew(a, v) for a, v in skews.items())
     return FaultPlan(tuple(plan["process"]), tuple(plan["partitions"]), tuple(plan["heals"]), tuple(plan["net"]), skew)
 
 

@@ -159,6 +159,7 @@ def verdict_of(
         revision=revision,
         reasons=reasons,
         warnings=_warnings(suspicious if suspicious is not None else suspicious_traffic(monitor, scn)),
+        interrupted=interrupted,
     )
 
 

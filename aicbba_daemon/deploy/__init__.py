@@ -1,7 +1,7 @@
 """Deployment identities and configs: ``aicbba deploy init`` (a CA, per-agent certificates, a
 router config with mutual TLS and access control, one client config per identity).
 
-Needs the optional ``cryptography`` package (``pip install 'aicbba[deploy]'``); imports only
+Needs the optional ``cryptography`` package (``pip install ".[deploy]"`` in the aicbba checkout); imports only
 :mod:`aicbba_daemon.transport` below it, never the daemons or the CLI.
 """
 

@@ -2,7 +2,7 @@
 
 Every certificate is v3 with ``subjectAltName`` (rustls, zenoh's TLS stack, refuses one without),
 CN = the identity's id, ECDSA P-256 keys, signed by the deployment's own CA. Install the package
-with ``pip install 'aicbba[deploy]'``.
+with ``pip install ".[deploy]"`` in the aicbba checkout.
 """
 
 from __future__ import annotations
@@ -20,7 +20,9 @@ def _crypto() -> Any:
     try:
         import cryptography  # noqa: F401
     except ImportError:
-        raise RuntimeError("deploy: needs the cryptography package (pip install 'aicbba[deploy]')") from None
+        raise RuntimeError(
+            'deploy: needs the cryptography package (pip install ".[deploy]" in the aicbba checkout)'
+        ) from None
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec

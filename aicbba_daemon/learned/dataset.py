@@ -172,6 +172,8 @@ def read_dataset(path: str | Path) -> tuple[dict[str, Any], list[Record]]:
     """Read a dataset file: (header, records). Raises ValueError naming what is wrong: not a gzip
     JSON-lines dataset, a bad record, or fewer records than the header's ``count`` (a partial file)."""
     p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"dataset: {p} is a directory (expected a dataset .jsonl.gz file)")
     if not p.is_file():
         raise ValueError(f"dataset: no such file {p}")
     try:

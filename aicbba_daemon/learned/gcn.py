@@ -91,6 +91,8 @@ def shapes() -> dict[str, tuple[int, ...]]:
 def load_weights(path: str | Path | None = None) -> GCNWeights:
     """Load a weights ``.npz`` and its JSON sidecar, checking shapes and the feature version."""
     npz = Path(path) if path is not None else DEFAULT_WEIGHTS
+    if npz.is_dir():
+        raise WeightsError(f"weights: {npz} is a directory (expected a weights .npz file)")
     if not npz.is_file():
         raise WeightsError(f"weights: no such file {npz}")
     not_npz = f"weights: {npz} is not a weights file (expected an .npz archive written by aicbba train)"

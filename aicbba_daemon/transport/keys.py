@@ -13,18 +13,19 @@ key                          what                               who
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
+from ..core.ids import chunk_problem
+
 ROOT = "aicbba"
-#: Allowed characters of a swarm name or agent id used in a key (no wildcards, no separators).
-_CHUNK = re.compile(r"^[A-Za-z0-9_.\-@]{1,128}$")
 
 
 def check_chunk(value: str, field: str) -> str:
-    """Return ``value`` if it can be one key chunk; else raise ValueError naming ``field``."""
-    if not isinstance(value, str) or not _CHUNK.match(value):
-        raise ValueError(f"{field}: '{value}' must be 1-128 characters of A-Z a-z 0-9 _ . - @")
+    """Return ``value`` if it can be one key chunk (:mod:`aicbba_daemon.core.ids`: no wildcards,
+    separators, verbatim ``@`` chunks or odd file names); else raise ValueError naming ``field``."""
+    problem = chunk_problem(value)
+    if problem:
+        raise ValueError(f"{field}: {problem}")
     return value
 
 

@@ -70,9 +70,9 @@ def test_a_swarm_larger_than_the_memory_is_refused_unless_allowed(monkeypatch: p
 
 
 def test_agents_100000_is_refused_before_anything_is_spawned() -> None:
-    """On the real machine: no machine here holds 100000 agent daemons (5.9 TB)."""
+    """On the real machine: no scenario holds 100000 agents (and no machine 100000 agent daemons)."""
     res = run("swarm", "run", "--agents", "100000", "--tasks", "2")
-    assert res.exit_code == 2 and lines(res.stderr)[-1].startswith("error: --agents: 100000 agent processes")
+    assert res.exit_code == 2 and lines(res.stderr)[-1].startswith("error: --agents: must be at most 2000")
 
 
 @pytest.mark.parametrize(

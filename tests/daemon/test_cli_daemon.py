@@ -30,7 +30,7 @@ runner = CliRunner()
     "args, field",
     [
         (["swarm", "run", "--drop", "1.5"], "drop"),
-        (["swarm", "run", "--latency-ms", "-1"], "latency_ms"),
+        (["swarm", "run", "--latency-ms", "-1"], "--latency-ms"),
         (["swarm", "run", "--topology", "mesh"], "topology"),
         (["swarm", "run", "--topology", "geometric:x"], "topology"),
         (["swarm", "run", "--heuristic", "H9"], "heuristic"),
