@@ -36,7 +36,10 @@ def _scenario_file(tmp_path: Path, n_agents: int = 3, n_tasks: int = 4, **agent0
 
 
 def test_train_without_torch_says_the_extra_before_generating_anything(tmp_path: Path) -> None:
-    code = "import sys; sys.modules['torch'] = None\nfrom cli.main import main\nsys.argv = ['aicbba', *sys.argv[1:]]\nmain()"
+    code = (
+        "import sys; sys.modules['torch'] = None\n"  # torch hidden: importing it fails
+        "from cli.main import main\nsys.argv = ['aicbba', *sys.argv[1:]]\nmain()"
+    )
     res = subprocess.run(
         [sys.executable, "-c", code, "train", "-n", "3"],
         cwd=tmp_path,
