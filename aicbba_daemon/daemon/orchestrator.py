@@ -259,7 +259,7 @@ class Swarm:
         self, scn: Scenario, opts: SwarmOptions | None = None, on_tick: Callable[[RunState], None] | None = None
     ) -> tuple[dict[str, Any], int]:
         """Publish a mission of ``scn`` and watch it: the last published result and its exit code
-        (docs/cli.md, "Exit codes": 0, 1, 3 or 130)."""
+        (docs/formats.md, Verdict and exit codes: 0, 1, 3 or 130)."""
         opts = opts or self.opts
         missing = set(scn.agent_ids) - set(self.agent_ids)
         if missing:

@@ -3,7 +3,7 @@
 The assignment is each live agent's verified path (the monitor accepted only paths that hold
 exactly the tasks the agent's own winners give it, in a feasible order); within an agreed
 component every member holds the same winners, so the component's paths cannot conflict. The
-verdict (docs/cli.md, "Exit codes") is derived from the snapshot, never from what agents claim.
+verdict (docs/formats.md, Verdict and exit codes) is derived from the snapshot, never from what agents claim.
 
 Times are on the orchestrator's clock: ``time_to_converge_s`` runs from the mission's publication
 to the moment the last agent's state last changed (each status says how long ago, on the agent's

@@ -1,4 +1,4 @@
-"""The verdict object and its exit codes (docs/cli.md, "Exit codes")."""
+"""The verdict object and its exit codes (docs/formats.md, Verdict and exit codes)."""
 
 import pytest
 

@@ -148,19 +148,21 @@ def test_router_command_serves_a_swarm_and_stops_on_sigint(tmp_path):
 @pytest.mark.zenoh
 def test_ctrl_c_stops_every_process(tmp_path):
     """SIGINT to ``swarm run`` mid-mission (every agent has logged that it took the mission; a bid
-    takes 3 s to arrive): it stops its agents and router and exits 130."""
+    takes 3 s to arrive): it stops its agents and router and exits 130, with a partial result
+    whose verdict has the same code and says interrupted (text and file alike)."""
     import re
     import secrets
 
     name = f"ctrlc-{secrets.token_hex(4)}"
     log = tmp_path / "run.log"
-    args = ["--agents", "3", "--tasks", "8", "--latency-ms", "3000", "--timeout", "60", "--swarm", name, "--json"]
+    result_file = tmp_path / "r.json"
+    args = ["--agents", "3", "--tasks", "8", "--latency-ms", "3000", "--timeout", "60", "--swarm", name]
     with open(log, "wb") as err:
         run = subprocess.Popen(
-            [sys.executable, "-m", "aicbba_cli.daemon", "swarm", "run", *args, "--verbose"],
+            [sys.executable, "-m", "aicbba_cli.daemon", "swarm", "run", *args, "-o", str(result_file), "--verbose"],
             cwd=ROOT,
             env={**os.environ, "PYTHONPATH": str(ROOT)},
-            stdout=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
             stderr=err,
         )
     try:
@@ -170,9 +172,13 @@ def test_ctrl_c_stops_every_process(tmp_path):
             time.sleep(0.05)
         assert len(_agents_of(name)) >= 3  # the agents (with swarm run and its launcher)
         run.send_signal(signal.SIGINT)
-        run.wait(timeout=30)
+        out, _ = run.communicate(timeout=30)
         assert run.returncode == 130
         assert _agents_of(name) == []
+        verdict = json.loads(result_file.read_text())["verdict"]
+        assert verdict["exit_code"] == 130 and verdict["reasons"][0].startswith("interrupted"), verdict
+        assert "timeout" not in " ".join(verdict["reasons"])
+        assert "INTERRUPTED" in out.decode() and "interrupted: stopped before the run ended" in log.read_text()
     finally:
         if run.poll() is None:
             run.kill()
