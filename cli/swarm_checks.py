@@ -187,6 +187,7 @@ _SWARM_FLAGS = {
     "settle_ms": "--settle-ms",
     "period_ms": "--period-ms",
     "swarm": "--swarm",
+    "no-spawn": "--no-spawn",
     "linger": "--linger",
     "config": "-c/--config",
     "kill": "--kill",

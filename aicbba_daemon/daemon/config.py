@@ -197,6 +197,17 @@ class SwarmOptions:
         parse_topology(self.topology)
         if self.swarm is not None:
             check_chunk(self.swarm, "swarm")
+        if (
+            not self.spawn
+            and not self.connect
+            and not (
+                self.zenoh is not None
+                and (self.zenoh.connect or self.zenoh.listen or self.zenoh.config or self.zenoh.cfg)
+            )
+        ):
+            raise ValueError(
+                "no-spawn: the agents run elsewhere: give their router, -e/--connect ENDPOINT or -c/--config FILE"
+            )
         if self.schedule and not self.spawn:
             raise ValueError("kill: only agents this run spawned can be killed, restarted, hung or resumed")
         if self.spawn and self.zenoh is not None and (self.zenoh.config or self.zenoh.cfg):

@@ -21,7 +21,7 @@ from typing import Any
 
 from ..core.model import Scenario
 from ..core.verdict import exit_code
-from ..transport.keys import SwarmKeys, check_chunk
+from ..transport.keys import ROOT, SwarmKeys, check_chunk
 from ..transport.topology import adjacency
 from ..transport.wire import Mission, encode_assignment, encode_mission
 from ..transport.zenoh_transport import ZenohOptions, ZenohTransport
@@ -206,7 +206,8 @@ class Swarm:
         for a in agent_ids:
             check_chunk(a, "agents.id")
         self.agent_ids, self.opts = tuple(agent_ids), opts
-        self.keys = SwarmKeys(opts.swarm or f"swarm-{secrets.token_hex(4)}")
+        # spawned agents get a fresh name; agents started by hand default to "default", as here
+        self.keys = SwarmKeys(opts.swarm or ("default" if not opts.spawn else f"swarm-{secrets.token_hex(4)}"))
         self.transport: ZenohTransport | None = None
         self.procs: AgentProcesses | None = None
         self.payload: bytes | None = None
@@ -241,8 +242,25 @@ class Swarm:
             self.procs.endpoint = endpoint
             for aid in self.agent_ids:
                 self.procs.spawn(aid)
-        wait_alive(self.monitor, set(self.agent_ids), opts.startup_timeout_s, self.procs)
+        try:
+            wait_alive(self.monitor, set(self.agent_ids), opts.startup_timeout_s, self.procs)
+        except TimeoutError as exc:
+            raise TimeoutError(f"{exc}{self._live_swarms()}") from None
         self.t_alive = time.monotonic()
+
+    def _live_swarms(self) -> str:
+        """Where agents started by hand are, when they are not in this swarm: the swarm names
+        with live agents on the router (a hint for ``--swarm``), or that there are none."""
+        if self.procs is not None or self.transport is None:
+            return ""
+        try:
+            keys = self.transport.live_tokens(f"{ROOT}/*/alive/*")
+        except Exception:  # the hint is best effort: the timeout is the error
+            return ""
+        names = sorted({k.split("/")[1] for k in keys if k.count("/") == 3} - {self.keys.swarm})
+        if names:
+            return f" (swarm '{self.keys.swarm}'; agents are live in swarm {', '.join(names)}: give --swarm NAME)"
+        return f" (swarm '{self.keys.swarm}'; no agent of any swarm is live on this router)"
 
     def __exit__(self, *exc: Any) -> None:
         self.close()

@@ -54,6 +54,14 @@ SUSPICIOUS_AGENT = (
 SUSPICIOUS_NAMED = ("forged_stamp", "twin_bid")
 
 
+#: The reason when no agent ever reported on the mission although their tokens are live.
+NOT_ACCEPTED = (
+    "mission not accepted: no agent reported on mission {mission} though their tokens are live "
+    "(a router's access control drops the mission and the statuses of any identity but the "
+    "orchestrator's: give -c DIR/orchestrator.json5)"
+)
+
+
 def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, dict[str, Any]]:
     out = {}
     for i, aid in enumerate(scn.agent_ids):
@@ -147,13 +155,21 @@ def verdict_of(
     if superseded is not None:  # the agents are busy with another mission, not silent
         reasons = [f"superseded by mission {superseded}"]
     missing = [ids[i] for i in snap.live if i not in monitor.statuses]
+    silent = [ids[i] for i in snap.silent]
+    if not monitor.statuses and (missing or silent) and not interrupted and superseded is None:
+        # tokens are live but nobody ever reported on this mission: it never reached them, or
+        # their statuses never reached us (a router's access control does both to an identity
+        # that is not the orchestrator's)
+        mission = getattr(monitor.mission, "mission_id", "?")
+        reasons = [NOT_ACCEPTED.format(mission=mission), *reasons]
+        missing, silent = sorted({*missing, *silent}), []
     return make_verdict(
         converged=snap.converged,
         agreed_per_component=snap.agreed,
         conflicts=len(held) - len(set(held)),  # every extra claim of a task, as evaluate counts them
         feasible=feasible,
         components=max(1, len(snap.groups)),
-        silent=[] if superseded is not None else [ids[i] for i in snap.silent],
+        silent=[] if superseded is not None else silent,
         departed=[ids[i] for i in snap.departed],
         missing=missing,
         revision=revision,

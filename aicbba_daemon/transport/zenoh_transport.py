@@ -217,6 +217,14 @@ class ZenohTransport:
         declaring one of this session's own, which would answer too)."""
         return any(reply.ok is not None for reply in self.session.liveliness().get(key, timeout=timeout_s))
 
+    def live_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        """The keys of the liveliness tokens matching ``key_expr`` now (a liveliness query)."""
+        keys = []
+        for reply in self.session.liveliness().get(key_expr, timeout=timeout_s):
+            if reply.ok is not None:
+                keys.append(str(reply.ok.key_expr))
+        return keys
+
     def serve(self, key: str, handler: Handler) -> None:
         def on_query(query: Any) -> None:
             reply = handler()
