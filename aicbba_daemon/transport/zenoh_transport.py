@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from .memory import Callback, Handler, TokenCallback, oversize_marker
+from .zenoh_errors import missing_files, one_line, tls_refusal
 
 if TYPE_CHECKING:
     import zenoh
@@ -98,7 +99,7 @@ def _insert(conf: zenoh.Config, key: str, value: Any, field: str, *, raw: bool =
     try:
         conf.insert_json5(key, value if raw else json.dumps(value))
     except Exception as exc:  # zenoh raises ZError with the reason
-        raise ValueError(f"{field}: cannot set '{key}' ({exc})") from None
+        raise ValueError(f"{field}: cannot set '{key}' ({one_line(exc)})") from None
 
 
 def _unset(conf: zenoh.Config, key: str) -> bool:
@@ -127,8 +128,11 @@ def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Conf
         try:
             conf = zenoh.Config.from_file(path)
         except Exception as exc:
-            raise ValueError(f"config: cannot load '{path}' ({exc})") from None
+            raise ValueError(f"config: cannot load '{path}': {one_line(exc)}") from None
         resolve_paths(conf, os.path.dirname(os.path.abspath(path)))
+        missing = missing_files(conf.get_json, PATH_KEYS, path)
+        if missing:  # zenoh would retry until its connect timeout, then say only "Timeout!"
+            raise ValueError(missing)
     else:
         conf = zenoh.Config()
     for key, (theirs, ours) in OUR_DEFAULTS.items():
@@ -160,8 +164,36 @@ def open_session(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Sess
     try:
         return zenoh.open(conf)
     except Exception as exc:
-        where = ", ".join(opts.connect or opts.listen) or "scouting"
-        raise ConnectionError(f"connect: cannot open a zenoh session ({where}): {exc}") from None
+        raise ConnectionError(_open_error(conf, one_line(exc))) from None
+
+
+def _endpoints(conf: zenoh.Config, key: str) -> list[str]:
+    try:
+        value = json.loads(conf.get_json(key))
+    except Exception:
+        return []
+    return [v for v in value if isinstance(v, str)] if isinstance(value, list) else []
+
+
+def _open_error(conf: zenoh.Config, reason: str) -> str:
+    """One line for a session that did not open: the listener in use, or the refused TLS
+    handshake (tried again with Python's ssl to say why), or zenoh's reason."""
+    listen, connect = _endpoints(conf, "listen/endpoints"), _endpoints(conf, "connect/endpoints")
+    if "already in use" in reason.lower():
+        return f"listen: {', '.join(listen) or 'an endpoint'}: address already in use (another router on that port?)"
+    tls = [e for e in connect if e.startswith("tls/")]
+    if tls:
+
+        def path(key: str) -> str | None:
+            found = json.loads(conf.get_json(f"transport/link/tls/{key}"))
+            return found if isinstance(found, str) and found else None
+
+        refusal = tls_refusal(
+            tls[0], path("root_ca_certificate"), path("connect_certificate"), path("connect_private_key")
+        )
+        if refusal:
+            return f"connect: TLS handshake with {tls[0]} refused: {refusal}"
+    return f"connect: cannot open a zenoh session ({', '.join(connect or listen) or 'scouting'}): {reason}"
 
 
 class ZenohTransport:
