@@ -89,6 +89,9 @@ def agent_command(
     duplicate: Annotated[float | None, typer.Option(help="Override: duplicate probability.")] = None,
     seed: Annotated[int | None, typer.Option(help="Override: seed of this receiver's fault injection.")] = None,
     once: Annotated[bool, typer.Option("--once", help="Exit after the first final assignment.")] = False,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print this agent's own path as a JSON line at each final assignment.")
+    ] = False,
     verbose: Verbose = False,
 ) -> None:
     """Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default)."""
@@ -118,7 +121,7 @@ def agent_command(
                 {"drop": drop, "latency_ms": latency_ms, "jitter_ms": jitter_ms, "duplicate": duplicate, "seed": seed},
             )
         )
-    code = run_agent(conf)
+    code = run_agent(conf, json_out)
     if code:
         raise typer.Exit(code)
 

@@ -18,6 +18,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
+from typing import Any
 
 from ..core.cbba import digest
 from ..core.model import Scenario
@@ -100,6 +101,8 @@ class AgentDaemon:
         self._last_warning = -1e9
         self._base: Snapshot | None = None
         self.unknown = UnknownMissions(clock)
+        #: Called with (scenario, mission id, result) for each final assignment received.
+        self.on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None
 
     @property
     def counters(self) -> Counter[str]:
@@ -276,9 +279,11 @@ class AgentDaemon:
         run = self.run_
         if run is None:
             return
-        decode_assignment(payload, mission=run.mission.mission_id)
+        result = decode_assignment(payload, mission=run.mission.mission_id)
         self.assignments += 1
         log.info("final assignment of mission %s received", run.mission.mission_id)
+        if self.on_final is not None:
+            self.on_final(run.scn, run.mission.mission_id, result)
         if self.config.once:
             self.stop.set()
 
@@ -353,10 +358,17 @@ class AgentDaemon:
         run.last_report, run.next_status = report, now + run.mission.period_ms / 1000.0
 
 
-def serve(config: AgentConfig, transport: Transport, stop: threading.Event | None = None) -> AgentDaemon:
-    """Run one daemon on ``transport`` until ``stop`` is set (or its ``once`` mission ends); closes it."""
+def serve(
+    config: AgentConfig,
+    transport: Transport,
+    stop: threading.Event | None = None,
+    on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None,
+) -> AgentDaemon:
+    """Run one daemon on ``transport`` until ``stop`` is set (or its ``once`` mission ends); closes it.
+    ``on_final`` sees each final assignment (:attr:`AgentDaemon.on_final`)."""
     malloc.tune()
     daemon = AgentDaemon(config, transport)
+    daemon.on_final = on_final
     try:
         daemon.start()
         daemon.run(stop)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import json
 import logging
 import os
 import random
@@ -22,7 +23,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from .config import AgentConfig, load_agent_settings, merge_agent_config
@@ -52,6 +53,7 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument(name, type=float)
     p.add_argument("--seed", type=int)
     p.add_argument("--once", action="store_true")
+    p.add_argument("--json", action="store_true")
     p.add_argument("-v", "--verbose", action="store_true")
     p.add_argument("--exit-with-parent", type=int, metavar="PID", help=argparse.SUPPRESS)
     return p
@@ -108,8 +110,47 @@ def build_config(ns: Any) -> AgentConfig:
     return merge_agent_config(file_settings, flags_dict(ns))
 
 
-def run_agent(conf: AgentConfig) -> int:
-    """Open the session and run the daemon until SIGTERM/SIGINT (or ``--once``); the exit code."""
+def own_plan(agent: str, scn: Any, mission: str, result: dict[str, Any]) -> dict[str, Any]:
+    """What the robot of ``agent`` is to do under a final assignment: its tasks in order, with
+    their positions and rewards, and whether the verdict trusts the assignment."""
+    verdict = result.get("verdict") or {}
+    tasks = [
+        {
+            "id": t,
+            "position": list(scn.tasks[scn.task_index[t]].position),
+            "reward": scn.tasks[scn.task_index[t]].reward,
+        }
+        for t in result["assignment"].get(agent, [])
+        if t in scn.task_index
+    ]
+    return {
+        "agent": agent,
+        "mission": mission,
+        "revision": verdict.get("revision", 0),
+        "ok": bool(verdict.get("ok", False)),
+        "exit_code": verdict.get("exit_code"),
+        "tasks": tasks,
+    }
+
+
+def plan_printer(agent: str, as_json: bool) -> Callable[[Any, str, dict[str, Any]], None]:
+    """Print this agent's own path (stdout, one line) each time a final assignment arrives."""
+
+    def show(scn: Any, mission: str, result: dict[str, Any]) -> None:
+        plan = own_plan(agent, scn, mission, result)
+        if as_json:
+            print(json.dumps(plan), flush=True)
+            return
+        path = " -> ".join(f"{t['id']} ({', '.join(f'{c:g}' for c in t['position'])})" for t in plan["tasks"])
+        trust = "ok" if plan["ok"] else f"not ok, exit {plan['exit_code']}"
+        print(f"{agent}: mission {mission} revision {plan['revision']} ({trust}): {path or 'no tasks'}", flush=True)
+
+    return show
+
+
+def run_agent(conf: AgentConfig, json_out: bool = False) -> int:
+    """Open the session and run the daemon until SIGTERM/SIGINT (or ``--once``); the exit code.
+    Each final assignment prints this agent's own path on stdout (a JSON line with ``json_out``)."""
     from ..transport.zenoh_transport import ZenohTransport
     from .agent import DuplicateId, serve
 
@@ -131,7 +172,7 @@ def run_agent(conf: AgentConfig) -> int:
         return 1
     time.sleep(random.uniform(0.0, START_JITTER_S))  # two started at once ask for the id at different times
     try:
-        serve(conf, transport, stop)
+        serve(conf, transport, stop, on_final=plan_printer(conf.id, json_out))
     except DuplicateId as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -148,7 +189,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    return run_agent(conf)
+    return run_agent(conf, ns.json)
 
 
 if __name__ == "__main__":

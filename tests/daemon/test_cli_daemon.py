@@ -218,7 +218,7 @@ def test_lean_entry_parses_like_the_typer_command(tmp_path, monkeypatch):
         "--once",
     ]
     seen = {}
-    monkeypatch.setattr(entry, "run_agent", lambda conf: seen.setdefault("conf", conf) and 0)
+    monkeypatch.setattr(entry, "run_agent", lambda conf, json_out=False: seen.setdefault("conf", conf) and 0)
     res = runner.invoke(app, ["agent", *argv])
     assert res.exit_code == 0, res.output
     assert entry.build_config(entry.parser().parse_args(argv)) == seen["conf"]
