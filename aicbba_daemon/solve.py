@@ -76,6 +76,11 @@ def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, config: 
         algorithm = "ai-cbba" if algorithm in ("cbba", "ai-cbba") else algorithm
     elif algorithm not in ("prim", "exact", "ai-cbba", "oracle"):
         check_heuristic(heuristic)
+    scn.problem  # noqa: B018  (the arrays are built once per scenario: not the algorithm's time)
+    if algorithm == "prim":
+        from .algorithms.prim import preload
+
+        preload()  # wall_s is the work, not scipy's one-time import
     t0 = time.perf_counter()
     if algorithm == "cbba":
         return _cbba(scn, heuristic, config, "cbba")

@@ -26,6 +26,12 @@ from ..core.model import Problem, Scenario
 from ..core.scoring import path_problems
 
 
+def preload() -> None:
+    """Import scipy's graph routines now (about 0.3 s, once per process), so that a timed run
+    measures the allocation's work and not the import."""
+    import scipy.sparse.csgraph  # noqa: F401
+
+
 @dataclass
 class _Tree:
     """One robot's tree: node 0 is its start, then tasks in joining order with parent and edge cost."""

@@ -202,3 +202,28 @@ def test_an_interrupted_verdict_says_interrupted_and_has_code_130(converged: boo
     assert v["exit_code"] == EXIT_INTERRUPTED and not v["ok"] and v["reasons"][0].startswith("interrupted")
     assert exit_code({"interrupted": True, "verdict": v}) == v["exit_code"]
     assert make_verdict(converged=True, conflicts=0, feasible=True)["exit_code"] == 0
+
+
+# --- 22.9: solve's wall_s is the allocation's work, not a one-time import ---
+
+
+def test_prim_wall_s_starts_after_scipys_import() -> None:
+    """The clock starts after scipy's graph routines (about 0.3 s to import, once) are loaded, so
+    ``solve -a prim`` reports the work; a fresh interpreter, since other tests import scipy."""
+    code = (
+        "import sys, time\n"
+        "import aicbba_daemon.algorithms.solve as s\n"
+        "from aicbba_daemon.core.generate import generate\n"
+        "seen = []\n"
+        "real = time.perf_counter\n"
+        "class Clock:\n"
+        "    def perf_counter(self):\n"
+        "        seen.append('scipy.sparse.csgraph' in sys.modules)\n"
+        "        return real()\n"
+        "s.time = Clock()\n"
+        "s.solve(generate('uniform', 3, 9, 0), 'prim')\n"
+        "print(seen[0])\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "True"
