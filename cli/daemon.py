@@ -215,7 +215,10 @@ def swarm_run(
     period_ms: Annotated[
         float | None, typer.Option(help="Rebroadcast and heartbeat period (default: max(100, 4 N) ms).")
     ] = None,
-    swarm: Annotated[str | None, typer.Option(help="Swarm name (default: a fresh random one).")] = None,
+    swarm: Annotated[
+        str | None,
+        typer.Option(help="Swarm name (default: a fresh random one; with --no-spawn 'default', as for agents)."),
+    ] = None,
     mode: Mode = None,
     connect: Connect = None,
     listen: Listen = None,
