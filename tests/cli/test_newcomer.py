@@ -227,3 +227,29 @@ def test_prim_wall_s_starts_after_scipys_import() -> None:
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "True"
+
+
+# --- 22.2 and 22.9: docs and hints that hold for a user with a checkout ---
+
+
+def _repo_texts() -> list[Path]:
+    files = [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "deploy").rglob("*")]
+    files += [*(ROOT / "aicbba_daemon").rglob("*.py"), *(ROOT / "cli").glob("*.py")]
+    return [f for f in files if f.is_file() and f.suffix not in (".pyc", ".so", ".npz", ".png")]
+
+
+def test_install_hints_work_from_a_checkout() -> None:
+    """aicbba is not on a package index: ``pip install aicbba[deploy]`` would fail."""
+    import re
+
+    bad = re.compile(r"pip install\s+['\"]?aicbba\b")
+    found = [f"{f.relative_to(ROOT)}: {m.group(0)}" for f in _repo_texts() for m in bad.finditer(f.read_text())]
+    assert found == []
+
+
+def test_formats_md_is_the_contract_the_code_cites() -> None:
+    formats = (ROOT / "docs" / "formats.md").read_text()
+    for needed in ("## Verdict and exit codes", "`interrupted`", "| 130 |", "| 3 |", "`exit_code`"):
+        assert needed in formats, needed
+    cites = [str(f.relative_to(ROOT)) for f in _repo_texts() if "CONTRACT" in f.read_text()]
+    assert cites == []
