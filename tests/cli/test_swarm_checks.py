@@ -79,7 +79,10 @@ def test_agents_100000_is_refused_before_anything_is_spawned() -> None:
     "args, says",
     [
         (("--weights", str(DEFAULT_WEIGHTS)), "only with -a ai-cbba"),
-        (("-a", "ai-cbba", "--no-spawn", "--weights", str(DEFAULT_WEIGHTS)), "only for agents this run spawns"),
+        (
+            ("-a", "ai-cbba", "--no-spawn", "-e", "tcp/127.0.0.1:9", "--weights", str(DEFAULT_WEIGHTS)),
+            "only for agents",
+        ),
         (("-a", "ai-cbba", "--weights", "/nonexistent.npz"), "no such file"),
     ],
 )
