@@ -130,9 +130,6 @@ def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Conf
         except Exception as exc:
             raise ValueError(f"config: cannot load '{path}': {one_line(exc)}") from None
         resolve_paths(conf, os.path.dirname(os.path.abspath(path)))
-        missing = missing_files(conf.get_json, PATH_KEYS, path)
-        if missing:  # zenoh would retry until its connect timeout, then say only "Timeout!"
-            raise ValueError(missing)
     else:
         conf = zenoh.Config()
     for key, (theirs, ours) in OUR_DEFAULTS.items():
@@ -157,10 +154,14 @@ def build_config(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Conf
 
 
 def open_session(opts: ZenohOptions, default_mode: str = "client") -> zenoh.Session:
-    """Open a session; a failure becomes a ConnectionError naming the endpoints."""
+    """Open a session; a TLS file the config names but that is missing is a ValueError naming
+    it, a failure to open a ConnectionError naming the endpoints (or the refused handshake)."""
     import zenoh
 
     conf = build_config(opts, default_mode)
+    missing = missing_files(conf.get_json, PATH_KEYS, opts.config) if opts.config else None
+    if missing:  # zenoh would retry until its connect timeout, then say only "Timeout!"
+        raise ValueError(missing)
     try:
         return zenoh.open(conf)
     except Exception as exc:

@@ -82,7 +82,7 @@ def test_toml_plan_holds_every_kind(tmp_path):
         ("[[event]]\nat = 1\ndrop = 1.5\n", "faults.event[0].drop"),
         ("[[event]]\nat = 1\nheal = false\n", "faults.event[0].heal"),
         ("[other]\n", "faults.other"),
-        ("[clock_skew]\na1 = 'x'\n", "clock-skew"),
+        ("[clock_skew]\na1 = 'x'\n", "faults.clock_skew.a1"),
         ("not toml [", "faults"),
     ],
 )
