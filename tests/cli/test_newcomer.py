@@ -181,7 +181,7 @@ def test_a_swarm_too_big_for_the_machine_names_the_file(tmp_path: Path, monkeypa
 
 
 def test_table2_json_has_the_shape_of_the_other_experiments(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from aicbba_daemon.daemon import table2
+    from aicbba_daemon.experiments import table2
 
     row: dict = {"agents": 2, "tasks": 6, "runs": 1, "converged": 1, **dict.fromkeys(table2.STATS, 0.1)}
     row["paper"] = dict(zip(table2.STATS, table2.PAPER_TABLE2[2]))
