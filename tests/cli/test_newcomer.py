@@ -212,7 +212,7 @@ def test_prim_wall_s_starts_after_scipys_import() -> None:
     ``solve -a prim`` reports the work; a fresh interpreter, since other tests import scipy."""
     code = (
         "import sys, time\n"
-        "import aicbba_daemon.algorithms.solve as s\n"
+        "import aicbba_daemon.solve as s\n"
         "from aicbba_daemon.core.generate import generate\n"
         "seen = []\n"
         "real = time.perf_counter\n"
