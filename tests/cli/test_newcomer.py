@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from cli_runs import one_line, run  # tests/cli is on sys.path (pytest prepend)
 
-import cli.swarm_checks as checks
+import aicbba_cli.swarm_checks as checks
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.core.model import MAX_AGENTS, MAX_TASKS
 from aicbba_daemon.core.verdict import EXIT_INTERRUPTED, exit_code, make_verdict
@@ -38,7 +38,7 @@ def _scenario_file(tmp_path: Path, n_agents: int = 3, n_tasks: int = 4, **agent0
 def test_train_without_torch_says_the_extra_before_generating_anything(tmp_path: Path) -> None:
     code = (
         "import sys; sys.modules['torch'] = None\n"  # torch hidden: importing it fails
-        "from cli.main import main\nsys.argv = ['aicbba', *sys.argv[1:]]\nmain()"
+        "from aicbba_cli.main import main\nsys.argv = ['aicbba', *sys.argv[1:]]\nmain()"
     )
     res = subprocess.run(
         [sys.executable, "-c", code, "train", "-n", "3"],

@@ -51,7 +51,7 @@ def hand_started(tmp_path_factory):
 def _swarm_run(d, *flags: str, timeout: float = 120) -> tuple[int, str, str, float]:
     t0 = time.monotonic()
     res = subprocess.run(
-        [sys.executable, "-m", "cli.main", "swarm", "run", str(d / "scn.json"), "--no-spawn", *flags],
+        [sys.executable, "-m", "aicbba_cli.main", "swarm", "run", str(d / "scn.json"), "--no-spawn", *flags],
         capture_output=True,
         text=True,
         timeout=timeout,

@@ -25,7 +25,12 @@ FAIL_FAST = ("--cfg", "connect/timeout_ms:1500")
 def _aicbba(*args: str, timeout: float = 60) -> tuple[int, str, float]:
     t0 = time.monotonic()
     res = subprocess.run(
-        [sys.executable, "-m", "cli.main", *args], capture_output=True, text=True, timeout=timeout, env=ENV, cwd=ROOT
+        [sys.executable, "-m", "aicbba_cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=ENV,
+        cwd=ROOT,
     )
     return res.returncode, res.stderr, time.monotonic() - t0
 
