@@ -21,7 +21,6 @@ from .common import (
     die,
     err,
     interrupt_on_signals,
-    load_or_die,
     out,
     result_not_written,
     result_table,
@@ -90,7 +89,7 @@ def agent_command(
     seed: Annotated[int | None, typer.Option(help="Override: seed of this receiver's fault injection.")] = None,
     once: Annotated[bool, typer.Option("--once", help="Exit after the first final assignment.")] = False,
     json_out: Annotated[
-        bool, typer.Option("--json", help="Print this agent's own path as a JSON line at each final assignment.")
+        bool, typer.Option("--json", help="Print its own path: a JSON line per final assignment.")
     ] = False,
     verbose: Verbose = False,
 ) -> None:
@@ -216,8 +215,7 @@ def swarm_run(
         float | None, typer.Option(help="Rebroadcast and heartbeat period (default: max(100, 4 N) ms).")
     ] = None,
     swarm: Annotated[
-        str | None,
-        typer.Option(help="Swarm name (default: a fresh random one; with --no-spawn 'default', as for agents)."),
+        str | None, typer.Option(help="Swarm name (default: fresh random; --no-spawn: 'default').")
     ] = None,
     mode: Mode = None,
     connect: Connect = None,
@@ -246,13 +244,12 @@ def swarm_run(
     """Spawn one process per agent, publish the mission, wait for convergence, print who does what."""
     from aicbba_daemon.daemon.orchestrator import run_swarm
 
-    from .swarm_checks import check_heuristic_flag, swarm_flag_error
+    from .swarm_checks import check_heuristic_flag, swarm_flag_error, swarm_scenario
     from .swarm_opts import swarm_options
     from .swarm_view import ProgressView
 
-    source = ctx.get_parameter_source("heuristic")
-    check_heuristic_flag(algorithm, heuristic, source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP"))
-    scn = _scenario(file, agents, tasks, seed)
+    check_heuristic_flag(algorithm, heuristic, ctx.get_parameter_source("heuristic"))
+    scn = swarm_scenario(file, agents, tasks, seed)
     try:
         opts = swarm_options(
             faults_file=faults_file,
@@ -309,24 +306,6 @@ def swarm_run(
     _report(scn, result, code, json_out, out_file)
 
 
-def _scenario(file: Path | None, agents: int | None, tasks: int | None, seed: int):
-    from aicbba_daemon.core.catalog import default_scenario_path
-    from aicbba_daemon.core.generate import generate
-
-    if file is not None:
-        if agents is not None or tasks is not None:
-            die("--agents/--tasks: only without FILE (they generate a uniform scenario)")
-        return load_or_die(file)
-    if agents is None and tasks is None:
-        return load_or_die(default_scenario_path())
-    try:
-        return generate("uniform", agents if agents is not None else 4, tasks if tasks is not None else 12, seed)
-    except ValueError as exc:
-        from .common import option_error
-
-        die(option_error(exc, {"n_agents": "--agents", "n_tasks": "--tasks", "seed": "--seed"}))
-
-
 def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_file: Path | None) -> None:
     from .swarm_view import metrics_table
 
@@ -341,9 +320,9 @@ def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_fil
     verdict = result.get("verdict", {})
     for warning in verdict.get("warnings", []):
         err.print(f"warning: {warning}", soft_wrap=True)
-    if code in (1, 3, 130):
+    if code in (1, 3, 129, 130, 143):
         reasons = "; ".join(verdict.get("reasons", [])) or "verdict not ok"
-        label = {1: "error: ", 3: "degraded: ", 130: ""}[code]  # an interrupted verdict's reasons say so
+        label = {1: "error: ", 3: "degraded: "}.get(code, "")  # an interrupted verdict's reasons say so
         err.print(f"{label}{reasons} (revision {verdict.get('revision', 0)}, exit {code})", soft_wrap=True)
     if code == 1 and not result.get("converged"):
         rows = result["metrics"]["per_agent"]

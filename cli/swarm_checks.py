@@ -16,7 +16,7 @@ from typing import Any
 
 import typer
 
-from .common import check_out_file, die
+from .common import check_out_file, die, load_or_die, option_error
 
 #: Resident memory of one agent daemon, with headroom over the largest agent's peak (VmHWM): 41-44 MB
 #: in swarms of 10 x 50 and 50 x 200 (``python benchmarks/bench_swarm.py``), 56-57 MB under a bid
@@ -209,10 +209,29 @@ def swarm_flag_error(exc: Exception) -> str:
     return f"{_SWARM_FLAGS[field]}: {problem}" if sep and field in _SWARM_FLAGS else str(exc)
 
 
-def check_heuristic_flag(algorithm: str, heuristic: str, heuristic_given: bool) -> None:
-    """``-a ai-cbba`` picks the heuristic itself: an explicit fixed ``-H`` would be ignored (as ``solve``)."""
-    if algorithm == "ai-cbba" and heuristic_given and heuristic != "auto":
+def check_heuristic_flag(algorithm: str, heuristic: str, source: Any) -> None:
+    """``-a ai-cbba`` picks the heuristic itself: a fixed ``-H`` given (``source``: where click
+    took it from) would be ignored, so it is refused (as ``solve`` does)."""
+    given = source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP")
+    if algorithm == "ai-cbba" and given and heuristic != "auto":
         die(
             f"-H/--heuristic {heuristic}: -a ai-cbba picks the heuristic itself "
             f"(use -a cbba -H {heuristic} for a fixed one)"
         )
+
+
+def swarm_scenario(file: Path | None, agents: int | None, tasks: int | None, seed: int) -> Any:
+    """The scenario of ``swarm run``: FILE, the bundled one, or a generated uniform one."""
+    from aicbba_daemon.core.catalog import default_scenario_path
+    from aicbba_daemon.core.generate import generate
+
+    if file is not None:
+        if agents is not None or tasks is not None:
+            die("--agents/--tasks: only without FILE (they generate a uniform scenario)")
+        return load_or_die(file)
+    if agents is None and tasks is None:
+        return load_or_die(default_scenario_path())
+    try:
+        return generate("uniform", agents if agents is not None else 4, tasks if tasks is not None else 12, seed)
+    except ValueError as exc:
+        die(option_error(exc, {"n_agents": "--agents", "n_tasks": "--tasks", "seed": "--seed"}))

@@ -101,8 +101,7 @@ class AgentDaemon:
         self._last_warning = -1e9
         self._base: Snapshot | None = None
         self.unknown = UnknownMissions(clock)
-        #: Called with (scenario, mission id, result) for each final assignment received.
-        self.on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None
+        self.on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None  # (scn, mission, result)
 
     @property
     def counters(self) -> Counter[str]:
@@ -364,8 +363,8 @@ def serve(
     stop: threading.Event | None = None,
     on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None,
 ) -> AgentDaemon:
-    """Run one daemon on ``transport`` until ``stop`` is set (or its ``once`` mission ends); closes it.
-    ``on_final`` sees each final assignment (:attr:`AgentDaemon.on_final`)."""
+    """Run one daemon on ``transport`` until ``stop`` is set (or its ``once`` mission ends); closes it;
+    ``on_final`` sees each final assignment."""
     malloc.tune()
     daemon = AgentDaemon(config, transport)
     daemon.on_final = on_final

@@ -198,7 +198,7 @@ def test_table2_json_has_the_shape_of_the_other_experiments(tmp_path: Path, monk
 
 @pytest.mark.parametrize("converged", [True, False])
 def test_an_interrupted_verdict_says_interrupted_and_has_code_130(converged: bool) -> None:
-    v = make_verdict(converged=converged, conflicts=0, feasible=True, interrupted=True)
+    v = make_verdict(converged=converged, conflicts=0, feasible=True, interrupted="SIGINT")
     assert v["exit_code"] == EXIT_INTERRUPTED and not v["ok"] and v["reasons"][0].startswith("interrupted")
     assert exit_code({"interrupted": True, "verdict": v}) == v["exit_code"]
     assert make_verdict(converged=True, conflicts=0, feasible=True)["exit_code"] == 0
@@ -249,7 +249,7 @@ def test_install_hints_work_from_a_checkout() -> None:
 
 def test_formats_md_is_the_contract_the_code_cites() -> None:
     formats = (ROOT / "docs" / "formats.md").read_text()
-    for needed in ("## Verdict and exit codes", "`interrupted`", "| 130 |", "| 3 |", "`exit_code`"):
+    for needed in ("## Verdict and exit codes", "`interrupted`", "| 129, 130, 143 |", "| 3 |", "`exit_code`"):
         assert needed in formats, needed
     cites = [str(f.relative_to(ROOT)) for f in _repo_texts() if "CONTRACT" in f.read_text()]
     assert cites == []

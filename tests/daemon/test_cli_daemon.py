@@ -178,7 +178,7 @@ def test_ctrl_c_stops_every_process(tmp_path):
         verdict = json.loads(result_file.read_text())["verdict"]
         assert verdict["exit_code"] == 130 and verdict["reasons"][0].startswith("interrupted"), verdict
         assert "timeout" not in " ".join(verdict["reasons"])
-        assert "INTERRUPTED" in out.decode() and "interrupted: stopped before the run ended" in log.read_text()
+        assert "INTERRUPTED" in out.decode() and "interrupted by SIGINT" in log.read_text()
     finally:
         if run.poll() is None:
             run.kill()
