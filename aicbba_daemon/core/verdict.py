@@ -64,13 +64,13 @@ def make_verdict(
     1 when the only faults are the partition or silent agents). ``missing`` are scenario agents
     that neither agreed nor departed (never reported, say): they make the result untrustworthy.
     ``reasons`` are extra short strings, added to those derived here. A run ``interrupted`` by a
-    signal (its name: SIGINT for Ctrl-C, SIGTERM, SIGHUP) is never ok: its first reason is
+    signal (its name: SIGINT for Ctrl-C, SIGTERM, SIGHUP) is never ok: its last reason is
     ``interrupted by SIGNAL`` and its code that signal's (:data:`INTERRUPT_EXITS`), whatever it
     had reached when it was stopped (the other reasons say what that was).
     """
     silent, departed, missing = _ids(silent), _ids(departed), _ids(missing)
     per_component = converged if agreed_per_component is None else (converged or agreed_per_component)
-    why: list[str] = [f"interrupted by {interrupted}"] if interrupted else []
+    why: list[str] = []
     if not per_component:
         why.append("not converged")
     elif not converged:
@@ -86,6 +86,8 @@ def make_verdict(
     if missing:
         why.append("missing: " + ", ".join(missing))
     why.extend(r for r in reasons if r not in why)
+    if interrupted and f"interrupted by {interrupted}" not in why:
+        why.append(f"interrupted by {interrupted}")
     ok = converged and components <= 1 and not conflicts and feasible and not silent and not missing and not why
     degraded = (
         per_component

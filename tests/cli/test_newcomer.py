@@ -199,7 +199,7 @@ def test_table2_json_has_the_shape_of_the_other_experiments(tmp_path: Path, monk
 @pytest.mark.parametrize("converged", [True, False])
 def test_an_interrupted_verdict_says_interrupted_and_has_code_130(converged: bool) -> None:
     v = make_verdict(converged=converged, conflicts=0, feasible=True, interrupted="SIGINT")
-    assert v["exit_code"] == EXIT_INTERRUPTED and not v["ok"] and v["reasons"][0].startswith("interrupted")
+    assert v["exit_code"] == EXIT_INTERRUPTED and not v["ok"] and v["reasons"][-1] == "interrupted by SIGINT"
     assert exit_code({"interrupted": True, "verdict": v}) == v["exit_code"]
     assert make_verdict(converged=True, conflicts=0, feasible=True)["exit_code"] == 0
 

@@ -176,7 +176,7 @@ def test_ctrl_c_stops_every_process(tmp_path):
         assert run.returncode == 130
         assert _agents_of(name) == []
         verdict = json.loads(result_file.read_text())["verdict"]
-        assert verdict["exit_code"] == 130 and verdict["reasons"][0].startswith("interrupted"), verdict
+        assert verdict["exit_code"] == 130 and verdict["reasons"][-1] == "interrupted by SIGINT", verdict
         assert "timeout" not in " ".join(verdict["reasons"])
         assert "INTERRUPTED" in out.decode() and "interrupted by SIGINT" in log.read_text()
     finally:
