@@ -128,7 +128,7 @@ def parse_skew(spec: str) -> ClockSkew:
     return ClockSkew(aid, value)
 
 
-def _file_skew(aid: str, value: Any) -> tuple[str, float]:
+def _file_skew(aid: str, value: Any) -> ClockSkew:
     """One ``[clock_skew]`` entry of a faults file, its bad value shown as written."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not abs(value) <= MAX_SKEW_MS:
         raise ValueError(f"faults.clock_skew.{aid}: must be milliseconds within +-{MAX_SKEW_MS} (got {value!r})")
