@@ -22,7 +22,12 @@ def test_ci_runs_the_readme_test_command():
     lines = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines() if ln and not ln.startswith("#")]
     assert test_cmd in lines
     after = lines[lines.index(test_cmd) + 1 :]
-    assert [ln for ln in after if "pytest" in ln] == ['env -u PYTHONPATH "$venv/bin/python" -m pytest']
+    low_pass = 'PATH="$venv/bin:$PATH" env -u PYTHONPATH "$venv/bin/python" -m pytest \\'
+    assert [ln for ln in after if "pytest" in ln] == [low_pass]
+    # the only test left out there is the 50-agent load test, which the pass above runs
+    assert [ln for ln in after if "--deselect" in ln] == [
+        "--deselect tests/daemon/test_swarm_zenoh.py::test_fifty_agents_on_two_cores_converge_without_false_departures"
+    ]
 
 
 def test_every_doc_link_in_the_readme_exists():
