@@ -134,9 +134,15 @@ class Watcher:
         )
 
     def wait(self, timeout: float) -> bool:
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < timeout:
-            if self.converged():
+        return self.until(lambda latest: self.converged(), timeout)
+
+    def until(self, pred, timeout: float) -> bool:
+        """Poll ``pred(latest statuses)`` every 50 ms until it holds (True) or ``timeout`` s pass."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                latest = dict(self.latest)
+            if pred(latest):
                 return True
             time.sleep(0.05)
         return False
@@ -183,12 +189,25 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
         bad = {**msgpack.unpackb(encode_mission(watcher.mission), raw=False), "mission": "evil-1", "period_ms": 0.001}
         watcher.session.put(keys.mission, msgpack.packb(bad))
         rate, secs, peak = flood(procs, pids, [endpoint, keys.bid("a1"), mid, *sizes, str(FLOOD_S), "bid"], env)
-        time.sleep(1.5)  # a heartbeat or two carries the counters
+
+        def counted(latest) -> bool:  # the counters of the bid flood have reached a0's and a2's statuses
+            cs = [latest[a].counters if a in latest else {} for a in ("a0", "a2")]
+            return all(c.get("rate_limited_bid/a1", 0) > 0 and c.get("invalid_bid/a1", 0) > 0 for c in cs)
+
+        watcher.until(counted, 10.0)  # the assertions below say what was missing, if anything
         with watcher.lock:
             counters = {a: dict(watcher.latest[a].counters) for a in ("a0", "a2") if a in watcher.latest}
         flooded_converged = watcher.converged()
         m_rate, _, m_peak = flood(procs, pids, [endpoint, keys.mission, mid, *sizes, "3", "mission"], env)
-        time.sleep(1.0)
+        watcher.until(
+            lambda latest: all(
+                a in latest
+                and latest[a].counters.get("invalid_mission/mission", 0)
+                > counters.get(a, {}).get("invalid_mission/mission", 0)
+                for a in ("a0", "a2")
+            ),
+            10.0,
+        )
         with watcher.lock:
             after = {a: dict(st.counters) for a, st in watcher.latest.items()}
         hwm = [rss_kb(pid, "VmHWM") for pid in pids]
@@ -222,7 +241,10 @@ def test_flood_on_one_key_bounded_attributed_then_clean(record_property):
 
         watcher.publish(scn, f"clean-{secrets.token_hex(4)}")
         assert watcher.wait(60.0), "the clean mission after the floods did not converge"
-        time.sleep(0.5)
+        with watcher.lock:
+            first = dict(watcher.latest)
+        # one more status from every agent after the agreement: late invalid counts would show there
+        assert watcher.until(lambda latest: all(latest[a] is not first[a] for a in first), 10.0)
         with watcher.lock:
             clean = {a: st.counters for a, st in watcher.latest.items()}
         assert set(clean) == set(scn.agent_ids)

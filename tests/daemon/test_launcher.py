@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import secrets
 import signal
-import time
 
 import pytest
 
@@ -58,7 +57,6 @@ def test_a_forked_agent_reports_its_exit_and_can_be_restarted():
         assert first.wait(timeout=10) == -signal.SIGKILL
         second = procs.spawn("a0")
         assert second.pid != first.pid and second.poll() is None
-        time.sleep(0.2)
     finally:
         procs.stop_all(grace_s=5.0)
     assert procs.procs["a0"].poll() is not None
