@@ -232,7 +232,7 @@ class AgentDaemon:
         """A bid arrived: on this side of a partition it is the sender's heartbeat; a repeat of
         the last delivered one is skipped undecoded; others are decoded, checked against the key
         (a forged sender is refused), held to the stamp bound (a bid claiming another agent's stamp past
-        it is refused, see :meth:`MissionRun.check_stamps`), filtered by topology and passed to the
+        it is refused, see :meth:`AgentSession.admit`), filtered by topology and passed to the
         fault injector."""
         run = self.run_
         k = None if run is None else run.scn.agent_index.get(SwarmKeys.last_chunk(key))
@@ -251,8 +251,8 @@ class AgentDaemon:
             raise ForgedSender(f"sender: index {msg.sender} does not match key '{key}'")
         session.beat(k, now)
         self.loop_counters["bids_received"] += 1
-        msg, res = run.check_stamps(msg, now, int((self.wall() + run.skew_s) * 1000))
-        if res.culprit is not None:
+        msg, res = session.admit(msg, now, int((self.wall() + run.skew_s) * 1000))
+        if res is not None and res.culprit is not None:
             who = run.scn.agent_ids[res.culprit]
             raise ForgedStamp(f"s: stamp {res.claimed} of agent '{who}' is past its bound {res.bound}")
         if k not in session.neighbors:

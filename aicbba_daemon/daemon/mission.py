@@ -12,7 +12,7 @@ from typing import Any
 
 from ..core.cbba import AgentState, BidMessage, CbbaEngine
 from ..core.model import Scenario
-from ..core.stamps import ADOPT_MARGIN_MS, StampCheck, StampGuard
+from ..core.stamps import ADOPT_MARGIN_MS, StampGuard
 from ..session.session import AgentSession, Timing
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.wire import MAX_COUNTER, MAX_COUNTERS, Mission
@@ -69,15 +69,15 @@ class MissionRun:
         self.schedule = FaultSchedule(parse_schedule(fault.get("schedule"), n))
         skews = parse_skews(fault.get("clock_skew_ms"), n)
         self.skew_s = skews[index] / 1000.0
-        self.stamps = StampGuard(
-            n, index, margin_ms=_stamp_margin(fault, self.schedule), offset_ms=max(skews) - skews[index]
-        )
         self.session = AgentSession(
             CbbaEngine(scn.problem, index, heuristic),
             now=now,
             timing=Timing(mission.period_ms / 1000.0, mission.dead_ms / 1000.0, mission.settle_ms / 1000.0),
             neighbors=_neighbors(fault, index, n),
             tokens=[scn.agent_index[aid] for aid in tokens if aid in scn.agent_index],
+            stamps=StampGuard(
+                n, index, margin_ms=_stamp_margin(fault, self.schedule), offset_ms=max(skews) - skews[index]
+            ),
         )
         self.engine = self.session.engine
         faults = FaultConfig(**{f: fault.get(k, 0.0) for k, f in _FAULT_FIELDS.items()})
@@ -112,14 +112,6 @@ class MissionRun:
         """The session found itself stalled: what was in flight to it is forgotten too."""
         self.heap.clear()
         self.heap_bytes = 0
-
-    def check_stamps(self, msg: BidMessage, now: float, clock_ms: int) -> tuple[BidMessage, StampCheck]:
-        """The stamp bound on a bid of its authenticated sender (:class:`~..core.stamps.StampGuard`):
-        the sender's own stamp is heard, the others checked; the bid to deliver (stamps past the
-        adopt bound clamped) and the check (a culprit means: refuse the bid whole)."""
-        self.stamps.hear(msg.sender, int(msg.s[msg.sender]), now)
-        res = self.stamps.check(msg.sender, msg.s, now, int(self.state.s[self.index]), clock_ms)
-        return (msg if res.s is msg.s else replace(msg, s=res.s)), res
 
     def enqueue(self, msg: BidMessage, payload: bytes, now: float, counters: Counter[str]) -> None:
         """Pass a received bid through the fault injector into the delivery heap (bounded in bytes)."""

@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest, step_all
+from ..core.stamps import StampCheck, StampGuard
 from .membership import Membership
 
 #: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
@@ -67,7 +68,8 @@ class AgentSession:
 
     ``neighbors``: the agents it may hear (all others when None); ``tokens``: agents whose
     liveliness token is already present; ``group`` (set by the caller): the agents on this side
-    of a partition (None: no partition).
+    of a partition (None: no partition); ``stamps``: the stamp bound a bid of an authenticated
+    sender must keep (:meth:`admit`; None, as in the simulator: every bid is admitted as it is).
     """
 
     def __init__(
@@ -79,9 +81,11 @@ class AgentSession:
         rules: Rules = Rules(),
         neighbors: Iterable[int] | None = None,
         tokens: Iterable[int] = (),
+        stamps: StampGuard | None = None,
     ) -> None:
         n, i = engine.problem.n_agents, engine.index
         self.engine, self.index, self.timing, self.rules = engine, i, timing, rules
+        self.stamps = stamps
         self.state: AgentState = engine.initial_state()
         self.neighbors = set(range(n)) - {i} if neighbors is None else set(neighbors)
         self.members = Membership(n, timing.dead_s, since=now)
@@ -97,6 +101,18 @@ class AgentSession:
         self.dirty = True  # the view changed outside a step: step even on an empty inbox, at once
         self.settled = False
         self._mine: tuple[AgentState | None, str] = (None, "")
+
+    # ------------------------------------------------------------------ admission
+    def admit(self, msg: BidMessage, now: float, clock_ms: int) -> tuple[BidMessage, StampCheck | None]:
+        """The stamp bound on a bid of its authenticated sender (:class:`~..core.stamps.StampGuard`,
+        docs/protocol.md): the sender's own stamp is heard, the others checked. Returns the bid to
+        deliver (stamps past the adopt bound clamped) and the check (a culprit means: refuse the
+        bid whole); without a guard, the bid as it is and None."""
+        if self.stamps is None:
+            return msg, None
+        self.stamps.hear(msg.sender, int(msg.s[msg.sender]), now)
+        res = self.stamps.check(msg.sender, msg.s, now, int(self.state.s[self.index]), clock_ms)
+        return (msg if res.s is msg.s else replace(msg, s=res.s)), res
 
     # ------------------------------------------------------------------ membership
     def hears(self, k: int) -> bool:

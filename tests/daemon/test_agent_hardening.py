@@ -224,9 +224,12 @@ def test_fuzzed_payloads_through_dispatch_change_no_state(settled, kind, how, da
         pass
     refused = ("invalid", "stale_mission", "foreign_mission")
     before, counted = snapshot(d), sum(d.counters[k] for k in refused)
+    held_before = sum(len(keys) for _, keys in d.unknown.held.values())
     d.dispatch(kind, key, payload)
+    # a well-formed message of an unknown mission is held, and counted foreign when its grace ends
+    held = sum(len(keys) for _, keys in d.unknown.held.values()) - held_before
     assert snapshot(d) == before
-    assert sum(d.counters[k] for k in refused) >= counted + (kind != "mission")
+    assert sum(d.counters[k] for k in refused) + held >= counted + (kind != "mission")
 
 
 def test_stranger_mission_out_of_bounds_is_refused_and_counted():

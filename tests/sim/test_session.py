@@ -91,3 +91,27 @@ def test_repeats_and_agreeing_messages_are_skipped_but_refresh_settling():
         s.sweep(0.4)
     assert not a.settle(0.4) and a.settle(0.4 + TIMING.settle_s + 0.01)
     assert a.live() == (0, 1, 2)
+
+
+def test_the_stamp_bound_is_a_session_rule_and_the_simulator_admits_as_it_is():
+    """A session with a stamp guard refuses a bid relaying another agent's stamp at the wire's
+    maximum (its culprit named), takes an honest one unchanged; a session without a guard (the
+    simulator's) admits every bid as it is."""
+    from dataclasses import replace
+
+    from aicbba_daemon.core.stamps import MAX_STAMP, StampGuard
+
+    scn = generate("uniform", 3, 6, seed=1)
+    t0 = 1_700_000_000_000
+    guarded = AgentSession(CbbaEngine(scn.problem, 0, "H1"), timing=TIMING, stamps=StampGuard(3, 0))
+    bare = AgentSession(CbbaEngine(scn.problem, 0, "H1"), timing=TIMING)
+    honest = replace(AgentSession(CbbaEngine(scn.problem, 1, "H1")).message(), s=np.array([t0, t0, t0], dtype=np.int64))
+    for k in (1, 2):
+        guarded.admit(replace(honest, sender=k), 1.0, t0)  # each heard directly once
+    msg, res = guarded.admit(honest, 1.0, t0)
+    assert res is not None and res.culprit is None and msg.s is honest.s
+    forged = replace(honest, s=np.array([t0, t0, MAX_STAMP], dtype=np.int64))
+    msg, res = guarded.admit(forged, 1.1, t0 + 100)
+    assert res is not None and res.culprit == 2
+    msg, res = bare.admit(forged, 1.1, t0 + 100)
+    assert res is None and msg is forged
