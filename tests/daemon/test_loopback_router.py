@@ -29,5 +29,5 @@ def test_a_given_port_that_is_taken_fails_at_once():
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
-        with pytest.raises(ConnectionError, match="cannot open a zenoh session"):
+        with pytest.raises(ConnectionError, match="address already in use"):
             router.loopback_router(taken.getsockname()[1])
