@@ -127,6 +127,17 @@ def dataset_generate(
     _emit({"out": str(out), **stats}, as_json, f"wrote {out}\n{_fmt_stats(stats)}")
 
 
+def _read_data(data: Path) -> tuple[dict, list]:
+    """The dataset's header and records, or exit 2 naming ``--data``."""
+    from aicbba_daemon.learned.dataset import read_dataset
+
+    try:
+        return read_dataset(data)
+    except ValueError as exc:
+        fail("data", str(exc).split(": ", 1)[-1])
+        raise  # not reached: fail exits
+
+
 def train_command(
     ctx: typer.Context,
     data: Path | None = typer.Option(None, "--data", "-d", help="Dataset file (default: generate one)."),
@@ -141,11 +152,8 @@ def train_command(
     """Train the heuristic-score GCN (torch) and write weights plus their metrics."""
     import importlib.util
 
-    from aicbba_daemon.learned.dataset import distribution_stats, read_dataset, scores_of
+    from aicbba_daemon.learned.dataset import distribution_stats, scores_of
 
-    if importlib.util.find_spec("torch") is None:  # checked before any dataset is generated
-        typer.echo('error: train: needs torch (pip install ".[train]" in the aicbba checkout)', err=True)
-        raise typer.Exit(2)
     _positive(epochs, "epochs")
     _positive(patience, "patience")
     source = ctx.get_parameter_source("out")
@@ -156,16 +164,20 @@ def train_command(
         fail("data", f"{data} is a directory (expected a dataset .jsonl.gz file)")
     if data is not None and not data.is_file():
         fail("data", f"no such file {data}")
+    given = data is not None
+    if data is not None:
+        header, recs = _read_data(data)
+    if importlib.util.find_spec("torch") is None:  # after the flags, before any dataset is generated
+        typer.echo('error: train: needs torch (pip install ".[train]" in the aicbba checkout)', err=True)
+        raise typer.Exit(2)
     if data is None:
         data = Path("out/dataset.jsonl.gz")
         if not data.is_file() and not as_json:
             typer.echo(f"generating {count} scenarios into {data}", err=True)
         if not data.is_file():
             _generate_quiet(data, count, as_json)
-    try:
-        header, recs = read_dataset(data)
-    except ValueError as exc:
-        fail("data", str(exc).split(": ", 1)[-1])
+    if not given:
+        header, recs = _read_data(data)
     from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS
     from aicbba_daemon.learned.train import TrainConfig, train_and_save
 
