@@ -57,16 +57,9 @@ class TickedSwarm:
         self.bids: list[tuple[float, str, bytes]] = []
         self.orch.subscribe(KEYS.status(), lambda k, p: self.statuses.append((k, p)))
         self.orch.subscribe(KEYS.bid(), lambda k, p: self.bids.append((self.clock.t, k, p)))
-        mission_kw = {"settle_ms": 100.0, "period_ms": 100.0, "dead_ms": 500.0, **mission_kw}
-        self.mission = Mission(
-            mission_id=mission_id,
-            scenario=scn.to_json(),
-            algorithm="cbba",
-            heuristic=heuristic,
-            seed=0,
-            fault=fault or {},
-            **mission_kw,
-        )
+        self._heuristic, self._fault = heuristic, fault or {}
+        self._timing = {"settle_ms": 100.0, "period_ms": 100.0, "dead_ms": 500.0, **mission_kw}
+        self.mission = self.next_mission(mission_id)
         self.payload = encode_mission(self.mission)
         self.orch.serve(KEYS.mission, lambda: self.payload)
         self.daemons = {}
@@ -79,6 +72,19 @@ class TickedSwarm:
             )
             d.start()
             self.daemons[aid] = d
+
+    def next_mission(self, mission_id: str, scn=None) -> Mission:
+        """A cbba mission of ``scn`` (default: the swarm's scenario) with this swarm's heuristic,
+        fault plan and timers."""
+        return Mission(
+            mission_id=mission_id,
+            scenario=(scn or self.scn).to_json(),
+            algorithm="cbba",
+            heuristic=self._heuristic,
+            seed=0,
+            fault=self._fault,
+            **self._timing,
+        )
 
     def publish(self, mission: Mission) -> None:
         self.mission, self.payload = mission, encode_mission(mission)
@@ -283,19 +289,7 @@ def test_late_bids_of_an_earlier_mission_are_stale_not_invalid():
     sw = TickedSwarm(generate("uniform", 3, 8, seed=2))
     sw.converge()
     old = next(p for _, k, p in reversed(sw.bids) if k.endswith("/a1"))
-    sw.publish(
-        Mission(
-            mission_id="m2",
-            scenario=sw.scn.to_json(),
-            algorithm="cbba",
-            heuristic="H2",
-            seed=0,
-            fault={},
-            settle_ms=100.0,
-            period_ms=100.0,
-            dead_ms=500.0,
-        )
-    )
+    sw.publish(sw.next_mission("m2"))
     sw.run(0.05)
     sw.orch.put(KEYS.bid("a1"), old)
     sw.run(0.05)

@@ -12,7 +12,7 @@ from aicbba_daemon.core.generate import generate
 from aicbba_daemon.core.stamps import MAX_STAMP
 from aicbba_daemon.daemon.agent import AgentDaemon, DuplicateId
 from aicbba_daemon.daemon.config import AgentConfig
-from aicbba_daemon.transport.wire import Mission, encode_bid
+from aicbba_daemon.transport.wire import encode_bid
 
 
 def bid(sw: TickedSwarm, sender: int, s: np.ndarray, mission: str = "m1") -> bytes:
@@ -63,19 +63,7 @@ def test_bids_of_a_mission_not_read_yet_are_early_a_strangers_foreign():
     sw.orch.put(KEYS.bid("a1"), bid(sw, 1, s, mission="m2"))  # overtakes its mission
     sw.orch.put(KEYS.bid("a2"), bid(sw, 2, s, mission="zz"))  # a mission nobody announces
     sw.run(0.05)
-    sw.publish(
-        Mission(
-            mission_id="m2",
-            scenario=sw.scn.to_json(),
-            algorithm="cbba",
-            heuristic="H2",
-            seed=0,
-            fault={},
-            settle_ms=100.0,
-            period_ms=100.0,
-            dead_ms=500.0,
-        )
-    )
+    sw.publish(sw.next_mission("m2"))
     sw.run(2.5)
     c = a0.counters
     assert c.get("foreign_mission/a1", 0) == 0 and c["early"] >= 1
@@ -87,19 +75,7 @@ def test_a_late_big_bid_after_a_small_mission_is_stale_not_oversize():
     sw.converge()
     old = sw.bids[-1][2]
     small = generate("uniform", 3, 4, seed=3)
-    sw.publish(
-        Mission(
-            mission_id="m2",
-            scenario=small.to_json(),
-            algorithm="cbba",
-            heuristic="H2",
-            seed=0,
-            fault={},
-            settle_ms=100.0,
-            period_ms=100.0,
-            dead_ms=500.0,
-        )
-    )
+    sw.publish(sw.next_mission("m2", small))
     sw.run(0.05)
     sender = sw.bids[-1][1].rsplit("/", 1)[1]
     receiver = next(a for a in sw.daemons if a != sender)
@@ -118,19 +94,7 @@ def test_a_bigger_next_missions_first_bid_before_its_mission_is_early_not_oversi
     early = encode_bid(BidMessage(1, np.zeros(m), np.full(m, -1, dtype=np.int32), s, "H2"), "m2")
     sw.orch.put(KEYS.bid("a1"), early)  # over the small mission's cap
     sw.run(0.05)
-    sw.publish(
-        Mission(
-            mission_id="m2",
-            scenario=big.to_json(),
-            algorithm="cbba",
-            heuristic="H2",
-            seed=0,
-            fault={},
-            settle_ms=100.0,
-            period_ms=100.0,
-            dead_ms=500.0,
-        )
-    )
+    sw.publish(sw.next_mission("m2", big))
     sw.run(2.5)
     c = sw.daemons["a0"].counters
     assert c.get("oversize", 0) == 0 and c["early"] >= 1
