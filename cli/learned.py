@@ -164,7 +164,6 @@ def train_command(
         fail("data", f"{data} is a directory (expected a dataset .jsonl.gz file)")
     if data is not None and not data.is_file():
         fail("data", f"no such file {data}")
-    given = data is not None
     if data is not None:
         header, recs = _read_data(data)
     if importlib.util.find_spec("torch") is None:  # after the flags, before any dataset is generated
@@ -172,11 +171,10 @@ def train_command(
         raise typer.Exit(2)
     if data is None:
         data = Path("out/dataset.jsonl.gz")
-        if not data.is_file() and not as_json:
-            typer.echo(f"generating {count} scenarios into {data}", err=True)
         if not data.is_file():
+            if not as_json:
+                typer.echo(f"generating {count} scenarios into {data}", err=True)
             _generate_quiet(data, count, as_json)
-    if not given:
         header, recs = _read_data(data)
     from aicbba_daemon.learned.gcn import DEFAULT_WEIGHTS
     from aicbba_daemon.learned.train import TrainConfig, train_and_save
