@@ -15,7 +15,7 @@ from __future__ import annotations
 import secrets
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -200,12 +200,22 @@ def _predictions(scn: Scenario) -> dict[str, float]:
 
 class Swarm:
     """A router (or a connection to ``opts.connect``), a monitor and the agent processes of
-    ``agent_ids``; reusable for several missions (each agent takes the newest mission)."""
+    ``agent_ids``; reusable for several missions (each agent takes the newest mission).
+    ``via`` and ``wrap`` (the fault campaign's): spawned agents that connect to another router,
+    and agents run by another module (see :class:`~.procs.AgentProcesses`)."""
 
-    def __init__(self, agent_ids: tuple[str, ...], opts: SwarmOptions) -> None:
+    def __init__(
+        self,
+        agent_ids: tuple[str, ...],
+        opts: SwarmOptions,
+        *,
+        via: Mapping[str, str] | None = None,
+        wrap: Mapping[str, Sequence[str]] | None = None,
+    ) -> None:
         for a in agent_ids:
             check_chunk(a, "agents.id")
         self.agent_ids, self.opts = tuple(agent_ids), opts
+        self.via, self.wrap = via, wrap
         # spawned agents get a fresh name; agents started by hand default to "default", as here
         self.keys = SwarmKeys(opts.swarm or ("default" if not opts.spawn else f"swarm-{secrets.token_hex(4)}"))
         self.transport: ZenohTransport | None = None
@@ -225,7 +235,9 @@ class Swarm:
         opts = self.opts
         self.t_spawn = time.monotonic()
         if opts.spawn:  # the launcher imports while the router starts
-            self.procs = AgentProcesses("", self.keys.swarm, verbose=opts.verbose, zenoh=opts.zenoh)
+            self.procs = AgentProcesses(
+                "", self.keys.swarm, verbose=opts.verbose, zenoh=opts.zenoh, via=self.via, wrap=self.wrap
+            )
         if opts.zenoh is not None:
             self.transport = ZenohTransport.open(opts.zenoh, default_mode="client")
             endpoint = (opts.zenoh.connect or ("",))[0]

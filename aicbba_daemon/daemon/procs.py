@@ -18,6 +18,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -161,8 +162,14 @@ class AgentProcesses:
         verbose: bool = False,
         zenoh: ZenohOptions | None = None,
         launcher: bool | None = None,
+        via: Mapping[str, str] | None = None,
+        wrap: Mapping[str, Sequence[str]] | None = None,
     ) -> None:
         self.endpoint, self.swarm, self.verbose, self.zenoh = endpoint, swarm, verbose, zenoh
+        self.via = dict(via or {})  # agent -> the router endpoint it connects to instead of ``endpoint``
+        self.wrap = {
+            a: list(w) for a, w in (wrap or {}).items()
+        }  # agent -> ``-m MODULE ARGS... --`` instead of the entry
         self.procs: dict[str, Proc] = {}
         self.logdir = tempfile.TemporaryDirectory(prefix="aicbba-swarm-")
         self.env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
@@ -174,7 +181,7 @@ class AgentProcesses:
         cmd = ["--id", aid, "--swarm", self.swarm]
         z = self.zenoh
         if z is None:
-            cmd += ["-m", "client", "-e", self.endpoint, "--no-multicast-scouting"]
+            cmd += ["-m", "client", "-e", self.via.get(aid, self.endpoint), "--no-multicast-scouting"]
         else:  # the orchestrator's mode and endpoints (never its -c/--cfg: that is its identity)
             cmd += [
                 "-m",
@@ -185,11 +192,13 @@ class AgentProcesses:
         return cmd + (["--verbose"] if self.verbose else [])
 
     def command(self, aid: str) -> list[str]:
-        """The command line of an agent without the launcher; it exits when this process dies."""
+        """The command line of an agent without the launcher (or of a wrapped one, which the
+        launcher never forks: ``python -m MODULE ARGS... -- FLAGS``); it exits when this process dies."""
+        entry = [*self.wrap[aid], "--"] if aid in self.wrap else ["aicbba_daemon.daemon.entry"]
         return [
             sys.executable,
             "-m",
-            "aicbba_daemon.daemon.entry",
+            *entry,
             *self.flags(aid),
             "--exit-with-parent",
             str(os.getpid()),
@@ -199,7 +208,7 @@ class AgentProcesses:
         """Start (or restart) agent ``aid``; its stderr goes to a log file (or ours when verbose)."""
         check_chunk(aid, "agents.id")
         log = None if self.verbose else str(Path(self.logdir.name) / f"{aid}.log")
-        if self.launcher is not None:
+        if self.launcher is not None and aid not in self.wrap:
             proc: Proc = self.launcher.fork(self.flags(aid), log)
         else:
             err = None if log is None else open(log, "ab")

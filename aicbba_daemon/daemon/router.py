@@ -73,3 +73,39 @@ def serve_router(opts: ZenohOptions, stop: threading.Event, ready: threading.Eve
             pass
     finally:
         transport.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """A loopback relay for tests and the fault campaign: ``python -m aicbba_daemon.daemon.router
+    -l tcp/127.0.0.1:P [-e ENDPOINT ...] [--exit-with-parent PID] [--swarm LABEL]`` (multicast off). It prints one
+    line, ``listening ENDPOINT``, once the router is open, and runs until SIGTERM or SIGINT.
+    ``aicbba router`` is the command for deployments."""
+    import argparse
+    import signal
+
+    p = argparse.ArgumentParser(prog="aicbba-relay-router")
+    p.add_argument("-l", "--listen", required=True)
+    p.add_argument("-e", "--connect", action="append", default=[])
+    p.add_argument("--exit-with-parent", type=int, metavar="PID")
+    p.add_argument("--swarm", default="", help="label only: the swarm this relay serves")
+    ns = p.parse_args(argv)
+    if ns.exit_with_parent is not None:
+        from .entry import exit_with_parent
+
+        exit_with_parent(ns.exit_with_parent)
+    stop, ready = threading.Event(), threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    opts = ZenohOptions(mode="router", listen=(ns.listen,), connect=tuple(ns.connect), no_multicast_scouting=True)
+    server = threading.Thread(target=serve_router, args=(opts, stop, ready), daemon=True)
+    server.start()
+    while not ready.wait(0.05):
+        if not server.is_alive():  # the open failed (its error is on stderr)
+            return 1
+    print(f"listening {ns.listen}", flush=True)
+    server.join()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -18,7 +18,16 @@ class                     faults (seconds after the mission)                    
                           killed at 0.1-0.5 s and restarted 1 s later
 ``hang``                  SIGSTOP one agent at 0.3 s, never resumed              3, silent
 ``partition``             two random halves at 0.5 s, never healed               3, components
+``insider``               one agent's daemon forges another's stamp (or every    0, named
+                          other's) at or just under 2**53 in its first 5 bids
+``relay-router``          a third of the agents reach the rest only through a    0, departed
+                          relay router process, SIGKILLed at 0.1-0.5 s
 ========================  =====================================================  ===========
+
+The last two are set up by :mod:`.rigs`: the insider is the real daemon run by :mod:`.insider`;
+the relay is a router process of its own. Agents behind a dead relay are cut off: their tokens
+vanish with the relay's session, so the swarm (and the verdict) counts them departed, and they
+must hold nothing (until issue 18 brings them back as new incarnations).
 """
 
 from __future__ import annotations
@@ -38,12 +47,27 @@ import numpy as np
 from ..core.generate import generate
 from ..daemon.config import SwarmOptions
 from ..daemon.faultplan import ClockSkew, FaultPlan, Partition, ProcessEvent
-from ..daemon.orchestrator import run_swarm
+from ..daemon.orchestrator import Swarm
 from ..files.atomic import atomic_path, write_text
 from .campaign_check import Expected, check_result, check_verdict
 from .plot import pyplot, save_png
+from .rigs import Rig, check_rig, rigged
 
-CLASSES = ("drop", "kill", "kill-restart", "hang-resume", "partition-heal", "clock-skew", "hang", "partition")
+CLASSES = (
+    "drop",
+    "kill",
+    "kill-restart",
+    "hang-resume",
+    "partition-heal",
+    "clock-skew",
+    "hang",
+    "partition",
+    "insider",
+    "relay-router",
+)
+#: The insider's forgeries (the ramp is left to tests/deploy: it may outlast a fast convergence).
+INSIDER_VARIANTS = ("one_max", "all_max", "one_under_max", "all_under_max")
+INSIDER_BIDS = 5
 TEN_MINUTES_MS = 600_000.0
 CSV_FIELDS = (
     "class",
@@ -53,6 +77,7 @@ CSV_FIELDS = (
     "verdict_ok",
     "verdict_right",
     "reasons",
+    "warnings",
     "check_passed",
     "problems",
     "time_to_converge_s",
@@ -62,9 +87,10 @@ CSV_FIELDS = (
 )
 
 
-def plan(cls: str, agent_ids: Sequence[str], seed: int) -> tuple[dict[str, Any], Expected]:
-    """The swarm options (keyword arguments of :class:`SwarmOptions`) and the expected outcome
-    of class ``cls`` for ``seed``; raises ValueError for an unknown class or too few agents."""
+def plan(cls: str, agent_ids: Sequence[str], seed: int) -> tuple[dict[str, Any], Expected, Rig]:
+    """The swarm options (keyword arguments of :class:`SwarmOptions`), the expected outcome and
+    the rig (:mod:`.rigs`) of class ``cls`` for ``seed``; raises ValueError for an unknown class
+    or too few agents."""
     if cls not in CLASSES:
         raise ValueError(f"classes: unknown class '{cls}' (known: {', '.join(CLASSES)})")
     ids = tuple(agent_ids)
@@ -73,6 +99,29 @@ def plan(cls: str, agent_ids: Sequence[str], seed: int) -> tuple[dict[str, Any],
     rng = np.random.default_rng([CLASSES.index(cls), seed])  # one generator per run, from the class and seed
     victim, other = (str(a) for a in rng.choice(ids, 2, replace=False))
     at = round(float(rng.uniform(0.1, 0.5)), 3)
+    if cls in ("insider", "relay-router"):
+        return _rigged(cls, ids, rng, victim, other, at)
+    kwargs, expected = _plain(cls, ids, rng, victim, other, at)
+    return kwargs, expected, Rig()
+
+
+def _rigged(
+    cls: str, ids: tuple[str, ...], rng: np.random.Generator, victim: str, other: str, at: float
+) -> tuple[dict[str, Any], Expected, Rig]:
+    if cls == "insider":  # ``victim`` forges; ``other`` is the first of its victims
+        variant = str(rng.choice(INSIDER_VARIANTS))
+        victims = [ids.index(other)] + [i for i, a in enumerate(ids) if a not in (victim, other)]
+        forgery = (variant, str(INSIDER_BIDS), ",".join(map(str, victims)))
+        return {}, Expected(0, live=ids, named=(victim,)), Rig(insider=victim, forgery=forgery)
+    behind = tuple(sorted(str(a) for a in rng.choice(ids, max(1, len(ids) // 3), replace=False)))
+    rest = tuple(a for a in ids if a not in behind)
+    expected = Expected(0, live=rest, gone=behind, departed=behind)
+    return {}, expected, Rig(relay=behind, relay_kill_at=at)
+
+
+def _plain(
+    cls: str, ids: tuple[str, ...], rng: np.random.Generator, victim: str, other: str, at: float
+) -> tuple[dict[str, Any], Expected]:
     everyone = Expected(0, live=ids)
     rest = tuple(a for a in ids if a != victim)
     shuffled = [str(a) for a in rng.permutation(ids)]
@@ -124,16 +173,19 @@ def run_one(cls: str, *, agents: int, tasks: int, seed: int, timeout_s: float = 
     """One run of class ``cls``: a fresh swarm, the result, and both checks, as one row (the full
     result under ``"result"``, None when the swarm could not start)."""
     scn = generate("uniform", agents, tasks, seed)
-    kwargs, expected = plan(cls, scn.agent_ids, seed)
+    kwargs, expected, rig = plan(cls, scn.agent_ids, seed)
     name = f"faults-{cls}-{seed}-{secrets.token_hex(3)}"
     opts = SwarmOptions(swarm=name, seed=seed, timeout_s=timeout_s, startup_timeout_s=60.0, progress=False, **kwargs)
     t0 = time.monotonic()
     result: dict[str, Any] | None = None
     code: int | None = None
     try:
-        result, code = run_swarm(scn, opts)
+        with rigged(rig, opts, opts.timing(scn.n_agents)[1] / 1000.0) as r:
+            with Swarm(scn.agent_ids, r.opts, via=r.via, wrap=r.wrap) as swarm:
+                result, code = swarm.run(scn, r.opts, r.on_tick)
+                rig_problems = check_rig(rig, swarm.procs, result)
         verdict_problems = check_verdict(result, code, expected)
-        check_problems = check_result(scn.to_json(), result, expected)
+        check_problems = check_result(scn.to_json(), result, expected) + rig_problems
     except (TimeoutError, RuntimeError, ConnectionError, OSError) as exc:
         verdict_problems, check_problems = [f"run failed: {exc}"], [f"run failed: {exc}"]
     except KeyboardInterrupt:  # Ctrl-C while the swarm started: the campaign stops after this row
@@ -152,6 +204,7 @@ def run_one(cls: str, *, agents: int, tasks: int, seed: int, timeout_s: float = 
         "verdict_ok": verdict.get("ok"),
         "verdict_right": not verdict_problems,
         "reasons": "; ".join(verdict.get("reasons", [])),
+        "warnings": "; ".join(verdict.get("warnings", [])),
         "check_passed": not check_problems,
         "problems": "; ".join(verdict_problems + check_problems),
         "time_to_converge_s": metrics.get("time_to_converge_s"),

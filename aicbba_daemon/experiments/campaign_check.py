@@ -26,7 +26,9 @@ class Expected:
 
     ``live``: agents that must be live and in their component's agreed state at the end;
     ``gone``: agents the campaign killed (not restarted) or hung (not resumed), which must hold
-    no task; ``components``: the groups the result must name (None: one connected swarm).
+    no task; ``components``: the groups the result must name (None: one connected swarm);
+    ``named``: the agents whose refused bids (``agents_forged_stamp``, per sender) the verdict's
+    warnings must name, with no other suspicious traffic (no honest agent's bid refused).
     """
 
     exit_code: int
@@ -35,6 +37,7 @@ class Expected:
     silent: tuple[str, ...] = ()
     departed: tuple[str, ...] = ()
     components: tuple[tuple[str, ...], ...] | None = None
+    named: tuple[str, ...] = ()
 
 
 def _dist(a: Sequence[float], b: Sequence[float]) -> float:
@@ -173,6 +176,34 @@ def _ids(values: Iterable[str]) -> list[str]:
     return sorted(set(values))
 
 
+#: The suspicious kind whose per-key counts name the sender of bids refused for forged stamps.
+FORGED = "agents_forged_stamp"
+#: A previous mission's late traffic: counted, never a warning.
+STALE = "stale_mission"
+
+
+def _named(result: Mapping[str, Any], verdict: Mapping[str, Any], expected: Expected) -> list[str]:
+    """The insider named, and only it: in the counters (per sender key) and in the warnings."""
+    raw = result.get("metrics", {}).get("suspicious")
+    sus: Mapping[str, Any] = raw if isinstance(raw, Mapping) else {}
+    out = []
+    forged = sus.get(FORGED)
+    named = _ids(k for k in (forged if isinstance(forged, Mapping) else {}) if k != "total")
+    if named != _ids(expected.named):
+        out.append(f"{FORGED} names {named}, expected {_ids(expected.named)}")
+    other = sorted(k for k in sus if k not in (FORGED, STALE))
+    if other:
+        out.append(f"honest traffic refused or suspicious: {', '.join(other)}")
+    warnings = [w for w in verdict.get("warnings") or [] if isinstance(w, str)]
+    lines = [w for w in warnings if w.startswith(f"suspicious traffic: {FORGED} ")]
+    for aid in expected.named:
+        if not any(f" {aid} (" in w for w in lines):
+            out.append(f"warnings do not name {aid}: {warnings}")
+    if len(lines) != len(warnings):
+        out.append(f"warnings other than {FORGED}: {[w for w in warnings if w not in lines]}")
+    return out
+
+
 def check_verdict(result: Mapping[str, Any], code: int | None, expected: Expected) -> list[str]:
     """Every way the verdict of ``result`` (and the exit ``code``) differs from ``expected``."""
     raw = result.get("verdict")
@@ -202,4 +233,6 @@ def check_verdict(result: Mapping[str, Any], code: int | None, expected: Expecte
             )
     elif result.get("components"):
         out.append(f"components {result['components']}, expected one")
+    if expected.named:
+        out += _named(result, verdict, expected)
     return out

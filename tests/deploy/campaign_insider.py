@@ -1,13 +1,13 @@
 """Issue 17's stamp-poisoning campaign: ``python -m tests.deploy.campaign_insider [--runs 20]``.
 
-For each variant of the forgery (:data:`insider.VARIANTS`: one victim or all, stamps at or just
-under 2**53, a ramp that starts plausible) a swarm behind ``deploy init``'s mutual TLS and access
-control runs ``--runs`` missions of different scenarios, with agent a1's daemon forging the
-stamps in its first bids of each mission (``insider_agent.py``). Every run is checked here, not
-by the verdict: converged as one swarm (never split), the assignment equal to the in-process
-CBBA's (H2: DMG bids, so the swarm's result is that one), no task held twice, a1 named
-(``forged_stamp/a1``) and nobody else, and no honest bid refused (no other
-suspicious kind than a previous mission's late statuses). Prints one line per variant and a
+For each variant of the forgery (``VARIANTS`` of :mod:`aicbba_daemon.experiments.insider`: one
+victim or all, stamps at or just under 2**53, a ramp that starts plausible) a swarm behind
+``deploy init``'s mutual TLS and access control runs ``--runs`` missions of different scenarios,
+with agent a1's daemon forging the stamps in its first bids of each mission (that module runs
+it). Every run is checked here, not by the verdict: converged as one swarm (never split), the
+assignment equal to the in-process CBBA's (H2: DMG bids, so the swarm's result is that one), no
+task held twice, a1 named (``forged_stamp/a1``) and nobody else, and no honest bid refused (no
+other suspicious kind than a previous mission's late statuses). Prints one line per variant and a
 JSON summary; exit 1 when any run failed a check.
 """
 
@@ -25,15 +25,15 @@ from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.report import suspicious_traffic
 from aicbba_daemon.daemon.router import free_port
 from aicbba_daemon.deploy import init
+from aicbba_daemon.experiments.insider import VARIANTS
 from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions
 
 from .driver import Driver, Processes, agent_cmd, open_client, options, router_cmd
-from .insider import VARIANTS
 
 IDS = ["a0", "a1", "a2", "a3"]
 NAMED = ("agents_forged_stamp",)
-INSIDER = str(Path(__file__).with_name("insider_agent.py"))
+INSIDER = ["-m", "aicbba_daemon.experiments.insider"]
 COUNTS = {"ramp": 60}
 
 
@@ -80,7 +80,7 @@ def campaign(variant: str, runs: int, first_seed: int) -> dict:
                 flags = ["-c", str(d / f"{aid}.json5")]
                 if aid == "a1":
                     entry = agent_cmd(aid, swarm, flags)[3:]
-                    cmd = [sys.executable, INSIDER, variant, str(COUNTS.get(variant, 5)), "0,2,3", "--", *entry]
+                    cmd = [sys.executable, *INSIDER, variant, str(COUNTS.get(variant, 5)), "0,2,3", "--", *entry]
                     procs.start(aid, cmd)
                 else:
                     procs.start(aid, agent_cmd(aid, swarm, flags))

@@ -28,7 +28,7 @@ from .driver import Driver, Processes, agent_cmd, open_client, options, router_c
 pytestmark = pytest.mark.zenoh
 SCN = generate("uniform", 4, 12, seed=3)
 IDS = list(SCN.agent_ids)
-INSIDER = str(Path(__file__).with_name("insider_agent.py"))
+INSIDER = ["-m", "aicbba_daemon.experiments.insider"]
 NAMED = ("agents_forged_stamp",)
 
 
@@ -59,7 +59,7 @@ def secure(tmp_path_factory):
 
 def insider_cmd(d: Path, swarm: str, variant: str, count: int) -> list[str]:
     entry = agent_cmd("a1", swarm, ["-c", str(d / "a1.json5")])[3:]  # the flags after "-m module"
-    return [sys.executable, INSIDER, variant, str(count), "0,2,3", "--", *entry]
+    return [sys.executable, *INSIDER, variant, str(count), "0,2,3", "--", *entry]
 
 
 def wait_for(cond, timeout_s: float) -> bool:

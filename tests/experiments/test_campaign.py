@@ -13,8 +13,9 @@ from aicbba_cli.main import app
 from aicbba_daemon.core.scoring import make_result
 from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.daemon.config import SwarmOptions
-from aicbba_daemon.experiments.campaign import CLASSES, plan, summarize, write_outputs
+from aicbba_daemon.experiments.campaign import CLASSES, INSIDER_VARIANTS, plan, summarize, write_outputs
 from aicbba_daemon.experiments.campaign_check import Expected, check_result, check_verdict, recompute
+from aicbba_daemon.experiments.rigs import Rig
 
 DOC = {
     "version": 1,
@@ -129,11 +130,37 @@ def test_verdict_check_names_every_difference():
     assert any("verdict exit_code 3 but the run exited 0" in p for p in check_verdict(res, 0, split))
 
 
+def test_the_insider_must_be_named_alone_and_no_honest_bid_refused():
+    """The verdict's warnings and the per-sender counts must name the insider, and only it; any
+    other suspicious kind (an honest agent's bid refused) fails the check."""
+    named = Expected(0, live=("a0", "a1", "a2"), named=("a1",))
+    res = result_of(GOOD)
+    res["metrics"]["suspicious"] = {"agents_forged_stamp": {"a1": 18, "total": 18}, "stale_mission": {"a0": 2}}
+    res["verdict"]["warnings"] = ["suspicious traffic: agents_forged_stamp a1 (18), total (18)"]
+    assert check_verdict(res, 0, named) == []
+    assert check_verdict(res, 0, Expected(0, live=named.live, named=("a2",))) == [
+        "agents_forged_stamp names ['a1'], expected ['a2']",
+        "warnings do not name a2: ['suspicious traffic: agents_forged_stamp a1 (18), total (18)']",
+    ]
+    res["metrics"]["suspicious"]["agents_invalid_bid"] = {"total": 3}  # an honest agent's bid refused
+    res["verdict"]["warnings"].append("suspicious traffic: agents_invalid_bid total (3)")
+    assert check_verdict(res, 0, named) == [
+        "honest traffic refused or suspicious: agents_invalid_bid",
+        "warnings other than agents_forged_stamp: ['suspicious traffic: agents_invalid_bid total (3)']",
+    ]
+    res["metrics"]["suspicious"] = {}
+    res["verdict"]["warnings"] = []
+    assert check_verdict(res, 0, named) == [
+        "agents_forged_stamp names [], expected ['a1']",
+        "warnings do not name a1: []",
+    ]
+
+
 @pytest.mark.parametrize("cls", CLASSES)
 def test_every_class_plans_valid_swarm_options(cls):
     ids = tuple(f"a{i}" for i in range(10))
-    kwargs, expected = plan(cls, ids, 3)
-    assert (kwargs, expected) == plan(cls, ids, 3)  # reproducible from the seed
+    kwargs, expected, rig = plan(cls, ids, 3)
+    assert (kwargs, expected, rig) == plan(cls, ids, 3)  # reproducible from the seed
     opts = SwarmOptions(**kwargs)
     assert expected.exit_code == (3 if cls in ("hang", "partition") else 0)
     assert set(expected.live) | set(expected.gone) == set(ids)
@@ -150,6 +177,16 @@ def test_every_class_plans_valid_swarm_options(cls):
         assert sorted(s.ms for s in opts.faults.clock_skew) == [-600000.0, 600000.0]
         lagging = next(s.agent for s in opts.faults.clock_skew if s.ms < 0)
         assert [(e.what, e.agent) for e in opts.schedule] == [("kill", lagging), ("restart", lagging)]
+    if cls == "insider":  # a live insider forging the others' stamps, named alone
+        variant, count, victims = rig.forgery
+        assert expected.named == (rig.insider,) and expected.live == ids and not expected.gone
+        assert variant in INSIDER_VARIANTS and count == "5"
+        assert sorted(ids[int(v)] for v in victims.split(",")) == sorted(set(ids) - {rig.insider})
+    elif cls == "relay-router":  # a third of the agents behind the relay, departed when it dies
+        assert len(rig.relay) == 3 and expected.gone == expected.departed == rig.relay
+        assert rig.relay_kill_at is not None and 0.1 <= rig.relay_kill_at <= 0.5
+    else:
+        assert rig == Rig()
     with pytest.raises(ValueError, match="classes: unknown"):
         plan("meteor", ids, 0)
 
@@ -163,6 +200,7 @@ def _row(cls, seed, right, ttc):
         "verdict_ok": right,
         "verdict_right": right,
         "reasons": "",
+        "warnings": "",
         "check_passed": True,
         "problems": "" if right else "exit 1",
         "time_to_converge_s": ttc,
@@ -239,3 +277,19 @@ def test_tiny_campaign_end_to_end(tmp_path):
     for r in rows:  # the two classes every swarm must get right
         assert r["verdict_right"] == "True" and r["check_passed"] == "True", r["problems"]
     assert rows[1]["exit_code"] == "0" and doc["rows"][1]["events"][0]["what"] == "kill"
+
+
+@pytest.mark.zenoh
+def test_the_insider_and_relay_router_classes_on_real_swarms(tmp_path):
+    """4 agents x 12 tasks, one seed each: the insider's forged stamps are refused and it alone is
+    named; the agent behind the killed relay router departs and holds nothing, still running."""
+    res = CliRunner().invoke(
+        app,
+        ["experiment", "faults", "--out", str(tmp_path), "--runs", "1", "--agents", "4", "--tasks", "12"]
+        + ["--classes", "insider,relay-router", "--seed", "5", "--json"],
+    )
+    doc = json.loads((tmp_path / "faults.json").read_text())
+    assert res.exit_code == 0 and doc["all_right"], doc["rows"]
+    insider, relay = doc["rows"]
+    assert insider["warnings"].startswith("suspicious traffic: agents_forged_stamp ")
+    assert [e["agent"] for e in relay["events"]] == ["relay-router"]

@@ -1,0 +1,149 @@
+"""What two fault classes of the campaign set up around a swarm besides its options.
+
+``relay-router``: the orchestrator joins a router of this process (:func:`loopback_router`); a
+second router, its own process (``python -m aicbba_daemon.daemon.router``), connects to it, and
+the agents of :attr:`Rig.relay` connect only to that relay, so they reach everyone else through
+it alone. The relay is SIGKILLed :attr:`Rig.relay_kill_at` seconds after the mission.
+
+``insider``: agent :attr:`Rig.insider` is run by :mod:`.insider` (the real daemon whose first
+bids of each mission carry forged stamps, :attr:`Rig.forgery`) instead of the plain entry.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from typing import Any
+
+from ..daemon.config import SwarmOptions
+from ..daemon.orchestrator import RunState
+from ..daemon.procs import ROOT, AgentProcesses
+from ..daemon.router import free_port, loopback_router
+from .insider import DELAY_S
+
+#: How long the relay router may take to listen.
+RELAY_START_S = 30.0
+
+
+@dataclass(frozen=True)
+class Rig:
+    """The set-up of a class beyond its swarm options (empty for most classes)."""
+
+    relay: tuple[str, ...] = ()
+    relay_kill_at: float | None = None
+    insider: str | None = None
+    forgery: tuple[str, ...] = ()  # the insider's VARIANT COUNT VICTIMS (agent indices, comma-separated)
+
+
+@dataclass
+class Rigged:
+    """A rig in force: the options, the spawn overrides and the tick hook to run the swarm with."""
+
+    opts: SwarmOptions
+    via: Mapping[str, str]
+    wrap: Mapping[str, Sequence[str]]
+    on_tick: Callable[[RunState], None] | None = None
+
+
+def start_relay(upstream: str, swarm: str, timeout_s: float = RELAY_START_S) -> tuple[subprocess.Popen[str], str]:
+    """A relay router process connected to ``upstream``, listening on a free loopback port (a
+    taken port is retried); the process and its endpoint once it says it listens."""
+    for _ in range(5):
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        cmd = [sys.executable, "-m", "aicbba_daemon.daemon.router", "-l", endpoint, "-e", upstream]
+        cmd += ["--swarm", swarm, "--exit-with-parent", str(os.getpid())]
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+        proc = subprocess.Popen(
+            cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env
+        )
+        timer = threading.Timer(timeout_s, proc.kill)  # a router that never answers cannot block the read
+        timer.start()
+        try:
+            assert proc.stdout is not None
+            line = proc.stdout.readline()
+        finally:
+            timer.cancel()
+        if line.startswith("listening "):
+            return proc, endpoint
+        stop(proc)
+    raise RuntimeError("relay router: did not start on 5 ports")
+
+
+def stop(proc: subprocess.Popen[str]) -> None:
+    """End ``proc`` (SIGTERM, SIGKILL after 5 s) and reap it."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=5)
+
+
+def _hook(proc: subprocess.Popen[str] | None, at: float, hold_s: float) -> Callable[[RunState], None]:
+    """A tick hook that keeps the watch from taking an agreement as final before ``hold_s``
+    seconds after the mission and, with a relay ``proc``, SIGKILLs it ``at`` seconds after the
+    mission (an event ``kill relay-router``)."""
+
+    def on_tick(run: RunState) -> None:
+        run.net_until = max(run.net_until, hold_s)
+        now = time.monotonic()
+        if proc is not None and proc.poll() is None and now - run.t_publish >= at:
+            proc.kill()
+            proc.wait(timeout=5)
+            run.events.append((now, "kill", "relay-router"))
+
+    return on_tick
+
+
+@contextmanager
+def rigged(rig: Rig, opts: SwarmOptions, period_s: float) -> Iterator[Rigged]:
+    """Set ``rig`` up for a swarm of ``opts`` and tear it down after (every process it started is
+    reaped, every session closed). ``period_s``: the mission's period. An agreement is not final
+    before two periods after the relay's death (the survivors' releases must be reported), nor
+    before the insider's forged bids (one a period from :data:`.insider.DELAY_S`) and two more
+    periods (the receivers' counts must be reported)."""
+    wrap: dict[str, list[str]] = {}
+    if rig.insider is not None:
+        wrap[rig.insider] = ["aicbba_daemon.experiments.insider", *rig.forgery]
+        hold = DELAY_S + (int(rig.forgery[1]) + 2) * period_s
+        yield Rigged(opts, {}, wrap, _hook(None, 0.0, hold))
+        return
+    if not rig.relay:
+        yield Rigged(opts, {}, wrap)
+        return
+    main, upstream = loopback_router()
+    relay: subprocess.Popen[str] | None = None
+    try:
+        relay, endpoint = start_relay(upstream, opts.swarm or "")
+        at = rig.relay_kill_at if rig.relay_kill_at is not None else opts.timeout_s + 1.0  # None: never
+        on_tick = _hook(relay, at, at + 2 * period_s)
+        yield Rigged(replace(opts, connect=(upstream,)), dict.fromkeys(rig.relay, endpoint), wrap, on_tick)
+    finally:
+        if relay is not None:
+            stop(relay)
+        main.close()
+
+
+def check_rig(rig: Rig, procs: AgentProcesses | None, result: Mapping[str, Any]) -> list[str]:
+    """What the rig itself must have done: the relay killed during the run, the agents behind
+    it cut off but still running (not crashed), the insider still running."""
+    out = []
+    running = {a for a, p in (procs.procs.items() if procs is not None else ()) if p.poll() is None}
+    if rig.relay:
+        events = result.get("metrics", {}).get("events") or []
+        if rig.relay_kill_at is not None and not any(e.get("agent") == "relay-router" for e in events):
+            out.append("relay router: never killed during the run")
+        out += [
+            f"relay: {a} behind the relay exited (cut off agents keep running)" for a in rig.relay if a not in running
+        ]
+    if rig.insider is not None and rig.insider not in running:
+        out.append(f"insider: {rig.insider} exited")
+    return out
