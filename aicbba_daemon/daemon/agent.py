@@ -44,6 +44,7 @@ from ..transport.wire import (
 )
 from . import malloc
 from .config import AgentConfig, check_faults
+from .fence import DuplicateId, Fence, already_live
 from .inbox import Inbox, Snapshot, UnknownMissions
 from .mission import MissionRun
 
@@ -68,10 +69,6 @@ class ForgedStamp(WireError):
     (docs/protocol.md, "Stamp bound"): refused whole, counted against the key it came on."""
 
     counter = "forged_stamp"
-
-
-class DuplicateId(RuntimeError):
-    """Another daemon holds this agent's id in the swarm (docs/protocol.md, "One daemon per id")."""
 
 
 class AgentDaemon:
@@ -102,6 +99,8 @@ class AgentDaemon:
         self._base: Snapshot | None = None
         self.unknown = UnknownMissions(clock)
         self.on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None  # (scn, mission, result)
+        self.twin: DuplicateId | None = None  # set (and the daemon stopped) when a twin runs
+        self.fence = Fence(transport, self.keys, config.id, self._fenced)
 
     @property
     def counters(self) -> Counter[str]:
@@ -113,15 +112,18 @@ class AgentDaemon:
     # ------------------------------------------------------------------ wiring
     def start(self) -> None:
         """Refuse to start when another daemon holds this id's liveliness token (:class:`DuplicateId`);
-        subscribe, declare the token, and fetch a mission already announced."""
+        subscribe, declare the tokens, look for a twin started at the same instant (:mod:`.fence`:
+        the loser stops, :attr:`twin` says why), and fetch a mission already announced."""
         t, k, box = self.transport, self.keys, self.inbox
         if t.token_live(k.alive(self.config.id), TOKEN_QUERY_S):  # asked first: see docs/protocol.md
-            raise DuplicateId(f"--id: agent '{self.config.id}' is already live in swarm '{self.config.swarm}'")
+            raise already_live(self.config.id, self.config.swarm)
         t.subscribe(k.mission, box.on_event("mission"), max_bytes=MAX_MISSION_BYTES)
         t.subscribe(k.bid(), box.on_bid, max_bytes=MAX_MESSAGE_BYTES)
         t.subscribe(k.assignment, box.on_event("assignment"), max_bytes=MAX_ASSIGNMENT_BYTES)
         t.watch_tokens(k.alive(), box.on_token)
+        self.fence.declare()
         t.declare_token(k.alive(self.config.id))
+        self.fence.watch(self.stop)
         for payload in t.fetch(k.mission, 2.0):
             box.on_event("mission")(k.mission, payload)
 
@@ -183,6 +185,10 @@ class AgentDaemon:
                 return
             self._last_warning = now
         log.log(level, fmt, *args)
+
+    def _fenced(self, exc: DuplicateId) -> None:
+        self.twin = exc
+        self.stop.set()
 
     def _on_token(self, aid: str, alive: bool) -> None:
         if alive and len(self.tokens) < MAX_TOKENS:
@@ -373,4 +379,6 @@ def serve(
         daemon.run(stop)
     finally:
         transport.close()
+    if daemon.twin is not None:
+        raise daemon.twin
     return daemon

@@ -6,7 +6,8 @@ router forwards to it. Under default deny both sides of every exchange need a ru
 in from its publisher and let out to each subscriber; a query goes in from the caller and out to
 the queryable, its reply the other way. An agent may:
 
-- put only on its own ``bid/<id>`` and ``status/<id>`` and hold only its own ``alive/<id>`` token;
+- put only on its own ``bid/<id>`` and ``status/<id>`` and hold only its own ``alive/<id>`` token
+  and holder tokens ``alive/<id>/<nonce>`` (which only it may ask for);
 - subscribe to ``mission``, ``bid/*`` and ``assignment``, watch ``alive/*`` tokens, query
   ``mission`` (a late joiner fetches it from the orchestrator's queryable).
 
@@ -61,6 +62,14 @@ def agent_rules(aid: str, p: str) -> list[dict[str, Any]]:
         _rule(f"{aid}-puts-own-status", ["ingress"], ["put"], [f"{p}/status/{aid}"]),
         _rule(f"{aid}-learns-status-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/status/*"]),
         _rule(f"{aid}-holds-own-alive-token", ["ingress"], ["liveliness_token"], [f"{p}/alive/{aid}"]),
+        # its daemon's holder token and the look for a twin holding the same id ("One daemon per id")
+        _rule(
+            f"{aid}-holds-own-holder-token",
+            ["ingress"],
+            ["liveliness_token", "liveliness_query"],
+            [f"{p}/alive/{aid}/*"],
+        ),
+        _rule(f"{aid}-sees-own-holders", ["egress"], ["liveliness_token", "reply"], [f"{p}/alive/{aid}/*"]),
     ]
 
 

@@ -53,6 +53,10 @@ class SwarmKeys:
     def alive(self, agent: str = "*") -> str:
         return f"{self.prefix}/alive/{agent}"
 
+    def holder(self, agent: str, nonce: str = "*") -> str:
+        """The token of one daemon holding ``agent``'s id (docs/protocol.md, "One daemon per id")."""
+        return f"{self.prefix}/alive/{agent}/{nonce}"
+
     def bid(self, agent: str = "*") -> str:
         return f"{self.prefix}/bid/{agent}"
 

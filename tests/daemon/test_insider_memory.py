@@ -42,6 +42,25 @@ def test_a_second_daemon_of_a_live_id_refuses_to_start():
         twin.start()
 
 
+@pytest.mark.parametrize("first_larger", [True, False])
+def test_of_twins_that_both_started_the_larger_nonce_stops(first_larger):
+    """Two daemons of a0 hold ``alive/a0`` (the second's start question answered "not held", as
+    when both ask at once): each one's check finds the other's holder token; only the larger
+    nonce stops, with the one-line refusal, whichever started first."""
+    sw = TickedSwarm(generate("uniform", 2, 4, seed=1))
+    twin = AgentDaemon(AgentConfig(id="a0", swarm=KEYS.swarm), sw.bus.open(), clock=sw.clock, wall=lambda: EPOCH)
+    twin.transport.token_live = lambda key, timeout_s=1.0: False  # type: ignore[method-assign]
+    first = sw.daemons["a0"]  # started, with a random nonce
+    twin.fence.nonce = "0" * 16 if first_larger else "f" * 16
+    twin.start()
+    assert first.fence.holders() == twin.fence.holders() == {first.fence.nonce, twin.fence.nonce}
+    results = {"first": first.fence.check(), "twin": twin.fence.check()}
+    loser, winner = (first, twin) if first_larger else (twin, first)
+    assert results == {"first": first_larger, "twin": not first_larger}
+    assert loser.stop.is_set() and "'a0' is already live in swarm" in str(loser.twin) and "same time" in str(loser.twin)
+    assert not winner.stop.is_set() and winner.twin is None
+
+
 def test_another_daemons_bid_on_our_own_key_is_a_twin_bid_junk_is_not():
     sw = TickedSwarm(generate("uniform", 2, 4, seed=1))
     sw.converge()
