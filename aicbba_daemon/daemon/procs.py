@@ -5,7 +5,9 @@ agent; without it (``AICBBA_NO_LAUNCHER=1``, or where ``fork`` is missing) each 
 ``python -m aicbba_daemon.daemon.entry --id ID ...``. Either way every agent is its own process
 with its own pid, Zenoh session and liveliness token, dies with the orchestrator
 (``--exit-with-parent``), and is reaped: :class:`AgentProcesses` hands out handles with
-``pid``, ``poll``, ``wait``, ``send_signal`` and ``kill`` for both kinds.
+``pid``, ``poll``, ``wait``, ``send_signal`` and ``kill`` for both kinds. The fault campaign
+may connect some agents to another router (``via``) and run some by another module (``wrap``:
+its own interpreter, never forked by the launcher).
 """
 
 from __future__ import annotations
