@@ -2,7 +2,8 @@
 
 Algorithms: ``cbba`` (the simulator, one heuristic), ``ai-cbba`` (the learned selector picks the
 heuristic, then CBBA), ``oracle`` (CBBA with each heuristic, keep the best score), ``icba``,
-``greedy`` (SGA), ``prim`` and ``exact``; the simulated network is a ``SimConfig`` (a frozen
+``greedy`` (SGA), ``prim``, ``exact`` and ``pyvrp`` (the centralised reference, an optional
+extra); the simulated network is a ``SimConfig`` (a frozen
 dataclass). The result is a ``core.scoring.Result`` (``to_json()``: the contract's document) with
 metrics and a ``verdict`` (``core.verdict``): exit code 0 when converged, conflict-free and
 feasible on one connected component, 3 when each component of a disconnected topology agreed on
@@ -18,6 +19,7 @@ from typing import Any
 from .algorithms.exact import solve_exact
 from .algorithms.icba import improve
 from .algorithms.prim import solve_prim
+from .algorithms.pyvrp_ref import DEFAULT_TIME_LIMIT, import_pyvrp, solve_pyvrp
 from .algorithms.sga import solve_greedy
 from .core.catalog import ALGORITHMS
 from .core.heuristics import HEURISTICS, check_heuristic
@@ -51,14 +53,18 @@ def solve(
     *,
     network: SimConfig = SimConfig(),
     weights: Any = None,
+    time_limit: float | None = None,
 ) -> Result:
     """Allocate ``scn``'s tasks with ``algorithm`` over the simulated ``network`` (topology, drop,
     delay, seed, ...; the centralised algorithms ignore it).
 
     ``heuristic="auto"`` with ``cbba`` means ``ai-cbba``; ``weights`` (a ``GCNWeights``) replaces the
-    shipped selector weights for ``ai-cbba``. The result carries a ``verdict``.
+    shipped selector weights for ``ai-cbba``; ``time_limit`` is ``pyvrp``'s search time in seconds
+    (default 2). The result carries a ``verdict``.
     """
-    res, split = _solve(scn, algorithm, heuristic, weights, network)
+    if time_limit is not None and algorithm != "pyvrp":
+        raise ValueError(f"time_limit: only for the pyvrp algorithm (not {algorithm})")
+    res, split = _solve(scn, algorithm, heuristic, weights, network, time_limit)
     res.verdict = make_verdict(
         converged=res.converged,
         conflicts=res.conflicts,
@@ -70,17 +76,21 @@ def solve(
     return res
 
 
-def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, config: SimConfig) -> tuple[Result, Split]:
+def _solve(
+    scn: Scenario, algorithm: str, heuristic: str, weights: Any, config: SimConfig, time_limit: float | None
+) -> tuple[Result, Split]:
     check_algorithm(algorithm)
     if heuristic == "auto":
         algorithm = "ai-cbba" if algorithm in ("cbba", "ai-cbba") else algorithm
-    elif algorithm not in ("prim", "exact", "ai-cbba", "oracle"):
+    elif algorithm not in ("prim", "exact", "pyvrp", "ai-cbba", "oracle"):
         check_heuristic(heuristic)
     scn.problem  # noqa: B018  (the arrays are built once per scenario: not the algorithm's time)
     if algorithm == "prim":
         from .algorithms.prim import preload
 
         preload()  # wall_s is the work, not scipy's one-time import
+    if algorithm == "pyvrp":
+        import_pyvrp()  # likewise pyvrp's import; a missing extra fails here, naming it
     t0 = time.perf_counter()
     if algorithm == "cbba":
         return _cbba(scn, heuristic, config, "cbba")
@@ -104,6 +114,7 @@ def _solve(scn: Scenario, algorithm: str, heuristic: str, weights: Any, config: 
         "greedy": lambda: solve_greedy(scn.problem, heuristic),
         "prim": lambda: solve_prim(scn),
         "exact": lambda: solve_exact(scn),
+        "pyvrp": lambda: solve_pyvrp(scn, DEFAULT_TIME_LIMIT if time_limit is None else time_limit),
     }[algorithm]()
     res = score_paths(
         scn,

@@ -49,7 +49,9 @@ def _given(ctx: typer.Context, name: str) -> bool:
     return source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP")
 
 
-def check_flags(ctx: typer.Context, algorithm: str, heuristic: str, weights: Path | None) -> str:
+def check_flags(
+    ctx: typer.Context, algorithm: str, heuristic: str, weights: Path | None, time_limit: float | None = None
+) -> str:
     """Exit 2 naming the flags that ``algorithm`` would ignore; return the algorithm to run."""
     if heuristic == "auto":
         if algorithm not in ("cbba", "ai-cbba"):
@@ -70,6 +72,11 @@ def check_flags(ctx: typer.Context, algorithm: str, heuristic: str, weights: Pat
             )
     if weights is not None and algorithm != "ai-cbba":
         die(f"--weights: only with -a ai-cbba (-a {algorithm} uses no learned selector)")
+    if time_limit is not None:
+        if algorithm != "pyvrp":
+            die(f"--time-limit: only with -a pyvrp (-a {algorithm} runs to its end)")
+        if not (0 < time_limit < float("inf")):
+            die(f"--time-limit: must be a positive number of seconds (got {time_limit})")
     return algorithm
 
 
@@ -107,6 +114,9 @@ def solve_command(
         Path | None,
         typer.Option("--weights", "-w", help="Selector weights (.npz) for ai-cbba (default: the shipped ones)."),
     ] = None,
+    time_limit: Annotated[
+        float | None, typer.Option(help="Search time of -a pyvrp, in seconds (default 2).", show_default=False)
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON instead of the table.")] = False,
     out_file: Annotated[Path | None, typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
 ) -> None:
@@ -115,7 +125,7 @@ def solve_command(
         die(f"--heuristic: unknown '{heuristic}' (choose from {', '.join(HEURISTICS)}, auto)")
     if algorithm not in ALGORITHMS:
         die(f"--algorithm: unknown '{algorithm}' (choose from {', '.join(ALGORITHMS)})")
-    algorithm = check_flags(ctx, algorithm, heuristic, weights)
+    algorithm = check_flags(ctx, algorithm, heuristic, weights, time_limit)
     check_out_file(out_file)
     w = _load_weights(weights)
     scn = load_or_die(file or default_scenario_path())
@@ -125,7 +135,7 @@ def solve_command(
     try:
         network = SimConfig(topology=topology, drop=drop, delay=delay, seed=seed, max_rounds=max_rounds)
         h = heuristic if algorithm in FIXED_HEURISTIC else "auto"
-        result = solve(scn, algorithm, h, network=network, weights=w).to_json()
+        result = solve(scn, algorithm, h, network=network, weights=w, time_limit=time_limit).to_json()
     except ScenarioError as exc:
         die(str(exc))
     except ValueError as exc:

@@ -12,7 +12,7 @@ from pathlib import Path
 #: The bidding heuristics of the paper (docs/formats.md, "The problem").
 HEURISTICS: tuple[str, ...] = ("H1", "H2", "H3", "H4")
 #: The in-process algorithms of ``solve``.
-ALGORITHMS: tuple[str, ...] = ("cbba", "ai-cbba", "oracle", "icba", "greedy", "prim", "exact")
+ALGORITHMS: tuple[str, ...] = ("cbba", "ai-cbba", "oracle", "icba", "greedy", "prim", "exact", "pyvrp")
 #: The seeded scenario families of ``core.generate``.
 FAMILIES: tuple[str, ...] = ("uniform", "clustered", "depot", "tight", "loose", "hetero")
 
