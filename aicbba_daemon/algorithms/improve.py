@@ -1,0 +1,173 @@
+"""The improvement phase after consensus: agents improve the agreed allocation, one bid at a time.
+
+Pure functions on a :class:`~aicbba_daemon.core.model.Problem` and the agreed paths (one list of
+task indices per agent), so the in-process simulator and a daemon session run the same code.
+Each round:
+
+1. every agent re-sequences its own path (:func:`.route.resequence`: shorter, so still feasible,
+   never a lower score) — local, no message needed beyond its new path;
+2. every task's holder publishes its **holding value**: how much its path score drops without
+   the task (:func:`holding_values`; an unassigned task holds 0);
+3. every agent makes at most one bid (:func:`propose`), the best of
+   - a **release**: its own task of the most negative holding value (it costs more than it earns);
+   - a **relocation**: a task of another agent that it would insert (best position, within its
+     budget, capacity and capability) for a marginal score beating the holder's holding value by
+     more than ``margin`` (the holder loses the value, the bidder gains its marginal score);
+   - an **insertion chain** of unassigned tasks: the best single insertion, extended greedily by
+     the best next insertion even where one alone loses (from a depot the first task's round trip
+     rarely pays, the tour does), keeping the prefix of the best total gain when it exceeds
+     ``margin``;
+4. every agent resolves the broadcast bids by the same rule (:func:`resolve`): by gain (ties to
+   the lower agent index), a bid is accepted when no accepted bid already involves its bidder,
+   its holder or its tasks. Accepted moves touch disjoint agents, so each raises the team score
+   by exactly its gain: the allocation stays conflict-free and feasible and its score rises.
+
+The phase ends in the first round without an accepted bid (every agent found no improving move).
+Message count: each round every agent broadcasts its bid (or none) with its holding values to
+the ``N - 1`` others, ``N (N - 1)`` messages on a full graph, as the simulator counts a broadcast.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from ..core.model import Problem
+from ..core.scoring import evaluate, path_length, path_problems
+from .moves import Move, View, chain, release, relocation, swap, tails, view
+from .route import resequence
+
+#: Default least gain of a move (score units): a relocation must beat the holder by this much.
+MARGIN = 1e-6
+#: Move kinds, as results report them.
+KINDS = ("resequence", "release", "relocate", "swap", "tails", "insert")
+
+
+@dataclass
+class Improvement:
+    """What the phase did: the final paths, the scores before and after, its cost."""
+
+    paths: list[list[int]]
+    score_before: float
+    score_after: float
+    rounds: int = 0
+    messages: int = 0
+    moves: dict[str, int] = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
+
+    def metrics(self) -> dict[str, object]:
+        """The ``metrics.improve`` section of a result (docs/formats.md)."""
+        return {
+            "score_before": self.score_before,
+            "score_after": self.score_after,
+            "rounds": self.rounds,
+            "messages_sent": self.messages,
+            "moves": dict(self.moves),
+        }
+
+
+#: The bids an agent considers, in the order ties between equal gains are broken.
+BIDS = (release, relocation, swap, tails, chain)
+
+
+def propose(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View | None = None, margin: float = MARGIN
+) -> Move | None:
+    """Agent ``i``'s best bid on the agreed ``paths`` (docs/algorithms.md, "The improvement
+    phase"), or None. ``known`` (:func:`.moves.view`) is what every agent derives from the agreed
+    paths: owners, holding values, path lengths; computed here when not given."""
+    known = view(problem, paths) if known is None else known
+    bids = [m for m in (bid(problem, paths, i, known, margin) for bid in BIDS) if m is not None]
+    bids = [m for m in bids if _feasible(problem, m)]
+    return max(bids, key=lambda m: m.gain) if bids else None
+
+
+def _feasible(problem: Problem, move: Move) -> bool:
+    ok = not path_problems(problem, move.agent, move.path)
+    if move.holder is not None and move.holder_path is not None:
+        ok = ok and not path_problems(problem, move.holder, move.holder_path)
+    return ok
+
+
+def resolve(bids: Sequence[Move | None]) -> list[Move]:
+    """The bids every agent accepts, by the same rule everywhere: by gain (ties to the lower agent
+    index), each accepted unless an accepted bid already involves its bidder, holder or tasks."""
+    busy: set[int] = set()
+    taken: set[int] = set()
+    accepted = []
+    for move in sorted((m for m in bids if m is not None), key=lambda m: (-m.gain, m.agent)):
+        agents = {move.agent} | ({move.holder} if move.holder is not None else set())
+        if agents & busy or taken.intersection(move.tasks):
+            continue
+        busy |= agents
+        taken.update(move.tasks)
+        accepted.append(move)
+    return accepted
+
+
+def apply_moves(paths: Sequence[Sequence[int]], moves: Sequence[Move]) -> list[list[int]]:
+    """The paths after the accepted ``moves`` (which involve disjoint agents)."""
+    out = [list(p) for p in paths]
+    for move in moves:
+        out[move.agent] = list(move.path)
+        if move.holder is not None and move.holder_path is not None:
+            out[move.holder] = list(move.holder_path)
+    return out
+
+
+def resequence_all(
+    problem: Problem, paths: Sequence[Sequence[int]], agents: Sequence[int]
+) -> tuple[list[list[int]], int]:
+    """``paths`` with the given agents' paths re-sequenced, and how many of them got shorter."""
+    out = [list(p) for p in paths]
+    shorter = 0
+    for i in agents:
+        new = resequence(problem, i, out[i])
+        if path_length(problem, i, new) < path_length(problem, i, out[i]) - 1e-9:
+            out[i], shorter = new, shorter + 1
+    return out, shorter
+
+
+def improve_paths(
+    problem: Problem, paths: Sequence[Sequence[int]], *, margin: float = MARGIN, max_rounds: int | None = None
+) -> Improvement:
+    """Run the phase from the agreed ``paths`` until no agent finds an improving move.
+
+    Parameters
+    ----------
+    problem : Problem
+        The scenario's arrays.
+    paths : sequence of sequences of int
+        The agreed allocation: feasible and conflict-free (each task in at most one path).
+    margin : float
+        Least gain of an accepted move (> 0, so the phase ends).
+    max_rounds : int, optional
+        A cap on the rounds (default: none; the score rises every round, so the phase ends).
+
+    Returns
+    -------
+    Improvement
+        The improved paths (feasible, conflict-free, score never lower) and the phase's figures.
+    """
+    if not margin > 0:
+        raise ValueError(f"margin: must be positive (got {margin})")
+    n = problem.n_agents
+    before = evaluate(problem, paths).score
+    current, shorter = resequence_all(problem, paths, range(n))
+    out = Improvement(current, before, before)
+    out.moves["resequence"] += shorter
+    while max_rounds is None or out.rounds < max_rounds:
+        out.rounds += 1
+        out.messages += n * (n - 1)
+        known = view(problem, current)
+        accepted = resolve([propose(problem, current, i, known, margin) for i in range(n)])
+        if not accepted:
+            break
+        current = apply_moves(current, accepted)
+        for move in accepted:
+            out.moves[move.kind] += 1
+        touched = sorted({m.agent for m in accepted} | {m.holder for m in accepted if m.holder is not None})
+        current, shorter = resequence_all(problem, current, touched)
+        out.moves["resequence"] += shorter
+    out.paths = current
+    out.score_after = evaluate(problem, current).score
+    return out

@@ -1,0 +1,351 @@
+"""The bids of the improvement phase (``improve.py``): what one agent may propose on agreed paths.
+
+A route's stops are task indices, :data:`START` and :data:`END`; :func:`leg` gives their
+distances for any agent (``END`` is zero distance from every task of an open path). Every bid
+carries the exact new paths and its exact gain in team score (docs/formats.md, "The problem"):
+
+- **release**: drop the own task whose holding value is most negative;
+- **segment relocation**: take 1 to :data:`SEGMENT_MAX` consecutive tasks of another agent's
+  path and insert them as a block (either way round) where they cost least. The holder saves
+  ``epd_h * saved``, the bidder spends ``epd_i * extra``; the rewards move with the tasks;
+- **swap**: give one own task to another agent and take one of its tasks, each in the other's
+  place;
+- **insertion chain**: unassigned tasks, the best insertion first, then the best next one even
+  where a single one alone loses (a depot's round trip), the prefix of best total gain kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.model import Problem
+from ..core.scoring import ENERGY_RTOL, path_length, path_score
+from .route import resequence
+
+START, END = -1, -2
+#: Longest block a segment relocation moves.
+SEGMENT_MAX = 4
+#: Longest insertion chain one bid may carry.
+CHAIN_MAX = 10
+
+
+@dataclass(frozen=True)
+class Move:
+    """One agent's bid: its new path (and the other agent's, when one is involved) and the gain."""
+
+    kind: str
+    agent: int
+    tasks: tuple[int, ...]
+    gain: float
+    path: tuple[int, ...]
+    holder: int | None = None
+    holder_path: tuple[int, ...] | None = None
+
+
+def leg(problem: Problem, i: np.ndarray | int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Distances from stops ``x`` to stops ``y`` of agent(s) ``i`` (all broadcast together)."""
+    x, y = np.asarray(x, dtype=np.int64), np.asarray(y, dtype=np.int64)
+    xs, ys = np.maximum(x, 0), np.maximum(y, 0)
+    if np.ndim(i) == 0:
+        st, te, se = problem.dist_st[i][ys], problem.dist_te[i][xs], problem.dist_se[i]
+    else:
+        st, te, se = problem.dist_st[i, ys], problem.dist_te[i, xs], problem.dist_se[i]
+    out = np.where(y == END, te, problem.dist_tt[xs, ys])
+    return np.where(x == START, np.where(y == END, se, st), out)
+
+
+def stops(path: Sequence[int]) -> np.ndarray:
+    """``[START, *path, END]``."""
+    return np.concatenate([[START], np.asarray(path, dtype=np.int64), [END]]).astype(np.int64)
+
+
+def owners(problem: Problem, paths: Sequence[Sequence[int]]) -> np.ndarray:
+    """``owner[j]``: the agent whose path holds task ``j``, or -1."""
+    owner = np.full(problem.n_tasks, -1, dtype=np.int64)
+    for i, path in enumerate(paths):
+        owner[list(path)] = i
+    return owner
+
+
+def holding_values(problem: Problem, paths: Sequence[Sequence[int]]) -> np.ndarray:
+    """``value[j]``: how much task ``j``'s holder's path score drops without it (0 if unassigned)."""
+    value = np.zeros(problem.n_tasks)
+    for i, path in enumerate(paths):
+        if path:
+            s = stops(path)
+            prev, cur, nxt = s[:-2], s[1:-1], s[2:]
+            saved = leg(problem, i, prev, cur) + leg(problem, i, cur, nxt) - leg(problem, i, prev, nxt)
+            value[cur] = problem.reward[cur] - problem.epd[i] * saved
+    return value
+
+
+def _fits(problem: Problem, i: int, length: float, extra: np.ndarray) -> np.ndarray:
+    """Whether agent ``i``'s path of ``length`` still fits its budget ``extra`` longer."""
+    return problem.epd[i] * (length + extra) <= problem.energy[i] * (1 + ENERGY_RTOL) + 1e-9
+
+
+def insertion(problem: Problem, i: int, path: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """For every task, agent ``i``'s least extra distance to insert it into ``path`` and where
+    (the index it would take); ``inf`` where it may not (capability, capacity, budget, held)."""
+    s = stops(path)
+    tasks = np.arange(problem.n_tasks)
+    u, v = s[:-1, None], s[1:, None]
+    detour = leg(problem, i, u, tasks[None, :]) + leg(problem, i, tasks[None, :], v) - leg(problem, i, u, v)
+    pos = np.argmin(detour, axis=0)
+    best = detour[pos, tasks]
+    ok = (
+        problem.eligible[i] & (len(path) < problem.capacity[i]) & _fits(problem, i, path_length(problem, i, path), best)
+    )
+    ok[list(path)] = False
+    return np.where(ok, best, np.inf), pos
+
+
+def release(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+    """Drop the own task of the most negative holding value, if it loses more than ``margin``."""
+    path, value = paths[i], known.value
+    if not path:
+        return None
+    j = min(path, key=lambda t: (value[t], t))
+    if not -value[j] > margin:
+        return None
+    return Move("release", i, (j,), float(-value[j]), tuple(t for t in path if t != j))
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Every block of 1 to :data:`SEGMENT_MAX` consecutive tasks of every path, with what its
+    holder saves (in energy) without it. Computed once a round, shared by every bidder."""
+
+    holder: np.ndarray
+    at: np.ndarray  # index of the block's first task in its holder's path
+    size: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    inner: np.ndarray  # distance along the block
+    saved: np.ndarray  # epd_h * (distance the holder's route is shorter without the block)
+    blocked: np.ndarray  # (S, N): the block holds a task agent i cannot do
+
+
+def segments(problem: Problem, paths: Sequence[Sequence[int]]) -> Segments:
+    """The :class:`Segments` of ``paths``."""
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("holder", "at", "size", "first", "last", "inner", "saved")}
+    bad: list[np.ndarray] = []
+    for h, path in enumerate(paths):
+        s, k = stops(path), len(path)
+        if not k:
+            continue
+        p = s[1:-1]
+        step = np.concatenate([[0.0], np.cumsum(problem.dist_tt[p[:-1], p[1:]])])
+        unable = np.hstack([np.zeros((problem.n_agents, 1)), np.cumsum(~problem.eligible[:, p], axis=1)])
+        for size in range(1, min(SEGMENT_MAX, k) + 1):
+            a = np.arange(k - size + 1)  # path index of the block's first task
+            first, last, prev, nxt = p[a], p[a + size - 1], s[a], s[a + size + 1]
+            inner = step[a + size - 1] - step[a]
+            saved = leg(problem, h, prev, first) + inner + leg(problem, h, last, nxt) - leg(problem, h, prev, nxt)
+            row = (np.full(len(a), h), a, np.full(len(a), size), first, last, inner, problem.epd[h] * saved)
+            for key, val in zip(cols, row):
+                cols[key].append(np.asarray(val))
+            bad.append((unable[:, a + size] - unable[:, a] > 0).T)
+    if not bad:
+        none = np.zeros(0, dtype=np.int64)
+        return Segments(none, none, none, none, none, np.zeros(0), np.zeros(0), np.zeros((0, problem.n_agents), bool))
+    arr = {k: np.concatenate(v) for k, v in cols.items()}
+    return Segments(**arr, blocked=np.vstack(bad))
+
+
+def relocation(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+    """Agent ``i``'s best segment relocation: a block of another agent's path into its own."""
+    seg = known.seg
+    mine = seg.holder == i
+    if mine.all():
+        return None
+    path = paths[i]
+    s = stops(path)
+    u, v = s[:-1][None, :], s[1:][None, :]
+    first, last, inner = seg.first[:, None], seg.last[:, None], seg.inner[:, None]
+    base = leg(problem, i, u, v)
+    fwd = leg(problem, i, u, first) + inner + leg(problem, i, last, v) - base
+    rev = leg(problem, i, u, last) + inner + leg(problem, i, first, v) - base
+    extra = np.minimum(fwd, rev)
+    ok = ~mine & ~seg.blocked[:, i] & (len(path) + seg.size <= problem.capacity[i])
+    ok = ok[:, None] & _fits(problem, i, float(known.length[i]), extra)
+    gain = np.where(ok, seg.saved[:, None] - problem.epd[i] * extra, -np.inf)
+    r, e = np.unravel_index(int(np.argmax(gain)), gain.shape)
+    if not gain[r, e] > margin:
+        return None
+    h, at, size = int(seg.holder[r]), int(seg.at[r]), int(seg.size[r])
+    block = list(paths[h][at : at + size])
+    if rev[r, e] < fwd[r, e]:
+        block = block[::-1]
+    new = list(path[:e]) + block + list(path[e:])
+    rest = list(paths[h][:at]) + list(paths[h][at + size :])
+    return Move("relocate", i, tuple(block), float(gain[r, e]), tuple(new), h, tuple(rest))
+
+
+@dataclass(frozen=True)
+class View:
+    """What every agent derives from the agreed paths before bidding (the same everywhere)."""
+
+    owner: np.ndarray  # (M,) holder or -1
+    value: np.ndarray  # (M,) holding values
+    prev: np.ndarray  # (M,) the stop before each held task in its holder's path
+    next: np.ndarray  # (M,) the stop after it
+    length: np.ndarray  # (N,) path lengths
+    seg: Segments
+    cut: Cuts
+
+
+def view(problem: Problem, paths: Sequence[Sequence[int]]) -> View:
+    """The :class:`View` of ``paths``."""
+    prev = np.full(problem.n_tasks, START, dtype=np.int64)
+    nxt = np.full(problem.n_tasks, END, dtype=np.int64)
+    for path in paths:
+        if path:
+            s = stops(path)
+            prev[s[1:-1]], nxt[s[1:-1]] = s[:-2], s[2:]
+    length = np.array([path_length(problem, i, p) for i, p in enumerate(paths)])
+    return View(
+        owners(problem, paths),
+        holding_values(problem, paths),
+        prev,
+        nxt,
+        length,
+        segments(problem, paths),
+        cuts(problem, paths),
+    )
+
+
+def swap(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+    """Agent ``i``'s best swap: one own task for one of another agent, each in the other's place."""
+    path = paths[i]
+    held = np.flatnonzero((known.owner >= 0) & (known.owner != i))
+    if not path or not len(held):
+        return None
+    s = stops(path)
+    pl, ll, nl = s[:-2][None, :], s[1:-1][None, :], s[2:][None, :]
+    h = known.owner[held]
+    j, pj, nj, hh = held[:, None], known.prev[held][:, None], known.next[held][:, None], h[:, None]
+    d_i = leg(problem, i, pl, j) + leg(problem, i, j, nl) - leg(problem, i, pl, ll) - leg(problem, i, ll, nl)
+    d_h = leg(problem, hh, pj, ll) + leg(problem, hh, ll, nj) - leg(problem, hh, pj, j) - leg(problem, hh, j, nj)
+    ok = problem.eligible[i, held][:, None] & problem.eligible[hh, ll]
+    ok &= _fits(problem, i, float(known.length[i]), d_i)
+    ok &= problem.epd[hh] * (known.length[hh] + d_h) <= problem.energy[hh] * (1 + ENERGY_RTOL) + 1e-9
+    gain = np.where(ok, -problem.epd[i] * d_i - problem.epd[hh] * d_h, -np.inf)
+    r, c = np.unravel_index(int(np.argmax(gain)), gain.shape)
+    if not gain[r, c] > margin:
+        return None
+    take, give, other = int(held[r]), int(path[c]), int(h[r])
+    new = [take if t == give else t for t in path]
+    theirs = [give if t == take else t for t in paths[other]]
+    return Move("swap", i, (take, give), float(gain[r, c]), tuple(new), other, tuple(theirs))
+
+
+def chain(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+    """Agent ``i``'s best insertion chain of unassigned tasks (re-sequenced), if it gains."""
+    path, free = paths[i], known.owner < 0
+    if not free.any():
+        return None
+    base = path_score(problem, i, path)
+    current, best, best_gain, added = list(path), None, margin, []
+    for _ in range(CHAIN_MAX):
+        detour, pos = insertion(problem, i, current)
+        step = np.where(free, problem.reward - problem.epd[i] * detour, -np.inf)
+        j = int(np.argmax(step))
+        if not np.isfinite(step[j]):
+            break
+        current.insert(int(pos[j]), j)
+        free[j] = False
+        added.append(j)
+        gain = path_score(problem, i, current) - base
+        if gain > best_gain:
+            best, best_gain = (list(current), tuple(added)), gain
+    if best is None:
+        return None
+    shorter = resequence(problem, i, best[0])
+    return Move("insert", i, best[1], path_score(problem, i, shorter) - base, tuple(shorter))
+
+
+@dataclass(frozen=True)
+class Cuts:
+    """Every place a path may be cut (before its task ``b``, ``0..k``), for tail exchanges: the
+    prefix's last stop and length, the tail's first stop and inner length, the path's last task."""
+
+    holder: np.ndarray
+    b: np.ndarray
+    k: np.ndarray
+    before: np.ndarray  # last stop of the prefix (START when b = 0)
+    head: np.ndarray  # first stop of the tail (END when b = k)
+    pre: np.ndarray  # distance START -> ... -> before
+    suf: np.ndarray  # distance head -> ... -> the path's last task
+    last: np.ndarray  # the path's last task (END for an empty path)
+    unable: np.ndarray  # (C, N): tasks of the tail agent n cannot do
+
+
+def cuts(problem: Problem, paths: Sequence[Sequence[int]]) -> Cuts:
+    """The :class:`Cuts` of ``paths``."""
+    rows: list[tuple[np.ndarray, ...]] = []
+    for h, path in enumerate(paths):
+        s, k = stops(path), len(path)
+        legs = leg(problem, h, s[:-2], s[1:-1]) if k else np.zeros(0)
+        pre = np.concatenate([[0.0], np.cumsum(legs)])
+        inner = np.concatenate([np.cumsum(problem.dist_tt[s[2:-1], s[1:-2]][::-1])[::-1], [0.0, 0.0]]) if k else [0.0]
+        bad = np.cumsum(~problem.eligible[:, s[1:-1]][:, ::-1], axis=1)[:, ::-1]
+        unable = np.hstack([bad, np.zeros((problem.n_agents, 1))]).T
+        b = np.arange(k + 1)
+        rows.append(
+            (
+                np.full(k + 1, h),
+                b,
+                np.full(k + 1, k),
+                s[b],
+                s[b + 1],
+                pre,
+                np.asarray(inner)[: k + 1],
+                np.full(k + 1, s[-2] if k else END),
+                unable,
+            )
+        )
+    cols = [np.concatenate([r[c] for r in rows]) for c in range(9)]
+    return Cuts(*cols[:8], unable=cols[8])
+
+
+def tails(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+    """Agent ``i``'s best tail exchange (2-opt*): it keeps its path before task ``a`` and takes
+    another agent's tail from task ``b``; that agent gets ``i``'s tail."""
+    cut = known.cut
+    me = cut.holder == i
+    other = ~me
+    if not other.any():
+        return None
+    a, kh = cut.b[me][:, None], cut.k[other][None, :]
+    ki = len(paths[i])
+    hh = cut.holder[other][None, :]
+    my_before, my_head, my_pre, my_suf = (x[me][:, None] for x in (cut.before, cut.head, cut.pre, cut.suf))
+    before, head, pre, suf, last = (x[other][None, :] for x in (cut.before, cut.head, cut.pre, cut.suf, cut.last))
+    my_last = cut.last[me][0]
+    new_i = (
+        my_pre
+        + leg(problem, i, my_before, head)
+        + suf
+        + np.where(cut.b[other] < cut.k[other], leg(problem, i, last, END), 0.0)
+    )
+    new_h = pre + leg(problem, hh, before, my_head) + my_suf + np.where(a < ki, leg(problem, hh, my_last, END), 0.0)
+    len_i, len_h = known.length[i], known.length[hh]
+    gain = problem.epd[i] * (len_i - new_i) + problem.epd[hh] * (len_h - new_h)
+    b = cut.b[other][None, :]
+    ok = (a + kh - b <= problem.capacity[i]) & (b + ki - a <= problem.capacity[hh])
+    ok &= (cut.unable[other, i][None, :] == 0) & (cut.unable[me][:, hh[0]] == 0)
+    ok &= _fits(problem, i, 0.0, new_i) & (problem.epd[hh] * new_h <= problem.energy[hh] * (1 + ENERGY_RTOL) + 1e-9)
+    ok &= ~((a == ki) & (b == kh))
+    gain = np.where(ok, gain, -np.inf)
+    r, c = np.unravel_index(int(np.argmax(gain)), gain.shape)
+    if not gain[r, c] > margin:
+        return None
+    h, ar, bc = int(hh[0, c]), int(a[r, 0]), int(b[0, c])
+    mine, theirs = list(paths[i]), list(paths[h])
+    new = mine[:ar] + theirs[bc:]
+    rest = theirs[:bc] + mine[ar:]
+    return Move("tails", i, tuple(theirs[bc:] + mine[ar:]), float(gain[r, c]), tuple(new), h, tuple(rest))
