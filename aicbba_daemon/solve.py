@@ -18,13 +18,14 @@ from typing import Any
 
 from .algorithms.exact import solve_exact
 from .algorithms.icba import improve
+from .algorithms.improve import improve_paths
 from .algorithms.prim import solve_prim
 from .algorithms.pyvrp_ref import DEFAULT_TIME_LIMIT, import_pyvrp, solve_pyvrp
 from .algorithms.sga import solve_greedy
-from .core.catalog import ALGORITHMS
+from .core.catalog import ALGORITHMS, IMPROVABLE
 from .core.heuristics import HEURISTICS, check_heuristic
 from .core.model import Scenario
-from .core.scoring import Result, score_paths
+from .core.scoring import Result, paths_from_assignment, score_paths
 from .core.validate import scenario_warnings
 from .core.verdict import make_verdict
 from .sim.simulator import SimConfig, SimOutcome, all_agree, simulate
@@ -54,17 +55,25 @@ def solve(
     network: SimConfig = SimConfig(),
     weights: Any = None,
     time_limit: float | None = None,
+    improve: bool = False,
 ) -> Result:
     """Allocate ``scn``'s tasks with ``algorithm`` over the simulated ``network`` (topology, drop,
     delay, seed, ...; the centralised algorithms ignore it).
 
     ``heuristic="auto"`` with ``cbba`` means ``ai-cbba``; ``weights`` (a ``GCNWeights``) replaces the
     shipped selector weights for ``ai-cbba``; ``time_limit`` is ``pyvrp``'s search time in seconds
-    (default 2). The result carries a ``verdict``.
+    (default 2). ``improve`` runs the improvement phase after CBBA's consensus (``cbba`` and
+    ``ai-cbba`` only; ``algorithms/improve.py``): off here, so library callers (the paper's
+    figures, the seeded results, the selector's training) get plain CBBA; the CLI turns it on.
+    The result carries a ``verdict``.
     """
     if time_limit is not None and algorithm != "pyvrp":
         raise ValueError(f"time_limit: only for the pyvrp algorithm (not {algorithm})")
+    if improve and algorithm not in IMPROVABLE:
+        raise ValueError(f"improve: only for {' and '.join(IMPROVABLE)} (not {algorithm})")
     res, split = _solve(scn, algorithm, heuristic, weights, network, time_limit)
+    if improve:
+        _improve(scn, res)
     res.verdict = make_verdict(
         converged=res.converged,
         conflicts=res.conflicts,
@@ -134,6 +143,30 @@ def _cbba(scn: Scenario, heuristic: str, config: SimConfig, name: str) -> tuple[
     if not out.connected:
         res.components = [[scn.agent_ids[i] for i in c] for c in out.components]
     return res, _split(out, config)
+
+
+def _improve(scn: Scenario, res: Result) -> None:
+    """Run the improvement phase on ``res``'s agreed allocation, in place: the assignment and its
+    figures become the improved ones; ``metrics.improve`` reports the phase (or why it was skipped)."""
+    if not (res.converged and res.conflicts == 0 and res.feasible and res.components is None):
+        res.metrics["improve"] = {"skipped": "the allocation is not agreed, conflict-free and feasible"}
+        return
+    t0 = time.perf_counter()
+    phase = improve_paths(scn.problem, paths_from_assignment(scn, res.assignment))
+    wall = time.perf_counter() - t0
+    better = score_paths(scn, res.algorithm, res.heuristic, phase.paths)
+    for name in (
+        "assignment",
+        "score",
+        "total_distance",
+        "average_distance",
+        "tasks_assigned",
+        "conflicts",
+        "feasible",
+    ):
+        setattr(res, name, getattr(better, name))
+    res.metrics["improve"] = {**phase.metrics(), "wall_s": wall}
+    res.metrics["wall_s"] = res.metrics.get("wall_s", 0.0) + wall
 
 
 def _split(out: SimOutcome, config: SimConfig) -> Split:

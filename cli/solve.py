@@ -12,7 +12,7 @@ from typing import Annotated, Any
 
 import typer
 
-from aicbba_daemon.core.catalog import ALGORITHMS, HEURISTICS, default_scenario_path
+from aicbba_daemon.core.catalog import ALGORITHMS, HEURISTICS, IMPROVABLE, default_scenario_path
 from aicbba_daemon.core.errors import ScenarioError
 from aicbba_daemon.core.verdict import exit_code
 
@@ -50,7 +50,12 @@ def _given(ctx: typer.Context, name: str) -> bool:
 
 
 def check_flags(
-    ctx: typer.Context, algorithm: str, heuristic: str, weights: Path | None, time_limit: float | None = None
+    ctx: typer.Context,
+    algorithm: str,
+    heuristic: str,
+    weights: Path | None,
+    time_limit: float | None = None,
+    improve: bool | None = None,
 ) -> str:
     """Exit 2 naming the flags that ``algorithm`` would ignore; return the algorithm to run."""
     if heuristic == "auto":
@@ -77,6 +82,9 @@ def check_flags(
             die(f"--time-limit: only with -a pyvrp (-a {algorithm} runs to its end)")
         if not (0 < time_limit < float("inf")):
             die(f"--time-limit: must be a positive number of seconds (got {time_limit})")
+    if improve is not None and algorithm not in IMPROVABLE:
+        flag = "--improve" if improve else "--no-improve"
+        die(f"{flag}: only with -a {' or '.join(IMPROVABLE)} (-a {algorithm} has no improvement phase)")
     return algorithm
 
 
@@ -117,6 +125,14 @@ def solve_command(
     time_limit: Annotated[
         float | None, typer.Option(help="Search time of -a pyvrp, in seconds (default 2).", show_default=False)
     ] = None,
+    improve: Annotated[
+        bool | None,
+        typer.Option(
+            "--improve/--no-improve",
+            help="Improvement phase after consensus (cbba, ai-cbba; default on); --no-improve: the paper's plain CBBA.",
+            show_default=False,
+        ),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON instead of the table.")] = False,
     out_file: Annotated[Path | None, typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
 ) -> None:
@@ -125,7 +141,7 @@ def solve_command(
         die(f"--heuristic: unknown '{heuristic}' (choose from {', '.join(HEURISTICS)}, auto)")
     if algorithm not in ALGORITHMS:
         die(f"--algorithm: unknown '{algorithm}' (choose from {', '.join(ALGORITHMS)})")
-    algorithm = check_flags(ctx, algorithm, heuristic, weights, time_limit)
+    algorithm = check_flags(ctx, algorithm, heuristic, weights, time_limit, improve)
     check_out_file(out_file)
     w = _load_weights(weights)
     scn = load_or_die(file or default_scenario_path())
@@ -135,7 +151,8 @@ def solve_command(
     try:
         network = SimConfig(topology=topology, drop=drop, delay=delay, seed=seed, max_rounds=max_rounds)
         h = heuristic if algorithm in FIXED_HEURISTIC else "auto"
-        result = solve(scn, algorithm, h, network=network, weights=w, time_limit=time_limit).to_json()
+        phase = algorithm in IMPROVABLE and improve is not False
+        result = solve(scn, algorithm, h, network=network, weights=w, time_limit=time_limit, improve=phase).to_json()
     except ScenarioError as exc:
         die(str(exc))
     except ValueError as exc:
@@ -150,10 +167,26 @@ def solve_command(
         if "predictions" in result:
             preds = ", ".join(f"{h} {v:.1f}" for h, v in result["predictions"].items())
             out.print(f"ai-cbba chose {result['heuristic']} (predicted scores: {preds})")
+        _improve_line(result)
     _verdict_line(result)
     if problem is not None:
         result_not_written(problem, text, printed=json_out)
     raise typer.Exit(exit_code(result))
+
+
+def _improve_line(result: dict[str, Any]) -> None:
+    phase = result["metrics"].get("improve")
+    if phase is None:
+        return
+    if "skipped" in phase:
+        out.print(f"improvement phase skipped: {phase['skipped']}")
+        return
+    moves = ", ".join(f"{n} {k}" for k, n in phase["moves"].items() if n)
+    out.print(
+        f"improvement phase: score {phase['score_before']:.2f} -> {phase['score_after']:.2f} "
+        f"({moves or 'no move'}; {phase['rounds']} rounds, {phase['messages_sent']} messages)",
+        soft_wrap=True,
+    )
 
 
 def _verdict_line(result: dict[str, Any]) -> None:

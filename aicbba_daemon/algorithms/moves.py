@@ -45,7 +45,7 @@ class Move:
     holder_path: tuple[int, ...] | None = None
 
 
-def leg(problem: Problem, i: np.ndarray | int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def leg(problem: Problem, i: np.ndarray | int, x: np.ndarray | int, y: np.ndarray | int) -> np.ndarray:
     """Distances from stops ``x`` to stops ``y`` of agent(s) ``i`` (all broadcast together)."""
     x, y = np.asarray(x, dtype=np.int64), np.asarray(y, dtype=np.int64)
     xs, ys = np.maximum(x, 0), np.maximum(y, 0)
@@ -173,7 +173,7 @@ def relocation(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: 
     ok = ~mine & ~seg.blocked[:, i] & (len(path) + seg.size <= problem.capacity[i])
     ok = ok[:, None] & _fits(problem, i, float(known.length[i]), extra)
     gain = np.where(ok, seg.saved[:, None] - problem.epd[i] * extra, -np.inf)
-    r, e = np.unravel_index(int(np.argmax(gain)), gain.shape)
+    r, e = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
     if not gain[r, e] > margin:
         return None
     h, at, size = int(seg.holder[r]), int(seg.at[r]), int(seg.size[r])
@@ -234,7 +234,7 @@ def swap(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, 
     ok &= _fits(problem, i, float(known.length[i]), d_i)
     ok &= problem.epd[hh] * (known.length[hh] + d_h) <= problem.energy[hh] * (1 + ENERGY_RTOL) + 1e-9
     gain = np.where(ok, -problem.epd[i] * d_i - problem.epd[hh] * d_h, -np.inf)
-    r, c = np.unravel_index(int(np.argmax(gain)), gain.shape)
+    r, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
     if not gain[r, c] > margin:
         return None
     take, give, other = int(held[r]), int(path[c]), int(h[r])
@@ -309,7 +309,7 @@ def cuts(problem: Problem, paths: Sequence[Sequence[int]]) -> Cuts:
             )
         )
     cols = [np.concatenate([r[c] for r in rows]) for c in range(9)]
-    return Cuts(*cols[:8], unable=cols[8])
+    return Cuts(cols[0], cols[1], cols[2], cols[3], cols[4], cols[5], cols[6], cols[7], cols[8])
 
 
 def tails(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:

@@ -33,7 +33,7 @@ from ..core.scoring import path_problems, path_score
 #: Default search time, in seconds.
 DEFAULT_TIME_LIMIT = 2.0
 #: The extra that installs PyVRP (pyproject.toml).
-EXTRA = "pip install 'aicbba[pyvrp]'"
+EXTRA = 'pip install ".[pyvrp]" (in the checkout)'
 
 
 class MissingExtraError(ValueError):

@@ -13,6 +13,8 @@ from pathlib import Path
 HEURISTICS: tuple[str, ...] = ("H1", "H2", "H3", "H4")
 #: The in-process algorithms of ``solve``.
 ALGORITHMS: tuple[str, ...] = ("cbba", "ai-cbba", "oracle", "icba", "greedy", "prim", "exact", "pyvrp")
+#: The algorithms the improvement phase may follow (``algorithms/improve.py``).
+IMPROVABLE: tuple[str, ...] = ("cbba", "ai-cbba")
 #: The seeded scenario families of ``core.generate``.
 FAMILIES: tuple[str, ...] = ("uniform", "clustered", "depot", "tight", "loose", "hetero")
 

@@ -57,6 +57,8 @@ def one_error_line(stderr: str) -> str:
 def without_timing(result: dict[str, Any]) -> dict[str, Any]:
     r = dict(result)
     r["metrics"] = {k: v for k, v in r["metrics"].items() if k not in TIMING_KEYS}
+    if "improve" in r["metrics"]:  # the improvement phase's own time
+        r["metrics"]["improve"] = {k: v for k, v in r["metrics"]["improve"].items() if k not in TIMING_KEYS}
     return r
 
 

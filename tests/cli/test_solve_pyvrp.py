@@ -24,5 +24,5 @@ def test_without_pyvrp_the_cli_names_the_extra(monkeypatch: pytest.MonkeyPatch) 
     r = run("solve", "-a", "pyvrp")
     assert r.exit_code == 2
     line = one_line(r.stderr)
-    assert line.startswith("error: --algorithm: pyvrp needs the optional extra") and "aicbba[pyvrp]" in line
+    assert line.startswith("error: --algorithm: pyvrp needs the optional extra") and ".[pyvrp]" in line
     assert r.stdout == ""
