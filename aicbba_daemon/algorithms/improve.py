@@ -75,6 +75,8 @@ def propose(
     """Agent ``i``'s best bid on the agreed ``paths`` (docs/algorithms.md, "The improvement
     phase"), or None. ``known`` (:func:`.moves.view`) is what every agent derives from the agreed
     paths: owners, holding values, path lengths; computed here when not given."""
+    if not problem.n_tasks:
+        return None
     known = view(problem, paths) if known is None else known
     bids = [m for m in (bid(problem, paths, i, known, margin) for bid in BIDS) if m is not None]
     bids = [m for m in bids if _feasible(problem, m)]

@@ -1,0 +1,171 @@
+"""The improvement phase (aicbba_daemon.algorithms.improve, moves, route): every step keeps the
+allocation feasible and conflict-free and raises the score by exactly the bids' gains; the same
+input gives the same result; hand cases for the depot's insertion chain and each move kind."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from aicbba_daemon.algorithms.improve import apply_moves, improve_paths, propose, resolve
+from aicbba_daemon.algorithms.moves import view
+from aicbba_daemon.algorithms.route import resequence
+from aicbba_daemon.core.generate import FAMILIES, generate
+from aicbba_daemon.core.model import Problem, Scenario
+from aicbba_daemon.core.scoring import evaluate, path_length, path_problems
+from aicbba_daemon.core.validate import scenario_from_dict
+from aicbba_daemon.sim.simulator import SimConfig
+from aicbba_daemon.solve import solve
+
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def random_allocation(problem: Problem, rng: np.random.Generator) -> list[list[int]]:
+    """A feasible, conflict-free allocation: tasks in random order, each appended to a random agent
+    whose path stays feasible (or left unassigned)."""
+    paths: list[list[int]] = [[] for _ in range(problem.n_agents)]
+    for j in rng.permutation(problem.n_tasks):
+        if rng.random() < 0.2:
+            continue
+        for i in rng.permutation(problem.n_agents):
+            if not path_problems(problem, int(i), [*paths[i], int(j)]):
+                paths[i].append(int(j))
+                break
+    return paths
+
+
+def check(problem: Problem, paths: list[list[int]]) -> float:
+    ev = evaluate(problem, paths)
+    assert ev.feasible and ev.conflicts == 0, ev.problems
+    return ev.score
+
+
+@SETTINGS
+@given(
+    family=st.sampled_from(FAMILIES),
+    n=st.integers(1, 5),
+    m=st.integers(0, 18),
+    seed=st.integers(0, 10_000),
+    start=st.sampled_from(["random", "cbba"]),
+)
+def test_every_round_keeps_the_allocation_feasible_and_raises_the_score_by_its_gains(
+    family: str, n: int, m: int, seed: int, start: str
+) -> None:
+    scn = generate(family, n, m, seed=seed)
+    p = scn.problem
+    if start == "cbba":
+        paths = [[scn.task_index[t] for t in scn_path] for scn_path in solve(scn, "cbba", "H3").assignment.values()]
+    else:
+        paths = random_allocation(p, np.random.default_rng(seed))
+    score = check(p, paths)
+    for _ in range(200):
+        paths = [resequence(p, i, path) for i, path in enumerate(paths)]
+        assert check(p, paths) >= score - 1e-9  # re-sequencing never lowers the score
+        score = check(p, paths)
+        known = view(p, paths)
+        accepted = resolve([propose(p, paths, i, known) for i in range(n)])
+        if not accepted:
+            break
+        for move in accepted:  # each bid's gain is exact on its own
+            alone = check(p, apply_moves(paths, [move]))
+            assert alone == pytest.approx(score + move.gain, abs=1e-6)
+            assert move.gain > 0
+        agents = [a for m_ in accepted for a in (m_.agent, m_.holder) if a is not None]
+        assert len(agents) == len(set(agents))  # accepted bids touch disjoint agents
+        new = check(p, apply_moves(paths, accepted))
+        assert new == pytest.approx(score + sum(m_.gain for m_ in accepted), abs=1e-6)
+        paths, score = apply_moves(paths, accepted), new
+    else:
+        pytest.fail("the phase did not end")
+
+
+@SETTINGS
+@given(family=st.sampled_from(FAMILIES), n=st.integers(1, 5), m=st.integers(0, 25), seed=st.integers(0, 10_000))
+def test_the_phase_never_lowers_the_score_and_the_same_input_gives_the_same_result(
+    family: str, n: int, m: int, seed: int
+) -> None:
+    scn = generate(family, n, m, seed=seed)
+    paths = random_allocation(scn.problem, np.random.default_rng(seed))
+    a = improve_paths(scn.problem, paths)
+    b = improve_paths(scn.problem, paths)
+    assert a.paths == b.paths and a.moves == b.moves and a.rounds == b.rounds
+    assert a.score_before == pytest.approx(check(scn.problem, paths))
+    assert check(scn.problem, a.paths) == pytest.approx(a.score_after)
+    assert a.score_after >= a.score_before - 1e-9
+
+
+@SETTINGS
+@given(k=st.integers(0, 7), seed=st.integers(0, 10_000), family=st.sampled_from(["uniform", "depot", "loose"]))
+def test_short_paths_are_ordered_exactly(k: int, seed: int, family: str) -> None:
+    scn = generate(family, 1, 8, seed=seed)
+    p = scn.problem
+    path = list(np.random.default_rng(seed).permutation(8)[:k])
+    best = min(path_length(p, 0, list(o)) for o in itertools.permutations(path)) if k else path_length(p, 0, [])
+    got = resequence(p, 0, path)
+    assert sorted(got) == sorted(path)
+    assert path_length(p, 0, got) == pytest.approx(best)
+
+
+def hand(agents: list[dict], tasks: list[tuple[float, float, float]]) -> Scenario:
+    docs = [{"id": f"a{i}", **a} for i, a in enumerate(agents)]
+    tdocs = [{"id": f"t{j}", "position": [x, y], "reward": r} for j, (x, y, r) in enumerate(tasks)]
+    return scenario_from_dict({"version": 1, "name": "hand", "agents": docs, "tasks": tdocs})
+
+
+def test_an_insertion_chain_opens_a_tour_from_a_depot_that_no_single_task_pays_for() -> None:
+    """From a depot at the origin, each task's round trip (20-24) costs more than its reward (15),
+    so CBBA's H1 bids nothing; the three together cost 24 for 45. The phase takes them."""
+    scn = hand([{"start": [0, 0], "end": [0, 0], "energy": 100.0}], [(10, 0, 15.0), (11, 0, 15.0), (12, 0, 15.0)])
+    plain = solve(scn, "cbba", "H1")
+    assert plain.tasks_assigned == 0
+    res = solve(scn, "cbba", "H1", improve=True)
+    assert sorted(res.assignment["a0"]) == ["t0", "t1", "t2"]  # either way round
+    assert res.score == pytest.approx(45 - 24)
+    phase = res.metrics["improve"]
+    assert phase["score_before"] == pytest.approx(plain.score) and phase["score_after"] == pytest.approx(res.score)
+    assert phase["moves"]["insert"] == 1 and phase["rounds"] == 2 and phase["messages_sent"] == 0
+
+
+def test_a_relocation_moves_a_task_to_the_agent_that_does_it_cheaper() -> None:
+    """a0 (a round trip from the origin) detours out to t0 between t1 and t2, which no order of
+    its tasks avoids; a1 sits next to t0 (an open path)."""
+    scn = hand([{"start": [0, 0], "end": [0, 0]}, {"start": [50, 0]}], [(49, 0, 100.0), (1, 0, 10.0), (0, 1, 10.0)])
+    out = improve_paths(scn.problem, [[1, 0, 2], []])
+    assert out.paths in ([[1, 2], [0]], [[2, 1], [0]])
+    assert out.moves["relocate"] == 1
+    assert out.score_after == pytest.approx(120 - (2 + np.sqrt(2)) - 1)
+
+
+def test_a_swap_exchanges_tasks_that_each_agent_reaches_cheaper() -> None:
+    """Capacity 1 each: a0 holds the task next to a1 and a1 the one next to a0."""
+    scn = hand([{"start": [0, 0], "capacity": 1}, {"start": [100, 0], "capacity": 1}], [(2, 0, 150.0), (98, 0, 150.0)])
+    out = improve_paths(scn.problem, [[1], [0]])
+    assert out.paths == [[0], [1]]
+    assert out.moves["swap"] + out.moves["relocate"] + out.moves["tails"] >= 1
+    assert out.score_after == pytest.approx(300 - 4)
+
+
+def test_a_tail_exchange_merges_two_tours_from_one_depot() -> None:
+    """Two agents at one depot, each with a tour out to one of two neighbouring tasks: one tour
+    of both saves a return leg and an outbound leg."""
+    depot = {"start": [0, 0], "end": [0, 0], "energy": 200.0}
+    scn = hand([depot, depot], [(40, 0, 100.0), (40, 2, 100.0)])
+    out = improve_paths(scn.problem, [[0], [1]])
+    assert sorted(len(p) for p in out.paths) == [0, 2]
+    assert out.score_after == pytest.approx(200 - 40 - 2 - np.hypot(40, 2))
+
+
+def test_solve_skips_the_phase_on_an_allocation_that_was_not_agreed() -> None:
+    scn = generate("uniform", 6, 30, seed=4)
+    res = solve(scn, "cbba", "H1", network=SimConfig(max_rounds=1), improve=True)
+    assert not res.converged
+    assert "skipped" in res.metrics["improve"]
+
+
+def test_improve_is_refused_for_other_algorithms() -> None:
+    with pytest.raises(ValueError, match="^improve: only for cbba and ai-cbba"):
+        solve(generate("uniform", 2, 3, seed=0), "greedy", "H1", improve=True)
