@@ -34,13 +34,13 @@ from dataclasses import dataclass, field
 
 from ..core.model import Problem
 from ..core.scoring import evaluate, path_length, path_problems
-from .moves import Move, View, chain, release, relocation, swap, tails, view
+from .moves import Move, View, chain, release, relocation, replace, swap, tails, view
 from .route import resequence
 
 #: Default least gain of a move (score units): a relocation must beat the holder by this much.
 MARGIN = 1e-6
 #: Move kinds, as results report them.
-KINDS = ("resequence", "release", "relocate", "swap", "tails", "insert")
+KINDS = ("resequence", "release", "relocate", "swap", "replace", "tails", "insert")
 
 
 @dataclass
@@ -66,7 +66,7 @@ class Improvement:
 
 
 #: The bids an agent considers, in the order ties between equal gains are broken.
-BIDS = (release, relocation, swap, tails, chain)
+BIDS = (release, relocation, swap, replace, tails, chain)
 
 
 def propose(

@@ -16,6 +16,7 @@ carries the exact new paths and its exact gain in team score (docs/formats.md, "
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -45,16 +46,36 @@ class Move:
     holder_path: tuple[int, ...] | None = None
 
 
+#: The last few problems' stop matrices (:func:`_stop_matrix`), by identity.
+_MATRICES: OrderedDict[int, tuple[Problem, np.ndarray]] = OrderedDict()
+
+
+def _stop_matrix(problem: Problem) -> np.ndarray:
+    """Distances between all stops of all agents, ``(M + 2N)^2``: tasks ``0..M-1``, agent ``i``'s
+    start ``M + i`` and end ``M + N + i`` (rows and columns that no route uses are 0)."""
+    key = id(problem)
+    if key in _MATRICES and _MATRICES[key][0] is problem:
+        _MATRICES.move_to_end(key)
+        return _MATRICES[key][1]
+    m, n = problem.n_tasks, problem.n_agents
+    out = np.zeros((m + 2 * n, m + 2 * n))
+    out[:m, :m] = problem.dist_tt
+    out[m : m + n, :m] = problem.dist_st
+    out[:m, m + n :] = problem.dist_te.T
+    out[np.arange(m, m + n), np.arange(m + n, m + 2 * n)] = problem.dist_se
+    _MATRICES[key] = (problem, out)
+    while len(_MATRICES) > 4:
+        _MATRICES.popitem(last=False)
+    return out
+
+
 def leg(problem: Problem, i: np.ndarray | int, x: np.ndarray | int, y: np.ndarray | int) -> np.ndarray:
     """Distances from stops ``x`` to stops ``y`` of agent(s) ``i`` (all broadcast together)."""
+    m, n = problem.n_tasks, problem.n_agents
     x, y = np.asarray(x, dtype=np.int64), np.asarray(y, dtype=np.int64)
-    xs, ys = np.maximum(x, 0), np.maximum(y, 0)
-    if np.ndim(i) == 0:
-        st, te, se = problem.dist_st[i][ys], problem.dist_te[i][xs], problem.dist_se[i]
-    else:
-        st, te, se = problem.dist_st[i, ys], problem.dist_te[i, xs], problem.dist_se[i]
-    out = np.where(y == END, te, problem.dist_tt[xs, ys])
-    return np.where(x == START, np.where(y == END, se, st), out)
+    cx = np.where(x >= 0, x, np.where(x == START, m + i, m + n + i))
+    cy = np.where(y >= 0, y, np.where(y == START, m + i, m + n + i))
+    return _stop_matrix(problem)[cx, cy]
 
 
 def stops(path: Sequence[int]) -> np.ndarray:
@@ -172,7 +193,8 @@ def relocation(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: 
     extra = np.minimum(fwd, rev)
     ok = ~mine & ~seg.blocked[:, i] & (len(path) + seg.size <= problem.capacity[i])
     ok = ok[:, None] & _fits(problem, i, float(known.length[i]), extra)
-    gain = np.where(ok, seg.saved[:, None] - problem.epd[i] * extra, -np.inf)
+    bonus = np.where(seg.size == 1, known.refill[seg.first], 0.0)[:, None]  # the holder refills
+    gain = np.where(ok, seg.saved[:, None] + bonus - problem.epd[i] * extra, -np.inf)
     r, e = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
     if not gain[r, e] > margin:
         return None
@@ -182,7 +204,13 @@ def relocation(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: 
         block = block[::-1]
     new = list(path[:e]) + block + list(path[e:])
     rest = list(paths[h][:at]) + list(paths[h][at + size :])
-    return Move("relocate", i, tuple(block), float(gain[r, e]), tuple(new), h, tuple(rest))
+    tasks = tuple(block)
+    if bonus[r, 0] > 0:
+        extra_task = int(known.refill_with[block[0]])
+        detour, pos = insertion(problem, h, rest)
+        rest.insert(int(pos[extra_task]), extra_task)
+        tasks += (extra_task,)
+    return Move("relocate", i, tasks, float(gain[r, e]), tuple(new), h, tuple(rest))
 
 
 @dataclass(frozen=True)
@@ -196,6 +224,25 @@ class View:
     length: np.ndarray  # (N,) path lengths
     seg: Segments
     cut: Cuts
+    refill: np.ndarray  # (M,) what the holder of a task gains by inserting a pool task in its place
+    refill_with: np.ndarray  # (M,) that pool task (-1: none gains)
+
+
+def refills(problem: Problem, paths: Sequence[Sequence[int]], owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For every held task, the best gain of its holder inserting one unassigned task into its path
+    once the task is gone (an ejection chain's second link), and that task; 0 and -1 where none."""
+    gain, task = np.zeros(problem.n_tasks), np.full(problem.n_tasks, -1, dtype=np.int64)
+    pool = owner < 0
+    if not pool.any():
+        return gain, task
+    for h, path in enumerate(paths):
+        for j in path:
+            detour, _ = insertion(problem, h, [t for t in path if t != j])
+            score = np.where(pool, problem.reward - problem.epd[h] * detour, -np.inf)
+            best = int(np.argmax(score))
+            if score[best] > 0:
+                gain[j], task[j] = score[best], best
+    return gain, task
 
 
 def view(problem: Problem, paths: Sequence[Sequence[int]]) -> View:
@@ -207,15 +254,10 @@ def view(problem: Problem, paths: Sequence[Sequence[int]]) -> View:
             s = stops(path)
             prev[s[1:-1]], nxt[s[1:-1]] = s[:-2], s[2:]
     length = np.array([path_length(problem, i, p) for i, p in enumerate(paths)])
-    return View(
-        owners(problem, paths),
-        holding_values(problem, paths),
-        prev,
-        nxt,
-        length,
-        segments(problem, paths),
-        cuts(problem, paths),
-    )
+    owner = owners(problem, paths)
+    refill, refill_with = refills(problem, paths, owner)
+    value = holding_values(problem, paths)
+    return View(owner, value, prev, nxt, length, segments(problem, paths), cuts(problem, paths), refill, refill_with)
 
 
 def swap(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
@@ -241,6 +283,31 @@ def swap(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, 
     new = [take if t == give else t for t in path]
     theirs = [give if t == take else t for t in paths[other]]
     return Move("swap", i, (take, give), float(gain[r, c]), tuple(new), other, tuple(theirs))
+
+
+def replace(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+    """Agent ``i``'s best replacement: a task of the pool or of another agent (who loses its
+    holding value) in the place of an own task, which returns to the pool (a full agent's trade)."""
+    path = paths[i]
+    cand = np.flatnonzero((known.owner != i) & problem.eligible[i])
+    if not path or not len(cand):
+        return None
+    s = stops(path)
+    pl, ll, nl = s[:-2][None, :], s[1:-1][None, :], s[2:][None, :]
+    j = cand[:, None]
+    d_i = leg(problem, i, pl, j) + leg(problem, i, j, nl) - leg(problem, i, pl, ll) - leg(problem, i, ll, nl)
+    gain = problem.reward[j] - problem.reward[ll] - problem.epd[i] * d_i - known.value[j]
+    gain = np.where(_fits(problem, i, float(known.length[i]), d_i), gain, -np.inf)
+    r, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
+    if not gain[r, c] > margin:
+        return None
+    take, give = int(cand[r]), int(path[c])
+    h = int(known.owner[take])
+    new = tuple(take if t == give else t for t in path)
+    if h < 0:
+        return Move("replace", i, (take, give), float(gain[r, c]), new)
+    rest = tuple(t for t in paths[h] if t != take)
+    return Move("replace", i, (take, give), float(gain[r, c]), new, h, rest)
 
 
 def chain(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
