@@ -32,9 +32,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from ..core.model import Problem
 from ..core.scoring import evaluate, path_length, path_problems
-from .moves import Move, View, chain, release, relocation, replace, swap, tails, view
+from .moves import Move, Scope, View, chain, nearest, release, relocation, replace, swap, tails, view
 from .route import resequence
 
 #: Default least gain of a move (score units): a relocation must beat the holder by this much.
@@ -65,20 +67,38 @@ class Improvement:
         }
 
 
+#: How many of the tasks nearest to its route an agent's pair bids consider.
+NEAR = 30
 #: The bids an agent considers, in the order ties between equal gains are broken.
 BIDS = (release, relocation, swap, replace, tails, chain)
+#: The bids that involve another agent.
+PAIR_BIDS = (relocation, swap, replace, tails)
 
 
 def propose(
-    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View | None = None, margin: float = MARGIN
+    problem: Problem,
+    paths: Sequence[Sequence[int]],
+    i: int,
+    known: View | None = None,
+    margin: float = MARGIN,
+    partners: np.ndarray | None = None,
 ) -> Move | None:
     """Agent ``i``'s best bid on the agreed ``paths`` (docs/algorithms.md, "The improvement
     phase"), or None. ``known`` (:func:`.moves.view`) is what every agent derives from the agreed
-    paths: owners, holding values, path lengths; computed here when not given."""
+    paths: owners, holding values, path lengths; computed here when not given. ``partners`` (a
+    mask over agents) limits the bids to those with these agents (no pool or solo bid)."""
     if not problem.n_tasks:
         return None
     known = view(problem, paths) if known is None else known
-    bids = [m for m in (bid(problem, paths, i, known, margin) for bid in BIDS) if m is not None]
+    near = nearest(problem, i, paths[i], NEAR)
+    kinds = BIDS
+    if partners is None:
+        scope = Scope(near, np.ones(problem.n_agents, dtype=bool))
+    else:
+        held = known.owner >= 0
+        scope = Scope(near & held & partners[np.maximum(known.owner, 0)], partners)
+        kinds = PAIR_BIDS
+    bids = [m for m in (bid(problem, paths, i, known, margin, scope) for bid in kinds) if m is not None]
     bids = [m for m in bids if _feasible(problem, m)]
     return max(bids, key=lambda m: m.gain) if bids else None
 
@@ -129,6 +149,28 @@ def resequence_all(
     return out, shorter
 
 
+def _bid(
+    problem: Problem,
+    paths: Sequence[Sequence[int]],
+    i: int,
+    known: View,
+    margin: float,
+    cache: Sequence[Move | None],
+    changed: np.ndarray,
+    pool_changed: bool,
+) -> Move | None:
+    """Agent ``i``'s best bid, recomputing only what the last round changed: an agent whose path,
+    pool and best partner are unchanged keeps its last bid unless one with a changed agent beats it."""
+    last = cache[i]
+    stale = last is not None and last.holder is not None and changed[last.holder]
+    if pool_changed or changed[i] or stale:
+        return propose(problem, paths, i, known, margin)
+    fresh = propose(problem, paths, i, known, margin, partners=changed) if changed.any() else None
+    if last is None or (fresh is not None and fresh.gain > last.gain):
+        return fresh
+    return last
+
+
 def improve_paths(
     problem: Problem, paths: Sequence[Sequence[int]], *, margin: float = MARGIN, max_rounds: int | None = None
 ) -> Improvement:
@@ -157,19 +199,26 @@ def improve_paths(
     current, shorter = resequence_all(problem, paths, range(n))
     out = Improvement(current, before, before)
     out.moves["resequence"] += shorter
+    cache: list[Move | None] = [None] * n
+    changed, pool_changed = np.ones(n, dtype=bool), True
     while max_rounds is None or out.rounds < max_rounds:
         out.rounds += 1
         out.messages += n * (n - 1)
         known = view(problem, current)
-        accepted = resolve([propose(problem, current, i, known, margin) for i in range(n)])
+        bids = [_bid(problem, current, i, known, margin, cache, changed, pool_changed) for i in range(n)]
+        cache = bids
+        accepted = resolve(bids)
         if not accepted:
             break
+        before_paths = current
         current = apply_moves(current, accepted)
         for move in accepted:
             out.moves[move.kind] += 1
         touched = sorted({m.agent for m in accepted} | {m.holder for m in accepted if m.holder is not None})
         current, shorter = resequence_all(problem, current, touched)
         out.moves["resequence"] += shorter
+        changed = np.array([a != b for a, b in zip(before_paths, current)])
+        pool_changed = {t for p in before_paths for t in p} != {t for p in current for t in p}
     out.paths = current
     out.score_after = evaluate(problem, current).score
     return out

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -124,7 +125,9 @@ def insertion(problem: Problem, i: int, path: Sequence[int]) -> tuple[np.ndarray
     return np.where(ok, best, np.inf), pos
 
 
-def release(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+def release(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
     """Drop the own task of the most negative holding value, if it loses more than ``margin``."""
     path, value = paths[i], known.value
     if not path:
@@ -177,9 +180,40 @@ def segments(problem: Problem, paths: Sequence[Sequence[int]]) -> Segments:
     return Segments(**arr, blocked=np.vstack(bad))
 
 
-def relocation(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+def _rows(table: Any, keep: np.ndarray) -> Any:
+    """The rows ``keep`` of a table dataclass of arrays (:class:`Segments`, :class:`Cuts`)."""
+    return type(table)(*(getattr(table, f.name)[keep] for f in fields(table)))
+
+
+@dataclass(frozen=True)
+class Scope:
+    """What one bidder's bids consider: the tasks (a mask over tasks) and the partner agents."""
+
+    tasks: np.ndarray
+    agents: np.ndarray
+
+
+def nearest(problem: Problem, i: int, path: Sequence[int], count: int) -> np.ndarray:
+    """The ``count`` tasks nearest to agent ``i``'s route (least insertion detour), as a mask: the
+    only ones its bids take from others or the pool (a granular neighbourhood, as in PyVRP's local
+    search)."""
+    if problem.n_tasks <= count:
+        return np.ones(problem.n_tasks, dtype=bool)
+    s = stops(path)
+    tasks = np.arange(problem.n_tasks)[None, :]
+    u, v = s[:-1, None], s[1:, None]
+    detour = (leg(problem, i, u, tasks) + leg(problem, i, tasks, v) - leg(problem, i, u, v)).min(axis=0)
+    near = np.zeros(problem.n_tasks, dtype=bool)
+    near[np.argpartition(detour, count)[:count]] = True
+    return near
+
+
+def relocation(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
     """Agent ``i``'s best segment relocation: a block of another agent's path into its own."""
-    seg = known.seg
+    near = scope.tasks
+    seg = _rows(known.seg, (known.seg.holder != i) & (near[known.seg.first] | near[known.seg.last]))
     mine = seg.holder == i
     if mine.all():
         return None
@@ -232,16 +266,36 @@ def refills(problem: Problem, paths: Sequence[Sequence[int]], owner: np.ndarray)
     """For every held task, the best gain of its holder inserting one unassigned task into its path
     once the task is gone (an ejection chain's second link), and that task; 0 and -1 where none."""
     gain, task = np.zeros(problem.n_tasks), np.full(problem.n_tasks, -1, dtype=np.int64)
-    pool = owner < 0
-    if not pool.any():
+    pool = np.flatnonzero(owner < 0)
+    if not len(pool):
         return gain, task
     for h, path in enumerate(paths):
-        for j in path:
-            detour, _ = insertion(problem, h, [t for t in path if t != j])
-            score = np.where(pool, problem.reward - problem.epd[h] * detour, -np.inf)
-            best = int(np.argmax(score))
-            if score[best] > 0:
-                gain[j], task[j] = score[best], best
+        k = len(path)
+        cand = pool[problem.eligible[h, pool]]
+        if not k or not len(cand):
+            continue
+        s, c = stops(path), cand[None, :]
+        u, v = s[:-1, None], s[1:, None]
+        detour = leg(problem, h, u, c) + leg(problem, h, c, v) - leg(problem, h, u, v)  # (k + 1, P)
+        order = np.argsort(detour, axis=0, kind="stable")[:3]  # the three cheapest edges per task
+        t = np.arange(1, k + 1)[:, None]  # the removed task's stop; it touches edges t - 1 and t
+        best = np.full((k, len(cand)), np.inf)
+        for r in range(min(3, k + 1)):
+            e = order[r][None, :]
+            free = (e != t - 1) & (e != t) & np.isinf(best)
+            best = np.where(free, detour[order[r], np.arange(len(cand))][None, :], best)
+        prev, nxt = s[:-2][:, None], s[2:][:, None]
+        bridge = leg(problem, h, prev, c) + leg(problem, h, c, nxt) - leg(problem, h, prev, nxt)
+        best = np.minimum(best, bridge)
+        cur = s[1:-1]
+        saved = leg(problem, h, s[:-2], cur) + leg(problem, h, cur, s[2:]) - leg(problem, h, s[:-2], s[2:])
+        length = path_length(problem, h, path) - saved
+        ok = _fits(problem, h, 0.0, length[:, None] + best)
+        score = np.where(ok, problem.reward[c] - problem.epd[h] * best, -np.inf)
+        col = np.argmax(score, axis=1)
+        top = score[np.arange(k), col]
+        win = top > 0
+        gain[cur[win]], task[cur[win]] = top[win], cand[col[win]]
     return gain, task
 
 
@@ -260,10 +314,12 @@ def view(problem: Problem, paths: Sequence[Sequence[int]]) -> View:
     return View(owner, value, prev, nxt, length, segments(problem, paths), cuts(problem, paths), refill, refill_with)
 
 
-def swap(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+def swap(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
     """Agent ``i``'s best swap: one own task for one of another agent, each in the other's place."""
     path = paths[i]
-    held = np.flatnonzero((known.owner >= 0) & (known.owner != i))
+    held = np.flatnonzero((known.owner >= 0) & (known.owner != i) & scope.tasks)
     if not path or not len(held):
         return None
     s = stops(path)
@@ -285,11 +341,13 @@ def swap(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, 
     return Move("swap", i, (take, give), float(gain[r, c]), tuple(new), other, tuple(theirs))
 
 
-def replace(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+def replace(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
     """Agent ``i``'s best replacement: a task of the pool or of another agent (who loses its
     holding value) in the place of an own task, which returns to the pool (a full agent's trade)."""
     path = paths[i]
-    cand = np.flatnonzero((known.owner != i) & problem.eligible[i])
+    cand = np.flatnonzero((known.owner != i) & problem.eligible[i] & scope.tasks)
     if not path or not len(cand):
         return None
     s = stops(path)
@@ -310,7 +368,9 @@ def replace(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: Vie
     return Move("replace", i, (take, give), float(gain[r, c]), new, h, rest)
 
 
-def chain(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+def chain(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
     """Agent ``i``'s best insertion chain of unassigned tasks (re-sequenced), if it gains."""
     path, free = paths[i], known.owner < 0
     if not free.any():
@@ -379,10 +439,17 @@ def cuts(problem: Problem, paths: Sequence[Sequence[int]]) -> Cuts:
     return Cuts(cols[0], cols[1], cols[2], cols[3], cols[4], cols[5], cols[6], cols[7], cols[8])
 
 
-def tails(problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float) -> Move | None:
+def tails(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
     """Agent ``i``'s best tail exchange (2-opt*): it keeps its path before task ``a`` and takes
     another agent's tail from task ``b``; that agent gets ``i``'s tail."""
     cut = known.cut
+    me = cut.holder == i
+    near = scope.tasks
+    close = (cut.before >= 0) & near[np.maximum(cut.before, 0)] | (cut.head >= 0) & near[np.maximum(cut.head, 0)]
+    empty = (cut.before < 0) & (cut.head < 0) & scope.agents[cut.holder]  # an idle agent takes a tail
+    cut = _rows(cut, me | close | empty)
     me = cut.holder == i
     other = ~me
     if not other.any():
