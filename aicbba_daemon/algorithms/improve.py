@@ -29,7 +29,7 @@ the ``N - 1`` others, ``N (N - 1)`` messages on a full graph, as the simulator c
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,12 +67,14 @@ class Improvement:
         }
 
 
+#: One kind of bid: ``(problem, paths, agent, view, margin, scope) -> Move | None``.
+Bid = Callable[[Problem, Sequence[Sequence[int]], int, View, float, Scope], "Move | None"]
 #: How many of the tasks nearest to its route an agent's pair bids consider.
 NEAR = 30
 #: The bids an agent considers, in the order ties between equal gains are broken.
-BIDS = (release, relocation, swap, replace, tails, chain)
+BIDS: tuple[Bid, ...] = (release, relocation, swap, replace, tails, chain)
 #: The bids that involve another agent.
-PAIR_BIDS = (relocation, swap, replace, tails)
+PAIR_BIDS: tuple[Bid, ...] = (relocation, swap, replace, tails)
 
 
 def propose(
