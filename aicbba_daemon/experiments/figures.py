@@ -1,7 +1,9 @@
 """The paper's figures 3-5 (and an optimality table) as data, CSV and optional PNG plots.
 
 Every experiment is seeded and draws scenarios the selector never saw in training (a seed other
-than the training dataset's). Matplotlib is imported only when plotting (the ``plot`` extra).
+than the training dataset's). The figures that reproduce the paper use plain CBBA (``solve``
+without the improvement phase: its ``improve`` is off by default), as the paper does; the
+improvement phase is measured apart (``benchmarks/reference_gap.py``). Matplotlib is imported only when plotting (the ``plot`` extra).
 """
 
 from __future__ import annotations
