@@ -75,9 +75,8 @@ def main() -> None:
             print(f"{size:>7} {family:9} " + " ".join(f"{c:>17}" for c in cells) + f"  {ratio:11.2f}  {rounds:6.0f}")
     cells = [f"{statistics.median(v):.3f} (min {min(v):.3f})" for v in every.values()]
     print(f"{'all':>7} {'':9} " + " ".join(f"{c:>17}" for c in cells))
-    print(
-        f"({args.seeds} held-out seeds from {HELD_OUT}; PyVRP {args.time_limit} s each; {time.perf_counter() - t0:.0f} s)"
-    )
+    took = time.perf_counter() - t0
+    print(f"({args.seeds} held-out seeds from {HELD_OUT}; PyVRP {args.time_limit} s each; {took:.0f} s)")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 Every experiment is seeded and draws scenarios the selector never saw in training (a seed other
 than the training dataset's). The figures that reproduce the paper use plain CBBA (``solve``
 without the improvement phase: its ``improve`` is off by default), as the paper does; the
-improvement phase is measured apart (``benchmarks/reference_gap.py``). Matplotlib is imported only when plotting (the ``plot`` extra).
+improvement phase is measured apart (``benchmarks/reference_gap.py``). Matplotlib is imported
+only when plotting (the ``plot`` extra).
 """
 
 from __future__ import annotations
