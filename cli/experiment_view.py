@@ -1,4 +1,4 @@
-"""Rich tables of the experiments' results (``aicbba experiment fig3|fig4|fig5|optimality``),
+"""Rich tables of the experiments' results (``aicbba experiment fig3|fig4|fig5|optimality|reference``),
 printed instead of raw JSON when ``--json`` is not given. Each fits in 80 columns."""
 
 from __future__ import annotations
@@ -68,11 +68,22 @@ def _optimality(m: dict[str, Any]) -> Table:
     return t
 
 
+def _reference(m: dict[str, Any]) -> Table:
+    t = Table(title="Score / PyVRP's: median (min)")
+    for col in ("size family", "n", "cbba H1", "ai-cbba", "+ improve"):
+        t.add_column(col, justify="left" if col == "size family" else "right")
+    for group, v in m.items():
+        cells = [f"{v[k]['median']:.3f} ({v[k]['min']:.3f})" for k in ("cbba_h1", "ai_cbba", "ai_cbba_improve")]
+        t.add_row(group, str(v["n"]), *cells)
+    return t
+
+
 VIEWS: dict[str, Callable[[dict[str, Any]], Table]] = {
     "fig3": lambda d: _fig3(d["metrics"]),
     "fig4": lambda d: _fig4(d["metrics"]),
     "fig5": lambda d: _fig5(d["metrics"], d["rows"]),
     "optimality": lambda d: _optimality(d["metrics"]),
+    "reference": lambda d: _reference(d["metrics"]),
 }
 
 

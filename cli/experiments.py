@@ -1,13 +1,16 @@
 """``aicbba experiment``: the selector's figures and tables (learned.py), Table II (daemon.py) and
-the fault campaign (faults.py) in one group. Imported by the root group when ``experiment`` runs."""
+the fault campaign (faults.py) and the comparison with the reference (reference.py) in one group.
+Imported by the root group when ``experiment`` runs."""
 
 from __future__ import annotations
 
 from .daemon import table2_command
 from .faults import faults_command
 from .learned import experiment_app
+from .reference import reference_command
 
 experiment_app.command("table2")(table2_command)
 experiment_app.command("faults")(faults_command)
+experiment_app.command("reference")(reference_command)
 
 __all__ = ["experiment_app"]
