@@ -36,13 +36,13 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import evaluate, path_length, path_problems
-from .moves import Move, Scope, View, chain, nearest, release, relocation, replace, swap, tails, view
+from .moves import Move, Scope, View, chain, gather, nearest, release, relocation, replace, swap, tails, view
 from .route import resequence
 
 #: Default least gain of a move (score units): a relocation must beat the holder by this much.
 MARGIN = 1e-6
 #: Move kinds, as results report them.
-KINDS = ("resequence", "release", "relocate", "swap", "replace", "tails", "insert")
+KINDS = ("resequence", "release", "relocate", "swap", "replace", "tails", "insert", "gather")
 
 
 @dataclass
@@ -72,9 +72,9 @@ Bid = Callable[[Problem, Sequence[Sequence[int]], int, View, float, Scope], "Mov
 #: How many of the tasks nearest to its route an agent's pair bids consider.
 NEAR = 30
 #: The bids an agent considers, in the order ties between equal gains are broken.
-BIDS: tuple[Bid, ...] = (release, relocation, swap, replace, tails, chain)
+BIDS: tuple[Bid, ...] = (release, relocation, swap, replace, tails, chain, gather)
 #: The bids that involve another agent.
-PAIR_BIDS: tuple[Bid, ...] = (relocation, swap, replace, tails)
+PAIR_BIDS: tuple[Bid, ...] = (relocation, swap, replace, tails, gather)
 
 
 def propose(
@@ -106,10 +106,7 @@ def propose(
 
 
 def _feasible(problem: Problem, move: Move) -> bool:
-    ok = not path_problems(problem, move.agent, move.path)
-    if move.holder is not None and move.holder_path is not None:
-        ok = ok and not path_problems(problem, move.holder, move.holder_path)
-    return ok
+    return not any(path_problems(problem, a, p) for a, p in move.changes())
 
 
 def resolve(bids: Sequence[Move | None]) -> list[Move]:
@@ -119,7 +116,7 @@ def resolve(bids: Sequence[Move | None]) -> list[Move]:
     taken: set[int] = set()
     accepted = []
     for move in sorted((m for m in bids if m is not None), key=lambda m: (-m.gain, m.agent)):
-        agents = {move.agent} | ({move.holder} if move.holder is not None else set())
+        agents = {a for a, _ in move.changes()}
         if agents & busy or taken.intersection(move.tasks):
             continue
         busy |= agents
@@ -132,9 +129,8 @@ def apply_moves(paths: Sequence[Sequence[int]], moves: Sequence[Move]) -> list[l
     """The paths after the accepted ``moves`` (which involve disjoint agents)."""
     out = [list(p) for p in paths]
     for move in moves:
-        out[move.agent] = list(move.path)
-        if move.holder is not None and move.holder_path is not None:
-            out[move.holder] = list(move.holder_path)
+        for a, p in move.changes():
+            out[a] = list(p)
     return out
 
 
@@ -164,7 +160,7 @@ def _bid(
     """Agent ``i``'s best bid, recomputing only what the last round changed: an agent whose path,
     pool and best partner are unchanged keeps its last bid unless one with a changed agent beats it."""
     last = cache[i]
-    stale = last is not None and last.holder is not None and changed[last.holder]
+    stale = last is not None and any(changed[a] for a, _ in last.changes())
     if pool_changed or changed[i] or stale:
         return propose(problem, paths, i, known, margin)
     fresh = propose(problem, paths, i, known, margin, partners=changed) if changed.any() else None
@@ -216,7 +212,7 @@ def improve_paths(
         current = apply_moves(current, accepted)
         for move in accepted:
             out.moves[move.kind] += 1
-        touched = sorted({m.agent for m in accepted} | {m.holder for m in accepted if m.holder is not None})
+        touched = sorted({a for m in accepted for a, _ in m.changes()})
         current, shorter = resequence_all(problem, current, touched)
         out.moves["resequence"] += shorter
         changed = np.array([a != b for a, b in zip(before_paths, current)])

@@ -45,6 +45,14 @@ class Move:
     path: tuple[int, ...]
     holder: int | None = None
     holder_path: tuple[int, ...] | None = None
+    more: tuple[tuple[int, tuple[int, ...]], ...] = ()  # further agents' new paths (a gathering)
+
+    def changes(self) -> list[tuple[int, tuple[int, ...]]]:
+        """Every agent this move touches, with its new path (the bidder first)."""
+        out = [(self.agent, self.path)]
+        if self.holder is not None and self.holder_path is not None:
+            out.append((self.holder, self.holder_path))
+        return out + list(self.more)
 
 
 #: The last few problems' stop matrices (:func:`_stop_matrix`), by identity.
@@ -393,6 +401,53 @@ def chain(
         return None
     shorter = resequence(problem, i, best[0])
     return Move("insert", i, best[1], path_score(problem, i, shorter) - base, tuple(shorter))
+
+
+def gather(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
+    """Agent ``i``'s best gathering: an insertion chain that may also take tasks of other agents,
+    one per holder, each beating its holder's holding value (less what the holder refills from
+    the pool in its place); the prefix of best total gain kept (a CBBA bundle against the table)."""
+    path, owner = paths[i], known.owner
+    base = path_score(problem, i, path)
+    current, added, used = list(path), [], np.zeros(problem.n_tasks, dtype=bool)
+    used_by: set[int] = set()
+    theirs: dict[int, list[int]] = {}
+    best, best_gain = None, margin
+    for _ in range(CHAIN_MAX):
+        detour, pos = insertion(problem, i, current)
+        held = (owner >= 0) & (owner != i) & scope.tasks & ~used
+        held &= ~np.isin(owner, list(used_by)) if used_by else True
+        refill_ok = (known.refill_with >= 0) & ~used[np.maximum(known.refill_with, 0)]
+        other = np.where(held, np.where(refill_ok, known.refill, 0.0) - known.value, 0.0)
+        step = np.where(((owner < 0) & ~used) | held, problem.reward - problem.epd[i] * detour + other, -np.inf)
+        j = int(np.argmax(step))
+        if not np.isfinite(step[j]):
+            break
+        current.insert(int(pos[j]), j)
+        used[j] = True
+        added.append(j)
+        if owner[j] >= 0:
+            h = int(owner[j])
+            used_by.add(h)
+            rest = [t for t in paths[h] if t != j]
+            if refill_ok[j]:
+                extra = int(known.refill_with[j])
+                rest.insert(int(insertion(problem, h, rest)[1][extra]), extra)
+                used[extra] = True
+                added.append(extra)
+            theirs[h] = rest
+        gain = path_score(problem, i, current) - base
+        gain += sum(path_score(problem, h, p) - path_score(problem, h, paths[h]) for h, p in theirs.items())
+        if gain > best_gain:
+            best, best_gain = (list(current), tuple(added), {h: tuple(p) for h, p in theirs.items()}), gain
+    if best is None or not best[2]:
+        return None  # no held task: the plain chain covers it
+    mine = resequence(problem, i, best[0])
+    gain = path_score(problem, i, mine) - base
+    gain += sum(path_score(problem, h, p) - path_score(problem, h, paths[h]) for h, p in best[2].items())
+    return Move("gather", i, best[1], gain, tuple(mine), more=tuple(sorted(best[2].items())))
 
 
 @dataclass(frozen=True)

@@ -74,7 +74,7 @@ def test_every_round_keeps_the_allocation_feasible_and_raises_the_score_by_its_g
             alone = check(p, apply_moves(paths, [move]))
             assert alone == pytest.approx(score + move.gain, abs=1e-6)
             assert move.gain > 0
-        agents = [a for m_ in accepted for a in (m_.agent, m_.holder) if a is not None]
+        agents = [a for m_ in accepted for a, _ in m_.changes()]
         assert len(agents) == len(set(agents))  # accepted bids touch disjoint agents
         new = check(p, apply_moves(paths, accepted))
         assert new == pytest.approx(score + sum(m_.gain for m_ in accepted), abs=1e-6)
