@@ -1,30 +1,25 @@
 """The improvement phase after consensus: agents improve the agreed allocation, one bid at a time.
 
 Pure functions on a :class:`~aicbba_daemon.core.model.Problem` and the agreed paths (one list of
-task indices per agent), so the in-process simulator and a daemon session run the same code.
-Each round:
+task indices per agent), so the in-process driver (:func:`improve_paths`) and a daemon session
+can run the same code (docs/algorithms.md, "The improvement phase"). Each round:
 
 1. every agent re-sequences its own path (:func:`.route.resequence`: shorter, so still feasible,
-   never a lower score) — local, no message needed beyond its new path;
-2. every task's holder publishes its **holding value**: how much its path score drops without
-   the task (:func:`holding_values`; an unassigned task holds 0);
-3. every agent makes at most one bid (:func:`propose`), the best of
-   - a **release**: its own task of the most negative holding value (it costs more than it earns);
-   - a **relocation**: a task of another agent that it would insert (best position, within its
-     budget, capacity and capability) for a marginal score beating the holder's holding value by
-     more than ``margin`` (the holder loses the value, the bidder gains its marginal score);
-   - an **insertion chain** of unassigned tasks: the best single insertion, extended greedily by
-     the best next insertion even where one alone loses (from a depot the first task's round trip
-     rarely pays, the tour does), keeping the prefix of the best total gain when it exceeds
-     ``margin``;
+   never a lower score) — local, no message needed;
+2. every agent derives the same :func:`.moves.view` of the agreed paths: owners, each task's
+   **holding value** (how much its holder's path score drops without it; 0 when unassigned),
+   the holders' refills from the pool, path lengths;
+3. every agent makes at most one bid (:func:`propose`), the best of the kinds in ``BIDS``
+   (``moves.py``: release, segment relocation, swap, replacement, tail exchange, insertion chain,
+   gathering), each carrying the exact new paths and its exact gain in team score;
 4. every agent resolves the broadcast bids by the same rule (:func:`resolve`): by gain (ties to
-   the lower agent index), a bid is accepted when no accepted bid already involves its bidder,
-   its holder or its tasks. Accepted moves touch disjoint agents, so each raises the team score
-   by exactly its gain: the allocation stays conflict-free and feasible and its score rises.
+   the lower agent index), a bid is accepted unless an accepted one already involves one of its
+   agents or its tasks. Accepted bids touch disjoint agents, so each raises the team score by
+   exactly its gain: the allocation stays conflict-free and feasible and its score rises.
 
 The phase ends in the first round without an accepted bid (every agent found no improving move).
-Message count: each round every agent broadcasts its bid (or none) with its holding values to
-the ``N - 1`` others, ``N (N - 1)`` messages on a full graph, as the simulator counts a broadcast.
+Message count: each round every agent broadcasts its bid (or none) to the ``N - 1`` others,
+``N (N - 1)`` messages on a full graph, as the simulator counts a broadcast.
 """
 
 from __future__ import annotations
@@ -36,8 +31,9 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import evaluate, path_length, path_problems
-from .moves import Move, Scope, View, chain, gather, nearest, release, relocation, replace, swap, tails, view
+from .moves import Move, chain, gather, release, relocation, replace, swap, tails
 from .route import resequence
+from .view import Scope, View, nearest, view
 
 #: Default least gain of a move (score units): a relocation must beat the holder by this much.
 MARGIN = 1e-6

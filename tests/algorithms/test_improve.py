@@ -12,8 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from aicbba_daemon.algorithms.improve import apply_moves, improve_paths, propose, resolve
-from aicbba_daemon.algorithms.moves import view
 from aicbba_daemon.algorithms.route import resequence
+from aicbba_daemon.algorithms.view import view
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.model import Problem, Scenario
 from aicbba_daemon.core.scoring import evaluate, path_length, path_problems
