@@ -3,7 +3,8 @@
 Algorithms: ``cbba`` (the simulator, one heuristic), ``ai-cbba`` (the learned selector picks the
 heuristic, then CBBA), ``oracle`` (CBBA with each heuristic, keep the best score), ``icba``,
 ``greedy`` (SGA), ``prim``, ``exact`` and ``pyvrp`` (the centralised reference, an optional
-extra); the simulated network is a ``SimConfig`` (a frozen
+extra); ``improve=True`` runs the improvement phase after ``cbba`` or ``ai-cbba``
+(``algorithms/improve.py``); the simulated network is a ``SimConfig`` (a frozen
 dataclass). The result is a ``core.scoring.Result`` (``to_json()``: the contract's document) with
 metrics and a ``verdict`` (``core.verdict``): exit code 0 when converged, conflict-free and
 feasible on one connected component, 3 when each component of a disconnected topology agreed on
