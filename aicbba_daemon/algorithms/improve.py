@@ -31,14 +31,14 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import evaluate, path_length, path_problems
-from .moves import Move, chain, gather, release, relocation, replace, swap, tails
+from .moves import Move, chain, cross, gather, release, relocation, replace, swap, tails
 from .route import resequence
 from .view import Scope, View, nearest, view
 
 #: Default least gain of a move (score units): a relocation must beat the holder by this much.
 MARGIN = 1e-6
 #: Move kinds, as results report them.
-KINDS = ("resequence", "release", "relocate", "swap", "replace", "tails", "insert", "gather")
+KINDS = ("resequence", "release", "relocate", "swap", "cross", "replace", "tails", "insert", "gather")
 
 
 @dataclass
@@ -68,9 +68,9 @@ Bid = Callable[[Problem, Sequence[Sequence[int]], int, View, float, Scope], "Mov
 #: How many of the tasks nearest to its route an agent's pair bids consider.
 NEAR = 30
 #: The bids an agent considers, in the order ties between equal gains are broken.
-BIDS: tuple[Bid, ...] = (release, relocation, swap, replace, tails, chain, gather)
+BIDS: tuple[Bid, ...] = (release, relocation, swap, cross, replace, tails, chain, gather)
 #: The bids that involve another agent.
-PAIR_BIDS: tuple[Bid, ...] = (relocation, swap, replace, tails, gather)
+PAIR_BIDS: tuple[Bid, ...] = (relocation, swap, cross, replace, tails, gather)
 
 
 def propose(

@@ -10,6 +10,7 @@ the exact new paths and its exact gain in team score (docs/formats.md, "The prob
   single task's holder may refill from the pool in its place (an ejection chain);
 - **swap**: give one own task to another agent and take one of its tasks, each in the other's
   place;
+- **cross exchange**: a block of 1-2 own tasks for a block of 1-2 of another agent's;
 - **replacement**: a pool or held task in the place of an own one, which returns to the pool;
 - **tail exchange** (2-opt*): swap the tails of two paths;
 - **insertion chain**: unassigned tasks, the best insertion first, then the best next one even
@@ -135,6 +136,42 @@ def swap(
     new = [take if t == give else t for t in path]
     theirs = [give if t == take else t for t in paths[other]]
     return Move("swap", i, (take, give), float(gain[r, c]), tuple(new), other, tuple(theirs))
+
+
+def cross(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
+    """Agent ``i``'s best cross exchange: a block of 1-2 own tasks for a block of 1-2 of another
+    agent's, each in the other's place (the 1-for-1 case is :func:`swap`)."""
+    seg = known.seg
+    small = seg.size <= 2
+    own = np.flatnonzero(small & (seg.holder == i))
+    near = scope.tasks
+    other = np.flatnonzero(small & (seg.holder != i) & (near[seg.first] | near[seg.last]) & scope.agents[seg.holder])
+    if not len(own) or not len(other):
+        return None
+    af, al, ain, asz = (x[own][:, None] for x in (seg.first, seg.last, seg.inner, seg.size))
+    bf, bl, bin_, bsz, bh = (x[other][None, :] for x in (seg.first, seg.last, seg.inner, seg.size, seg.holder))
+    apr, anx, bpr, bnx = known.prev[af], known.next[al], known.prev[bf], known.next[bl]
+    d_i = leg(problem, i, apr, bf) + bin_ + leg(problem, i, bl, anx)
+    d_i = d_i - (leg(problem, i, apr, af) + ain + leg(problem, i, al, anx))
+    d_h = leg(problem, bh, bpr, af) + ain + leg(problem, bh, al, bnx)
+    d_h = d_h - (leg(problem, bh, bpr, bf) + bin_ + leg(problem, bh, bl, bnx))
+    ki, kh = len(paths[i]), np.array([len(p) for p in paths])[bh]
+    ok = ~((asz == 1) & (bsz == 1)) & (ki - asz + bsz <= problem.capacity[i]) & (kh - bsz + asz <= problem.capacity[bh])
+    ok &= ~seg.blocked[other, i][None, :] & ~seg.blocked[own][:, bh[0]]
+    ok &= fits(problem, i, float(known.length[i]), d_i)
+    ok &= problem.epd[bh] * (known.length[bh] + d_h) <= problem.energy[bh] * (1 + ENERGY_RTOL) + 1e-9
+    gain = np.where(ok, -problem.epd[i] * d_i - problem.epd[bh] * d_h, -np.inf)
+    r, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
+    if not gain[r, c] > margin:
+        return None
+    h, a_at, a_n, b_at, b_n = int(bh[0, c]), int(seg.at[own[r]]), int(asz[r, 0]), int(seg.at[other[c]]), int(bsz[0, c])
+    mine, theirs = list(paths[i]), list(paths[h])
+    block_a, block_b = mine[a_at : a_at + a_n], theirs[b_at : b_at + b_n]
+    new = mine[:a_at] + block_b + mine[a_at + a_n :]
+    rest = theirs[:b_at] + block_a + theirs[b_at + b_n :]
+    return Move("cross", i, tuple(block_a + block_b), float(gain[r, c]), tuple(new), h, tuple(rest))
 
 
 def replace(
