@@ -166,7 +166,12 @@ def _bid(
 
 
 def improve_paths(
-    problem: Problem, paths: Sequence[Sequence[int]], *, margin: float = MARGIN, max_rounds: int | None = None
+    problem: Problem,
+    paths: Sequence[Sequence[int]],
+    *,
+    margin: float = MARGIN,
+    max_rounds: int | None = None,
+    incremental: bool = True,
 ) -> Improvement:
     """Run the phase from the agreed ``paths`` until no agent finds an improving move.
 
@@ -180,6 +185,10 @@ def improve_paths(
         Least gain of an accepted move (> 0, so the phase ends).
     max_rounds : int, optional
         A cap on the rounds (default: none; the score rises every round, so the phase ends).
+    incremental : bool
+        Recompute an unchanged agent's bids only against the agents the last round changed (the
+        same bids up to ties); False: every agent recomputes every bid, as
+        :class:`.phase.PhaseAgent` does.
 
     Returns
     -------
@@ -199,7 +208,10 @@ def improve_paths(
         out.rounds += 1
         out.messages += n * (n - 1)
         known = view(problem, current)
-        bids = [_bid(problem, current, i, known, margin, cache, changed, pool_changed) for i in range(n)]
+        if incremental:
+            bids = [_bid(problem, current, i, known, margin, cache, changed, pool_changed) for i in range(n)]
+        else:
+            bids = [propose(problem, current, i, known, margin) for i in range(n)]
         cache = bids
         accepted = resolve(bids)
         if not accepted:

@@ -5,6 +5,7 @@ input gives the same result; hand cases for the depot's insertion chain and each
 from __future__ import annotations
 
 import itertools
+import json
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from aicbba_daemon.algorithms.improve import apply_moves, improve_paths, propose, resolve
+from aicbba_daemon.algorithms.moves import Move
+from aicbba_daemon.algorithms.phase import PhaseAgent, from_wire, verify
 from aicbba_daemon.algorithms.route import resequence
 from aicbba_daemon.algorithms.view import view
 from aicbba_daemon.core.generate import FAMILIES, generate
@@ -169,3 +172,41 @@ def test_solve_skips_the_phase_on_an_allocation_that_was_not_agreed() -> None:
 def test_improve_is_refused_for_other_algorithms() -> None:
     with pytest.raises(ValueError, match="^improve: only for cbba and ai-cbba"):
         solve(generate("uniform", 2, 3, seed=0), "greedy", "H1", improve=True)
+
+
+@SETTINGS
+@given(family=st.sampled_from(FAMILIES), n=st.integers(1, 5), m=st.integers(0, 20), seed=st.integers(0, 10_000))
+def test_agents_exchanging_bids_reach_the_in_process_result(family: str, n: int, m: int, seed: int) -> None:
+    """N PhaseAgents, each with only the agreed paths, exchange wire bids (in a shuffled order)
+    round by round: every agent ends with the same paths, those of the in-process driver."""
+    scn = generate(family, n, m, seed=seed)
+    p = scn.problem
+    paths = random_allocation(p, np.random.default_rng(seed))
+    agents = [PhaseAgent(p, i, paths) for i in range(n)]
+    rng = np.random.default_rng(seed + 1)
+    for _ in range(200):
+        msgs = [json.loads(json.dumps(a.bid())) for a in agents]  # through the wire
+        for a in agents:
+            for k in rng.permutation(n):
+                if int(k) != a.index:
+                    assert a.receive(msgs[k])
+            assert a.ready()
+            a.advance()
+        assert all(a.paths == agents[0].paths for a in agents)
+        if agents[0].done:
+            break
+    assert all(a.done for a in agents)
+    ref = improve_paths(p, paths, incremental=False)
+    assert agents[0].paths == ref.paths
+
+
+def test_a_bid_that_claims_more_than_it_gains_is_refused() -> None:
+    scn = hand([{"start": [0, 0], "end": [0, 0], "energy": 100.0}], [(10, 0, 15.0), (11, 0, 15.0), (12, 0, 15.0)])
+    p = scn.problem
+    agents = [PhaseAgent(p, 0, [[]])]
+    move = from_wire(agents[0].bid()["bid"])
+    assert move is not None and verify(p, agents[0].paths, move)
+    inflated = Move(move.kind, move.agent, move.tasks, move.gain + 1.0, move.path)
+    assert not verify(p, agents[0].paths, inflated)
+    stolen = Move("insert", 0, (0,), 5.0, (0,), more=((0, ()),))  # the same agent twice
+    assert not verify(p, agents[0].paths, stolen)

@@ -1,0 +1,104 @@
+"""One agent's side of the improvement phase, as a session would run it over a network.
+
+:class:`PhaseAgent` holds the agreed paths of every agent (from their plans) and the round; each
+round it makes its bid (:meth:`PhaseAgent.bid`, a plain dict for the wire), takes the others'
+(:meth:`PhaseAgent.receive`, which verifies each against the shared paths) and, once it holds
+one bid (or none) from every agent, advances (:meth:`PhaseAgent.advance`): the same
+:func:`.improve.resolve` everywhere, so every agent computes the same next paths without a
+further exchange. The in-process driver :func:`.improve.improve_paths` with
+``incremental=False`` makes exactly the same rounds (a test holds this).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from ..core.model import Problem
+from ..core.scoring import path_problems, path_score
+from .improve import MARGIN, apply_moves, propose, resequence_all, resolve
+from .moves import Move
+
+
+def to_wire(move: Move | None) -> dict[str, Any] | None:
+    """A bid as plain data (msgpack/JSON): kind, gain, tasks and every touched agent's new path."""
+    if move is None:
+        return None
+    return {
+        "kind": move.kind,
+        "gain": move.gain,
+        "tasks": list(move.tasks),
+        "changes": [[a, list(p)] for a, p in move.changes()],
+    }
+
+
+def from_wire(doc: dict[str, Any] | None) -> Move | None:
+    """The :class:`Move` of :func:`to_wire`'s document."""
+    if doc is None:
+        return None
+    (agent, path), *rest = [(int(a), tuple(int(t) for t in p)) for a, p in doc["changes"]]
+    return Move(
+        str(doc["kind"]), agent, tuple(int(t) for t in doc["tasks"]), float(doc["gain"]), path, more=tuple(rest)
+    )
+
+
+def verify(problem: Problem, paths: Sequence[Sequence[int]], move: Move, margin: float = MARGIN) -> bool:
+    """Whether ``move`` is a bid every agent may accept on ``paths``: its agents are distinct, its
+    new paths feasible, it moves tasks only among its agents and the pool, and it gains what it
+    claims (more than ``margin``)."""
+    changes = move.changes()
+    agents = [a for a, _ in changes]
+    if len(set(agents)) != len(agents) or not all(0 <= a < problem.n_agents for a in agents):
+        return False
+    new = [t for _, p in changes for t in p]
+    if len(set(new)) != len(new) or not all(0 <= t < problem.n_tasks for t in new):
+        return False
+    held_elsewhere = {t for i, p in enumerate(paths) if i not in agents for t in p}
+    if held_elsewhere.intersection(new) or any(path_problems(problem, a, p) for a, p in changes):
+        return False
+    gain = sum(path_score(problem, a, p) - path_score(problem, a, paths[a]) for a, p in changes)
+    return gain > margin and abs(gain - move.gain) <= 1e-6 * max(1.0, abs(gain))
+
+
+class PhaseAgent:
+    """Agent ``index``'s improvement phase from the agreed ``paths`` of every agent."""
+
+    def __init__(self, problem: Problem, index: int, paths: Sequence[Sequence[int]], margin: float = MARGIN) -> None:
+        self.problem, self.index, self.margin = problem, index, margin
+        self.paths, _ = resequence_all(problem, paths, range(problem.n_agents))
+        self.round = 1
+        self.done = False
+        self.bids: dict[int, Move | None] = {}
+
+    def bid(self) -> dict[str, Any]:
+        """This round's message: the round, the sender and its bid (or None)."""
+        move = propose(self.problem, self.paths, self.index, margin=self.margin)
+        self.bids[self.index] = move
+        return {"round": self.round, "agent": self.index, "bid": to_wire(move)}
+
+    def receive(self, msg: dict[str, Any]) -> bool:
+        """Take another agent's message of this round; a bid that fails :func:`verify` counts as
+        none. Returns whether the message was for this round."""
+        if msg["round"] != self.round or self.done:
+            return False
+        move = from_wire(msg["bid"])
+        ok = move is not None and move.agent == msg["agent"] and verify(self.problem, self.paths, move, self.margin)
+        self.bids[int(msg["agent"])] = move if ok else None
+        return True
+
+    def ready(self, live: Sequence[int] | None = None) -> bool:
+        """Whether every (live) agent's bid of this round is in."""
+        return all(a in self.bids for a in (range(self.problem.n_agents) if live is None else live))
+
+    def advance(self) -> list[Move]:
+        """Resolve this round's bids, apply them and move to the next round (or end the phase)."""
+        accepted = resolve(list(self.bids.values()))
+        if accepted:
+            self.paths = apply_moves(self.paths, accepted)
+            touched = sorted({a for m in accepted for a, _ in m.changes()})
+            self.paths, _ = resequence_all(self.problem, self.paths, touched)
+        else:
+            self.done = True
+        self.round += 1
+        self.bids = {}
+        return accepted
