@@ -63,6 +63,13 @@ class SwarmKeys:
     def status(self, agent: str = "*") -> str:
         return f"{self.prefix}/status/{agent}"
 
+    def beat(self, agent: str = "*") -> str:
+        return f"{self.prefix}/beat/{agent}"
+
+    @property
+    def ask(self) -> str:
+        return f"{self.prefix}/ask"
+
     @staticmethod
     def last_chunk(key: str) -> str:
         """The agent id at the end of a concrete key such as ``aicbba/s/bid/a3``."""

@@ -258,7 +258,8 @@ class Status:
     ``z`` is the agent. ``y`` (M float64) and ``z`` (M int32, -1 = none) are the agent's view of
     the winning bids and winners, ``digest`` their hash: equal digests mean agreement, and an
     agreed (y, z) determines the assignment. ``quiet_ms`` is how long ago (on the sender's clock,
-    so no clock sync is needed) its state last changed; ``live`` the agents it believes alive.
+    so no clock sync is needed) its state last changed; ``live`` the agents it believes alive;
+    ``rev`` counts the agent's statuses in this mission (its beats carry the latest).
     """
 
     mission_id: str
@@ -272,6 +273,7 @@ class Status:
     counters: dict[str, int] = field(default_factory=dict)
     quiet_ms: int = 0
     live: tuple[int, ...] = ()
+    rev: int = 0
     y: np.ndarray = field(default_factory=lambda: np.zeros(0))
     z: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
 
@@ -303,6 +305,7 @@ def encode_status(st: Status) -> bytes:
         "counters": {k: int(v) for k, v in st.counters.items()},
         "quiet_ms": int(st.quiet_ms),
         "live": [int(i) for i in st.live],
+        "rev": int(st.rev),
         "y": _raw(st.y, "<f8", m, "y"),
         "z": _raw(st.z, "<i4", m, "z"),
     }
@@ -354,6 +357,7 @@ def decode_status(data: bytes, *, mission: str, n_agents: int, n_tasks: int) -> 
         counters=_counters(obj),
         quiet_ms=_get_int(obj, "quiet_ms", 0, MAX_QUIET_MS),
         live=tuple(live),
+        rev=_get_int(obj, "rev", 0, MAX_ROUNDS),
         y=y,
         z=z,
     )
