@@ -1,13 +1,28 @@
-"""Who is alive: a liveliness token present and a heartbeat heard within ``dead_s``.
+"""Who is alive: a liveliness token present and a heartbeat heard within the agent's timeout.
 
 A killed process loses its token within milliseconds; a silent host loses it after zenoh's lease;
 a hung process keeps its token (zenoh's threads live on) but stops its heartbeats, which the
 timeout catches. Both the daemons and the orchestrator use this same rule.
+
+The timeout follows what was observed of each agent: :data:`GAP_FACTOR` (3) times the longest of its
+last :data:`GAPS_KEPT` heartbeat gaps, never below ``dead_s`` (four beats) nor above
+:data:`MAX_STRETCH` times it. An agent that beats on time is found silent ``dead_s`` after its
+last beat (a hung agent at 10 x 50: 1.5 s); one whose beats come late because its machine is
+starved (gaps of 0.9 s instead of 0.5 s, measured at 50 x 200 on 2 cores: 2.7 s) gets up to
+three timeouts before its tasks are released, so a busy agent is not mistaken for a hung one.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
+
+#: How many heartbeat timeouts an agent with a token has to be heard for the first time.
+FIRST_WORD = 2.0
+#: The adaptive timeout: this many times the longest recent gap, within 1..MAX_STRETCH dead_s.
+GAP_FACTOR = 3.0
+GAPS_KEPT = 8
+MAX_STRETCH = 3.0
 
 
 @dataclass
@@ -15,7 +30,10 @@ class Membership:
     """Liveness of agents ``0..n-1``; times in seconds on the observer's own clock.
 
     ``since`` is when observation began: an agent with a token but never heard counts as alive
-    for ``dead_s`` after ``since`` (or after its token appeared), giving it time to speak.
+    for :data:`FIRST_WORD` heartbeat timeouts after ``since`` (or after its token appeared),
+    giving it time to read the mission and speak (on a loaded machine the last of 50 agents
+    reads a mission up to a second after the first); once heard, for ``dead_s`` after the
+    latest heartbeat.
     """
 
     n: int
@@ -24,10 +42,16 @@ class Membership:
     token: list[bool] = field(default_factory=list)
     heard: list[float] = field(default_factory=list)
     live: set[int] = field(default_factory=set)
+    spoke: list[bool] = field(default_factory=list)
+    gaps: list[deque[float]] = field(default_factory=list)
+    timeout: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.token = self.token or [False] * self.n
         self.heard = self.heard or [self.since] * self.n
+        self.spoke = self.spoke or [False] * self.n
+        self.gaps = self.gaps or [deque(maxlen=GAPS_KEPT) for _ in range(self.n)]
+        self.timeout = self.timeout or [self.dead_s] * self.n
 
     def set_token(self, i: int, present: bool, now: float) -> None:
         """A liveliness token of agent ``i`` appeared or vanished."""
@@ -36,16 +60,21 @@ class Membership:
         self.token[i] = present
 
     def beat(self, i: int, now: float) -> None:
-        """A heartbeat (any status message) of agent ``i`` arrived."""
+        """A heartbeat (any status message) of agent ``i`` arrived: its timeout follows the gap."""
+        if self.spoke[i] and now > self.heard[i]:
+            gaps = self.gaps[i]
+            gaps.append(now - self.heard[i])
+            self.timeout[i] = min(max(self.dead_s, GAP_FACTOR * max(gaps)), MAX_STRETCH * self.dead_s)
         self.heard[i] = max(self.heard[i], now)
+        self.spoke[i] = True
 
     def grace(self, now: float) -> None:
         """The observer itself was stalled: everyone counts as heard ``now`` (the silence was its own)."""
         self.heard = [max(h, now) for h in self.heard]
 
     def is_alive(self, i: int, now: float) -> bool:
-        """Token present and heard within ``dead_s``."""
-        return self.token[i] and now - self.heard[i] <= self.dead_s
+        """Token present and heard within its timeout (never heard yet: :data:`FIRST_WORD` ``dead_s``)."""
+        return self.token[i] and now - self.heard[i] <= (self.timeout[i] if self.spoke[i] else FIRST_WORD * self.dead_s)
 
     def sweep(self, now: float) -> tuple[list[int], list[int]]:
         """Update :attr:`live`; return the agents that (departed, joined) since the last sweep."""

@@ -30,13 +30,24 @@ GATHER_PERIODS = 0.1
 
 @dataclass(frozen=True)
 class Timing:
-    """A mission's timers in seconds: the rebroadcast (heartbeat) period, the heartbeat timeout
-    after which a silent agent is released, and the quiet time after which a view is settled.
-    The simulator's rounds use none of them (the defaults never fire)."""
+    """A mission's timers in seconds: the consensus period (the fastest a full bid is re-sent),
+    the heartbeat timeout after which a silent agent is released, the quiet time after which a
+    view is settled, and the beat interval (the daemon's heartbeats, ``beat_interval``). The
+    simulator's rounds use none of them (the defaults never fire)."""
 
     period_s: float = 1.0
     dead_s: float = math.inf
     settle_s: float = math.inf
+    beat_s: float = math.inf
+
+
+def beat_interval(dead_s: float) -> float:
+    """The beat interval for a heartbeat timeout: four beats per timeout, so an agent is released
+    only after four beats in a row went missing (docs/protocol.md, "beat")."""
+    return dead_s / BEATS_PER_TIMEOUT
+
+
+BEATS_PER_TIMEOUT = 4
 
 
 @dataclass(frozen=True)
@@ -47,10 +58,15 @@ class Rules:
     bytes in the daemon). ``skip_agreeing``: a message whose winners and bids equal this agent's
     own (after its first step): it carries nothing but newer clock stamps, and skipping it lets a
     settled swarm fall silent. The daemon skips both; the simulator only what its config says.
+
+    ``on_change`` (the daemon): the full bid is sent when the state changed, and re-sent (at most
+    once a period) only while a live neighbour's digest differs from this agent's own; heartbeats
+    are beats. Off (the simulator's rounds): the full bid is re-sent every period as well.
     """
 
     skip_repeats: bool = True
     skip_agreeing: bool = True
+    on_change: bool = False
 
 
 @dataclass
@@ -98,9 +114,12 @@ class AgentSession:
         self.nb_digest: dict[int, tuple[str, float]] = {}
         self.last_change = self.last_tick = self.last_bid_at = now
         self.next_bid = self.hold_until = now
+        self.last_full = -math.inf  # when the full bid was last sent
         self.dirty = True  # the view changed outside a step: step even on an empty inbox, at once
         self.settled = False
         self._mine: tuple[AgentState | None, str] = (None, "")
+        self._nb_version = 0  # bumped when a neighbour's digest changes (keys :meth:`disagrees`'s cache)
+        self._disagree: tuple[object, object, bool] = (None, None, False)
 
     # ------------------------------------------------------------------ admission
     def admit(self, msg: BidMessage, now: float, clock_ms: int) -> tuple[BidMessage, StampCheck | None]:
@@ -127,12 +146,25 @@ class AgentSession:
         """Agent k was heard (any bid of it, even one skipped undecoded)."""
         self.members.beat(k, now)
 
+    def heard_beat(self, k: int, dig: str, stamp: int, now: float) -> None:
+        """Agent k's beat arrived at ``now``: its heartbeat, its own newest stamp (the stamp bound
+        hears it), and, from a neighbour, its digest (a difference makes the full bid due)."""
+        self.members.beat(k, now)
+        if self.stamps is not None and stamp > 0:  # 0: no step yet, nothing said on its clock
+            self.stamps.hear(k, stamp, now)
+        if k in self.neighbors:
+            self._heard(k, dig, now)
+
+    def beat_sent(self, at: float) -> None:
+        """A beat of this agent went out at ``at``: its heartbeat (its own silence is measured from it)."""
+        self.last_bid_at = max(self.last_bid_at, at)
+
     def release(self, k: int, now: float) -> None:
         """Agent k departed: free its tasks, tombstone its clock, mask it until it is heard again,
         and forget its last delivery (it is heard afresh if it comes back)."""
         self.state = self.engine.release_agent(self.state, k)
         self.departed.add(k)
-        self.nb_digest.pop(k, None)
+        self._forget_digest(k)
         self.last_delivered.pop(k, None)
         self.dirty, self.last_change = True, now
 
@@ -155,6 +187,7 @@ class AgentSession:
         self.departed = set(departed)
         self.last_delivered.clear()
         self.nb_digest.clear()
+        self._nb_version += 1
         self.dirty = True
 
     def sweep(self, now: float) -> Swept:
@@ -194,16 +227,43 @@ class AgentSession:
                 return "repeats"
             self.last_delivered[k] = key
         d = digest(msg)
-        if self.nb_digest.get(k, ("",))[0] != d:
-            self.nb_digest[k] = (d, now)
+        self._heard(k, d, now)
         if self.rules.skip_agreeing and self.state.steps and d == self._digest():
             return "agreeing"
         return None
+
+    def _heard(self, k: int, d: str, now: float) -> None:
+        """Neighbour k's digest is ``d`` (from its bid or its beat): a change is news for settling."""
+        if self.nb_digest.get(k, ("",))[0] != d:
+            self.nb_digest[k] = (d, now)
+            self._nb_version += 1
+
+    def _forget_digest(self, k: int) -> None:
+        if self.nb_digest.pop(k, None) is not None:
+            self._nb_version += 1
 
     def _digest(self) -> str:
         if self._mine[0] is not self.state:
             self._mine = (self.state, digest(self.state))
         return self._mine[1]
+
+    def own_digest(self) -> str:
+        """The digest of this agent's (y, z) (what its status and beats carry)."""
+        return self._digest()
+
+    def disagrees(self) -> bool:
+        """Whether a live neighbour on this side of a partition last said a digest other than this
+        agent's own (after its first step): then it lacks something this agent knows, or the
+        other way round, and the full bid is due again (``on_change``)."""
+        key = (self._nb_version, self.group, len(self.members.live))
+        if self._disagree[0] is self.state and self._disagree[1] == key:
+            return self._disagree[2]
+        mine, live = self._digest(), self.members.live
+        out = bool(self.state.steps) and any(
+            d != mine for j, (d, _) in self.nb_digest.items() if j in live and j not in self.departed and self.hears(j)
+        )
+        self._disagree = (self.state, key, out)
+        return out
 
     def gather_wait(self) -> float:
         """How long (s) the oldest due bid may wait for others: none for a first step or after a
@@ -246,13 +306,19 @@ class AgentSession:
         return self.engine.message(self.state)
 
     def bid_due(self, now: float) -> bool:
-        """Whether to broadcast now (news, or the heartbeat period ran out), unless held."""
-        return now >= self.next_bid and now >= self.hold_until
+        """Whether to broadcast now, unless held: news, or the period ran out (``on_change``: ran
+        out while a neighbour disagrees, see :meth:`disagrees`)."""
+        if now < self.hold_until:
+            return False
+        if now >= self.next_bid:
+            return True
+        return self.rules.on_change and now >= self.last_full + self.timing.period_s and self.disagrees()
 
     def sent(self, now: float) -> None:
-        """The state was broadcast at ``now``: the next heartbeat is one period on."""
-        self.next_bid = now + self.timing.period_s
-        self.last_bid_at = now
+        """The state was broadcast at ``now``: the next one is due on news, or one period on
+        (``on_change``: one period on only while a neighbour disagrees)."""
+        self.next_bid = math.inf if self.rules.on_change else now + self.timing.period_s
+        self.last_bid_at = self.last_full = now
 
     # ------------------------------------------------------------------ settling
     def quiet_since(self) -> float:
@@ -277,6 +343,8 @@ class AgentSession:
         """The earliest time something is due: a rebroadcast, settlement, or ``other`` (the
         caller's own: a status, a delivery, a scheduled event); no sooner than a hold."""
         nxt = min(self.next_bid, other)
+        if self.rules.on_change and self.disagrees():
+            nxt = min(nxt, self.last_full + self.timing.period_s)
         if not self.settled:
             nxt = min(nxt, self.quiet_since() + self.timing.settle_s)
         return min(nxt, self.hold_until) if self.dirty else nxt
