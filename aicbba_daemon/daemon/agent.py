@@ -20,20 +20,17 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from ..core.cbba import digest
 from ..core.model import Scenario
 from ..core.validate import scenario_from_dict
+from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES, decode_ask, encode_beat
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.wire import (
     MAX_ASSIGNMENT_BYTES,
     MAX_MESSAGE_BYTES,
     MAX_MISSION_BYTES,
-    MAX_QUIET_MS,
-    MAX_ROUNDS,
     Mission,
     MissionMismatch,
-    Status,
     WireError,
     bid_size_bound,
     decode_assignment,
@@ -43,10 +40,14 @@ from ..transport.wire import (
     encode_status,
 )
 from . import malloc
+from .beacon import Beacon
 from .config import AgentConfig, check_faults
 from .fence import DuplicateId, Fence, already_live
 from .inbox import Inbox, Snapshot, UnknownMissions
 from .mission import MissionRun
+from .refusals import ForgedSender, ForgedStamp
+
+__all__ = ["AgentDaemon", "DuplicateId", "serve"]
 
 log = logging.getLogger("aicbba.agent")
 MAX_WAIT_S = 0.05
@@ -56,19 +57,6 @@ MAX_TOKENS = 4096
 RECENT_MISSIONS = 64
 TRIM_PERIOD_S = 1.0
 TOKEN_QUERY_S = 1.0  # how long the start waits for a reply to "is alive/<id> held already?"
-
-
-class ForgedSender(WireError):
-    """A well-formed bid whose sender index is not the agent of the key it was put on."""
-
-    counter = "forged_sender"
-
-
-class ForgedStamp(WireError):
-    """A well-formed bid of its own sender claiming another agent's stamp past the stamp bound
-    (docs/protocol.md, "Stamp bound"): refused whole, counted against the key it came on."""
-
-    counter = "forged_stamp"
 
 
 class AgentDaemon:
@@ -98,6 +86,9 @@ class AgentDaemon:
         self._last_warning = -1e9
         self._base: Snapshot | None = None
         self.unknown = UnknownMissions(clock)
+        self.beacon = Beacon(lambda data: transport.put(self.keys.beat(config.id), data), clock)
+        self._beat_key: tuple | None = None
+        self._arrived = 0.0  # when the beat being dispatched arrived
         self.on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None  # (scn, mission, result)
         self.twin: DuplicateId | None = None  # set (and the daemon stopped) when a twin runs
         self.fence = Fence(transport, self.keys, config.id, self._fenced)
@@ -107,6 +98,8 @@ class AgentDaemon:
         """This mission's counters so far: the loop's and the inbox's (per kind and key)."""
         c = Counter(self.loop_counters)
         c.update(self.inbox.counters())
+        b = self.beacon
+        c["beats_sent"], c["beat_bytes"], c["beat_gap_max_ms"] = b.sent, b.bytes, int(b.gap_max * 1000)
         return c
 
     # ------------------------------------------------------------------ wiring
@@ -120,6 +113,8 @@ class AgentDaemon:
         t.subscribe(k.mission, box.on_event("mission"), max_bytes=MAX_MISSION_BYTES)
         t.subscribe(k.bid(), box.on_bid, max_bytes=MAX_MESSAGE_BYTES)
         t.subscribe(k.assignment, box.on_event("assignment"), max_bytes=MAX_ASSIGNMENT_BYTES)
+        t.subscribe(k.beat(), box.on_beat, max_bytes=MAX_BEAT_BYTES)
+        t.subscribe(k.ask, box.on_event("ask"), max_bytes=MAX_ASK_BYTES)
         t.watch_tokens(k.alive(), box.on_token)
         self.fence.declare()
         t.declare_token(k.alive(self.config.id))
@@ -131,11 +126,15 @@ class AgentDaemon:
         """Loop until ``stop`` (or :attr:`stop`) is set."""
         stop = stop or self.stop
         next_trim = self.clock()
-        while not stop.is_set() and not self.stop.is_set():
-            self.tick()
-            if self.clock() >= next_trim:  # floods of large payloads must not leave memory behind
-                malloc.trim()
-                next_trim = self.clock() + TRIM_PERIOD_S
+        self.beacon.start()
+        try:
+            while not stop.is_set() and not self.stop.is_set():
+                self.tick()
+                if self.clock() >= next_trim:  # floods of large payloads must not leave memory behind
+                    malloc.trim()
+                    next_trim = self.clock() + TRIM_PERIOD_S
+        finally:
+            self.beacon.stop()
 
     def tick(self, max_wait: float = MAX_WAIT_S) -> None:
         """Wait for input (at most until the next deadline), handle a bounded slice of it, then do
@@ -152,6 +151,9 @@ class AgentDaemon:
             self.inbox.count("foreign_mission", key)
         for aid, alive in self.inbox.take_tokens():
             self._on_token(aid, alive)
+        for aid, payload, at in self.inbox.take_beats():
+            self._arrived = at
+            self.dispatch("beat", self.keys.beat(aid), payload)
         for aid, payload in self.inbox.take_bids(MAX_BIDS_PER_TICK):
             self.dispatch("bid", self.keys.bid(aid), payload)
         own = self.inbox.take_own()
@@ -220,11 +222,17 @@ class AgentDaemon:
             self._base,
         )
         self.run_ = run
+        self._beat_key = None
+        self.beacon.set(None, float("inf"))
+        self.beacon.sent = self.beacon.bytes = 0
+        self.beacon.gap_max = 0.0
         self.inbox.count_n("early", early)  # its bids came before it: not suspicious
         if run is None:
             log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
             return
         log.info("mission %s: agent %d of %d, heuristic %s", mission.mission_id, index, scn.n_agents, run.heuristic)
+        self._beat(run)
+        self.beacon.send()  # on the mission at once: the others hear us before our first step
 
     @staticmethod
     def _heuristic(mission: Mission, scn: Scenario) -> str:
@@ -265,6 +273,22 @@ class AgentDaemon:
             self.loop_counters["filtered"] += 1
             return
         run.enqueue(msg, payload, now, self.loop_counters)
+
+    def _on_beat(self, key: str, payload: bytes) -> None:
+        """A beat of another agent, arrived at :attr:`_arrived` (see :meth:`MissionRun.hear_beat`)."""
+        run = self.run_
+        k = None if run is None else run.scn.agent_index.get(SwarmKeys.last_chunk(key))
+        if run is not None and k is not None and k != run.index:
+            run.hear_beat(k, payload, self._arrived, self.loop_counters)
+
+    def _on_ask(self, key: str, payload: bytes) -> None:
+        """The orchestrator asks for statuses: ours is sent at the next tick when it is asked for."""
+        run = self.run_
+        if run is None:
+            return
+        agents = decode_ask(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents)
+        if not agents or run.index in agents:
+            run.asked = True
 
     def _twin_bid(self, run: MissionRun, payload: bytes) -> None:
         """A well-formed bid of this mission and this agent's index that this daemon did not put:
@@ -307,8 +331,19 @@ class AgentDaemon:
         if session.bid_due(now):
             self._broadcast(run, now)
         self._report(run, now)
+        self._beat(run)
+
+    def _beat(self, run: MissionRun) -> None:
+        """Hand the beacon the current beat when it changed; send it inline when no thread runs."""
+        beat = run.beat()
+        key = (beat.digest, beat.rev, beat.stamp)
+        if key != self._beat_key:
+            self._beat_key = key
+            self.beacon.set(encode_beat(beat), run.session.timing.beat_s)
+        self.beacon.due()
 
     def _membership(self, run: MissionRun, now: float) -> None:
+        run.session.beat_sent(self.beacon.last_sent)
         swept = run.session.sweep(now)
         if swept.stalled_s is not None:
             log.warning(
@@ -332,35 +367,14 @@ class AgentDaemon:
 
     def _report(self, run: MissionRun, now: float) -> None:
         """Publish the status when settlement, the live set or (once settled) the digest changed,
-        and every ``period_ms`` as the heartbeat."""
-        session = run.session
-        settled, state = session.settle(now), session.state
-        dig = digest(state)
-        live = session.live()
-        report = (dig if settled else "", settled, live)
-        if report == run.last_report and now < run.next_status:
+        or when the orchestrator asked for it (docs/protocol.md, "status")."""
+        st = run.status(self.config.id, self.counters, now)
+        if st is None:
             return
-        quiet = min(max(0, int((now - session.last_change) * 1000)), MAX_QUIET_MS)
-        st = Status(
-            mission_id=run.mission.mission_id,
-            agent=self.config.id,
-            index=run.index,
-            digest=dig,
-            rounds=min(state.steps, MAX_ROUNDS),
-            settled=settled,
-            heuristic=run.heuristic,
-            path=state.path,
-            counters=run.status_counters(self.counters),
-            quiet_ms=quiet,
-            live=live,
-            y=state.y,
-            z=state.z,
-        )
         data = encode_status(st)
         self.transport.put(self.keys.status(self.config.id), data)
         self.loop_counters["status_sent"] += 1
         self.loop_counters["status_bytes"] += len(data)
-        run.last_report, run.next_status = report, now + run.mission.period_ms / 1000.0
 
 
 def serve(

@@ -28,6 +28,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable
 
+from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES
 from ..transport.keys import SwarmKeys
 from ..transport.wire import MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, payload_size
 
@@ -38,7 +39,19 @@ MAX_KEYED = 32
 BID_RATE_PER_S = 200.0
 BID_BURST = 100.0
 #: Counters that say something is wrong (their sum is reported as ``invalid``).
-INVALID_KINDS = ("invalid_bid", "invalid_mission", "invalid_assignment", "forged_sender", "forged_stamp", "oversize")
+INVALID_KINDS = (
+    "invalid_bid",
+    "invalid_beat",
+    "invalid_ask",
+    "invalid_mission",
+    "invalid_assignment",
+    "forged_sender",
+    "forged_stamp",
+    "oversize",
+)
+#: Per sender: an agent beats four times per heartbeat timeout (at most 40/s at the smallest).
+BEAT_RATE_PER_S = 50.0
+BEAT_BURST = 20.0
 #: How many of its own last bids a daemon remembers (their echoes are not a twin's).
 SENT_REMEMBERED = 64
 Snapshot = tuple[Counter, Counter]  # (counts, keyed counts) at one instant
@@ -93,7 +106,13 @@ class Inbox:
         self.bid_cap = self.previous_cap = MAX_MESSAGE_BYTES
         self.bids: dict[str, bytes] = {}
         self.buckets: dict[str, TokenBucket] = {}
-        self.events: dict[str, deque[tuple[str, bytes, Snapshot]]] = {"mission": deque(), "assignment": deque()}
+        self.beats: dict[str, tuple[bytes, float]] = {}  # the newest beat per sender, and when it arrived
+        self.beat_buckets: dict[str, TokenBucket] = {}
+        self.events: dict[str, deque[tuple[str, bytes, Snapshot]]] = {
+            "mission": deque(),
+            "assignment": deque(),
+            "ask": deque(),
+        }
         self.tokens: dict[str, list[bool]] = {}
         self.counts: Counter[str] = Counter()
         self.keyed: Counter[str] = Counter()
@@ -147,6 +166,7 @@ class Inbox:
             else:
                 self.counts, self.keyed = self.counts - base[0], self.keyed - base[1]
             self.buckets = {a: b for a, b in self.buckets.items() if a in self.senders}
+            self.beat_buckets = {a: b for a, b in self.beat_buckets.items() if a in self.senders}
             if self.oversize_held:  # a bigger new mission's first bids overtook it: early
                 self.counts["early"] += len(self.oversize_held)
                 self.oversize_held = []
@@ -199,9 +219,44 @@ class Inbox:
             self.bids[aid] = payload
         self.ready.set()
 
+    def on_beat(self, key: str, payload: bytes) -> None:
+        """A beat arrived on ``key``: refuse, count or store it (the newest per sender, stamped with
+        its arrival: a loop that reads it late still judges the sender's liveness by it)."""
+        aid = _chunk(key)
+        if aid == self.own:
+            return
+        size = payload_size(payload)
+        now = self.clock()
+        with self.lock:
+            if aid not in self.senders:
+                if self.events["mission"] or self.reading:
+                    self.counts["early"] += 1
+                else:
+                    self._count("stale_mission" if aid in self.previous else "invalid_beat", aid)
+                return
+            if size < 0 or size > MAX_BEAT_BYTES:
+                self._count("oversize", aid)
+                return
+            if not _map_header(payload):
+                self._count("invalid_beat", aid)
+                return
+            bucket = self.beat_buckets.get(aid)
+            if bucket is None:
+                bucket = self.beat_buckets[aid] = TokenBucket(BEAT_RATE_PER_S, BEAT_BURST, now)
+            if not bucket.take(now):
+                self._count("rate_limited_beat", aid)
+                return
+            self.beats[aid] = (payload, now)
+
+    def take_beats(self) -> list[tuple[str, bytes, float]]:
+        """The stored beats ``(agent id, payload, arrival time)``, one per sender."""
+        with self.lock:
+            items, self.beats = self.beats, {}
+        return [(aid, payload, at) for aid, (payload, at) in items.items()]
+
     def on_event(self, kind: str) -> Callable[[str, bytes], None]:
-        """The callback of the ``mission`` or ``assignment`` key."""
-        cap = MAX_MISSION_BYTES if kind == "mission" else MAX_ASSIGNMENT_BYTES
+        """The callback of the ``mission``, ``assignment`` or ``ask`` key."""
+        cap = {"mission": MAX_MISSION_BYTES, "assignment": MAX_ASSIGNMENT_BYTES}.get(kind, MAX_ASK_BYTES)
 
         def store(key: str, payload: bytes) -> None:
             size = payload_size(payload)
@@ -248,7 +303,7 @@ class Inbox:
         each kind oldest first (the rest wait)."""
         out: list[tuple[str, str, bytes, Snapshot]] = []
         with self.lock:
-            for kind in ("mission", "assignment"):
+            for kind in ("mission", "assignment", "ask"):
                 queue = self.events[kind]
                 while queue and len(out) < limit:
                     out.append((kind, *queue.popleft()))

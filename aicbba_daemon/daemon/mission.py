@@ -13,9 +13,11 @@ from typing import Any
 from ..core.cbba import AgentState, BidMessage, CbbaEngine
 from ..core.model import Scenario
 from ..core.stamps import ADOPT_MARGIN_MS, StampGuard
-from ..session.session import AgentSession, Timing
+from ..session.session import AgentSession, Rules, Timing, beat_interval
+from ..transport.beats import Beat, decode_beat
 from ..transport.faults import FaultConfig, FaultInjector
-from ..transport.wire import MAX_COUNTER, MAX_COUNTERS, Mission
+from ..transport.wire import MAX_COUNTER, MAX_COUNTERS, MAX_QUIET_MS, MAX_ROUNDS, Mission, Status
+from .refusals import ForgedSender
 from .schedule import Event, FaultSchedule, check_delays, parse_schedule, parse_skews
 
 #: Payload bytes a delivery heap may hold (messages delayed by the injected latency).
@@ -72,7 +74,13 @@ class MissionRun:
         self.session = AgentSession(
             CbbaEngine(scn.problem, index, heuristic),
             now=now,
-            timing=Timing(mission.period_ms / 1000.0, mission.dead_ms / 1000.0, mission.settle_ms / 1000.0),
+            timing=Timing(
+                mission.period_ms / 1000.0,
+                mission.dead_ms / 1000.0,
+                mission.settle_ms / 1000.0,
+                beat_interval(mission.dead_ms / 1000.0),
+            ),
+            rules=Rules(on_change=True),
             neighbors=_neighbors(fault, index, n),
             tokens=[scn.agent_index[aid] for aid in tokens if aid in scn.agent_index],
             stamps=StampGuard(
@@ -86,8 +94,9 @@ class MissionRun:
         self.heap_bytes = 0
         self.seq = itertools.count()
         self.t0 = now
-        self.next_status = now
         self.last_report: tuple | None = None
+        self.asked = False  # the orchestrator asked for our status
+        self.rev = 0  # statuses sent in this mission
 
     @property
     def state(self) -> AgentState:
@@ -145,10 +154,62 @@ class MissionRun:
     def next_deadline(self) -> float:
         """The earliest time something is due (a rebroadcast, a status, a delivery, settlement,
         a scheduled event)."""
-        nxt = min(self.next_status, self.t0 + self.schedule.next_at)
+        nxt = self.t0 + self.schedule.next_at
         if self.heap:
             nxt = min(nxt, self.heap[0][0] + self.session.gather_wait())
         return self.session.next_deadline(nxt)
+
+    def hear_beat(self, k: int, payload: bytes, at: float, counters: Counter[str]) -> None:
+        """Agent k's beat, arrived at ``at``: dropped across a partition, else decoded (a sender
+        that is not its key's agent is refused) and heard by the session (heartbeat, stamp, digest)."""
+        if not self.session.hears(k):
+            counters["partitioned"] += 1
+            return
+        beat = decode_beat(payload, mission=self.mission.mission_id, n_agents=self.scn.n_agents)
+        if beat.sender != k:
+            raise ForgedSender(f"sender: index {beat.sender} does not match the key of agent {k}")
+        counters["beats_received"] += 1
+        self.session.heard_beat(k, beat.digest, beat.stamp, at)
+
+    def beat(self) -> Beat:
+        """This agent's beat now: its digest, its last status's revision, its own stamp."""
+        st = self.session.state
+        return Beat(
+            mission_id=self.mission.mission_id,
+            sender=self.index,
+            digest=self.session.own_digest(),
+            rev=self.rev,
+            stamp=int(st.s[self.index]),
+        )
+
+    def status(self, agent: str, counters: Counter[str], now: float) -> Status | None:
+        """The status to publish now, or None: one is due when settlement, the live set or (once
+        settled) the digest changed, or when the orchestrator asked (:attr:`asked`)."""
+        session = self.session
+        settled, state = session.settle(now), session.state
+        dig = session.own_digest()
+        live = session.live()
+        report = (dig if settled else "", settled, live)
+        if report == self.last_report and not self.asked:
+            return None
+        self.last_report, self.asked = report, False
+        self.rev += 1
+        return Status(
+            mission_id=self.mission.mission_id,
+            agent=agent,
+            index=self.index,
+            digest=dig,
+            rounds=min(state.steps, MAX_ROUNDS),
+            settled=settled,
+            heuristic=self.heuristic,
+            path=state.path,
+            counters=self.status_counters(counters),
+            quiet_ms=min(max(0, int((now - session.last_change) * 1000)), MAX_QUIET_MS),
+            live=live,
+            rev=self.rev,
+            y=state.y,
+            z=state.z,
+        )
 
     def status_counters(self, base: Counter[str]) -> dict[str, int]:
         """The counters a status carries: ``base`` (the loop's and the inbox's) and the fault

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from ..core.model import Scenario
 from ..core.scoring import path_problems
 from ..session.membership import Membership
+from ..transport.beats import MAX_BEAT_BYTES, decode_beat, encode_ask
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.wire import MAX_MESSAGE_BYTES, Mission, MissionMismatch, Status, WireError, decode_status
@@ -35,6 +36,11 @@ from .inbox import TokenBucket
 #: counted as ``rate_limited_status`` and not decoded. Agents send one per period plus changes.
 STATUS_RATE = 200.0
 STATUS_BURST = 100.0
+#: Beats accepted per agent key and second (an agent beats four times per heartbeat timeout).
+BEAT_RATE = 50.0
+BEAT_BURST = 20.0
+#: Seconds before the status of one agent is asked for again (the first answer may be on its way).
+ASK_AGAIN_S = 0.5
 #: Seconds after our publication before agents that never reported our mission, all reporting
 #: another one, mean ours was superseded (a slow agent may still be reading ours).
 SUPERSEDED_S = 5.0
@@ -114,8 +120,13 @@ class SwarmMonitor:
         self.moved_on: Counter[str] = Counter()  # statuses of agents that left our mission for another
         self.t_begin = clock()
         self.buckets: dict[str, TokenBucket] = {}
+        self.beat_buckets: dict[str, TokenBucket] = {}
+        self.to_ask: set[int] = set()  # agents whose beats name a status we have not received
+        self.asked: dict[int, float] = {}
+        self.asks_sent = 0
         transport.watch_tokens(keys.alive(), self._on_token)
         transport.subscribe(keys.status(), self._on_status, max_bytes=MAX_MESSAGE_BYTES)
+        transport.subscribe(keys.beat(), self._on_beat, max_bytes=MAX_BEAT_BYTES)
 
     @property
     def invalid(self) -> int:
@@ -159,14 +170,7 @@ class SwarmMonitor:
             try:
                 st = decode_status(payload, mission=mission.mission_id, n_agents=scn.n_agents, n_tasks=scn.n_tasks)
             except MissionMismatch as exc:  # the key is a scenario agent's (checked above)
-                i = scn.agent_index[SwarmKeys.last_chunk(key)]
-                if exc.got not in self.past_missions and i in self.history:
-                    self.others[i] = (exc.got, now)  # it moved on to another mission: not suspicious
-                    self.moved_on[exc.got] += 1
-                    return
-                if exc.got not in self.past_missions:
-                    self.others[i] = (exc.got, now)  # still its previous mission, or one that superseded ours
-                self._count("stale_mission", key)
+                self._other_mission(scn, key, exc.got, now)
                 return
             except WireError as exc:
                 self._refused(key, str(exc))
@@ -183,6 +187,91 @@ class SwarmMonitor:
             self.statuses[st.index] = (st, now)
             self.history[st.index] = st
             self.members.beat(st.index, now)
+            self.to_ask.discard(st.index)
+
+    def _other_mission(self, scn: Scenario, key: str, got: str, now: float) -> None:
+        """A well-formed status or beat of another mission on a scenario agent's key (lock held)."""
+        i = scn.agent_index[SwarmKeys.last_chunk(key)]
+        if got not in self.past_missions and i in self.history:
+            self.others[i] = (got, now)  # it moved on to another mission: not suspicious
+            self.moved_on[got] += 1
+            return
+        if got not in self.past_missions:
+            self.others[i] = (got, now)  # still its previous mission, or one that superseded ours
+        self._count("stale_mission", key)
+
+    def _on_beat(self, key: str, payload: bytes) -> None:
+        """A beat: the agent's heartbeat; a revision newer than its last status we hold means a
+        status was lost (or is on its way): it is asked for (see :meth:`ask`)."""
+        now = self.clock()
+        with self.lock:
+            scn, mission = self.scn, self.mission
+            aid = SwarmKeys.last_chunk(key)
+            if scn is None or mission is None or aid not in scn.agent_index:
+                return
+            bucket = self.beat_buckets.get(key)
+            if bucket is None:
+                bucket = self.beat_buckets[key] = TokenBucket(BEAT_RATE, BEAT_BURST, now)
+            if not bucket.take(now):
+                self._count("rate_limited_beat", key)
+                return
+            try:
+                beat = decode_beat(payload, mission=mission.mission_id, n_agents=scn.n_agents)
+            except MissionMismatch as exc:
+                self._other_mission(scn, key, exc.got, now)
+                return
+            except WireError:
+                self._count("invalid_beat", key)
+                return
+            if beat.sender != scn.agent_index[aid]:
+                self._count("forged_sender", key)
+                return
+            self.members.beat(beat.sender, now)
+            held = self.statuses.get(beat.sender)
+            if beat.rev > (held[0].rev if held is not None else 0):
+                self.to_ask.add(beat.sender)
+
+    def ask(self) -> None:
+        """Ask for the statuses that beats say we missed (each agent at most every :data:`ASK_AGAIN_S`)."""
+        now = self.clock()
+        with self.lock:
+            if self.mission is None or not self.to_ask:
+                return
+            due = sorted(i for i in self.to_ask if now - self.asked.get(i, -1e9) >= ASK_AGAIN_S)
+            self.to_ask.difference_update(due)
+            mission_id = self.mission.mission_id
+            for i in due:
+                self.asked[i] = now
+        if due:
+            self.transport.put(self.keys.ask, encode_ask(mission_id, tuple(due)))
+            self.asks_sent += 1
+
+    def refresh(self, timeout_s: float) -> bool:
+        """Ask every live agent for its status and wait (at most ``timeout_s`` of real time) until
+        each answered: statuses are sent on change, so the counters a result reports are made
+        current here. Whether every live agent answered."""
+        with self.lock:
+            if self.mission is None:
+                return True
+            held = {i: self.statuses[i][0].rev if i in self.statuses else 0 for i in self.members.live}
+            mission_id = self.mission.mission_id
+        deadline, next_ask = time.monotonic() + timeout_s, 0.0
+        while True:
+            if time.monotonic() >= next_ask:
+                self.transport.put(self.keys.ask, encode_ask(mission_id))
+                self.asks_sent += 1
+                next_ask = time.monotonic() + ASK_AGAIN_S
+            with self.lock:
+                waiting = [
+                    i
+                    for i, rev in held.items()
+                    if self.members.token[i] and (i not in self.statuses or self.statuses[i][0].rev <= rev)
+                ]
+            if not waiting:
+                return True
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.01)
 
     def _refused(self, key: str, reason: str) -> None:
         if reason.startswith(("path:", "digest:", "z:", "y:")):
@@ -206,6 +295,8 @@ class SwarmMonitor:
             self.suspicious.clear()
             self.others.clear()
             self.moved_on.clear()
+            self.to_ask.clear()
+            self.asked.clear()
             now = self.t_begin = self.clock()
             self.members = Membership(scn.n_agents, mission.dead_ms / 1000.0, since=now)
             for aid in self.tokens:
@@ -225,7 +316,9 @@ class SwarmMonitor:
                 self.statuses.pop(self.scn.agent_index[aid], None)
 
     def snapshot(self) -> Snapshot:
-        """The live, silent and departed agents, the components and whether they agreed."""
+        """The live, silent and departed agents, the components and whether they agreed (first
+        asking for the statuses that beats say were missed)."""
+        self.ask()
         with self.lock:
             now = self.clock()
             self.members.sweep(now)

@@ -32,7 +32,10 @@ from .procs import AgentProcesses
 from .report import collect_result
 from .router import loopback_router
 
-POLL_S = 0.005
+#: How often (s) the orchestrator looks at the swarm (a snapshot of 50 agents costs about 1 ms).
+POLL_S = 0.02
+#: At most how long (s) a result waits for the statuses it asks for (or three periods, if longer).
+REFRESH_S = 0.5
 
 
 def faults_settle_by(mission: Mission, opts: SwarmOptions) -> float:
@@ -313,7 +316,7 @@ class Swarm:
         self.transport.put(self.keys.mission, self.payload)
         try:
             converged = watch(self.monitor, self.procs, run, opts, on_tick, hold_s)
-            snap = run.snapshot or self.monitor.snapshot()
+            snap = self._fresh(run.snapshot or self.monitor.snapshot(), mission)
             if run.superseded_by is not None:  # no assignment of ours: the agents run another mission
                 run.snapshot, run.revision = snap, run.revision + 1
                 run.last_result = collect_result(scn, opts, self.monitor, run, False, time.monotonic())
@@ -329,6 +332,13 @@ class Swarm:
         result = run.last_result
         assert result is not None
         return result, exit_code(result)
+
+    def _fresh(self, snap: Snapshot, mission: Mission) -> Snapshot:
+        """``snap`` with every live agent's current counters (statuses are sent on change, so the
+        result's counters are asked for), unless the state moved on meanwhile."""
+        self.monitor.refresh(max(REFRESH_S, 3 * mission.period_ms / 1000.0))
+        now = self.monitor.snapshot()
+        return now if now.state_key == snap.state_key else snap
 
     def _publisher(
         self, scn: Scenario, opts: SwarmOptions, mission_id: str, run: RunState, predictions: dict[str, float] | None

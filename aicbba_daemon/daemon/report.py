@@ -25,6 +25,8 @@ from .config import SwarmOptions
 SUMMED = (
     "bids_sent",
     "bytes_sent",
+    "beats_sent",
+    "beat_bytes",
     "dropped",
     "duplicated",
     "status_sent",
@@ -76,7 +78,7 @@ def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, 
                 rounds=st.rounds,
                 heuristic=st.heuristic,
                 tasks=len(st.path),
-                **{k: int(st.counters.get(k, 0)) for k in SUMMED},
+                **{k: int(st.counters.get(k, 0)) for k in (*SUMMED, "beat_gap_max_ms")},
             )
         if last is not None:
             row["last_report_s_ago"] = round(now - last[1], 4)
@@ -199,6 +201,9 @@ def collect_result(
         "messages_duplicated": totals["duplicated"],
         "status_messages": totals["status_sent"],
         "status_bytes": totals["status_bytes"],
+        "beat_messages": totals["beats_sent"],
+        "beat_bytes": totals["beat_bytes"],
+        "beat_gap_max_ms": max((r.get("beat_gap_max_ms", 0) for r in rows.values()), default=0),
         "invalid_messages": totals["invalid"] + monitor.invalid - monitor.suspicious_of("stale_mission"),
         "stale_mission_messages": totals["stale_mission"] + monitor.suspicious_of("stale_mission"),
         "suspicious": suspicious,

@@ -6,15 +6,15 @@ router forwards to it. Under default deny both sides of every exchange need a ru
 in from its publisher and let out to each subscriber; a query goes in from the caller and out to
 the queryable, its reply the other way. An agent may:
 
-- put only on its own ``bid/<id>`` and ``status/<id>`` and hold only its own ``alive/<id>`` token
-  and holder tokens ``alive/<id>/<nonce>`` (which only it may ask for);
-- subscribe to ``mission``, ``bid/*`` and ``assignment``, watch ``alive/*`` tokens, query
-  ``mission`` (a late joiner fetches it from the orchestrator's queryable).
+- put only on its own ``bid/<id>``, ``beat/<id>`` and ``status/<id>`` and hold only its own
+  ``alive/<id>`` token and holder tokens ``alive/<id>/<nonce>`` (which only it may ask for);
+- subscribe to ``mission``, ``bid/*``, ``beat/*``, ``ask`` and ``assignment``, watch ``alive/*``
+  tokens, query ``mission`` (a late joiner fetches it from the orchestrator's queryable).
 
-Only ``orchestrator`` may put ``mission`` and ``assignment``, serve the ``mission`` queryable, and
-subscribe to ``status/*``. Another router holding ``router.pem`` (a router per robot group) relays
-everything under the prefix: each router enforces the rules on its own clients. Anything else (a put on another
-agent's key, a mission from an agent, a
+Only ``orchestrator`` may put ``mission``, ``assignment`` and ``ask``, serve the ``mission``
+queryable, and subscribe to ``status/*`` and ``beat/*``. Another router holding ``router.pem``
+(a router per robot group) relays everything under the prefix: each router enforces the rules on
+its own clients. Anything else (a put on another agent's key, a mission from an agent, a
 queryable declared by an agent, a delete) matches no rule and is dropped by the router.
 """
 
@@ -61,6 +61,8 @@ def agent_rules(aid: str, p: str) -> list[dict[str, Any]]:
         _rule(f"{aid}-learns-bid-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/bid/*"]),
         _rule(f"{aid}-puts-own-status", ["ingress"], ["put"], [f"{p}/status/{aid}"]),
         _rule(f"{aid}-learns-status-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/status/*"]),
+        _rule(f"{aid}-puts-own-beat", ["ingress"], ["put"], [f"{p}/beat/{aid}"]),
+        _rule(f"{aid}-learns-beat-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/beat/*"]),
         _rule(f"{aid}-holds-own-alive-token", ["ingress"], ["liveliness_token"], [f"{p}/alive/{aid}"]),
         # its daemon's holder token and the look for a twin holding the same id ("One daemon per id")
         _rule(
@@ -80,6 +82,10 @@ def shared_agent_rules(p: str) -> list[dict[str, Any]]:
         _rule("agents-receive-mission", ["egress"], ["put", "reply", "declare_queryable"], [f"{p}/mission"]),
         _rule("agents-hear-bids", ["ingress"], ["declare_subscriber"], [f"{p}/bid/*"]),
         _rule("agents-receive-bids", ["egress"], ["put"], [f"{p}/bid/*"]),
+        _rule("agents-hear-beats", ["ingress"], ["declare_subscriber"], [f"{p}/beat/*"]),
+        _rule("agents-receive-beats", ["egress"], ["put"], [f"{p}/beat/*"]),
+        _rule("agents-hear-asks", ["ingress"], ["declare_subscriber"], [f"{p}/ask"]),
+        _rule("agents-receive-asks", ["egress"], ["put"], [f"{p}/ask"]),
         _rule("agents-hear-assignment", ["ingress"], ["declare_subscriber"], [f"{p}/assignment"]),
         _rule("agents-receive-assignment", ["egress"], ["put"], [f"{p}/assignment"]),
         _rule(
@@ -98,6 +104,10 @@ def orchestrator_rules(p: str) -> list[dict[str, Any]]:
         _rule("orchestrator-learns-assignment-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/assignment"]),
         _rule("orchestrator-hears-status", ["ingress"], ["declare_subscriber"], [f"{p}/status/*"]),
         _rule("orchestrator-receives-status", ["egress"], ["put"], [f"{p}/status/*"]),
+        _rule("orchestrator-hears-beats", ["ingress"], ["declare_subscriber"], [f"{p}/beat/*"]),
+        _rule("orchestrator-receives-beats", ["egress"], ["put"], [f"{p}/beat/*"]),
+        _rule("orchestrator-puts-ask", ["ingress"], ["put"], [f"{p}/ask"]),
+        _rule("orchestrator-learns-ask-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/ask"]),
         _rule(
             "orchestrator-watches-alive",
             ["ingress"],

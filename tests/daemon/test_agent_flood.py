@@ -23,6 +23,7 @@ from hand_agents import growth_within, rss_kb, settled_kb, start_agent, stop_age
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.router import loopback_router
+from aicbba_daemon.transport.beats import encode_ask
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.wire import Mission, MissionMismatch, WireError, decode_status, encode_mission
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
@@ -137,13 +138,17 @@ class Watcher:
         return self.until(lambda latest: self.converged(), timeout)
 
     def until(self, pred, timeout: float) -> bool:
-        """Poll ``pred(latest statuses)`` every 50 ms until it holds (True) or ``timeout`` s pass."""
-        deadline = time.monotonic() + timeout
+        """Poll ``pred(latest statuses)`` every 50 ms until it holds (True) or ``timeout`` s pass,
+        asking every agent for its status every half second (statuses are sent on change)."""
+        deadline, next_ask = time.monotonic() + timeout, 0.0
         while time.monotonic() < deadline:
             with self.lock:
-                latest = dict(self.latest)
+                latest, mission = dict(self.latest), self.mission
             if pred(latest):
                 return True
+            if mission is not None and time.monotonic() >= next_ask:
+                self.session.put(self.keys.ask, encode_ask(mission.mission_id))
+                next_ask = time.monotonic() + 0.5
             time.sleep(0.05)
         return False
 

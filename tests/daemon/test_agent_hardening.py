@@ -57,6 +57,8 @@ class TickedSwarm:
         self.bids: list[tuple[float, str, bytes]] = []
         self.orch.subscribe(KEYS.status(), lambda k, p: self.statuses.append((k, p)))
         self.orch.subscribe(KEYS.bid(), lambda k, p: self.bids.append((self.clock.t, k, p)))
+        self.beats: list[tuple[float, str, bytes]] = []
+        self.orch.subscribe(KEYS.beat(), lambda k, p: self.beats.append((self.clock.t, k, p)))
         self._heuristic, self._fault = heuristic, fault or {}
         self._timing = {"settle_ms": 100.0, "period_ms": 100.0, "dead_ms": 500.0, **mission_kw}
         self.mission = self.next_mission(mission_id)
@@ -145,7 +147,9 @@ def test_status_path_equals_own_winners_at_every_status(heuristic, fault, seed):
     sw.run(1.0)
     sw.converge()
     assert all(d.run_.session.departed == {1} for d in sw.daemons.values())
-    assert check_statuses(sw) > 50
+    # statuses are sent on change: each of the 5 agents reported before the departure (its first
+    # and its settled status) and again after it (the live set changed)
+    assert check_statuses(sw) >= 3 * 5
     assert not any((d.run_.state.z == 1).any() for d in sw.daemons.values())
 
 
@@ -258,9 +262,9 @@ def test_stranger_mission_out_of_bounds_is_refused_and_counted():
 
 def test_flood_is_bounded_attributed_and_heartbeats_go_on():
     """Random 200-byte payloads and forged well-formed bids on bid/a1, 20 000 between two ticks,
-    for 3 s: at most one stored bid per sender, every agent keeps publishing its status each
-    period, the flood is attributed to bid/a1 (invalid_bid for the noise, rate_limited_bid for the
-    well-formed bids beyond the cap), and after it the swarm agrees again."""
+    for 3 s: at most one stored bid per sender, every agent keeps beating (its heartbeat), the
+    flood is attributed to bid/a1 (invalid_bid for the noise, rate_limited_bid for the well-formed
+    bids beyond the cap), and after it the swarm agrees again."""
     sw = TickedSwarm(generate("uniform", 3, 9, seed=6))
     sw.converge()
     m = sw.scn.n_tasks
@@ -269,14 +273,14 @@ def test_flood_is_bounded_attributed_and_heartbeats_go_on():
         BidMessage(1, np.full(m, 1e9), np.ones(m, dtype=np.int32), np.full(3, 2**40, dtype=np.int64), "H2"), "m1"
     )
     rng = np.random.default_rng(0)
-    before = len(sw.statuses)
+    before = len(sw.beats)
     for _ in range(30):
         for i in range(20_000):
             evil.put(KEYS.bid("a1"), forged if i % 10 == 0 else rng.bytes(200))
         assert all(len(d.inbox.bids) <= 2 for d in sw.daemons.values())
         sw.run(0.1)
-    per_agent = [sum(SwarmKeys.last_chunk(k) == a for k, _ in sw.statuses[before:]) for a in sw.daemons]
-    assert min(per_agent) >= 25  # one status per 100 ms period over 3 s, give or take
+    per_agent = [sum(SwarmKeys.last_chunk(k) == a for _, k, _ in sw.beats[before:]) for a in sw.daemons]
+    assert min(per_agent) >= 20  # one beat per 125 ms (a quarter of dead_ms) over 3 s, give or take
     c = sw.daemons["a0"].counters
     assert c["invalid_bid/a1"] > 400_000 and c["rate_limited_bid/a1"] > 40_000  # noise, then the forged bids
     evil.close()

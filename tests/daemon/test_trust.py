@@ -213,7 +213,8 @@ def test_forged_status_never_gives_exit_0_with_conflicts():
 
 
 def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
-    """Persistent daemons (``--no-spawn``): SIGSTOP a1 once it holds tasks, SIGCONT 4.2 s later,
+    """Persistent daemons (``--no-spawn``): SIGSTOP a1 once it reported, SIGCONT 7 s later (the
+    silence timeout follows a1's observed gaps, up to three timeouts of 1.5 s),
     after the swarm published an assignment without it (silent, exit 3 pending). The orchestrator lingers and
     publishes revision 1 once a1 is back; the last published assignment (read off the wire)
     equals the agents' agreed state afterwards (their own statuses, read off the wire)."""
@@ -225,13 +226,14 @@ def test_silent_then_resumed_persistent_agent_gets_a_superseding_revision():
     a1 = procs[1]
 
     def hang_resume() -> None:
-        # stop a1 as soon as it reported claims of this mission: before anyone can have settled
-        # (a settlement needs settle_ms of quiet), so the first result is published without it
+        # stop a1 as soon as it reported on this mission (its first status follows its first step,
+        # statuses are sent on change): before anyone can have settled (a settlement needs
+        # settle_ms of quiet), so the first result is published without it
         deadline = time.monotonic() + 20
-        while not listener.statuses.get("a1", {}).get("path") and time.monotonic() < deadline:
+        while "a1" not in listener.statuses and time.monotonic() < deadline:
             time.sleep(0.001)
         a1.send_signal(signal.SIGSTOP)
-        time.sleep(4.2)
+        time.sleep(7.0)
         a1.send_signal(signal.SIGCONT)
 
     try:

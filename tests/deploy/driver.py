@@ -166,6 +166,9 @@ class Driver:
             if time.monotonic() > deadline:
                 return Mission(False, None, self.assignment(snap), snap)
             time.sleep(0.01)
+        self.monitor.refresh(1.0)  # statuses are sent on change: ask for the current counters
+        fresh = self.monitor.snapshot()
+        snap = fresh if fresh.state_key == snap.state_key else snap
         t = None if snap.converged_at is None else max(0.0, snap.converged_at - self.t_publish)
         return Mission(True, t, self.assignment(snap), snap)
 

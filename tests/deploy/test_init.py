@@ -86,15 +86,15 @@ def test_configs_carry_the_memory_settings(made):
 
 
 def test_rules_give_each_agent_only_its_own_keys():
-    """One rule per key family; agent a1's puts cover bid/a1 and status/a1 only; only the
-    orchestrator's rules name mission and assignment puts; only the routers' identity relays all."""
+    """One rule per key family; agent a1's puts cover bid/a1, beat/a1 and status/a1 only; only the
+    orchestrator's rules name mission, assignment and ask puts; only the routers' identity relays all."""
     acl = access_control(IDS, "fleet")
     rules = {r["id"]: r for r in acl["rules"]}
     policy = {p["id"]: p for p in acl["policies"]}
     a1_puts = [
         k for rid in policy["a1-own-keys"]["rules"] for k in rules[rid]["key_exprs"] if "put" in rules[rid]["messages"]
     ]
-    assert sorted(a1_puts) == ["aicbba/fleet/bid/a1", "aicbba/fleet/status/a1"]
+    assert sorted(a1_puts) == ["aicbba/fleet/beat/a1", "aicbba/fleet/bid/a1", "aicbba/fleet/status/a1"]
     assert policy["routers"]["subjects"] == ["router"] and policy["routers"]["rules"] == ["routers-relay"]
     ingress_puts = {
         k
@@ -108,8 +108,8 @@ def test_rules_give_each_agent_only_its_own_keys():
         for k in rules[rid]["key_exprs"]
         if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]
     }
-    assert orch == {"aicbba/fleet/mission", "aicbba/fleet/assignment"}
-    assert ingress_puts - orch == {f"aicbba/fleet/{f}/{a}" for a in IDS for f in ("bid", "status")}
+    assert orch == {"aicbba/fleet/mission", "aicbba/fleet/assignment", "aicbba/fleet/ask"}
+    assert ingress_puts - orch == {f"aicbba/fleet/{f}/{a}" for a in IDS for f in ("bid", "beat", "status")}
     assert all(len(r["key_exprs"]) == 1 for r in acl["rules"])
     assert access_control(IDS)["rules"][0]["key_exprs"] == ["aicbba/*/bid/a0"]
 

@@ -79,8 +79,13 @@ def run_attack(secure, variant: str, count: int):
     try:
         driver.wait_alive(60, procs)
         result = driver.run(SCN, options(), timeout_s=30)
+
         # the forgeries may outlive the convergence (a ramp): until a1 is named, or 15 s
-        wait_for(lambda: any(set(suspicious_traffic(driver.monitor, SCN).get(k, {})) - {"total"} for k in NAMED), 15)
+        def named() -> bool:  # statuses are sent on change: ask for the current counters
+            driver.monitor.refresh(0.5)
+            return any(set(suspicious_traffic(driver.monitor, SCN).get(k, {})) - {"total"} for k in NAMED)
+
+        wait_for(named, 15)
         return result, suspicious_traffic(driver.monitor, SCN)
     finally:
         proc.terminate()

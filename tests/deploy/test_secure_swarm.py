@@ -18,6 +18,7 @@ from aicbba_daemon.daemon.orchestrator import make_mission
 from aicbba_daemon.daemon.router import loopback_router
 from aicbba_daemon.deploy import init
 from aicbba_daemon.solve import solve
+from aicbba_daemon.transport.beats import Beat, encode_beat
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.wire import Status, encode_bid, encode_mission, encode_status
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
@@ -127,7 +128,7 @@ def test_certificate_of_another_ca_is_refused(secure, tmp_path):
 
 
 def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
-    """What a1's identity tries: a2 claiming every task, a2's settled status, a mission of its own."""
+    """What a1's identity tries: a2 claiming every task, a2's settled status and beat, a mission of its own."""
     m, n = SCN.n_tasks, SCN.n_agents
     now = int(time.time() * 1000)
     bid = encode_bid(
@@ -144,8 +145,9 @@ def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
         Status(mission_id=mission_id, agent="a2", index=2, digest="0" * 16, rounds=1, settled=True, heuristic="H2")
     )
     own = make_mission(generate("uniform", 4, 12, seed=99), options())
+    beat = encode_beat(Beat(mission_id=mission_id, sender=2, digest="0" * 16, rev=99, stamp=now))
     k = SwarmKeys(swarm)
-    return {k.bid("a2"): bid, k.status("a2"): status, k.mission: encode_mission(own)}
+    return {k.bid("a2"): bid, k.status("a2"): status, k.beat("a2"): beat, k.mission: encode_mission(own)}
 
 
 def attack(
@@ -157,14 +159,14 @@ def attack(
 ) -> list:
     """The attacker puts every forgery ``rounds`` times, between markers on its own bid key that
     must arrive (at ``marker_listener``, default the listener: the orchestrator's identity hears
-    no bids); the listener hears mission, bids and statuses. Returns what it heard.
+    no bids); the listener hears mission, bids, beats and statuses. Returns what it heard.
 
     With a separate marker listener, the closing marker shows the router has taken in every
-    forgery; then the listener waits for a status of every agent sent after that, so that any
+    forgery; then the listener waits for a beat of every agent sent after that, so that any
     forgery the router had let through to it would have arrived before."""
     heard: list = []
     keys = SwarmKeys(next(iter(forged)).split("/")[1])
-    for expr in (keys.mission, keys.bid(), keys.status()):
+    for expr in (keys.mission, keys.bid(), keys.status(), keys.beat()):
         listener.subscribe(expr, lambda key, p: heard.append((key, p)))
     markers = heard
     if marker_listener is not None:
@@ -179,8 +181,8 @@ def attack(
     heard_after(attacker, markers, keys.bid("a1"), forge)
     if marker_listener is not None:
         since, deadline = len(heard), time.monotonic() + 30
-        while not {keys.status(a) for a in IDS} <= {key for key, _ in heard[since:]}:
-            assert time.monotonic() < deadline, "the agents' statuses stopped"
+        while not {keys.beat(a) for a in IDS} <= {key for key, _ in heard[since:]}:
+            assert time.monotonic() < deadline, "the agents' beats stopped"
             time.sleep(0.05)
     return heard
 
@@ -205,7 +207,7 @@ def test_a1_cannot_speak_for_a2_or_announce_a_mission(secure):
     finally:
         for t in (attacker, listener, late_joiner):
             t.close()
-    assert any(key.endswith("/status/a0") for key, _ in heard)  # the listener hears real statuses
+    assert any(key.endswith("/beat/a0") for key, _ in heard)  # the listener hears real beats
     assert not [p for _, p in heard if p in forged.values()]
     assert forged[SwarmKeys(swarm).mission] not in fetched and fetched == [driver.payload]
     result = driver.wait(timeout_s=60)

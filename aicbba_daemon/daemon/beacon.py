@@ -1,0 +1,80 @@
+"""An agent's heartbeat, sent apart from its work (docs/protocol.md, "beat").
+
+The daemon's loop builds the beat (mission, index, digest, status revision, own stamp) whenever
+one of them changes; the beacon puts the latest one every ``interval`` seconds on its own thread,
+so an agent busy with a long step or a backlog of bids still beats on time (a starved swarm
+must not release its busy members as silent). Without the thread (tests that drive
+:meth:`AgentDaemon.tick` on a fake clock) the loop calls :meth:`Beacon.due` and sends inline.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+
+
+class Beacon:
+    """Puts the latest beat payload with ``put`` every ``interval`` seconds on ``clock``."""
+
+    def __init__(self, put: Callable[[bytes], None], clock: Callable[[], float]) -> None:
+        self.put, self.clock = put, clock
+        self.payload: bytes | None = None
+        self.interval = math.inf
+        self.last_sent = -math.inf
+        self.sent = 0
+        self.bytes = 0
+        self.gap_max = 0.0  # the longest time between two beats sent (s): how starved the agent was
+        self.thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+
+    def set(self, payload: bytes | None, interval: float) -> None:
+        """The beat to send from now on (None: stop beating, e.g. no mission)."""
+        wake = interval < self.interval
+        self.payload, self.interval = payload, interval
+        if wake:
+            self._wake.set()
+
+    def send(self) -> None:
+        """Put the current beat now (nothing when there is none)."""
+        payload = self.payload
+        if payload is None:
+            return
+        self.put(payload)
+        now = self.clock()
+        if self.sent:
+            self.gap_max = max(self.gap_max, now - self.last_sent)
+        self.sent += 1
+        self.bytes += len(payload)
+        self.last_sent = now
+
+    def due(self) -> None:
+        """The inline path: send when the interval ran out (only without the thread)."""
+        if self.thread is None and self.clock() >= self.last_sent + self.interval:
+            self.send()
+
+    def start(self) -> None:
+        """Beat on a daemon thread until :meth:`stop`."""
+        self.thread = threading.Thread(target=self._run, name="aicbba-beacon", daemon=True)
+        self.thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self.thread is not None:
+            self.thread.join(timeout=2.0)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            wait = self.last_sent + self.interval - self.clock()
+            if wait > 0:
+                self._wake.wait(min(wait, 1.0))
+                self._wake.clear()
+                continue
+            try:
+                self.send()
+            except Exception:  # a closed session at shutdown: stop beating
+                if self._stop.is_set():
+                    return
+                self.last_sent = self.clock()
