@@ -3,8 +3,8 @@ whose own bids carry forged stamps of other agents, as a daemon run with one age
 could send them. The fault campaign's ``insider`` class and the deploy tests run it.
 
 ``python -m aicbba_daemon.experiments.insider VARIANT COUNT VICTIMS -- ENTRY FLAGS...``: the first
-COUNT bids from :data:`DELAY_S` into each mission are forged (:func:`forge`), VICTIMS a comma list
-of agent indices; everything else is the unchanged daemon.
+COUNT bids from :data:`DELAY_S` into each mission are forged (:func:`forge`) and sent one per
+period, VICTIMS a comma list of agent indices; everything else is the unchanged daemon.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ def main(argv: list[str]) -> int:
     """Install the forging encoder in the daemon's module, then run the daemon's own entry."""
     from ..core.cbba import BidMessage
     from ..daemon import agent, entry
+    from ..session.session import AgentSession
 
     if len(argv) < 4 or argv[3] != "--" or argv[0] not in VARIANTS:
         print(f"usage: insider {{{','.join(VARIANTS)}}} COUNT VICTIMS -- ENTRY FLAGS...", file=sys.stderr)
@@ -59,7 +60,17 @@ def main(argv: list[str]) -> int:
             msg = replace(msg, s=forge(variant, msg.s, msg.sender, victims, time.monotonic() - t0))
         return real(msg, mission)
 
+    honest_due = AgentSession.bid_due
+
+    def bid_due(self: AgentSession, now: float) -> bool:
+        """An insider sends as it likes: while forgeries are left, one bid per period (an honest
+        agent sends on change only, and a small swarm agrees before the forgeries start)."""
+        if left > 0 and now >= self.last_full + self.timing.period_s and now >= self.hold_until:
+            return True
+        return honest_due(self, now)
+
     agent.encode_bid = encode_bid  # the daemon's module looks it up at each broadcast
+    AgentSession.bid_due = bid_due  # type: ignore[method-assign]
     return entry.main(argv[4:])
 
 
