@@ -212,7 +212,7 @@ def swarm_run(
         float | None, typer.Option(help="Quiet period before an agent calls itself settled (default: one period).")
     ] = None,
     period_ms: Annotated[
-        float | None, typer.Option(help="Rebroadcast and heartbeat period (default: max(100, 4 N) ms).")
+        float | None, typer.Option(help="Consensus period: the fastest a bid is re-sent (default: max(100, 4 N) ms).")
     ] = None,
     swarm: Annotated[
         str | None, typer.Option(help="Swarm name (default: fresh random; --no-spawn: 'default').")

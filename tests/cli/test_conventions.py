@@ -49,7 +49,7 @@ def test_shell_completion_is_offered_and_completes() -> None:
     res = run("--help")
     assert "--install-completion" in res.stdout and "--show-completion" in res.stdout
     script = run("--show-completion", "bash")
-    assert script.exit_code == 0 and "_aicbba_completion" in script.stdout
+    assert script.exit_code == 0 and "_aicbba_completion" in script.stdout, (script.output, script.exception)
     env = {**os.environ, "_AICBBA_COMPLETE": "complete_bash", "COMP_WORDS": "aicbba sol", "COMP_CWORD": "1"}
     proc = subprocess.run(
         [sys.executable, "-m", "aicbba_cli.main"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=60
