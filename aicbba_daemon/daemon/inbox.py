@@ -75,6 +75,26 @@ class TokenBucket:
         return False
 
 
+class TokenBuckets(dict[str, TokenBucket]):
+    """One :class:`TokenBucket` per key (``rate`` and ``burst`` each), made when the key is first seen."""
+
+    def __init__(self, rate: float, burst: float) -> None:
+        super().__init__()
+        self.rate, self.burst = rate, burst
+
+    def take(self, key: str, now: float) -> bool:
+        """Whether ``key``'s bucket had a token (and spend it)."""
+        bucket = self.get(key)
+        if bucket is None:
+            bucket = self[key] = TokenBucket(self.rate, self.burst, now)
+        return bucket.take(now)
+
+    def keep(self, keys: frozenset[str]) -> None:
+        """Forget the buckets of every key not in ``keys``."""
+        for key in [k for k in self if k not in keys]:
+            del self[key]
+
+
 def _chunk(key: str) -> str:
     return SwarmKeys.last_chunk(key)[:128]
 
@@ -105,9 +125,9 @@ class Inbox:
         self.previous: frozenset[str] = frozenset()
         self.bid_cap = self.previous_cap = MAX_MESSAGE_BYTES
         self.bids: dict[str, bytes] = {}
-        self.buckets: dict[str, TokenBucket] = {}
+        self.buckets = TokenBuckets(bid_rate, bid_burst)
         self.beats: dict[str, tuple[bytes, float]] = {}  # the newest beat per sender, and when it arrived
-        self.beat_buckets: dict[str, TokenBucket] = {}
+        self.beat_buckets = TokenBuckets(BEAT_RATE_PER_S, BEAT_BURST)
         self.events: dict[str, deque[tuple[str, bytes, Snapshot]]] = {
             "mission": deque(),
             "assignment": deque(),
@@ -165,8 +185,8 @@ class Inbox:
                 self.counts, self.keyed = Counter(), Counter()
             else:
                 self.counts, self.keyed = self.counts - base[0], self.keyed - base[1]
-            self.buckets = {a: b for a, b in self.buckets.items() if a in self.senders}
-            self.beat_buckets = {a: b for a, b in self.beat_buckets.items() if a in self.senders}
+            self.buckets.keep(self.senders)
+            self.beat_buckets.keep(self.senders)
             if self.oversize_held:  # a bigger new mission's first bids overtook it: early
                 self.counts["early"] += len(self.oversize_held)
                 self.oversize_held = []
@@ -208,10 +228,7 @@ class Inbox:
             if not _map_header(payload):  # most noise fails here, before it can take a slot or a token
                 self._count("invalid_bid", aid)
                 return
-            bucket = self.buckets.get(aid)
-            if bucket is None:
-                bucket = self.buckets[aid] = TokenBucket(self.bid_rate, self.bid_burst, now)
-            if not bucket.take(now):
+            if not self.buckets.take(aid, now):
                 self._count("rate_limited_bid", aid)
                 return
             if aid in self.bids:
@@ -240,10 +257,7 @@ class Inbox:
             if not _map_header(payload):
                 self._count("invalid_beat", aid)
                 return
-            bucket = self.beat_buckets.get(aid)
-            if bucket is None:
-                bucket = self.beat_buckets[aid] = TokenBucket(BEAT_RATE_PER_S, BEAT_BURST, now)
-            if not bucket.take(now):
+            if not self.beat_buckets.take(aid, now):
                 self._count("rate_limited_beat", aid)
                 return
             self.beats[aid] = (payload, now)

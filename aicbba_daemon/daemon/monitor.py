@@ -30,7 +30,7 @@ from ..transport.beats import MAX_BEAT_BYTES, decode_beat, encode_ask
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.wire import MAX_MESSAGE_BYTES, Mission, MissionMismatch, Status, WireError, decode_status
-from .inbox import TokenBucket
+from .inbox import TokenBuckets
 
 #: Statuses accepted per agent key and second (bursts up to :data:`STATUS_BURST`); the rest are
 #: counted as ``rate_limited_status`` and not decoded. Agents send one per period plus changes.
@@ -119,8 +119,8 @@ class SwarmMonitor:
         self.others: dict[int, tuple[str, float]] = {}  # agent -> (another mission it reported, when)
         self.moved_on: Counter[str] = Counter()  # statuses of agents that left our mission for another
         self.t_begin = clock()
-        self.buckets: dict[str, TokenBucket] = {}
-        self.beat_buckets: dict[str, TokenBucket] = {}
+        self.buckets = TokenBuckets(STATUS_RATE, STATUS_BURST)
+        self.beat_buckets = TokenBuckets(BEAT_RATE, BEAT_BURST)
         self.to_ask: set[int] = set()  # agents whose beats name a status we have not received
         self.asked: dict[int, float] = {}
         self.asks_sent = 0
@@ -161,10 +161,7 @@ class SwarmMonitor:
             if SwarmKeys.last_chunk(key) not in scn.agent_index:  # one counter for every stranger's key
                 self.suspicious["foreign_sender:?"] += 1
                 return
-            bucket = self.buckets.get(key)
-            if bucket is None:
-                bucket = self.buckets[key] = TokenBucket(STATUS_RATE, STATUS_BURST, now)
-            if not bucket.take(now):
+            if not self.buckets.take(key, now):
                 self._count("rate_limited_status", key)
                 return
             try:
@@ -209,10 +206,7 @@ class SwarmMonitor:
             aid = SwarmKeys.last_chunk(key)
             if scn is None or mission is None or aid not in scn.agent_index:
                 return
-            bucket = self.beat_buckets.get(key)
-            if bucket is None:
-                bucket = self.beat_buckets[key] = TokenBucket(BEAT_RATE, BEAT_BURST, now)
-            if not bucket.take(now):
+            if not self.beat_buckets.take(key, now):
                 self._count("rate_limited_beat", key)
                 return
             try:
