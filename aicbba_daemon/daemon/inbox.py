@@ -31,6 +31,7 @@ from collections.abc import Callable
 from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES
 from ..transport.keys import SwarmKeys
 from ..transport.wire import MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, payload_size
+from .buckets import TokenBuckets
 
 MAX_EVENTS = 4
 MAX_TOKEN_KEYS = 4096
@@ -55,44 +56,6 @@ BEAT_BURST = 20.0
 #: How many of its own last bids a daemon remembers (their echoes are not a twin's).
 SENT_REMEMBERED = 64
 Snapshot = tuple[Counter, Counter]  # (counts, keyed counts) at one instant
-
-
-class TokenBucket:
-    """``rate`` tokens per second, at most ``burst`` saved up; :meth:`take` spends one."""
-
-    __slots__ = ("rate", "burst", "tokens", "last")
-
-    def __init__(self, rate: float, burst: float, now: float) -> None:
-        self.rate, self.burst, self.tokens, self.last = rate, burst, burst, now
-
-    def take(self, now: float) -> bool:
-        """Whether a token was available (and spend it)."""
-        self.tokens = min(self.burst, self.tokens + (now - self.last) * self.rate)
-        self.last = now
-        if self.tokens >= 1.0:
-            self.tokens -= 1.0
-            return True
-        return False
-
-
-class TokenBuckets(dict[str, TokenBucket]):
-    """One :class:`TokenBucket` per key (``rate`` and ``burst`` each), made when the key is first seen."""
-
-    def __init__(self, rate: float, burst: float) -> None:
-        super().__init__()
-        self.rate, self.burst = rate, burst
-
-    def take(self, key: str, now: float) -> bool:
-        """Whether ``key``'s bucket had a token (and spend it)."""
-        bucket = self.get(key)
-        if bucket is None:
-            bucket = self[key] = TokenBucket(self.rate, self.burst, now)
-        return bucket.take(now)
-
-    def keep(self, keys: frozenset[str]) -> None:
-        """Forget the buckets of every key not in ``keys``."""
-        for key in [k for k in self if k not in keys]:
-            del self[key]
 
 
 def _chunk(key: str) -> str:

@@ -30,7 +30,7 @@ from ..transport.beats import MAX_BEAT_BYTES, decode_beat, encode_ask
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.wire import MAX_MESSAGE_BYTES, Mission, MissionMismatch, Status, WireError, decode_status
-from .inbox import TokenBuckets
+from .buckets import TokenBuckets
 
 #: Statuses accepted per agent key and second (bursts up to :data:`STATUS_BURST`); the rest are
 #: counted as ``rate_limited_status`` and not decoded. Agents send one per period plus changes.

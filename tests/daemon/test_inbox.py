@@ -7,7 +7,8 @@ from collections import Counter
 
 from aicbba_daemon.core.cbba import digest
 from aicbba_daemon.core.generate import generate
-from aicbba_daemon.daemon.inbox import FOREIGN_GRACE_S, MAX_EVENTS, MAX_KEYED, Inbox, TokenBucket
+from aicbba_daemon.daemon.buckets import TokenBucket
+from aicbba_daemon.daemon.inbox import FOREIGN_GRACE_S, MAX_EVENTS, MAX_KEYED, Inbox
 from aicbba_daemon.daemon.mission import MissionRun
 from aicbba_daemon.transport.wire import MAX_COUNTERS, MAX_MISSION_BYTES, Mission, Status, decode_status, encode_status
 
