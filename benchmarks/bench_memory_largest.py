@@ -7,7 +7,8 @@ as ``aicbba agent``), and this script as the other 255 agents and the orchestrat
 the mission, then puts every other agent's real bid (each one's first step, by the engine) once
 per period with fresh stamps for ``--seconds``, so the agent decodes, checks and steps on 255
 neighbours' bids of 10 KB each. Reported: the agent's resident memory (VmRSS, sampled every
-50 ms) idle before the mission, its peak through it, and 5 s after the traffic stopped.
+50 ms) idle before the mission, its peak through it, 5 s after the traffic stopped (the mission
+still current), and 5 s after a 1 x 5 mission replaced it.
 """
 
 from __future__ import annotations
@@ -81,6 +82,11 @@ def main() -> int:
             time.sleep(0.05)
         time.sleep(5.0)
         after = rss_kb(proc.pid)
+        small = make_mission(generate("uniform", 1, 5, seed=2), SwarmOptions(heuristic="H2"))
+        payload = encode_mission(small)  # a small mission replaces the largest: what stays
+        transport.put(keys.mission, payload)
+        time.sleep(5.0)
+        replaced = rss_kb(proc.pid)
         alive = proc.poll() is None
         bid_bytes = len(encode_bid(msgs[0], mission.mission_id))
     finally:
@@ -93,6 +99,7 @@ def main() -> int:
         "idle_mb": round(idle / 1024, 1),
         "peak_mb": round(peak / 1024, 1),
         "after_mb": round(after / 1024, 1),
+        "after_a_small_mission_mb": round(replaced / 1024, 1),
         "agent_alive_at_the_end": alive,
     }
     if args.json:
@@ -100,7 +107,8 @@ def main() -> int:
     else:
         print(
             f"one agent, 256 x 700, 255 neighbours' bids of {bid_bytes} B once a period for {args.seconds:g} s: "
-            f"idle {out['idle_mb']} MB, peak {out['peak_mb']} MB, {out['after_mb']} MB 5 s after (alive: {alive})"
+            f"idle {out['idle_mb']} MB, peak {out['peak_mb']} MB, {out['after_mb']} MB 5 s after, "
+            f"{out['after_a_small_mission_mb']} MB 5 s after a 1 x 5 mission replaced it (alive: {alive})"
         )
     return 0
 

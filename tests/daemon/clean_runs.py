@@ -33,7 +33,7 @@ SIZES = [300, 5, 120, 8, 60, 200, 12, 40]
 def swarm_run(args: list[str]) -> tuple[int, dict | None, str]:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run(
-        [sys.executable, "-m", "cli.main", "swarm", "run", *args, "--json", "--timeout", "60"],
+        [sys.executable, "-m", "aicbba_cli.main", "swarm", "run", *args, "--json", "--timeout", "60"],
         cwd=ROOT,
         env=env,
         capture_output=True,
