@@ -36,7 +36,7 @@ from .buckets import TokenBuckets
 MAX_EVENTS = 4
 MAX_TOKEN_KEYS = 4096
 MAX_KEYED = 32
-#: Per sender: a legitimate agent broadcasts on every state change and every period.
+#: Per sender: a legitimate agent broadcasts on a state change, and at most once a period otherwise.
 BID_RATE_PER_S = 200.0
 BID_BURST = 100.0
 #: Counters that say something is wrong (their sum is reported as ``invalid``).

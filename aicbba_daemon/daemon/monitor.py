@@ -4,8 +4,11 @@ Nothing an agent says is taken on its word. A status is accepted only when it de
 names its sender, its (y, z) hash to its digest, its path holds exactly the tasks its z gives
 it, and that path is feasible; anything else is counted per agent and kind
 (:attr:`SwarmMonitor.suspicious`). An agent is **live** while its liveliness token is present
-and its statuses keep arriving within ``dead_ms``; **silent** when its token is present but its
-heartbeats stopped; **departed** when its token vanished.
+and its beats (or statuses) keep arriving within its timeout (``session/membership.py``);
+**silent** when its token is present but its heartbeats stopped; **departed** when its token
+vanished. Statuses are sent on change: a beat naming a status revision the monitor lacks makes
+it ask for that status (:meth:`SwarmMonitor.ask`), and :meth:`SwarmMonitor.refresh` asks every
+agent before a result.
 
 Agreement is judged per component of the live agents' hearing graph: an edge joins two live
 agents that each list the other among the agents they hear (``live`` in their statuses) and

@@ -5,8 +5,10 @@ key                          what                               who
 ===========================  =================================  ==========================
 ``alive/<agent>``            liveliness token of one agent      each agent
 ``mission``                  the mission: put and queryable     orchestrator
-``bid/<agent>``              bid messages (winning bids ...)    each agent
-``status/<agent>``           status reports and heartbeats      each agent
+``bid/<agent>``              bid messages (winning bids ...)    each agent, on change
+``beat/<agent>``             heartbeat and digest (90 B)        each agent, 4 per dead_ms
+``status/<agent>``           status reports                     each agent, on change or ask
+``ask``                      a request for statuses             orchestrator
 ``assignment``               the final assignment               orchestrator
 ===========================  =================================  ==========================
 """
