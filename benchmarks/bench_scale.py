@@ -3,6 +3,7 @@
     python benchmarks/bench_scale.py                           # 50 x 200: 20 fresh swarms
     python benchmarks/bench_scale.py --size 100x300 --runs 5 --timeout 120
     python benchmarks/bench_scale.py --json
+    python benchmarks/bench_scale.py --hogs 1                  # with one core kept busy meanwhile
 
 Each run is a fresh swarm (new processes, as a fresh ``aicbba swarm run``) on a scenario of the
 next family and seed (families in turn: uniform, clustered, depot, tight, loose, hetero; seeds
@@ -11,7 +12,9 @@ independent check (``experiments.campaign_check``: recomputed from the scenario,
 every agent live and agreed) and no agent saw a departure. Reported per run: exit code,
 departures, time to converge, the largest gap between two beats any agent sent (how starved
 the agents were), and the agents' resident memory in total (VmHWM summed over the agent
-processes, read before they stop); then the median time to converge.
+processes, read before they stop); then the median time to converge. ``--hogs N`` keeps N busy
+loops running through all runs (child processes of this script, stopped by their ids at the end):
+a machine already loaded, as CI's is while the suite runs.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -76,9 +80,38 @@ def main() -> int:
     ap.add_argument("--size", default="50x200")
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--timeout", type=float, default=60.0, help="seconds from the mission to give up")
+    ap.add_argument("--hogs", type=int, default=0, help="busy loops kept running meanwhile (load)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     n, m = (int(x) for x in args.size.split("x"))
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.hogs)]
+    try:
+        rows = runs(n, m, args)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    ttc = [r["time_to_converge_s"] for r in rows if r["time_to_converge_s"] is not None]
+    summary = {
+        "size": args.size,
+        "hogs": args.hogs,
+        "runs": len(rows),
+        "ok": sum(r["ok"] for r in rows),
+        "departures": sum(r["departures"] for r in rows),
+        "median_time_to_converge_s": statistics.median(ttc) if ttc else None,
+        "rows": rows,
+    }
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(
+            f"{summary['ok']} of {summary['runs']} ok, {summary['departures']} departures in all; "
+            f"median time to converge {summary['median_time_to_converge_s']} s"
+        )
+    return 0 if summary["ok"] == summary["runs"] else 1
+
+
+def runs(n: int, m: int, args: argparse.Namespace) -> list[dict]:
     rows = []
     for k in range(args.runs):
         row = one(n, m, FAMILIES[k % len(FAMILIES)], 1 + k, args.timeout)
@@ -91,21 +124,7 @@ def main() -> int:
                 f"{row['agents_hwm_total_mb']} MB",
                 flush=True,
             )
-    ttc = [r["time_to_converge_s"] for r in rows if r["time_to_converge_s"] is not None]
-    summary = {
-        "size": args.size,
-        "runs": len(rows),
-        "ok": sum(r["ok"] for r in rows),
-        "median_time_to_converge_s": statistics.median(ttc) if ttc else None,
-        "rows": rows,
-    }
-    if args.json:
-        print(json.dumps(summary, indent=1))
-    else:
-        print(
-            f"{summary['ok']} of {summary['runs']} ok; median time to converge {summary['median_time_to_converge_s']} s"
-        )
-    return 0 if summary["ok"] == summary["runs"] else 1
+    return rows
 
 
 if __name__ == "__main__":

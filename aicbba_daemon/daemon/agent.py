@@ -105,8 +105,9 @@ class AgentDaemon:
     # ------------------------------------------------------------------ wiring
     def start(self) -> None:
         """Refuse to start when another daemon holds this id's liveliness token (:class:`DuplicateId`);
-        subscribe, declare the tokens, look for a twin started at the same instant (:mod:`.fence`:
-        the loser stops, :attr:`twin` says why), and fetch a mission already announced."""
+        subscribe, declare the keys it puts on and the tokens, look for a twin started at the same
+        instant (:mod:`.fence`: the loser stops, :attr:`twin` says why), and fetch a mission
+        already announced."""
         t, k, box = self.transport, self.keys, self.inbox
         if t.token_live(k.alive(self.config.id), TOKEN_QUERY_S):  # asked first: see docs/protocol.md
             raise already_live(self.config.id, self.config.swarm)
@@ -117,6 +118,7 @@ class AgentDaemon:
         t.subscribe(k.ask, box.on_event("ask"), max_bytes=MAX_ASK_BYTES)
         t.watch_tokens(k.alive(), box.on_token)
         self.fence.declare()
+        t.advertise(k.bid(self.config.id), k.beat(self.config.id), k.status(self.config.id))
         t.declare_token(k.alive(self.config.id))
         self.fence.watch(self.stop)
         for payload in t.fetch(k.mission, 2.0):

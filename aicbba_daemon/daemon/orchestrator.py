@@ -252,6 +252,7 @@ class Swarm:
         else:
             self.transport, endpoint = loopback_router()
         self.monitor = SwarmMonitor(self.transport, self.keys, self.agent_ids)
+        self.transport.advertise(self.keys.mission, self.keys.assignment, self.keys.ask)
         self.transport.serve(self.keys.mission, lambda: self.payload)
         if self.procs is not None:
             self.procs.endpoint = endpoint

@@ -22,8 +22,11 @@ class Transport(Protocol):
 
     Callbacks may run on transport threads: they must be quick and thread-safe (the daemon only
     enqueues). ``watch_tokens`` reports the tokens already present, then every change.
+    ``advertise`` declares ahead the keys a process will put on, so that its first put of each
+    is a plain send (see :meth:`~.zenoh_transport.ZenohTransport.advertise`).
     """
 
+    def advertise(self, *keys: str) -> None: ...
     def put(self, key: str, payload: bytes) -> None: ...
     def subscribe(self, key_expr: str, callback: Callback, max_bytes: int | None = None) -> None: ...
     def declare_token(self, key: str) -> None: ...
@@ -104,6 +107,9 @@ class MemoryTransport:
         self.tokens: list[str] = []
         self.queryables: list[tuple[str, Handler]] = []
         self.closed = False
+
+    def advertise(self, *keys: str) -> None:
+        """Nothing to declare on the in-process bus."""
 
     def put(self, key: str, payload: bytes) -> None:
         if not self.closed:

@@ -213,10 +213,26 @@ class ZenohTransport:
     def open(cls, opts: ZenohOptions, default_mode: str = "client") -> ZenohTransport:
         return cls(open_session(opts, default_mode))
 
+    def advertise(self, *keys: str) -> None:
+        """Declare the publishers of ``keys`` now (:meth:`put` declares one on a key's first put).
+
+        A publisher declared in the middle of a burst stalls its session's link: declared
+        lazily, at the first bid, beat and status of a 50 x 200 mission on 2 cores with one
+        core kept busy, the beats an agent put in the next 2 to 4 s reached the router together
+        at the end of that time, for several agents at once, and the others released them as
+        silent (5 of 13 runs with more than 5 false departures, one past the timeout with 732);
+        declared at the daemon's start, 0 departures in 12 of 12 runs
+        (``benchmarks/bench_scale.py --hogs 1``).
+        """
+        for key in keys:
+            if key not in self._publishers:
+                self._publishers[key] = self.session.declare_publisher(key)
+
     def put(self, key: str, payload: bytes) -> None:
         pub = self._publishers.get(key)
         if pub is None:
-            pub = self._publishers[key] = self.session.declare_publisher(key)
+            self.advertise(key)
+            pub = self._publishers[key]
         pub.put(payload)
 
     def subscribe(self, key_expr: str, callback: Callback, max_bytes: int | None = None) -> None:
