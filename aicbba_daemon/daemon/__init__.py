@@ -1,4 +1,4 @@
-"""Agent daemons over Zenoh, the embedded router and the swarm orchestrator (docs/daemon.md).
+"""Agent daemons over Zenoh, the router and the swarm orchestrator (docs/daemon.md).
 
 - :mod:`.config`: validated settings, loadable from TOML; CLI flags override the file.
 - :mod:`.agent`: the daemon loop (transport, clock, inbox bounds, liveliness) around one

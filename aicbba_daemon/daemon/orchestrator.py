@@ -1,6 +1,6 @@
 """``swarm run``: router, agent processes, mission, agreement, verdict, assignment, clean shutdown.
 
-The orchestrator embeds a router on a free loopback port (or joins routers with zenoh's flags),
+The orchestrator starts a router process on a free loopback port (or joins routers with zenoh's flags),
 spawns one OS process per agent (each exits when the orchestrator dies, however it dies), waits
 until all are alive, publishes the mission (and serves it to late joiners), applies the process
 schedule (kill, restart, hang, resume), watches agreement with a :class:`~.monitor.SwarmMonitor`,
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import secrets
 import signal
+import subprocess
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -30,7 +31,7 @@ from .faultplan import mission_schedule, skew_list
 from .monitor import Snapshot, SwarmMonitor
 from .procs import AgentProcesses
 from .report import collect_result
-from .router import loopback_router
+from .router import start_router_process, stop_process
 
 #: How often (s) the orchestrator looks at the swarm (a snapshot of 50 agents costs about 1 ms).
 POLL_S = 0.02
@@ -223,6 +224,7 @@ class Swarm:
         self.keys = SwarmKeys(opts.swarm or ("default" if not opts.spawn else f"swarm-{secrets.token_hex(4)}"))
         self.transport: ZenohTransport | None = None
         self.procs: AgentProcesses | None = None
+        self.router: subprocess.Popen[str] | None = None  # the router process this swarm started
         self.payload: bytes | None = None
         self.t_spawn = self.t_alive = 0.0
 
@@ -249,8 +251,11 @@ class Swarm:
                 ZenohOptions(mode="client", connect=opts.connect, no_multicast_scouting=True)
             )
             endpoint = opts.connect[0]
-        else:
-            self.transport, endpoint = loopback_router()
+        else:  # a router process of its own: no Python of ours runs where the swarm's traffic is routed
+            self.router, endpoint = start_router_process(self.keys.swarm)
+            self.transport = ZenohTransport.open(
+                ZenohOptions(mode="client", connect=(endpoint,), no_multicast_scouting=True)
+            )
         self.monitor = SwarmMonitor(self.transport, self.keys, self.agent_ids)
         self.transport.advertise(self.keys.mission, self.keys.assignment, self.keys.ask)
         self.transport.serve(self.keys.mission, lambda: self.payload)
@@ -288,6 +293,9 @@ class Swarm:
             self.procs = None
         if self.transport is not None:
             self.transport.close()
+        if self.router is not None:
+            stop_process(self.router)
+            self.router = None
 
     def run(
         self, scn: Scenario, opts: SwarmOptions | None = None, on_tick: Callable[[RunState], None] | None = None

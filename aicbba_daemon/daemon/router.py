@@ -1,16 +1,25 @@
 """A Zenoh router as a Python session in router mode (no ``zenohd`` ships from the registries here).
 
-``aicbba router`` serves swarms across hosts; ``swarm run`` embeds one on a free loopback port.
+``aicbba router`` serves swarms across hosts; ``swarm run`` starts one as a process of its own on
+a free loopback port (:func:`start_router_process`), so that no Python of the orchestrator runs
+in the process that routes the swarm's traffic; :func:`loopback_router` opens one in this
+process (tests and the fault campaign's upstream router).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import os
+import signal
 import socket
+import subprocess
+import sys
 import threading
+from collections.abc import Sequence
 
 from ..transport.zenoh_transport import ZenohOptions, ZenohTransport, build_config
+from .procs import ROOT
 
 log = logging.getLogger("aicbba.router")
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
@@ -42,6 +51,52 @@ def loopback_router(port: int | None = None) -> tuple[ZenohTransport, str]:
             if port or attempt == LOOPBACK_ATTEMPTS - 1:
                 raise
     raise AssertionError("unreachable")
+
+
+#: How long a router process may take to listen.
+ROUTER_START_S = 30.0
+
+
+def start_router_process(
+    swarm: str, connect: Sequence[str] = (), timeout_s: float = ROUTER_START_S
+) -> tuple[subprocess.Popen[str], str]:
+    """A router process (``python -m aicbba_daemon.daemon.router``, multicast off) listening on a
+    free loopback port (a port taken meanwhile is retried), connected to ``connect``, labelled
+    ``--swarm swarm`` and ending with this process; the process and its endpoint, once it says it
+    listens. Stop it with :func:`stop_process`."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    for _ in range(LOOPBACK_ATTEMPTS):
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        cmd = [sys.executable, "-m", "aicbba_daemon.daemon.router", "-l", endpoint]
+        cmd += [a for e in connect for a in ("-e", e)]
+        cmd += ["--swarm", swarm, "--exit-with-parent", str(os.getpid())]
+        proc = subprocess.Popen(
+            cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env
+        )
+        timer = threading.Timer(timeout_s, proc.kill)  # a router that never answers cannot block the read
+        timer.start()
+        try:
+            assert proc.stdout is not None
+            line = proc.stdout.readline()
+        finally:
+            timer.cancel()
+        if line.startswith("listening "):
+            return proc, endpoint
+        stop_process(proc)
+    raise ConnectionError(f"router: did not start on {LOOPBACK_ATTEMPTS} loopback ports")
+
+
+def stop_process(proc: subprocess.Popen[str]) -> None:
+    """End ``proc`` (SIGTERM, SIGKILL after 5 s) and reap it."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=5)
+    if proc.stdout is not None:
+        proc.stdout.close()
 
 
 def router_options(opts: ZenohOptions) -> ZenohOptions:
@@ -81,7 +136,6 @@ def main(argv: list[str] | None = None) -> int:
     line, ``listening ENDPOINT``, once the router is open, and runs until SIGTERM or SIGINT.
     ``aicbba router`` is the command for deployments."""
     import argparse
-    import signal
 
     p = argparse.ArgumentParser(prog="aicbba-relay-router")
     p.add_argument("-l", "--listen", required=True)

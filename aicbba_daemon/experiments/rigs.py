@@ -11,11 +11,7 @@ bids of each mission carry forged stamps, :attr:`Rig.forgery`) instead of the pl
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
-import sys
-import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -24,12 +20,9 @@ from typing import Any
 
 from ..daemon.config import SwarmOptions
 from ..daemon.orchestrator import RunState
-from ..daemon.procs import ROOT, AgentProcesses
-from ..daemon.router import free_port, loopback_router
+from ..daemon.procs import AgentProcesses
+from ..daemon.router import loopback_router, start_router_process, stop_process
 from .insider import DELAY_S
-
-#: How long the relay router may take to listen.
-RELAY_START_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -50,41 +43,6 @@ class Rigged:
     via: Mapping[str, str]
     wrap: Mapping[str, Sequence[str]]
     on_tick: Callable[[RunState], None] | None = None
-
-
-def start_relay(upstream: str, swarm: str, timeout_s: float = RELAY_START_S) -> tuple[subprocess.Popen[str], str]:
-    """A relay router process connected to ``upstream``, listening on a free loopback port (a
-    taken port is retried); the process and its endpoint once it says it listens."""
-    for _ in range(5):
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
-        cmd = [sys.executable, "-m", "aicbba_daemon.daemon.router", "-l", endpoint, "-e", upstream]
-        cmd += ["--swarm", swarm, "--exit-with-parent", str(os.getpid())]
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-        proc = subprocess.Popen(
-            cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env
-        )
-        timer = threading.Timer(timeout_s, proc.kill)  # a router that never answers cannot block the read
-        timer.start()
-        try:
-            assert proc.stdout is not None
-            line = proc.stdout.readline()
-        finally:
-            timer.cancel()
-        if line.startswith("listening "):
-            return proc, endpoint
-        stop(proc)
-    raise RuntimeError("relay router: did not start on 5 ports")
-
-
-def stop(proc: subprocess.Popen[str]) -> None:
-    """End ``proc`` (SIGTERM, SIGKILL after 5 s) and reap it."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-    try:
-        proc.wait(timeout=5)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=5)
 
 
 def _hook(proc: subprocess.Popen[str] | None, at: float, hold_s: float) -> Callable[[RunState], None]:
@@ -122,13 +80,13 @@ def rigged(rig: Rig, opts: SwarmOptions, period_s: float) -> Iterator[Rigged]:
     main, upstream = loopback_router()
     relay: subprocess.Popen[str] | None = None
     try:
-        relay, endpoint = start_relay(upstream, opts.swarm or "")
+        relay, endpoint = start_router_process(opts.swarm or "", connect=(upstream,))
         at = rig.relay_kill_at if rig.relay_kill_at is not None else opts.timeout_s + 1.0  # None: never
         on_tick = _hook(relay, at, at + 2 * period_s)
         yield Rigged(replace(opts, connect=(upstream,)), dict.fromkeys(rig.relay, endpoint), wrap, on_tick)
     finally:
         if relay is not None:
-            stop(relay)
+            stop_process(relay)
         main.close()
 
 
