@@ -216,13 +216,10 @@ class ZenohTransport:
     def advertise(self, *keys: str) -> None:
         """Declare the publishers of ``keys`` now (:meth:`put` declares one on a key's first put).
 
-        A publisher declared in the middle of a burst stalls its session's link: declared
-        lazily, at the first bid, beat and status of a 50 x 200 mission on 2 cores with one
-        core kept busy, the beats an agent put in the next 2 to 4 s reached the router together
-        at the end of that time, for several agents at once, and the others released them as
-        silent (5 of 13 runs with more than 5 false departures, one past the timeout with 732);
-        declared at the daemon's start, 0 departures in 12 of 12 runs
-        (``benchmarks/bench_scale.py --hogs 1``).
+        A publisher declared in the middle of a burst stalls its session's link for seconds: at a
+        mission's first beat, bid and status on a loaded machine, the beats put meanwhile reached
+        the router together, late, and the others released the agent as silent (docs/protocol.md,
+        "Where the time goes"; ``benchmarks/bench_scale.py --hogs 1`` measures it).
         """
         for key in keys:
             if key not in self._publishers:

@@ -167,9 +167,9 @@ def test_garbage_on_the_swarm_keys_changes_nothing(scn, fault_free_h2):
 
 
 def test_fifty_agents_on_two_cores_converge_without_false_departures():
-    """50 x 200 on this machine: every agent's heartbeats reach the others (with zenoh's default
-    tx queue of 2 batches, half of the bids were dropped and 2 runs in 3 timed out in churn, with
-    thousands of departures; now a rare single false departure under load, 1 run in 12)."""
+    """50 x 200 on this machine, 2 cores: every agent's beats reach the others on time, so the
+    swarm converges without releasing its busy members (docs/protocol.md, "Where the time goes":
+    the tx queue, publishers declared ahead, the router a process of its own)."""
     scn = generate("uniform", 50, 200, seed=1)
     result, code = swarm(scn, timeout_s=60.0)
     assert code == 0, result["verdict"]
