@@ -223,7 +223,7 @@ class SwarmMonitor:
             if beat.sender != scn.agent_index[aid]:
                 self._count("forged_sender", key)
                 return
-            self.members.beat(beat.sender, now)
+            self.members.beat(beat.sender, now, full=False)
             held = self.statuses.get(beat.sender)
             if beat.rev > (held[0].rev if held is not None else 0):
                 self.to_ask.add(beat.sender)

@@ -10,6 +10,11 @@ last :data:`GAPS_KEPT` heartbeat gaps, never below ``dead_s`` (four beats) nor a
 last beat (a hung agent at 10 x 50: 1.5 s); one whose beats come late because its machine is
 starved (gaps of 0.9 s instead of 0.5 s, measured at 50 x 200 on 2 cores: 2.7 s) gets up to
 three timeouts before its tasks are released, so a busy agent is not mistaken for a hung one.
+
+Until an agent's first full message (a bid, or a status at the orchestrator) is heard, its beats
+keep it alive for :data:`FIRST_WORD` timeouts each, not one: its first step, its first bid and
+the others' first bids are a mission's heaviest moment, and on 2 cores with 50 agents a run of
+one agent's beats reached the router together 2 s late, just then.
 """
 
 from __future__ import annotations
@@ -17,7 +22,8 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 
-#: How many heartbeat timeouts an agent with a token has to be heard for the first time.
+#: How many heartbeat timeouts an agent with a token has to be heard for the first time, and
+#: between its beats until its first full message (bid or status) is heard.
 FIRST_WORD = 2.0
 #: The adaptive timeout: this many times the longest recent gap, within 1..MAX_STRETCH dead_s.
 GAP_FACTOR = 3.0
@@ -59,21 +65,22 @@ class Membership:
             self.heard[i] = max(self.heard[i], now)
         self.token[i] = present
 
-    def beat(self, i: int, now: float) -> None:
-        """A heartbeat (any status message) of agent ``i`` arrived: its timeout follows the gap."""
+    def beat(self, i: int, now: float, *, full: bool = True) -> None:
+        """A heartbeat of agent ``i`` arrived: a full message (a bid, a status; ``full``) or a
+        beat (``full=False``). Once it sent a full message its timeout follows the gaps."""
         if self.spoke[i] and now > self.heard[i]:
             gaps = self.gaps[i]
             gaps.append(now - self.heard[i])
             self.timeout[i] = min(max(self.dead_s, GAP_FACTOR * max(gaps)), MAX_STRETCH * self.dead_s)
         self.heard[i] = max(self.heard[i], now)
-        self.spoke[i] = True
+        self.spoke[i] = self.spoke[i] or full
 
     def grace(self, now: float) -> None:
         """The observer itself was stalled: everyone counts as heard ``now`` (the silence was its own)."""
         self.heard = [max(h, now) for h in self.heard]
 
     def is_alive(self, i: int, now: float) -> bool:
-        """Token present and heard within its timeout (never heard yet: :data:`FIRST_WORD` ``dead_s``)."""
+        """Token present and heard within its timeout (no full message yet: :data:`FIRST_WORD` ``dead_s``)."""
         return self.token[i] and now - self.heard[i] <= (self.timeout[i] if self.spoke[i] else FIRST_WORD * self.dead_s)
 
     def sweep(self, now: float) -> tuple[list[int], list[int]]:

@@ -149,7 +149,7 @@ class AgentSession:
     def heard_beat(self, k: int, dig: str, stamp: int, now: float) -> None:
         """Agent k's beat arrived at ``now``: its heartbeat, its own newest stamp (the stamp bound
         hears it), and, from a neighbour, its digest (a difference makes the full bid due)."""
-        self.members.beat(k, now)
+        self.members.beat(k, now, full=False)
         if self.stamps is not None and stamp > 0:  # 0: no step yet, nothing said on its clock
             self.stamps.hear(k, stamp, now)
         if k in self.neighbors:

@@ -65,3 +65,20 @@ def test_first_word_grace_is_two_timeouts():
     m = Membership(2, dead_s=1.5, since=10.0)
     m.set_token(1, True, 10.0)
     assert m.is_alive(1, 12.9) and not m.is_alive(1, 13.1)
+
+
+def test_beats_before_the_first_full_message_keep_first_word_each():
+    """Beats alone (no bid or status yet: the agent's first step is still running) keep it alive
+    FIRST_WORD timeouts after each one; its first full message starts the adaptive timeout."""
+    m = Membership(2, dead_s=1.0)
+    m.set_token(1, True, 0.0)
+    m.beat(1, 0.5, full=False)
+    assert m.is_alive(1, 0.5 + FIRST_WORD - 0.01) and not m.is_alive(1, 0.5 + FIRST_WORD + 0.01)
+    m.beat(1, 2.0, full=False)  # a run of beats late by 1.5 s: still alive
+    assert m.is_alive(1, 3.9)
+    m.beat(1, 2.25)  # the first bid
+    for k in range(1, 12):
+        m.beat(1, 2.25 + k * 0.25, full=False)
+    last = 2.25 + 11 * 0.25
+    assert m.timeout[1] == pytest.approx(1.0)  # gaps of 0.25 s: one timeout
+    assert m.is_alive(1, last + 0.99) and not m.is_alive(1, last + 1.01)

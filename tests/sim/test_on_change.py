@@ -116,7 +116,8 @@ def test_a_beat_is_a_heartbeat_and_its_stamp_is_heard_only_once_the_sender_stepp
     sessions = _swarm(True)
     a = sessions[0]
     a.heard_beat(1, "0" * 16, 0, 0.5)
-    assert a.members.heard[1] == 0.5 and a.members.spoke[1]
+    assert a.members.heard[1] == 0.5  # heard, with the first-word grace until its first bid
+    assert not a.members.spoke[1]
     assert a.stamps is not None and a.stamps.heard[1] == -1  # 0: nothing said on its clock yet
     a.heard_beat(1, "0" * 16, 123_456, 0.6)
     assert a.stamps.heard[1] == 123_456
