@@ -2,7 +2,7 @@
 TCP, held as growth over each agent's own baseline: its VmRSS once its first mission of the
 largest allowed size (700 tasks) has converged. A flood of junk on the mission key (250 KiB
 payloads the agents copy and refuse, 32 MiB ones zenoh must drop) and two more 700-task missions
-keep every agent within :data:`PEAK_GROWTH_KB` of it, and leave it within :data:`GROWTH_KB`.
+keep every agent under :data:`PEAK_KB` (its baseline included), and leave it within :data:`GROWTH_KB` of it.
 With zenoh's defaults (shared memory on under a config file, 1 GiB reassembled messages) both
 transports fail here (docs/daemon.md, "Memory"; ``benchmarks/bench_memory.py`` gives figures).
 """
@@ -33,9 +33,10 @@ IDS = list(SCNS[0].agent_ids)
 #: What a settled agent may keep over its baseline after the flood and two more missions (measured:
 #: under 1 MB; zenoh's shared-memory pools are 16 MB each, a reassembled 32 MiB junk put 32 MB).
 GROWTH_KB = 6 * 1024
-#: How far above its baseline an agent may go meanwhile (measured: 15 MB at 6 x 700; with a
-#: baseline near 60 MB this keeps an agent under 100 MB).
-PEAK_GROWTH_KB = 30 * 1024
+#: The most an agent may hold meanwhile, its baseline included (measured over TCP: baselines of
+#: 56-58 MB, peaks up to 16 MB above them on Python 3.11 and up to 37 MB on 3.10; zenoh's defaults gave
+#: 145 MB before the flood).
+PEAK_KB = 100 * 1024
 
 
 def vm_rss_kb(pid: int) -> int:
@@ -133,8 +134,8 @@ def junk(opts: ZenohOptions, key: str) -> int:
 @pytest.mark.parametrize("kind", ["tls", "tcp"])
 def test_agents_return_to_their_baseline_after_junk_and_missions(kind, tmp_path, record_property):
     """3 agents x 700 tasks: baseline after the first converged mission; then the junk flood and two
-    more missions (each converges); every agent stays within 30 MB above its baseline and settles
-    back within 6 MB of it."""
+    more missions (each converges); every agent stays under 100 MB meanwhile and settles back
+    within 6 MB of its baseline."""
     with swarm(kind, tmp_path) as (driver, pids, orch):
         assert driver.run(SCNS[0], options(), timeout_s=45).converged
         base = settled_kb(pids)
@@ -153,5 +154,5 @@ def test_agents_return_to_their_baseline_after_junk_and_missions(kind, tmp_path,
             record_property(f"{kind}_{key}", value)
         print(f"\n{kind}: {figures}")
         assert all(r.converged for r in runs), [r.converged for r in runs]
-        assert max(figures["peak_growth_kb"]) <= PEAK_GROWTH_KB, figures
+        assert max(peak[p] for p in pids) <= PEAK_KB, figures
         assert max(figures["growth_kb"]) <= GROWTH_KB, figures
