@@ -28,32 +28,8 @@ from .common import (
     to_json,
     write_result,
 )
-
-Mode = Annotated[str | None, typer.Option("--mode", "-m", help="Zenoh mode: client, peer or router.")]
-Connect = Annotated[list[str] | None, typer.Option("--connect", "-e", help="Endpoint to connect to (repeatable).")]
-Listen = Annotated[list[str] | None, typer.Option("--listen", "-l", help="Endpoint to listen on (repeatable).")]
-ZConfig = Annotated[Path | None, typer.Option("--config", "-c", help="Zenoh JSON5 config file.")]
-NoScout = Annotated[bool, typer.Option("--no-multicast-scouting", help="Disable zenoh's multicast scouting.")]
-Cfg = Annotated[list[str] | None, typer.Option("--cfg", help="Zenoh config KEY:VALUE (JSON5 value), repeatable.")]
-Verbose = Annotated[bool, typer.Option("--verbose", "-v", help="Log to stderr.")]
-
-
-def _zenoh_flags(
-    mode: str | None,
-    connect: list[str] | None,
-    listen: list[str] | None,
-    config: Path | None,
-    no_scout: bool,
-    cfg: list[str] | None,
-) -> dict[str, Any]:
-    return {
-        "mode": mode,
-        "connect": tuple(connect or ()),
-        "listen": tuple(listen or ()),
-        "config": str(config) if config else None,
-        "no_multicast_scouting": no_scout or None,
-        "cfg": tuple(cfg or ()),
-    }
+from .live import status_command
+from .zenoh_flags import Cfg, Connect, Listen, Mode, NoScout, Verbose, ZConfig, zenoh_flags
 
 
 def _stop_on_signals() -> threading.Event:
@@ -108,7 +84,7 @@ def agent_command(
                 "once": once or None,
                 "verbose": verbose or None,
                 "faults": faults,
-                "zenoh": _zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg),
+                "zenoh": zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg),
             },
         )
     except ValueError as exc:
@@ -145,7 +121,7 @@ def router_command(
         opts = ZenohOptions(
             **{
                 k: v
-                for k, v in _zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg).items()
+                for k, v in zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg).items()
                 if v is not None
             }
         )
@@ -161,6 +137,7 @@ def router_command(
 
 
 swarm_app = typer.Typer(help="Swarms of agent processes over Zenoh.", no_args_is_help=True)
+swarm_app.command("status")(status_command)
 
 
 @swarm_app.command("run")
@@ -261,7 +238,7 @@ def swarm_run(
             heal=heal,
             clock_skew=clock_skew,
             linger=linger,
-            zenoh=_zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg),
+            zenoh=zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg),
             algorithm="ai-cbba" if heuristic == "auto" else algorithm,
             heuristic=heuristic,
             seed=seed,

@@ -45,6 +45,7 @@ from .config import AgentConfig, check_faults
 from .fence import DuplicateId, Fence, already_live
 from .inbox import Inbox, Snapshot, UnknownMissions
 from .mission import MissionRun
+from .plans import PlanBoard
 from .refusals import ForgedSender, ForgedStamp
 
 __all__ = ["AgentDaemon", "DuplicateId", "serve"]
@@ -92,6 +93,7 @@ class AgentDaemon:
         self.on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None  # (scn, mission, result)
         self.twin: DuplicateId | None = None  # set (and the daemon stopped) when a twin runs
         self.fence = Fence(transport, self.keys, config.id, self._fenced)
+        self.plans = PlanBoard(transport, self.keys, config.id, wall)
 
     @property
     def counters(self) -> Counter[str]:
@@ -100,6 +102,7 @@ class AgentDaemon:
         c.update(self.inbox.counters())
         b = self.beacon
         c["beats_sent"], c["beat_bytes"], c["beat_gap_max_ms"] = b.sent, b.bytes, int(b.gap_max * 1000)
+        c["plans_sent"], c["plan_bytes"] = self.plans.sent, self.plans.bytes
         return c
 
     # ------------------------------------------------------------------ wiring
@@ -119,6 +122,7 @@ class AgentDaemon:
         t.watch_tokens(k.alive(), box.on_token)
         self.fence.declare()
         t.advertise(k.bid(self.config.id), k.beat(self.config.id), k.status(self.config.id))
+        self.plans.declare()
         t.declare_token(k.alive(self.config.id))
         self.fence.watch(self.stop)
         for payload in t.fetch(k.mission, 2.0):
@@ -233,6 +237,7 @@ class AgentDaemon:
             log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
             return
         log.info("mission %s: agent %d of %d, heuristic %s", mission.mission_id, index, scn.n_agents, run.heuristic)
+        self.plans.hold(payload)
         self._beat(run)
         self.beacon.send()  # on the mission at once: the others hear us before our first step
 
@@ -296,13 +301,7 @@ class AgentDaemon:
         """A well-formed bid of this mission and this agent's index that this daemon did not put:
         another daemon runs with this id (started at the same time: see docs/protocol.md, "One
         daemon per id"), or a holder of its identity forges; counted ``twin_bid`` on our key."""
-        try:
-            msg = decode_bid(
-                payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents, n_tasks=run.scn.n_tasks
-            )
-        except WireError:
-            return
-        if msg.sender == run.index:
+        if run.own_bid(payload):
             self.inbox.count("twin_bid", self.keys.bid(self.config.id))
             self._log(logging.WARNING, "another daemon bids as agent '%s' in this swarm", self.config.id)
 
@@ -333,6 +332,7 @@ class AgentDaemon:
         if session.bid_due(now):
             self._broadcast(run, now)
         self._report(run, now)
+        self.plans.update(run.mission.mission_id, run.scn, session)
         self._beat(run)
 
     def _beat(self, run: MissionRun) -> None:
@@ -348,10 +348,9 @@ class AgentDaemon:
         run.session.beat_sent(self.beacon.last_sent)
         swept = run.session.sweep(now)
         if swept.stalled_s is not None:
+            dead_s = run.session.timing.dead_s
             log.warning(
-                "stalled for %.1f s (heartbeat timeout %.1f s): claims dropped, bidding afresh",
-                swept.stalled_s,
-                run.session.timing.dead_s,
+                "stalled for %.1f s (heartbeat timeout %.1f s): claims dropped, bidding afresh", swept.stalled_s, dead_s
             )
             self.loop_counters["stalls"] += 1
             run.stalled()

@@ -16,7 +16,16 @@ from ..core.stamps import ADOPT_MARGIN_MS, StampGuard
 from ..session.session import AgentSession, Rules, Timing, beat_interval
 from ..transport.beats import Beat, decode_beat
 from ..transport.faults import FaultConfig, FaultInjector
-from ..transport.wire import MAX_COUNTER, MAX_COUNTERS, MAX_QUIET_MS, MAX_ROUNDS, Mission, Status
+from ..transport.wire import (
+    MAX_COUNTER,
+    MAX_COUNTERS,
+    MAX_QUIET_MS,
+    MAX_ROUNDS,
+    Mission,
+    Status,
+    WireError,
+    decode_bid,
+)
 from .refusals import ForgedSender
 from .schedule import Event, FaultSchedule, check_delays, parse_schedule, parse_skews
 
@@ -158,6 +167,16 @@ class MissionRun:
         if self.heap:
             nxt = min(nxt, self.heap[0][0] + self.session.gather_wait())
         return self.session.next_deadline(nxt)
+
+    def own_bid(self, payload: bytes) -> bool:
+        """Whether ``payload`` is a well-formed bid of this mission that names this agent's index."""
+        try:
+            msg = decode_bid(
+                payload, mission=self.mission.mission_id, n_agents=self.scn.n_agents, n_tasks=self.scn.n_tasks
+            )
+        except WireError:
+            return False
+        return msg.sender == self.index
 
     def hear_beat(self, k: int, payload: bytes, at: float, counters: Counter[str]) -> None:
         """Agent k's beat, arrived at ``at``: dropped across a partition, else decoded (a sender

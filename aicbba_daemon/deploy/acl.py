@@ -9,10 +9,13 @@ the queryable, its reply the other way. An agent may:
 - put only on its own ``bid/<id>``, ``beat/<id>`` and ``status/<id>`` and hold only its own
   ``alive/<id>`` token and holder tokens ``alive/<id>/<nonce>`` (which only it may ask for);
 - subscribe to ``mission``, ``bid/*``, ``beat/*``, ``ask`` and ``assignment``, watch ``alive/*``
-  tokens, query ``mission`` (a late joiner fetches it from the orchestrator's queryable).
+  tokens, query ``mission`` (a late joiner fetches it from the orchestrator's queryable);
+- put and serve only its own ``plan/<id>`` and serve only its own ``held/<id>``; its robot, using
+  the same identity files, reads only that plan.
 
 Only ``orchestrator`` may put ``mission``, ``assignment`` and ``ask``, serve the ``mission``
-queryable, and subscribe to ``status/*`` and ``beat/*``. Another router holding ``router.pem``
+queryable, subscribe to ``status/*`` and ``beat/*``, and read every ``plan/*`` and ``held/*``
+(``aicbba swarm status``). Another router holding ``router.pem``
 (a router per robot group) relays everything under the prefix: each router enforces the rules on
 its own clients. Anything else (a put on another agent's key, a mission from an agent, a
 queryable declared by an agent, a delete) matches no rule and is dropped by the router.
@@ -72,6 +75,14 @@ def agent_rules(aid: str, p: str) -> list[dict[str, Any]]:
             [f"{p}/alive/{aid}/*"],
         ),
         _rule(f"{aid}-sees-own-holders", ["egress"], ["liveliness_token", "reply"], [f"{p}/alive/{aid}/*"]),
+        # its plan (put and queryable) and the mission it holds (queryable), docs/live.md; its
+        # robot, with the same identity files, subscribes to and asks for its own plan only
+        _rule(f"{aid}-puts-own-plan", ["ingress"], ["put", "declare_queryable", "reply"], [f"{p}/plan/{aid}"]),
+        _rule(f"{aid}-serves-own-plan", ["egress"], ["declare_subscriber", "query"], [f"{p}/plan/*"]),
+        _rule(f"{aid}-robot-reads-own-plan", ["ingress"], ["declare_subscriber", "query"], [f"{p}/plan/{aid}"]),
+        _rule(f"{aid}-robot-receives-own-plan", ["egress"], ["put", "reply", "declare_queryable"], [f"{p}/plan/{aid}"]),
+        _rule(f"{aid}-serves-held-mission", ["ingress"], ["declare_queryable", "reply"], [f"{p}/held/{aid}"]),
+        _rule(f"{aid}-answers-held-queries", ["egress"], ["query"], [f"{p}/held/*"]),
     ]
 
 
@@ -115,6 +126,17 @@ def orchestrator_rules(p: str) -> list[dict[str, Any]]:
             [f"{p}/alive/*"],
         ),
         _rule("orchestrator-sees-alive", ["egress"], ["liveliness_token", "reply"], [f"{p}/alive/*"]),
+        # the live view (``swarm status``): every plan, and the mission from an agent that holds it
+        *[
+            rule
+            for fam in ("plan", "held")
+            for rule in (
+                _rule(f"orchestrator-reads-{fam}", ["ingress"], ["declare_subscriber", "query"], [f"{p}/{fam}/*"]),
+                _rule(
+                    f"orchestrator-receives-{fam}", ["egress"], ["put", "reply", "declare_queryable"], [f"{p}/{fam}/*"]
+                ),
+            )
+        ],
     ]
 
 

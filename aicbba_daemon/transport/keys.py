@@ -10,6 +10,8 @@ key                          what                               who
 ``status/<agent>``           status reports                     each agent, on change or ask
 ``ask``                      a request for statuses             orchestrator
 ``assignment``               the final assignment               orchestrator
+``plan/<agent>``             the agent's plan (JSON), queryable each agent, on change
+``held/<agent>``             the mission it runs (queryable)    each agent
 ===========================  =================================  ==========================
 """
 
@@ -67,6 +69,14 @@ class SwarmKeys:
 
     def beat(self, agent: str = "*") -> str:
         return f"{self.prefix}/beat/{agent}"
+
+    def plan(self, agent: str = "*") -> str:
+        """An agent's plan for its robot and any client (``transport/plans.py``)."""
+        return f"{self.prefix}/plan/{agent}"
+
+    def held(self, agent: str = "*") -> str:
+        """The mission an agent runs, served by that agent (a reader learns it from the swarm)."""
+        return f"{self.prefix}/held/{agent}"
 
     @property
     def ask(self) -> str:

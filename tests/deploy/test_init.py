@@ -86,15 +86,18 @@ def test_configs_carry_the_memory_settings(made):
 
 
 def test_rules_give_each_agent_only_its_own_keys():
-    """One rule per key family; agent a1's puts cover bid/a1, beat/a1 and status/a1 only; only the
+    """One rule per key family; agent a1's puts cover bid/a1, beat/a1, status/a1 and plan/a1 only; only the
     orchestrator's rules name mission, assignment and ask puts; only the routers' identity relays all."""
     acl = access_control(IDS, "fleet")
     rules = {r["id"]: r for r in acl["rules"]}
     policy = {p["id"]: p for p in acl["policies"]}
     a1_puts = [
-        k for rid in policy["a1-own-keys"]["rules"] for k in rules[rid]["key_exprs"] if "put" in rules[rid]["messages"]
+        k
+        for rid in policy["a1-own-keys"]["rules"]
+        for k in rules[rid]["key_exprs"]
+        if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]
     ]
-    assert sorted(a1_puts) == ["aicbba/fleet/beat/a1", "aicbba/fleet/bid/a1", "aicbba/fleet/status/a1"]
+    assert sorted(a1_puts) == [f"aicbba/fleet/{f}/a1" for f in ("beat", "bid", "plan", "status")]
     assert policy["routers"]["subjects"] == ["router"] and policy["routers"]["rules"] == ["routers-relay"]
     ingress_puts = {
         k
@@ -109,7 +112,11 @@ def test_rules_give_each_agent_only_its_own_keys():
         if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]
     }
     assert orch == {"aicbba/fleet/mission", "aicbba/fleet/assignment", "aicbba/fleet/ask"}
-    assert ingress_puts - orch == {f"aicbba/fleet/{f}/{a}" for a in IDS for f in ("bid", "beat", "status")}
+    assert ingress_puts - orch == {f"aicbba/fleet/{f}/{a}" for a in IDS for f in ("bid", "beat", "status", "plan")}
+    replies = {k for r in acl["rules"] if "reply" in r["messages"] and "ingress" in r["flows"] for k in r["key_exprs"]}
+    assert replies - {"aicbba/fleet/**", "aicbba/fleet/mission"} == {
+        f"aicbba/fleet/{f}/{a}" for a in IDS for f in ("plan", "held")
+    }  # an agent answers queries on its own plan and held mission only
     assert all(len(r["key_exprs"]) == 1 for r in acl["rules"])
     assert access_control(IDS)["rules"][0]["key_exprs"] == ["aicbba/*/bid/a0"]
 

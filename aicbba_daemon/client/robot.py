@@ -1,0 +1,103 @@
+"""A robot's view of its agent daemon: the plan, the latest one and each new revision (docs/live.md).
+
+A :class:`Robot` opens its own Zenoh session (a client of the swarm's router, or ``config``: the
+identity files ``aicbba deploy init`` wrote for the agent), subscribes to ``plan/<agent>`` and asks
+the agent's queryable for the current plan, so a robot that starts after its agent still gets the
+plan at once. Plans are decoded and checked (``transport/plans.py``); a malformed one is counted
+in :attr:`Robot.refused` and never returned.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from types import TracebackType
+
+from ..transport.keys import SwarmKeys
+from ..transport.memory import Transport
+from ..transport.plans import Plan, decode_plan
+from ..transport.wirebase import WireError
+
+#: How long opening a robot waits for the agent's queryable to answer with its current plan.
+FETCH_S = 1.0
+
+
+class Robot:
+    """Agent ``agent``'s robot in swarm ``swarm``; use as a context manager (closes its session).
+
+    ``connect``: the router's endpoint(s) (``tcp/127.0.0.1:7447``); ``config``: a Zenoh JSON5
+    config file (TLS identities); ``transport``: an open transport to use instead (not closed).
+    """
+
+    def __init__(
+        self,
+        agent: str,
+        *,
+        swarm: str = "default",
+        config: str | None = None,
+        connect: str | Sequence[str] = (),
+        transport: Transport | None = None,
+    ) -> None:
+        self.agent, self.keys = agent, SwarmKeys(swarm)
+        self._cond = threading.Condition()
+        self._latest: Plan | None = None
+        self.refused = 0
+        self._owned = transport is None
+        if transport is None:
+            from ..transport.zenoh_transport import ZenohOptions, ZenohTransport
+
+            endpoints = (connect,) if isinstance(connect, str) else tuple(connect)
+            opts = ZenohOptions(mode="client", connect=endpoints, config=config, no_multicast_scouting=True)
+            transport = ZenohTransport.open(opts)
+        self.transport = transport
+        transport.subscribe(self.keys.plan(agent), lambda key, payload: self._offer(payload))
+        for payload in transport.fetch(self.keys.plan(agent), FETCH_S):
+            self._offer(payload)
+
+    def _offer(self, payload: bytes) -> None:
+        try:
+            plan = decode_plan(payload, agent=self.agent)
+        except WireError:
+            self.refused += 1
+            return
+        with self._cond:
+            if self._latest is None or plan.revision > self._latest.revision:
+                self._latest = plan
+                self._cond.notify_all()
+
+    def plan(self, timeout: float = 5.0) -> Plan:
+        """The latest plan; waits up to ``timeout`` s for a first one (TimeoutError if none came)."""
+        with self._cond:
+            if not self._cond.wait_for(lambda: self._latest is not None, timeout):
+                raise TimeoutError(f"no plan of agent '{self.agent}' within {timeout:g} s")
+            assert self._latest is not None
+            return self._latest
+
+    def plans(self, timeout: float | None = None) -> Iterator[Plan]:
+        """Each new revision of the plan as it arrives, starting with the latest one; ends after
+        ``timeout`` s without a new revision (None: never). Revisions that arrived while the
+        caller was busy are skipped: the iterator always gives the newest."""
+        last = 0
+        while True:
+            deadline = None if timeout is None else time.monotonic() + timeout
+            with self._cond:
+                while self._latest is None or self._latest.revision <= last:
+                    left = None if deadline is None else deadline - time.monotonic()
+                    if left is not None and left <= 0:
+                        return
+                    self._cond.wait(left)
+                plan = self._latest
+            last = plan.revision
+            yield plan
+
+    def close(self) -> None:
+        """Close the session this robot opened."""
+        if self._owned:
+            self.transport.close()
+
+    def __enter__(self) -> Robot:
+        return self
+
+    def __exit__(self, typ: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+        self.close()

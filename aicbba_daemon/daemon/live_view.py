@@ -1,0 +1,177 @@
+"""The live view of a running swarm (``aicbba swarm status``), derived from what the agents say.
+
+A :class:`SwarmWatch` listens to the swarm's liveliness tokens, beats and plans, asks the agents'
+queryables for their current plans, and learns the mission (its agents and tasks) from the
+``held/<id>`` queryable of an agent that runs it, so it needs no orchestrator. Its
+:meth:`~SwarmWatch.view` derives, never trusts:
+
+- an agent is ``live`` (token present and a beat heard within :data:`SILENT_AFTER_S` or the
+  mission's heartbeat timeout, whichever is longer), ``silent`` (token, no beat) or ``gone`` (in
+  the mission, no token);
+- a task's owner is the agent whose plan holds it; a task in two plans is a conflict;
+- the swarm is ``agreed`` when every agent of the mission is live, has a plan of the mission that
+  says agreed, all these plans carry one digest and no task is in two plans. Live agents whose
+  agreed plans carry different digests are ``partitioned`` (groups that settled apart).
+
+Exit code (docs/cli.md): 0 agreed, 1 not agreed, 3 silent, gone or partitioned agents.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+from ..core.model import Scenario
+from ..core.validate import scenario_from_dict
+from ..transport.keys import SwarmKeys
+from ..transport.memory import Transport
+from ..transport.plans import Plan, decode_plan
+from ..transport.wire import WireError, decode_mission
+
+#: An agent with a token is ``silent`` when no beat of it was heard for this long (or the
+#: mission's heartbeat timeout, if longer).
+SILENT_AFTER_S = 1.0
+FETCH_S = 1.0
+
+
+class SwarmWatch:
+    """The live state of swarm ``keys.swarm`` as heard on ``transport`` (see the module doc)."""
+
+    def __init__(self, transport: Transport, keys: SwarmKeys, clock: Callable[[], float] = time.monotonic) -> None:
+        self.transport, self.keys, self.clock = transport, keys, clock
+        self._lock = threading.Lock()
+        self.tokens: set[str] = set()
+        self.plans: dict[str, Plan] = {}
+        self.beats: dict[str, float] = {}
+        self.missions: dict[str, tuple[Scenario, float]] = {}  # mission id -> (scenario, dead_s)
+        self.refused: Counter[str] = Counter()
+        self.since = clock()
+
+    def start(self) -> SwarmWatch:
+        """Subscribe and ask for the current plans."""
+        t, k = self.transport, self.keys
+        t.watch_tokens(k.alive(), self._on_token)
+        t.subscribe(k.beat(), self._on_beat)
+        t.subscribe(k.plan(), self._on_plan)
+        for payload in t.fetch(k.plan(), FETCH_S):
+            self._on_plan("", payload)
+        return self
+
+    def _on_token(self, key: str, alive: bool) -> None:
+        aid = SwarmKeys.last_chunk(key)
+        with self._lock:
+            (self.tokens.add if alive else self.tokens.discard)(aid)
+
+    def _on_beat(self, key: str, payload: bytes) -> None:
+        with self._lock:
+            self.beats[SwarmKeys.last_chunk(key)] = self.clock()
+
+    def _on_plan(self, key: str, payload: bytes) -> None:
+        try:
+            plan = decode_plan(payload, agent=SwarmKeys.last_chunk(key) if key else None)
+        except WireError:
+            with self._lock:
+                self.refused["invalid_plan"] += 1
+            return
+        with self._lock:
+            old = self.plans.get(plan.agent)
+            if old is None or plan.revision > old.revision:
+                self.plans[plan.agent] = plan
+
+    def mission(self) -> str | None:
+        """The mission most live agents' plans are of (None: no plan heard yet)."""
+        with self._lock:
+            counts = Counter(p.mission for a, p in self.plans.items() if a in self.tokens)
+        return counts.most_common(1)[0][0] if counts else None
+
+    def scenario(self, mission: str) -> tuple[Scenario, float] | None:
+        """The scenario and heartbeat timeout (s) of ``mission``, fetched once from an agent that runs it."""
+        if mission in self.missions:
+            return self.missions[mission]
+        with self._lock:
+            holders = [a for a, p in self.plans.items() if p.mission == mission and a in self.tokens]
+        for aid in holders[:3]:
+            for payload in self.transport.fetch(self.keys.held(aid), FETCH_S):
+                try:
+                    m = decode_mission(payload)
+                    if m.mission_id != mission:
+                        continue
+                    self.missions[mission] = (scenario_from_dict(m.scenario), m.dead_ms / 1000.0)
+                    return self.missions[mission]
+                except (WireError, ValueError):
+                    self.refused["invalid_mission"] += 1
+        return None
+
+    def settled_in(self, timeout_s: float) -> None:
+        """Wait until every agent with a token has a plan and was heard, or ``timeout_s`` passed."""
+        end = self.clock() + timeout_s
+        while self.clock() < end:
+            with self._lock:
+                if self.tokens and all(a in self.plans and a in self.beats for a in self.tokens):
+                    return
+            time.sleep(0.05)
+
+    def view(self) -> dict[str, Any]:
+        """The contract's ``swarm status`` object (docs/cli.md), with ``exit_code`` and counts."""
+        mission = self.mission()
+        known = self.scenario(mission) if mission else None
+        now = self.clock()
+        with self._lock:
+            tokens, beats = set(self.tokens), dict(self.beats)
+            plans = {a: p for a, p in self.plans.items() if p.mission == mission}
+        scn, dead_s = known if known else (None, SILENT_AFTER_S)
+        ids = list(scn.agent_ids) if scn else sorted(tokens | set(plans))
+        quiet_s = max(SILENT_AFTER_S, dead_s)
+        agents: dict[str, Any] = {}
+        for aid in ids:
+            heard = beats.get(aid, self.since if now - self.since < quiet_s else -1e18)
+            state = "gone" if aid not in tokens else ("live" if now - heard <= quiet_s else "silent")
+            plan = plans.get(aid)
+            executing = next((t.id for t in plan.tasks if t.state == "executing"), None) if plan else None
+            agents[aid] = {
+                "state": state,
+                "plan": [t.id for t in plan.tasks] if plan else [],
+                "executing": executing,
+                "revision": plan.revision if plan else None,
+                "agreed": plan.agreed if plan else False,
+            }
+        owners: dict[str, list[str]] = {}
+        for aid, plan in plans.items():
+            for t in plan.tasks:
+                owners.setdefault(t.id, []).append(aid)
+        task_ids = list(scn.task_ids) if scn else sorted(owners)
+        tasks = {}
+        for tid in task_ids:
+            held = owners.get(tid, [])
+            running = any(agents[a]["executing"] == tid for a in held)
+            state = "open" if not held else ("executing" if running else "planned")
+            tasks[tid] = {"owner": held[0] if len(held) == 1 else None, "state": state, "holders": held}
+        conflicts = sorted(t for t, held in owners.items() if len(held) > 1)
+        live = [a for a in ids if agents[a]["state"] == "live"]
+        digests = {plans[a].digest for a in live if a in plans and plans[a].agreed}
+        partitioned = len(digests) > 1
+        agreed = bool(live) and len(live) == len(ids) and not conflicts and len(digests) == 1
+        agreed = agreed and all(a in plans and plans[a].agreed for a in live)
+        troubled = len(live) < len(ids) or partitioned
+        return {
+            "swarm": self.keys.swarm,
+            "mission": mission,
+            "revision": max((p.revision for p in plans.values()), default=0),
+            "agreed": agreed,
+            "partitioned": partitioned,
+            "conflicts": conflicts,
+            "agents": agents,
+            "tasks": tasks,
+            "refused": dict(self.refused),
+            "exit_code": 0 if agreed else (3 if troubled else 1),
+        }
+
+
+def read_swarm(transport: Transport, keys: SwarmKeys, listen_s: float = 1.5) -> dict[str, Any]:
+    """One view of the swarm: listen until every agent with a token was heard (at most ``listen_s``)."""
+    watch = SwarmWatch(transport, keys).start()
+    watch.settled_in(listen_s)
+    return watch.view()

@@ -1,0 +1,83 @@
+"""What an agent daemon tells its robot and any client: its plan, on change, and the mission it holds.
+
+The daemon puts ``plan/<id>`` (``transport/plans.py``) when the mission changed, when the agent
+comes to see its swarm agreed or no longer agreed, and, while agreed, when its tasks or digest
+changed. While it converges the plan says ``agreed: false`` once (with the tasks it held then),
+and nothing more goes on the air until it agreed again.
+The revision is the wall-clock millisecond of the change, and always at least one more than the
+previous revision: it rises with every change, across restarts of the daemon too (while its clock
+does not step back by more than the restart took), so a reader orders plans by revision alone.
+Two queryables answer late readers: ``plan/<id>`` with the latest plan, and ``held/<id>`` with
+the mission this agent runs (its payload exactly as it arrived), so that a reader such as
+``aicbba swarm status`` learns the task set from the swarm after the orchestrator exited.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from ..core.model import Scenario
+from ..session.session import AgentSession
+from ..transport.keys import SwarmKeys
+from ..transport.memory import Transport
+from ..transport.plans import Plan, PlannedTask, encode_plan
+
+
+def agreed(session: AgentSession) -> bool:
+    """Whether the agent sees its swarm agreed: its view settled, a first step taken, and every
+    live neighbour on its side last said the agent's own digest."""
+    return session.settled and bool(session.state.steps) and not session.disagrees()
+
+
+def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revision: int) -> Plan:
+    """Agent ``agent``'s plan now: its path's tasks in execution order."""
+    tasks = tuple(
+        PlannedTask(scn.tasks[j].id, tuple(float(x) for x in scn.tasks[j].position), float(scn.tasks[j].reward))
+        for j in session.state.path
+    )
+    return Plan(
+        agent=agent,
+        mission=mission,
+        revision=revision,
+        agreed=agreed(session),
+        digest=session.own_digest(),
+        tasks=tasks,
+    )
+
+
+class PlanBoard:
+    """The plan and held mission of agent ``agent`` on ``transport`` (see the module doc)."""
+
+    def __init__(self, transport: Transport, keys: SwarmKeys, agent: str, wall: Callable[[], float]) -> None:
+        self.transport, self.keys, self.agent, self.wall = transport, keys, agent, wall
+        self.revision = 0
+        self.plan: Plan | None = None
+        self.payload: bytes | None = None
+        self.mission: bytes | None = None
+        self._said: tuple | None = None
+        self.sent = self.bytes = 0
+
+    def declare(self) -> None:
+        """Declare the plan's publisher and the two queryables."""
+        self.transport.advertise(self.keys.plan(self.agent))
+        self.transport.serve(self.keys.plan(self.agent), lambda: self.payload)
+        self.transport.serve(self.keys.held(self.agent), lambda: self.mission)
+
+    def hold(self, payload: bytes) -> None:
+        """The mission this agent now runs (its payload as received)."""
+        self.mission = payload
+
+    def update(self, mission: str, scn: Scenario, session: AgentSession) -> bool:
+        """Publish the plan when what it says changed; whether it did."""
+        ok = agreed(session)
+        said = (mission, ok, tuple(session.state.path) if ok else None, session.own_digest() if ok else "")
+        if said == self._said:
+            return False
+        self._said = said
+        self.revision = max(self.revision + 1, int(self.wall() * 1000))
+        self.plan = plan_of(self.agent, mission, scn, session, self.revision)
+        self.payload = encode_plan(self.plan)
+        self.transport.put(self.keys.plan(self.agent), self.payload)
+        self.sent += 1
+        self.bytes += len(self.payload)
+        return True

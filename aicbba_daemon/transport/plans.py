@@ -1,0 +1,133 @@
+"""An agent's plan, for any client (docs/protocol.md, "plan"): UTF-8 JSON on ``plan/<agent>``.
+
+A plan is what a robot executes: the agent's mission, a ``revision`` that rises with every change
+of what the plan says, whether the agent sees its swarm ``agreed`` (its view settled and every live
+neighbour's digest equal to its own), the ``digest`` of its (y, z), and its tasks in execution
+order with their positions, rewards and states. JSON rather than the swarm's msgpack so that a
+robot's stack (zenoh-c, zenoh-pico, a ROS bridge) reads it with any JSON parser. Decoding checks
+everything (size cap first, types, ranges) and raises :class:`~.wirebase.WireError`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from .wirebase import MAX_ID_LEN, MAX_MISSION_TASKS, SCHEMA_VERSION, WireError
+
+#: A plan of 700 tasks with ids of 256 characters stays under this; a larger payload is refused
+#: before it is parsed.
+MAX_PLAN_BYTES = 256 * 1024
+MAX_REVISION = 2**53
+TASK_STATES = ("planned", "executing")
+
+
+@dataclass(frozen=True)
+class PlannedTask:
+    """One task of a plan: its id, position, reward and state (``planned`` or ``executing``)."""
+
+    id: str
+    position: tuple[float, ...]
+    reward: float
+    state: str = "planned"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Plan:
+    """Agent ``agent``'s plan in ``mission``: ``tasks`` in execution order (see the module doc)."""
+
+    agent: str
+    mission: str
+    revision: int
+    agreed: bool
+    digest: str
+    tasks: tuple[PlannedTask, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        """The plan as its wire object (what :func:`encode_plan` writes)."""
+        return {
+            "v": SCHEMA_VERSION,
+            "kind": "plan",
+            "agent": self.agent,
+            "mission": self.mission,
+            "revision": self.revision,
+            "agreed": self.agreed,
+            "digest": self.digest,
+            "tasks": [
+                {"id": t.id, "position": list(t.position), "reward": t.reward, "state": t.state} for t in self.tasks
+            ],
+        }
+
+
+def encode_plan(plan: Plan) -> bytes:
+    """The wire form of a plan (compact UTF-8 JSON)."""
+    data = json.dumps(plan.to_json(), separators=(",", ":"), allow_nan=False).encode()
+    if len(data) > MAX_PLAN_BYTES:
+        raise WireError(f"plan: {len(data)} bytes, over the cap of {MAX_PLAN_BYTES}")
+    return data
+
+
+def _str(obj: dict[str, Any], key: str) -> str:
+    val = obj.get(key)
+    if not isinstance(val, str) or not 0 < len(val) <= MAX_ID_LEN:
+        raise WireError(f"{key}: must be a string of 1..{MAX_ID_LEN} characters")
+    return val
+
+
+def _number(val: Any, field: str) -> float:
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+        raise WireError(f"{field}: must be a finite number")
+    return float(val)
+
+
+def _task(obj: Any, j: int) -> PlannedTask:
+    if not isinstance(obj, dict):
+        raise WireError(f"tasks[{j}]: must be an object")
+    pos = obj.get("position")
+    if not isinstance(pos, list) or not 1 <= len(pos) <= 3:
+        raise WireError(f"tasks[{j}].position: must be a list of 1..3 numbers")
+    state = obj.get("state")
+    if state not in TASK_STATES:
+        raise WireError(f"tasks[{j}].state: must be one of {', '.join(TASK_STATES)}")
+    return PlannedTask(
+        id=_str(obj, "id"),
+        position=tuple(_number(x, f"tasks[{j}].position") for x in pos),
+        reward=_number(obj.get("reward"), f"tasks[{j}].reward"),
+        state=state,
+    )
+
+
+def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
+    """Validate and decode a plan (``agent``: the agent its key names; another is refused)."""
+    if len(data) > MAX_PLAN_BYTES:
+        raise WireError(f"plan: {len(data)} bytes, over the cap of {MAX_PLAN_BYTES}")
+    try:
+        obj = json.loads(data)
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise WireError(f"plan: not JSON ({exc})") from None
+    if not isinstance(obj, dict) or obj.get("kind") != "plan":
+        raise WireError("kind: not a plan")
+    if obj.get("v") != SCHEMA_VERSION:
+        raise WireError(f"v: unsupported schema version {obj.get('v')!r}")
+    rev, agreed, tasks = obj.get("revision"), obj.get("agreed"), obj.get("tasks")
+    if isinstance(rev, bool) or not isinstance(rev, int) or not 0 < rev <= MAX_REVISION:
+        raise WireError(f"revision: must be an integer in 1..{MAX_REVISION}")
+    if not isinstance(agreed, bool):
+        raise WireError("agreed: must be true or false")
+    if not isinstance(tasks, list) or len(tasks) > MAX_MISSION_TASKS:
+        raise WireError(f"tasks: must be a list of at most {MAX_MISSION_TASKS}")
+    plan = Plan(
+        agent=_str(obj, "agent"),
+        mission=_str(obj, "mission"),
+        revision=rev,
+        agreed=agreed,
+        digest=_str(obj, "digest"),
+        tasks=tuple(_task(t, j) for j, t in enumerate(tasks)),
+    )
+    if agent is not None and plan.agent != agent:
+        raise WireError(f"agent: '{plan.agent}' does not match the key's agent '{agent}'")
+    if len({t.id for t in plan.tasks}) != len(plan.tasks):
+        raise WireError("tasks: an id appears twice")
+    return plan

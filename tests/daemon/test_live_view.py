@@ -1,0 +1,104 @@
+"""The robot's plan and the live view on real sessions: hand-started daemons on a loopback router,
+a mission from ``swarm run --no-spawn`` that then exits; a :class:`Robot` reads its agent's plan
+(a late reader, from the queryable) and ``aicbba swarm status`` derives the agreed allocation from
+the agents alone. A killed agent is ``gone`` and the status exits 3."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import secrets
+import subprocess
+import sys
+import time
+
+import pytest
+from hand_agents import ROOT, start_agent, stop_agents
+
+from aicbba_daemon.client import Robot
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.daemon.config import SwarmOptions
+from aicbba_daemon.daemon.orchestrator import run_swarm
+from aicbba_daemon.daemon.router import loopback_router
+
+pytestmark = pytest.mark.zenoh
+
+
+def _status(name: str, endpoint: str, *extra: str) -> tuple[int, dict]:
+    cmd = [sys.executable, "-m", "aicbba_cli.main", "swarm", "status", "--swarm", name, "-e", endpoint]
+    cmd += ["--no-multicast-scouting", "--json", *extra]
+    proc = subprocess.run(
+        cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True, timeout=60
+    )
+    return proc.returncode, json.loads(proc.stdout) if proc.stdout.strip() else {"stderr": proc.stderr}
+
+
+def test_robots_read_their_plans_and_the_status_derives_the_agreed_allocation(tmp_path) -> None:
+    scn = generate("uniform", 3, 10, seed=6)
+    router, endpoint = loopback_router()
+    name = f"live-{secrets.token_hex(4)}"
+    procs = [start_agent(aid, name, endpoint) for aid in scn.agent_ids]
+    try:
+        opts = SwarmOptions(swarm=name, connect=(endpoint,), spawn=False, timeout_s=40.0, progress=False)
+        result, code = run_swarm(scn, opts)
+        assert code == 0
+        for aid in scn.agent_ids:
+            with Robot(aid, swarm=name, connect=endpoint) as robot:
+                plan = robot.plan(timeout=10.0)
+                deadline = time.monotonic() + 10
+                while not plan.agreed and time.monotonic() < deadline:
+                    plan = robot.plan()
+                    time.sleep(0.05)
+                assert plan.agent == aid and plan.agreed
+                assert [t.id for t in plan.tasks] == result["assignment"][aid]
+                pos = {t.id: t.position for t in scn.tasks}
+                assert all(t.position == tuple(pos[t.id]) for t in plan.tasks)
+                assert robot.refused == 0
+        example = re.search(r"```python\n(.*?)```", (ROOT / "docs" / "live.md").read_text(), re.S).group(1)
+        script = tmp_path / "robot.py"
+        script.write_text(example)
+        proc = subprocess.run(
+            [sys.executable, str(script), "a1", name, endpoint],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert proc.returncode == 0, proc.stderr
+        last = proc.stdout.strip().splitlines()[-1]
+        assert last.startswith("a1 revision ") and "(agreed)" in last
+        assert re.findall(r"(t\d+) \(", last) == result["assignment"]["a1"] or (
+            not result["assignment"]["a1"] and last.endswith("idle")
+        )
+        code, view = _status(name, endpoint)
+        assert code == 0, view
+        assert view["agreed"] and not view["conflicts"] and view["swarm"] == name
+        assert {a: v["plan"] for a, v in view["agents"].items()} == result["assignment"]
+        assert all(v["state"] == "live" for v in view["agents"].values())
+        owned = {t for tasks in result["assignment"].values() for t in tasks}
+        assert set(view["tasks"]) == set(scn.task_ids)
+        for tid, t in view["tasks"].items():
+            assert t["state"] == ("planned" if tid in owned else "open")
+            assert (t["owner"] is not None) == (tid in owned)
+        procs[2].kill()
+        procs[2].wait(10)
+        code, view = _status(name, endpoint)
+        assert code == 3, view
+        assert view["agents"][scn.agent_ids[2]]["state"] == "gone" and not view["agreed"]
+    finally:
+        stop_agents(procs)
+        router.close()
+
+
+def test_status_of_an_empty_swarm_is_not_agreed_and_bad_flags_are_one_line() -> None:
+    router, endpoint = loopback_router()
+    try:
+        code, view = _status(f"none-{secrets.token_hex(3)}", endpoint, "--wait", "0.3")
+        assert code == 1 and view["mission"] is None and view["agents"] == {}
+        cmd = [sys.executable, "-m", "aicbba_cli.main", "swarm", "status", "--wait", "0", "-e", endpoint]
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=30)
+        assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "--wait" in proc.stderr
+    finally:
+        router.close()

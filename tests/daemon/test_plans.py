@@ -1,0 +1,128 @@
+"""Plans for any client: each daemon puts ``plan/<id>`` when what its plan says changed, with a
+rising revision; a late reader gets the latest plan and the mission the agent holds from the
+agent's queryables (docs/protocol.md, "plan"). Daemons on the in-memory bus with a fake clock."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.daemon.agent import AgentDaemon
+from aicbba_daemon.daemon.config import AgentConfig
+from aicbba_daemon.transport.keys import SwarmKeys
+from aicbba_daemon.transport.memory import MemoryBus
+from aicbba_daemon.transport.plans import MAX_PLAN_BYTES, Plan, PlannedTask, decode_plan, encode_plan
+from aicbba_daemon.transport.wire import Mission, WireError, decode_mission, encode_mission
+
+KEYS = SwarmKeys("plans")
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 10.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _swarm(n: int = 3, m: int = 9, seed: int = 2):
+    scn = generate("uniform", n, m, seed=seed)
+    bus, clock = MemoryBus(), Clock()
+    daemons = [
+        AgentDaemon(AgentConfig(id=aid, swarm=KEYS.swarm), bus.open(), clock=clock, wall=lambda: clock.t)
+        for aid in scn.agent_ids
+    ]
+    reader = bus.open()
+    plans: list[Plan] = []
+    reader.subscribe(KEYS.plan(), lambda key, p: plans.append(decode_plan(p, agent=SwarmKeys.last_chunk(key))))
+    for d in daemons:
+        d.start()
+    mission = Mission(mission_id="m1", scenario=scn.to_json(), heuristic="H2", settle_ms=200.0, dead_ms=60_000.0)
+    reader.put(KEYS.mission, encode_mission(mission))
+    return scn, clock, daemons, reader, plans
+
+
+def _run(clock: Clock, daemons: list[AgentDaemon], seconds: float) -> None:
+    end = clock.t + seconds
+    while clock.t < end:
+        for d in daemons:
+            d.tick(0)
+        clock.t += 0.01
+
+
+def test_plans_follow_the_agreed_paths_and_are_put_only_on_change() -> None:
+    scn, clock, daemons, reader, plans = _swarm()
+    try:
+        _run(clock, daemons, 2.0)
+        assert all(d.run_.settled for d in daemons)
+        latest = {p.agent: p for p in plans}
+        assert set(latest) == set(scn.agent_ids)
+        for d in daemons:
+            plan = latest[d.config.id]
+            assert plan.agreed and plan.mission == "m1"
+            assert [t.id for t in plan.tasks] == [scn.tasks[j].id for j in d.run_.state.path]
+            assert all(t.state == "planned" for t in plan.tasks)
+            j = d.run_.state.path[0] if d.run_.state.path else None
+            if j is not None:
+                assert plan.tasks[0].position == tuple(scn.tasks[j].position)
+                assert plan.tasks[0].reward == scn.tasks[j].reward
+        owned = [t.id for p in latest.values() for t in p.tasks]
+        assert len(owned) == len(set(owned))  # a task in at most one plan
+        for aid in scn.agent_ids:  # each agent's revisions rise with each plan it put
+            revs = [p.revision for p in plans if p.agent == aid]
+            assert revs == sorted(set(revs)) and revs[0] >= 10_000  # wall-clock ms (the fake wall starts at 10 s)
+        count = len(plans)
+        _run(clock, daemons, 1.0)  # agreed and quiet: nothing changes, no plan is put again
+        assert len(plans) == count
+        assert sum(d.counters["plans_sent"] for d in daemons) == count
+    finally:
+        for d in daemons:
+            d.transport.close()
+        reader.close()
+
+
+def test_a_late_reader_gets_the_latest_plan_and_the_held_mission_from_the_agent() -> None:
+    scn, clock, daemons, reader, plans = _swarm()
+    try:
+        _run(clock, daemons, 2.0)
+        fetched = [decode_plan(p) for p in reader.fetch(KEYS.plan("a1"))]
+        assert fetched == [p for p in plans if p.agent == "a1"][-1:]
+        (held,) = reader.fetch(KEYS.held("a2"))
+        assert decode_mission(held).mission_id == "m1"
+        assert decode_mission(held).scenario == scn.to_json()
+    finally:
+        for d in daemons:
+            d.transport.close()
+        reader.close()
+
+
+def test_a_plan_round_trips_and_bad_plans_are_refused_naming_the_field() -> None:
+    plan = Plan(
+        agent="a1", mission="m1", revision=3, agreed=True, digest="d" * 16, tasks=(PlannedTask("t1", (1.0, 2.0), 5.0),)
+    )
+    data = encode_plan(plan)
+    assert decode_plan(data, agent="a1") == plan
+    assert json.loads(data)["tasks"][0] == {"id": "t1", "position": [1.0, 2.0], "reward": 5.0, "state": "planned"}
+    obj = json.loads(data)
+
+    def bad(**change: object) -> str:
+        with pytest.raises(WireError) as exc:
+            decode_plan(json.dumps({**obj, **change}).encode())
+        return str(exc.value)
+
+    assert bad(revision=0).startswith("revision")
+    assert bad(revision=True).startswith("revision")
+    assert bad(agreed="yes").startswith("agreed")
+    assert bad(v=2).startswith("v:")
+    assert bad(tasks=[{"id": "t1", "position": [1, 2], "reward": 1, "state": "done"}]).startswith("tasks[0].state")
+    assert bad(tasks=[{"id": "t1", "position": [], "reward": 1, "state": "planned"}]).startswith("tasks[0].position")
+    assert bad(tasks=[obj["tasks"][0], obj["tasks"][0]]).startswith("tasks: an id appears twice")
+    assert bad(agent="").startswith("agent")
+    with pytest.raises(WireError, match="agent: 'a1' does not match"):
+        decode_plan(data, agent="a2")
+    with pytest.raises(WireError, match="not JSON"):
+        decode_plan(b"\xff{")
+    with pytest.raises(WireError, match="over the cap"):
+        decode_plan(b" " * (MAX_PLAN_BYTES + 1))

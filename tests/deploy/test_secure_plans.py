@@ -1,0 +1,71 @@
+"""Plans under ``aicbba deploy init``'s mutual TLS and access control: a robot with its agent's
+identity files reads its own plan and no other; only the orchestrator's identity reads the whole
+swarm (``swarm status``); an agent's identity cannot put another agent's plan (docs/live.md)."""
+
+from __future__ import annotations
+
+import secrets
+import time
+
+import pytest
+
+from aicbba_daemon.client import Robot
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.daemon.live_view import SwarmWatch
+from aicbba_daemon.deploy import init
+from aicbba_daemon.transport.keys import SwarmKeys
+from aicbba_daemon.transport.plans import Plan, encode_plan
+from aicbba_daemon.transport.zenoh_transport import ZenohOptions
+
+from .driver import Driver, Processes, agent_cmd, open_client, options, router_cmd, start_listening
+
+pytestmark = pytest.mark.zenoh
+SCN = generate("uniform", 3, 9, seed=5)
+IDS = list(SCN.agent_ids)
+
+
+def test_robots_read_only_their_own_plan_and_the_orchestrator_reads_all(tmp_path) -> None:
+    swarm = f"secplan-{secrets.token_hex(3)}"
+    procs = Processes(tmp_path)
+    transport = None
+
+    def router(endpoint: str) -> list[str]:
+        init(IDS, endpoint, tmp_path, swarm=swarm, force=True)
+        return router_cmd(["-c", str(tmp_path / "router.json5")])
+
+    try:
+        start_listening(procs, "router", router, scheme="tls")
+        transport = open_client(ZenohOptions(config=str(tmp_path / "orchestrator.json5")))
+        driver = Driver(transport, swarm, tuple(IDS))
+        for aid in IDS:
+            procs.start(aid, agent_cmd(aid, swarm, ["-c", str(tmp_path / f"{aid}.json5")]))
+        driver.wait_alive(60, procs)
+        run = driver.run(SCN, options(), timeout_s=60)
+        assert run.converged
+        with Robot("a1", swarm=swarm, config=str(tmp_path / "a1.json5")) as robot:
+            deadline = time.monotonic() + 20
+            plan = robot.plan(timeout=20)
+            while not plan.agreed and time.monotonic() < deadline:
+                time.sleep(0.05)
+                plan = robot.plan()
+            assert plan.agreed and [t.id for t in plan.tasks] == run.assignment["a1"]
+            # a1's robot puts a plan on a2's key: the router drops it (a2's robot never sees it)
+            forged = Plan(agent="a2", mission=plan.mission, revision=2**52, agreed=True, digest="0" * 16, tasks=())
+            with Robot("a2", swarm=swarm, config=str(tmp_path / "a2.json5")) as victim:
+                before = victim.plan(timeout=20)
+                for _ in range(20):
+                    robot.transport.put(SwarmKeys(swarm).plan("a2"), encode_plan(forged))
+                    time.sleep(0.02)
+                assert victim.plan().revision == before.revision < 2**52
+        with Robot("a2", swarm=swarm, config=str(tmp_path / "a1.json5")) as nosy:  # a1's files, a2's plan
+            with pytest.raises(TimeoutError):
+                nosy.plan(timeout=2.0)
+        watch = SwarmWatch(transport, SwarmKeys(swarm)).start()
+        watch.settled_in(5.0)
+        view = watch.view()
+        assert view["agreed"] and view["exit_code"] == 0
+        assert {a: v["plan"] for a, v in view["agents"].items()} == run.assignment
+    finally:
+        procs.stop_all()
+        if transport is not None:
+            transport.close()
