@@ -50,6 +50,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     ),
     "scenario": (".scenario", "app", "Generate and validate scenario files."),
     "swarm": (".daemon", "swarm_app", "Swarms of agent processes over Zenoh."),
+    "task": (".live", "task_app", "Task events on a running swarm: add and cancel tasks."),
     "deploy": (".deploy", "deploy_app", "Deployment identities: mutual TLS and access control for a swarm."),
     "dataset": (".learned", "dataset_app", "Training data for the heuristic selector."),
     "model": (".learned", "model_app", "The shipped heuristic-selector model."),

@@ -218,6 +218,7 @@ class AgentDaemon:
         run = None
         if index is not None:
             run = MissionRun(mission, scn, index, self._heuristic(mission, scn), fault, self.tokens, self.clock())
+        carried = run is not None and run.inherit(self.run_)
         self.mission_ids[mission.mission_id] = None
         while len(self.mission_ids) > RECENT_MISSIONS:
             del self.mission_ids[next(iter(self.mission_ids))]
@@ -229,14 +230,12 @@ class AgentDaemon:
         )
         self.run_ = run
         self._beat_key = None
-        self.beacon.set(None, float("inf"))
-        self.beacon.sent = self.beacon.bytes = 0
-        self.beacon.gap_max = 0.0
+        self.beacon.reset()
         self.inbox.count_n("early", early)  # its bids came before it: not suspicious
         if run is None:
             log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
             return
-        log.info("mission %s: agent %d of %d, heuristic %s", mission.mission_id, index, scn.n_agents, run.heuristic)
+        log.info("mission %s: agent %d, heuristic %s, carried %s", mission.mission_id, index, run.heuristic, carried)
         self.plans.hold(payload)
         self._beat(run)
         self.beacon.send()  # on the mission at once: the others hear us before our first step

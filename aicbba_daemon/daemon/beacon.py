@@ -36,6 +36,12 @@ class Beacon:
         if wake:
             self._wake.set()
 
+    def reset(self) -> None:
+        """A new mission: no beat until one is set, and the counts start again."""
+        self.set(None, math.inf)
+        self.sent = self.bytes = 0
+        self.gap_max = 0.0
+
     def send(self) -> None:
         """Put the current beat now (nothing when there is none)."""
         payload = self.payload

@@ -29,7 +29,7 @@ from ..core.validate import scenario_from_dict
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.plans import Plan, decode_plan
-from ..transport.wire import WireError, decode_mission
+from ..transport.wire import Mission, WireError, decode_mission
 
 #: An agent with a token is ``silent`` when no beat of it was heard for this long (or the
 #: mission's heartbeat timeout, if longer).
@@ -46,7 +46,7 @@ class SwarmWatch:
         self.tokens: set[str] = set()
         self.plans: dict[str, Plan] = {}
         self.beats: dict[str, float] = {}
-        self.missions: dict[str, tuple[Scenario, float]] = {}  # mission id -> (scenario, dead_s)
+        self.missions: dict[str, tuple[Mission, Scenario]] = {}
         self.refused: Counter[str] = Counter()
         self.since = clock()
 
@@ -87,8 +87,8 @@ class SwarmWatch:
             counts = Counter(p.mission for a, p in self.plans.items() if a in self.tokens)
         return counts.most_common(1)[0][0] if counts else None
 
-    def scenario(self, mission: str) -> tuple[Scenario, float] | None:
-        """The scenario and heartbeat timeout (s) of ``mission``, fetched once from an agent that runs it."""
+    def held(self, mission: str) -> tuple[Mission, Scenario] | None:
+        """``mission`` and its scenario, fetched once from an agent that runs it (None: no answer)."""
         if mission in self.missions:
             return self.missions[mission]
         with self._lock:
@@ -99,7 +99,7 @@ class SwarmWatch:
                     m = decode_mission(payload)
                     if m.mission_id != mission:
                         continue
-                    self.missions[mission] = (scenario_from_dict(m.scenario), m.dead_ms / 1000.0)
+                    self.missions[mission] = (m, scenario_from_dict(m.scenario))
                     return self.missions[mission]
                 except (WireError, ValueError):
                     self.refused["invalid_mission"] += 1
@@ -117,12 +117,13 @@ class SwarmWatch:
     def view(self) -> dict[str, Any]:
         """The contract's ``swarm status`` object (docs/cli.md), with ``exit_code`` and counts."""
         mission = self.mission()
-        known = self.scenario(mission) if mission else None
+        known = self.held(mission) if mission else None
         now = self.clock()
         with self._lock:
             tokens, beats = set(self.tokens), dict(self.beats)
             plans = {a: p for a, p in self.plans.items() if p.mission == mission}
-        scn, dead_s = known if known else (None, SILENT_AFTER_S)
+        scn = known[1] if known else None
+        dead_s = known[0].dead_ms / 1000.0 if known else SILENT_AFTER_S
         ids = list(scn.agent_ids) if scn else sorted(tokens | set(plans))
         quiet_s = max(SILENT_AFTER_S, dead_s)
         agents: dict[str, Any] = {}
@@ -137,6 +138,7 @@ class SwarmWatch:
                 "executing": executing,
                 "revision": plan.revision if plan else None,
                 "agreed": plan.agreed if plan else False,
+                "digest": plan.digest if plan else None,
             }
         owners: dict[str, list[str]] = {}
         for aid, plan in plans.items():
@@ -159,6 +161,7 @@ class SwarmWatch:
         return {
             "swarm": self.keys.swarm,
             "mission": mission,
+            "parent": known[0].parent if known else None,
             "revision": max((p.revision for p in plans.values()), default=0),
             "agreed": agreed,
             "partitioned": partitioned,

@@ -107,6 +107,16 @@ class MissionRun:
         self.asked = False  # the orchestrator asked for our status
         self.rev = 0  # statuses sent in this mission
 
+    def inherit(self, parent: MissionRun | None) -> bool:
+        """Carry ``parent``'s state when this mission is its child with the same agents (docs/live.md,
+        "Replan policies"); whether it did (else this run starts afresh)."""
+        if parent is None or self.mission.parent != parent.mission.mission_id:
+            return False
+        if self.scn.agent_ids != parent.scn.agent_ids:
+            return False
+        self.session.inherit(parent.session, parent.scn.task_ids, self.scn.task_ids, self.mission.replan)
+        return True
+
     @property
     def state(self) -> AgentState:
         """The session's engine state."""

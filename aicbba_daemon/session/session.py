@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, replace
 
 from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest, step_all
 from ..core.stamps import StampCheck, StampGuard
+from .carry import carry
 from .membership import Membership
 
 #: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
@@ -188,6 +189,14 @@ class AgentSession:
         self.last_delivered.clear()
         self.nb_digest.clear()
         self._nb_version += 1
+        self.dirty = True
+
+    def inherit(self, parent: AgentSession, old_tasks: Sequence[str], new_tasks: Sequence[str], policy: str) -> None:
+        """This session continues ``parent``'s in a child mission of the same agents (docs/live.md):
+        the state carried by the replan ``policy`` (:func:`~.carry.carry`), the released agents
+        still masked; it steps at once."""
+        self.state = carry(parent.state, old_tasks, new_tasks, policy)
+        self.departed = set(parent.departed)
         self.dirty = True
 
     def sweep(self, now: float) -> Swept:

@@ -73,7 +73,9 @@ __all__ = [
     "MAX_ROUNDS",
     "MAX_SEED",
     "MAX_STAMP",
+    "MAX_RETIRED",
     "Mission",
+    "REPLAN_DEFAULT",
     "MissionMismatch",
     "PERIOD_MS",
     "SCHEMA_VERSION",
@@ -81,6 +83,7 @@ __all__ = [
     "Status",
     "WireError",
     "bid_size_bound",
+    "check_replan",
     "decode_assignment",
     "decode_bid",
     "decode_mission",
@@ -170,6 +173,9 @@ def _decode_bid_checked(obj: dict[str, Any], *, mission: str, n_agents: int, n_t
 
 # ----------------------------------------------------------------------------- mission
 
+#: A live mission remembers at most this many retired (done or cancelled) task ids.
+MAX_RETIRED = 4096
+
 
 @dataclass(frozen=True, kw_only=True)
 class Mission:
@@ -179,6 +185,9 @@ class Mission:
     ``fault`` carries the fault-injection and topology settings, applied by each receiver.
     Timing bounds (ms, checked by :func:`decode_mission`): ``period_ms`` in :data:`PERIOD_MS`,
     ``settle_ms`` in :data:`SETTLE_MS`, ``dead_ms`` in :data:`DEAD_MS` and >= 3 periods.
+    A live mission's child (``aicbba task add`` / ``cancel``, docs/live.md) names its ``parent``
+    mission, a ``revision`` one above the parent's, every task id ``retired`` over the mission's
+    life (never used again) and the ``replan`` policy agents on the parent carry their state by.
     """
 
     mission_id: str
@@ -190,6 +199,24 @@ class Mission:
     settle_ms: float = 100.0
     period_ms: float = 100.0
     dead_ms: float = 1000.0
+    parent: str = ""
+    revision: int = 0
+    retired: tuple[str, ...] = ()
+    replan: str = "keep"
+
+
+#: Replan policies of a child mission (docs/live.md): ``keep``, ``last:N`` (N in 1..700), ``full``.
+REPLAN_DEFAULT = "keep"
+
+
+def check_replan(value: str, field: str = "replan") -> str:
+    """``value`` if it names a replan policy, else ValueError naming ``field``."""
+    if value in ("keep", "full"):
+        return value
+    head, sep, n = value.partition(":")
+    if head == "last" and sep and n.isdigit() and 1 <= int(n) <= MAX_MISSION_TASKS:
+        return value
+    raise ValueError(f"{field}: must be keep, full or last:N with N in 1..{MAX_MISSION_TASKS} (got '{value}')")
 
 
 def encode_mission(m: Mission) -> bytes:
@@ -206,6 +233,10 @@ def encode_mission(m: Mission) -> bytes:
         "settle_ms": float(m.settle_ms),
         "period_ms": float(m.period_ms),
         "dead_ms": float(m.dead_ms),
+        "parent": m.parent,
+        "revision": int(m.revision),
+        "retired": list(m.retired),
+        "replan": m.replan,
     }
     return _pack(obj, MAX_MISSION_BYTES)
 
@@ -234,6 +265,15 @@ def decode_mission(data: bytes) -> Mission:
     period = _ms(obj, "period_ms", *PERIOD_MS)
     settle = _ms(obj, "settle_ms", *SETTLE_MS)
     dead = _ms(obj, "dead_ms", max(DEAD_MS[0], 3 * period), DEAD_MS[1])
+    retired = obj.get("retired", [])
+    if not isinstance(retired, list) or len(retired) > MAX_RETIRED:
+        raise WireError(f"retired: must be a list of at most {MAX_RETIRED} task ids")
+    if not all(isinstance(t, str) and 0 < len(t) <= MAX_ID_LEN for t in retired):
+        raise WireError(f"retired: task ids must be strings of 1..{MAX_ID_LEN} characters")
+    try:
+        replan = check_replan(obj.get("replan", REPLAN_DEFAULT))
+    except (ValueError, TypeError) as exc:
+        raise WireError(str(exc)) from None
     return Mission(
         mission_id=_get_str(obj, "mission"),
         scenario=scenario,
@@ -244,6 +284,10 @@ def decode_mission(data: bytes) -> Mission:
         settle_ms=settle,
         period_ms=period,
         dead_ms=dead,
+        parent=_get_str(obj, "parent") if "parent" in obj else "",
+        revision=_get_int(obj, "revision", 0, MAX_ROUNDS) if "revision" in obj else 0,
+        retired=tuple(retired),
+        replan=replan,
     )
 
 

@@ -1,0 +1,70 @@
+"""An agent's state carried from a live mission into its child (docs/live.md, "Replan policies").
+
+A child mission (tasks added or cancelled by ``aicbba task add`` / ``cancel``) has the same agents
+as its parent; its tasks are the parent's that were not retired, in the parent's order, then the
+new ones. Every agent carries its view by the same rule, so the views stay as consistent as they
+were: each task that stays keeps its winning bid and winner, new tasks start unclaimed, retired
+ones are gone, clock stamps are kept. What the agent keeps of its own bundle is the policy:
+
+- ``keep``: every task it held that stays (only new or freed tasks are auctioned);
+- ``last:N``: all but the last N of its bundle (after Buckman, Choi and How 2019, CBBA with
+  partial replanning): those are released in its view and re-auctioned;
+- ``full``: nothing; every view starts unclaimed and every task is auctioned again.
+
+A bundle that loses tasks keeps its path order: for metric travel costs a sub-path of a feasible
+path is feasible. The carried state is rebuilt at the next step (``needs_build``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from ..core.cbba import NONE, AgentState
+
+
+def child_tasks(parent: Sequence[str], retired: Sequence[str], added: Sequence[str]) -> list[str]:
+    """The child mission's task ids: the parent's not retired, in order, then the added ones."""
+    gone = set(retired)
+    return [t for t in parent if t not in gone] + list(added)
+
+
+def kept_bundle(bundle: Sequence[int], policy: str) -> tuple[int, ...]:
+    """The part of a bundle (in the order it was built) that a replan ``policy`` keeps."""
+    if policy == "full":
+        return ()
+    if policy.startswith("last:"):
+        n = int(policy.split(":", 1)[1])
+        return tuple(bundle[: max(0, len(bundle) - n)])
+    return tuple(bundle)
+
+
+def carry(state: AgentState, old_tasks: Sequence[str], new_tasks: Sequence[str], policy: str) -> AgentState:
+    """Agent ``state.index``'s state in the parent mission (tasks ``old_tasks``), carried into the
+    child (tasks ``new_tasks``, same agents) by ``policy`` (see the module doc)."""
+    col = {t: j for j, t in enumerate(old_tasks)}
+    new_of = {col[t]: jn for jn, t in enumerate(new_tasks) if t in col}
+    y = np.zeros(len(new_tasks))
+    z = np.full(len(new_tasks), NONE, dtype=np.int32)
+    if policy != "full":
+        for jo, jn in new_of.items():
+            y[jn], z[jn] = state.y[jo], state.z[jo]
+    staying = [(j, b) for j, b in zip(state.bundle, state.bids) if j in new_of]
+    keep = set(kept_bundle([j for j, _ in staying], policy))
+    mine = z == state.index
+    for jo, jn in new_of.items():  # own claims the policy released (or lost with the bundle)
+        if mine[jn] and jo not in keep:
+            y[jn], z[jn] = 0.0, NONE
+    bundle = tuple(new_of[j] for j, _ in staying if j in keep)
+    return replace(
+        state,
+        y=y,
+        z=z,
+        s=state.s.copy(),
+        bundle=bundle,
+        bids=tuple(b for j, b in staying if j in keep),
+        path=tuple(new_of[j] for j in state.path if j in keep),
+        needs_build=True,
+    )

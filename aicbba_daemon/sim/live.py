@@ -1,0 +1,85 @@
+"""Live missions in process: task events on a converged swarm, the daemons' own rules (docs/live.md).
+
+A :class:`LiveSimulation` runs a mission to convergence in synchronous rounds
+(:class:`~.simulator.Simulation`), then applies task events one at a time: each event gives the
+child scenario (:func:`child_scenario`, the same rule as ``daemon/tasks.py``: the parent's tasks
+not retired, in order, then the added ones), and every agent's session carries its state into the
+child by the replan policy (``AgentSession.inherit``, the code the daemons run), then the child
+runs to convergence. Clock stamps go on from the parent's (a child's first stamps are newer than
+anything said before). Deterministic by seed. Reported per event (:class:`EventOutcome`): the
+child's outcome, the owners of every task before and after, and the churn (tasks that stayed and
+changed owner).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+from ..core.model import Scenario, Task
+from .simulator import SimConfig, SimOutcome, Simulation
+
+
+def child_scenario(scn: Scenario, add: Sequence[Task] = (), cancel: Sequence[str] = ()) -> Scenario:
+    """``scn`` with the tasks ``cancel`` retired and the tasks ``add`` appended (ids must be new)."""
+    gone = set(cancel)
+    unknown = gone - set(scn.task_ids)
+    if unknown:
+        raise ValueError(f"cancel: unknown tasks {sorted(unknown)}")
+    clash = {t.id for t in add} & (set(scn.task_ids) - gone)
+    if clash or len({t.id for t in add}) != len(add):
+        raise ValueError(f"add: task ids already in the mission or given twice: {sorted(clash)}")
+    return replace(scn, tasks=tuple(t for t in scn.tasks if t.id not in gone) + tuple(add), _index={})
+
+
+def owners(scn: Scenario, out: SimOutcome) -> dict[str, str | None]:
+    """Each task's owner (agent id; None: open) in an outcome's reported paths."""
+    own: dict[str, str | None] = dict.fromkeys(scn.task_ids)
+    for i, path in enumerate(out.paths):
+        for j in path:
+            own[scn.task_ids[j]] = scn.agent_ids[i]
+    return own
+
+
+@dataclass
+class EventOutcome:
+    """One event on a live simulation: the child's outcome and scenario, owners before and after,
+    and ``churn``: tasks present before and after whose owner changed."""
+
+    scenario: Scenario
+    outcome: SimOutcome
+    before: dict[str, str | None]
+    after: dict[str, str | None]
+    churn: list[str] = field(default_factory=list)
+
+
+class LiveSimulation:
+    """Mission ``scn`` run to convergence, then task events (:meth:`apply`) with replan ``policy``."""
+
+    def __init__(self, scn: Scenario, heuristic: str, config: SimConfig = SimConfig(), policy: str = "keep") -> None:
+        self.heuristic, self.config, self.policy = heuristic, config, policy
+        self.scn = scn
+        self.sim = Simulation(scn.problem, heuristic, config)
+        self.outcome = self.sim.run()
+        self.retired: set[str] = set()
+        self.events: list[EventOutcome] = []
+
+    def apply(self, add: Sequence[Task] = (), cancel: Sequence[str] = ()) -> EventOutcome:
+        """One event: add and cancel tasks, carry every session into the child, run it to convergence."""
+        if {t.id for t in add} & self.retired:
+            raise ValueError("add: a retired task id is never used again")
+        child = child_scenario(self.scn, add, cancel)
+        sim = Simulation(child.problem, self.heuristic, self.config)
+        sim.clock = [self.sim.tally.rounds + c for c in self.sim.clock]  # stamps go on
+        for new, old in zip(sim.sessions, self.sim.sessions):
+            new.inherit(old, self.scn.task_ids, child.task_ids, self.policy)
+        before = owners(self.scn, self.outcome)
+        out = sim.run()
+        after = owners(child, out)
+        event = {t.id for t in add} | set(cancel)
+        churn = sorted(t for t in after if t in before and t not in event and before[t] != after[t])
+        self.scn, self.sim, self.outcome = child, sim, out
+        self.retired |= set(cancel)
+        result = EventOutcome(child, out, before, after, churn)
+        self.events.append(result)
+        return result

@@ -1,0 +1,107 @@
+"""Task events on persistent daemons (docs/live.md): ``aicbba task add`` auctions a new task
+without a restart, ``task cancel`` retires tasks for the mission's life, and bad input (a
+duplicate, retired or unknown id, a malformed file) is one line, exit 2, and changes nothing.
+Hand-started daemons on a loopback router; the mission from ``swarm run --no-spawn``, which exits."""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import subprocess
+import sys
+
+import pytest
+from hand_agents import ROOT, start_agent, stop_agents
+
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.daemon.config import SwarmOptions
+from aicbba_daemon.daemon.orchestrator import run_swarm
+from aicbba_daemon.daemon.router import loopback_router
+
+pytestmark = pytest.mark.zenoh
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+@pytest.fixture(scope="module")
+def swarm():
+    scn = generate("uniform", 4, 12, seed=8)
+    router, endpoint = loopback_router()
+    name = f"tasks-{secrets.token_hex(4)}"
+    procs = [start_agent(aid, name, endpoint) for aid in scn.agent_ids]
+    try:
+        opts = SwarmOptions(swarm=name, connect=(endpoint,), spawn=False, timeout_s=40.0, progress=False)
+        result, code = run_swarm(scn, opts)
+        assert code == 0
+        yield scn, name, endpoint, result
+    finally:
+        stop_agents(procs)
+        router.close()
+
+
+def aicbba(swarm, *args: str, stdin: str | None = None) -> tuple[int, dict | str]:
+    _, name, endpoint, _ = swarm
+    cmd = [sys.executable, "-m", "aicbba_cli.main", *args, "--swarm", name, "-e", endpoint, "--no-multicast-scouting"]
+    proc = subprocess.run(cmd, cwd=ROOT, env=ENV, input=stdin, capture_output=True, text=True, timeout=90)
+    if proc.stdout.strip().startswith("{"):
+        return proc.returncode, json.loads(proc.stdout)
+    return proc.returncode, proc.stderr
+
+
+def view(swarm) -> dict:
+    code, v = aicbba(swarm, "swarm", "status", "--json")
+    assert isinstance(v, dict), v
+    return v
+
+
+def test_added_tasks_are_auctioned_and_cancelled_ones_never_come_back(swarm):
+    scn = swarm[0]
+    before = view(swarm)
+    new = [
+        {"id": "n1", "position": [50.0, 50.0], "reward": 80.0},
+        {"id": "n2", "position": [20.0, 80.0], "reward": 60.0},
+    ]
+    code, out = aicbba(swarm, "task", "add", "-", "--json", stdin=json.dumps(new))
+    assert code == 0, out
+    assert out["parent"] == before["mission"] and out["revision"] == 1 and out["agreed"]
+    after = view(swarm)
+    assert after["mission"] == out["mission"] and after["agreed"] and not after["conflicts"]
+    plans = {a: v["plan"] for a, v in after["agents"].items()}
+    for tid in ("n1", "n2"):  # each new task in at most one plan, and its owner reported as such
+        holders = [a for a, p in plans.items() if tid in p]
+        assert len(holders) <= 1 and out["owners"][tid] == (holders[0] if holders else None)
+    assert set(after["tasks"]) == set(scn.task_ids) | {"n1", "n2"}
+    gone = [scn.task_ids[0], "n1"]
+    code, out2 = aicbba(swarm, "task", "cancel", *gone, "--json")
+    assert code == 0, out2
+    assert out2["parent"] == out["mission"] and out2["revision"] == 2 and out2["cancelled"] == gone
+    final = view(swarm)
+    assert final["agreed"] and not set(gone) & set(final["tasks"])
+    assert not any(set(gone) & set(v["plan"]) for v in final["agents"].values())
+    # a retired id is refused for the mission's life, and the refusal changes nothing
+    code, err = aicbba(swarm, "task", "add", "-", stdin=json.dumps({"id": "n1", "position": [1, 1], "reward": 5}))
+    assert code == 2 and isinstance(err, str) and err.strip().count("\n") == 0 and "retired" in err
+    code, err = aicbba(swarm, "task", "cancel", "n1")
+    assert code == 2 and "already retired" in err
+    assert view(swarm)["mission"] == final["mission"]
+
+
+BAD = [
+    (("task", "add", "-"), '{"id": "t1", "position": [1, 1], "reward": 1}', "is already a task"),
+    (("task", "add", "-"), '{"id": "z", "position": [1, 1]}', "tasks[0].reward"),
+    (("task", "add", "-"), "{not json", "FILE: not JSON"),
+    (("task", "add", "-"), "[]", "FILE: must hold"),
+    (("task", "cancel", "nope"), None, "unknown task 'nope'"),
+    (("task", "cancel", "t2", "t2"), None, "given twice"),
+    (("task", "add", "-", "--replan", "some"), '{"id": "q", "position": [1, 1], "reward": 1}', "--replan"),
+    (("task", "add", "/nonexistent/tasks.json"), None, "cannot read"),
+]
+
+
+def test_bad_events_are_one_line_exit_2_and_change_nothing(swarm):
+    mission = view(swarm)["mission"]
+    for args, stdin, message in BAD:
+        code, err = aicbba(swarm, *args, stdin=stdin)
+        assert code == 2 and isinstance(err, str), (args, err)
+        assert err.strip().count("\n") == 0 and message in err, (args, err)
+    assert view(swarm)["mission"] == mission

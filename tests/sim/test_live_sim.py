@@ -1,0 +1,118 @@
+"""Live missions in process: task events on a converged swarm, every session carried into the
+child mission by the replan policy (``session/carry.py``, the daemons' own code), then run to
+convergence. Invariants on random scenarios and event streams: conflict-free agreement, feasible
+paths, recomputed score equal to the reported one, a retired task never back, the same seed the
+same result; and what each policy keeps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from aicbba_daemon.core.cbba import NONE
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.core.model import Task
+from aicbba_daemon.session.carry import carry, child_tasks, kept_bundle
+from aicbba_daemon.sim.check import component_problems
+from aicbba_daemon.sim.live import LiveSimulation, child_scenario
+from aicbba_daemon.sim.simulator import SimConfig
+
+POLICIES = ("keep", "last:1", "full")
+
+
+def _events(seed: int, scn_tasks: list[str], k: int) -> list[tuple[list[Task], list[str]]]:
+    """``k`` seeded events: each adds 1-2 tasks at random places and cancels 0-1 existing ones."""
+    rng = np.random.default_rng(seed)
+    alive, out, fresh = list(scn_tasks), [], 0
+    for _ in range(k):
+        add = []
+        for _ in range(int(rng.integers(1, 3))):
+            add.append(Task(f"n{fresh}", tuple(float(x) for x in rng.uniform(0, 100, 2)), float(rng.uniform(5, 60))))
+            fresh += 1
+        cancel = [alive[int(rng.integers(len(alive)))]] if alive and rng.random() < 0.6 else []
+        alive = [t for t in alive if t not in cancel] + [t.id for t in add]
+        out.append((add, cancel))
+    return out
+
+
+def _run(family: str, n: int, m: int, seed: int, policy: str, k: int = 3) -> LiveSimulation:
+    scn = generate(family, n, m, seed=seed)
+    live = LiveSimulation(scn, "H2", SimConfig(seed=seed), policy=policy)
+    for add, cancel in _events(seed, list(scn.task_ids), k):
+        live.apply(add, cancel)
+    return live
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    family=st.sampled_from(["uniform", "clustered", "depot", "tight"]),
+    n=st.integers(2, 5),
+    m=st.integers(3, 14),
+    seed=st.integers(0, 10_000),
+    policy=st.sampled_from(POLICIES),
+)
+def test_every_event_converges_conflict_free_and_feasible(family, n, m, seed, policy):
+    live = _run(family, n, m, seed, policy)
+    retired: set[str] = set()
+    for ev in live.events:
+        out, scn = ev.outcome, ev.scenario
+        assert out.converged, f"event did not converge ({out.rounds} rounds)"
+        assert component_problems(scn.problem, out) == []  # agreement, conflict-free, feasible, score
+        retired |= set(ev.before) - set(ev.after)
+        assert not retired & set(scn.task_ids)  # a retired task never comes back
+        held = [t for t, o in ev.after.items() if o is not None]
+        assert len(held) == len(set(held))
+
+
+@pytest.mark.parametrize("policy", POLICIES)
+def test_the_same_seed_gives_the_same_live_mission(policy):
+    a, b = _run("uniform", 4, 12, 7, policy), _run("uniform", 4, 12, 7, policy)
+    assert [e.after for e in a.events] == [e.after for e in b.events]
+    assert [e.outcome.rounds for e in a.events] == [e.outcome.rounds for e in b.events]
+
+
+def test_keep_carries_the_bundle_and_full_starts_afresh():
+    scn = generate("uniform", 3, 10, seed=4)
+    live = LiveSimulation(scn, "H2", SimConfig(seed=4))
+    st0 = next(s for s in live.sim.states if len(s.bundle) >= 2)
+    old, drop = list(scn.task_ids), scn.task_ids[st0.bundle[0]]
+    new = child_tasks(old, [drop], ["x1"])
+    assert new == [t for t in old if t != drop] + ["x1"]
+    kept = carry(st0, old, new, "keep")
+    assert [new[j] for j in kept.bundle] == [old[j] for j in st0.bundle[1:]]
+    assert [new[j] for j in kept.path] == [old[j] for j in st0.path if old[j] != drop]
+    assert kept.z[new.index("x1")] == NONE and kept.y[new.index("x1")] == 0.0
+    for t in new[:-1]:  # every task that stayed keeps its winner and bid in the carried view
+        assert kept.z[new.index(t)] == st0.z[old.index(t)] and kept.y[new.index(t)] == st0.y[old.index(t)]
+    assert kept.needs_build and np.array_equal(kept.s, st0.s)
+    last = carry(st0, old, new, "last:1")
+    assert [new[j] for j in last.bundle] == [old[j] for j in st0.bundle[1:-1]]
+    released = old[st0.bundle[-1]]
+    assert last.z[new.index(released)] == NONE  # released in its own view, auctioned again
+    full = carry(st0, old, new, "full")
+    assert full.bundle == () and full.path == () and np.all(full.z == NONE) and np.all(full.y == 0)
+    assert kept_bundle((3, 1, 2), "last:5") == () and kept_bundle((3, 1, 2), "keep") == (3, 1, 2)
+
+
+def test_child_scenarios_refuse_unknown_cancels_and_reused_ids():
+    scn = generate("uniform", 2, 4, seed=1)
+    with pytest.raises(ValueError, match="unknown"):
+        child_scenario(scn, cancel=["nope"])
+    with pytest.raises(ValueError, match="already"):
+        child_scenario(scn, add=[Task(scn.task_ids[0], (1.0, 1.0), 1.0)])
+    live = LiveSimulation(scn, "H2")
+    live.apply(cancel=[scn.task_ids[1]])
+    with pytest.raises(ValueError, match="retired"):
+        live.apply(add=[Task(scn.task_ids[1], (1.0, 1.0), 1.0)])
+
+
+def test_under_keep_an_unprofitable_new_task_moves_no_other_task():
+    """A task nobody gains from (reward 0 far away) leaves every other owner as it was: the
+    carried views are already agreed, and nothing is re-auctioned under ``keep``."""
+    scn = generate("uniform", 4, 12, seed=3)
+    live = LiveSimulation(scn, "H2", SimConfig(seed=3), policy="keep")
+    ev = live.apply(add=[Task("far", (99.0, 99.0), 0.0)])
+    assert ev.outcome.converged and ev.churn == []
+    assert {t: o for t, o in ev.after.items() if t != "far"} == ev.before
