@@ -179,7 +179,7 @@ class AgentDaemon:
             if exc.got in self.mission_ids:
                 self.inbox.count("stale_mission", key)
             else:  # held: its mission may arrive within a grace (then it was early, not foreign)
-                self.unknown.hold(exc.got, key)
+                self.unknown.hold(exc.got, key, kind, payload)
         except Exception as exc:  # never let a message crash the daemon: count it and drop it
             self.inbox.count(getattr(exc, "counter", f"invalid_{kind}"), key)
             quiet = kind != "mission" and isinstance(exc, (WireError, ValueError))
@@ -211,7 +211,7 @@ class AgentDaemon:
         mission = decode_mission(payload)
         if mission.mission_id in self.mission_ids:
             return
-        early = self.unknown.arrived(mission.mission_id)
+        early, replay = self.unknown.arrived(mission.mission_id)
         scn = scenario_from_dict(mission.scenario)
         fault = check_faults({**mission.fault, **self.config.faults}, "fault")
         index = scn.agent_index.get(self.config.id)
@@ -239,6 +239,9 @@ class AgentDaemon:
         self.plans.hold(payload)
         self._beat(run)
         self.beacon.send()  # on the mission at once: the others hear us before our first step
+        self._arrived = self.clock()
+        for kind, key, data in replay:  # what its agents said before we read the mission
+            self.dispatch(kind, key, data)
 
     @staticmethod
     def _heuristic(mission: Mission, scn: Scenario) -> str:
@@ -305,8 +308,7 @@ class AgentDaemon:
             self._log(logging.WARNING, "another daemon bids as agent '%s' in this swarm", self.config.id)
 
     def _on_assignment(self, key: str, payload: bytes) -> None:
-        run = self.run_
-        if run is None:
+        if (run := self.run_) is None:
             return
         result = decode_assignment(payload, mission=run.mission.mission_id)
         self.assignments += 1

@@ -36,6 +36,8 @@ from .buckets import TokenBuckets
 MAX_EVENTS = 4
 MAX_TOKEN_KEYS = 4096
 MAX_KEYED = 32
+#: Bytes of early bids and beats an agent keeps for missions it has not read yet.
+MAX_EARLY_BYTES = 4 * 1024 * 1024
 #: Per sender: a legitimate agent broadcasts on a state change, and at most once a period otherwise.
 BID_RATE_PER_S = 200.0
 BID_BURST = 100.0
@@ -333,13 +335,20 @@ MAX_UNKNOWN_MISSIONS = 16
 class UnknownMissions:
     """Well-formed messages of missions not read yet, held for :data:`FOREIGN_GRACE_S`: a new
     mission's first bids can overtake the mission itself (they were only early), anything else
-    is a stranger's (``foreign_mission``). Keys are counted per message (thread: the loop's)."""
+    is a stranger's (``foreign_mission``). Keys are counted per message (thread: the loop's).
+
+    The newest bid and beat per key of each held mission are kept too (at most
+    :data:`MAX_EARLY_BYTES` in all), and handed back when that mission is read: an agent that takes
+    a live mission's child a moment after its neighbours hears what they said in that moment.
+    """
 
     def __init__(self, clock: Callable[[], float]) -> None:
         self.clock = clock
         self.held: dict[str, tuple[float, list[str]]] = {}
+        self.early: dict[str, dict[tuple[str, str], bytes]] = {}
+        self.early_bytes = 0
 
-    def hold(self, mission_id: str, key: str) -> None:
+    def hold(self, mission_id: str, key: str, kind: str = "", payload: bytes = b"") -> None:
         entry = self.held.get(mission_id)
         if entry is None:
             if len(self.held) >= MAX_UNKNOWN_MISSIONS:
@@ -349,11 +358,21 @@ class UnknownMissions:
                 entry = self.held[mission_id] = (self.clock(), [])
         if len(entry[1]) < MAX_KEYED * 64:
             entry[1].append(key)
+        if kind in ("bid", "beat") and mission_id != "*":
+            kept = self.early.setdefault(mission_id, {})
+            old = kept.get((kind, key), b"")
+            if self.early_bytes - len(old) + len(payload) <= MAX_EARLY_BYTES:
+                kept[(kind, key)] = payload
+                self.early_bytes += len(payload) - len(old)
 
-    def arrived(self, mission_id: str) -> int:
-        """That mission was read: how many of its messages were held (they were early)."""
+    def arrived(self, mission_id: str) -> tuple[int, list[tuple[str, str, bytes]]]:
+        """That mission was read: how many of its messages were held (they were early), and the
+        newest bid and beat per key among them (kind, key, payload), to be handled now."""
         entry = self.held.pop(mission_id, None)
-        return 0 if entry is None else len(entry[1])
+        kept = self.early.pop(mission_id, {})
+        self.early_bytes -= sum(len(p) for p in kept.values())
+        replay = [(kind, key, p) for (kind, key), p in kept.items()]
+        return (0 if entry is None else len(entry[1])), replay
 
     def expired(self) -> list[str]:
         """The keys of held messages whose mission did not come within the grace: foreign."""
@@ -361,4 +380,6 @@ class UnknownMissions:
             return []
         now = self.clock()
         gone = [m for m, (t, _) in self.held.items() if now - t >= FOREIGN_GRACE_S]
+        for m in gone:
+            self.early_bytes -= sum(len(p) for p in self.early.pop(m, {}).values())
         return [key for m in gone for key in self.held.pop(m)[1]]

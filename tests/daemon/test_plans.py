@@ -5,6 +5,7 @@ agent's queryables (docs/protocol.md, "plan"). Daemons on the in-memory bus with
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import pytest
 
@@ -17,6 +18,7 @@ from aicbba_daemon.transport.plans import MAX_PLAN_BYTES, Plan, PlannedTask, dec
 from aicbba_daemon.transport.wire import Mission, WireError, decode_mission, encode_mission
 
 KEYS = SwarmKeys("plans")
+KEYS_H = SwarmKeys("hard")  # the swarm of test_agent_hardening.TickedSwarm
 
 
 class Clock:
@@ -126,3 +128,36 @@ def test_a_plan_round_trips_and_bad_plans_are_refused_naming_the_field() -> None
         decode_plan(b"\xff{")
     with pytest.raises(WireError, match="over the cap"):
         decode_plan(b" " * (MAX_PLAN_BYTES + 1))
+
+
+def test_a_child_mission_carries_the_agents_state_and_early_beats_are_heard_once_it_is_read() -> None:
+    """A child of the running mission (a task added, one cancelled) is carried, not restarted:
+    every agent keeps the tasks it held that stayed (``keep``), the views agree again, the
+    cancelled task is in no plan. A beat of the child that reached an agent before the child
+    did is handed to it once it reads the child (its neighbour's digest is known at once)."""
+    from test_agent_hardening import TickedSwarm
+
+    from aicbba_daemon.daemon.tasks import child_mission
+    from aicbba_daemon.transport.beats import Beat, encode_beat
+
+    sw = TickedSwarm(generate("uniform", 3, 9, seed=3))
+    sw.converge()
+    before = {a: [sw.scn.task_ids[j] for j in d.run_.state.path] for a, d in sw.daemons.items()}
+    gone = next(p[0] for p in before.values() if p)
+    task = {"id": "new", "position": [50.0, 50.0], "reward": 40.0}
+    child = replace(child_mission(sw.mission, add=[task], cancel=[gone]), mission_id="m2")
+    early = encode_beat(Beat(mission_id="m2", sender=1, digest="0123456789abcdef", rev=0, stamp=0))
+    sw.orch.put(KEYS_H.beat("a1"), early)
+    a0 = sw.daemons["a0"]
+    steps_before = a0.run_.state.steps
+    a0.tick(0)  # held: a beat of a mission a0 has not read
+    sw.publish(child)
+    a0.tick(0)
+    assert a0.run_.mission.mission_id == "m2" and a0.run_.session.nb_digest[1][0] == "0123456789abcdef"
+    assert a0.run_.state.steps > steps_before  # carried: the step count goes on (a fresh run starts at 0)
+    sw.converge()
+    paths = {a: [d.run_.scn.task_ids[j] for j in d.run_.state.path] for a, d in sw.daemons.items()}
+    held = [t for p in paths.values() for t in p]
+    assert gone not in held and held.count("new") <= 1 and len(held) == len(set(held))
+    moved = [t for a, p in before.items() for t in p if t != gone and t not in paths[a]]
+    assert moved == []  # keep: on this seed every task that stayed keeps its owner

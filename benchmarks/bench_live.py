@@ -1,0 +1,125 @@
+"""Task events on a running swarm: how long until the swarm agreed on a new task's owner, or on a
+cancelled task's absence (docs/live.md).
+
+    python benchmarks/bench_live.py                            # 10 x 50, 20 adds and 10 cancels
+    python benchmarks/bench_live.py --events 40 --drop 0.3     # at 30 % drop
+    python benchmarks/bench_live.py --settle-ms 30 --json
+
+A real swarm over Zenoh on loopback (the agents ``swarm run`` spawns: the daemon of a hand-started
+``aicbba agent``) runs one mission to agreement; then this script applies task events one at a
+time the way ``aicbba task add`` / ``cancel`` do (``daemon/tasks.py``: child mission derived from
+the one the agents hold, put and served) from its own session, without the command's process
+start-up. Each event is timed from its first put to the agreement (every live agent's plan of the
+child mission, agreed, one digest, no task in two plans). Events alternate: two adds (a task at a
+random place, reward 20-80), then one cancel of a random current task. Each agreed allocation is
+checked: the new task in at most one plan and the cancelled one in none. Reported: median, p95 and
+max of the time to agreement per kind, how many new tasks found an owner, failures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from aicbba_daemon.core.generate import generate  # noqa: E402
+from aicbba_daemon.daemon.config import SwarmOptions  # noqa: E402
+from aicbba_daemon.daemon.live_view import SwarmWatch  # noqa: E402
+from aicbba_daemon.daemon.orchestrator import Swarm  # noqa: E402
+from aicbba_daemon.daemon.tasks import announce, child_mission  # noqa: E402
+
+
+def pct(xs: list[float], q: float) -> float:
+    return round(float(np.percentile(xs, q)), 4) if xs else float("nan")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--size", default="10x50")
+    ap.add_argument("--events", type=int, default=30)
+    ap.add_argument("--drop", type=float, default=0.0)
+    ap.add_argument("--latency-ms", type=float, default=0.0)
+    ap.add_argument("--settle-ms", type=float, default=None, help="the mission's quiet period (default: the swarm's)")
+    ap.add_argument("--replan", default="keep")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--timeout", type=float, default=20.0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    n, m = (int(x) for x in args.size.split("x"))
+    scn = generate("uniform", n, m, seed=args.seed)
+    rng = np.random.default_rng(args.seed)
+    opts = SwarmOptions(
+        heuristic="H2",
+        drop=args.drop,
+        latency_ms=args.latency_ms,
+        settle_ms=args.settle_ms,
+        timeout_s=60.0,
+        progress=False,
+    )
+    times: dict[str, list[float]] = {"add": [], "cancel": []}
+    owned = failures = 0
+    problems: list[str] = []
+    with Swarm(scn.agent_ids, opts) as sw:
+        _, code = sw.run(scn, opts)
+        assert code == 0, f"the first mission exited {code}"
+        assert sw.transport is not None
+        watch = SwarmWatch(sw.transport, sw.keys).start()
+        watch.settled_in(3.0)
+        for k in range(args.events):
+            mission = watch.mission()
+            held = watch.held(mission) if mission else None
+            assert held is not None, "no agent told its mission"
+            parent = held[0]
+            if k % 3 == 2:
+                tasks = [t["id"] for t in parent.scenario["tasks"]]
+                gone = tasks[int(rng.integers(len(tasks)))]
+                child, kind, tid = child_mission(parent, cancel=[gone], replan=args.replan), "cancel", gone
+            else:
+                tid = f"live{k}"
+                pos = [float(x) for x in rng.uniform(0, 100, 2)]
+                task = {"id": tid, "position": pos, "reward": float(rng.uniform(20, 80))}
+                child, kind = child_mission(parent, add=[task], replan=args.replan), "add"
+            ok, elapsed, view = announce(sw.transport, sw.keys, watch, child, args.timeout)
+            if not ok:
+                failures += 1
+                continue
+            times[kind].append(elapsed)
+            holders = [a for a, v in view["agents"].items() if tid in v["plan"]]
+            if kind == "add":
+                owned += bool(holders)
+                if len(holders) > 1:
+                    problems.append(f"{tid} in plans of {holders}")
+            elif holders or tid in view["tasks"]:
+                problems.append(f"cancelled {tid} still in {holders or 'the task list'}")
+    out = {
+        "size": args.size,
+        "drop": args.drop,
+        "latency_ms": args.latency_ms,
+        "settle_ms": opts.timing(n)[0],
+        "replan": args.replan,
+        "events": args.events,
+        "failures": failures,
+        "problems": problems,
+        "new_tasks_owned": owned,
+        **{
+            f"{kind}_s": {"n": len(xs), "median": pct(xs, 50), "p95": pct(xs, 95), "max": pct(xs, 100)}
+            for kind, xs in times.items()
+        },
+        "mean_add_s": round(statistics.fmean(times["add"]), 4) if times["add"] else None,
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for key, val in out.items():
+            print(f"{key:>16}: {val}")
+    return 0 if not failures and not problems else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
