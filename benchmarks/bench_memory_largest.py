@@ -1,6 +1,6 @@
 """One real agent through the largest mission the caps allow (256 agents x 700 tasks): its memory.
 
-    python benchmarks/bench_memory_largest.py [--tls] [--seconds 20] [--json]
+    python benchmarks/bench_memory_largest.py [--tls] [--seconds 20] [--settle 5] [--json]
     python benchmarks/bench_memory_largest.py --agents 128 --tasks 700   # a smaller mission
 
 A router session on loopback in this process, one agent daemon process
@@ -9,19 +9,21 @@ this script playing the other agents and the orchestrator: it publishes the miss
 every other agent's real bid (each one's first step, by the engine) once per period with fresh
 stamps for ``--seconds``, so the agent decodes, checks and steps on 255 neighbours' bids of
 10 KB each. Reported: the agent's resident memory (VmRSS, sampled every 50 ms) idle before the
-mission, its peak through it, 5 s after the traffic stopped (the mission still current), and
-5 s after a 1 x 5 mission replaced it (once the agent reported a status of it); and the agent's
-own counters (bids received and stepped on) from its last status of the large mission.
+mission (2 s after it came up), its peak through it, ``--settle`` (5) s after the traffic stopped
+(the mission still current), and as long after a 1 x 5 mission replaced it (once the agent
+reported a status of it); and the agent's own counters once the traffic stopped (asked for:
+bids received, delivered to its steps, refused as invalid).
 
 ``--tls``: the files of ``aicbba deploy init`` (its CA, certificates and configs, made by
 :func:`aicbba_daemon.deploy.init` for the agent ``a0``), the router and the agent over mutual
 TLS with the access control on; the agent runs with its ``a0.json5`` as an operator's would.
 The simulated agents use the orchestrator's identity, and the router's rule set is the deploy
 code's plus one policy built here for the bench only (:func:`bench_router_config`): that identity
-may also put every agent's ``bid/*`` key. This keeps the rules on the path the agent's traffic
-takes (what ``deploy init`` gives users is unchanged) while one session stands for 255 agents,
-which under the users' rules would need 255 identities and sessions. Without ``--tls``: plain
-TCP endpoints, the same sessions.
+may also put every agent's ``bid/*`` key. So the access control stays on the path of the
+agent's traffic, as in a deployment (without these rules the agent receives no bid at all),
+while one session stands for 255 agents, which under the users' rules would take 255 identities
+and sessions; what ``deploy init`` writes for users is unchanged. Without ``--tls``: plain TCP
+endpoints, the same sessions.
 """
 
 from __future__ import annotations
@@ -158,8 +160,9 @@ class Peak(threading.Thread):
         return self.kb
 
 
-def measure(kind: str, n_agents: int, n_tasks: int, seconds: float) -> dict[str, Any]:
-    """Run the agent through an ``n_agents`` x ``n_tasks`` mission over ``kind`` (tls|tcp): the figures."""
+def measure(kind: str, n_agents: int, n_tasks: int, seconds: float, settle_s: float = 5.0) -> dict[str, Any]:
+    """Run the agent through an ``n_agents`` x ``n_tasks`` mission over ``kind`` (tls|tcp), ``seconds``
+    of traffic; its VmRSS ``settle_s`` after the traffic and after the small mission: the figures."""
     scn = generate("uniform", n_agents, n_tasks, seed=1)
     keys = SwarmKeys(f"largest-{os.getpid()}-{secrets.token_hex(2)}")
     statuses: deque[bytes] = deque(maxlen=64)
@@ -184,7 +187,7 @@ def measure(kind: str, n_agents: int, n_tasks: int, seconds: float) -> dict[str,
                 player.put(keys.bid(scn.agent_ids[msg.sender]), encode_bid(replace(msg, s=s), mission.mission_id))
             next_put += period
             time.sleep(max(0.0, min(next_put, t_end) - time.monotonic()))
-        time.sleep(5.0)
+        time.sleep(settle_s)
         peak_kb, after = peak.stop(), rss_kb(proc.pid)
         counters = asked_counters(player, keys, statuses, mission.mission_id, scn.n_agents, scn.n_tasks)
         small = make_mission(generate("uniform", 1, 5, seed=2), SwarmOptions(heuristic="H2"))
@@ -195,13 +198,14 @@ def measure(kind: str, n_agents: int, n_tasks: int, seconds: float) -> dict[str,
             if time.monotonic() > deadline:
                 raise RuntimeError("the agent never reported a status of the small mission")
             time.sleep(0.05)
-        time.sleep(5.0)
+        time.sleep(settle_s)
         replaced = rss_kb(proc.pid)
         alive = proc.poll() is None
     return {
         "transport": kind,
         "mission": f"{n_agents} x {n_tasks}",
         "seconds": seconds,
+        "settle_s": settle_s,
         "bid_bytes": len(encode_bid(msgs[0], mission.mission_id)) if msgs else 0,
         "idle_mb": round(idle / 1024, 1),
         "peak_mb": round(peak_kb / 1024, 1),
@@ -244,23 +248,26 @@ def main() -> int:
     ap.add_argument("--agents", type=int, default=MAX_MISSION_AGENTS)
     ap.add_argument("--tasks", type=int, default=MAX_MISSION_TASKS)
     ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--settle", type=float, default=5.0, help="seconds before the 'after' figures (default 5)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     if not 2 <= args.agents <= MAX_MISSION_AGENTS:
         ap.error(f"--agents: must be in 2..{MAX_MISSION_AGENTS} (got {args.agents})")
     if not 1 <= args.tasks <= MAX_MISSION_TASKS:
         ap.error(f"--tasks: must be in 1..{MAX_MISSION_TASKS} (got {args.tasks})")
-    if args.seconds <= 0:
-        ap.error(f"--seconds: must be positive (got {args.seconds:g})")
-    out = measure("tls" if args.tls else "tcp", args.agents, args.tasks, args.seconds)
+    for name in ("seconds", "settle"):
+        if getattr(args, name) <= 0:
+            ap.error(f"--{name}: must be positive (got {getattr(args, name):g})")
+    out = measure("tls" if args.tls else "tcp", args.agents, args.tasks, args.seconds, args.settle)
     if args.json:
         print(json.dumps(out))
     else:
         print(
             f"one agent over {out['transport']}, {out['mission']}, {args.agents - 1} neighbours' bids of "
             f"{out['bid_bytes']} B once a period for {args.seconds:g} s: idle {out['idle_mb']} MB, peak "
-            f"{out['peak_mb']} MB, {out['after_mb']} MB 5 s after, {out['after_a_small_mission_mb']} MB 5 s after "
-            f"a 1 x 5 mission replaced it (alive: {out['agent_alive_at_the_end']}; agent: {out['agent']})"
+            f"{out['peak_mb']} MB, {out['after_mb']} MB {args.settle:g} s after, "
+            f"{out['after_a_small_mission_mb']} MB {args.settle:g} s after a 1 x 5 mission replaced it "
+            f"(alive: {out['agent_alive_at_the_end']}; agent: {out['agent']})"
         )
     return 0
 
