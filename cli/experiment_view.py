@@ -1,4 +1,4 @@
-"""Rich tables of the experiments' results (``aicbba experiment fig3|fig4|fig5|optimality|reference``),
+"""Rich tables of the experiments' results (``aicbba experiment fig3|fig4|fig5|optimality|reference|live``),
 printed instead of raw JSON when ``--json`` is not given. Each fits in 80 columns."""
 
 from __future__ import annotations
@@ -78,12 +78,26 @@ def _reference(m: dict[str, Any]) -> Table:
     return t
 
 
+def _live(m: dict[str, Any]) -> Table:
+    t = Table(title="Replan policies on task-event streams (in process)")
+    cols = ("policy", "events", "ok", "churn", "churn/full", "score/full (min)", "rounds", "msgs")
+    for col in cols:
+        t.add_column(col, justify="left" if col == "policy" else "right")
+    for p, v in m.items():
+        ratio = "-" if v["churn_vs_full"] is None else f"{v['churn_vs_full']:.3f}"
+        score = f"{v['mean_score_vs_full']:.4f} ({v['min_score_vs_full']:.4f})"
+        row = [p, str(v["events"]), "yes" if v["all_ok"] else "NO", f"{v['mean_churn']:.2f}", ratio, score]
+        t.add_row(*row, f"{v['mean_rounds']:.1f}", f"{v['mean_messages']:.0f}")
+    return t
+
+
 VIEWS: dict[str, Callable[[dict[str, Any]], Table]] = {
     "fig3": lambda d: _fig3(d["metrics"]),
     "fig4": lambda d: _fig4(d["metrics"]),
     "fig5": lambda d: _fig5(d["metrics"], d["rows"]),
     "optimality": lambda d: _optimality(d["metrics"]),
     "reference": lambda d: _reference(d["metrics"]),
+    "live": lambda d: _live(d["metrics"]),
 }
 
 

@@ -7,10 +7,11 @@ from __future__ import annotations
 from .daemon import table2_command
 from .faults import faults_command
 from .learned import experiment_app
-from .reference import reference_command
+from .reference import live_command, reference_command
 
 experiment_app.command("table2")(table2_command)
 experiment_app.command("faults")(faults_command)
 experiment_app.command("reference")(reference_command)
+experiment_app.command("live")(live_command)
 
 __all__ = ["experiment_app"]

@@ -46,3 +46,28 @@ def reference_command(
     with progress_bar("reference", len(grid) * len(FAMILIES) * seeds, as_json) as advance:
         data = ex.reference_data(grid, seeds, seed, time_limit, progress=advance)
     _experiment("reference", out, as_json, data, ex.plot_reference)
+
+
+def live_command(
+    out: Path = typer.Option(..., "--out", "-o", help="Output directory (created): the CSV, JSON and PNG go there."),
+    size: str = typer.Option("10x50", "--size", help="Scenario size, AGENTSxTASKS."),
+    streams: int = typer.Option(10, "--streams", help="Event streams (one seeded scenario each)."),
+    events: int = typer.Option(20, "--events", help="Task events per stream."),
+    seed: int = typer.Option(0, "--seed", help="First scenario seed."),
+    family: str = typer.Option("uniform", "--family", help="Scenario family."),
+    as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
+) -> None:
+    """Replan policies (keep, last:N, full) on streams of task events, in process: churn and score."""
+    from aicbba_daemon.core.catalog import FAMILIES
+    from aicbba_daemon.experiments import live as ex
+
+    ((n, m),) = _sizes(size) if "," not in size else fail("size", "one size only, such as 10x50")
+    _positive(streams, "streams")
+    _positive(events, "events")
+    _positive(seed, "seed", 0)
+    if family not in FAMILIES:
+        fail("family", f"must be one of {', '.join(FAMILIES)} (got '{family}')")
+    _out_dir(out)
+    with progress_bar("live", streams * len(ex.POLICIES), as_json) as advance:
+        data = ex.live_data(n, m, streams, events, seed, family, progress=advance)
+    _experiment("live", out, as_json, data, ex.plot_live)

@@ -8,7 +8,7 @@ child by the replan policy (``AgentSession.inherit``, the code the daemons run),
 runs to convergence. Clock stamps go on from the parent's (a child's first stamps are newer than
 anything said before). Deterministic by seed. Reported per event (:class:`EventOutcome`): the
 child's outcome, the owners of every task before and after, and the churn (tasks that stayed and
-changed owner).
+lost or changed their owner).
 """
 
 from __future__ import annotations
@@ -44,7 +44,8 @@ def owners(scn: Scenario, out: SimOutcome) -> dict[str, str | None]:
 @dataclass
 class EventOutcome:
     """One event on a live simulation: the child's outcome and scenario, owners before and after,
-    and ``churn``: tasks present before and after whose owner changed."""
+    and ``churn``: tasks present before and after that had an owner before and another one (or
+    none) after (an open task that found an owner is not churn)."""
 
     scenario: Scenario
     outcome: SimOutcome
@@ -77,7 +78,9 @@ class LiveSimulation:
         out = sim.run()
         after = owners(child, out)
         event = {t.id for t in add} | set(cancel)
-        churn = sorted(t for t in after if t in before and t not in event and before[t] != after[t])
+        churn = sorted(
+            t for t in after if t in before and t not in event and before[t] is not None and before[t] != after[t]
+        )
         self.scn, self.sim, self.outcome = child, sim, out
         self.retired |= set(cancel)
         result = EventOutcome(child, out, before, after, churn)

@@ -17,6 +17,7 @@ pytest.importorskip("matplotlib")
     [
         ("fig3", ("-n", "2"), "Pearson r"),
         ("optimality", ("--per-family", "1"), "exact mean"),
+        ("live", ("--size", "3x8", "--streams", "1", "--events", "3"), "Replan policies"),
     ],
 )
 def test_experiment_prints_a_table_and_names_every_file(tmp_path: Path, name: str, args, header: str) -> None:
@@ -49,3 +50,20 @@ def test_the_experiment_group_help_lists_table2() -> None:
 
     assert "Table II" in (experiment_app.info.help or "")
     assert "table2" in run("experiment", "--help").stdout
+
+
+def test_live_compares_the_policies_on_the_same_streams_and_every_event_checks(tmp_path: Path) -> None:
+    """Each policy runs the same events; every event converged conflict-free and feasible; the
+    churn ratio of full to itself is 1 and the score ratio 1 (the measure is relative to full)."""
+    res = run(
+        "experiment", "live", "--out", str(tmp_path), "--json", "--size", "4x10", "--streams", "2", "--events", "4"
+    )
+    assert res.exit_code == 0, res.stderr
+    metrics = json.loads(res.stdout)["metrics"]
+    assert set(metrics) == {"keep", "last:1", "last:2", "full"}
+    assert all(v["all_ok"] and v["events"] == 8 for v in metrics.values())
+    assert metrics["full"]["mean_score_vs_full"] == 1.0
+    rows = json.loads((tmp_path / "live.json").read_text())
+    assert rows == metrics
+    bad = run("experiment", "live", "--out", str(tmp_path), "--size", "4", "--streams", "1")
+    assert bad.exit_code == 2 and "--size" in bad.stderr
