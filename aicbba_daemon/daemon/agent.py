@@ -233,9 +233,9 @@ class AgentDaemon:
         self.beacon.reset()
         self.inbox.count_n("early", early)  # its bids came before it: not suspicious
         if run is None:
-            log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
-            return
-        log.info("mission %s: agent %d, heuristic %s, carried %s", mission.mission_id, index, run.heuristic, carried)
+            return log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
+        how = f"heuristic {run.heuristic}" + (", carried over from its parent" if carried else "")
+        log.info("mission %s: agent %d of %d, %s", mission.mission_id, index, scn.n_agents, how)
         self.plans.hold(payload)
         self._beat(run)
         self.beacon.send()  # on the mission at once: the others hear us before our first step

@@ -246,15 +246,14 @@ class Swarm:
         if opts.zenoh is not None:
             self.transport = ZenohTransport.open(opts.zenoh, default_mode="client")
             endpoint = (opts.zenoh.connect or ("",))[0]
-        elif opts.connect:
+        else:  # given endpoints, or a router process of its own (no Python of ours routes the swarm)
+            if opts.connect:
+                endpoint = opts.connect[0]
+            else:
+                self.router, endpoint = start_router_process(self.keys.swarm)
+            connect = opts.connect or (endpoint,)
             self.transport = ZenohTransport.open(
-                ZenohOptions(mode="client", connect=opts.connect, no_multicast_scouting=True)
-            )
-            endpoint = opts.connect[0]
-        else:  # a router process of its own: no Python of ours runs where the swarm's traffic is routed
-            self.router, endpoint = start_router_process(self.keys.swarm)
-            self.transport = ZenohTransport.open(
-                ZenohOptions(mode="client", connect=(endpoint,), no_multicast_scouting=True)
+                ZenohOptions(mode="client", connect=connect, no_multicast_scouting=True)
             )
         self.monitor = SwarmMonitor(self.transport, self.keys, self.agent_ids)
         self.transport.advertise(self.keys.mission, self.keys.assignment, self.keys.ask)

@@ -28,6 +28,14 @@ from ..transport.keys import check_chunk
 from ..transport.zenoh_transport import ZenohOptions
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def child_env() -> dict[str, str]:
+    """The environment of a process this package starts: ours, with the checkout first on
+    ``PYTHONPATH`` (so that ``python -m aicbba_daemon...`` runs this code)."""
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+
+
 NO_LAUNCHER_ENV = "AICBBA_NO_LAUNCHER"
 
 
@@ -174,7 +182,7 @@ class AgentProcesses:
         }  # agent -> ``-m MODULE ARGS... --`` instead of the entry
         self.procs: dict[str, Proc] = {}
         self.logdir = tempfile.TemporaryDirectory(prefix="aicbba-swarm-")
-        self.env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+        self.env = child_env()
         use = launcher if launcher is not None else (hasattr(os, "fork") and not os.environ.get(NO_LAUNCHER_ENV))
         self.launcher = Launcher(self.env, swarm) if use else None
 

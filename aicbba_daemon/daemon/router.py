@@ -19,7 +19,7 @@ import threading
 from collections.abc import Sequence
 
 from ..transport.zenoh_transport import ZenohOptions, ZenohTransport, build_config
-from .procs import ROOT
+from .procs import child_env
 
 log = logging.getLogger("aicbba.router")
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
@@ -64,7 +64,7 @@ def start_router_process(
     free loopback port (a port taken meanwhile is retried), connected to ``connect``, labelled
     ``--swarm swarm`` and ending with this process; the process and its endpoint, once it says it
     listens. Stop it with :func:`stop_process`."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    env = child_env()
     for _ in range(LOOPBACK_ATTEMPTS):
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         cmd = [sys.executable, "-m", "aicbba_daemon.daemon.router", "-l", endpoint]
