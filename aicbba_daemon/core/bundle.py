@@ -39,9 +39,10 @@ class Planner:
     some finite detour, only ever read through the feasibility mask.
     """
 
-    def __init__(self, problem: Problem, i: int, allowed: np.ndarray | None = None) -> None:
+    def __init__(self, problem: Problem, i: int, allowed: np.ndarray | None = None, fixed: int = 0) -> None:
         self.p = problem
         self.i = i
+        self.fixed = fixed  # the path's first ``fixed`` stops stay first: nothing is inserted before them
         self.biddable = problem.eligible[i] if allowed is None else problem.eligible[i] & allowed
         m = problem.n_tasks
         self.cap = int(problem.capacity[i])
@@ -112,7 +113,7 @@ class Planner:
         rows = self._rows
         for n in range(k + 1):
             rows[n] = self._row(n)
-        self.best_d = rows[: k + 1].min(axis=0)
+        self.best_d = rows[min(self.fixed, k) : k + 1].min(axis=0)
         self.length = path_length(self.p, self.i, self.path)
 
     def insert(self, j: int, pos: int) -> None:
@@ -137,7 +138,7 @@ class Planner:
         rows[s0], rows[s1] = r0, r1
         np.minimum(d, low, out=d)
         if stale.size:
-            d[stale] = rows[order[: k + 2, None], stale].min(axis=0)
+            d[stale] = rows[order[min(self.fixed, k + 1) : k + 2, None], stale].min(axis=0)
 
     # -- queries -----------------------------------------------------------------------------
     @property
@@ -159,8 +160,9 @@ class Planner:
         return d_energy, self.open
 
     def best_position(self, j: int) -> int:
-        """Where inserting task j costs least (the first such position on ties)."""
-        return int(self._rows[self._order[: len(self.path) + 1], j].argmin())
+        """Where inserting task j costs least (the first such position on ties), after the fixed stops."""
+        first = min(self.fixed, len(self.path))
+        return first + int(self._rows[self._order[first : len(self.path) + 1], j].argmin())
 
     def raw_scores(self, heuristic: str) -> np.ndarray:
         """Raw heuristic scores of every task, 0 where the insertion is infeasible."""

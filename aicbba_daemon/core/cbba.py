@@ -85,6 +85,8 @@ class CbbaEngine:
     ``base_path`` holds tasks the agent already does outside the auction (used by ICBA's
     re-auction): they stay in its path, cost energy and capacity, and are never bid on by it.
     ``allowed`` (a boolean mask over tasks) restricts which tasks the agent may bid on.
+    ``base_first``: the base path stays at the head of the path (tasks its robot executes,
+    ``session/progress.py``): nothing is inserted before them.
     """
 
     def __init__(
@@ -95,6 +97,7 @@ class CbbaEngine:
         *,
         base_path: Sequence[int] = (),
         allowed: np.ndarray | None = None,
+        base_first: bool = False,
     ) -> None:
         if not 0 <= index < problem.n_agents:
             raise ValueError(f"index: agent index {index} out of range 0..{problem.n_agents - 1}")
@@ -104,7 +107,8 @@ class CbbaEngine:
         self.base_path = tuple(int(j) for j in base_path)
         self._base_set = frozenset(self.base_path)
         self._allowed = allowed
-        self._planner = Planner(problem, index, allowed)
+        self._fixed = len(self.base_path) if base_first else 0
+        self._planner = Planner(problem, index, allowed, self._fixed)
 
     def initial_state(self) -> AgentState:
         """No bids, no winners, all clocks at zero."""
@@ -200,7 +204,7 @@ class CbbaEngine:
         of reach behind cheaper ones, and the run could settle away from the sequential greedy
         assignment (Theorem 1). The released tasks are this agent's own, reset like outbid ones.
         """
-        replay = Planner(self.problem, self.index, self._allowed)
+        replay = Planner(self.problem, self.index, self._allowed, self._fixed)
         replay.set_path(list(self.base_path))
         n = greedy_cut(replay, self.heuristic, y, z, bundle[:cut])
         later = np.asarray(bundle[n:cut], dtype=np.int64)

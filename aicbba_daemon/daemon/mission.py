@@ -96,7 +96,6 @@ class MissionRun:
                 n, index, margin_ms=_stamp_margin(fault, self.schedule), offset_ms=max(skews) - skews[index]
             ),
         )
-        self.engine = self.session.engine
         faults = FaultConfig(**{f: fault.get(k, 0.0) for k, f in _FAULT_FIELDS.items()})
         self.injector = FaultInjector(faults, int(fault.get("seed", mission.seed)), stream=index)
         self.heap: list[tuple[float, int, BidMessage, bytes]] = []
@@ -116,6 +115,11 @@ class MissionRun:
             return False
         self.session.inherit(parent.session, parent.scn.task_ids, self.scn.task_ids, self.mission.replan)
         return True
+
+    @property
+    def engine(self) -> CbbaEngine:
+        """The session's engine (rebuilt when its robot locks or fails a task)."""
+        return self.session.engine
 
     @property
     def state(self) -> AgentState:

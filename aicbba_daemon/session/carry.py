@@ -17,12 +17,13 @@ path is feasible. The carried state is rebuilt at the next step (``needs_build``
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import replace
 
 import numpy as np
 
 from ..core.cbba import NONE, AgentState
+from ..core.model import MAX_REWARD
 
 
 def child_tasks(parent: Sequence[str], retired: Sequence[str], added: Sequence[str]) -> list[str]:
@@ -41,21 +42,29 @@ def kept_bundle(bundle: Sequence[int], policy: str) -> tuple[int, ...]:
     return tuple(bundle)
 
 
-def carry(state: AgentState, old_tasks: Sequence[str], new_tasks: Sequence[str], policy: str) -> AgentState:
+def carry(
+    state: AgentState,
+    old_tasks: Sequence[str],
+    new_tasks: Sequence[str],
+    policy: str,
+    locked: Collection[int] = (),
+) -> AgentState:
     """Agent ``state.index``'s state in the parent mission (tasks ``old_tasks``), carried into the
-    child (tasks ``new_tasks``, same agents) by ``policy`` (see the module doc)."""
+    child (tasks ``new_tasks``, same agents) by ``policy`` (see the module doc). ``locked``: the
+    parent's tasks this agent's robot executes (kept in its path whatever the policy). Claims
+    above any bid (every agent's locks, ``progress.LOCK_BID``) are kept under every policy."""
     col = {t: j for j, t in enumerate(old_tasks)}
     new_of = {col[t]: jn for jn, t in enumerate(new_tasks) if t in col}
     y = np.zeros(len(new_tasks))
     z = np.full(len(new_tasks), NONE, dtype=np.int32)
-    if policy != "full":
-        for jo, jn in new_of.items():
+    for jo, jn in new_of.items():
+        if policy != "full" or state.y[jo] > MAX_REWARD:
             y[jn], z[jn] = state.y[jo], state.z[jo]
     staying = [(j, b) for j, b in zip(state.bundle, state.bids) if j in new_of]
     keep = set(kept_bundle([j for j, _ in staying], policy))
     mine = z == state.index
     for jo, jn in new_of.items():  # own claims the policy released (or lost with the bundle)
-        if mine[jn] and jo not in keep:
+        if mine[jn] and jo not in keep and jo not in locked:
             y[jn], z[jn] = 0.0, NONE
     bundle = tuple(new_of[j] for j, _ in staying if j in keep)
     return replace(
@@ -65,6 +74,6 @@ def carry(state: AgentState, old_tasks: Sequence[str], new_tasks: Sequence[str],
         s=state.s.copy(),
         bundle=bundle,
         bids=tuple(b for j, b in staying if j in keep),
-        path=tuple(new_of[j] for j in state.path if j in keep),
+        path=tuple(new_of[j] for j in state.path if j in new_of and (j in keep or j in locked)),
         needs_build=True,
     )

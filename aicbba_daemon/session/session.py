@@ -21,6 +21,7 @@ from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest, ste
 from ..core.stamps import StampCheck, StampGuard
 from .carry import carry
 from .membership import Membership
+from .progress import rebuild_engine
 
 #: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
 #: least this fraction of the live neighbours, or until the oldest due bid has waited
@@ -111,6 +112,8 @@ class AgentSession:
         self.members.set_token(i, True, now)
         self.group: frozenset[int] | None = None
         self.departed: set[int] = set()
+        self.locked: set[int] = set()  # tasks its robot executes (``progress.py``)
+        self.excluded: set[int] = set()  # tasks its robot failed: never bid on again in this mission
         self.last_delivered: dict[int, object] = {}
         self.nb_digest: dict[int, tuple[str, float]] = {}
         self.last_change = self.last_tick = self.last_bid_at = now
@@ -195,8 +198,13 @@ class AgentSession:
         """This session continues ``parent``'s in a child mission of the same agents (docs/live.md):
         the state carried by the replan ``policy`` (:func:`~.carry.carry`), the released agents
         still masked; it steps at once."""
-        self.state = carry(parent.state, old_tasks, new_tasks, policy)
+        col = {t: j for j, t in enumerate(new_tasks)}
+        locked = {col[old_tasks[j]] for j in parent.locked if old_tasks[j] in col}
+        self.state = carry(parent.state, old_tasks, new_tasks, policy, locked=parent.locked)
         self.departed = set(parent.departed)
+        self.locked, self.excluded = locked, {col[old_tasks[j]] for j in parent.excluded if old_tasks[j] in col}
+        if self.locked or self.excluded:
+            rebuild_engine(self)
         self.dirty = True
 
     def sweep(self, now: float) -> Swept:

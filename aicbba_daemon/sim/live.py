@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 from ..core.model import Scenario, Task
+from ..session.progress import fail_task, start_task
 from .simulator import SimConfig, SimOutcome, Simulation
 
 
@@ -64,6 +65,23 @@ class LiveSimulation:
         self.outcome = self.sim.run()
         self.retired: set[str] = set()
         self.events: list[EventOutcome] = []
+
+    def progress(self, event: str, agent: str, task: str) -> EventOutcome:
+        """A robot's ``started`` or ``failed`` on ``task`` (``session/progress.py``, the daemons' own
+        rule), then rounds to convergence; ValueError when the agent's session refuses it."""
+        i, j = self.scn.agent_index[agent], self.scn.task_index[task]
+        apply = {"started": start_task, "failed": fail_task}[event]
+        before = owners(self.scn, self.outcome)
+        why = apply(self.sim.sessions[i], j, self.sim.tally.rounds)
+        if why is not None:
+            raise ValueError(f"{event} {task}: {why}")
+        self.sim.resume()
+        out = self.outcome = self.sim.run()
+        after = owners(self.scn, out)
+        churn = sorted(t for t in after if t != task and before[t] is not None and before[t] != after[t])
+        result = EventOutcome(self.scn, out, before, after, churn)
+        self.events.append(result)
+        return result
 
     def apply(self, add: Sequence[Task] = (), cancel: Sequence[str] = ()) -> EventOutcome:
         """One event: add and cancel tasks, carry every session into the child, run it to convergence."""

@@ -240,6 +240,12 @@ class Simulation:
             tally.converged_at = time.perf_counter() - self.t0
         return not self.done
 
+    def resume(self, rounds: int | None = None) -> None:
+        """Go on after a change from outside the rounds (a robot's progress): convergence is
+        tested afresh, within ``rounds`` more rounds (default: the first run's cap)."""
+        self.tally.converged_at, self.tally.quiet = None, 0
+        self.cap = self.tally.rounds + (rounds or self.cap)
+
     def run(self) -> SimOutcome:
         """Rounds until convergence or the round cap; the outcome."""
         while self.step():

@@ -153,7 +153,8 @@ def test_cannot_outbid_a_higher_bid():
 class ReferencePlanner:
     """The Planner before incremental scores: every query takes a min over the whole detour matrix."""
 
-    def __init__(self, problem, i, allowed=None):
+    def __init__(self, problem, i, allowed=None, fixed=0):
+        assert fixed == 0  # the runs compared here have no fixed stops
         self.p, self.i = problem, i
         self.biddable = problem.eligible[i] if allowed is None else problem.eligible[i] & allowed
         self.cap = int(problem.capacity[i])
@@ -257,3 +258,23 @@ def test_cbba_runs_equal_the_reference_planner(family, monkeypatch):
                 )
             )
         assert runs[0] == runs[1], (family, seed, h)
+
+
+def test_fixed_stops_stay_first_in_the_path():
+    """A planner with fixed stops (a task its robot executes) never inserts before them, and its
+    best detours are the minimum over the later positions only, through inserts too."""
+    scn = generate("uniform", 2, 12, seed=5)
+    p = scn.problem
+    free, fixed = Planner(p, 0), Planner(p, 0, fixed=1)
+    far = int(np.argmax(p.dist_st[0]))
+    for pl in (free, fixed):
+        pl.set_path([far])
+    others = [j for j in range(p.n_tasks) if j != far]
+    assert any(free.best_position(j) == 0 for j in others)  # without the fixed stop some would go first
+    assert all(fixed.best_position(j) >= 1 for j in others)
+    for j in others[:4]:
+        fixed.insert(j, fixed.best_position(j))
+        assert fixed.path[0] == far
+        rows = fixed.detour
+        open_ = [t for t in range(p.n_tasks) if fixed.open[t]]
+        assert np.allclose(fixed.best_d[open_], rows[1:, open_].min(axis=0))

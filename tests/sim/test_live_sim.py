@@ -116,3 +116,32 @@ def test_under_keep_an_unprofitable_new_task_moves_no_other_task():
     ev = live.apply(add=[Task("far", (99.0, 99.0), 0.0)])
     assert ev.outcome.converged and ev.churn == []
     assert {t: o for t, o in ev.after.items() if t != "far"} == ev.before
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(n=st.integers(2, 5), m=st.integers(4, 14), seed=st.integers(0, 10_000), policy=st.sampled_from(POLICIES))
+def test_a_started_task_never_moves_and_a_failed_one_goes_to_another_agent(n, m, seed, policy):
+    """Locks (``session/progress.py``): a started task stays with its agent, first in its path,
+    through task events under every policy; once failed it is auctioned again and never goes back
+    to the agent that failed it; every outcome converges conflict-free and feasible."""
+    scn = generate("uniform", n, m, seed=seed)
+    live = LiveSimulation(scn, "H2", SimConfig(seed=seed), policy=policy)
+    holder = next((i for i, p in enumerate(live.outcome.paths) if p), None)
+    if holder is None:
+        return
+    aid = scn.agent_ids[holder]
+    task = scn.task_ids[live.outcome.paths[holder][-1]]  # its last task: starting it reorders the path
+    ev = live.progress("started", aid, task)
+    assert ev.after[task] == aid and component_problems(ev.scenario.problem, ev.outcome) == []
+    assert live.sim.sessions[holder].state.path[0] == live.scn.task_index[task]
+    for add, cancel in _events(seed, [t for t in live.scn.task_ids if t != task], 2):
+        ev = live.apply(add, cancel)
+        assert ev.outcome.converged and component_problems(ev.scenario.problem, ev.outcome) == []
+        assert ev.after[task] == aid  # executing: never moved while its agent is live
+        j = live.scn.task_index[task]
+        assert all(s.state.z[j] == holder for s in live.sim.sessions)
+    ev = live.progress("failed", aid, task)
+    assert ev.outcome.converged and component_problems(ev.scenario.problem, ev.outcome) == []
+    assert ev.after[task] != aid  # auctioned again, never back to the agent that failed it
+    with pytest.raises(ValueError, match="not in the agent's plan"):
+        live.progress("started", aid, task)

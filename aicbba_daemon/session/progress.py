@@ -1,0 +1,103 @@
+"""A robot's progress in its agent's session: a started task is locked, a failed one freed
+(docs/live.md, "Robots execute").
+
+- **started**: the task must be in the agent's path. It becomes the first task of the path, leaves
+  the auctioned bundle for the engine's ``base_path`` (the agent keeps doing it whatever the
+  auction says), and the agent's claim on it becomes :data:`LOCK_BID`, above any bid an agent can
+  make (rewards are at most ``MAX_REWARD``): consensus spreads the claim, nobody outbids it, and
+  the decision table needs no new rule. When the path no longer fits the budget with it first,
+  tasks are released from the end until it does.
+- **failed**: the task leaves the path and the lock; the agent's claim is reset (its next bid
+  says so, and the decision table resets it everywhere: the task is auctioned again) and the
+  agent never bids on it again in this mission (the engine's ``allowed`` mask).
+
+A lock ends when its agent departs (the others release every claim of a departed agent after the
+heartbeat timeout: the takeover delay). A live mission's child keeps the locks (``carry``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..core.cbba import NONE, CbbaEngine
+from ..core.model import MAX_REWARD
+from ..core.scoring import path_problems
+
+if TYPE_CHECKING:
+    from .session import AgentSession
+
+#: The claim of an agent on a task its robot executes: more than any bid can be.
+LOCK_BID = 10.0 * MAX_REWARD
+
+
+def rebuild_engine(session: AgentSession) -> None:
+    """The session's engine with its locked tasks as ``base_path`` and its failed ones masked."""
+    old = session.engine
+    allowed = None
+    if session.excluded:
+        allowed = np.ones(old.problem.n_tasks, dtype=bool)
+        allowed[sorted(session.excluded)] = False
+    base = [j for j in session.state.path if j in session.locked]
+    session.engine = CbbaEngine(old.problem, old.index, old.heuristic, base_path=base, allowed=allowed, base_first=True)
+
+
+def start_task(session: AgentSession, j: int, now: float) -> str | None:
+    """The agent's robot started task ``j``: lock it (see the module doc); None, or why not."""
+    st = session.state
+    if j in session.locked:
+        return None
+    if j not in st.path:
+        return "not in the agent's plan"
+    i = session.index
+    y, z = st.y.copy(), st.z.copy()
+    y[j], z[j] = LOCK_BID, i
+    ahead = [t for t in st.path if t in session.locked]
+    path = [*ahead, j, *(t for t in st.path if t != j and t not in session.locked)]
+    problem = session.engine.problem
+    while path_problems(problem, i, path) and len(path) > len(ahead) + 1:
+        path.pop()  # release from the end until the path fits again
+    keep = set(path)
+    for t in st.path:
+        if t not in keep:
+            y[t], z[t] = 0.0, NONE
+    pairs = [(t, b) for t, b in zip(st.bundle, st.bids) if t != j and t in keep]
+    session.state = replace(
+        st,
+        y=y,
+        z=z,
+        path=tuple(path),
+        bundle=tuple(t for t, _ in pairs),
+        bids=tuple(b for _, b in pairs),
+        needs_build=True,
+    )
+    session.locked.add(j)
+    rebuild_engine(session)
+    session.dirty, session.last_change, session.next_bid = True, now, now
+    return None
+
+
+def fail_task(session: AgentSession, j: int, now: float) -> str | None:
+    """The agent's robot failed task ``j``: free it for the others, never again for this agent."""
+    st = session.state
+    if j not in session.locked and j not in st.path:
+        return "not in the agent's plan"
+    y, z = st.y.copy(), st.z.copy()
+    y[j], z[j] = 0.0, NONE
+    pairs = [(t, b) for t, b in zip(st.bundle, st.bids) if t != j]
+    session.state = replace(
+        st,
+        y=y,
+        z=z,
+        path=tuple(t for t in st.path if t != j),
+        bundle=tuple(t for t, _ in pairs),
+        bids=tuple(b for _, b in pairs),
+        needs_build=True,
+    )
+    session.locked.discard(j)
+    session.excluded.add(j)
+    rebuild_engine(session)
+    session.dirty, session.last_change, session.next_bid = True, now, now
+    return None
