@@ -1,4 +1,5 @@
-"""A robot's view of its agent daemon: the plan, the latest one and each new revision (docs/live.md).
+"""A robot's view of its agent daemon: the plan (the latest one and each new revision) and the
+robot's progress, ``started`` and ``failed`` (docs/live.md).
 
 A :class:`Robot` opens its own Zenoh session (a client of the swarm's router, or ``config``: the
 identity files ``aicbba deploy init`` wrote for the agent), subscribes to ``plan/<agent>`` and asks
@@ -11,16 +12,23 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from types import TracebackType
 
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
-from ..transport.plans import Plan, decode_plan
+from ..transport.plans import Plan, Progress, decode_plan, encode_progress
 from ..transport.wirebase import WireError
 
 #: How long opening a robot waits for the agent's queryable to answer with its current plan.
 FETCH_S = 1.0
+#: A progress message not yet confirmed by a plan is put again this often.
+RESEND_S = 0.5
+
+
+def _state(plan: Plan, task: str) -> str | None:
+    """The state of ``task`` in ``plan`` (None: not in it)."""
+    return next((t.state for t in plan.tasks if t.id == task), None)
 
 
 class Robot:
@@ -90,6 +98,36 @@ class Robot:
                 plan = self._latest
             last = plan.revision
             yield plan
+
+    def started(self, task: str, timeout: float = 5.0) -> Plan:
+        """Tell the agent its robot started ``task`` (in its latest plan): the task is locked to this
+        robot until it fails it or its agent is gone past the takeover delay. Returns the first plan
+        that shows it ``executing``; TimeoutError when none came (the agent refused or is away)."""
+        return self._progress("started", task, "", timeout, lambda p: _state(p, task) == "executing")
+
+    def failed(self, task: str, reason: str = "", timeout: float = 5.0) -> Plan:
+        """Tell the agent its robot failed ``task``: it goes to the others and never back to this
+        robot in this mission. Returns the first plan without it; TimeoutError when none came."""
+        return self._progress("failed", task, reason, timeout, lambda p: _state(p, task) is None)
+
+    def _progress(self, event: str, task: str, reason: str, timeout: float, done: Callable[[Plan], bool]) -> Plan:
+        plan = self.plan(timeout)
+        if _state(plan, task) is None and event == "started":
+            raise ValueError(f"task: '{task}' is not in the plan of agent '{self.agent}' (revision {plan.revision})")
+        msg = encode_progress(Progress(agent=self.agent, mission=plan.mission, event=event, task=task, reason=reason))
+        deadline = time.monotonic() + timeout
+        self.transport.put(self.keys.progress(self.agent), msg)
+        next_put = time.monotonic() + RESEND_S
+        with self._cond:
+            while self._latest is None or not done(self._latest):
+                now = time.monotonic()
+                if now >= deadline:
+                    raise TimeoutError(f"agent '{self.agent}' did not confirm {event} {task} within {timeout:g} s")
+                if now >= next_put:  # a put before the agent's subscription reached us is lost: again
+                    self.transport.put(self.keys.progress(self.agent), msg)
+                    next_put = now + RESEND_S
+                self._cond.wait(min(deadline, next_put) - now)
+            return self._latest
 
     def close(self) -> None:
         """Close the session this robot opened."""

@@ -25,6 +25,7 @@ from ..core.validate import scenario_from_dict
 from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES, decode_ask, encode_beat
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
+from ..transport.plans import MAX_PROGRESS_BYTES, decode_progress
 from ..transport.wire import (
     MAX_ASSIGNMENT_BYTES,
     MAX_MESSAGE_BYTES,
@@ -48,7 +49,7 @@ from .mission import MissionRun
 from .plans import PlanBoard
 from .refusals import ForgedSender, ForgedStamp
 
-__all__ = ["AgentDaemon", "DuplicateId", "serve"]
+__all__ = ["AgentDaemon", "DuplicateId"]
 
 log = logging.getLogger("aicbba.agent")
 MAX_WAIT_S = 0.05
@@ -119,6 +120,7 @@ class AgentDaemon:
         t.subscribe(k.assignment, box.on_event("assignment"), max_bytes=MAX_ASSIGNMENT_BYTES)
         t.subscribe(k.beat(), box.on_beat, max_bytes=MAX_BEAT_BYTES)
         t.subscribe(k.ask, box.on_event("ask"), max_bytes=MAX_ASK_BYTES)
+        t.subscribe(k.progress(self.config.id), box.on_event("progress"), max_bytes=MAX_PROGRESS_BYTES)
         t.watch_tokens(k.alive(), box.on_token)
         self.fence.declare()
         t.advertise(k.bid(self.config.id), k.beat(self.config.id), k.status(self.config.id))
@@ -299,6 +301,11 @@ class AgentDaemon:
         if not agents or run.index in agents:
             run.asked = True
 
+    def _on_progress(self, key: str, payload: bytes) -> None:
+        """Its robot's progress (docs/live.md): ``started`` locks a task, ``failed`` frees it."""
+        if self.run_ is not None:
+            self.loop_counters[self.run_.progress(decode_progress(payload, agent=self.config.id), self.clock())] += 1
+
     def _twin_bid(self, run: MissionRun, payload: bytes) -> None:
         """A well-formed bid of this mission and this agent's index that this daemon did not put:
         another daemon runs with this id (started at the same time: see docs/protocol.md, "One
@@ -377,24 +384,3 @@ class AgentDaemon:
         self.transport.put(self.keys.status(self.config.id), data)
         self.loop_counters["status_sent"] += 1
         self.loop_counters["status_bytes"] += len(data)
-
-
-def serve(
-    config: AgentConfig,
-    transport: Transport,
-    stop: threading.Event | None = None,
-    on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None,
-) -> AgentDaemon:
-    """Run one daemon on ``transport`` until ``stop`` is set (or its ``once`` mission ends); closes it;
-    ``on_final`` sees each final assignment."""
-    malloc.tune()
-    daemon = AgentDaemon(config, transport)
-    daemon.on_final = on_final
-    try:
-        daemon.start()
-        daemon.run(stop)
-    finally:
-        transport.close()
-    if daemon.twin is not None:
-        raise daemon.twin
-    return daemon

@@ -24,9 +24,14 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .config import AgentConfig, load_agent_settings, merge_agent_config
+
+if TYPE_CHECKING:
+    from ..core.model import Scenario
+    from ..transport.memory import Transport
+    from .agent import AgentDaemon
 
 EXIT_BAD_INPUT = 2
 PR_SET_PDEATHSIG = 1
@@ -148,11 +153,35 @@ def plan_printer(agent: str, as_json: bool) -> Callable[[Any, str, dict[str, Any
     return show
 
 
+def serve(
+    config: AgentConfig,
+    transport: Transport,
+    stop: threading.Event | None = None,
+    on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None,
+) -> AgentDaemon:
+    """Run one daemon on ``transport`` until ``stop`` is set (or its ``once`` mission ends); closes it;
+    ``on_final`` sees each final assignment."""
+    from . import malloc
+    from .agent import AgentDaemon
+
+    malloc.tune()
+    daemon = AgentDaemon(config, transport)
+    daemon.on_final = on_final
+    try:
+        daemon.start()
+        daemon.run(stop)
+    finally:
+        transport.close()
+    if daemon.twin is not None:
+        raise daemon.twin
+    return daemon
+
+
 def run_agent(conf: AgentConfig, json_out: bool = False) -> int:
     """Open the session and run the daemon until SIGTERM/SIGINT (or ``--once``); the exit code.
     Each final assignment prints this agent's own path on stdout (a JSON line with ``json_out``)."""
     from ..transport.zenoh_transport import ZenohTransport
-    from .agent import DuplicateId, serve
+    from .agent import DuplicateId
 
     logging.basicConfig(
         level=logging.INFO if conf.verbose else logging.WARNING,

@@ -97,6 +97,7 @@ class Inbox:
             "mission": deque(),
             "assignment": deque(),
             "ask": deque(),
+            "progress": deque(),  # its robot's (JSON: docs/live.md)
         }
         self.tokens: dict[str, list[bool]] = {}
         self.counts: Counter[str] = Counter()
@@ -234,7 +235,7 @@ class Inbox:
         return [(aid, payload, at) for aid, (payload, at) in items.items()]
 
     def on_event(self, kind: str) -> Callable[[str, bytes], None]:
-        """The callback of the ``mission``, ``assignment`` or ``ask`` key."""
+        """The callback of the ``mission``, ``assignment``, ``ask`` or ``progress`` key."""
         cap = {"mission": MAX_MISSION_BYTES, "assignment": MAX_ASSIGNMENT_BYTES}.get(kind, MAX_ASK_BYTES)
 
         def store(key: str, payload: bytes) -> None:
@@ -244,7 +245,7 @@ class Inbox:
                 if size < 0 or size > cap:
                     self._count("oversize", kind)
                     return
-                if not _map_header(payload):
+                if not (payload[:1] == b"{" if kind == "progress" else _map_header(payload)):
                     self._count(f"invalid_{kind}", kind)
                     return
                 if any(p == payload for _, p, _ in queue):
@@ -282,7 +283,7 @@ class Inbox:
         each kind oldest first (the rest wait)."""
         out: list[tuple[str, str, bytes, Snapshot]] = []
         with self.lock:
-            for kind in ("mission", "assignment", "ask"):
+            for kind in ("mission", "assignment", "ask", "progress"):
                 queue = self.events[kind]
                 while queue and len(out) < limit:
                     out.append((kind, *queue.popleft()))

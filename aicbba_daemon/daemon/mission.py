@@ -13,9 +13,11 @@ from typing import Any
 from ..core.cbba import AgentState, BidMessage, CbbaEngine
 from ..core.model import Scenario
 from ..core.stamps import ADOPT_MARGIN_MS, StampGuard
+from ..session.progress import fail_task, start_task
 from ..session.session import AgentSession, Rules, Timing, beat_interval
 from ..transport.beats import Beat, decode_beat
 from ..transport.faults import FaultConfig, FaultInjector
+from ..transport.plans import Progress
 from ..transport.wire import (
     MAX_COUNTER,
     MAX_COUNTERS,
@@ -181,6 +183,16 @@ class MissionRun:
         if self.heap:
             nxt = min(nxt, self.heap[0][0] + self.session.gather_wait())
         return self.session.next_deadline(nxt)
+
+    def progress(self, p: Progress, now: float) -> str:
+        """Apply its robot's progress (``session/progress.py``); the counter it counts under:
+        ``progress_started`` / ``progress_failed``, or ``progress_refused`` (another mission, an
+        unknown task, a task not in the agent's plan)."""
+        j = self.scn.task_index.get(p.task)
+        if p.mission != self.mission.mission_id or j is None:
+            return "progress_refused"
+        apply = start_task if p.event == "started" else fail_task
+        return "progress_refused" if apply(self.session, j, now) is not None else f"progress_{p.event}"
 
     def own_bid(self, payload: bytes) -> bool:
         """Whether ``payload`` is a well-formed bid of this mission that names this agent's index."""

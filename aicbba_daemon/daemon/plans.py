@@ -32,7 +32,12 @@ def agreed(session: AgentSession) -> bool:
 def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revision: int) -> Plan:
     """Agent ``agent``'s plan now: its path's tasks in execution order."""
     tasks = tuple(
-        PlannedTask(scn.tasks[j].id, tuple(float(x) for x in scn.tasks[j].position), float(scn.tasks[j].reward))
+        PlannedTask(
+            scn.tasks[j].id,
+            tuple(float(x) for x in scn.tasks[j].position),
+            float(scn.tasks[j].reward),
+            "executing" if j in session.locked else "planned",
+        )
         for j in session.state.path
     )
     return Plan(
@@ -70,7 +75,8 @@ class PlanBoard:
     def update(self, mission: str, scn: Scenario, session: AgentSession) -> bool:
         """Publish the plan when what it says changed; whether it did."""
         ok = agreed(session)
-        said = (mission, ok, tuple(session.state.path) if ok else None, session.own_digest() if ok else "")
+        locked = tuple(sorted(session.locked))  # a lock is news for the robot at once, agreed or not
+        said = (mission, ok, tuple(session.state.path) if ok else None, session.own_digest() if ok else "", locked)
         if said == self._said:
             return False
         self._said = said

@@ -11,7 +11,7 @@ the queryable, its reply the other way. An agent may:
 - subscribe to ``mission``, ``bid/*``, ``beat/*``, ``ask`` and ``assignment``, watch ``alive/*``
   tokens, query ``mission`` (a late joiner fetches it from the orchestrator's queryable);
 - put and serve only its own ``plan/<id>`` and serve only its own ``held/<id>``; its robot, using
-  the same identity files, reads only that plan.
+  the same identity files, reads only that plan and reports on ``progress/<id>`` only.
 
 Only ``orchestrator`` may put ``mission``, ``assignment`` and ``ask``, serve the ``mission``
 queryable, subscribe to ``status/*`` and ``beat/*``, and read every ``plan/*`` and ``held/*``
@@ -82,6 +82,9 @@ def agent_rules(aid: str, p: str) -> list[dict[str, Any]]:
         _rule(f"{aid}-robot-reads-own-plan", ["ingress"], ["declare_subscriber", "query"], [f"{p}/plan/{aid}"]),
         _rule(f"{aid}-robot-receives-own-plan", ["egress"], ["put", "reply", "declare_queryable"], [f"{p}/plan/{aid}"]),
         _rule(f"{aid}-serves-held-mission", ["ingress"], ["declare_queryable", "reply"], [f"{p}/held/{aid}"]),
+        # its robot's progress: put by the robot, heard by its daemon (both this identity)
+        _rule(f"{aid}-robot-reports-progress", ["ingress"], ["put", "declare_subscriber"], [f"{p}/progress/{aid}"]),
+        _rule(f"{aid}-hears-own-progress", ["egress"], ["put", "declare_subscriber"], [f"{p}/progress/{aid}"]),
         _rule(f"{aid}-answers-held-queries", ["egress"], ["query"], [f"{p}/held/*"]),
     ]
 

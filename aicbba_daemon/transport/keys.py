@@ -12,6 +12,7 @@ key                          what                               who
 ``assignment``               the final assignment               orchestrator
 ``plan/<agent>``             the agent's plan (JSON), queryable each agent, on change
 ``held/<agent>``             the mission it runs (queryable)    each agent
+``progress/<agent>``         its robot's started / failed       the agent's robot
 ===========================  =================================  ==========================
 """
 
@@ -73,6 +74,10 @@ class SwarmKeys:
     def plan(self, agent: str = "*") -> str:
         """An agent's plan for its robot and any client (``transport/plans.py``)."""
         return f"{self.prefix}/plan/{agent}"
+
+    def progress(self, agent: str = "*") -> str:
+        """A robot's progress reports to its agent (``transport/plans.py``)."""
+        return f"{self.prefix}/progress/{agent}"
 
     def held(self, agent: str = "*") -> str:
         """The mission an agent runs, served by that agent (a reader learns it from the swarm)."""

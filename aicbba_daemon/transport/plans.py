@@ -1,4 +1,5 @@
-"""An agent's plan, for any client (docs/protocol.md, "plan"): UTF-8 JSON on ``plan/<agent>``.
+"""An agent's plan, for any client (docs/protocol.md, "plan"): UTF-8 JSON on ``plan/<agent>``; and
+its robot's progress (``progress/<agent>``: a task started or failed).
 
 A plan is what a robot executes: the agent's mission, a ``revision`` that rises with every change
 of what the plan says, whether the agent sees its swarm ``agreed`` (its view settled and every live
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from .wirebase import MAX_ID_LEN, MAX_MISSION_TASKS, SCHEMA_VERSION, WireError
@@ -131,3 +132,51 @@ def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
     if len({t.id for t in plan.tasks}) != len(plan.tasks):
         raise WireError("tasks: an id appears twice")
     return plan
+
+
+# ----------------------------------------------------------------------------- progress
+
+#: A robot's progress message is a few hundred bytes; a larger one is refused unread.
+MAX_PROGRESS_BYTES = 2048
+PROGRESS_EVENTS = ("started", "failed")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Progress:
+    """Robot ``agent``'s progress on ``task`` in ``mission``: ``started`` or ``failed`` (``reason``)."""
+
+    agent: str
+    mission: str
+    event: str
+    task: str
+    reason: str = ""
+
+
+def encode_progress(p: Progress) -> bytes:
+    """The wire form of a progress message (compact UTF-8 JSON, docs/protocol.md, "progress")."""
+    obj = {"v": SCHEMA_VERSION, "kind": "progress", "agent": p.agent, "mission": p.mission, "event": p.event}
+    obj.update({"task": p.task, "reason": p.reason[:MAX_ID_LEN]})
+    return json.dumps(obj, separators=(",", ":")).encode()
+
+
+def decode_progress(data: bytes, *, agent: str) -> Progress:
+    """Validate and decode a progress message put on agent ``agent``'s key (another agent's is refused)."""
+    if len(data) > MAX_PROGRESS_BYTES:
+        raise WireError(f"progress: {len(data)} bytes, over the cap of {MAX_PROGRESS_BYTES}")
+    try:
+        obj = json.loads(data)
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise WireError(f"progress: not JSON ({exc})") from None
+    if not isinstance(obj, dict) or obj.get("kind") != "progress":
+        raise WireError("kind: not a progress message")
+    if obj.get("v") != SCHEMA_VERSION:
+        raise WireError(f"v: unsupported schema version {obj.get('v')!r}")
+    if obj.get("event") not in PROGRESS_EVENTS:
+        raise WireError(f"event: must be one of {', '.join(PROGRESS_EVENTS)}")
+    reason = obj.get("reason", "")
+    if not isinstance(reason, str) or len(reason) > MAX_ID_LEN:
+        raise WireError(f"reason: must be a string of at most {MAX_ID_LEN} characters")
+    p = Progress(agent=_str(obj, "agent"), mission=_str(obj, "mission"), event=obj["event"], task=_str(obj, "task"))
+    if p.agent != agent:
+        raise WireError(f"agent: '{p.agent}' does not match the key's agent '{agent}'")
+    return replace(p, reason=reason)

@@ -161,3 +161,46 @@ def test_a_child_mission_carries_the_agents_state_and_early_beats_are_heard_once
     assert gone not in held and held.count("new") <= 1 and len(held) == len(set(held))
     moved = [t for a, p in before.items() for t in p if t != gone and t not in paths[a]]
     assert moved == []  # keep: on this seed every task that stayed keeps its owner
+
+
+def test_a_robots_started_task_is_locked_shown_executing_and_failed_frees_it() -> None:
+    """Progress on ``progress/<id>`` (the robot's key): ``started`` locks the task (first in the
+    path, executing in the plan, held by the agent in every view), ``failed`` gives it to the
+    others; a progress of another mission, an unknown task or one on another agent's key changes
+    nothing and is counted."""
+    from test_agent_hardening import TickedSwarm
+
+    from aicbba_daemon.session.progress import LOCK_BID
+    from aicbba_daemon.transport.plans import Progress, encode_progress
+
+    sw = TickedSwarm(generate("uniform", 3, 9, seed=3))
+    plans: list[Plan] = []
+    sw.orch.subscribe(KEYS_H.plan(), lambda k, p: plans.append(decode_plan(p)))
+    sw.converge()
+    aid, d = next((a, d) for a, d in sw.daemons.items() if len(d.run_.state.path) >= 2)
+    j = d.run_.state.path[-1]
+    tid = sw.scn.task_ids[j]
+
+    def put(event: str, task: str = tid, mission: str = "m1", on: str = aid) -> None:
+        msg = Progress(agent=on, mission=mission, event=event, task=task)
+        sw.orch.put(KEYS_H.progress(on), encode_progress(msg))
+        sw.run(0.05)
+
+    put("started", mission="m0")
+    put("started", task="nope")
+    assert d.counters["progress_refused"] == 2 and not d.run_.session.locked
+    put("started")
+    sw.converge()
+    assert d.counters["progress_started"] == 1 and d.run_.state.path[0] == j
+    assert all(x.run_.state.z[j] == d.run_.index and x.run_.state.y[j] == LOCK_BID for x in sw.daemons.values())
+    mine = [p for p in plans if p.agent == aid][-1]
+    assert mine.tasks[0].id == tid and mine.tasks[0].state == "executing" and mine.agreed
+    put("failed")
+    sw.converge()
+    assert d.counters["progress_failed"] == 1 and j not in d.run_.state.path
+    assert all(x.run_.state.z[j] != d.run_.index for x in sw.daemons.values())
+    other = next(a for a in sw.daemons if a != aid)
+    sw.orch.put(KEYS_H.progress(other), encode_progress(Progress(agent=aid, mission="m1", event="started", task=tid)))
+    sw.run(0.05)
+    c = sw.daemons[other].counters  # a progress naming another agent than its key's: refused, counted on the key
+    assert c[f"invalid_progress/{other}"] == 1 and not sw.daemons[other].run_.session.locked

@@ -105,3 +105,39 @@ def test_bad_events_are_one_line_exit_2_and_change_nothing(swarm):
         assert code == 2 and isinstance(err, str), (args, err)
         assert err.strip().count("\n") == 0 and message in err, (args, err)
     assert view(swarm)["mission"] == mission
+
+
+def test_a_robot_locks_its_task_through_a_full_replan_and_a_failed_task_goes_elsewhere(swarm):
+    """``Robot.started`` (real sessions): the plan shows the task executing, every agent's view
+    gives it to that agent, and a task event with ``--replan full`` leaves it there; ``failed``
+    takes it out of the plan for good; starting a task not in the plan is refused."""
+    from aicbba_daemon.client import Robot
+
+    scn, name, endpoint, _ = swarm
+    before = view(swarm)
+    aid = next(a for a, v in before["agents"].items() if len(v["plan"]) >= 2)
+    with Robot(aid, swarm=name, connect=endpoint) as robot:
+        plan = robot.plan(timeout=10)
+        task = plan.tasks[-1].id
+        locked = robot.started(task, timeout=10)
+        assert locked.tasks[0].id == task and locked.tasks[0].state == "executing"
+        code, out = aicbba(
+            swarm,
+            "task",
+            "add",
+            "-",
+            "--replan",
+            "full",
+            "--json",
+            stdin='{"id": "r1", "position": [5, 5], "reward": 90}',
+        )
+        assert code == 0, out
+        after = view(swarm)
+        assert after["agents"][aid]["executing"] == task and after["tasks"][task]["owner"] == aid
+        assert after["tasks"][task]["state"] == "executing"
+        freed = robot.failed(task, reason="blocked", timeout=10)
+        assert task not in [t.id for t in freed.tasks]
+        with pytest.raises(ValueError, match="not in the plan"):
+            robot.started(task, timeout=2)
+    final = view(swarm)
+    assert final["tasks"][task]["owner"] != aid and final["agreed"]

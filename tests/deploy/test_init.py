@@ -97,7 +97,7 @@ def test_rules_give_each_agent_only_its_own_keys():
         for k in rules[rid]["key_exprs"]
         if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]
     ]
-    assert sorted(a1_puts) == [f"aicbba/fleet/{f}/a1" for f in ("beat", "bid", "plan", "status")]
+    assert sorted(a1_puts) == [f"aicbba/fleet/{f}/a1" for f in ("beat", "bid", "plan", "progress", "status")]
     assert policy["routers"]["subjects"] == ["router"] and policy["routers"]["rules"] == ["routers-relay"]
     ingress_puts = {
         k
@@ -112,7 +112,8 @@ def test_rules_give_each_agent_only_its_own_keys():
         if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]
     }
     assert orch == {"aicbba/fleet/mission", "aicbba/fleet/assignment", "aicbba/fleet/ask"}
-    assert ingress_puts - orch == {f"aicbba/fleet/{f}/{a}" for a in IDS for f in ("bid", "beat", "status", "plan")}
+    own = ("bid", "beat", "status", "plan", "progress")
+    assert ingress_puts - orch == {f"aicbba/fleet/{f}/{a}" for a in IDS for f in own}
     replies = {k for r in acl["rules"] if "reply" in r["messages"] and "ingress" in r["flows"] for k in r["key_exprs"]}
     assert replies - {"aicbba/fleet/**", "aicbba/fleet/mission"} == {
         f"aicbba/fleet/{f}/{a}" for a in IDS for f in ("plan", "held")

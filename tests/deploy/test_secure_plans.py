@@ -1,6 +1,7 @@
 """Plans under ``aicbba deploy init``'s mutual TLS and access control: a robot with its agent's
 identity files reads its own plan and no other; only the orchestrator's identity reads the whole
-swarm (``swarm status``); an agent's identity cannot put another agent's plan (docs/live.md)."""
+swarm (``swarm status``); an agent's identity cannot put another agent's plan nor report progress
+for another agent's robot (docs/live.md)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.live_view import SwarmWatch
 from aicbba_daemon.deploy import init
 from aicbba_daemon.transport.keys import SwarmKeys
-from aicbba_daemon.transport.plans import Plan, encode_plan
+from aicbba_daemon.transport.plans import Plan, Progress, encode_plan, encode_progress
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions
 
 from .driver import Driver, Processes, agent_cmd, open_client, options, router_cmd, start_listening
@@ -57,6 +58,22 @@ def test_robots_read_only_their_own_plan_and_the_orchestrator_reads_all(tmp_path
                     robot.transport.put(SwarmKeys(swarm).plan("a2"), encode_plan(forged))
                     time.sleep(0.02)
                 assert victim.plan().revision == before.revision < 2**52
+            # a1's robot reports progress for a2: dropped by the router; its own report holds
+            with Robot("a2", swarm=swarm, config=str(tmp_path / "a2.json5")) as victim:
+                victim_plan = victim.plan(timeout=20)
+            if victim_plan.tasks:
+                forged_progress = Progress(
+                    agent="a2", mission=plan.mission, event="started", task=victim_plan.tasks[-1].id
+                )
+                for _ in range(20):
+                    robot.transport.put(SwarmKeys(swarm).progress("a2"), encode_progress(forged_progress))
+                    time.sleep(0.02)
+                with Robot("a2", swarm=swarm, config=str(tmp_path / "a2.json5")) as victim:
+                    a2_plan = victim.plan(timeout=20)
+                assert all(t.state == "planned" for t in a2_plan.tasks)
+            if plan.tasks:
+                own = robot.started(plan.tasks[-1].id, timeout=20)  # the positive control: its own key
+                assert own.tasks[0].state == "executing"
         with Robot("a2", swarm=swarm, config=str(tmp_path / "a1.json5")) as nosy:  # a1's files, a2's plan
             with pytest.raises(TimeoutError):
                 nosy.plan(timeout=2.0)
@@ -64,7 +81,10 @@ def test_robots_read_only_their_own_plan_and_the_orchestrator_reads_all(tmp_path
         watch.settled_in(5.0)
         view = watch.view()
         assert view["agreed"] and view["exit_code"] == 0
-        assert {a: v["plan"] for a, v in view["agents"].items()} == run.assignment
+        # the same allocation (a1's started task now first in its path)
+        assert {a: sorted(v["plan"]) for a, v in view["agents"].items()} == {
+            a: sorted(p) for a, p in run.assignment.items()
+        }
     finally:
         procs.stop_all()
         if transport is not None:
