@@ -9,6 +9,7 @@ import json
 import os
 import re
 import secrets
+import signal
 import subprocess
 import sys
 import time
@@ -82,6 +83,23 @@ def test_robots_read_their_plans_and_the_status_derives_the_agreed_allocation(tm
         for tid, t in view["tasks"].items():
             assert t["state"] == ("planned" if tid in owned else "open")
             assert (t["owner"] is not None) == (tid in owned)
+        watch = subprocess.Popen(
+            [sys.executable, "-m", "aicbba_cli.main", "swarm", "status", "--swarm", name, "-e", endpoint]
+            + ["--no-multicast-scouting", "--watch", "--json", "--wait", "0.5"],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            first = watch.stdout.readline()  # the first view, then one line per change until Ctrl-C
+            assert json.loads(first)["agreed"]
+            watch.send_signal(signal.SIGINT)
+            assert watch.wait(20) == 0  # the last view's code: agreed
+        finally:
+            if watch.poll() is None:
+                watch.kill()
+                watch.wait(10)
         procs[2].kill()
         procs[2].wait(10)
         code, view = _status(name, endpoint)
