@@ -180,6 +180,9 @@ class AgentSession:
         """This agent sent no heartbeat for longer than the others' timeout: they have released it.
         Drop its claims, forget its last deliveries, and re-bid after one period, from the view
         its bids have refreshed meanwhile (the silence is measured afresh from then)."""
+        if self.locked:  # the others have taken its executing tasks over too: a new incarnation
+            self.locked.clear()
+            rebuild_engine(self)
         self.state = self.engine.release_own(self.state)
         self.last_delivered.clear()
         self.dirty, self.last_change = True, now

@@ -145,3 +145,19 @@ def test_a_started_task_never_moves_and_a_failed_one_goes_to_another_agent(n, m,
     assert ev.after[task] != aid  # auctioned again, never back to the agent that failed it
     with pytest.raises(ValueError, match="not in the agent's plan"):
         live.progress("started", aid, task)
+
+
+def test_a_stalled_agent_gives_up_its_locks_with_its_other_claims():
+    """An agent that finds it was silent past the others' timeout knows they released it, its
+    executing task too (taken over): it drops the lock with its claims and bids afresh."""
+    from aicbba_daemon.session.progress import start_task
+
+    scn = generate("uniform", 3, 9, seed=2)
+    live = LiveSimulation(scn, "H2", SimConfig(seed=2))
+    i = next(k for k, p in enumerate(live.outcome.paths) if p)
+    session = live.sim.sessions[i]
+    j = session.state.path[0]
+    assert start_task(session, j, 0.0) is None and session.locked == {j}
+    session.stall(1.0)
+    assert session.locked == set() and j not in session.state.path and session.state.z[j] != i
+    assert session.engine.base_path == ()
