@@ -304,7 +304,8 @@ class AgentDaemon:
     def _on_progress(self, key: str, payload: bytes) -> None:
         """Its robot's progress (docs/live.md): ``started`` locks a task, ``failed`` frees it."""
         if self.run_ is not None:
-            self.loop_counters[self.run_.progress(decode_progress(payload, agent=self.config.id), self.clock())] += 1
+            p = decode_progress(payload, agent=self.config.id)
+            self.loop_counters[self.run_.progress(p, self.clock(), self.wall())] += 1
 
     def _twin_bid(self, run: MissionRun, payload: bytes) -> None:
         """A well-formed bid of this mission and this agent's index that this daemon did not put:

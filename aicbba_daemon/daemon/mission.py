@@ -184,15 +184,18 @@ class MissionRun:
             nxt = min(nxt, self.heap[0][0] + self.session.gather_wait())
         return self.session.next_deadline(nxt)
 
-    def progress(self, p: Progress, now: float) -> str:
+    def progress(self, p: Progress, now: float, wall_s: float = 0.0) -> str:
         """Apply its robot's progress (``session/progress.py``); the counter it counts under:
         ``progress_started`` / ``progress_failed``, or ``progress_refused`` (another mission, an
         unknown task, a task not in the agent's plan)."""
         j = self.scn.task_index.get(p.task)
         if p.mission != self.mission.mission_id or j is None:
             return "progress_refused"
-        apply = start_task if p.event == "started" else fail_task
-        return "progress_refused" if apply(self.session, j, now) is not None else f"progress_{p.event}"
+        if p.event == "started":
+            why = start_task(self.session, j, now, int(wall_s + self.skew_s))
+        else:
+            why = fail_task(self.session, j, now)
+        return "progress_refused" if why is not None else f"progress_{p.event}"
 
     def own_bid(self, payload: bytes) -> bool:
         """Whether ``payload`` is a well-formed bid of this mission that names this agent's index."""

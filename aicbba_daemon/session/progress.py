@@ -44,8 +44,12 @@ def rebuild_engine(session: AgentSession) -> None:
     session.engine = CbbaEngine(old.problem, old.index, old.heuristic, base_path=base, allowed=allowed, base_first=True)
 
 
-def start_task(session: AgentSession, j: int, now: float) -> str | None:
-    """The agent's robot started task ``j``: lock it (see the module doc); None, or why not."""
+def start_task(session: AgentSession, j: int, now: float, stamp_s: float = 0.0) -> str | None:
+    """The agent's robot started task ``j``: lock it (see the module doc); None, or why not.
+
+    ``stamp_s`` (wall-clock seconds) is added to the lock's claim, so of two robots that execute
+    one task (a returning zombie's and the one that took over after the takeover delay) the later
+    lock wins everywhere, and the zombie's agent loses the task."""
     st = session.state
     if j in session.locked:
         return None
@@ -53,7 +57,7 @@ def start_task(session: AgentSession, j: int, now: float) -> str | None:
         return "not in the agent's plan"
     i = session.index
     y, z = st.y.copy(), st.z.copy()
-    y[j], z[j] = LOCK_BID, i
+    y[j], z[j] = LOCK_BID + max(0.0, float(stamp_s)), i
     ahead = [t for t in st.path if t in session.locked]
     path = [*ahead, j, *(t for t in st.path if t != j and t not in session.locked)]
     problem = session.engine.problem
@@ -101,3 +105,14 @@ def fail_task(session: AgentSession, j: int, now: float) -> str | None:
     rebuild_engine(session)
     session.dirty, session.last_change, session.next_bid = True, now, now
     return None
+
+
+def lose_locks(session: AgentSession) -> None:
+    """Locked tasks whose winner is now another agent (a later lock of another robot: this agent
+    was a zombie whose tasks were taken over) leave the lock and the path; it rebuilds at once."""
+    st, i = session.state, session.index
+    lost = {j for j in session.locked if st.z[j] != i}
+    session.locked -= lost
+    session.state = replace(st, path=tuple(t for t in st.path if t not in lost), needs_build=True)
+    rebuild_engine(session)
+    session.dirty = True

@@ -21,7 +21,7 @@ from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest, ste
 from ..core.stamps import StampCheck, StampGuard
 from .carry import carry
 from .membership import Membership
-from .progress import rebuild_engine
+from .progress import lose_locks, rebuild_engine
 
 #: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
 #: least this fraction of the live neighbours, or until the oldest due bid has waited
@@ -319,6 +319,8 @@ class AgentSession:
         if moved or not self.state.steps:
             self.last_change = self.next_bid = now
         self.state, self.dirty = new, False
+        if self.locked and any(new.z[j] != self.index for j in self.locked):
+            lose_locks(self)  # a later lock of another robot won (this one was a zombie's)
         return moved
 
     def message(self) -> BidMessage:

@@ -72,7 +72,7 @@ class LiveSimulation:
         i, j = self.scn.agent_index[agent], self.scn.task_index[task]
         apply = {"started": start_task, "failed": fail_task}[event]
         before = owners(self.scn, self.outcome)
-        why = apply(self.sim.sessions[i], j, self.sim.tally.rounds)
+        why = apply(self.sim.sessions[i], j, self.sim.tally.rounds)  # a lock stamped with the round
         if why is not None:
             raise ValueError(f"{event} {task}: {why}")
         self.sim.resume()

@@ -192,7 +192,9 @@ def test_a_robots_started_task_is_locked_shown_executing_and_failed_frees_it() -
     put("started")
     sw.converge()
     assert d.counters["progress_started"] == 1 and d.run_.state.path[0] == j
-    assert all(x.run_.state.z[j] == d.run_.index and x.run_.state.y[j] == LOCK_BID for x in sw.daemons.values())
+    assert all(x.run_.state.z[j] == d.run_.index for x in sw.daemons.values())
+    claims = {float(x.run_.state.y[j]) for x in sw.daemons.values()}
+    assert len(claims) == 1 and claims.pop() >= LOCK_BID  # the lock's claim, the same in every view
     mine = [p for p in plans if p.agent == aid][-1]
     assert mine.tasks[0].id == tid and mine.tasks[0].state == "executing" and mine.agreed
     put("failed")

@@ -6,6 +6,8 @@ same result; and what each policy keeps."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -161,3 +163,23 @@ def test_a_stalled_agent_gives_up_its_locks_with_its_other_claims():
     session.stall(1.0)
     assert session.locked == set() and j not in session.state.path and session.state.z[j] != i
     assert session.engine.base_path == ()
+
+
+def test_of_two_robots_executing_one_task_the_later_lock_wins_and_the_zombie_lets_go():
+    """A returning zombie's agent still holds a lock on a task that another robot took over and
+    started later: the later lock's claim is higher, the zombie's agent loses the task (out of
+    its path and its locks) at its next step, and the views agree on the later robot."""
+    from aicbba_daemon.session.progress import start_task
+
+    scn = generate("uniform", 2, 6, seed=4)
+    live = LiveSimulation(scn, "H2", SimConfig(seed=4))
+    zombie, other = live.sim.sessions
+    j = next(t for t in range(scn.n_tasks) if t in zombie.state.path or t in other.state.path)
+    for s, stamp in ((zombie, 100.0), (other, 200.0)):
+        if j not in s.state.path:  # the task in this agent's plan too (as after a takeover)
+            s.state = replace(s.state, path=(j, *s.state.path))
+        assert start_task(s, j, 0.0, stamp_s=stamp) is None
+    assert zombie.state.y[j] < other.state.y[j]
+    zombie.step([other.message()], 10**6, 1.0)
+    assert zombie.state.z[j] == 1 and j not in zombie.locked and j not in zombie.state.path
+    assert other.locked == {j} and other.state.path[0] == j
