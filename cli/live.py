@@ -25,7 +25,7 @@ def status_table(view: dict[str, Any]) -> Any:
     from rich.text import Text
 
     table = Table(box=box.SIMPLE_HEAD, title=f"swarm {view['swarm']} · mission {view['mission'] or '-'}")
-    for col in ("agent", "state", "agreed", "executing", "plan"):
+    for col in ("agent", "state", "agreed", "executing", "plan", "done (banked)"):
         table.add_column(col, overflow="fold")
     colour = {"live": "green", "silent": "yellow", "gone": "red"}
     for aid, a in view["agents"].items():
@@ -35,6 +35,7 @@ def status_table(view: dict[str, Any]) -> Any:
             "yes" if a["agreed"] else "no",
             a["executing"] or "-",
             " ".join(a["plan"]) or "-",
+            f"{' '.join(a['done'])} ({a['banked']:g})" if a["done"] else "-",
         )
     open_tasks = [t for t, v in view["tasks"].items() if v["state"] == "open"]
     verdict = "agreed" if view["agreed"] else ("partitioned" if view["partitioned"] else "not agreed")

@@ -105,6 +105,12 @@ class Robot:
         that shows it ``executing``; TimeoutError when none came (the agent refused or is away)."""
         return self._progress("started", task, "", timeout, lambda p: _state(p, task) == "executing")
 
+    def done(self, task: str, timeout: float = 5.0) -> Plan:
+        """Tell the agent its robot finished ``task`` (executing): it leaves the plan's tasks for its
+        ``done`` list, its reward is banked, and it is never auctioned again in this mission.
+        Returns the first plan that lists it done; TimeoutError when none came."""
+        return self._progress("done", task, "", timeout, lambda p: task in p.done)
+
     def failed(self, task: str, reason: str = "", timeout: float = 5.0) -> Plan:
         """Tell the agent its robot failed ``task``: it goes to the others and never back to this
         robot in this mission. Returns the first plan without it; TimeoutError when none came."""
@@ -112,7 +118,7 @@ class Robot:
 
     def _progress(self, event: str, task: str, reason: str, timeout: float, done: Callable[[Plan], bool]) -> Plan:
         plan = self.plan(timeout)
-        if _state(plan, task) is None and event == "started":
+        if _state(plan, task) is None and event != "failed" and task not in plan.done:
             raise ValueError(f"task: '{task}' is not in the plan of agent '{self.agent}' (revision {plan.revision})")
         msg = encode_progress(Progress(agent=self.agent, mission=plan.mission, event=event, task=task, reason=reason))
         deadline = time.monotonic() + timeout

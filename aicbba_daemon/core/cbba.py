@@ -18,10 +18,16 @@ from .bundle import NONE, BuildStats, Planner, build_bundle, greedy_cut
 from .consensus import apply_message, release_outbid
 from .consensus_many import apply_inboxes
 from .heuristics import DMG_HEURISTICS, HEURISTICS, check_heuristic
-from .model import Problem
+from .model import MAX_REWARD, Problem
 from .stamps import saturate
 
 __all__ = ["HEURISTICS", "NONE", "AgentState", "BidMessage", "CbbaEngine", "Heard", "changed", "digest", "step_all"]
+
+#: The claim of an agent on a task its robot executes (plus the second the lock was taken): above
+#: any bid a scenario allows, so nobody outbids it (docs/live.md, "Robots execute").
+LOCK_BID = 10.0 * MAX_REWARD
+#: At or above this a claim marks a task its robot finished: never outbid, never released.
+DONE_BID = 100.0 * MAX_REWARD
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,7 +169,7 @@ class CbbaEngine:
         y, z, s = view.y, view.z, view.s
         touched = view.touched or state.needs_build
         if departed:
-            back = np.isin(z, np.fromiter(departed, dtype=np.int32, count=len(departed)))
+            back = np.isin(z, np.fromiter(departed, dtype=np.int32, count=len(departed))) & (y < DONE_BID)
             if back.any():
                 y[back], z[back] = 0.0, NONE
                 touched = True
@@ -222,7 +228,7 @@ class CbbaEngine:
         departed. The freed tasks are re-auctioned at the next :meth:`step`.
         """
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
-        gone = z == k
+        gone = (z == k) & (y < DONE_BID)  # a finished task stays finished
         y[gone] = 0.0
         z[gone] = NONE
         s[k] = saturate(int(s[k]) + 1)
@@ -233,7 +239,7 @@ class CbbaEngine:
         than their heartbeat timeout): drop its whole bundle, reset its own claims, rebuild at the
         next :meth:`step` from the current view, with newer stamps than any claim of before."""
         y, z = state.y.copy(), state.z.copy()
-        mine = z == self.index
+        mine = (z == self.index) & (y < DONE_BID)
         y[mine] = 0.0
         z[mine] = NONE
         return replace(state, y=y, z=z, bundle=(), path=self.base_path, bids=(), needs_build=True)

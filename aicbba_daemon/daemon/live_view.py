@@ -8,7 +8,8 @@ queryables for their current plans, and learns the mission (its agents and tasks
 - an agent is ``live`` (token present and a beat heard within :data:`SILENT_AFTER_S` or the
   mission's heartbeat timeout, whichever is longer), ``silent`` (token, no beat) or ``gone`` (in
   the mission, no token);
-- a task's owner is the agent whose plan holds it; a task in two plans is a conflict;
+- a task's owner is the agent whose plan holds it (``done``: whose plan lists it finished); a
+  task in two plans is a conflict;
 - the swarm is ``agreed`` when every agent of the mission is live, has a plan of the mission that
   says agreed, all these plans carry one digest and no task is in two plans. Live agents whose
   agreed plans carry different digests are ``partitioned`` (groups that settled apart).
@@ -139,17 +140,22 @@ class SwarmWatch:
                 "revision": plan.revision if plan else None,
                 "agreed": plan.agreed if plan else False,
                 "digest": plan.digest if plan else None,
+                "done": list(plan.done) if plan else [],
+                "banked": plan.banked if plan else 0.0,
             }
         owners: dict[str, list[str]] = {}
         for aid, plan in plans.items():
             for t in plan.tasks:
                 owners.setdefault(t.id, []).append(aid)
-        task_ids = list(scn.task_ids) if scn else sorted(owners)
+        finished = {t: a for plan in plans.values() for t, a in plan.finished.items()}
+        task_ids = list(scn.task_ids) if scn else sorted(set(owners) | set(finished))
         tasks = {}
         for tid in task_ids:
             held = owners.get(tid, [])
             running = any(agents[a]["executing"] == tid for a in held)
             state = "open" if not held else ("executing" if running else "planned")
+            if tid in finished and not held:
+                state, held = "done", [finished[tid]]
             tasks[tid] = {"owner": held[0] if len(held) == 1 else None, "state": state, "holders": held}
         conflicts = sorted(t for t, held in owners.items() if len(held) > 1)
         live = [a for a in ids if agents[a]["state"] == "live"]

@@ -16,6 +16,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
+
+from ..core.cbba import DONE_BID
 from ..core.model import Scenario
 from ..session.session import AgentSession
 from ..transport.keys import SwarmKeys
@@ -39,7 +42,9 @@ def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revi
             "executing" if j in session.locked else "planned",
         )
         for j in session.state.path
+        if j not in session.done
     )
+    done = [j for j in session.state.path if j in session.done]
     return Plan(
         agent=agent,
         mission=mission,
@@ -47,6 +52,13 @@ def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revi
         agreed=agreed(session),
         digest=session.own_digest(),
         tasks=tasks,
+        done=tuple(scn.tasks[j].id for j in done),
+        finished={
+            scn.tasks[j].id: scn.agent_ids[int(session.state.z[j])]
+            for j in np.flatnonzero(session.state.y >= DONE_BID)
+            if session.state.z[j] >= 0
+        },
+        banked=float(sum(scn.tasks[j].reward for j in done)),
     )
 
 
@@ -75,7 +87,7 @@ class PlanBoard:
     def update(self, mission: str, scn: Scenario, session: AgentSession) -> bool:
         """Publish the plan when what it says changed; whether it did."""
         ok = agreed(session)
-        locked = tuple(sorted(session.locked))  # a lock is news for the robot at once, agreed or not
+        locked = (tuple(sorted(session.locked)), tuple(sorted(session.done)))  # news for the robot at once
         said = (mission, ok, tuple(session.state.path) if ok else None, session.own_digest() if ok else "", locked)
         if said == self._said:
             return False

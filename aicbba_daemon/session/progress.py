@@ -7,6 +7,9 @@
   make (rewards are at most ``MAX_REWARD``): consensus spreads the claim, nobody outbids it, and
   the decision table needs no new rule. When the path no longer fits the budget with it first,
   tasks are released from the end until it does.
+- **done** (the task must be executing): it stays the agent's for the mission's life with a claim
+  of ``DONE_BID`` that nothing releases (not a departure either), at the head of its path, and
+  moves from the plan's tasks to its ``done`` list (reward banked).
 - **failed**: the task leaves the path and the lock; the agent's claim is reset (its next bid
   says so, and the decision table resets it everywhere: the task is auctioned again) and the
   agent never bids on it again in this mission (the engine's ``allowed`` mask).
@@ -22,15 +25,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..core.cbba import NONE, CbbaEngine
-from ..core.model import MAX_REWARD
+from ..core.cbba import DONE_BID, LOCK_BID, NONE, CbbaEngine
 from ..core.scoring import path_problems
 
 if TYPE_CHECKING:
     from .session import AgentSession
 
-#: The claim of an agent on a task its robot executes: more than any bid can be.
-LOCK_BID = 10.0 * MAX_REWARD
+__all__ = ["DONE_BID", "LOCK_BID", "done_task", "fail_task", "lose_locks", "rebuild_engine", "start_task"]
 
 
 def rebuild_engine(session: AgentSession) -> None:
@@ -40,7 +41,7 @@ def rebuild_engine(session: AgentSession) -> None:
     if session.excluded:
         allowed = np.ones(old.problem.n_tasks, dtype=bool)
         allowed[sorted(session.excluded)] = False
-    base = [j for j in session.state.path if j in session.locked]
+    base = [j for j in session.state.path if j in session.locked or j in session.done]
     session.engine = CbbaEngine(old.problem, old.index, old.heuristic, base_path=base, allowed=allowed, base_first=True)
 
 
@@ -53,13 +54,14 @@ def start_task(session: AgentSession, j: int, now: float, stamp_s: float = 0.0) 
     st = session.state
     if j in session.locked:
         return None
-    if j not in st.path:
+    if j not in st.path or j in session.done:
         return "not in the agent's plan"
     i = session.index
     y, z = st.y.copy(), st.z.copy()
     y[j], z[j] = LOCK_BID + max(0.0, float(stamp_s)), i
-    ahead = [t for t in st.path if t in session.locked]
-    path = [*ahead, j, *(t for t in st.path if t != j and t not in session.locked)]
+    held = session.locked | session.done
+    ahead = [t for t in st.path if t in held]
+    path = [*ahead, j, *(t for t in st.path if t != j and t not in held)]
     problem = session.engine.problem
     while path_problems(problem, i, path) and len(path) > len(ahead) + 1:
         path.pop()  # release from the end until the path fits again
@@ -86,7 +88,7 @@ def start_task(session: AgentSession, j: int, now: float, stamp_s: float = 0.0) 
 def fail_task(session: AgentSession, j: int, now: float) -> str | None:
     """The agent's robot failed task ``j``: free it for the others, never again for this agent."""
     st = session.state
-    if j not in session.locked and j not in st.path:
+    if j in session.done or (j not in session.locked and j not in st.path):
         return "not in the agent's plan"
     y, z = st.y.copy(), st.z.copy()
     y[j], z[j] = 0.0, NONE
@@ -116,3 +118,24 @@ def lose_locks(session: AgentSession) -> None:
     session.state = replace(st, path=tuple(t for t in st.path if t not in lost), needs_build=True)
     rebuild_engine(session)
     session.dirty = True
+
+
+def done_task(session: AgentSession, j: int, now: float, stamp_s: float = 0.0) -> str | None:
+    """The agent's robot finished task ``j`` (it must be executing): the task stays the agent's
+    for the mission's life with a claim of :data:`DONE_BID` (never outbid, never released, not
+    even when the agent departs), stays at the head of its path (the route passed it: what is left
+    of the budget counts from there), and leaves the plan's tasks for its ``done`` list; its
+    reward is banked."""
+    if j in session.done:
+        return None
+    if j not in session.locked:
+        return "not executing (started) by the agent's robot"
+    st = session.state
+    y = st.y.copy()
+    y[j] = DONE_BID + max(0.0, float(stamp_s))
+    session.state = replace(st, y=y, needs_build=True)
+    session.locked.discard(j)
+    session.done.add(j)
+    rebuild_engine(session)
+    session.dirty, session.last_change, session.next_bid = True, now, now
+    return None

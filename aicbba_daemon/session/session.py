@@ -114,6 +114,7 @@ class AgentSession:
         self.departed: set[int] = set()
         self.locked: set[int] = set()  # tasks its robot executes (``progress.py``)
         self.excluded: set[int] = set()  # tasks its robot failed: never bid on again in this mission
+        self.done: set[int] = set()  # tasks its robot finished (reward banked)
         self.last_delivered: dict[int, object] = {}
         self.nb_digest: dict[int, tuple[str, float]] = {}
         self.last_change = self.last_tick = self.last_bid_at = now
@@ -203,10 +204,11 @@ class AgentSession:
         still masked; it steps at once."""
         col = {t: j for j, t in enumerate(new_tasks)}
         locked = {col[old_tasks[j]] for j in parent.locked if old_tasks[j] in col}
-        self.state = carry(parent.state, old_tasks, new_tasks, policy, locked=parent.locked)
+        self.state = carry(parent.state, old_tasks, new_tasks, policy, locked=parent.locked | parent.done)
         self.departed = set(parent.departed)
         self.locked, self.excluded = locked, {col[old_tasks[j]] for j in parent.excluded if old_tasks[j] in col}
-        if self.locked or self.excluded:
+        self.done = {col[old_tasks[j]] for j in parent.done if old_tasks[j] in col}
+        if self.locked or self.excluded or self.done:
             rebuild_engine(self)
         self.dirty = True
 

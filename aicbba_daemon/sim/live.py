@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 from ..core.model import Scenario, Task
-from ..session.progress import fail_task, start_task
+from ..session.progress import done_task, fail_task, start_task
 from .simulator import SimConfig, SimOutcome, Simulation
 
 
@@ -67,10 +67,10 @@ class LiveSimulation:
         self.events: list[EventOutcome] = []
 
     def progress(self, event: str, agent: str, task: str) -> EventOutcome:
-        """A robot's ``started`` or ``failed`` on ``task`` (``session/progress.py``, the daemons' own
+        """A robot's ``started``, ``done`` or ``failed`` on ``task`` (``session/progress.py``, the daemons' own
         rule), then rounds to convergence; ValueError when the agent's session refuses it."""
         i, j = self.scn.agent_index[agent], self.scn.task_index[task]
-        apply = {"started": start_task, "failed": fail_task}[event]
+        apply = {"started": start_task, "done": done_task, "failed": fail_task}[event]
         before = owners(self.scn, self.outcome)
         why = apply(self.sim.sessions[i], j, self.sim.tally.rounds)  # a lock stamped with the round
         if why is not None:

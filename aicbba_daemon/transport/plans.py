@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from .wirebase import MAX_ID_LEN, MAX_MISSION_TASKS, SCHEMA_VERSION, WireError
@@ -45,6 +45,9 @@ class Plan:
     agreed: bool
     digest: str
     tasks: tuple[PlannedTask, ...]
+    done: tuple[str, ...] = ()
+    banked: float = 0.0
+    finished: dict[str, str] = field(default_factory=dict)  # every finished task it knows: its agent
 
     def to_json(self) -> dict[str, Any]:
         """The plan as its wire object (what :func:`encode_plan` writes)."""
@@ -59,6 +62,9 @@ class Plan:
             "tasks": [
                 {"id": t.id, "position": list(t.position), "reward": t.reward, "state": t.state} for t in self.tasks
             ],
+            "done": list(self.done),
+            "banked": self.banked,
+            "finished": dict(self.finished),
         }
 
 
@@ -119,7 +125,20 @@ def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
         raise WireError("agreed: must be true or false")
     if not isinstance(tasks, list) or len(tasks) > MAX_MISSION_TASKS:
         raise WireError(f"tasks: must be a list of at most {MAX_MISSION_TASKS}")
+    done = obj.get("done", [])
+    if not isinstance(done, list) or len(done) > MAX_MISSION_TASKS:
+        raise WireError(f"done: must be a list of at most {MAX_MISSION_TASKS} task ids")
+    if not all(isinstance(t, str) and 0 < len(t) <= MAX_ID_LEN for t in done):
+        raise WireError(f"done: task ids must be strings of 1..{MAX_ID_LEN} characters")
+    finished = obj.get("finished", {})
+    if not isinstance(finished, dict) or len(finished) > MAX_MISSION_TASKS:
+        raise WireError(f"finished: must be an object of at most {MAX_MISSION_TASKS} task ids")
+    if not all(isinstance(v, str) and 0 < len(v) <= MAX_ID_LEN for kv in finished.items() for v in kv):
+        raise WireError(f"finished: task and agent ids must be strings of 1..{MAX_ID_LEN} characters")
     plan = Plan(
+        finished=finished,
+        done=tuple(done),
+        banked=_number(obj.get("banked", 0.0), "banked"),
         agent=_str(obj, "agent"),
         mission=_str(obj, "mission"),
         revision=rev,
@@ -138,12 +157,12 @@ def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
 
 #: A robot's progress message is a few hundred bytes; a larger one is refused unread.
 MAX_PROGRESS_BYTES = 2048
-PROGRESS_EVENTS = ("started", "failed")
+PROGRESS_EVENTS = ("started", "done", "failed")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Progress:
-    """Robot ``agent``'s progress on ``task`` in ``mission``: ``started`` or ``failed`` (``reason``)."""
+    """Robot ``agent``'s progress on ``task`` in ``mission``: ``started``, ``done`` or ``failed`` (``reason``)."""
 
     agent: str
     mission: str

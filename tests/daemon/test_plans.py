@@ -197,6 +197,8 @@ def test_a_robots_started_task_is_locked_shown_executing_and_failed_frees_it() -
     assert len(claims) == 1 and claims.pop() >= LOCK_BID  # the lock's claim, the same in every view
     mine = [p for p in plans if p.agent == aid][-1]
     assert mine.tasks[0].id == tid and mine.tasks[0].state == "executing" and mine.agreed
+    put("done", task=sw.scn.task_ids[d.run_.state.path[1]])  # not executing: refused
+    assert d.counters["progress_refused"] == 3
     put("failed")
     sw.converge()
     assert d.counters["progress_failed"] == 1 and j not in d.run_.state.path
@@ -206,3 +208,33 @@ def test_a_robots_started_task_is_locked_shown_executing_and_failed_frees_it() -
     sw.run(0.05)
     c = sw.daemons[other].counters  # a progress naming another agent than its key's: refused, counted on the key
     assert c[f"invalid_progress/{other}"] == 1 and not sw.daemons[other].run_.session.locked
+
+
+def test_a_done_task_is_banked_listed_done_everywhere_and_survives_its_agents_departure() -> None:
+    from test_agent_hardening import TickedSwarm
+
+    from aicbba_daemon.daemon.live_view import SwarmWatch
+    from aicbba_daemon.transport.plans import Progress, encode_progress
+
+    sw = TickedSwarm(generate("uniform", 3, 9, seed=5))
+    plans: dict[str, Plan] = {}
+    sw.orch.subscribe(KEYS_H.plan(), lambda k, p: plans.__setitem__(SwarmKeys.last_chunk(k), decode_plan(p)))
+    sw.converge()
+    aid, d = next((a, d) for a, d in sw.daemons.items() if d.run_.state.path)
+    j = d.run_.state.path[0]
+    tid = sw.scn.task_ids[j]
+    for event in ("started", "done"):
+        sw.orch.put(KEYS_H.progress(aid), encode_progress(Progress(agent=aid, mission="m1", event=event, task=tid)))
+        sw.run(0.05)
+    sw.converge()
+    mine = plans[aid]
+    assert tid in mine.done and tid not in [t.id for t in mine.tasks] and mine.banked == sw.scn.tasks[j].reward
+    assert all(p.finished.get(tid) == aid for p in plans.values())  # every agent knows it finished
+    watch = SwarmWatch(sw.orch, KEYS_H, clock=sw.clock).start()
+    view = watch.view()
+    assert view["tasks"][tid] == {"owner": aid, "state": "done", "holders": [aid]}
+    sw.daemons.pop(aid).transport.close()  # it departs: token gone, its tasks released, not this one
+    sw.run(1.0)
+    sw.converge()
+    assert all(x.run_.state.z[j] == d.run_.index for x in sw.daemons.values())
+    assert all(tid not in [t.id for t in plans[a].tasks] for a in sw.daemons)

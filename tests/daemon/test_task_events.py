@@ -110,7 +110,8 @@ def test_bad_events_are_one_line_exit_2_and_change_nothing(swarm):
 def test_a_robot_locks_its_task_through_a_full_replan_and_a_failed_task_goes_elsewhere(swarm):
     """``Robot.started`` (real sessions): the plan shows the task executing, every agent's view
     gives it to that agent, and a task event with ``--replan full`` leaves it there; ``failed``
-    takes it out of the plan for good; starting a task not in the plan is refused."""
+    takes it out of the plan for good; starting a task not in the plan is refused; ``done`` banks
+    a task and the status shows it done."""
     from aicbba_daemon.client import Robot
 
     scn, name, endpoint, _ = swarm
@@ -139,5 +140,14 @@ def test_a_robot_locks_its_task_through_a_full_replan_and_a_failed_task_goes_els
         assert task not in [t.id for t in freed.tasks]
         with pytest.raises(ValueError, match="not in the plan"):
             robot.started(task, timeout=2)
+    now = view(swarm)
+    bid = next(a for a, v in now["agents"].items() if v["plan"])
+    with Robot(bid, swarm=name, connect=endpoint) as robot:
+        nxt = robot.plan(timeout=10).tasks[0].id
+        robot.started(nxt, timeout=10)
+        finished = robot.done(nxt, timeout=10)
+        assert nxt in finished.done and nxt not in [t.id for t in finished.tasks] and finished.banked > 0
     final = view(swarm)
     assert final["tasks"][task]["owner"] != aid and final["agreed"]
+    assert final["tasks"][nxt] == {"owner": bid, "state": "done", "holders": [bid]}
+    assert final["agents"][bid]["done"] == [nxt] and final["agents"][bid]["banked"] == finished.banked

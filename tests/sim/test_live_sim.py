@@ -183,3 +183,37 @@ def test_of_two_robots_executing_one_task_the_later_lock_wins_and_the_zombie_let
     zombie.step([other.message()], 10**6, 1.0)
     assert zombie.state.z[j] == 1 and j not in zombie.locked and j not in zombie.state.path
     assert other.locked == {j} and other.state.path[0] == j
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(n=st.integers(2, 5), m=st.integers(4, 14), seed=st.integers(0, 10_000), policy=st.sampled_from(POLICIES))
+def test_a_done_task_is_never_auctioned_again_not_even_after_its_agent_departs(n, m, seed, policy):
+    """``done`` (after ``started``): the task stays its agent's in every view through task events
+    under every policy, and when the others release that agent (it departed) the finished task is
+    not freed: never resurrected. Its agent cannot fail or start it again."""
+    from aicbba_daemon.core.cbba import DONE_BID
+
+    scn = generate("uniform", n, m, seed=seed)
+    live = LiveSimulation(scn, "H2", SimConfig(seed=seed), policy=policy)
+    holder = next((i for i, p in enumerate(live.outcome.paths) if p), None)
+    if holder is None:
+        return
+    aid = scn.agent_ids[holder]
+    task = scn.task_ids[live.outcome.paths[holder][0]]
+    with pytest.raises(ValueError, match="not executing"):
+        live.progress("done", aid, task)
+    live.progress("started", aid, task)
+    ev = live.progress("done", aid, task)
+    assert ev.outcome.converged and component_problems(ev.scenario.problem, ev.outcome) == []
+    for add, cancel in _events(seed, [t for t in live.scn.task_ids if t != task], 2):
+        ev = live.apply(add, cancel)
+        assert ev.outcome.converged and component_problems(ev.scenario.problem, ev.outcome) == []
+        j = live.scn.task_index[task]
+        assert all(s.state.z[j] == holder and s.state.y[j] >= DONE_BID for s in live.sim.sessions)
+    for k, s in enumerate(live.sim.sessions):
+        if k != holder:
+            s.release(holder, 0.0)
+            assert s.state.z[j] == holder  # released agent, finished task: still finished
+    for event in ("failed", "started"):
+        with pytest.raises(ValueError, match="not in the agent's plan"):
+            live.progress(event, aid, task)
