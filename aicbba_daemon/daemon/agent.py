@@ -111,7 +111,8 @@ class AgentDaemon:
         """Refuse to start when another daemon holds this id's liveliness token (:class:`DuplicateId`);
         subscribe, declare the keys it puts on and the tokens, look for a twin started at the same
         instant (:mod:`.fence`: the loser stops, :attr:`twin` says why), and fetch a mission
-        already announced."""
+        already announced: the orchestrator's, or else the one a live agent holds (a live mission
+        after its orchestrator exited, docs/live.md)."""
         t, k, box = self.transport, self.keys, self.inbox
         if t.token_live(k.alive(self.config.id), TOKEN_QUERY_S):  # asked first: see docs/protocol.md
             raise already_live(self.config.id, self.config.swarm)
@@ -127,7 +128,13 @@ class AgentDaemon:
         self.plans.declare()
         t.declare_token(k.alive(self.config.id))
         self.fence.watch(self.stop)
-        for payload in t.fetch(k.mission, 2.0):
+        missions = t.fetch(k.mission, 2.0)
+        peers = [] if missions else sorted({SwarmKeys.last_chunk(a) for a in t.live_tokens(k.alive(), 1.0)})
+        for aid in [a for a in peers if a != self.config.id][:3]:  # from the swarm itself, when it holds one
+            missions = t.fetch(k.held(aid), 1.0)
+            if missions:
+                break
+        for payload in missions:
             box.on_event("mission")(k.mission, payload)
 
     def run(self, stop: threading.Event | None = None) -> None:

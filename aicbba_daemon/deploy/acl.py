@@ -106,6 +106,9 @@ def shared_agent_rules(p: str) -> list[dict[str, Any]]:
             "agents-watch-alive", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"], [f"{p}/alive/*"]
         ),
         _rule("agents-see-alive", ["egress"], ["liveliness_token", "reply"], [f"{p}/alive/*"]),
+        # a daemon that starts after the orchestrator exited asks a live agent for its mission
+        _rule("agents-ask-held", ["ingress"], ["query"], [f"{p}/held/*"]),
+        _rule("agents-receive-held", ["egress"], ["reply", "declare_queryable"], [f"{p}/held/*"]),
     ]
 
 

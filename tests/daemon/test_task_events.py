@@ -8,11 +8,13 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
-from hand_agents import ROOT, start_agent, stop_agents
+from hand_agents import ROOT, processes_of, start_agent, stop_agents
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.config import SwarmOptions
@@ -151,3 +153,29 @@ def test_a_robot_locks_its_task_through_a_full_replan_and_a_failed_task_goes_els
     assert final["tasks"][task]["owner"] != aid and final["agreed"]
     assert final["tasks"][nxt] == {"owner": bid, "state": "done", "holders": [bid]}
     assert final["agents"][bid]["done"] == [nxt] and final["agents"][bid]["banked"] == finished.banked
+
+
+def test_a_daemon_restarted_after_the_orchestrator_exited_takes_the_live_mission_from_the_swarm(swarm):
+    """The mission lives in the agents: an agent killed and started again, long after ``swarm
+    run --no-spawn`` exited and after task events, fetches the current (child) mission from a
+    live agent's ``held/<id>`` and the swarm agrees with it on that mission again."""
+    scn, name, endpoint, _ = swarm
+    current = view(swarm)["mission"]
+    victim = scn.agent_ids[-1]
+    pids = [p for p in processes_of(name) if f"--id {victim} " in open(f"/proc/{p}/cmdline").read().replace("\0", " ")]
+    assert len(pids) == 1
+    os.kill(pids[0], signal.SIGKILL)
+    deadline = time.monotonic() + 20
+    while view(swarm)["agents"][victim]["state"] != "gone":
+        assert time.monotonic() < deadline
+    again = start_agent(victim, name, endpoint)
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            v = view(swarm)
+            if v["agreed"] and v["agents"][victim]["state"] == "live":
+                break
+            assert time.monotonic() < deadline, v["agents"][victim]
+        assert v["mission"] == current and v["agents"][victim]["revision"] is not None
+    finally:
+        stop_agents([again])
