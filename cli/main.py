@@ -24,6 +24,8 @@ import typer.main
 from typer._click import Command, Context  # typer vendors click (0.28 on): its classes, not click's
 from typer._click.exceptions import ClickException, NoArgsIsHelpError, NoSuchOption, UsageError
 
+from .values import convert_flag, convert_plain_values
+
 #: Each top-level command: (module, attribute, the one line ``aicbba --help`` shows). The attribute
 #: is a ``typer.Typer`` (a group) or a command function; a test checks the lines against the help
 #: the loaded commands give. Order: as ``aicbba --help`` lists them.
@@ -80,7 +82,8 @@ def _no_such_option(exc: NoSuchOption) -> str:
 
 
 def _build(name: str, obj: Any) -> Command:
-    """The click command typer makes of ``obj`` (a ``typer.Typer`` or a command function) as ``name``."""
+    """The click command typer makes of ``obj`` (a ``typer.Typer`` or a command function) as ``name``,
+    its plain values converted by the CLI (:mod:`.values`: typer 0.29 would import pydantic for them)."""
     holder = typer.Typer(add_completion=False)
     holder.callback()(lambda: None)  # a group, so that the command keeps its name
     if isinstance(obj, typer.Typer):
@@ -89,7 +92,7 @@ def _build(name: str, obj: Any) -> Command:
         holder.command(name)(obj)
     group = typer.main.get_command(holder)
     assert isinstance(group, typer.core.TyperGroup)
-    return _flags_take_no_value(group.commands[name])
+    return _flags_take_no_value(convert_plain_values(group.commands[name]))
 
 
 def _flags_take_no_value(cmd: Command) -> Command:
@@ -114,6 +117,7 @@ class LazyRoot(typer.core.TyperGroup):
         for p in params:
             if getattr(p, "is_flag", False) and p.metavar is None:
                 p.metavar = ""
+            convert_flag(p)
         return params
 
     def load(self, name: str) -> Command | None:
