@@ -8,6 +8,10 @@ shim such as pyenv's in front). Reported: median and minimum wall time of the wh
 the modules that dominate the import of ``aicbba_cli.main`` (``-X importtime``, cumulative microseconds).
 Also the CPU time (user + system) of each process, which a shared machine's load inflates less
 than the wall time. On a shared machine the minimum is the better estimate of the cost itself.
+
+The commands run with bytecode caching on (``PYTHONDONTWRITEBYTECODE`` removed from their
+environment), as an installed package runs: the warm-up run of each command writes the ``.pyc``
+files, and the timed runs read them instead of compiling the sources again.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The commands' environment: bytecode caching on (see the module docstring).
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 COMMANDS = {
     "aicbba --help": ["--help"],
     "aicbba solve (bundled 4x12)": ["solve"],
@@ -39,6 +45,7 @@ def wall(args: list[str]) -> tuple[float, float]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "aicbba_cli.main", *args],
         cwd=ROOT,
+        env=ENV,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -50,7 +57,11 @@ def wall(args: list[str]) -> tuple[float, float]:
 def heaviest_imports(top: int = 8) -> list[tuple[str, int]]:
     """The top-level imports under ``aicbba_cli.main`` with the largest cumulative import time (us)."""
     out = subprocess.run(
-        [sys.executable, "-X", "importtime", "-c", "import aicbba_cli.main"], cwd=ROOT, capture_output=True, text=True
+        [sys.executable, "-X", "importtime", "-c", "import aicbba_cli.main"],
+        cwd=ROOT,
+        env=ENV,
+        capture_output=True,
+        text=True,
     ).stderr
     rows = []
     for line in out.splitlines():

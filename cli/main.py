@@ -7,7 +7,9 @@ zenoh is imported by the daemon commands when they run, torch only by ``aicbba t
 matplotlib only by the experiments that plot.
 
 Usage errors (bad option values, unknown options) come as one ``error:`` line, exit code 2: the
-root group runs typer with ``standalone_mode=False`` and prints the usage errors itself.
+root group runs typer with ``standalone_mode=False`` and prints the usage errors itself. Option
+values are converted by :mod:`.values` with click's rules on every typer version (typer 0.29 would
+import pydantic for them when a command runs).
 """
 
 from __future__ import annotations
