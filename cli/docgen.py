@@ -67,6 +67,8 @@ def _param_row(p, ctx) -> str:
     kind = "flag" if getattr(p, "is_flag", False) else shown_type.strip("<>")
     if getattr(p, "multiple", False):
         kind = kind.removeprefix("list[").removesuffix("]") + ", repeatable"  # 0.29: list[str]; 0.28: str
+    elif is_arg and p.nargs == -1:
+        kind = kind.removeprefix("list[").removesuffix("]") + (", one or more" if p.required else ", any number")
     default = p.default if not callable(p.default) else None
     unset = default is None or default is False or (isinstance(default, (tuple, list)) and not default)
     shown = "" if unset or getattr(p, "is_flag", False) else f"`{default}`"
