@@ -7,7 +7,9 @@ zenoh is imported by the daemon commands when they run, torch only by ``aicbba t
 matplotlib only by the experiments that plot.
 
 Usage errors (bad option values, unknown options) come as one ``error:`` line, exit code 2: the
-root group runs typer with ``standalone_mode=False`` and prints the usage errors itself.
+root group runs typer with ``standalone_mode=False`` and prints the usage errors itself. Option
+values are converted by :mod:`.values` with click's rules on every typer version (typer 0.29 would
+import pydantic for them when a command runs).
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ import typer.core
 import typer.main
 from typer._click import Command, Context  # typer vendors click (0.28 on): its classes, not click's
 from typer._click.exceptions import ClickException, NoArgsIsHelpError, NoSuchOption, UsageError
+
+from .values import convert_flag, convert_plain_values
 
 #: Each top-level command: (module, attribute, the one line ``aicbba --help`` shows). The attribute
 #: is a ``typer.Typer`` (a group) or a command function; a test checks the lines against the help
@@ -80,7 +84,8 @@ def _no_such_option(exc: NoSuchOption) -> str:
 
 
 def _build(name: str, obj: Any) -> Command:
-    """The click command typer makes of ``obj`` (a ``typer.Typer`` or a command function) as ``name``."""
+    """The click command typer makes of ``obj`` (a ``typer.Typer`` or a command function) as ``name``,
+    its plain values converted by the CLI (:mod:`.values`: typer 0.29 would import pydantic for them)."""
     holder = typer.Typer(add_completion=False)
     holder.callback()(lambda: None)  # a group, so that the command keeps its name
     if isinstance(obj, typer.Typer):
@@ -89,7 +94,7 @@ def _build(name: str, obj: Any) -> Command:
         holder.command(name)(obj)
     group = typer.main.get_command(holder)
     assert isinstance(group, typer.core.TyperGroup)
-    return _flags_take_no_value(group.commands[name])
+    return _flags_take_no_value(convert_plain_values(group.commands[name]))
 
 
 def _flags_take_no_value(cmd: Command) -> Command:
@@ -114,6 +119,7 @@ class LazyRoot(typer.core.TyperGroup):
         for p in params:
             if getattr(p, "is_flag", False) and p.metavar is None:
                 p.metavar = ""
+            convert_flag(p)
         return params
 
     def load(self, name: str) -> Command | None:
