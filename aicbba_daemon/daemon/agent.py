@@ -242,7 +242,8 @@ class AgentDaemon:
         self.beacon.reset()
         self.inbox.count_n("early", early)  # its bids came before it: not suspicious
         if run is None:
-            return log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
+            log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
+            return
         how = f"heuristic {run.heuristic}" + (", carried over from its parent" if carried else "")
         log.info("mission %s: agent %d of %d, %s", mission.mission_id, index, scn.n_agents, how)
         self.plans.hold(payload)
