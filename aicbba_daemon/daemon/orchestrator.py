@@ -343,10 +343,12 @@ class Swarm:
 
     def _fresh(self, snap: Snapshot, mission: Mission) -> Snapshot:
         """``snap`` with every live agent's current counters (statuses are sent on change, so the
-        result's counters are asked for), unless the state moved on meanwhile."""
+        result's counters are asked for), unless the state moved on meanwhile or an agent's fresh
+        status is not settled any more (a neighbour's beat that overtook its bid made its view
+        look new for a moment): the result then keeps the statuses its verdict was judged on."""
         self.monitor.refresh(max(REFRESH_S, 3 * mission.period_ms / 1000.0))
         now = self.monitor.snapshot()
-        return now if now.state_key == snap.state_key else snap
+        return now if now.state_key == snap.state_key and now.settled >= snap.settled else snap
 
     def _publisher(
         self, scn: Scenario, opts: SwarmOptions, mission_id: str, run: RunState, predictions: dict[str, float] | None

@@ -199,3 +199,21 @@ def test_a_survivor_that_still_hears_a_departed_agent_has_not_agreed():
     assert not mon.snapshot().agreed
     agents[1].put(KEYS.status("a1"), status(1, live=(0, 1)))
     assert mon.snapshot().converged
+
+
+def test_a_result_keeps_the_statuses_its_verdict_was_judged_on_when_a_fresh_one_is_unsettled():
+    """After convergence the orchestrator asks for fresh statuses (current counters); one that is
+    momentarily unsettled (a beat that overtook a bid) must not replace the settled ones the
+    verdict was judged on, or the published result contradicts its own verdict."""
+    from types import SimpleNamespace
+
+    from aicbba_daemon.daemon.monitor import Snapshot
+    from aicbba_daemon.daemon.orchestrator import Swarm
+
+    judged = Snapshot(live={0, 1}, reported=2, settled=2, digests=1, converged=True, state_key=("d",))
+    fresh = Snapshot(live={0, 1}, reported=2, settled=1, digests=1, converged=False, state_key=("d",))
+    later = Snapshot(live={0, 1}, reported=2, settled=2, digests=1, converged=True, state_key=("d",))
+    mission = SimpleNamespace(period_ms=100.0)
+    for now, expected in ((fresh, judged), (later, later)):
+        monitor = SimpleNamespace(refresh=lambda timeout_s: True, snapshot=lambda now=now: now)
+        assert Swarm._fresh(SimpleNamespace(monitor=monitor), judged, mission) is expected
