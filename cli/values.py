@@ -73,6 +73,10 @@ def _declared(fn: Any) -> dict[str, tuple[type, bool]]:
     plain = {}
     for name, hint in hints.items():
         metadata: tuple[Any, ...] = ()
+        if typing.get_origin(hint) in (typing.Union, types.UnionType):  # Python 3.10 wraps a None
+            args = [a for a in typing.get_args(hint) if a is not type(None)]  # default's Annotated in Optional
+            if len(args) == 1 and typing.get_origin(args[0]) is typing.Annotated:
+                hint = args[0]
         if typing.get_origin(hint) is typing.Annotated:
             hint, *rest = typing.get_args(hint)
             metadata = tuple(rest)
