@@ -106,18 +106,24 @@ def _task(obj: Any, j: int) -> PlannedTask:
     )
 
 
-def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
-    """Validate and decode a plan (``agent``: the agent its key names; another is refused)."""
-    if len(data) > MAX_PLAN_BYTES:
-        raise WireError(f"plan: {len(data)} bytes, over the cap of {MAX_PLAN_BYTES}")
+def _json_message(data: bytes, kind: str, cap: int, noun: str) -> dict[str, Any]:
+    """The JSON object of a message of ``kind``: size cap first, then JSON, kind and schema version."""
+    if len(data) > cap:
+        raise WireError(f"{kind}: {len(data)} bytes, over the cap of {cap}")
     try:
         obj = json.loads(data)
     except (UnicodeDecodeError, ValueError) as exc:
-        raise WireError(f"plan: not JSON ({exc})") from None
-    if not isinstance(obj, dict) or obj.get("kind") != "plan":
-        raise WireError("kind: not a plan")
+        raise WireError(f"{kind}: not JSON ({exc})") from None
+    if not isinstance(obj, dict) or obj.get("kind") != kind:
+        raise WireError(f"kind: not {noun}")
     if obj.get("v") != SCHEMA_VERSION:
         raise WireError(f"v: unsupported schema version {obj.get('v')!r}")
+    return obj
+
+
+def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
+    """Validate and decode a plan (``agent``: the agent its key names; another is refused)."""
+    obj = _json_message(data, "plan", MAX_PLAN_BYTES, "a plan")
     rev, agreed, tasks = obj.get("revision"), obj.get("agreed"), obj.get("tasks")
     if isinstance(rev, bool) or not isinstance(rev, int) or not 0 < rev <= MAX_REVISION:
         raise WireError(f"revision: must be an integer in 1..{MAX_REVISION}")
@@ -180,16 +186,7 @@ def encode_progress(p: Progress) -> bytes:
 
 def decode_progress(data: bytes, *, agent: str) -> Progress:
     """Validate and decode a progress message put on agent ``agent``'s key (another agent's is refused)."""
-    if len(data) > MAX_PROGRESS_BYTES:
-        raise WireError(f"progress: {len(data)} bytes, over the cap of {MAX_PROGRESS_BYTES}")
-    try:
-        obj = json.loads(data)
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise WireError(f"progress: not JSON ({exc})") from None
-    if not isinstance(obj, dict) or obj.get("kind") != "progress":
-        raise WireError("kind: not a progress message")
-    if obj.get("v") != SCHEMA_VERSION:
-        raise WireError(f"v: unsupported schema version {obj.get('v')!r}")
+    obj = _json_message(data, "progress", MAX_PROGRESS_BYTES, "a progress message")
     if obj.get("event") not in PROGRESS_EVENTS:
         raise WireError(f"event: must be one of {', '.join(PROGRESS_EVENTS)}")
     reason = obj.get("reason", "")
