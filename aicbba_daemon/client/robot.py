@@ -1,5 +1,5 @@
 """A robot's view of its agent daemon: the plan (the latest one and each new revision) and the
-robot's progress, ``started`` and ``failed`` (docs/live.md).
+robot's progress: ``started``, ``done``, ``failed`` and ``report`` (docs/live.md).
 
 A :class:`Robot` opens its own Zenoh session (a client of the swarm's router, or ``config``: the
 identity files ``aicbba deploy init`` wrote for the agent), subscribes to ``plan/<agent>`` and asks
@@ -10,6 +10,7 @@ in :attr:`Robot.refused` and never returned.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -116,11 +117,37 @@ class Robot:
         robot in this mission. Returns the first plan without it; TimeoutError when none came."""
         return self._progress("failed", task, reason, timeout, lambda p: _state(p, task) is None)
 
+    def report(self, position: Sequence[float], energy: float | None = None, timeout: float = 5.0) -> Plan:
+        """Tell the agent where its robot is and how much ``energy`` it has left (None: the agent's
+        budget in the mission). The agent plans from there: its done tasks cost nothing more, and
+        the path is cut at the first task that no longer fits (an auctioned task after the cut goes
+        to the others, an executing one is failed). Returns the first plan that carries the
+        report; TimeoutError when none came; ValueError on a position that is not 1..3 finite
+        numbers or an energy below 0."""
+        pos = tuple(float(x) for x in position)
+        if not 1 <= len(pos) <= 3 or not all(math.isfinite(x) for x in pos):
+            raise ValueError(f"position: must be 1..3 finite numbers, got {list(position)!r}")
+        if energy is not None and not (math.isfinite(energy) and energy >= 0):
+            raise ValueError(f"energy: must be a finite number >= 0 or None, got {energy!r}")
+        left = None if energy is None else float(energy)
+        plan = self.plan(timeout)
+        msg = Progress(agent=self.agent, mission=plan.mission, event="report", position=pos, energy=left)
+
+        def carried(p: Plan) -> bool:
+            return p.at == pos and (left is None or p.energy == left)
+
+        return self._send(encode_progress(msg), "report", timeout, carried)
+
     def _progress(self, event: str, task: str, reason: str, timeout: float, done: Callable[[Plan], bool]) -> Plan:
         plan = self.plan(timeout)
         if _state(plan, task) is None and event != "failed" and task not in plan.done:
             raise ValueError(f"task: '{task}' is not in the plan of agent '{self.agent}' (revision {plan.revision})")
         msg = encode_progress(Progress(agent=self.agent, mission=plan.mission, event=event, task=task, reason=reason))
+        return self._send(msg, f"{event} {task}", timeout, done)
+
+    def _send(self, msg: bytes, what: str, timeout: float, done: Callable[[Plan], bool]) -> Plan:
+        """Put ``msg`` on the progress key until a plan satisfies ``done`` (put again every
+        :data:`RESEND_S`: a put before the agent's subscription reached this session is lost)."""
         deadline = time.monotonic() + timeout
         self.transport.put(self.keys.progress(self.agent), msg)
         next_put = time.monotonic() + RESEND_S
@@ -128,7 +155,7 @@ class Robot:
             while self._latest is None or not done(self._latest):
                 now = time.monotonic()
                 if now >= deadline:
-                    raise TimeoutError(f"agent '{self.agent}' did not confirm {event} {task} within {timeout:g} s")
+                    raise TimeoutError(f"agent '{self.agent}' did not confirm {what} within {timeout:g} s")
                 if now >= next_put:  # a put before the agent's subscription reached us is lost: again
                     self.transport.put(self.keys.progress(self.agent), msg)
                     next_put = now + RESEND_S

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
@@ -109,6 +110,7 @@ class Problem:
     dist_st: np.ndarray  # (N, M)
     dist_te: np.ndarray  # (N, M)
     dist_se: np.ndarray  # (N,)
+    end: np.ndarray  # (N, d): each agent's end (its start when it has none)
 
     @property
     def n_agents(self) -> int:
@@ -224,6 +226,36 @@ def build_problem(scn: Scenario) -> Problem:
         dist_st=_pairwise(start, task_pos),
         dist_te=dist_te,
         dist_se=dist_se,
+        end=end,
+    )
+
+
+def relocated(
+    problem: Problem, i: int, position: Sequence[float], energy: float, passed: Iterable[int] = ()
+) -> Problem:
+    """``problem`` as agent ``i`` sees it from where its robot reported itself: it starts at
+    ``position`` with ``energy`` left, and the tasks it ``passed`` (finished) lie at that position,
+    so a path that begins with them costs nothing until it leaves for its next task (their rewards
+    still count). Only agent ``i``'s rows and the passed tasks' distances change; every other
+    agent's view of the problem is the same."""
+    pos = np.asarray(position, dtype=float).reshape(1, -1)
+    here = _pairwise(pos, problem.task_pos)[0]  # from the position to every task
+    home = float(np.linalg.norm(pos[0] - problem.end[i])) if problem.has_end[i] else 0.0
+    gone = sorted(set(int(j) for j in passed))
+    start, energy_ = problem.start.copy(), problem.energy.copy()
+    start[i], energy_[i] = pos[0], energy
+    dist_st, dist_te, dist_se = problem.dist_st.copy(), problem.dist_te.copy(), problem.dist_se.copy()
+    dist_st[i], dist_se[i] = here, home
+    dist_tt = problem.dist_tt
+    if gone:
+        dist_tt = dist_tt.copy()
+        dist_tt[gone, :] = here
+        dist_tt[:, gone] = here[:, None]
+        dist_tt[np.ix_(gone, gone)] = 0.0
+        dist_st[i, gone] = 0.0
+        dist_te[i, gone] = home
+    return replace(
+        problem, start=start, energy=energy_, dist_st=dist_st, dist_te=dist_te, dist_se=dist_se, dist_tt=dist_tt
     )
 
 
@@ -233,6 +265,7 @@ __all__ = [
     "Problem",
     "Scenario",
     "build_problem",
+    "relocated",
     "SCENARIO_VERSION",
     "MAX_COORDINATE",
     "MAX_REWARD",

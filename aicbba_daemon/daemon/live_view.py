@@ -142,6 +142,8 @@ class SwarmWatch:
                 "digest": plan.digest if plan else None,
                 "done": list(plan.done) if plan else [],
                 "banked": plan.banked if plan else 0.0,
+                "at": list(plan.at) if plan and plan.at is not None else None,
+                "energy": plan.energy if plan else None,
             }
         owners: dict[str, list[str]] = {}
         for aid, plan in plans.items():

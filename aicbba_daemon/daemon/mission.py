@@ -13,7 +13,7 @@ from typing import Any
 from ..core.cbba import AgentState, BidMessage, CbbaEngine
 from ..core.model import Scenario
 from ..core.stamps import ADOPT_MARGIN_MS, StampGuard
-from ..session.progress import done_task, fail_task, start_task
+from ..session.progress import done_task, fail_task, report_position, start_task
 from ..session.session import AgentSession, Rules, Timing, beat_interval
 from ..transport.beats import Beat, decode_beat
 from ..transport.faults import FaultConfig, FaultInjector
@@ -187,11 +187,16 @@ class MissionRun:
     def progress(self, p: Progress, now: float, wall_s: float = 0.0) -> str:
         """Apply its robot's progress (``session/progress.py``); the counter it counts under:
         ``progress_started`` / ``progress_done`` / ``progress_failed``, or ``progress_refused``
-        (another mission, an unknown task, a task not in the agent's plan or not executing)."""
+        (another mission, an unknown task, a task not in the agent's plan or not executing, a
+        position of another dimension); ``progress_report`` for a report."""
         j = self.scn.task_index.get(p.task)
-        if p.mission != self.mission.mission_id or j is None:
+        if p.mission != self.mission.mission_id:
             return "progress_refused"
-        if p.event == "failed":
+        if p.event == "report":
+            why = report_position(self.session, p.position, p.energy, now)
+        elif j is None:
+            return "progress_refused"
+        elif p.event == "failed":
             why = fail_task(self.session, j, now)
         else:
             why = (start_task if p.event == "started" else done_task)(self.session, j, now, int(wall_s + self.skew_s))

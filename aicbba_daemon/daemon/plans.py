@@ -14,6 +14,7 @@ the mission this agent runs (its payload exactly as it arrived), so that a reade
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -45,7 +46,10 @@ def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revi
         if j not in session.done
     )
     done = [j for j in session.state.path if j in session.done]
+    at, left = session.reported if session.reported is not None else (None, None)
     return Plan(
+        at=at,
+        energy=None if left is None or math.isinf(left) else left,
         agent=agent,
         mission=mission,
         revision=revision,
@@ -87,7 +91,7 @@ class PlanBoard:
     def update(self, mission: str, scn: Scenario, session: AgentSession) -> bool:
         """Publish the plan when what it says changed; whether it did."""
         ok = agreed(session)
-        locked = (tuple(sorted(session.locked)), tuple(sorted(session.done)))  # news for the robot at once
+        locked = (tuple(sorted(session.locked)), tuple(sorted(session.done)), session.reported)  # news at once
         said = (mission, ok, tuple(session.state.path) if ok else None, session.own_digest() if ok else "", locked)
         if said == self._said:
             return False

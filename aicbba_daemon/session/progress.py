@@ -14,35 +14,58 @@
   says so, and the decision table resets it everywhere: the task is auctioned again) and the
   agent never bids on it again in this mission (the engine's ``allowed`` mask).
 
+- **report** (the robot's position and the energy it has left): the agent's engine plans from
+  there (``core.model.relocated``: the agent starts at the position with that energy, and its done
+  tasks lie at it, so they cost nothing more). Its done tasks go first in the path, then its
+  executing ones, then the auctioned ones, and the path is cut at the first task that no longer
+  fits (prefix costs only grow, by the triangle inequality): an auctioned task after the cut is
+  released, an executing one is failed (the robot cannot reach it with what it has left), a done
+  one stays. The bids it keeps stand as they are; the next step may add tasks to the shorter
+  path (``needs_build``).
+
 A lock ends when its agent departs (the others release every claim of a departed agent after the
 heartbeat timeout: the takeover delay). A live mission's child keeps the locks (``carry``).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..core.cbba import DONE_BID, LOCK_BID, NONE, CbbaEngine
+from ..core.model import MAX_COORDINATE, relocated
 from ..core.scoring import path_problems
 
 if TYPE_CHECKING:
     from .session import AgentSession
 
-__all__ = ["DONE_BID", "LOCK_BID", "done_task", "fail_task", "lose_locks", "rebuild_engine", "start_task"]
+__all__ = [
+    "DONE_BID",
+    "LOCK_BID",
+    "done_task",
+    "fail_task",
+    "lose_locks",
+    "rebuild_engine",
+    "report_position",
+    "start_task",
+]
 
 
 def rebuild_engine(session: AgentSession) -> None:
     """The session's engine with its locked tasks as ``base_path`` and its failed ones masked."""
-    old = session.engine
+    old, problem = session.engine, session.problem
     allowed = None
     if session.excluded:
-        allowed = np.ones(old.problem.n_tasks, dtype=bool)
+        allowed = np.ones(problem.n_tasks, dtype=bool)
         allowed[sorted(session.excluded)] = False
+    if session.reported is not None:
+        problem = relocated(problem, old.index, *session.reported, passed=session.done)
     base = [j for j in session.state.path if j in session.locked or j in session.done]
-    session.engine = CbbaEngine(old.problem, old.index, old.heuristic, base_path=base, allowed=allowed, base_first=True)
+    session.engine = CbbaEngine(problem, old.index, old.heuristic, base_path=base, allowed=allowed, base_first=True)
 
 
 def start_task(session: AgentSession, j: int, now: float, stamp_s: float = 0.0) -> str | None:
@@ -137,5 +160,54 @@ def done_task(session: AgentSession, j: int, now: float, stamp_s: float = 0.0) -
     session.locked.discard(j)
     session.done.add(j)
     rebuild_engine(session)
+    session.dirty, session.last_change, session.next_bid = True, now, now
+    return None
+
+
+def report_position(session: AgentSession, position: Sequence[float], energy: float | None, now: float) -> str | None:
+    """The agent's robot is at ``position`` with ``energy`` left (None: the agent's budget in the
+    mission): plan from there and cut the path where it no longer fits (see the module doc);
+    None, or why the report is refused."""
+    problem, i = session.problem, session.index
+    pos = tuple(float(x) for x in position)
+    if len(pos) != problem.start.shape[1]:
+        return f"position: {len(pos)} coordinates, the mission is {problem.start.shape[1]}-D"
+    if not all(math.isfinite(x) and abs(x) <= MAX_COORDINATE for x in pos):
+        return f"position: coordinates must be finite, at most {MAX_COORDINATE:g} in size"
+    left = float(problem.energy[i]) if energy is None else float(energy)
+    if not left >= 0.0:  # NaN too
+        return "energy: must be a number >= 0"
+    session.reported = (pos, left)
+    st, held = session.state, session.locked | session.done
+    order = [
+        *(j for j in st.path if j in session.done),
+        *(j for j in st.path if j in session.locked),
+        *(j for j in st.path if j not in held),
+    ]
+    session.state = replace(st, path=tuple(order))
+    rebuild_engine(session)
+    seen = session.engine.problem
+    fits = next((k for k in range(len(order), 0, -1) if not path_problems(seen, i, order[:k])), 0)
+    fits = max(fits, sum(1 for j in order if j in session.done))  # what is done stays done
+    cut = order[fits:]
+    if cut:
+        y, z = st.y.copy(), st.z.copy()
+        y[cut], z[cut] = 0.0, NONE
+        pairs = [(t, b) for t, b in zip(st.bundle, st.bids) if t not in cut]
+        session.state = replace(
+            st,
+            y=y,
+            z=z,
+            path=tuple(order[:fits]),
+            bundle=tuple(t for t, _ in pairs),
+            bids=tuple(b for _, b in pairs),
+            needs_build=True,
+        )
+        failed = session.locked.intersection(cut)
+        session.locked -= failed
+        session.excluded |= failed
+        rebuild_engine(session)
+    else:
+        session.state = replace(session.state, needs_build=True)
     session.dirty, session.last_change, session.next_bid = True, now, now
     return None

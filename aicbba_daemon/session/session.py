@@ -115,6 +115,8 @@ class AgentSession:
         self.locked: set[int] = set()  # tasks its robot executes (``progress.py``)
         self.excluded: set[int] = set()  # tasks its robot failed: never bid on again in this mission
         self.done: set[int] = set()  # tasks its robot finished (reward banked)
+        self.problem = engine.problem  # the mission's; the engine's is as its robot reported itself
+        self.reported: tuple[tuple[float, ...], float] | None = None  # its robot's position and energy left
         self.last_delivered: dict[int, object] = {}
         self.nb_digest: dict[int, tuple[str, float]] = {}
         self.last_change = self.last_tick = self.last_bid_at = now
@@ -208,7 +210,8 @@ class AgentSession:
         self.departed = set(parent.departed)
         self.locked, self.excluded = locked, {col[old_tasks[j]] for j in parent.excluded if old_tasks[j] in col}
         self.done = {col[old_tasks[j]] for j in parent.done if old_tasks[j] in col}
-        if self.locked or self.excluded or self.done:
+        self.reported = parent.reported
+        if self.locked or self.excluded or self.done or self.reported:
             rebuild_engine(self)
         self.dirty = True
 

@@ -9,15 +9,35 @@ recomputed from the agents' own paths equals the score of the reported paths.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import numpy as np
 
-from ..core.model import Problem
+from ..core.cbba import DONE_BID
+from ..core.model import Problem, relocated
 from ..core.scoring import evaluate, path_problems, path_score
 from .simulator import SimOutcome
 
 
-def component_problems(problem: Problem, out: SimOutcome) -> list[str]:
-    """Why ``out`` is not a conflict-free agreement per component (empty when it is)."""
+def seen_from(problem: Problem, out: SimOutcome, reports: Mapping[int, tuple[Sequence[float], float]]) -> list[Problem]:
+    """Each agent's problem as its robot reported itself (``reports``: agent -> position, energy
+    left; ``core.model.relocated``), its done tasks read from its own (y, z): a claim of
+    ``DONE_BID`` or more that names it; the mission's problem for an agent without a report."""
+    seen = [problem] * problem.n_agents
+    for i, (pos, energy) in reports.items():
+        st = out.states[i]
+        passed = np.flatnonzero((st.y >= DONE_BID) & (st.z == i)).tolist()
+        seen[i] = relocated(problem, i, pos, energy, passed=passed)
+    return seen
+
+
+def component_problems(
+    problem: Problem, out: SimOutcome, reports: Mapping[int, tuple[Sequence[float], float]] | None = None
+) -> list[str]:
+    """Why ``out`` is not a conflict-free agreement per component (empty when it is); with
+    ``reports`` (robots' positions and energy left), each reported agent's path is judged and
+    scored from there (:func:`seen_from`)."""
+    seen = seen_from(problem, out, reports or {})
     bad: list[str] = []
     for comp in out.components:
         ref = out.states[comp[0]]
@@ -35,7 +55,7 @@ def component_problems(problem: Problem, out: SimOutcome) -> list[str]:
                 held[j] = i
             if set(st.path) != set(np.flatnonzero(ref.z == i).tolist()):
                 bad.append(f"agent {i}: path {list(st.path)} is not what the agreed winners give it")
-            bad += [f"agent {i}: {p}" for p in path_problems(problem, i, st.path)]
+            bad += [f"agent {i}: {p}" for p in path_problems(seen[i], i, st.path)]
     comp_of = {i: n for n, c in enumerate(out.components) for i in c}
     for i, n in comp_of.items():  # the reported path may lose a task only to another component's claim
         lost = [j for j in out.states[i].path if j not in out.paths[i]]
@@ -43,8 +63,10 @@ def component_problems(problem: Problem, out: SimOutcome) -> list[str]:
         if alone:
             bad.append(f"agent {i}: the reported path drops tasks {alone} that no other component claims")
     if len(out.components) == 1:
-        own = sum(path_score(problem, i, out.states[i].path) for i in out.components[0])
+        own = sum(path_score(seen[i], i, out.states[i].path) for i in out.components[0])
         reported = evaluate(problem, out.paths).score
+        if reports:
+            reported = sum(path_score(seen[i], i, path) for i, path in enumerate(out.paths))
         if not np.isclose(own, reported, rtol=1e-9, atol=1e-9):
             bad.append(f"score: agents' own paths score {own:.6g}, the reported paths {reported:.6g}")
     return bad

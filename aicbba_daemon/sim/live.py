@@ -13,11 +13,12 @@ lost or changed their owner).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 from ..core.model import Scenario, Task
-from ..session.progress import done_task, fail_task, start_task
+from ..session.progress import done_task, fail_task, report_position, start_task
+from ..session.session import AgentSession
 from .simulator import SimConfig, SimOutcome, Simulation
 
 
@@ -65,16 +66,27 @@ class LiveSimulation:
         self.outcome = self.sim.run()
         self.retired: set[str] = set()
         self.events: list[EventOutcome] = []
+        self.reports: dict[int, tuple[tuple[float, ...], float]] = {}  # robots' last reports
 
     def progress(self, event: str, agent: str, task: str) -> EventOutcome:
         """A robot's ``started``, ``done`` or ``failed`` on ``task`` (``session/progress.py``, the daemons' own
         rule), then rounds to convergence; ValueError when the agent's session refuses it."""
-        i, j = self.scn.agent_index[agent], self.scn.task_index[task]
+        j = self.scn.task_index[task]
         apply = {"started": start_task, "done": done_task, "failed": fail_task}[event]
+        # a lock stamped with the round
+        return self._progress(agent, lambda s: apply(s, j, self.sim.tally.rounds), f"{event} {task}", task)
+
+    def _progress(
+        self, agent: str, apply: Callable[[AgentSession], str | None], what: str, task: str | None = None
+    ) -> EventOutcome:
+        i = self.scn.agent_index[agent]
         before = owners(self.scn, self.outcome)
-        why = apply(self.sim.sessions[i], j, self.sim.tally.rounds)  # a lock stamped with the round
+        why = apply(self.sim.sessions[i])
         if why is not None:
-            raise ValueError(f"{event} {task}: {why}")
+            raise ValueError(f"{what}: {why}")
+        reported = self.sim.sessions[i].reported
+        if reported is not None:
+            self.reports[i] = reported
         self.sim.resume()
         out = self.outcome = self.sim.run()
         after = owners(self.scn, out)
@@ -82,6 +94,12 @@ class LiveSimulation:
         result = EventOutcome(self.scn, out, before, after, churn)
         self.events.append(result)
         return result
+
+    def report(self, agent: str, position: Sequence[float], energy: float | None = None) -> EventOutcome:
+        """A robot's ``report`` of its position and the energy it has left (``session/progress.py``),
+        then rounds to convergence; ValueError when the agent's session refuses it. Kept in
+        :attr:`reports` (agent index -> position, energy) for judging the outcome from there."""
+        return self._progress(agent, lambda s: report_position(s, position, energy, self.sim.tally.rounds), "report")
 
     def apply(self, add: Sequence[Task] = (), cancel: Sequence[str] = ()) -> EventOutcome:
         """One event: add and cancel tasks, carry every session into the child, run it to convergence."""

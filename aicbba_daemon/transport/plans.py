@@ -48,6 +48,8 @@ class Plan:
     done: tuple[str, ...] = ()
     banked: float = 0.0
     finished: dict[str, str] = field(default_factory=dict)  # every finished task it knows: its agent
+    at: tuple[float, ...] | None = None  # where its robot last reported itself (None: no report yet)
+    energy: float | None = None  # the energy it reported left (None: no report, or unlimited)
 
     def to_json(self) -> dict[str, Any]:
         """The plan as its wire object (what :func:`encode_plan` writes)."""
@@ -65,6 +67,8 @@ class Plan:
             "done": list(self.done),
             "banked": self.banked,
             "finished": dict(self.finished),
+            "at": None if self.at is None else list(self.at),
+            "energy": self.energy,
         }
 
 
@@ -89,18 +93,31 @@ def _number(val: Any, field: str) -> float:
     return float(val)
 
 
+def _position(val: Any, field: str) -> tuple[float, ...]:
+    if not isinstance(val, list) or not 1 <= len(val) <= 3:
+        raise WireError(f"{field}: must be a list of 1..3 numbers")
+    return tuple(_number(x, field) for x in val)
+
+
+def _energy(val: Any) -> float | None:
+    if val is None:
+        return None
+    left = _number(val, "energy")
+    if left < 0:
+        raise WireError("energy: must be a number >= 0 or null")
+    return left
+
+
 def _task(obj: Any, j: int) -> PlannedTask:
     if not isinstance(obj, dict):
         raise WireError(f"tasks[{j}]: must be an object")
-    pos = obj.get("position")
-    if not isinstance(pos, list) or not 1 <= len(pos) <= 3:
-        raise WireError(f"tasks[{j}].position: must be a list of 1..3 numbers")
+    pos = _position(obj.get("position"), f"tasks[{j}].position")
     state = obj.get("state")
     if state not in TASK_STATES:
         raise WireError(f"tasks[{j}].state: must be one of {', '.join(TASK_STATES)}")
     return PlannedTask(
         id=_str(obj, "id"),
-        position=tuple(_number(x, f"tasks[{j}].position") for x in pos),
+        position=pos,
         reward=_number(obj.get("reward"), f"tasks[{j}].reward"),
         state=state,
     )
@@ -141,7 +158,10 @@ def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
         raise WireError(f"finished: must be an object of at most {MAX_MISSION_TASKS} task ids")
     if not all(isinstance(v, str) and 0 < len(v) <= MAX_ID_LEN for kv in finished.items() for v in kv):
         raise WireError(f"finished: task and agent ids must be strings of 1..{MAX_ID_LEN} characters")
+    at = obj.get("at")
     plan = Plan(
+        at=None if at is None else _position(at, "at"),
+        energy=_energy(obj.get("energy")),
         finished=finished,
         done=tuple(done),
         banked=_number(obj.get("banked", 0.0), "banked"),
@@ -163,25 +183,33 @@ def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
 
 #: A robot's progress message is a few hundred bytes; a larger one is refused unread.
 MAX_PROGRESS_BYTES = 2048
-PROGRESS_EVENTS = ("started", "done", "failed")
+PROGRESS_EVENTS = ("started", "done", "failed", "report")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Progress:
-    """Robot ``agent``'s progress on ``task`` in ``mission``: ``started``, ``done`` or ``failed`` (``reason``)."""
+    """Robot ``agent``'s progress in ``mission``: ``started``, ``done`` or ``failed`` (``reason``) on
+    ``task``, or ``report``: its ``position`` and the ``energy`` it has left (None: its budget in
+    the mission), with no task."""
 
     agent: str
     mission: str
     event: str
-    task: str
+    task: str = ""
     reason: str = ""
+    position: tuple[float, ...] = ()
+    energy: float | None = None
 
 
 def encode_progress(p: Progress) -> bytes:
     """The wire form of a progress message (compact UTF-8 JSON, docs/protocol.md, "progress")."""
-    obj = {"v": SCHEMA_VERSION, "kind": "progress", "agent": p.agent, "mission": p.mission, "event": p.event}
-    obj.update({"task": p.task, "reason": p.reason[:MAX_ID_LEN]})
-    return json.dumps(obj, separators=(",", ":")).encode()
+    obj: dict[str, Any] = {"v": SCHEMA_VERSION, "kind": "progress", "agent": p.agent, "mission": p.mission}
+    obj["event"] = p.event
+    if p.event == "report":
+        obj.update({"position": list(p.position), "energy": p.energy})
+    else:
+        obj.update({"task": p.task, "reason": p.reason[:MAX_ID_LEN]})
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
 
 
 def decode_progress(data: bytes, *, agent: str) -> Progress:
@@ -192,7 +220,9 @@ def decode_progress(data: bytes, *, agent: str) -> Progress:
     reason = obj.get("reason", "")
     if not isinstance(reason, str) or len(reason) > MAX_ID_LEN:
         raise WireError(f"reason: must be a string of at most {MAX_ID_LEN} characters")
-    p = Progress(agent=_str(obj, "agent"), mission=_str(obj, "mission"), event=obj["event"], task=_str(obj, "task"))
+    p = Progress(agent=_str(obj, "agent"), mission=_str(obj, "mission"), event=obj["event"])
     if p.agent != agent:
         raise WireError(f"agent: '{p.agent}' does not match the key's agent '{agent}'")
-    return replace(p, reason=reason)
+    if p.event == "report":
+        return replace(p, position=_position(obj.get("position"), "position"), energy=_energy(obj.get("energy")))
+    return replace(p, task=_str(obj, "task"), reason=reason)

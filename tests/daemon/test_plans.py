@@ -128,6 +128,38 @@ def test_a_plan_round_trips_and_bad_plans_are_refused_naming_the_field() -> None
         decode_plan(b"\xff{")
     with pytest.raises(WireError, match="over the cap"):
         decode_plan(b" " * (MAX_PLAN_BYTES + 1))
+    assert bad(at=[1, "x"]).startswith("at")
+    assert bad(energy=-1).startswith("energy")
+    there = replace(plan, at=(3.0, 4.0), energy=180.0)
+    assert decode_plan(encode_plan(there)) == there
+
+
+def test_progress_messages_round_trip_and_bad_ones_are_refused_naming_the_field() -> None:
+    from aicbba_daemon.transport.plans import MAX_PROGRESS_BYTES, Progress, decode_progress, encode_progress
+
+    for p in (
+        Progress(agent="a1", mission="m1", event="started", task="t1"),
+        Progress(agent="a1", mission="m1", event="failed", task="t1", reason="blocked"),
+        Progress(agent="a1", mission="m1", event="report", position=(3.0, 4.0), energy=180.0),
+        Progress(agent="a1", mission="m1", event="report", position=(3.0, 4.0, 1.0), energy=None),
+    ):
+        assert decode_progress(encode_progress(p), agent="a1") == p
+    obj = json.loads(encode_progress(Progress(agent="a1", mission="m1", event="report", position=(1.0, 2.0))))
+
+    def bad(**change: object) -> str:
+        with pytest.raises(WireError) as exc:
+            decode_progress(json.dumps({**obj, **change}).encode(), agent="a1")
+        return str(exc.value)
+
+    assert bad(position=[]).startswith("position")
+    assert bad(position=[1, 2, 3, 4]).startswith("position")
+    assert bad(position=[1, True]).startswith("position")
+    assert bad(energy=-0.5).startswith("energy")
+    assert bad(energy="full").startswith("energy")
+    assert bad(event="teleport").startswith("event")
+    assert bad(agent="a2").startswith("agent: 'a2' does not match")
+    with pytest.raises(WireError, match="over the cap"):
+        decode_progress(b" " * (MAX_PROGRESS_BYTES + 1), agent="a1")
 
 
 def test_a_child_mission_carries_the_agents_state_and_early_beats_are_heard_once_it_is_read() -> None:
@@ -238,3 +270,44 @@ def test_a_done_task_is_banked_listed_done_everywhere_and_survives_its_agents_de
     sw.converge()
     assert all(x.run_.state.z[j] == d.run_.index for x in sw.daemons.values())
     assert all(tid not in [t.id for t in plans[a].tasks] for a in sw.daemons)
+
+
+def test_a_robots_report_moves_its_plan_to_where_it_is_and_cuts_what_no_longer_fits() -> None:
+    """A ``report`` on ``progress/<id>``: the plan carries the position and energy, the agent's
+    tasks that no longer fit from there go to the others (every view agrees), and a report of
+    another dimension is refused and changes nothing."""
+    import numpy as np
+    from test_agent_hardening import TickedSwarm
+
+    from aicbba_daemon.core.model import relocated
+    from aicbba_daemon.core.scoring import path_problems
+    from aicbba_daemon.transport.plans import Progress, encode_progress
+
+    sw = TickedSwarm(generate("uniform", 3, 9, seed=3))
+    plans: dict[str, Plan] = {}
+    sw.orch.subscribe(KEYS_H.plan(), lambda k, p: plans.__setitem__(SwarmKeys.last_chunk(k), decode_plan(p)))
+    sw.converge()
+    aid, d = max(sw.daemons.items(), key=lambda kv: len(kv[1].run_.state.path))
+    path, i = list(d.run_.state.path), d.run_.index
+    assert len(path) >= 2
+    first = np.array(sw.scn.tasks[path[0]].position)
+    home = sw.scn.problem.end[i]
+    energy = float(np.linalg.norm(first - home)) * 1.01  # at its first task, with just enough to get home
+
+    def put(pos: tuple[float, ...], left: float) -> None:
+        msg = Progress(agent=aid, mission="m1", event="report", position=pos, energy=left)
+        sw.orch.put(KEYS_H.progress(aid), encode_progress(msg))
+        sw.run(0.05)
+
+    put((1.0, 2.0, 3.0), energy)
+    assert d.counters["progress_refused"] == 1 and d.run_.session.reported is None
+    put(tuple(first), energy)
+    sw.converge()
+    assert d.counters["progress_report"] == 1
+    mine = plans[aid]
+    assert mine.at == tuple(first) and mine.energy == energy and mine.agreed
+    kept = [sw.scn.task_index[t.id] for t in mine.tasks]
+    seen = relocated(sw.scn.problem, i, tuple(first), energy)
+    assert path_problems(seen, i, path) != []  # the old path no longer fits from there
+    assert kept != path and path_problems(seen, i, kept) == []  # the new one does
+    assert all(np.array_equal(x.run_.state.z, d.run_.state.z) for x in sw.daemons.values())  # one view

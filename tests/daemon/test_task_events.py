@@ -145,11 +145,17 @@ def test_a_robot_locks_its_task_through_a_full_replan_and_a_failed_task_goes_els
     now = view(swarm)
     bid = next(a for a, v in now["agents"].items() if v["plan"])
     with Robot(bid, swarm=name, connect=endpoint) as robot:
-        nxt = robot.plan(timeout=10).tasks[0].id
+        first = robot.plan(timeout=10).tasks[0]
+        nxt, where = first.id, first.position
         robot.started(nxt, timeout=10)
         finished = robot.done(nxt, timeout=10)
         assert nxt in finished.done and nxt not in [t.id for t in finished.tasks] and finished.banked > 0
+        moved = robot.report(position=where, energy=5000.0, timeout=10)  # at its done task, plenty left
+        assert moved.at == tuple(where) and moved.energy == 5000.0 and nxt in moved.done
+        with pytest.raises(ValueError, match="position"):
+            robot.report(position=(1.0, float("nan")))
     final = view(swarm)
+    assert final["agents"][bid]["at"] == list(where) and final["agents"][bid]["energy"] == 5000.0
     assert final["tasks"][task]["owner"] != aid and final["agreed"]
     assert final["tasks"][nxt] == {"owner": bid, "state": "done", "holders": [bid]}
     assert final["agents"][bid]["done"] == [nxt] and final["agents"][bid]["banked"] == finished.banked

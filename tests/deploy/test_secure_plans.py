@@ -68,9 +68,13 @@ def test_robots_read_only_their_own_plan_and_the_orchestrator_reads_all(tmp_path
                 for _ in range(20):
                     robot.transport.put(SwarmKeys(swarm).progress("a2"), encode_progress(forged_progress))
                     time.sleep(0.02)
+                forged_report = Progress(agent="a2", mission=plan.mission, event="report", position=(0.0, 0.0))
+                for _ in range(20):
+                    robot.transport.put(SwarmKeys(swarm).progress("a2"), encode_progress(forged_report))
+                    time.sleep(0.02)
                 with Robot("a2", swarm=swarm, config=str(tmp_path / "a2.json5")) as victim:
                     a2_plan = victim.plan(timeout=20)
-                assert all(t.state == "planned" for t in a2_plan.tasks)
+                assert all(t.state == "planned" for t in a2_plan.tasks) and a2_plan.at is None
             if plan.tasks:
                 own = robot.started(plan.tasks[-1].id, timeout=20)  # the positive control: its own key
                 assert own.tasks[0].state == "executing"
