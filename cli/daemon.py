@@ -29,6 +29,7 @@ from .common import (
     write_result,
 )
 from .live import status_command
+from .robot_flags import Capability, Capacity, Describe, End, Energy, Epd, Start
 from .zenoh_flags import Cfg, Connect, Listen, Mode, NoScout, Verbose, ZConfig, zenoh_flags
 
 
@@ -68,12 +69,22 @@ def agent_command(
         bool, typer.Option("--json", help="Print its own path: a JSON line per final assignment.")
     ] = False,
     verbose: Verbose = False,
+    describe: Describe = None,
+    start: Start = None,
+    end: End = None,
+    energy: Energy = None,
+    energy_per_distance: Epd = None,
+    capacity: Capacity = None,
+    capability: Capability = None,
 ) -> None:
-    """Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default)."""
-    from aicbba_daemon.daemon.config import load_agent_settings, merge_agent_config
+    """Run one agent daemon: join the swarm, take missions, bid, settle (client to a router by default).
+
+    With its robot's description (--describe or --start ...), it joins a live mission it is not in."""
+    from aicbba_daemon.daemon.config import load_agent_settings, merge_agent_config, robot_description
     from aicbba_daemon.daemon.entry import run_agent
 
     try:
+        robot = robot_description(describe, start, end, energy, energy_per_distance, capacity, capability)
         file_settings = load_agent_settings(settings) if settings else {}
         faults = {"drop": drop, "latency_ms": latency_ms, "jitter_ms": jitter_ms, "duplicate": duplicate, "seed": seed}
         conf = merge_agent_config(
@@ -85,6 +96,7 @@ def agent_command(
                 "verbose": verbose or None,
                 "faults": faults,
                 "zenoh": zenoh_flags(mode, connect, listen, config, no_multicast_scouting, cfg),
+                "describe": robot,
             },
         )
     except ValueError as exc:

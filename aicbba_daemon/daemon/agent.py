@@ -22,7 +22,8 @@ from typing import Any
 
 from ..core.model import Scenario
 from ..core.validate import scenario_from_dict
-from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES, decode_ask, encode_beat
+from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES, decode_ask
+from ..transport.joins import MAX_JOIN_BYTES
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.plans import MAX_PROGRESS_BYTES, decode_progress
@@ -30,7 +31,6 @@ from ..transport.wire import (
     MAX_ASSIGNMENT_BYTES,
     MAX_MESSAGE_BYTES,
     MAX_MISSION_BYTES,
-    Mission,
     MissionMismatch,
     WireError,
     bid_size_bound,
@@ -38,6 +38,7 @@ from ..transport.wire import (
     decode_bid,
     decode_mission,
     encode_bid,
+    encode_mission,
     encode_status,
 )
 from . import malloc
@@ -45,7 +46,8 @@ from .beacon import Beacon
 from .config import AgentConfig, check_faults
 from .fence import DuplicateId, Fence, already_live
 from .inbox import Inbox, Snapshot, UnknownMissions
-from .mission import MissionRun
+from .joins import Joiner
+from .mission import MissionRun, mission_heuristic
 from .plans import PlanBoard
 from .refusals import ForgedSender, ForgedStamp
 
@@ -89,12 +91,12 @@ class AgentDaemon:
         self._base: Snapshot | None = None
         self.unknown = UnknownMissions(clock)
         self.beacon = Beacon(lambda data: transport.put(self.keys.beat(config.id), data), clock)
-        self._beat_key: tuple | None = None
         self._arrived = 0.0  # when the beat being dispatched arrived
         self.on_final: Callable[[Scenario, str, dict[str, Any]], None] | None = None  # (scn, mission, result)
         self.twin: DuplicateId | None = None  # set (and the daemon stopped) when a twin runs
         self.fence = Fence(transport, self.keys, config.id, self._fenced)
         self.plans = PlanBoard(transport, self.keys, config.id, wall)
+        self.joiner = Joiner(config.id, self.keys, config.describe)
 
     @property
     def counters(self) -> Counter[str]:
@@ -122,9 +124,10 @@ class AgentDaemon:
         t.subscribe(k.beat(), box.on_beat, max_bytes=MAX_BEAT_BYTES)
         t.subscribe(k.ask, box.on_event("ask"), max_bytes=MAX_ASK_BYTES)
         t.subscribe(k.progress(self.config.id), box.on_event("progress"), max_bytes=MAX_PROGRESS_BYTES)
+        t.subscribe(k.join(), box.on_event("join"), max_bytes=MAX_JOIN_BYTES)
         t.watch_tokens(k.alive(), box.on_token)
         self.fence.declare()
-        t.advertise(k.bid(self.config.id), k.beat(self.config.id), k.status(self.config.id))
+        t.advertise(k.bid(self.config.id), k.beat(self.config.id), k.status(self.config.id), k.join(self.config.id))
         self.plans.declare()
         t.declare_token(k.alive(self.config.id))
         self.fence.watch(self.stop)
@@ -226,7 +229,7 @@ class AgentDaemon:
         index = scn.agent_index.get(self.config.id)
         run = None
         if index is not None:
-            run = MissionRun(mission, scn, index, self._heuristic(mission, scn), fault, self.tokens, self.clock())
+            run = MissionRun(mission, scn, index, mission_heuristic(mission, scn), fault, self.tokens, self.clock())
         carried = run is not None and run.inherit(self.run_)
         self.mission_ids[mission.mission_id] = None
         while len(self.mission_ids) > RECENT_MISSIONS:
@@ -238,11 +241,14 @@ class AgentDaemon:
             self._base,
         )
         self.run_ = run
-        self._beat_key = None
         self.beacon.reset()
         self.inbox.count_n("early", early)  # its bids came before it: not suspicious
         if run is None:
-            log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
+            joined = self.joiner.own(mission)  # a newcomer with its robot's description joins it
+            if joined is not None:
+                self._on_mission(key, encode_mission(joined))
+            else:
+                log.warning("mission %s has no agent '%s': idle", mission.mission_id, self.config.id)
             return
         how = f"heuristic {run.heuristic}" + (", carried over from its parent" if carried else "")
         log.info("mission %s: agent %d of %d, %s", mission.mission_id, index, scn.n_agents, how)
@@ -252,14 +258,6 @@ class AgentDaemon:
         self._arrived = self.clock()
         for kind, key, data in replay:  # what its agents said before we read the mission
             self.dispatch(kind, key, data)
-
-    @staticmethod
-    def _heuristic(mission: Mission, scn: Scenario) -> str:
-        if mission.heuristic != "auto" and mission.algorithm != "ai-cbba":
-            return mission.heuristic
-        from ..learned import select_heuristic  # lazy: only AI-CBBA missions need the model
-
-        return select_heuristic(scn)[0]
 
     def _on_bid(self, key: str, payload: bytes) -> None:
         """A bid arrived: on this side of a partition it is the sender's heartbeat; a repeat of
@@ -315,6 +313,13 @@ class AgentDaemon:
             p = decode_progress(payload, agent=self.config.id)
             self.loop_counters[self.run_.progress(p, self.clock(), self.wall())] += 1
 
+    def _on_join(self, key: str, payload: bytes) -> None:
+        """A newcomer's join (docs/live.md, "Agents join"): run the mission with it joined."""
+        joined = None if self.run_ is None else self.joiner.heard(self.run_.mission, key, payload)
+        if joined is not None:
+            self._on_mission(key, encode_mission(joined))
+            self.loop_counters["joins"] += 1  # in the joined mission's counters
+
     def _twin_bid(self, run: MissionRun, payload: bytes) -> None:
         """A well-formed bid of this mission and this agent's index that this daemon did not put:
         another daemon runs with this id (started at the same time: see docs/protocol.md, "One
@@ -350,16 +355,12 @@ class AgentDaemon:
             self._broadcast(run, now)
         self._report(run, now)
         self.plans.update(run.mission.mission_id, run.scn, session)
+        self.joiner.due(now, run.unheard(self.tokens), self.transport.put)
         self._beat(run)
 
     def _beat(self, run: MissionRun) -> None:
-        """Hand the beacon the current beat when it changed; send it inline when no thread runs."""
-        beat = run.beat()
-        key = (beat.digest, beat.rev, beat.stamp)
-        if key != self._beat_key:
-            self._beat_key = key
-            self.beacon.set(encode_beat(beat), run.session.timing.beat_s)
-        self.beacon.due()
+        """Hand the beacon the current beat (sent inline when due and no thread runs)."""
+        self.beacon.offer(run.beat(), run.session.timing.beat_s)
 
     def _membership(self, run: MissionRun, now: float) -> None:
         run.session.beat_sent(self.beacon.last_sent)

@@ -13,6 +13,8 @@ import math
 import threading
 from collections.abc import Callable
 
+from ..transport.beats import Beat, encode_beat
+
 
 class Beacon:
     """Puts the latest beat payload with ``put`` every ``interval`` seconds on ``clock``."""
@@ -28,6 +30,7 @@ class Beacon:
         self.thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._wake = threading.Event()
+        self._said: tuple | None = None  # what the current beat says (digest, revision, stamp)
 
     def set(self, payload: bytes | None, interval: float) -> None:
         """The beat to send from now on (None: stop beating, e.g. no mission)."""
@@ -36,8 +39,18 @@ class Beacon:
         if wake:
             self._wake.set()
 
+    def offer(self, beat: Beat, interval: float) -> None:
+        """The loop's current beat: encoded and set when what it says changed; then sent inline
+        when due and no thread runs."""
+        key = (beat.digest, beat.rev, beat.stamp)
+        if key != self._said:
+            self._said = key
+            self.set(encode_beat(beat), interval)
+        self.due()
+
     def reset(self) -> None:
         """A new mission: no beat until one is set, and the counts start again."""
+        self._said = None
         self.set(None, math.inf)
         self.sent = self.bytes = 0
         self.gap_max = 0.0

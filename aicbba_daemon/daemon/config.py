@@ -16,9 +16,11 @@ An agent TOML file (``aicbba agent --settings FILE``) looks like::
 
 from __future__ import annotations
 
+import json
 import math
+import re
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,8 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the same parser, published as tomli (a dependency there)
     import tomli as tomllib
 
+from ..core.model import SCENARIO_VERSION
+from ..core.validate import scenario_from_dict
 from ..transport.keys import check_chunk
 from ..transport.zenoh_transport import ZenohOptions
 from .checks import check_nonneg, check_positive, check_probability
@@ -71,11 +75,73 @@ class AgentConfig:
     faults: dict[str, Any] = field(default_factory=dict)
     once: bool = False
     verbose: bool = False
+    describe: dict[str, Any] | None = None  # its robot, to join a live mission it is not in
 
     def __post_init__(self) -> None:
         check_chunk(self.id, "id")
         check_chunk(self.swarm, "swarm")
         object.__setattr__(self, "faults", check_faults(self.faults))
+        if self.describe is not None:
+            object.__setattr__(self, "describe", check_description(self.describe, self.id))
+
+
+def check_description(raw: Any, agent: str) -> dict[str, Any]:
+    """A robot's own description (the scenario's agent format) for agent ``agent``: its ``id``
+    filled in or matching, checked as one agent of a scenario; ValueError naming ``describe.<field>``."""
+    if not isinstance(raw, dict):
+        raise ValueError("describe: must be an agent object (the scenario's agent format)")
+    if raw.get("id", agent) != agent:
+        raise ValueError(f"describe.id: '{raw.get('id')}' is not this agent's id '{agent}'")
+    desc = {**raw, "id": agent}
+    try:
+        scenario_from_dict({"version": SCENARIO_VERSION, "agents": [desc], "tasks": []})
+    except ValueError as exc:
+        raise ValueError(re.sub(r"^agents\[0\]", "describe", str(exc))) from None
+    return desc
+
+
+def _point(spec: str, flag: str) -> list[float]:
+    try:
+        out = [float(x) for x in spec.split(",")]
+    except ValueError:
+        out = []
+    if not 1 <= len(out) <= 3:
+        raise ValueError(f"{flag}: expected X,Y or X,Y,Z (got '{spec}')")
+    return out
+
+
+def robot_description(
+    describe: str | Path | None,
+    start: str | None = None,
+    end: str | None = None,
+    energy: float | None = None,
+    energy_per_distance: float | None = None,
+    capacity: int | None = None,
+    capabilities: Sequence[str] | None = None,
+) -> dict[str, Any] | None:
+    """An agent's robot from ``--describe FILE`` (one JSON agent object) and the robot flags,
+    which override the file's fields (None when neither was given); ValueError naming the flag
+    or the file. Its fields are checked with the config (:func:`check_description`)."""
+    desc: dict[str, Any] = {}
+    if describe is not None:
+        try:
+            desc = json.loads(Path(describe).read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"--describe: cannot read '{describe}' as JSON ({exc})") from None
+        if not isinstance(desc, dict):
+            raise ValueError(f"--describe: '{describe}' must hold one agent object")
+    flags = {
+        "start": None if start is None else _point(start, "--start"),
+        "end": None if end is None else _point(end, "--end"),
+        "energy": energy,
+        "energy_per_distance": energy_per_distance,
+        "capacity": capacity,
+        "capabilities": list(capabilities) if capabilities else None,
+    }
+    desc.update({k: v for k, v in flags.items() if v is not None})
+    if desc and "start" not in desc:
+        raise ValueError("--start: a robot's description needs its start (or --describe FILE with one)")
+    return desc or None
 
 
 def _zenoh_from(raw: Mapping[str, Any]) -> dict[str, Any]:
@@ -98,7 +164,7 @@ def load_agent_settings(path: str | Path) -> dict[str, Any]:
         raw = tomllib.loads(Path(path).read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ValueError(f"settings: cannot read '{path}' ({exc})") from None
-    known = ("id", "swarm", "zenoh", "faults", "once", "verbose")
+    known = ("id", "swarm", "zenoh", "faults", "once", "verbose", "describe")
     for key in raw:
         if key not in known:
             raise ValueError(f"settings.{key}: unknown setting (known: {', '.join(known)})")
@@ -110,7 +176,7 @@ def load_agent_settings(path: str | Path) -> dict[str, Any]:
     ):
         if key in raw and not isinstance(raw[key], kind):
             raise ValueError(f"settings.{key}: must be {what} (got {raw[key]!r})")
-    for key in ("zenoh", "faults"):
+    for key in ("zenoh", "faults", "describe"):
         if key in raw and not isinstance(raw[key], dict):
             raise ValueError(f"settings.{key}: must be a table ([{key}])")
     if "zenoh" in raw:
@@ -123,7 +189,9 @@ def merge_agent_config(file_settings: Mapping[str, Any], flags: Mapping[str, Any
     z = {**file_settings.get("zenoh", {}), **{k: v for k, v in flags.get("zenoh", {}).items() if v not in (None, ())}}
     faults = {**file_settings.get("faults", {}), **{k: v for k, v in flags.get("faults", {}).items() if v is not None}}
     top = {k: v for k, v in file_settings.items() if k not in ("zenoh", "faults")}
-    top.update({k: v for k, v in flags.items() if k not in ("zenoh", "faults") and v is not None})
+    top.update({k: v for k, v in flags.items() if k not in ("zenoh", "faults", "describe") and v is not None})
+    if flags.get("describe"):
+        top["describe"] = {**file_settings.get("describe", {}), **flags["describe"]}
     if not top.get("id"):
         raise ValueError("id: missing (give --id or set id in the settings file)")
     return AgentConfig(zenoh=ZenohOptions(**z), faults=faults, **top)

@@ -1,7 +1,7 @@
 """Lean process entry of one agent: ``python -m aicbba_daemon.daemon.entry --id ID ...``.
 
 The same flags as ``aicbba agent`` (zenoh's ``-m -e -l -c --no-multicast-scouting --cfg``, plus
-``--id --swarm --settings``, the fault overrides, ``--once`` and ``--verbose``), parsed with
+``--id --swarm --settings``, the fault overrides, ``--once``, ``--verbose`` and the robot flags), parsed with
 argparse so a spawned agent does not load Typer and Rich: the orchestrator spawns 50 of them on
 two cores and each must stay well under 60 MB resident. Both parsers end in :func:`run_agent`.
 
@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
-from .config import AgentConfig, load_agent_settings, merge_agent_config
+from .config import AgentConfig, load_agent_settings, merge_agent_config, robot_description
 
 if TYPE_CHECKING:
     from ..core.model import Scenario
@@ -60,6 +60,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--once", action="store_true")
     p.add_argument("--json", action="store_true")
     p.add_argument("-v", "--verbose", action="store_true")
+    p.add_argument("--describe")
+    for name in ("--start", "--end"):
+        p.add_argument(name)
+    for name in ("--energy", "--energy-per-distance"):
+        p.add_argument(name, type=float)
+    p.add_argument("--capacity", type=int)
+    p.add_argument("--capability", action="append", default=[])
     p.add_argument("--exit-with-parent", type=int, metavar="PID", help=argparse.SUPPRESS)
     return p
 
@@ -106,6 +113,9 @@ def flags_dict(ns: Any) -> dict[str, Any]:
         "verbose": ns.verbose or None,
         "faults": faults,
         "zenoh": zenoh,
+        "describe": robot_description(
+            ns.describe, ns.start, ns.end, ns.energy, ns.energy_per_distance, ns.capacity, ns.capability
+        ),
     }
 
 

@@ -29,6 +29,7 @@ from collections import Counter, deque
 from collections.abc import Callable
 
 from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES
+from ..transport.joins import MAX_JOIN_BYTES
 from ..transport.keys import SwarmKeys
 from ..transport.wire import MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, payload_size
 from .buckets import TokenBuckets
@@ -98,6 +99,7 @@ class Inbox:
             "assignment": deque(),
             "ask": deque(),
             "progress": deque(),  # its robot's (JSON: docs/live.md)
+            "join": deque(),  # newcomers' descriptions (JSON: docs/live.md)
         }
         self.tokens: dict[str, list[bool]] = {}
         self.counts: Counter[str] = Counter()
@@ -235,8 +237,10 @@ class Inbox:
         return [(aid, payload, at) for aid, (payload, at) in items.items()]
 
     def on_event(self, kind: str) -> Callable[[str, bytes], None]:
-        """The callback of the ``mission``, ``assignment``, ``ask`` or ``progress`` key."""
-        cap = {"mission": MAX_MISSION_BYTES, "assignment": MAX_ASSIGNMENT_BYTES}.get(kind, MAX_ASK_BYTES)
+        """The callback of the ``mission``, ``assignment``, ``ask``, ``progress`` or ``join`` key."""
+        cap = {"mission": MAX_MISSION_BYTES, "assignment": MAX_ASSIGNMENT_BYTES, "join": MAX_JOIN_BYTES}.get(
+            kind, MAX_ASK_BYTES
+        )
 
         def store(key: str, payload: bytes) -> None:
             size = payload_size(payload)
@@ -245,7 +249,7 @@ class Inbox:
                 if size < 0 or size > cap:
                     self._count("oversize", kind)
                     return
-                if not (payload[:1] == b"{" if kind == "progress" else _map_header(payload)):
+                if not (payload[:1] == b"{" if kind in ("progress", "join") else _map_header(payload)):
                     self._count(f"invalid_{kind}", kind)
                     return
                 if any(p == payload for _, p, _ in queue):
@@ -283,7 +287,7 @@ class Inbox:
         each kind oldest first (the rest wait)."""
         out: list[tuple[str, str, bytes, Snapshot]] = []
         with self.lock:
-            for kind in ("mission", "assignment", "ask", "progress"):
+            for kind in ("mission", "assignment", "ask", "progress", "join"):
                 queue = self.events[kind]
                 while queue and len(out) < limit:
                     out.append((kind, *queue.popleft()))

@@ -59,6 +59,16 @@ def _stamp_margin(fault: dict[str, Any], schedule: FaultSchedule) -> int:
     return ADOPT_MARGIN_MS + int(2 * delay)
 
 
+def mission_heuristic(mission: Mission, scn: Scenario) -> str:
+    """The heuristic this agent bids with: the mission's, or the learned selector's pick for
+    AI-CBBA (``auto``)."""
+    if mission.heuristic != "auto" and mission.algorithm != "ai-cbba":
+        return mission.heuristic
+    from ..learned import select_heuristic  # lazy: only AI-CBBA missions need the model
+
+    return select_heuristic(scn)[0]
+
+
 class MissionRun:
     """One agent's part in one mission: its :class:`~aicbba_daemon.session.session.AgentSession`
     (every decision) and around it what emulates the network on the receive side: the fault
@@ -109,14 +119,22 @@ class MissionRun:
         self.rev = 0  # statuses sent in this mission
 
     def inherit(self, parent: MissionRun | None) -> bool:
-        """Carry ``parent``'s state when this mission is its child with the same agents (docs/live.md,
-        "Replan policies"); whether it did (else this run starts afresh)."""
-        if parent is None or self.mission.parent != parent.mission.mission_id:
+        """Carry ``parent``'s state when this mission is a live mission's child (docs/live.md,
+        "Replan policies"): of ``parent`` itself, or of the mission ``parent`` derived from when
+        newcomers joined (a sibling), agents matched by id; whether it did (else this run starts
+        afresh)."""
+        if parent is None or not self.mission.parent:
             return False
-        if self.scn.agent_ids != parent.scn.agent_ids:
+        if self.mission.parent not in (parent.mission.mission_id, parent.mission.parent):
             return False
-        self.session.inherit(parent.session, parent.scn.task_ids, self.scn.task_ids, self.mission.replan)
+        tasks, agents = (parent.scn.task_ids, self.scn.task_ids), (parent.scn.agent_ids, self.scn.agent_ids)
+        self.session.inherit(parent.session, tasks, self.mission.replan, agents)
         return True
+
+    def unheard(self, tokens: set[str]) -> bool:
+        """Whether an agent of this mission with a liveliness token has not been heard on it yet."""
+        index, said = self.scn.agent_index, self.session.nb_digest
+        return any(index[a] not in said for a in tokens if a in index and index[a] != self.index)
 
     @property
     def engine(self) -> CbbaEngine:

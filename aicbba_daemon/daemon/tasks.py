@@ -75,6 +75,7 @@ def child_mission(
         revision=parent.revision + 1,
         retired=parent.retired + tuple(cancel),
         replan=replan,
+        joined=(),  # agents that joined the parent are the child's own
     )
 
 

@@ -11,7 +11,8 @@ the queryable, its reply the other way. An agent may:
 - subscribe to ``mission``, ``bid/*``, ``beat/*``, ``ask`` and ``assignment``, watch ``alive/*``
   tokens, query ``mission`` (a late joiner fetches it from the orchestrator's queryable);
 - put and serve only its own ``plan/<id>`` and serve only its own ``held/<id>``; its robot, using
-  the same identity files, reads only that plan and reports on ``progress/<id>`` only.
+  the same identity files, reads only that plan and reports on ``progress/<id>`` only;
+- put only its own ``join/<id>`` (a newcomer's description) and hear every ``join/*``.
 
 Only ``orchestrator`` may put ``mission``, ``assignment`` and ``ask``, serve the ``mission``
 queryable, subscribe to ``status/*`` and ``beat/*``, and read every ``plan/*`` and ``held/*``
@@ -86,6 +87,9 @@ def agent_rules(aid: str, p: str) -> list[dict[str, Any]]:
         _rule(f"{aid}-robot-reports-progress", ["ingress"], ["put", "declare_subscriber"], [f"{p}/progress/{aid}"]),
         _rule(f"{aid}-hears-own-progress", ["egress"], ["put", "declare_subscriber"], [f"{p}/progress/{aid}"]),
         _rule(f"{aid}-answers-held-queries", ["egress"], ["query"], [f"{p}/held/*"]),
+        # a newcomer's join with its own description (docs/live.md, "Agents join")
+        _rule(f"{aid}-puts-own-join", ["ingress"], ["put"], [f"{p}/join/{aid}"]),
+        _rule(f"{aid}-learns-join-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/join/*"]),
     ]
 
 
@@ -109,6 +113,8 @@ def shared_agent_rules(p: str) -> list[dict[str, Any]]:
         # a daemon that starts after the orchestrator exited asks a live agent for its mission
         _rule("agents-ask-held", ["ingress"], ["query"], [f"{p}/held/*"]),
         _rule("agents-receive-held", ["egress"], ["reply", "declare_queryable"], [f"{p}/held/*"]),
+        _rule("agents-hear-joins", ["ingress"], ["declare_subscriber"], [f"{p}/join/*"]),
+        _rule("agents-receive-joins", ["egress"], ["put"], [f"{p}/join/*"]),
     ]
 
 

@@ -19,11 +19,16 @@ from __future__ import annotations
 
 from collections.abc import Collection, Sequence
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..core.cbba import NONE, AgentState
 from ..core.model import MAX_REWARD
+from .joins import remap_agents
+
+if TYPE_CHECKING:
+    from .session import AgentSession
 
 
 def child_tasks(parent: Sequence[str], retired: Sequence[str], added: Sequence[str]) -> list[str]:
@@ -77,3 +82,32 @@ def carry(
         path=tuple(new_of[j] for j in state.path if j in new_of and (j in keep or j in locked)),
         needs_build=True,
     )
+
+
+def inherit(
+    child: AgentSession,
+    parent: AgentSession,
+    tasks: tuple[Sequence[str], Sequence[str]],
+    policy: str,
+    agents: tuple[Sequence[str], Sequence[str]] | None = None,
+) -> None:
+    """``child`` (a session of the child mission) takes ``parent``'s state: renumbered by agent id
+    when ``agents`` (parent's ids, child's ids) differ (a newcomer joined, ``joins.py``), then
+    carried by task (``tasks``: the parent's ids, the child's) under the replan ``policy``; its
+    released agents stay masked, and its robot's locks, failures, finished tasks and last report
+    go on."""
+    old_tasks, new_tasks = tasks
+    state, departed = parent.state, set(parent.departed)
+    if agents is not None and list(agents[0]) != list(agents[1]):
+        at = {a: i for i, a in enumerate(agents[1])}
+        state = remap_agents(state, agents[0], agents[1])
+        departed = {at[agents[0][k]] for k in departed if agents[0][k] in at}
+    col = {t: j for j, t in enumerate(new_tasks)}
+
+    def moved(js: Collection[int]) -> set[int]:
+        return {col[old_tasks[j]] for j in js if old_tasks[j] in col}
+
+    child.state = carry(state, old_tasks, new_tasks, policy, locked=parent.locked | parent.done)
+    child.departed = departed
+    child.locked, child.excluded, child.done = moved(parent.locked), moved(parent.excluded), moved(parent.done)
+    child.reported = parent.reported

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 
 from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest, step_all
 from ..core.stamps import StampCheck, StampGuard
-from .carry import carry
+from .carry import inherit
 from .membership import Membership
 from .progress import lose_locks, rebuild_engine
 
@@ -200,17 +200,17 @@ class AgentSession:
         self._nb_version += 1
         self.dirty = True
 
-    def inherit(self, parent: AgentSession, old_tasks: Sequence[str], new_tasks: Sequence[str], policy: str) -> None:
-        """This session continues ``parent``'s in a child mission of the same agents (docs/live.md):
-        the state carried by the replan ``policy`` (:func:`~.carry.carry`), the released agents
-        still masked; it steps at once."""
-        col = {t: j for j, t in enumerate(new_tasks)}
-        locked = {col[old_tasks[j]] for j in parent.locked if old_tasks[j] in col}
-        self.state = carry(parent.state, old_tasks, new_tasks, policy, locked=parent.locked | parent.done)
-        self.departed = set(parent.departed)
-        self.locked, self.excluded = locked, {col[old_tasks[j]] for j in parent.excluded if old_tasks[j] in col}
-        self.done = {col[old_tasks[j]] for j in parent.done if old_tasks[j] in col}
-        self.reported = parent.reported
+    def inherit(
+        self,
+        parent: AgentSession,
+        tasks: tuple[Sequence[str], Sequence[str]],
+        policy: str,
+        agents: tuple[Sequence[str], Sequence[str]] | None = None,
+    ) -> None:
+        """This session continues ``parent``'s in a child mission (docs/live.md): ``tasks`` and
+        ``agents`` (when they changed: a newcomer joined) are the (parent's, child's) ids; see
+        :func:`~.carry.inherit`. It steps at once."""
+        inherit(self, parent, tasks, policy, agents)
         if self.locked or self.excluded or self.done or self.reported:
             rebuild_engine(self)
         self.dirty = True

@@ -16,7 +16,9 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
-from ..core.model import Scenario, Task
+from ..core.model import Agent, Scenario, Task
+from ..core.validate import scenario_from_dict
+from ..session.joins import join_agents
 from ..session.progress import done_task, fail_task, report_position, start_task
 from ..session.session import AgentSession
 from .simulator import SimConfig, SimOutcome, Simulation
@@ -67,6 +69,7 @@ class LiveSimulation:
         self.retired: set[str] = set()
         self.events: list[EventOutcome] = []
         self.reports: dict[int, tuple[tuple[float, ...], float]] = {}  # robots' last reports
+        self.joined: tuple[str, ...] = ()  # agents that joined: the scenario's last ones
 
     def progress(self, event: str, agent: str, task: str) -> EventOutcome:
         """A robot's ``started``, ``done`` or ``failed`` on ``task`` (``session/progress.py``, the daemons' own
@@ -101,15 +104,33 @@ class LiveSimulation:
         :attr:`reports` (agent index -> position, energy) for judging the outcome from there."""
         return self._progress(agent, lambda s: report_position(s, position, energy, self.sim.tally.rounds), "report")
 
+    def join(self, agent: Agent) -> EventOutcome:
+        """A newcomer joins (docs/live.md, "Agents join"): the child scenario with ``agent`` among
+        the joined agents (``session/joins.py``, the daemons' own rule), every session carried into
+        it by agent and task id, the newcomer's fresh, then rounds to convergence."""
+        agents, joined = join_agents([a.to_json() for a in self.scn.agents], self.joined, agent.to_json())
+        child = scenario_from_dict({**self.scn.to_json(), "agents": agents})
+        return self._child(child, (), (), joined, "keep")  # a join auctions only what the newcomer bids for
+
     def apply(self, add: Sequence[Task] = (), cancel: Sequence[str] = ()) -> EventOutcome:
         """One event: add and cancel tasks, carry every session into the child, run it to convergence."""
         if {t.id for t in add} & self.retired:
             raise ValueError("add: a retired task id is never used again")
-        child = child_scenario(self.scn, add, cancel)
+        return self._child(child_scenario(self.scn, add, cancel), add, cancel, self.joined, self.policy)
+
+    def _child(
+        self, child: Scenario, add: Sequence[Task], cancel: Sequence[str], joined: tuple[str, ...], policy: str
+    ) -> EventOutcome:
         sim = Simulation(child.problem, self.heuristic, self.config)
-        sim.clock = [self.sim.tally.rounds + c for c in self.sim.clock]  # stamps go on
-        for new, old in zip(sim.sessions, self.sim.sessions):
-            new.inherit(old, self.scn.task_ids, child.task_ids, self.policy)
+        old_at = self.scn.agent_index
+        for k, aid in enumerate(child.agent_ids):  # stamps go on; a newcomer's from the latest round
+            sim.clock[k] = self.sim.tally.rounds + (self.sim.clock[old_at[aid]] if aid in old_at else 0)
+            if aid in old_at:
+                old = self.sim.sessions[old_at[aid]]
+                tasks, agents = (self.scn.task_ids, child.task_ids), (self.scn.agent_ids, child.agent_ids)
+                sim.sessions[k].inherit(old, tasks, policy, agents)
+        self.reports = {child.agent_index[self.scn.agent_ids[i]]: r for i, r in self.reports.items()}
+        self.joined = joined
         before = owners(self.scn, self.outcome)
         out = sim.run()
         after = owners(child, out)

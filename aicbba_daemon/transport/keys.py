@@ -13,6 +13,7 @@ key                          what                               who
 ``plan/<agent>``             the agent's plan (JSON), queryable each agent, on change
 ``held/<agent>``             the mission it runs (queryable)    each agent
 ``progress/<agent>``         its robot's started / failed       the agent's robot
+``join/<agent>``             a newcomer's own description       the joining agent
 ===========================  =================================  ==========================
 """
 
@@ -82,6 +83,10 @@ class SwarmKeys:
     def held(self, agent: str = "*") -> str:
         """The mission an agent runs, served by that agent (a reader learns it from the swarm)."""
         return f"{self.prefix}/held/{agent}"
+
+    def join(self, agent: str = "*") -> str:
+        """A daemon's request to join the live mission, with its robot's description (``transport/joins.py``)."""
+        return f"{self.prefix}/join/{agent}"
 
     @property
     def ask(self) -> str:

@@ -42,6 +42,8 @@ class Mission:
     A live mission's child (``aicbba task add`` / ``cancel``, docs/live.md) names its ``parent``
     mission, a ``revision`` one above the parent's, every task id ``retired`` over the mission's
     life (never used again) and the ``replan`` policy agents on the parent carry their state by.
+    A mission agents derived when newcomers joined (docs/live.md, "Agents join") names the agents
+    ``joined`` since its ``parent``: the scenario's last agents, sorted by id.
     """
 
     mission_id: str
@@ -57,6 +59,7 @@ class Mission:
     revision: int = 0
     retired: tuple[str, ...] = ()
     replan: str = "keep"
+    joined: tuple[str, ...] = ()
 
 
 #: Replan policies of a child mission (docs/live.md): ``keep``, ``last:N`` (N in 1..700), ``full``.
@@ -92,6 +95,8 @@ def encode_mission(m: Mission) -> bytes:
         "retired": list(m.retired),
         "replan": m.replan,
     }
+    if m.joined:
+        obj["joined"] = list(m.joined)
     return _pack(obj, MAX_MISSION_BYTES)
 
 
@@ -124,6 +129,17 @@ def decode_mission(data: bytes) -> Mission:
         raise WireError(f"retired: must be a list of at most {MAX_RETIRED} task ids")
     if not all(isinstance(t, str) and 0 < len(t) <= MAX_ID_LEN for t in retired):
         raise WireError(f"retired: task ids must be strings of 1..{MAX_ID_LEN} characters")
+    joined = obj.get("joined", [])
+    if not isinstance(joined, list) or len(joined) > MAX_MISSION_AGENTS:
+        raise WireError(f"joined: must be a list of at most {MAX_MISSION_AGENTS} agent ids")
+    if not all(isinstance(a, str) and 0 < len(a) <= MAX_ID_LEN for a in joined) or joined != sorted(set(joined)):
+        raise WireError(f"joined: agent ids must be distinct strings of 1..{MAX_ID_LEN} characters, sorted")
+    agents = scenario.get("agents")
+    if joined and (
+        not isinstance(agents, list)
+        or [a.get("id") if isinstance(a, dict) else None for a in agents[-len(joined) :]] != joined
+    ):
+        raise WireError("joined: must name the scenario's last agents, in order")
     try:
         replan = check_replan(_get_str(obj, "replan") if "replan" in obj else REPLAN_DEFAULT)
     except WireError:
@@ -144,4 +160,5 @@ def decode_mission(data: bytes) -> Mission:
         revision=_get_int(obj, "revision", 0, MAX_ROUNDS) if "revision" in obj else 0,
         retired=tuple(retired),
         replan=replan,
+        joined=tuple(joined),
     )

@@ -216,12 +216,21 @@ def test_lean_entry_parses_like_the_typer_command(tmp_path, monkeypatch):
         "--latency-ms",
         "5",
         "--once",
+        "--start",
+        "1,2",
+        "--energy",
+        "50",
+        "--capability",
+        "lift",
+        "--capability",
+        "scan",
     ]
     seen = {}
     monkeypatch.setattr(entry, "run_agent", lambda conf, json_out=False: seen.setdefault("conf", conf) and 0)
     res = runner.invoke(app, ["agent", *argv])
     assert res.exit_code == 0, res.output
     assert entry.build_config(entry.parser().parse_args(argv)) == seen["conf"]
+    assert seen["conf"].describe == {"id": "a3", "start": [1.0, 2.0], "energy": 50.0, "capabilities": ["lift", "scan"]}
     assert entry.main(["--id", "a/b"]) == 2
 
 

@@ -185,3 +185,31 @@ def test_a_daemon_restarted_after_the_orchestrator_exited_takes_the_live_mission
         assert v["mission"] == current and v["agents"][victim]["revision"] is not None
     finally:
         stop_agents([again])
+
+
+def test_a_newcomer_with_its_robots_description_joins_the_live_mission(swarm):
+    """A daemon whose id is not in the mission, started with its robot's flags, joins: every agent
+    derives the same mission with it (one mission in every plan, agreed, no task in two plans), and
+    the live view lists it live; stopped, it is gone and the others go on agreed."""
+    scn, name, endpoint, _ = swarm
+    before = view(swarm)
+    newcomer = start_agent("r0", name, endpoint, "--start", "50,50", "--energy", "400")
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            v = view(swarm)
+            if v["mission"] != before["mission"] and v["agreed"] and v["agents"].get("r0", {}).get("state") == "live":
+                break
+            assert time.monotonic() < deadline, v
+        assert v["mission"].startswith(before["mission"][:40] + "+") and not v["conflicts"]
+        assert set(v["agents"]) == {*before["agents"], "r0"}
+        assert all(a["state"] == "live" for a in v["agents"].values())
+    finally:
+        stop_agents([newcomer])
+    deadline = time.monotonic() + 30
+    while True:
+        v = view(swarm)
+        live = [a for a, s in v["agents"].items() if s["state"] == "live"]
+        if v["agents"]["r0"]["state"] == "gone" and all(v["agents"][a]["agreed"] for a in live) and not v["conflicts"]:
+            break
+        assert time.monotonic() < deadline, v

@@ -1,7 +1,7 @@
 """Plans under ``aicbba deploy init``'s mutual TLS and access control: a robot with its agent's
 identity files reads its own plan and no other; only the orchestrator's identity reads the whole
-swarm (``swarm status``); an agent's identity cannot put another agent's plan nor report progress
-for another agent's robot (docs/live.md)."""
+swarm (``swarm status``); an agent's identity cannot put another agent's plan, report progress
+for another agent's robot, nor join as another agent; a newcomer's own identity joins (docs/live.md)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from aicbba_daemon.client import Robot
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.live_view import SwarmWatch
 from aicbba_daemon.deploy import init
+from aicbba_daemon.transport.joins import Join, encode_join
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.plans import Plan, Progress, encode_plan, encode_progress
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions
@@ -31,7 +32,7 @@ def test_robots_read_only_their_own_plan_and_the_orchestrator_reads_all(tmp_path
     transport = None
 
     def router(endpoint: str) -> list[str]:
-        init(IDS, endpoint, tmp_path, swarm=swarm, force=True)
+        init([*IDS, "r9"], endpoint, tmp_path, swarm=swarm, force=True)  # r9: a robot that joins later
         return router_cmd(["-c", str(tmp_path / "router.json5")])
 
     try:
@@ -89,6 +90,27 @@ def test_robots_read_only_their_own_plan_and_the_orchestrator_reads_all(tmp_path
         assert {a: sorted(v["plan"]) for a, v in view["agents"].items()} == {
             a: sorted(p) for a, p in run.assignment.items()
         }
+        # a1's identity cannot join as r9 (the router drops its put on join/r9) ...
+        forged = encode_join(Join("r9", {"id": "r9", "start": [0.0, 0.0]}))
+        with Robot("a1", swarm=swarm, config=str(tmp_path / "a1.json5")) as robot:
+            for _ in range(20):
+                robot.transport.put(SwarmKeys(swarm).join("r9"), forged)
+                time.sleep(0.02)
+        until = time.monotonic() + 1.5
+        while time.monotonic() < until:  # the window in which a join would have been derived
+            assert watch.view()["mission"] == view["mission"]
+            time.sleep(0.1)
+        # ... and r9's own identity, with its robot's description, joins the live mission
+        procs.start("r9", agent_cmd("r9", swarm, ["-c", str(tmp_path / "r9.json5"), "--start", "10,10"]))
+        deadline = time.monotonic() + 30
+        while True:
+            joined = watch.view()
+            if joined["mission"] != view["mission"] and joined["agreed"] and "r9" in joined["agents"]:
+                if joined["agents"]["r9"]["state"] == "live":
+                    break
+            assert time.monotonic() < deadline, joined
+            time.sleep(0.1)
+        assert not joined["conflicts"] and set(joined["agents"]) == {*IDS, "r9"}
     finally:
         procs.stop_all()
         if transport is not None:
