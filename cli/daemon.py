@@ -29,6 +29,7 @@ from .common import (
     write_result,
 )
 from .live import status_command
+from .plotting import PlotFile, check_plot_file, report_map, write_map
 from .zenoh_flags import Cfg, Connect, Listen, Mode, NoScout, Verbose, ZConfig, zenoh_flags
 
 
@@ -216,6 +217,7 @@ def swarm_run(
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON.")] = False,
     out_file: Annotated[Path | None, typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
+    plot: PlotFile = None,
     verbose: Verbose = False,
 ) -> None:
     """Spawn one process per agent, publish the mission, wait for convergence, print who does what."""
@@ -262,6 +264,7 @@ def swarm_run(
     check_swarm(
         scn, opts, file=file, agents=agents, tasks=tasks, max_agents=max_agents, weights=weights, out_file=out_file
     )
+    check_plot_file(plot)
     _logging(verbose)
     interrupt_on_signals()
     with ProgressView(scn, enabled=not json_out) as view:
@@ -280,14 +283,17 @@ def swarm_run(
         err.print(
             f"interrupted by {result.get('interrupted_by', 'SIGINT')}: the swarm was stopped; partial result follows"
         )
-    _report(scn, result, code, json_out, out_file)
+    _report(scn, result, code, json_out, out_file, plot)
 
 
-def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_file: Path | None) -> None:
+def _report(
+    scn: Any, result: dict[str, Any], code: int, json_out: bool, out_file: Path | None, plot: Path | None = None
+) -> None:
     from .swarm_view import metrics_table
 
     text = to_json(result)
     problem = write_result(out_file, text + "\n") if out_file is not None else None
+    plot_problem = write_map(plot, scn, result)  # the derived result's assignment, as printed
     if json_out:
         typer.echo(text)
     else:
@@ -313,8 +319,13 @@ def _report(scn: Any, result: dict[str, Any], code: int, json_out: bool, out_fil
             for a, r in rows.items()
         )
         err.print(f"last reports: {last}", soft_wrap=True)
+    map_failed = report_map(plot, plot_problem)
     if problem is not None:
         result_not_written(problem, text, printed=json_out)
+    if map_failed:
+        from aicbba_daemon.core.verdict import EXIT_NOT_WRITTEN
+
+        raise typer.Exit(EXIT_NOT_WRITTEN)
     if code:
         raise typer.Exit(code)
 

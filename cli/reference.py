@@ -4,6 +4,7 @@ a fraction of the centralised reference (PyVRP), by family and size. Needs the `
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -55,11 +56,23 @@ def live_command(
     events: int = typer.Option(20, "--events", help="Task events per stream."),
     seed: int = typer.Option(0, "--seed", help="First scenario seed."),
     family: str = typer.Option("uniform", "--family", help="Scenario family."),
+    frames: int = typer.Option(
+        12,
+        "--frames",
+        help="Maps in live_frames.png: the first stream before its events and after evenly spaced ones "
+        "(first and last included; 0: no live_frames.png).",
+    ),
+    frames_policy: str = typer.Option("keep", "--frames-policy", help="Replan policy of live_frames.png."),
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
 ) -> None:
-    """Replan policies (keep, last:N, full) on streams of task events, in process: churn and score."""
+    """Replan policies (keep, last:N, full) on streams of task events, in process: churn and score.
+
+    With matplotlib: live.png (churn and score per policy) and live_frames.png (the map of the
+    first stream after its events)."""
     from aicbba_daemon.core.catalog import FAMILIES
     from aicbba_daemon.experiments import live as ex
+    from aicbba_daemon.experiments import live_frames as lf
+    from aicbba_daemon.transport.missions import check_replan
 
     ((n, m),) = _sizes(size) if "," not in size else fail("size", "one size only, such as 10x50")
     _positive(streams, "streams")
@@ -67,7 +80,22 @@ def live_command(
     _positive(seed, "seed", 0)
     if family not in FAMILIES:
         fail("family", f"must be one of {', '.join(FAMILIES)} (got '{family}')")
+    if not 0 <= frames <= lf.MAX_FRAMES:
+        fail("frames", f"must be in 0..{lf.MAX_FRAMES} (got {frames})")
+    try:
+        check_replan(frames_policy)
+    except ValueError as exc:
+        fail("frames-policy", str(exc).partition(": ")[2])
     _out_dir(out)
     with progress_bar("live", streams * len(ex.POLICIES), as_json) as advance:
         data = ex.live_data(n, m, streams, events, seed, family, progress=advance)
-    _experiment("live", out, as_json, data, ex.plot_live)
+
+    def plot(data: dict[str, Any], out: Path) -> list[Path]:
+        pngs = ex.plot_live(data, out)
+        if not (pngs and frames):
+            return pngs
+        maps = lf.live_frames(n, m, events, seed, family, policy=frames_policy, panels=frames)
+        title = f"live mission: {family} {n}x{m}, stream 0 ({events} events), replan {frames_policy}"
+        return pngs + lf.plot_live_frames(maps, out, title)
+
+    _experiment("live", out, as_json, data, plot)

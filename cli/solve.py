@@ -14,7 +14,7 @@ import typer
 
 from aicbba_daemon.core.catalog import ALGORITHMS, HEURISTICS, IMPROVABLE, default_scenario_path
 from aicbba_daemon.core.errors import ScenarioError
-from aicbba_daemon.core.verdict import exit_code
+from aicbba_daemon.core.verdict import EXIT_NOT_WRITTEN, exit_code
 
 from .common import (
     check_out_file,
@@ -29,6 +29,7 @@ from .common import (
     to_json,
     write_result,
 )
+from .plotting import PlotFile, check_plot_file, report_map, write_map
 
 #: Algorithms run on the simulated network (the others are centralised and take no network flag).
 SIMULATED = ("cbba", "ai-cbba", "oracle", "icba")
@@ -135,6 +136,7 @@ def solve_command(
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON instead of the table.")] = False,
     out_file: Annotated[Path | None, typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
+    plot: PlotFile = None,
 ) -> None:
     """Allocate the scenario's tasks in-process and print who does what (or the result JSON)."""
     if heuristic not in HEURISTICS + ("auto",):
@@ -143,6 +145,7 @@ def solve_command(
         die(f"--algorithm: unknown '{algorithm}' (choose from {', '.join(ALGORITHMS)})")
     algorithm = check_flags(ctx, algorithm, heuristic, weights, time_limit, improve)
     check_out_file(out_file)
+    check_plot_file(plot)
     w = _load_weights(weights)
     scn = load_or_die(file or default_scenario_path())
     from aicbba_daemon.sim.simulator import SimConfig
@@ -159,6 +162,7 @@ def solve_command(
         die(option_error(exc))
     text = to_json(result)
     problem = write_result(out_file, text + "\n") if out_file is not None else None
+    plot_problem = write_map(plot, scn, result)
     if json_out:
         typer.echo(text)
     else:
@@ -169,8 +173,11 @@ def solve_command(
             out.print(f"ai-cbba chose {result['heuristic']} (predicted scores: {preds})")
         _improve_line(result)
     _verdict_line(result)
+    map_failed = report_map(plot, plot_problem)
     if problem is not None:
         result_not_written(problem, text, printed=json_out)
+    if map_failed:
+        raise typer.Exit(EXIT_NOT_WRITTEN)
     raise typer.Exit(exit_code(result))
 
 
