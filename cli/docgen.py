@@ -48,6 +48,13 @@ cannot be written (a read-only file system), is one error line, exit 2, before a
 An output naming a symbolic link replaces the link's target (the link stays); one naming a
 device or a FIFO (`/dev/stdout`, a named pipe) is written through, never replaced. A result that
 cannot be written at the end (exit 4) is printed on stdout instead, with one `error:` line.
+`--plot FILE.png` on `solve` and `swarm run` also draws the map of the result (agents' starts
+and ends, tasks in their owner's colour with one marker per required capability, unassigned
+tasks as crosses, each agent's path from its start through its tasks in order to its end) from
+the printed result, so from the derived assignment; the result on stdout and in `--out` is the
+same with or without it, and `map: FILE` goes to stderr. Without matplotlib (`pip install
+".[plot]"`), or for a name not ending in `.png`, it is one error line, exit 2, before anything
+runs; a map that cannot be written at the end is one `error:` line, exit 4.
 `--weights FILE` on `solve -a ai-cbba` and `swarm run -a ai-cbba` uses other selector
 weights than the shipped ones; `swarm run` passes them to the agents it spawns in the environment
 variable `AICBBA_WEIGHTS` (daemons started elsewhere load whatever `AICBBA_WEIGHTS` names where

@@ -92,10 +92,12 @@ def draw_map(ax: Any, frame: MapFrame, colours: Sequence[Any], *, small: bool = 
         for t in scn.tasks:
             ax.annotate(t.id, t.position[:2], xytext=(4, 3), textcoords="offset points", fontsize=7, color="0.25")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, lw=0.3, alpha=0.5)
     ax.set_title(frame.title, fontsize=8 if small else 10)
-    if small:
+    if small:  # fewer ticks and no grid: matplotlib's tick layout is most of a grid's drawing time
         ax.tick_params(labelsize=6)
+        ax.locator_params(nbins=4)
+    else:
+        ax.grid(True, lw=0.3, alpha=0.5)
 
 
 def _draw_tasks(ax: Any, frame: MapFrame, owner: Mapping[int, int], colours: Sequence[Any], size: float) -> None:
@@ -245,7 +247,8 @@ def frames_figure(frames: Sequence[MapFrame], title: str) -> Any:
         raise ValueError("frames: none to draw")
     cols = min(len(frames), 4)
     rows = math.ceil(len(frames) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.3 * rows + 1.0), squeeze=False, layout="constrained")
+    size = (3.4 * cols, 3.3 * rows + 1.0)
+    fig, axes = plt.subplots(rows, cols, figsize=size, squeeze=False, sharex=True, sharey=True, layout="constrained")
     scn0 = frames[0].scenario
     colours = agent_colours(scn0.n_agents)
     xs = [p[0] for f in frames for p in _all_points(f.scenario)]

@@ -13,20 +13,20 @@ pytest.importorskip("matplotlib")
 
 
 @pytest.mark.parametrize(
-    "name, args, header",
+    "name, args, header, more",
     [
-        ("fig3", ("-n", "2"), "Pearson r"),
-        ("optimality", ("--per-family", "1"), "exact mean"),
-        ("live", ("--size", "3x8", "--streams", "1", "--events", "3"), "Replan policies"),
+        ("fig3", ("-n", "2"), "Pearson r", []),
+        ("optimality", ("--per-family", "1"), "exact mean", []),
+        ("live", ("--size", "3x8", "--streams", "1", "--events", "3"), "Replan policies", ["live_frames.png"]),
     ],
 )
-def test_experiment_prints_a_table_and_names_every_file(tmp_path: Path, name: str, args, header: str) -> None:
+def test_experiment_prints_a_table_and_names_every_file(tmp_path: Path, name: str, args, header: str, more) -> None:
     res = run("experiment", name, "--out", str(tmp_path), *args)
     assert res.exit_code == 0, res.stderr
     with pytest.raises(json.JSONDecodeError):
         json.loads(res.stdout)
     assert header in res.stdout
-    files = [f"{name}.csv", f"{name}.json", f"{name}.png"]
+    files = [f"{name}.csv", f"{name}.json", f"{name}.png", *more]
     assert all(str(tmp_path / f) in res.stdout for f in files), res.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(files)
     assert (tmp_path / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
