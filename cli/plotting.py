@@ -49,7 +49,11 @@ def write_map(path: Path | None, scn: Any, result: dict[str, Any], option: str =
     from aicbba_daemon.experiments.plot import save_png
 
     try:
-        save_png(map_figure(scn, result), path)
+        fig = map_figure(scn, result)
+    except (KeyError, ValueError) as exc:  # a result not of this scenario: never lose the result for it
+        return f"{option}: cannot draw the map of this result ({exc}); nothing written"
+    try:
+        save_png(fig, path)
     except OSError as exc:
         return f"{option}: cannot write {path} ({exc.strerror or exc})"
     return None
