@@ -5,7 +5,8 @@ a grid of small maps, one per :class:`MapFrame` (``experiment live``: the missio
 event). Every agent keeps its colour across frames. A path is drawn as its agent travels it:
 start, its tasks in path order, then its ``end`` when it has one. Tasks take their owner's
 colour; unassigned ones are black crosses; a task that requires a capability has the marker of
-that capability (circles are tasks anyone may do). Scenarios in 3-D are drawn in (x, y).
+that capability (circles are tasks anyone may do; an unassigned one: its cross in that hollow
+marker). Scenarios in 3-D are drawn in (x, y).
 
 Figures are returned unsaved (tests read their artists: each path line has the gid
 ``path/<agent>``, the unassigned tasks ``tasks/open``); :func:`~.plot.save_png` writes them.
@@ -129,6 +130,20 @@ def _draw_tasks(ax: Any, frame: MapFrame, owner: Mapping[int, int], colours: Seq
             zorder=4,
             gid="tasks/open",
         )
+    for kind, marker in markers.items():  # an open task that needs a capability: the cross in its hollow shape
+        js = [j for j in open_js if kind is not None and scn.tasks[j].requires == kind]
+        if js:
+            ax.scatter(
+                [scn.tasks[j].position[0] for j in js],
+                [scn.tasks[j].position[1] for j in js],
+                marker=marker,
+                s=120 * size,
+                facecolors="none",
+                edgecolors="0.35",
+                linewidths=0.9,
+                zorder=3,
+                gid=f"tasks/open/{kind}",
+            )
     for ids, style, gid in ((frame.added, "solid", "tasks/added"), (frame.moved, (0, (2, 1.5)), "tasks/moved")):
         ring = [t.position[:2] for t in scn.tasks if t.id in ids]
         if ring:

@@ -83,7 +83,8 @@ def test_unassigned_tasks_are_drawn_apart_from_the_owned_ones():
 
 
 def test_capability_restricted_tasks_have_their_own_markers():
-    """hetero scenarios: every capability has a collection of its own, of exactly its owned tasks."""
+    """hetero scenarios: every capability has a collection of its own, of exactly its owned tasks,
+    and one of its unassigned tasks (hollow, around their crosses)."""
     scn = generate("hetero", 5, 20, seed=3)
     result = solve(scn, "cbba", "H1").to_json()
     fig = map_figure(scn, result)
@@ -94,6 +95,10 @@ def test_capability_restricted_tasks_have_their_own_markers():
         (coll,) = _by_gid(fig, f"tasks/{cap}")
         want = sorted(t.position for t in scn.tasks if t.requires == cap and t.id in owned)
         assert sorted(map(tuple, coll.get_offsets())) == want
+    for cap in {t.requires for t in scn.tasks if t.requires is not None and t.id not in owned}:
+        (hollow,) = _by_gid(fig, f"tasks/open/{cap}")  # around the unassigned task's cross
+        want = sorted(t.position for t in scn.tasks if t.requires == cap and t.id not in owned)
+        assert sorted(map(tuple, hollow.get_offsets())) == want
     assert f"score {result['score']:.2f}" in fig.axes[0].get_title()
 
 
