@@ -128,7 +128,12 @@ class CbbaEngine:
         return BidMessage(self.index, state.y, state.z, state.s, self.heuristic)
 
     def step(
-        self, state: AgentState, inbox: Sequence[BidMessage], now: int, departed: frozenset[int] = frozenset()
+        self,
+        state: AgentState,
+        inbox: Sequence[BidMessage],
+        now: int,
+        departed: frozenset[int] = frozenset(),
+        locks_kept: frozenset[int] = frozenset(),
     ) -> tuple[AgentState, BidMessage]:
         """Consensus on every inbox message in order, release outbid tasks, rebuild, stamp the clock.
 
@@ -137,7 +142,8 @@ class CbbaEngine:
         is skipped and counted in ``stale_messages``; the decision table makes the rest safe.
         ``departed``: agents this one has released and not heard from since; their messages are
         skipped, and claims of theirs that consensus brought back (relayed by a neighbour that
-        heard them later than this agent did) are reset again, so a departed winner never returns.
+        heard them later than this agent did) are reset again, so a departed winner never returns;
+        those of ``locks_kept`` (departed agents within their takeover delay) keep their locks.
         """
         i = self.index
         heard, mismatches = self.heard(inbox, departed)
@@ -149,7 +155,7 @@ class CbbaEngine:
                 stale += 1
                 continue
             touched |= apply_message(i, y, z, s, k, msg.y, msg.z, msg.s)
-        return self.finish(state, Heard(y, z, s, touched, mismatches, stale), now, departed)
+        return self.finish(state, Heard(y, z, s, touched, mismatches, stale), now, departed, locks_kept)
 
     def heard(self, inbox: Sequence[BidMessage], departed: frozenset[int]) -> tuple[list[BidMessage], int]:
         """The messages consensus reads (not its own, not from departed agents, same heuristic) and
@@ -159,7 +165,12 @@ class CbbaEngine:
         return kept, len(others) - len(kept)
 
     def finish(
-        self, state: AgentState, view: Heard, now: int, departed: frozenset[int] = frozenset()
+        self,
+        state: AgentState,
+        view: Heard,
+        now: int,
+        departed: frozenset[int] = frozenset(),
+        locks_kept: frozenset[int] = frozenset(),
     ) -> tuple[AgentState, BidMessage]:
         """The rest of :meth:`step` after consensus: mask departed claims, release, rebuild, stamp.
 
@@ -170,6 +181,9 @@ class CbbaEngine:
         touched = view.touched or state.needs_build
         if departed:
             back = np.isin(z, np.fromiter(departed, dtype=np.int32, count=len(departed))) & (y < DONE_BID)
+            if locks_kept:
+                waiting = np.fromiter(locks_kept, dtype=np.int32, count=len(locks_kept))
+                back &= ~(np.isin(z, waiting) & (y >= LOCK_BID))
             if back.any():
                 y[back], z[back] = 0.0, NONE
                 touched = True
@@ -217,7 +231,7 @@ class CbbaEngine:
         y[later], z[later] = 0.0, NONE
         return n
 
-    def release_agent(self, state: AgentState, k: int) -> AgentState:
+    def release_agent(self, state: AgentState, k: int, keep_locks: bool = False) -> AgentState:
         """Agent k departed: reset the tasks it held and tombstone its clock entry.
 
         The tombstone lives in k's own clock domain: ``s[k]`` becomes the newest stamp of k heard
@@ -225,10 +239,11 @@ class CbbaEngine:
         older one) is adopted again, while a rejoining k is heard at its first message, whatever
         the offset between its clock and this agent's (no releaser wall clock is involved). Newer
         claims of k relayed by others are masked by :meth:`step`'s ``departed`` while k stays
-        departed. The freed tasks are re-auctioned at the next :meth:`step`.
+        departed. The freed tasks are re-auctioned at the next :meth:`step`. ``keep_locks``: k's
+        executing tasks (claims of ``LOCK_BID`` and more) stay k's, for its takeover delay.
         """
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
-        gone = (z == k) & (y < DONE_BID)  # a finished task stays finished
+        gone = (z == k) & (y < (LOCK_BID if keep_locks else DONE_BID))  # a finished task stays finished
         y[gone] = 0.0
         z[gone] = NONE
         s[k] = saturate(int(s[k]) + 1)
@@ -251,6 +266,7 @@ def step_all(
     inboxes: Sequence[Sequence[BidMessage]],
     nows: Sequence[int],
     departed: Sequence[frozenset[int]],
+    locks_kept: Sequence[frozenset[int]] | None = None,
 ) -> list[tuple[AgentState, BidMessage]]:
     """``[engines[r].step(states[r], inboxes[r], nows[r], departed[r]) for r ...]``, with the consensus
     of all of them vectorised across agents (:func:`~.consensus_many.apply_inboxes`); the results are equal."""
@@ -260,7 +276,10 @@ def step_all(
     s = np.stack([st.s for st in states])
     who = np.fromiter((e.index for e in engines), dtype=np.intp, count=len(engines))
     touched, stale = apply_inboxes(who, y, z, s, [h[0] for h in heard])
+    kept = locks_kept or [frozenset()] * len(engines)
     return [
-        e.finish(st, Heard(y[r], z[r], s[r], bool(touched[r]), heard[r][1], int(stale[r])), nows[r], departed[r])
+        e.finish(
+            st, Heard(y[r], z[r], s[r], bool(touched[r]), heard[r][1], int(stale[r])), nows[r], departed[r], kept[r]
+        )
         for r, (e, st) in enumerate(zip(engines, states))
     ]

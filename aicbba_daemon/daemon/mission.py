@@ -14,7 +14,8 @@ from ..core.cbba import AgentState, BidMessage, CbbaEngine
 from ..core.model import Scenario
 from ..core.stamps import ADOPT_MARGIN_MS, StampGuard
 from ..session.progress import done_task, fail_task, report_position, start_task
-from ..session.session import AgentSession, Rules, Timing, beat_interval
+from ..session.rules import Rules, Timing, beat_interval
+from ..session.session import AgentSession
 from ..transport.beats import Beat, decode_beat
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.plans import Progress
@@ -100,6 +101,7 @@ class MissionRun:
                 mission.dead_ms / 1000.0,
                 mission.settle_ms / 1000.0,
                 beat_interval(mission.dead_ms / 1000.0),
+                takeover_s=mission.dead_ms / 1000.0,
             ),
             rules=Rules(on_change=True),
             neighbors=_neighbors(fault, index, n),

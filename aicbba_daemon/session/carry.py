@@ -98,16 +98,18 @@ def inherit(
     go on."""
     old_tasks, new_tasks = tasks
     state, departed = parent.state, set(parent.departed)
+    taking = dict(parent.taking)
     if agents is not None and list(agents[0]) != list(agents[1]):
         at = {a: i for i, a in enumerate(agents[1])}
         state = remap_agents(state, agents[0], agents[1])
         departed = {at[agents[0][k]] for k in departed if agents[0][k] in at}
+        taking = {at[agents[0][k]]: t for k, t in taking.items() if agents[0][k] in at}
     col = {t: j for j, t in enumerate(new_tasks)}
 
     def moved(js: Collection[int]) -> set[int]:
         return {col[old_tasks[j]] for j in js if old_tasks[j] in col}
 
     child.state = carry(state, old_tasks, new_tasks, policy, locked=parent.locked | parent.done)
-    child.departed = departed
+    child.departed, child.taking = departed, taking
     child.locked, child.excluded, child.done = moved(parent.locked), moved(parent.excluded), moved(parent.done)
     child.reported = parent.reported

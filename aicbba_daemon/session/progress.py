@@ -23,8 +23,10 @@
   one stays. The bids it keeps stand as they are; the next step may add tasks to the shorter
   path (``needs_build``).
 
-A lock ends when its agent departs (the others release every claim of a departed agent after the
-heartbeat timeout: the takeover delay). A live mission's child keeps the locks (``carry``).
+A lock ends when its agent is gone past the takeover delay: the others release a departed agent's
+other claims at once and its locks ``Timing.takeover_s`` later (the daemons: one heartbeat
+timeout; :meth:`~.session.AgentSession.take_over`). A live mission's child keeps the locks
+(``carry``).
 """
 
 from __future__ import annotations

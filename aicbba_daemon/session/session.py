@@ -22,53 +22,13 @@ from ..core.stamps import StampCheck, StampGuard
 from .carry import inherit
 from .membership import Membership
 from .progress import lose_locks, rebuild_engine
+from .rules import Rules, Timing
 
 #: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
 #: least this fraction of the live neighbours, or until the oldest due bid has waited
 #: :data:`GATHER_PERIODS` of a period; a first step, a release or a stall never waits.
 GATHER_FRACTION = 0.5
 GATHER_PERIODS = 0.1
-
-
-@dataclass(frozen=True)
-class Timing:
-    """A mission's timers in seconds: the consensus period (the fastest a full bid is re-sent),
-    the heartbeat timeout after which a silent agent is released, the quiet time after which a
-    view is settled, and the beat interval (the daemon's heartbeats, ``beat_interval``). The
-    simulator's rounds use none of them (the defaults never fire)."""
-
-    period_s: float = 1.0
-    dead_s: float = math.inf
-    settle_s: float = math.inf
-    beat_s: float = math.inf
-
-
-def beat_interval(dead_s: float) -> float:
-    """The beat interval for a heartbeat timeout: four beats per timeout, so an agent is released
-    only after four beats in a row went missing (docs/protocol.md, "beat")."""
-    return dead_s / BEATS_PER_TIMEOUT
-
-
-BEATS_PER_TIMEOUT = 4
-
-
-@dataclass(frozen=True)
-class Rules:
-    """Which deliveries a session skips before its step.
-
-    ``skip_repeats``: an exact repeat of a sender's last delivery (compared with ``==``: payload
-    bytes in the daemon). ``skip_agreeing``: a message whose winners and bids equal this agent's
-    own (after its first step): it carries nothing but newer clock stamps, and skipping it lets a
-    settled swarm fall silent. The daemon skips both; the simulator only what its config says.
-
-    ``on_change`` (the daemon): the full bid is sent when the state changed, and re-sent (at most
-    once a period) only while a live neighbour's digest differs from this agent's own; heartbeats
-    are beats. Off (the simulator's rounds): the full bid is re-sent every period as well.
-    """
-
-    skip_repeats: bool = True
-    skip_agreeing: bool = True
-    on_change: bool = False
 
 
 @dataclass
@@ -112,6 +72,7 @@ class AgentSession:
         self.members.set_token(i, True, now)
         self.group: frozenset[int] | None = None
         self.departed: set[int] = set()
+        self.taking: dict[int, float] = {}  # departed agents whose locks stay until then (takeover)
         self.locked: set[int] = set()  # tasks its robot executes (``progress.py``)
         self.excluded: set[int] = set()  # tasks its robot failed: never bid on again in this mission
         self.done: set[int] = set()  # tasks its robot finished (reward banked)
@@ -167,9 +128,13 @@ class AgentSession:
         self.last_bid_at = max(self.last_bid_at, at)
 
     def release(self, k: int, now: float) -> None:
-        """Agent k departed: free its tasks, tombstone its clock, mask it until it is heard again,
-        and forget its last delivery (it is heard afresh if it comes back)."""
-        self.state = self.engine.release_agent(self.state, k)
+        """Agent k departed: free its tasks (its executing ones after the takeover delay), tombstone
+        its clock, mask it until it is heard again, and forget its last delivery (it is heard
+        afresh if it comes back)."""
+        later = self.timing.takeover_s > 0
+        self.state = self.engine.release_agent(self.state, k, keep_locks=later)
+        if later:
+            self.taking[k] = now + self.timing.takeover_s
         self.departed.add(k)
         self._forget_digest(k)
         self.last_delivered.pop(k, None)
@@ -177,7 +142,9 @@ class AgentSession:
 
     def join(self, agents: Iterable[int]) -> None:
         """These agents are back (their token and heartbeat, or a scheduled rejoin): unmask them."""
-        self.departed.difference_update(agents)
+        for k in agents:
+            self.departed.discard(k)
+            self.taking.pop(k, None)
 
     def stall(self, now: float) -> None:
         """This agent sent no heartbeat for longer than the others' timeout: they have released it.
@@ -191,10 +158,20 @@ class AgentSession:
         self.dirty, self.last_change = True, now
         self.hold_until = self.last_bid_at = now + self.timing.period_s
 
+    def take_over(self, now: float) -> list[int]:
+        """The departed agents whose takeover delay ran out by ``now``: their executing tasks are
+        released too (auctioned at the next step); returns them."""
+        due = [k for k, t in self.taking.items() if now >= t]
+        for k in due:
+            del self.taking[k]
+            self.state = self.engine.release_agent(self.state, k)
+            self.dirty, self.last_change = True, now
+        return due
+
     def restart(self, departed: Iterable[int]) -> None:
         """A fresh life of this agent (a restarted host): initial state, ``departed`` masked."""
         self.state = self.engine.initial_state()
-        self.departed = set(departed)
+        self.departed, self.taking = set(departed), {}
         self.last_delivered.clear()
         self.nb_digest.clear()
         self._nb_version += 1
@@ -234,6 +211,7 @@ class AgentSession:
                 silent = now - self.members.heard[k]
                 out.departed.append((k, f"silent {silent:.1f} s" if self.members.token[k] else "token gone"))
         self.join(out.joined)
+        self.take_over(now)
         if out.joined and self.state.steps:
             self.next_bid = self.last_change = now  # greet newcomers with our state at once
         return out
@@ -315,7 +293,8 @@ class AgentSession:
     def step(self, inbox: Sequence[BidMessage], stamp: int, now: float) -> bool:
         """The engine's step on ``inbox`` at clock ``stamp``, the released agents masked; whether
         the winners, bids or bundle changed (see :meth:`adopt`)."""
-        return self.adopt(self.engine.step(self.state, inbox, stamp, frozenset(self.departed))[0], now)
+        stepped = self.engine.step(self.state, inbox, stamp, frozenset(self.departed), frozenset(self.taking))
+        return self.adopt(stepped[0], now)
 
     def adopt(self, new: AgentState, now: float) -> bool:
         """Take a stepped state; whether it changed the winners, bids or bundle. A change or a first
@@ -389,5 +368,6 @@ def step_sessions(
         inboxes,
         stamps,
         [frozenset(s.departed) for s in sessions],
+        [frozenset(s.taking) for s in sessions],
     )
     return [(s.adopt(new, now), msg) for s, (new, msg) in zip(sessions, stepped)]

@@ -28,7 +28,8 @@ import numpy as np
 
 from ..core.cbba import AgentState, BidMessage, CbbaEngine
 from ..core.model import Problem
-from ..session.session import AgentSession, Rules, step_sessions
+from ..session.rules import Rules
+from ..session.session import AgentSession, step_sessions
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.topology import adjacency, components, diameter
 from ..transport.wire import encode_bid

@@ -311,3 +311,32 @@ def test_a_robots_report_moves_its_plan_to_where_it_is_and_cuts_what_no_longer_f
     assert path_problems(seen, i, path) != []  # the old path no longer fits from there
     assert kept != path and path_problems(seen, i, kept) == []  # the new one does
     assert all(np.array_equal(x.run_.state.z, d.run_.state.z) for x in sw.daemons.values())  # one view
+
+
+def test_a_departed_agents_executing_task_goes_to_another_only_after_the_takeover_delay() -> None:
+    """An agent whose robot executes a task departs (its daemon closed: token gone): the others
+    free its other tasks at once and the executing one after one heartbeat timeout (dead_ms),
+    then one of them takes it."""
+    from test_agent_hardening import TickedSwarm
+
+    from aicbba_daemon.transport.plans import Progress, encode_progress
+
+    sw = TickedSwarm(generate("uniform", 3, 9, seed=3), dead_ms=1000.0)
+    sw.converge()
+    aid, d = max(sw.daemons.items(), key=lambda kv: len(kv[1].run_.state.path))
+    path, i = list(d.run_.state.path), d.run_.index
+    assert len(path) >= 2
+    tid = sw.scn.task_ids[path[-1]]
+    sw.orch.put(KEYS_H.progress(aid), encode_progress(Progress(agent=aid, mission="m1", event="started", task=tid)))
+    sw.run(0.05)
+    sw.converge()
+    j = sw.scn.task_index[tid]
+    sw.daemons.pop(aid).transport.close()  # token gone at once
+    sw.run(0.3)
+    views = [x.run_.state for x in sw.daemons.values()]
+    assert all(v.z[j] == i for v in views)  # still its robot's
+    assert all(v.z[t] != i for v in views for t in path if t != j)  # the rest freed at once
+    sw.run(1.0)
+    sw.converge()
+    views = [x.run_.state for x in sw.daemons.values()]
+    assert all(v.z[j] == views[0].z[j] != i for v in views)  # taken over by one of the others

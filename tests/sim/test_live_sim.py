@@ -217,3 +217,33 @@ def test_a_done_task_is_never_auctioned_again_not_even_after_its_agent_departs(n
     for event in ("failed", "started"):
         with pytest.raises(ValueError, match="not in the agent's plan"):
             live.progress(event, aid, task)
+
+
+def test_a_departed_agents_executing_task_is_released_only_after_the_takeover_delay():
+    """With a takeover delay (the daemons: one heartbeat timeout), an agent that departs loses its
+    other tasks at once and its executing one only when the delay ran out, even while a
+    neighbour's stale view relays it; the swarm then gives the task to another agent."""
+    from aicbba_daemon.core.cbba import LOCK_BID
+
+    scn = generate("uniform", 3, 9, seed=2)
+    live = LiveSimulation(scn, "H2", SimConfig(seed=2))
+    holder = max(range(3), key=lambda i: len(live.outcome.paths[i]))
+    path = list(live.outcome.paths[holder])
+    assert len(path) >= 2
+    j = path[0]
+    ev = live.progress("started", scn.agent_ids[holder], scn.task_ids[j])
+    others = [s for k, s in enumerate(live.sim.sessions) if k != holder]
+    stale = others[1].message()  # a view from before the departure, relayed late
+    for s in others:
+        s.timing = replace(s.timing, takeover_s=2.0)
+        s.release(holder, 10.0)
+        assert s.state.z[j] == holder and s.state.y[j] >= LOCK_BID  # executing: still its own
+        assert all(s.state.z[t] != holder for t in path[1:])  # the rest freed at once
+    a = others[0]
+    a.step([stale], 10**6, 11.0)
+    assert a.state.z[j] == holder and all(a.state.z[t] != holder for t in path[1:])
+    assert a.take_over(11.9) == [] and a.state.z[j] == holder
+    assert a.take_over(12.0) == [holder] and a.state.z[j] != holder
+    a.step([], 10**6 + 1, 12.0)
+    assert a.state.z[j] != holder  # auctioned again, not to the departed agent
+    assert ev.outcome.converged

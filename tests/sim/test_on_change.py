@@ -9,7 +9,8 @@ import math
 from aicbba_daemon.core.cbba import CbbaEngine
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.core.stamps import StampGuard
-from aicbba_daemon.session.session import AgentSession, Rules, Timing, beat_interval
+from aicbba_daemon.session.rules import Rules, Timing, beat_interval
+from aicbba_daemon.session.session import AgentSession
 
 TIMING = Timing(period_s=0.1, dead_s=1.0, settle_s=0.3, beat_s=beat_interval(1.0))
 

@@ -8,7 +8,8 @@ import numpy as np
 
 from aicbba_daemon.core.cbba import CbbaEngine
 from aicbba_daemon.core.generate import generate
-from aicbba_daemon.session.session import AgentSession, Rules, Timing
+from aicbba_daemon.session.rules import Rules, Timing
+from aicbba_daemon.session.session import AgentSession
 
 TIMING = Timing(period_s=0.1, dead_s=1.0, settle_s=0.3)
 
