@@ -30,7 +30,7 @@ from .common import (
 )
 from .live import status_command
 from .plotting import PlotFile, check_plot_file, report_map, write_map
-from .robot_flags import Capability, Capacity, Describe, End, Energy, Epd, Start
+from .robot_flags import Capability, Capacity, Describe, Drive, End, Energy, Epd, Events, Start
 from .zenoh_flags import Cfg, Connect, Listen, Mode, NoScout, Verbose, ZConfig, zenoh_flags
 
 
@@ -230,9 +230,12 @@ def swarm_run(
     json_out: Annotated[bool, typer.Option("--json", help="Print the result JSON.")] = False,
     out_file: Annotated[Path | None, typer.Option("--out", "-o", help="Also write the result JSON here.")] = None,
     plot: PlotFile = None,
+    events: Events = None,
+    drive: Drive = None,
     verbose: Verbose = False,
 ) -> None:
     """Spawn one process per agent, publish the mission, wait for convergence, print who does what."""
+    from aicbba_daemon.daemon.live_events import load_events
     from aicbba_daemon.daemon.orchestrator import run_swarm
 
     from .swarm_checks import check_heuristic_flag, swarm_flag_error, swarm_scenario
@@ -268,6 +271,8 @@ def swarm_run(
             swarm=swarm,
             spawn=not no_spawn,
             verbose=verbose,
+            events=load_events(events) if events is not None else (),
+            drive_speed=drive,
         )
     except ValueError as exc:
         die(swarm_flag_error(exc))
@@ -301,7 +306,7 @@ def swarm_run(
 def _report(
     scn: Any, result: dict[str, Any], code: int, json_out: bool, out_file: Path | None, plot: Path | None = None
 ) -> None:
-    from .swarm_view import metrics_table
+    from .swarm_view import live_lines, metrics_table
 
     text = to_json(result)
     problem = write_result(out_file, text + "\n") if out_file is not None else None
@@ -312,6 +317,9 @@ def _report(
         out.print(result_table(scn, result))
         out.print(summary_line(scn, result))
         out.print(metrics_table(result))
+    for line in live_lines(result):  # a live run's: stdout with the table, stderr when it failed
+        if not json_out or result["live"]["exit_code"]:
+            (out if result["live"]["exit_code"] == 0 else err).print(line, soft_wrap=True)
     verdict = result.get("verdict", {})
     for warning in verdict.get("warnings", []):
         err.print(f"warning: {warning}", soft_wrap=True)

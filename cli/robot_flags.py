@@ -22,3 +22,18 @@ Energy = Annotated[float | None, typer.Option(help="Its robot's energy budget.")
 Epd = Annotated[float | None, typer.Option("--energy-per-distance", help="Its robot's energy per unit of distance.")]
 Capacity = Annotated[int | None, typer.Option(help="How many tasks its robot may hold.")]
 Capability = Annotated[list[str] | None, typer.Option(help="A capability of its robot (repeat for more).")]
+
+Events = Annotated[
+    Path | None,
+    typer.Option(
+        "--events",
+        help="TOML schedule of live events after the first result: add, cancel, started, done, "
+        "failed, report, join, leave (docs/live.md).",
+    ),
+]
+Drive = Annotated[
+    float | None,
+    typer.Option(
+        "--drive", help="Robots drive along their plans at SPEED units/s, finishing tasks as they reach them."
+    ),
+]

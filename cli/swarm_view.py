@@ -118,3 +118,24 @@ def table2_table(rows: list[dict[str, Any]]) -> Table:
             f"{r['converged']}/{r['runs']}",
         )
     return t
+
+
+def live_lines(result: dict[str, Any]) -> list[str]:
+    """A live run's summary (``swarm run --events`` / ``--drive``): each event, then the outcome."""
+    live = result.get("live")
+    if not live:
+        return []
+    lines = []
+    for row in live["events"]:
+        how = (
+            f"agreed in {row['elapsed_s']:.2f} s" if row.get("agreed") else f"NOT agreed ({row.get('why', 'timeout')})"
+        )
+        bad = f"; violations: {'; '.join(row['violations'])}" if row.get("violations") else ""
+        lines.append(f"live event at {row['at_s']:g} s: {row['event']} {row.get('what', '')}: {how}{bad}")
+    state = "agreed" if live["agreed"] else "not agreed"
+    bad = f", {len(live['violations'])} violations: {'; '.join(live['violations'])}" if live["violations"] else ""
+    lines.append(
+        f"live: {len(live['events'])} events, {state} on mission {live['mission']} (revision {live['revision']}), "
+        f"banked {live['banked']:g}{bad}"
+    )
+    return lines

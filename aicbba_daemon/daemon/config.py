@@ -245,8 +245,14 @@ class SwarmOptions:
     linger_s: float | None = None
     progress: bool = True
     verbose: bool = False
+    events: tuple[Any, ...] = ()  # a live run's schedule (``live_events.LiveEvent``), after the first result
+    drive_speed: float | None = None  # robots drive along their plans at this speed (units/s)
 
     def __post_init__(self) -> None:
+        if self.drive_speed is not None:
+            check_positive(self.drive_speed, "drive")
+        if any(e.kind in ("join", "leave") for e in self.events) and not self.spawn:
+            raise ValueError("events: join and leave start and stop agents: only in a run that spawns them")
         if self.algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm: unknown '{self.algorithm}' (choose from {', '.join(ALGORITHMS)})")
         if self.heuristic not in HEURISTIC_CHOICES:

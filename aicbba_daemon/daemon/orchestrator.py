@@ -385,9 +385,16 @@ class Swarm:
 def run_swarm(
     scn: Scenario, opts: SwarmOptions, on_tick: Callable[[RunState], None] | None = None
 ) -> tuple[dict[str, Any], int]:
-    """One swarm run of ``scn`` (start, one mission, stop): the result and the exit code (0, 1, 3, 130)."""
+    """One swarm run of ``scn`` (start, one mission, stop): the result and the exit code (0, 1, 3, 130);
+    with ``opts.events`` or ``opts.drive_speed``, then a live run (``live_run.py``) in ``result["live"]``."""
     for _, _, aid in opts.schedule:
         if aid not in scn.agent_index:
             raise ValueError(f"kill: unknown agent '{aid}'")
     with Swarm(scn.agent_ids, opts) as swarm:
-        return swarm.run(scn, opts, on_tick)
+        result, code = swarm.run(scn, opts, on_tick)
+        if (opts.events or opts.drive_speed) and code == 0:  # a live run on the agreed swarm
+            from .live_run import LiveRun
+
+            result["live"] = live = LiveRun(swarm, opts.events, opts.drive_speed, opts.timeout_s).run()
+            code = int(live["exit_code"])
+        return result, code

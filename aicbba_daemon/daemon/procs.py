@@ -181,6 +181,7 @@ class AgentProcesses:
             a: list(w) for a, w in (wrap or {}).items()
         }  # agent -> ``-m MODULE ARGS... --`` instead of the entry
         self.procs: dict[str, Proc] = {}
+        self.extra: dict[str, list[str]] = {}  # agent -> more flags (a newcomer's description)
         self.logdir = tempfile.TemporaryDirectory(prefix="aicbba-swarm-")
         self.env = child_env()
         use = launcher if launcher is not None else (hasattr(os, "fork") and not os.environ.get(NO_LAUNCHER_ENV))
@@ -199,7 +200,7 @@ class AgentProcesses:
                 *[a for e in z.connect for a in ("-e", e)],
                 *(["--no-multicast-scouting"] if z.no_multicast_scouting else []),
             ]
-        return cmd + (["--verbose"] if self.verbose else [])
+        return cmd + (["--verbose"] if self.verbose else []) + self.extra.get(aid, [])
 
     def command(self, aid: str) -> list[str]:
         """The command line of an agent without the launcher (or of a wrapped one, which the

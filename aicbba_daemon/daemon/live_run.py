@@ -1,0 +1,344 @@
+"""A live run: ``swarm run --events FILE [--drive SPEED]`` after the first agreed result
+(docs/live.md, "Live runs").
+
+The orchestrator carries out each scheduled event (``live_events.py``) at its time: task events
+as child missions (put, and served by the orchestrator's ``mission`` queryable, until the swarm
+took them), a robot's progress on its ``progress/<id>`` key (put until its agent's plan confirms
+it), a join as a new agent process with the description, a leave as SIGTERM to the agent. With
+``--drive SPEED`` every robot drives along its plan at SPEED units a second: it starts the
+first task of its agreed plan, drives to it, says done on arrival and reports its position and
+the energy left, then takes the next. After each event it waits until the swarm agrees again.
+
+Everything is judged from the agents' plans (``live_view.SwarmWatch``), never from what the
+orchestrator did: after each event, agreement (every live agent's plan of one mission, agreed,
+one digest) and the violations of docs/live.md's rules: a task in two plans, a retired task back
+in a plan, an executing task that moved while its robot's agent is live and did not fail it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ..transport.missions import Mission
+from ..transport.plans import Progress, encode_progress
+from ..transport.wire import encode_mission
+from .live_events import LiveEvent
+from .live_view import SwarmWatch
+from .tasks import REPUT_S, TaskError, child_mission
+
+if TYPE_CHECKING:
+    from .orchestrator import Swarm
+
+TICK_S = 0.05
+
+
+@dataclass
+class RobotState:
+    """A driven robot: where it is, the energy it has left, what it drives to or waits on."""
+
+    pos: list[float]
+    energy: float
+    epd: float
+    target: str | None = None  # the executing task it drives to
+    waiting: str | None = None  # a task it said done, until its plan lists it done
+    asked: str | None = None  # a task it asked to start, until its plan shows it executing
+    last_put: float = -math.inf
+
+
+class LiveRun:
+    """The events of a live run on ``swarm`` (its session, keys, processes and queryable)."""
+
+    def __init__(
+        self,
+        swarm: Swarm,
+        events: tuple[LiveEvent, ...],
+        drive: float | None,
+        timeout_s: float,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        assert swarm.transport is not None
+        self.swarm, self.transport, self.keys = swarm, swarm.transport, swarm.keys
+        self.events, self.drive, self.timeout_s, self.clock = events, drive, timeout_s, clock
+        self.watch = SwarmWatch(self.transport, self.keys, clock=clock).start()
+        self.retired: set[str] = set()
+        self.executing: dict[str, str] = {}  # task -> the agent whose robot executes it
+        self.robots: dict[str, RobotState] = {}
+        self.rows: list[dict[str, Any]] = []
+        self.violations: list[str] = []
+        self.timeline: list[dict[str, Any]] = []
+        self.t0 = clock()
+
+    # ------------------------------------------------------------------ views
+    def _mission(self, view: dict[str, Any]) -> tuple[Mission, Any] | None:
+        return self.watch.held(view["mission"]) if view.get("mission") else None
+
+    def agreed(self, view: dict[str, Any], mission: str | None = None) -> bool:
+        """Every live agent's plan of one mission (``mission`` if given), agreed, one digest, no
+        task in two plans."""
+        live = [a for a, v in view["agents"].items() if v["state"] == "live"]
+        if not live or view["conflicts"] or (mission is not None and view["mission"] != mission):
+            return False
+        rows = [view["agents"][a] for a in live]
+        return all(r["agreed"] for r in rows) and len({r["digest"] for r in rows}) == 1
+
+    def judge(self, view: dict[str, Any]) -> list[str]:
+        """The violations an agreed view shows (see the module doc)."""
+        bad = [f"task {t} in two plans" for t in sorted(view["conflicts"])]
+        for aid, row in view["agents"].items():
+            bad += [f"retired task {t} back in the plan of {aid}" for t in row["plan"] if t in self.retired]
+        for t, aid in sorted(self.executing.items()):
+            owner = view["tasks"].get(t, {}).get("owner")
+            if view["agents"].get(aid, {}).get("state") == "live" and owner != aid:
+                bad.append(f"executing task {t} of {aid} moved to {owner}")
+        return bad
+
+    def wait_agreed(
+        self, mission: str | None, until: Callable[[dict[str, Any]], bool] = lambda v: True
+    ) -> dict[str, Any]:
+        """Drive on until the swarm agrees (on ``mission``) and ``until`` holds, or the timeout."""
+        start = self.clock()
+        while True:
+            view = self.watch.view()
+            ok = self.agreed(view, mission) and until(view)
+            if ok or self.clock() - start > self.timeout_s:
+                return {"view": view, "agreed": ok, "elapsed_s": round(self.clock() - start, 4)}
+            self._tick(view)
+            time.sleep(TICK_S)
+
+    # ------------------------------------------------------------------ events
+    def _put_mission(self, child: Mission) -> None:
+        self.swarm.payload = payload = encode_mission(child)  # the orchestrator's queryable serves it
+        self.transport.put(self.keys.mission, payload)
+
+    def _announce(self, child: Mission) -> dict[str, Any]:
+        self._put_mission(child)
+        last = self.clock()
+
+        def reput(view: dict[str, Any]) -> bool:
+            nonlocal last
+            if self.clock() - last >= REPUT_S and view["mission"] != child.mission_id:
+                self.transport.put(self.keys.mission, encode_mission(child))
+                last = self.clock()
+            return True
+
+        return self.wait_agreed(child.mission_id, reput)
+
+    def _progress(self, p: Progress, confirmed: Callable[[dict[str, Any]], bool]) -> dict[str, Any]:
+        data, last = encode_progress(p), -math.inf
+
+        def put(view: dict[str, Any]) -> bool:
+            nonlocal last
+            if confirmed(view):
+                return True
+            if self.clock() - last >= REPUT_S:
+                self.transport.put(self.keys.progress(p.agent), data)
+                last = self.clock()
+            return False
+
+        return self.wait_agreed(None, put)
+
+    def apply(self, ev: LiveEvent) -> dict[str, Any]:
+        """Carry out one event and wait for the swarm to agree again; its row."""
+        view = self.watch.view()
+        known = self._mission(view)
+        row: dict[str, Any] = {"at_s": ev.at_s, "t_s": round(self.clock() - self.t0, 4), "event": ev.kind}
+        if known is None:
+            return {**row, "agreed": False, "why": "no mission held by the live agents"}
+        mission = known[0]
+        a = ev.args
+        try:
+            if ev.kind in ("add", "cancel"):
+                add, cancel = (a, []) if ev.kind == "add" else ([], a)
+                child = child_mission(mission, add=add, cancel=cancel, replan=ev.replan)
+                out = self._announce(child)
+                self.retired |= set(cancel)
+                row["what"] = [t["id"] for t in add] or cancel
+            elif ev.kind == "leave":
+                out = self._leave(a, view)
+                row["what"] = a
+            elif ev.kind == "join":
+                out = self._join(a, mission.mission_id)
+                row["what"] = a["id"]
+            else:
+                out = self._robot_event(ev.kind, a, mission.mission_id)
+                row["what"] = f"{a['agent']} {a.get('task', '')}".strip()
+        except (TaskError, ValueError) as exc:
+            return {**row, "agreed": False, "why": str(exc)}
+        view = out["view"]
+        bad = self.judge(view) if out["agreed"] else []
+        self.violations += bad
+        known = self._mission(view)
+        return {
+            **row,
+            "agreed": out["agreed"],
+            "elapsed_s": out["elapsed_s"],
+            "mission": view["mission"],
+            "revision": known[0].revision if known else None,
+            "violations": bad,
+        }
+
+    def _robot_event(self, kind: str, a: dict[str, Any], mission: str) -> dict[str, Any]:
+        aid, task = a["agent"], a.get("task", "")
+        if kind == "report":
+            pos = tuple(float(x) for x in a["position"])
+            p = Progress(agent=aid, mission=mission, event="report", position=pos, energy=a.get("energy"))
+            return self._progress(p, lambda v: v["agents"].get(aid, {}).get("at") == list(pos))
+        p = Progress(agent=aid, mission=mission, event=kind, task=task, reason=a.get("reason", ""))
+        checks: dict[str, Callable[[dict[str, Any]], bool]] = {
+            "started": lambda v: v["agents"].get(aid, {}).get("executing") == task,
+            "done": lambda v: task in v["agents"].get(aid, {}).get("done", []),
+            "failed": lambda v: task not in v["agents"].get(aid, {}).get("plan", [task]),
+        }
+        out = self._progress(p, checks[kind])
+        if kind == "started":
+            self.executing[task] = aid
+        else:
+            self.executing.pop(task, None)
+        return out
+
+    def _leave(self, aid: str, before: dict[str, Any]) -> dict[str, Any]:
+        """Stop agent ``aid``; agreed again once it is gone and, if it held tasks, every live
+        agent's digest moved on (they released it)."""
+        procs = self.swarm.procs
+        if procs is None or aid not in procs.procs:
+            raise ValueError(f"leave: no agent '{aid}' this run started")
+        held = bool(before["agents"].get(aid, {}).get("plan"))
+        digests = {a: r["digest"] for a, r in before["agents"].items()}
+        procs.signal(aid, signal.SIGTERM)
+        for t in [t for t, a in self.executing.items() if a == aid]:
+            del self.executing[t]  # gone past the takeover delay, it may move
+
+        def released(v: dict[str, Any]) -> bool:
+            if v["agents"].get(aid, {}).get("state") != "gone":
+                return False
+            live = [a for a, r in v["agents"].items() if r["state"] == "live"]
+            return not held or all(v["agents"][a]["digest"] != digests.get(a) for a in live)
+
+        return self.wait_agreed(None, released)
+
+    def _join(self, desc: dict[str, Any], before: str) -> dict[str, Any]:
+        procs = self.swarm.procs
+        if procs is None:
+            raise ValueError("join: only a run that spawns its agents can start one")
+        aid = desc["id"]
+        path = Path(procs.logdir.name) / f"{aid}.describe.json"
+        path.write_text(json.dumps(desc))
+        procs.extra[aid] = ["--describe", str(path)]
+        procs.spawn(aid)
+        return self.wait_agreed(
+            None, lambda v: v["mission"] != before and v["agents"].get(aid, {}).get("state") == "live"
+        )
+
+    # ------------------------------------------------------------------ driving
+    def _tick(self, view: dict[str, Any]) -> None:
+        if self.drive is None:
+            return
+        known = self._mission(view)
+        if known is None:
+            return
+        mission, scn = known
+        now = self.clock()
+        for aid, row in view["agents"].items():
+            if row["state"] != "live":
+                continue
+            r = self.robots.get(aid)
+            if r is None and aid in scn.agent_index:
+                agent = scn.agents[scn.agent_index[aid]]
+                r = self.robots[aid] = RobotState(list(agent.start), agent.energy, agent.energy_per_distance)
+            if r is not None:
+                self._drive(aid, r, row, mission.mission_id, scn, now)
+        banked = sum(row.get("banked", 0.0) for row in view["agents"].values())
+        if not self.timeline or self.timeline[-1]["banked"] != banked:
+            self.timeline.append({"t_s": round(now - self.t0, 3), "banked": banked})
+
+    def _put(self, r: RobotState, p: Progress, now: float) -> None:
+        if now - r.last_put >= REPUT_S:
+            self.transport.put(self.keys.progress(p.agent), encode_progress(p))
+            r.last_put = now
+
+    def _drive(self, aid: str, r: RobotState, row: dict[str, Any], mission: str, scn: Any, now: float) -> None:
+        if r.waiting is not None:
+            if r.waiting in row["done"]:
+                r.waiting, r.last_put = None, -math.inf
+                left = max(0.0, r.energy) if math.isfinite(r.energy) else None
+                where = tuple(r.pos)
+                self._put(r, Progress(agent=aid, mission=mission, event="report", position=where, energy=left), now)
+            else:
+                self._put(r, Progress(agent=aid, mission=mission, event="done", task=r.waiting), now)
+            return
+        if r.target is None and row["executing"]:
+            r.target, r.asked = row["executing"], None
+            self.executing[r.target] = aid
+        if r.target is not None:
+            if r.target not in scn.task_index:  # cancelled under it
+                self.executing.pop(r.target, None)
+                r.target = None
+                return
+            goal = scn.tasks[scn.task_index[r.target]].position
+            gap = math.dist(r.pos, goal)
+            step = min(gap, (self.drive or 0.0) * TICK_S)
+            if gap > 0:
+                r.pos = [p + (g - p) * step / gap for p, g in zip(r.pos, goal)]
+            r.energy -= step * r.epd
+            if step >= gap:
+                self.executing.pop(r.target, None)
+                r.waiting, r.target, r.last_put = r.target, None, -math.inf
+                self._put(r, Progress(agent=aid, mission=mission, event="done", task=r.waiting), now)
+            return
+        if row["plan"] and row["agreed"]:
+            first = row["plan"][0]
+            if r.asked != first:
+                r.asked, r.last_put = first, -math.inf
+            self._put(r, Progress(agent=aid, mission=mission, event="started", task=first), now)
+
+    def busy(self, view: dict[str, Any]) -> bool:
+        """Whether a driven robot still has work: a task to drive to, a done to confirm, a plan."""
+        if self.drive is None:
+            return False
+        live = [a for a, v in view["agents"].items() if v["state"] == "live"]
+        return any(view["agents"][a]["plan"] or (a in self.robots and self.robots[a].waiting is not None) for a in live)
+
+    # ------------------------------------------------------------------ the run
+    def run(self) -> dict[str, Any]:
+        """Every event at its time, driving meanwhile; then until the robots are idle (``--drive``)
+        or the timeout; the live part of the result."""
+        pending = list(self.events)
+        horizon = (pending[-1].at_s if pending else 0.0) + self.timeout_s * (1 + len(pending))
+        while True:
+            now = self.clock() - self.t0
+            view = self.watch.view()
+            if pending and now >= pending[0].at_s:
+                self.rows.append(self.apply(pending.pop(0)))
+                continue
+            if not pending and not self.busy(view):
+                break
+            if now > horizon:
+                self.violations.append(f"the robots were not done within {horizon:.0f} s")
+                break
+            self._tick(view)
+            time.sleep(TICK_S)
+        final = self.wait_agreed(None)
+        view = final["view"]
+        bad = self.judge(view) if final["agreed"] else []
+        self.violations += bad
+        known = self._mission(view)
+        ok = final["agreed"] and all(r["agreed"] for r in self.rows) and not self.violations
+        return {
+            "events": self.rows,
+            "violations": self.violations,
+            "agreed": final["agreed"],
+            "mission": view["mission"],
+            "revision": known[0].revision if known else None,
+            "assignment": {a: list(v["plan"]) for a, v in view["agents"].items() if v["state"] == "live"},
+            "done": {a: list(v["done"]) for a, v in view["agents"].items() if v["done"]},
+            "banked": round(sum(v.get("banked", 0.0) for v in view["agents"].values()), 6),
+            "timeline": self.timeline,
+            "exit_code": 0 if ok else 1,
+        }
