@@ -50,6 +50,7 @@ class RobotState:
     waiting: str | None = None  # a task it said done, until its plan lists it done
     asked: str | None = None  # a task it asked to start, until its plan shows it executing
     last_put: float = -math.inf
+    moved_at: float | None = None  # when it last moved (its speed is per second of this clock)
 
 
 class LiveRun:
@@ -283,13 +284,15 @@ class LiveRun:
                 return
             goal = scn.tasks[scn.task_index[r.target]].position
             gap = math.dist(r.pos, goal)
-            step = min(gap, (self.drive or 0.0) * TICK_S)
+            dt = min(1.0, now - (now if r.moved_at is None else r.moved_at))  # a stalled loop does not teleport
+            r.moved_at = now
+            step = min(gap, (self.drive or 0.0) * dt)
             if gap > 0:
                 r.pos = [p + (g - p) * step / gap for p, g in zip(r.pos, goal)]
             r.energy -= step * r.epd
             if step >= gap:
                 self.executing.pop(r.target, None)
-                r.waiting, r.target, r.last_put = r.target, None, -math.inf
+                r.waiting, r.target, r.last_put, r.moved_at = r.target, None, -math.inf, None
                 self._put(r, Progress(agent=aid, mission=mission, event="done", task=r.waiting), now)
             return
         if row["plan"] and row["agreed"]:
