@@ -21,6 +21,7 @@ from dataclasses import replace
 from typing import Any
 
 from ..core.validate import scenario_from_dict
+from ..session.carry import child_tasks
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
 from ..transport.wire import MAX_MISSION_TASKS, MAX_RETIRED, Mission, check_replan, encode_mission
@@ -56,11 +57,10 @@ def child_mission(
             raise TaskError(f"id: task '{tid}' is already retired")
         if tid not in current:
             raise TaskError(f"id: unknown task '{tid}' (not in mission {parent.mission_id})")
-    gone = set(cancel)
-    doc = {**parent.scenario, "tasks": [t for t in tasks if t.get("id") not in gone] + list(add)}
+    doc = {**parent.scenario, "tasks": child_tasks(tasks, cancel, list(add), key=lambda t: t.get("id"))}
     if len(doc["tasks"]) > MAX_MISSION_TASKS:
         raise TaskError(f"tasks: {len(doc['tasks'])} tasks, more than the agents' limit of {MAX_MISSION_TASKS}")
-    if len(retired) + len(gone) > MAX_RETIRED:
+    if len(retired) + len(set(cancel)) > MAX_RETIRED:
         raise TaskError(f"id: more than {MAX_RETIRED} tasks retired in one mission")
     try:
         scn = scenario_from_dict(doc)

@@ -17,9 +17,9 @@ path is feasible. The carried state is rebuilt at the next step (``needs_build``
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -30,11 +30,17 @@ from .joins import remap_agents
 if TYPE_CHECKING:
     from .session import AgentSession
 
+T = TypeVar("T")
 
-def child_tasks(parent: Sequence[str], retired: Sequence[str], added: Sequence[str]) -> list[str]:
-    """The child mission's task ids: the parent's not retired, in order, then the added ones."""
+
+def child_tasks(
+    parent: Sequence[T], retired: Collection[str], added: Sequence[T], key: Callable[[T], Any] = lambda t: t
+) -> list[T]:
+    """The child mission's tasks (ids, or task objects and ``key`` giving their id): the parent's
+    not retired, in order, then the added ones. The one rule of a child's task order: the
+    daemons' task events (``daemon/tasks.py``) and the simulator's (``sim/live.py``) use it."""
     gone = set(retired)
-    return [t for t in parent if t not in gone] + list(added)
+    return [t for t in parent if key(t) not in gone] + list(added)
 
 
 def kept_bundle(bundle: Sequence[int], policy: str) -> tuple[int, ...]:

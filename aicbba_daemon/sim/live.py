@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 
 from ..core.model import Agent, Scenario, Task
 from ..core.validate import scenario_from_dict
+from ..session.carry import child_tasks
 from ..session.joins import join_agents
 from ..session.progress import done_task, fail_task, report_position, start_task
 from ..session.session import AgentSession
@@ -33,7 +34,7 @@ def child_scenario(scn: Scenario, add: Sequence[Task] = (), cancel: Sequence[str
     clash = {t.id for t in add} & (set(scn.task_ids) - gone)
     if clash or len({t.id for t in add}) != len(add):
         raise ValueError(f"add: task ids already in the mission or given twice: {sorted(clash)}")
-    return replace(scn, tasks=tuple(t for t in scn.tasks if t.id not in gone) + tuple(add), _index={})
+    return replace(scn, tasks=tuple(child_tasks(scn.tasks, gone, add, key=lambda t: t.id)), _index={})
 
 
 def owners(scn: Scenario, out: SimOutcome) -> dict[str, str | None]:
