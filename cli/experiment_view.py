@@ -91,6 +91,32 @@ def _live(m: dict[str, Any]) -> Table:
     return t
 
 
+def _live_drive(m: dict[str, Any]) -> Table:
+    t = Table(title="Robots drive while tasks arrive (in process)")
+    cols = ("run", "ok", "banked", "/best", "done", "open", "wait", "p90", "churn", "msgs")
+    for col in cols:
+        t.add_column(col, justify="left" if col == "run" else "right", no_wrap=True)
+    t.caption = "run: heuristic/policy; banked reward (and over the best run's); tasks done, never done; wait s"
+
+    def num(v: float | None, fmt: str) -> str:
+        return "-" if v is None else format(v, fmt)
+
+    for k, v in m.items():
+        t.add_row(
+            k,
+            "yes" if v["all_ok"] else "NO",
+            f"{v['banked']:.1f}",
+            num(v["banked_vs_best"], ".3f"),
+            f"{v['done']:.1f}",
+            f"{v['undone']:.1f}",
+            num(v["mean_wait_s"], ".2f"),
+            num(v["p90_wait_s"], ".2f"),
+            f"{v['churn_per_event']:.2f}",
+            f"{v['messages_per_event']:.0f}",
+        )
+    return t
+
+
 VIEWS: dict[str, Callable[[dict[str, Any]], Table]] = {
     "fig3": lambda d: _fig3(d["metrics"]),
     "fig4": lambda d: _fig4(d["metrics"]),
@@ -98,6 +124,7 @@ VIEWS: dict[str, Callable[[dict[str, Any]], Table]] = {
     "optimality": lambda d: _optimality(d["metrics"]),
     "reference": lambda d: _reference(d["metrics"]),
     "live": lambda d: _live(d["metrics"]),
+    "live_drive": lambda d: _live_drive(d["metrics"]),
 }
 
 

@@ -173,7 +173,8 @@ def _event(swarm: str, flags: dict[str, Any], timeout: float, json_out: bool, **
         if held is None:
             die(f"swarm: no agent of swarm '{swarm}' told its mission (is a mission running?)", code=1)
         try:
-            child = child_mission(held[0], event.get("add", []), event.get("cancel", []), event["replan"])
+            finished = {t for t, v in watch.view()["tasks"].items() if v["state"] == "done"}
+            child = child_mission(held[0], event.get("add", []), event.get("cancel", []), event["replan"], finished)
         except (TaskError, ValueError) as exc:
             die(str(exc))
         ok, elapsed, view = announce(transport, keys, watch, child, timeout)

@@ -63,6 +63,11 @@ def live_command(
         "(first and last included; 0: no live_frames.png).",
     ),
     frames_policy: str = typer.Option("keep", "--frames-policy", help="Replan policy of live_frames.png."),
+    drive: float | None = typer.Option(
+        None, "--drive", help="Robots drive their plans at SPEED units/s while tasks arrive: live_drive.* instead."
+    ),
+    rate: float = typer.Option(0.5, "--rate", help="With --drive: task events per second of simulated time."),
+    heuristics: str = typer.Option("H1,auto", "--heuristics", help="With --drive: H1..H4 and auto (AI-CBBA), commas."),
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
 ) -> None:
     """Replan policies (keep, last:N, full) on streams of task events, in process: churn and score.
@@ -86,6 +91,21 @@ def live_command(
         check_replan(frames_policy)
     except ValueError as exc:
         fail("frames-policy", str(exc).partition(": ")[2])
+    hs = [h.strip() for h in heuristics.split(",") if h.strip()]
+    if not hs or any(h not in ("H1", "H2", "H3", "H4", "auto") for h in hs):
+        fail("heuristics", f"must be H1..H4 or auto, separated by commas (got '{heuristics}')")
+    if drive is not None:
+        _positive_float(drive, "drive")
+        _positive_float(rate, "rate")
+        from aicbba_daemon.experiments import live_drive as dr
+
+        _out_dir(out)
+        with progress_bar("live --drive", streams * len(hs), as_json) as advance:
+            driven = dr.live_drive_data(
+                n, m, streams, events, speed=drive, rate=rate, seed=seed, family=family, heuristics=hs, progress=advance
+            )
+        _experiment("live_drive", out, as_json, driven, dr.plot_live_drive)
+        return
     _out_dir(out)
     with progress_bar("live", streams * len(ex.POLICIES), as_json) as advance:
         data = ex.live_data(n, m, streams, events, seed, family, progress=advance)
@@ -99,3 +119,10 @@ def live_command(
         return pngs + lf.plot_live_frames(maps, out, title)
 
     _experiment("live", out, as_json, data, plot)
+
+
+def _positive_float(value: float, field: str) -> None:
+    import math
+
+    if not (math.isfinite(value) and value > 0):
+        fail(field, f"must be a number > 0 (got {value:g})")

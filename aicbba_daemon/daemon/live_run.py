@@ -157,7 +157,8 @@ class LiveRun:
         try:
             if ev.kind in ("add", "cancel"):
                 add, cancel = (a, []) if ev.kind == "add" else ([], a)
-                child = child_mission(mission, add=add, cancel=cancel, replan=ev.replan)
+                done = {t for t, v in view["tasks"].items() if v["state"] == "done"}
+                child = child_mission(mission, add=add, cancel=cancel, replan=ev.replan, done=done)
                 out = self._announce(child)
                 self.retired |= set(cancel)
                 row["what"] = [t["id"] for t in add] or cancel

@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 import secrets
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -35,10 +35,15 @@ class TaskError(ValueError):
 
 
 def child_mission(
-    parent: Mission, add: Sequence[dict[str, Any]] = (), cancel: Sequence[str] = (), replan: str = "keep"
+    parent: Mission,
+    add: Sequence[dict[str, Any]] = (),
+    cancel: Sequence[str] = (),
+    replan: str = "keep",
+    done: Collection[str] = (),
 ) -> Mission:
     """The child of ``parent`` with the tasks ``add`` (section 2's task objects) added and the
-    task ids ``cancel`` retired; TaskError (naming the field) when the event cannot apply."""
+    task ids ``cancel`` retired; TaskError (naming the field) when the event cannot apply
+    (``done``: the tasks robots finished, as the agents' plans say; those cannot be cancelled)."""
     check_replan(replan, "--replan")
     tasks = list(parent.scenario.get("tasks", []))
     current = {t.get("id") for t in tasks if isinstance(t, dict)}
@@ -55,6 +60,8 @@ def child_mission(
     for tid in cancel:
         if tid in retired:
             raise TaskError(f"id: task '{tid}' is already retired")
+        if tid in done:
+            raise TaskError(f"id: task '{tid}' is done (its reward is banked): it cannot be cancelled")
         if tid not in current:
             raise TaskError(f"id: unknown task '{tid}' (not in mission {parent.mission_id})")
     doc = {**parent.scenario, "tasks": child_tasks(tasks, cancel, list(add), key=lambda t: t.get("id"))}

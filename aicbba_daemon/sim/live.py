@@ -117,6 +117,9 @@ class LiveSimulation:
         """One event: add and cancel tasks, carry every session into the child, run it to convergence."""
         if {t.id for t in add} & self.retired:
             raise ValueError("add: a retired task id is never used again")
+        finished = sorted({self.scn.task_ids[j] for s in self.sim.sessions for j in s.done} & set(cancel))
+        if finished:
+            raise ValueError(f"cancel: task '{finished[0]}' is done (its reward is banked): it cannot be cancelled")
         return self._child(child_scenario(self.scn, add, cancel), add, cancel, self.joined, self.policy)
 
     def _child(

@@ -247,3 +247,21 @@ def test_a_departed_agents_executing_task_is_released_only_after_the_takeover_de
     a.step([], 10**6 + 1, 12.0)
     assert a.state.z[j] != holder  # auctioned again, not to the departed agent
     assert ev.outcome.converged
+
+
+def test_a_done_task_cannot_be_cancelled():
+    """Its reward is banked: cancelling it would take the reward back; the event is refused, in
+    process and in the daemons' task events alike."""
+    from aicbba_daemon.daemon.tasks import TaskError, child_mission
+    from aicbba_daemon.transport.wire import Mission
+
+    scn = generate("uniform", 3, 9, seed=2)
+    live = LiveSimulation(scn, "H1", SimConfig(seed=2))
+    i = next(k for k, p in enumerate(live.outcome.paths) if p)
+    tid = scn.task_ids[live.outcome.paths[i][0]]
+    live.progress("started", scn.agent_ids[i], tid)
+    live.progress("done", scn.agent_ids[i], tid)
+    with pytest.raises(ValueError, match=f"cancel: task '{tid}' is done"):
+        live.apply([], [tid])
+    with pytest.raises(TaskError, match=f"id: task '{tid}' is done"):
+        child_mission(Mission(mission_id="m", scenario=scn.to_json()), cancel=[tid], done={tid})
