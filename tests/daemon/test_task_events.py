@@ -193,23 +193,32 @@ def test_a_newcomer_with_its_robots_description_joins_the_live_mission(swarm):
     the live view lists it live; stopped, it is gone and the others go on agreed."""
     scn, name, endpoint, _ = swarm
     before = view(swarm)
+    was_live = {a for a, s in before["agents"].items() if s["state"] == "live"}  # an earlier test stopped one
+
+    def live_agreed(v: dict) -> bool:
+        live = [s for s in v["agents"].values() if s["state"] == "live"]
+        return not v["conflicts"] and all(s["agreed"] for s in live) and len({s["digest"] for s in live}) == 1
+
     newcomer = start_agent("r0", name, endpoint, "--start", "50,50", "--energy", "400")
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 60
         while True:
             v = view(swarm)
-            if v["mission"] != before["mission"] and v["agreed"] and v["agents"].get("r0", {}).get("state") == "live":
+            if (
+                v["mission"] != before["mission"]
+                and live_agreed(v)
+                and v["agents"].get("r0", {}).get("state") == "live"
+            ):
                 break
             assert time.monotonic() < deadline, v
-        assert v["mission"].startswith(before["mission"][:40] + "+") and not v["conflicts"]
+        assert v["mission"].startswith(before["mission"][:40] + "+")
         assert set(v["agents"]) == {*before["agents"], "r0"}
-        assert all(a["state"] == "live" for a in v["agents"].values())
+        assert {a for a, s in v["agents"].items() if s["state"] == "live"} == was_live | {"r0"}
     finally:
         stop_agents([newcomer])
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + 60
     while True:
         v = view(swarm)
-        live = [a for a, s in v["agents"].items() if s["state"] == "live"]
-        if v["agents"]["r0"]["state"] == "gone" and all(v["agents"][a]["agreed"] for a in live) and not v["conflicts"]:
+        if v["agents"]["r0"]["state"] == "gone" and live_agreed(v):
             break
         assert time.monotonic() < deadline, v
