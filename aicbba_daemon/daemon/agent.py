@@ -23,6 +23,7 @@ from typing import Any
 from ..core.model import Scenario
 from ..core.validate import scenario_from_dict
 from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES, decode_ask
+from ..transport.deltas import decode_any, encode_next
 from ..transport.joins import MAX_JOIN_BYTES
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
@@ -35,9 +36,7 @@ from ..transport.wire import (
     WireError,
     bid_size_bound,
     decode_assignment,
-    decode_bid,
     decode_mission,
-    encode_bid,
     encode_mission,
     encode_status,
 )
@@ -264,7 +263,7 @@ class AgentDaemon:
         the last delivered one is skipped undecoded; others are decoded, checked against the key
         (a forged sender is refused), held to the stamp bound (a bid claiming another agent's stamp past
         it is refused, see :meth:`AgentSession.admit`), filtered by topology and passed to the
-        fault injector."""
+        fault injector (a delta is applied to its sender's base first: :meth:`MissionRun.rebuild`)."""
         run = self.run_
         k = None if run is None else run.scn.agent_index.get(SwarmKeys.last_chunk(key))
         if run is None or k is None or k == run.index:
@@ -277,19 +276,22 @@ class AgentDaemon:
             session.beat(k, now)
             self.loop_counters["repeats"] += 1
             return
-        msg = decode_bid(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents, n_tasks=run.scn.n_tasks)
-        if msg.sender != k:
-            raise ForgedSender(f"sender: index {msg.sender} does not match key '{key}'")
+        got = decode_any(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents, n_tasks=run.scn.n_tasks)
+        if got.sender != k:
+            raise ForgedSender(f"sender: index {got.sender} does not match key '{key}'")
         session.beat(k, now)
         self.loop_counters["bids_received"] += 1
-        msg, res = session.admit(msg, now, int((self.wall() + run.skew_s) * 1000))
+        full, base = run.rebuild(got, self.loop_counters)
+        if full is None:
+            return
+        msg, res = session.admit(full, now, int((self.wall() + run.skew_s) * 1000))
         if res is not None and res.culprit is not None:
             who = run.scn.agent_ids[res.culprit]
             raise ForgedStamp(f"s: stamp {res.claimed} of agent '{who}' is past its bound {res.bound}")
         if k not in session.neighbors:
             self.loop_counters["filtered"] += 1
             return
-        run.enqueue(msg, payload, now, self.loop_counters)
+        run.enqueue(msg, payload, now, self.loop_counters, base=base)
 
     def _on_beat(self, key: str, payload: bytes) -> None:
         """A beat of another agent, arrived at :attr:`_arrived` (see :meth:`MissionRun.hear_beat`)."""
@@ -372,12 +374,13 @@ class AgentDaemon:
             )
             self.loop_counters["stalls"] += 1
             run.stalled()
+        run.swept(swept)
         for k, why in swept.departed:
             self.loop_counters["departures"] += 1
             log.info("agent %s departed (%s): its tasks are released", run.scn.agent_ids[k], why)
 
     def _broadcast(self, run: MissionRun, now: float) -> None:
-        data = encode_bid(run.session.message(), run.mission.mission_id)
+        data = encode_next(run.outbox, run.session.message(), run.mission.mission_id, now)
         self.inbox.sending(data)
         self.transport.put(self.keys.bid(self.config.id), data)
         self.loop_counters["bids_sent"] += 1

@@ -30,7 +30,7 @@ class Beacon:
         self.thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._wake = threading.Event()
-        self._said: tuple | None = None  # what the current beat says (digest, revision, stamp)
+        self._said: tuple | None = None  # what the current beat says (digest, revision, stamp, want)
 
     def set(self, payload: bytes | None, interval: float) -> None:
         """The beat to send from now on (None: stop beating, e.g. no mission)."""
@@ -40,12 +40,16 @@ class Beacon:
             self._wake.set()
 
     def offer(self, beat: Beat, interval: float) -> None:
-        """The loop's current beat: encoded and set when what it says changed; then sent inline
-        when due and no thread runs."""
-        key = (beat.digest, beat.rev, beat.stamp)
+        """The loop's current beat: encoded and set when what it says changed, and sent at once
+        when it asks for a full state it did not ask for yet (docs/protocol.md, "beat"); then
+        sent inline when due and no thread runs."""
+        key = (beat.digest, beat.rev, beat.stamp, beat.want)
         if key != self._said:
+            asks = set(beat.want) - set(self._said[3] if self._said else ())
             self._said = key
             self.set(encode_beat(beat), interval)
+            if asks:
+                self.send()
         self.due()
 
     def reset(self) -> None:

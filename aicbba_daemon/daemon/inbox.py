@@ -3,12 +3,13 @@
 Callbacks run on transport threads and only store here; the daemon's loop takes. Everything is
 bounded whatever arrives:
 
-* bids: one slot per sender of the current mission, keeping only the newest payload (a newer
-  bid carries everything an older one did); a payload larger than any valid bid of the mission
-  is refused (``oversize``) and a per-sender token bucket caps the rate (``rate_limited_bid``),
-  both before anything is stored or decoded; bids on keys of agents outside the mission are
-  counted (``early`` while a mission waits in the queue, ``stale_mission`` for agents of the
-  previous mission, else ``invalid_bid``), not stored;
+* bids: one slot per sender of the current mission, keeping the newest payload (a newer bid
+  carries everything an older one did), and one for the full state a delta replaced unread (the
+  delta is read against it: ``transport/deltas.py``); a payload larger than any valid bid of the
+  mission is refused (``oversize``) and a per-sender token bucket caps the rate
+  (``rate_limited_bid``), both before anything is stored or decoded; bids on keys of agents
+  outside the mission are counted (``early`` while a mission waits in the queue,
+  ``stale_mission`` for agents of the previous mission, else ``invalid_bid``), not stored;
 * missions and assignments: a queue of :data:`MAX_EVENTS` each (the oldest is dropped,
   ``overflow``; a payload already queued is not queued again);
 * liveliness changes: per agent id the last two states (a vanish and reappear between two ticks
@@ -29,6 +30,7 @@ from collections import Counter, deque
 from collections.abc import Callable
 
 from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES
+from ..transport.deltas import is_delta
 from ..transport.joins import MAX_JOIN_BYTES
 from ..transport.keys import SwarmKeys
 from ..transport.wire import MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSION_BYTES, payload_size
@@ -91,6 +93,7 @@ class Inbox:
         self.previous: frozenset[str] = frozenset()
         self.bid_cap = self.previous_cap = MAX_MESSAGE_BYTES
         self.bids: dict[str, bytes] = {}
+        self.fulls: dict[str, bytes] = {}  # a full bid a delta replaced in ``bids`` before it was read
         self.buckets = TokenBuckets(bid_rate, bid_burst)
         self.beats: dict[str, tuple[bytes, float]] = {}  # the newest beat per sender, and when it arrived
         self.beat_buckets = TokenBuckets(BEAT_RATE_PER_S, BEAT_BURST)
@@ -199,8 +202,13 @@ class Inbox:
             if not self.buckets.take(aid, now):
                 self._count("rate_limited_bid", aid)
                 return
-            if aid in self.bids:
+            old = self.bids.get(aid)
+            if old is not None and is_delta(payload) and not is_delta(old):
+                self.fulls[aid] = old  # the base of the deltas after it: kept, read first
+            elif old is not None:
                 self.counts["superseded"] += 1
+                if not is_delta(payload):
+                    self.fulls.pop(aid, None)
             self.bids[aid] = payload
         self.ready.set()
 
@@ -325,6 +333,8 @@ class Inbox:
         with self.lock:
             out = []
             for aid in list(self.bids)[:limit]:
+                if aid in self.fulls:
+                    out.append((aid, self.fulls.pop(aid)))
                 out.append((aid, self.bids.pop(aid)))
             more = bool(self.bids)
         if more:

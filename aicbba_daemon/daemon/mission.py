@@ -15,8 +15,9 @@ from ..core.model import Scenario
 from ..core.stamps import ADOPT_MARGIN_MS, StampGuard
 from ..session.progress import done_task, fail_task, report_position, start_task
 from ..session.rules import Rules, Timing, beat_interval
-from ..session.session import AgentSession
+from ..session.session import AgentSession, Swept
 from ..transport.beats import Beat, decode_beat
+from ..transport.deltas import NULL_ID, Bases, Delta, Outbox, decode_any
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.plans import Progress
 from ..transport.wire import (
@@ -27,7 +28,6 @@ from ..transport.wire import (
     Mission,
     Status,
     WireError,
-    decode_bid,
 )
 from .refusals import ForgedSender
 from .schedule import Event, FaultSchedule, check_delays, parse_schedule, parse_skews
@@ -119,6 +119,9 @@ class MissionRun:
         self.last_report: tuple | None = None
         self.asked = False  # the orchestrator asked for our status
         self.rev = 0  # statuses sent in this mission
+        self.outbox = Outbox()  # its own bids: full or delta (transport/deltas.py)
+        self.bases = Bases(n, scn.n_tasks)  # the others' last full bids delivered: what their deltas apply to
+        self.want: set[int] = set()  # agents whose delta came without its base: asked for a full bid
 
     def inherit(self, parent: MissionRun | None) -> bool:
         """Carry ``parent``'s state when this mission is a live mission's child (docs/live.md,
@@ -162,19 +165,49 @@ class MissionRun:
         else:
             self.injector.config = replace(self.injector.config, **{_FAULT_FIELDS[k]: v for k, v in ev.net})
 
+    def swept(self, swept: Swept) -> None:
+        """After the liveness rules: newcomers hold no base of ours (the greeting is a full bid),
+        and nothing is asked of a departed agent."""
+        if swept.joined:
+            self.outbox.request()
+        self.want.difference_update(k for k, _ in swept.departed)
+
     def stalled(self) -> None:
         """The session found itself stalled: what was in flight to it is forgotten too."""
         self.heap.clear()
         self.heap_bytes = 0
 
-    def enqueue(self, msg: BidMessage, payload: bytes, now: float, counters: Counter[str]) -> None:
-        """Pass a received bid through the fault injector into the delivery heap (bounded in bytes)."""
+    def rebuild(self, msg: BidMessage | Delta, counters: Counter[str]) -> tuple[BidMessage | None, BidMessage | None]:
+        """The full bid a received bid stands for, and whether it is a full state (then also as
+        the second item: it becomes its sender's base once delivered, see :meth:`enqueue`). A
+        delta is applied to its base; (None, None), counted ``unbased`` and a full state asked for
+        in the beats, when the base it names is not the one held (transport/deltas.py)."""
+        if isinstance(msg, BidMessage):
+            return msg, msg
+        full = self.bases.apply(msg)
+        if full is None:
+            counters["unbased"] += 1
+            self.want.add(msg.sender)
+            return None, None
+        counters["deltas_received"] += 1
+        return full, (full if msg.base == NULL_ID else None)
+
+    def enqueue(
+        self, msg: BidMessage, payload: bytes, now: float, counters: Counter[str], base: BidMessage | None = None
+    ) -> None:
+        """Pass a received bid through the fault injector into the delivery heap (bounded in bytes).
+        ``base``: the full bid as decoded, which becomes its sender's base when it is not dropped."""
+        delivered = False
         for delay in self.injector.deliveries():
             if self.heap_bytes + len(payload) > MAX_HEAP_BYTES:
                 counters["overflow"] += 1
                 continue
             self.heap_bytes += len(payload)
             heapq.heappush(self.heap, (now + delay / 1000.0, next(self.seq), msg, payload))
+            delivered = True
+        if delivered and base is not None:
+            self.bases.hold(base)
+            self.want.discard(base.sender)
 
     def gather_until(self, now: float) -> float:
         """When the due bids should be stepped on (the session's gathering rule; inf when
@@ -223,9 +256,9 @@ class MissionRun:
         return "progress_refused" if why is not None else f"progress_{p.event}"
 
     def own_bid(self, payload: bytes) -> bool:
-        """Whether ``payload`` is a well-formed bid of this mission that names this agent's index."""
+        """Whether ``payload`` is a well-formed bid (either form) of this mission that names this agent's index."""
         try:
-            msg = decode_bid(
+            msg = decode_any(
                 payload, mission=self.mission.mission_id, n_agents=self.scn.n_agents, n_tasks=self.scn.n_tasks
             )
         except WireError:
@@ -243,6 +276,10 @@ class MissionRun:
             raise ForgedSender(f"sender: index {beat.sender} does not match the key of agent {k}")
         counters["beats_received"] += 1
         self.session.heard_beat(k, beat.digest, beat.stamp, at)
+        if self.index in beat.want:  # it lacks our base: a full bid, no sooner than a period after the last
+            counters["fulls_asked"] += 1
+            self.outbox.request()
+            self.session.resend(max(at, self.outbox.base_at + self.session.timing.period_s))
 
     def beat(self) -> Beat:
         """This agent's beat now: its digest, its last status's revision, its own stamp."""
@@ -253,6 +290,7 @@ class MissionRun:
             digest=self.session.own_digest(),
             rev=self.rev,
             stamp=int(st.s[self.index]),
+            want=tuple(sorted(self.want)),
         )
 
     def status(self, agent: str, counters: Counter[str], now: float) -> Status | None:
@@ -292,6 +330,7 @@ class MissionRun:
         c["dropped"] = self.injector.dropped
         c["duplicated"] = self.injector.duplicated
         c["heuristic_mismatches"] = self.state.heuristic_mismatches
+        c["fulls_sent"], c["deltas_sent"] = self.outbox.fulls, self.outbox.deltas
         keyed = sorted((k for k in c if "/" in k), key=lambda k: c[k])
         for k in keyed[: max(0, len(c) - MAX_COUNTERS)]:
             del c[k]

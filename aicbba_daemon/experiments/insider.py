@@ -43,22 +43,23 @@ def main(argv: list[str]) -> int:
     from ..core.cbba import BidMessage
     from ..daemon import agent, entry
     from ..session.session import AgentSession
+    from ..transport.deltas import Outbox
 
     if len(argv) < 4 or argv[3] != "--" or argv[0] not in VARIANTS:
         print(f"usage: insider {{{','.join(VARIANTS)}}} COUNT VICTIMS -- ENTRY FLAGS...", file=sys.stderr)
         return 2
     variant, count, victims = argv[0], int(argv[1]), [int(v) for v in argv[2].split(",")]
-    real = agent.encode_bid
+    real = agent.encode_next
     current, left, t0 = "", 0, 0.0
 
-    def encode_bid(msg: BidMessage, mission: str) -> bytes:
+    def encode_next(outbox: Outbox, msg: BidMessage, mission: str, now: float) -> bytes:
         nonlocal current, left, t0
         if mission != current:
             current, left, t0 = mission, count, time.monotonic()
         if left > 0 and time.monotonic() - t0 >= DELAY_S:
             left -= 1
             msg = replace(msg, s=forge(variant, msg.s, msg.sender, victims, time.monotonic() - t0))
-        return real(msg, mission)
+        return real(outbox, msg, mission, now)  # in either form: the delta carries the forged entries
 
     honest_due = AgentSession.bid_due
 
@@ -69,7 +70,7 @@ def main(argv: list[str]) -> int:
             return True
         return honest_due(self, now)
 
-    agent.encode_bid = encode_bid  # the daemon's module looks it up at each broadcast
+    agent.encode_next = encode_next  # the daemon's module looks it up at each broadcast
     AgentSession.bid_due = bid_due  # type: ignore[method-assign]
     return entry.main(argv[4:])
 

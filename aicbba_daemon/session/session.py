@@ -320,6 +320,10 @@ class AgentSession:
             return True
         return self.rules.on_change and now >= self.last_full + self.timing.period_s and self.disagrees()
 
+    def resend(self, at: float) -> None:
+        """A receiver asked for the full state: a bid is due at ``at`` at the latest."""
+        self.next_bid = min(self.next_bid, at)
+
     def sent(self, now: float) -> None:
         """The state was broadcast at ``now``: the next one is due on news, or one period on
         (``on_change``: one period on only while a neighbour disagrees)."""

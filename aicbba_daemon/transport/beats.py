@@ -5,14 +5,18 @@ its mission, its index, the digest of its (y, z) (the status digest), the revisi
 status and its own newest clock stamp. Neighbours compare the digest with their own (a
 difference makes them re-send their full bid, so a lost bid is repaired without periodic full
 re-sends), everyone counts it as the sender's heartbeat, and the orchestrator learns from the
-revision that it missed a status. An **ask** is the orchestrator's request for the statuses of
-some agents (all of them when the list is empty). Both are decoded with the same checks as the
-other messages (``wirebase``): a bad one raises :class:`WireError`.
+revision that it missed a status; a beat's ``w`` names the agents whose latest full bid (the
+base of their deltas, :mod:`.deltas`) the sender lacks: they send one. An **ask** is the
+orchestrator's request for the statuses of some agents (all of them when the list is empty).
+Both are decoded with the same checks as the other messages (``wirebase``): a bad one raises
+:class:`WireError`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import numpy as np
 
 from .wirebase import (
     MAX_ROUNDS,
@@ -39,13 +43,15 @@ DIGEST_LEN = 16
 @dataclass(frozen=True, kw_only=True)
 class Beat:
     """Agent ``sender``'s heartbeat in ``mission_id``: ``digest`` of its (y, z), ``rev`` of its last
-    status (0: none yet), ``stamp`` its own newest clock stamp."""
+    status (0: none yet), ``stamp`` its own newest clock stamp, ``want`` the agents (indices,
+    ascending) whose full bid it asks for."""
 
     mission_id: str
     sender: int
     digest: str
     rev: int
     stamp: int
+    want: tuple[int, ...] = ()
 
 
 def encode_beat(b: Beat) -> bytes:
@@ -59,7 +65,24 @@ def encode_beat(b: Beat) -> bytes:
         "rev": int(b.rev),
         "s": int(b.stamp),
     }
+    if b.want:  # one bit per agent, only when it asks (a bitmap of N bits)
+        bits = np.zeros(max(b.want) + 1, dtype=bool)
+        bits[list(b.want)] = True
+        obj["w"] = np.packbits(bits, bitorder="little").tobytes()
     return _pack(obj, MAX_BEAT_BYTES)
+
+
+def _want(obj: dict, n_agents: int) -> tuple[int, ...]:
+    """The optional ``w``: a bitmap of at most N bits, none set past N-1."""
+    if "w" not in obj:
+        return ()
+    raw = _get(obj, "w", bytes)
+    if len(raw) > (n_agents + 7) // 8:
+        raise WireError(f"w: {len(raw)} bytes, more than {(n_agents + 7) // 8} for {n_agents} agents")
+    bits = np.flatnonzero(np.unpackbits(np.frombuffer(raw, dtype=np.uint8), bitorder="little"))
+    if len(bits) and bits[-1] >= n_agents:
+        raise WireError(f"w: agent {bits[-1]} out of range 0..{n_agents - 1}")
+    return tuple(int(i) for i in bits)
 
 
 def decode_beat(data: bytes, *, mission: str, n_agents: int) -> Beat:
@@ -75,6 +98,7 @@ def decode_beat(data: bytes, *, mission: str, n_agents: int) -> Beat:
         digest=d,
         rev=_get_int(obj, "rev", 0, MAX_ROUNDS),
         stamp=_get_int(obj, "s", 0, MAX_STAMP),
+        want=_want(obj, n_agents),
     )
 
 

@@ -93,6 +93,7 @@ __all__ = [
     "encode_bid",
     "encode_mission",
     "encode_status",
+    "full_bid",
     "payload_size",
 ]
 
@@ -123,7 +124,11 @@ def decode_bid(data: bytes, *, mission: str, n_agents: int, n_tasks: int) -> Bid
     few plain comparisons and one min/max per array (every agent decodes every neighbour's bids,
     about 800 per agent in a 50 x 200 swarm). Anything the fast path does not accept goes
     through the checked path, which raises the error naming the field."""
-    obj = _unpack(data, "bid", MAX_MESSAGE_BYTES)
+    return full_bid(_unpack(data, "bid", MAX_MESSAGE_BYTES), mission=mission, n_agents=n_agents, n_tasks=n_tasks)
+
+
+def full_bid(obj: dict[str, Any], *, mission: str, n_agents: int, n_tasks: int) -> BidMessage:
+    """An unpacked full bid (see :func:`decode_bid`), decoded and checked."""
     g = obj.get
     mid, sender, h, yb, zb, sb = g("mission"), g("sender"), g("h"), g("y"), g("z"), g("s")
     if (

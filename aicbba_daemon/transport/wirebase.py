@@ -190,5 +190,6 @@ def _raw(a: np.ndarray, dtype: str, n: int, name: str) -> bytes:
 
 def bid_size_bound(mission: str, n_agents: int, n_tasks: int) -> int:
     """An upper bound on the size of a valid bid of this mission (anything larger is refused
-    before it is stored or unpacked)."""
-    return 12 * n_tasks + 8 * n_agents + len(mission.encode()) + 160
+    before it is stored or unpacked), of either form: a full bid holds 12 bytes per task and 8 per
+    agent, a delta at most 10 1/8 per task and 8 1/8 per agent (docs/protocol.md, "bid")."""
+    return 12 * n_tasks + 9 * n_agents + len(mission.encode()) + 200

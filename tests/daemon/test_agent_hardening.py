@@ -20,6 +20,7 @@ from aicbba_daemon.core.cbba import BidMessage, digest
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.agent import AgentDaemon
 from aicbba_daemon.daemon.config import AgentConfig
+from aicbba_daemon.transport.deltas import Bases
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.memory import MemoryBus
 from aicbba_daemon.transport.wire import (
@@ -313,7 +314,7 @@ def test_stalled_agent_drops_its_claims_and_is_never_rewon_by_stale_bids():
     assert sw.state("a1").bundle
     old_claims = set(sw.state("a1").bundle)
     stale = next(p for _, k, p in reversed(sw.bids) if k.endswith("/a1"))
-    stale_stamp = decode_bid(stale, mission="m1", n_agents=3, n_tasks=9).s[1]
+    n_stale = len(sw.bids)
     sw.run(2.0, skip=("a1",))
     for aid in ("a0", "a2"):
         assert sw.daemons[aid].counters["departures"] == 1 and 1 in sw.daemons[aid].run_.session.departed
@@ -324,9 +325,11 @@ def test_stalled_agent_drops_its_claims_and_is_never_rewon_by_stale_bids():
     a1 = sw.daemons["a1"]
     assert a1.counters["stalls"] == 1 and a1.run_.state.path == () and not (a1.run_.state.z == 1).any()
     sw.converge()
-    fresh = [
-        decode_bid(p, mission="m1", n_agents=3, n_tasks=9) for t, k, p in sw.bids if k.endswith("/a1") and t > t_resume
-    ]
+    heard = Bases(3, 9)  # what a receiver that hears every bid of a1 makes of them (deltas applied)
+    a1_bids = [(i, t, heard.read(p, mission="m1")) for i, (t, k, p) in enumerate(sw.bids)]
+    a1_bids = [(i, t, b) for i, t, b in a1_bids if b is not None and b.sender == 1]
+    stale_stamp = [b for i, _, b in a1_bids if i < n_stale][-1].s[1]
+    fresh = [b for _, t, b in a1_bids if t > t_resume]
     assert fresh and all(b.s[1] > stale_stamp for b in fresh)
     before = {a: (sw.state(a).z.copy(), sw.state(a).stale_messages) for a in ("a0", "a2")}
     sw.orch.put(KEYS.bid("a1"), stale)
