@@ -122,6 +122,7 @@ class MissionRun:
         self.outbox = Outbox()  # its own bids: full or delta (transport/deltas.py)
         self.bases = Bases(n, scn.n_tasks)  # the others' last full bids delivered: what their deltas apply to
         self.want: set[int] = set()  # agents whose delta came without its base: asked for a full bid
+        self.greeting = True  # some live neighbour not heard yet (see swept)
 
     def inherit(self, parent: MissionRun | None) -> bool:
         """Carry ``parent``'s state when this mission is a live mission's child (docs/live.md,
@@ -166,10 +167,15 @@ class MissionRun:
             self.injector.config = replace(self.injector.config, **{_FAULT_FIELDS[k]: v for k, v in ev.net})
 
     def swept(self, swept: Swept) -> None:
-        """After the liveness rules: newcomers hold no base of ours (the greeting is a full bid),
-        and nothing is asked of a departed agent."""
-        if swept.joined:
+        """After the liveness rules: newcomers hold no base of ours (the greeting is a full
+        state), nor does a neighbour not heard on this mission yet (it may drop our bids as early
+        ones until it reads the mission): our bids are full states until every live neighbour was
+        heard, and once more then. Nothing is asked of a departed agent."""
+        s = self.session
+        if swept.joined or self.greeting:
             self.outbox.request()
+        if self.greeting:
+            self.greeting = any(k not in s.nb_digest for k in s.neighbors & s.members.live)
         self.want.difference_update(k for k, _ in swept.departed)
 
     def stalled(self) -> None:

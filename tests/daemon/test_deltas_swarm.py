@@ -55,9 +55,9 @@ def test_under_drops_every_delivered_bid_is_the_one_sent(monkeypatch):
     sw = TickedSwarm(generate("uniform", 5, 20, seed=2), fault=fault)
     sw.converge(timeout=30)
     c = [d.run_.status_counters(d.counters) for d in sw.daemons.values()]
-    assert sum(x["deltas_sent"] for x in c) > 0 and sum(x["deltas_received"] for x in c) > 0
-    assert sum(x["unbased"] for x in c) > 0 and sum(x["fulls_asked"] for x in c) > 0
-    assert len(checked) > 50 and sum(x["dropped"] for x in c) > 0
+    assert sum(x.get("deltas_sent", 0) for x in c) > 0 and sum(x.get("deltas_received", 0) for x in c) > 0
+    assert sum(x.get("unbased", 0) for x in c) > 0 and sum(x.get("fulls_asked", 0) for x in c) > 0
+    assert len(checked) > 50 and sum(x.get("dropped", 0) for x in c) > 0
     assert any(is_delta(p) for p in sent)
 
 
@@ -79,6 +79,7 @@ def test_a_lost_full_state_is_asked_for_and_repaired(monkeypatch):
         real(msg, payload, now, counters, base)
 
     run0.enqueue = lossy
+    a1.run_.session.dirty = True  # a step: a newer stamp of its own, so the full state is a new one
     a1.run_.outbox.request()
     a1.run_.session.resend(sw.clock.t)
     sw.run(0.05)
