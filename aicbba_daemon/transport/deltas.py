@@ -44,6 +44,7 @@ from .wirebase import (
     _index,
     _pack,
     _unpack,
+    inflate,
 )
 
 #: A delta is sent only when it is at most this fraction of the compact full's size.
@@ -170,21 +171,6 @@ def encode_delta(msg: BidMessage, base: Base, mission: str) -> bytes:
     return _delta(msg, base.id, _changes(msg, base), mission)
 
 
-def _inflate(blob: bytes, limit: int) -> bytes:
-    """``blob`` inflated (raw DEFLATE), refused past ``limit`` bytes out, when not one complete
-    stream, or with bytes after it (the work is bounded by the limit, whatever the input)."""
-    unpack = zlib.decompressobj(-15)
-    try:
-        raw = unpack.decompress(blob, limit + 1)
-    except zlib.error:
-        raise WireError("x: not a valid DEFLATE stream") from None
-    if len(raw) > limit or unpack.unconsumed_tail:
-        raise WireError(f"x: inflates past {limit} bytes")
-    if not unpack.eof or unpack.unused_data:
-        raise WireError("x: not one complete DEFLATE stream")
-    return raw
-
-
 def _masks(raw: bytes, n_tasks: int, n_agents: int) -> tuple[np.ndarray, np.ndarray]:
     """The two masks at the start of ``raw`` as booleans (padding bits zero)."""
     lt, la = (n_tasks + 7) // 8, (n_agents + 7) // 8
@@ -205,7 +191,7 @@ def _decode_delta(obj: dict[str, Any], *, mission: str, n_agents: int, n_tasks: 
     if len(base) != BASE_ID_LEN:
         raise WireError(f"b: {len(base)} bytes, expected {BASE_ID_LEN}")
     at = (n_tasks + 7) // 8 + (n_agents + 7) // 8  # where the values start, after the two masks
-    raw = _inflate(_get(obj, "x", bytes), at + 10 * n_tasks + 8 * n_agents)
+    raw = inflate(_get(obj, "x", bytes), at + 10 * n_tasks + 8 * n_agents)
     if len(raw) < at:
         raise WireError(f"x: {len(raw)} bytes, shorter than the two masks ({at})")
     tasks, agents = _masks(raw, n_tasks, n_agents)

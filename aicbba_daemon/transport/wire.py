@@ -54,6 +54,8 @@ from .wirebase import (
     _raw,
     _unpack,
     bid_size_bound,
+    deflate,
+    inflate,
     payload_size,
 )
 
@@ -218,8 +220,9 @@ class Status:
         )
 
 
-def encode_status(st: Status) -> bytes:
-    """The msgpack form of a status report."""
+def encode_status(st: Status, compact: bool = True) -> bytes:
+    """The msgpack form of a status report: compact (the whole status as one raw DEFLATE stream
+    in ``x``, about half the size at 10 x 50), or plain (``compact=False``; both are read)."""
     m = len(st.y)
     obj = {
         "v": SCHEMA_VERSION,
@@ -239,7 +242,10 @@ def encode_status(st: Status) -> bytes:
         "y": _raw(st.y, "<f8", m, "y"),
         "z": _raw(st.z, "<i4", m, "z"),
     }
-    return _pack(obj, MAX_MESSAGE_BYTES)
+    if not compact:
+        return _pack(obj, MAX_MESSAGE_BYTES)
+    body = deflate(_pack(obj, MAX_MESSAGE_BYTES))  # the whole status, compressed (docs/protocol.md)
+    return _pack({"v": SCHEMA_VERSION, "kind": "status", "mission": st.mission_id, "x": body}, MAX_MESSAGE_BYTES)
 
 
 def _counters(obj: dict[str, Any]) -> dict[str, int]:
@@ -258,6 +264,9 @@ def decode_status(data: bytes, *, mission: str, n_agents: int, n_tasks: int) -> 
     """Validate and decode a status report of ``mission``: ranges, the digest of (y, z), and the
     path against z (the path's tasks are exactly those whose winner is the reporting agent)."""
     obj = _unpack(data, "status", MAX_MESSAGE_BYTES)
+    if "x" in obj:  # the compact form: the plain status inside, checked as one
+        _check_mission(obj, mission)
+        obj = _unpack(inflate(_get(obj, "x", bytes), MAX_MESSAGE_BYTES), "status", MAX_MESSAGE_BYTES)
     _check_mission(obj, mission)
     index = _index(obj, "index", n_agents)
     path = _get(obj, "path", list)

@@ -4,6 +4,7 @@ itself is capped in the number of maps and lists it may build."""
 
 from __future__ import annotations
 
+import zlib
 from typing import Any
 
 import msgpack
@@ -193,3 +194,24 @@ def bid_size_bound(mission: str, n_agents: int, n_tasks: int) -> int:
     before it is stored or unpacked), of either form: a full bid holds 12 bytes per task and 8 per
     agent, a delta at most 10 1/8 per task and 8 1/8 per agent (docs/protocol.md, "bid")."""
     return 12 * n_tasks + 9 * n_agents + len(mission.encode()) + 200
+
+
+def deflate(raw: bytes) -> bytes:
+    """``raw`` as one raw DEFLATE stream (level 1: nearly level 6's size, twice as fast)."""
+    pack = zlib.compressobj(1, zlib.DEFLATED, -15)
+    return pack.compress(raw) + pack.flush()
+
+
+def inflate(blob: bytes, limit: int, field: str = "x") -> bytes:
+    """``blob`` inflated (raw DEFLATE), refused past ``limit`` bytes out, when not one complete
+    stream, or with bytes after it (the work is bounded by the limit, whatever the input)."""
+    unpack = zlib.decompressobj(-15)
+    try:
+        raw = unpack.decompress(blob, limit + 1)
+    except zlib.error:
+        raise WireError(f"{field}: not a valid DEFLATE stream") from None
+    if len(raw) > limit or unpack.unconsumed_tail:
+        raise WireError(f"{field}: inflates past {limit} bytes")
+    if not unpack.eof or unpack.unused_data:
+        raise WireError(f"{field}: not one complete DEFLATE stream")
+    return raw

@@ -29,6 +29,7 @@ from aicbba_daemon.transport.wire import (
     encode_mission,
     encode_status,
 )
+from aicbba_daemon.transport.wirebase import deflate
 
 N, M = 3, 4
 
@@ -246,10 +247,33 @@ def status(**kw) -> Status:
     return Status(**base)
 
 
-def raw_status(**changes) -> bytes:
-    obj = msgpack.unpackb(encode_status(status()), raw=False)
+def raw_status(compact: bool = False, **changes) -> bytes:
+    """A status with ``changes`` to its fields, plain, or compact (the changed plain status deflated)."""
+    obj = msgpack.unpackb(encode_status(status(), compact=False), raw=False)
     obj.update(changes)
-    return msgpack.packb(obj, use_bin_type=True)
+    plain = msgpack.packb(obj, use_bin_type=True)
+    if not compact:
+        return plain
+    return msgpack.packb({"v": 1, "kind": "status", "mission": "m1", "x": deflate(plain)}, use_bin_type=True)
+
+
+def test_the_compact_status_is_the_plain_one_deflated_and_checked_alike():
+    st_ = status()
+    compact, plain = encode_status(st_), encode_status(st_, compact=False)
+    assert decode_status(compact, mission="m1", n_agents=N, n_tasks=M) == st_
+    assert decode_status(plain, mission="m1", n_agents=N, n_tasks=M) == st_  # both forms are read
+    assert msgpack.unpackb(compact, raw=False).keys() == {"v", "kind", "mission", "x"}
+    for changes, field in (({"digest": "0" * 16}, "digest"), ({"path": [3]}, "path"), ({"h": "H7"}, "h")):
+        with pytest.raises(WireError, match=f"^{field}"):
+            decode_status(raw_status(compact=True, **changes), mission="m1", n_agents=N, n_tasks=M)
+    with pytest.raises(MissionMismatch):
+        decode_status(compact, mission="m2", n_agents=N, n_tasks=M)
+    bomb = msgpack.packb({"v": 1, "kind": "status", "mission": "m1", "x": deflate(bytes(10**6))}, use_bin_type=True)
+    with pytest.raises(WireError, match="^x: inflates past"):
+        decode_status(bomb, mission="m1", n_agents=N, n_tasks=M)
+    tail = msgpack.packb({"v": 1, "kind": "status", "mission": "m1", "x": deflate(plain) + b"!"}, use_bin_type=True)
+    with pytest.raises(WireError, match="^x: not one complete"):
+        decode_status(tail, mission="m1", n_agents=N, n_tasks=M)
 
 
 def test_status_round_trip_and_checks():
