@@ -67,7 +67,8 @@ NOT_ACCEPTED = (
 def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, dict[str, Any]]:
     out = {}
     for i, aid in enumerate(scn.agent_ids):
-        st = monitor.history.get(i)
+        judged = snap.statuses.get(i)  # the status the verdict was judged on, else its last one
+        st = judged[0] if judged is not None else monitor.history.get(i)
         last = monitor.statuses.get(i)
         state = "live" if i in snap.live else ("silent" if i in snap.silent else "departed")
         row: dict[str, Any] = {"alive": i in snap.live, "state": state, "reported": st is not None}

@@ -80,6 +80,7 @@ class AgentSession:
         self.reported: tuple[tuple[float, ...], float] | None = None  # its robot's position and energy left
         self.last_delivered: dict[int, object] = {}
         self.nb_digest: dict[int, tuple[str, float]] = {}
+        self.nb_stamp: dict[int, int] = {}  # the own stamp of what each neighbour last said its digest with
         self.last_change = self.last_tick = self.last_bid_at = now
         self.next_bid = self.hold_until = now
         self.last_full = -math.inf  # when the full bid was last sent
@@ -121,7 +122,7 @@ class AgentSession:
         if self.stamps is not None and stamp > 0:  # 0: no step yet, nothing said on its clock
             self.stamps.hear(k, stamp, now)
         if k in self.neighbors:
-            self._heard(k, dig, now)
+            self._heard(k, dig, now, stamp)
 
     def beat_sent(self, at: float) -> None:
         """A beat of this agent went out at ``at``: its heartbeat (its own silence is measured from it)."""
@@ -174,6 +175,7 @@ class AgentSession:
         self.departed, self.taking = set(departed), {}
         self.last_delivered.clear()
         self.nb_digest.clear()
+        self.nb_stamp.clear()
         self._nb_version += 1
         self.dirty = True
 
@@ -230,18 +232,24 @@ class AgentSession:
                 return "repeats"
             self.last_delivered[k] = key
         d = digest(msg)
-        self._heard(k, d, now)
+        self._heard(k, d, now, int(msg.s[k]))
         if self.rules.skip_agreeing and self.state.steps and d == self._digest():
             return "agreeing"
         return None
 
-    def _heard(self, k: int, d: str, now: float) -> None:
-        """Neighbour k's digest is ``d`` (from its bid or its beat): a change is news for settling."""
+    def _heard(self, k: int, d: str, now: float, stamp: int) -> None:
+        """Neighbour k's digest is ``d`` (from its bid or its beat, said at k's own ``stamp``): a
+        change is news for settling. A digest said before the newest one heard (a delayed bid
+        overtaken by a later beat) is old news and changes nothing."""
+        if stamp < self.nb_stamp.get(k, -1):
+            return
+        self.nb_stamp[k] = stamp
         if self.nb_digest.get(k, ("",))[0] != d:
             self.nb_digest[k] = (d, now)
             self._nb_version += 1
 
     def _forget_digest(self, k: int) -> None:
+        self.nb_stamp.pop(k, None)
         if self.nb_digest.pop(k, None) is not None:
             self._nb_version += 1
 

@@ -5,6 +5,7 @@ are heartbeats and carry the digest that repairs a lost bid."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from aicbba_daemon.core.cbba import CbbaEngine
 from aicbba_daemon.core.generate import generate
@@ -79,13 +80,14 @@ def test_a_differing_digest_makes_the_bid_due_one_period_after_the_last_and_no_s
     assert a.members.live == {0, 1, 2}
     last = a.last_full
     assert not a.bid_due(1.0)
-    a.heard_beat(1, "0123456789abcdef", 0, 1.0)  # agent 1's beat says another state
+    said = int(sessions[1].state.s[1])
+    a.heard_beat(1, "0123456789abcdef", said + 1, 1.0)  # agent 1's beat says another state
     assert a.disagrees()
     assert a.bid_due(max(1.0, last + TIMING.period_s))
     a.sent(1.0)
     assert not a.bid_due(1.05) and a.bid_due(1.1)  # at most once a period while it lasts
     assert a.next_deadline(math.inf) <= 1.1 + 1e-9
-    a.heard_beat(1, a.own_digest(), 0, 1.1)  # agent 1 caught up: quiet again
+    a.heard_beat(1, a.own_digest(), said + 2, 1.1)  # agent 1 caught up: quiet again
     assert not a.disagrees() and not a.bid_due(5.0)
 
 
@@ -124,3 +126,19 @@ def test_a_beat_is_a_heartbeat_and_its_stamp_is_heard_only_once_the_sender_stepp
     assert a.stamps.heard[1] == 123_456
     a.beat_sent(0.9)
     assert a.last_bid_at == 0.9  # its own beats are its heartbeat (the stall rule)
+
+
+def test_a_digest_said_before_the_newest_one_heard_is_old_news():
+    """A delayed bid overtaken by its sender's later beat: its older digest neither counts as a
+    change (settling) nor as a disagreement."""
+    sessions = _swarm(True)
+    _run(sessions, 0.0, 1.0)
+    a, b = sessions[0], sessions[1]
+    said = int(b.state.s[1])
+    old = b.message()
+    a.heard_beat(1, a.own_digest(), said + 5, 1.0)  # b's newest word: it agrees
+    version = a._nb_version
+    a.accept(replace(old, y=old.y + 1.0), object(), 1.01)  # an older bid of b, another state
+    assert a._nb_version == version and not a.disagrees()
+    a.heard_beat(1, "0" * 16, said + 6, 1.02)  # a newer word is news
+    assert a._nb_version == version + 1 and a.disagrees()
