@@ -10,7 +10,9 @@ daemon as a hand-started ``aicbba agent``), and a subscriber on the orchestrator
 every sample under the swarm's prefix, by kind (``bid``, ``beat``, ``status``, ``ask``, ...):
 
 - *converging*: from the mission's publication to the published result;
-- *idle*: the ``--idle`` seconds after it, agents still running; reported per agent and second.
+- *idle*: the ``--idle`` seconds from ``--idle-after`` seconds after it (default 1 s: the result's
+  own tail, the assignment and the plans that turn agreed, is not idle traffic), agents still
+  running; reported per agent and second.
 
 Every result is checked independently (``experiments.campaign_check``: recomputed from the
 scenario, conflict-free, every agent live and agreed); a run that fails its check or does not
@@ -80,6 +82,10 @@ def run_case(n: int, m: int, args: argparse.Namespace) -> dict:
             idle_m: Counter[str] = Counter()
             idle_b: Counter[str] = Counter()
             if args.idle > 0 and seed == 0:
+                time.sleep(args.idle_after)  # the result's own tail (the assignment, last plans) first
+                tail_m, tail_b = count.mark()
+                conv_m.update(tail_m)  # counted with the converging traffic
+                conv_b.update(tail_b)
                 time.sleep(args.idle)
                 idle_m, idle_b = count.mark()
             rows.append(
@@ -114,6 +120,9 @@ def main() -> int:
     ap.add_argument("--sizes", default="10x50,30x150,50x200", help="comma list of NxM")
     ap.add_argument("--runs", type=int, default=1, help="missions per size (seeds 0..)")
     ap.add_argument("--idle", type=float, default=10.0, help="seconds of idle counted after the first mission")
+    ap.add_argument(
+        "--idle-after", type=float, default=1.0, help="seconds after the result before idle is counted (its tail)"
+    )
     ap.add_argument("--drop", type=float, default=0.0)
     ap.add_argument("--latency-ms", type=float, default=0.0)
     ap.add_argument("--family", default="uniform")
