@@ -146,7 +146,8 @@ def test_heuristic_mismatch_is_counted(scn):
         m = scn.n_tasks
         forged = BidMessage(1, np.full(m, 1e6), np.ones(m, dtype=np.int32), np.full(4, 2**40, dtype=np.int64), "H1")
         sw.orch.put(KEYS.bid("a1"), encode_bid(forged, "m1"))
-        time.sleep(0.3)  # a heartbeat or two carries the counters
+        time.sleep(0.3)
+        assert sw.monitor.refresh(5.0)  # statuses go on change: ask for the current counters
         snap = sw.wait()
         assert sw.assignment(snap) == solve(scn, "cbba", "H2").assignment
         assert snap.statuses[0][0].counters["heuristic_mismatches"] >= 1

@@ -50,6 +50,14 @@ def conflicts_and_feasible(scn, assignment) -> tuple[int, bool]:
     return len(held) - len(set(held)), bool(feasible)
 
 
+def plain_status(payload: bytes) -> dict:
+    """A status as its plain map (agents send the compact form: the plain one deflated in ``x``)."""
+    from aicbba_daemon.transport.wirebase import MAX_MESSAGE_BYTES, inflate
+
+    obj = msgpack.unpackb(payload)
+    return msgpack.unpackb(inflate(obj["x"], MAX_MESSAGE_BYTES)) if "x" in obj else obj
+
+
 class Listener:
     """A session of the test's own on the swarm's router: every assignment and status, decoded."""
 
@@ -60,7 +68,7 @@ class Listener:
         self.statuses: dict[str, dict] = {}
         self.t.subscribe(self.keys.assignment, lambda k, p: self.assignments.append(msgpack.unpackb(p)["result"]))
         self.t.subscribe(
-            self.keys.status(), lambda k, p: self.statuses.__setitem__(SwarmKeys.last_chunk(k), msgpack.unpackb(p))
+            self.keys.status(), lambda k, p: self.statuses.__setitem__(SwarmKeys.last_chunk(k), plain_status(p))
         )
 
     def close(self) -> None:
@@ -176,7 +184,7 @@ def test_forged_status_never_gives_exit_0_with_conflicts():
     keys, stop = SwarmKeys(name), threading.Event()
     seen: dict[str, dict] = {}
     forger = ZenohTransport.open(ZenohOptions(mode="client", connect=(endpoint,), no_multicast_scouting=True))
-    forger.subscribe(keys.status(), lambda k, p: seen.__setitem__(SwarmKeys.last_chunk(k), msgpack.unpackb(p)))
+    forger.subscribe(keys.status(), lambda k, p: seen.__setitem__(SwarmKeys.last_chunk(k), plain_status(p)))
 
     def forge() -> None:
         while not stop.wait(0.01):
