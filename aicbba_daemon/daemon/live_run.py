@@ -24,17 +24,34 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
+from ..transport.keys import SwarmKeys
+from ..transport.memory import Transport
 from ..transport.missions import Mission
 from ..transport.plans import Progress, encode_progress
 from ..transport.wire import encode_mission
 from .live_events import LiveEvent
 from .live_view import SwarmWatch
+from .procs import AgentProcesses
 from .tasks import REPUT_S, TaskError, child_mission
 
-if TYPE_CHECKING:
-    from .orchestrator import Swarm
+
+class SwarmLike(Protocol):
+    """What a live run needs of the orchestrator's ``Swarm``: its session and keys, the agent
+    processes it started (None: hand-started agents) and the payload its ``mission`` queryable serves."""
+
+    payload: bytes | None
+
+    @property
+    def transport(self) -> Transport | None: ...
+
+    @property
+    def keys(self) -> SwarmKeys: ...
+
+    @property
+    def procs(self) -> AgentProcesses | None: ...
+
 
 TICK_S = 0.05
 
@@ -58,7 +75,7 @@ class LiveRun:
 
     def __init__(
         self,
-        swarm: Swarm,
+        swarm: SwarmLike,
         events: tuple[LiveEvent, ...],
         drive: float | None,
         timeout_s: float,
