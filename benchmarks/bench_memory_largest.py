@@ -67,7 +67,7 @@ from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
 
 AGENT = "a0"
 #: The agent's counters reported (from its last status of the large mission).
-COUNTERS = ("bids_received", "delivered", "repeats", "overflow", "invalid")
+COUNTERS = ("bids_received", "delivered", "repeats", "superseded", "overflow", "invalid")
 
 
 def rss_kb(pid: int) -> int:

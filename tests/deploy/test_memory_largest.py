@@ -53,7 +53,10 @@ def test_an_agent_through_the_largest_mission_stays_bounded_and_returns_to_its_b
     sent = SECONDS * (MAX_MISSION_AGENTS - 1)
     agent = out["agent"]
     assert agent is not None and agent["invalid"] == 0, out
-    assert agent["bids_received"] >= 0.8 * sent and agent["delivered"] >= 0.8 * sent, out  # the work was done
+    # the work was done: every bid read, or coalesced unread into its sender's newer one (the inbox
+    # keeps the newest bid per sender: an agent slower than the traffic reads the newest)
+    handled = agent["bids_received"] + agent.get("superseded", 0)
+    assert handled >= 0.8 * sent and agent["delivered"] >= 0.8 * agent["bids_received"], out
     assert out["peak_mb"] - out["idle_mb"] <= PEAK_GROWTH_MB, out
     assert out["peak_mb"] <= PEAK_MB, out
     assert out["after_a_small_mission_mb"] - out["idle_mb"] <= RETURN_MB, out
