@@ -124,7 +124,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def plot_live_drive(data: dict[str, Any], out: Path) -> list[Path]:
-    """``live_drive.png``: reward banked over (normalised) time and task waits, per heuristic/policy."""
+    """``live_drive.png``: reward banked over simulated time, task waits and churn, per heuristic/policy."""
     plt = pyplot()
     if plt is None:
         return []
