@@ -4,6 +4,7 @@
     python benchmarks/bench_scale.py --size 100x300 --runs 5 --timeout 120
     python benchmarks/bench_scale.py --json
     python benchmarks/bench_scale.py --hogs 1                  # with one core kept busy meanwhile
+    python benchmarks/bench_scale.py --save out/scale          # also keep each scenario and result
 
 Each run is a fresh swarm (new processes, as a fresh ``aicbba swarm run``) on a scenario of the
 next family and seed (families in turn: uniform, clustered, depot, tight, loose, hetero; seeds
@@ -50,7 +51,7 @@ def hwm_mb(swarm: Swarm) -> float:
     return total / 1024
 
 
-def one(n: int, m: int, family: str, seed: int, timeout_s: float) -> dict:
+def one(n: int, m: int, family: str, seed: int, timeout_s: float, save: Path | None = None) -> dict:
     scn = generate(family, n, m, seed=seed)
     opts = SwarmOptions(heuristic="H1", timeout_s=timeout_s, progress=False, startup_timeout_s=120.0)
     t0 = time.monotonic()
@@ -60,6 +61,11 @@ def one(n: int, m: int, family: str, seed: int, timeout_s: float) -> dict:
         memory = hwm_mb(sw)
     m_ = result["metrics"]
     problems = check_result(scn.to_json(), result, Expected(0, live=tuple(scn.agent_ids)))
+    if save is not None:  # scenario and result side by side, for any other checker to re-score
+        save.mkdir(parents=True, exist_ok=True)
+        stem = save / f"{n}x{m}_{family}_{seed}"
+        stem.with_suffix(".scenario.json").write_text(json.dumps(scn.to_json()))
+        stem.with_suffix(".result.json").write_text(json.dumps(result))
     return {
         "family": family,
         "seed": seed,
@@ -82,6 +88,7 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=60.0, help="seconds from the mission to give up")
     ap.add_argument("--hogs", type=int, default=0, help="busy loops kept running meanwhile (load)")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--save", type=Path, help="write each run's scenario and result JSON into this folder")
     args = ap.parse_args()
     n, m = (int(x) for x in args.size.split("x"))
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.hogs)]
@@ -114,7 +121,7 @@ def main() -> int:
 def runs(n: int, m: int, args: argparse.Namespace) -> list[dict]:
     rows = []
     for k in range(args.runs):
-        row = one(n, m, FAMILIES[k % len(FAMILIES)], 1 + k, args.timeout)
+        row = one(n, m, FAMILIES[k % len(FAMILIES)], 1 + k, args.timeout, args.save)
         rows.append(row)
         if not args.json:
             print(
