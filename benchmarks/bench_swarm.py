@@ -32,7 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from aicbba_daemon.core.generate import generate  # noqa: E402
 from aicbba_daemon.daemon.config import SwarmOptions  # noqa: E402
 from aicbba_daemon.daemon.faultplan import FaultPlan, ProcessEvent  # noqa: E402
-from aicbba_daemon.daemon.orchestrator import Swarm, wait_alive  # noqa: E402
+from aicbba_daemon.daemon.orchestrator import Swarm  # noqa: E402
+from aicbba_daemon.daemon.watch import wait_alive  # noqa: E402
 
 
 def peak_rss_mb(swarm: Swarm) -> float:

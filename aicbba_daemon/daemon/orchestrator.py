@@ -13,11 +13,9 @@ agrees again. It stops every process it started: on success, on timeout and on C
 from __future__ import annotations
 
 import secrets
-import signal
 import subprocess
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 from ..core.model import Scenario
@@ -32,22 +30,10 @@ from .monitor import Snapshot, SwarmMonitor
 from .procs import AgentProcesses
 from .report import collect_result
 from .router import start_router_process, stop_process
+from .watch import RunState, faults_settle_by, linger, wait_alive, watch
 
-#: How often (s) the orchestrator looks at the swarm (a snapshot of 50 agents costs about 1 ms).
-POLL_S = 0.02
 #: At most how long (s) a result waits for the statuses it asks for (or three periods, if longer).
 REFRESH_S = 0.5
-
-
-def faults_settle_by(mission: Mission, opts: SwarmOptions) -> float:
-    """Seconds after the mission until every scheduled fault can have shown: a hang or a
-    partition is seen only after ``dead_ms`` without heartbeats (plus two periods for the
-    survivors' releases to be reported), so an agreement reached before then is not final."""
-    silent = [t for t, what, _ in opts.schedule if what == "hang"]
-    silent += [e["at_s"] for e in mission.fault.get("schedule", ()) if "partition" in e]
-    last_net = max((e["at_s"] for e in mission.fault.get("schedule", ())), default=0.0)
-    lag = (mission.dead_ms + 2 * mission.period_ms) / 1000.0
-    return max([last_net, *(t + lag for t in silent)])
 
 
 def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
@@ -75,120 +61,6 @@ def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
         period_ms=period,
         dead_ms=dead,
     )
-
-
-@dataclass
-class RunState:
-    """Times (monitor clock) and events of one mission run."""
-
-    t_spawn: float = 0.0
-    t_alive: float = 0.0
-    t_publish: float = 0.0
-    events: list[tuple[float, str, str]] = field(default_factory=list)
-    awaiting: dict[str, float] = field(default_factory=dict)  # restarted/resumed agent -> since when
-    snapshot: Snapshot | None = None
-    interrupted: bool = False
-    interrupted_by: str = "SIGINT"
-    superseded_by: str | None = None  # the agents run this mission instead of ours
-    revision: int = -1  # of the last published assignment (-1: none yet)
-    revisions: list[dict[str, Any]] = field(default_factory=list)
-    published_key: tuple | None = None
-    last_result: dict[str, Any] | None = None
-    net_until: float = 0.0  # seconds after the mission until every scheduled fault can have shown
-    degraded_since: float | None = None  # when the current partial agreement began
-    degraded_key: tuple | None = None
-
-
-def wait_alive(monitor: SwarmMonitor, ids: set[str], timeout_s: float, procs: AgentProcesses | None) -> None:
-    """Block until every id in ``ids`` holds a liveliness token; raise TimeoutError naming the missing."""
-    deadline = time.monotonic() + timeout_s
-    while not ids <= monitor.alive_ids():
-        if procs is not None:
-            dead = [a for a in ids if a in procs.procs and procs.procs[a].poll() is not None]
-            if dead:
-                raise RuntimeError(f"agent {dead[0]} exited at startup: {procs.log_tail(dead[0])}")
-        if time.monotonic() > deadline:
-            missing = sorted(ids - monitor.alive_ids())
-            raise TimeoutError(f"startup: agents not alive after {timeout_s:g} s: {', '.join(missing[:10])}")
-        time.sleep(POLL_S)
-
-
-Publish = Callable[[Snapshot], None]
-
-
-def _final(snap: Snapshot, run: RunState, now: float, hold_s: float) -> bool:
-    """Whether ``snap`` may be published: converged, or agreed per component / with silent
-    agents continuously for ``hold_s`` (a transient split or a slow release is not a verdict)."""
-    if not snap.agreed or snap.state_key != run.degraded_key:
-        run.degraded_since, run.degraded_key = None, snap.state_key
-    if not snap.agreed:
-        return False
-    if snap.converged and not snap.silent:
-        return True
-    if run.degraded_since is None:
-        run.degraded_since = now
-    return now - run.degraded_since >= hold_s
-
-
-def watch(
-    monitor: SwarmMonitor,
-    procs: AgentProcesses | None,
-    run: RunState,
-    opts: SwarmOptions,
-    on_tick: Callable[[RunState], None] | None = None,
-    hold_s: float = 1.5,
-) -> bool:
-    """Apply the process schedule until the swarm agrees (or agrees per component, or with
-    silent agents, for ``hold_s``) with nothing left to happen; False at the timeout."""
-    schedule = opts.schedule
-    while True:
-        now = time.monotonic()
-        while schedule and now - run.t_publish >= schedule[0][0]:
-            _, what, aid = schedule.pop(0)
-            _apply(what, aid, monitor, procs, run, now)
-        run.awaiting = {a: t for a, t in run.awaiting.items() if not monitor.reported_since(a, t)}
-        run.snapshot = snap = monitor.snapshot()
-        if on_tick is not None:
-            on_tick(run)
-        if snap.superseded_by is not None:  # the swarm runs another mission: ours is over
-            run.superseded_by = snap.superseded_by
-            return False
-        pending = bool(schedule) or bool(run.awaiting) or now - run.t_publish < run.net_until
-        if _final(snap, run, now, hold_s) and not pending:
-            return True
-        if now - run.t_publish > opts.timeout_s:
-            return False
-        time.sleep(POLL_S)
-
-
-def linger(monitor: SwarmMonitor, run: RunState, publish: Publish, until: float, hold_s: float) -> None:
-    """While agents are silent (until ``until``): publish a superseding revision whenever the
-    swarm settles on another agreed state; stop once nobody is silent and that state is out."""
-    while time.monotonic() < until:
-        now = time.monotonic()
-        run.snapshot = snap = monitor.snapshot()
-        if _final(snap, run, now, hold_s) and snap.state_key != run.published_key:
-            publish(snap)
-        if not snap.silent and snap.state_key == run.published_key:
-            return
-        time.sleep(POLL_S * 4)
-
-
-def _apply(what: str, aid: str, monitor: SwarmMonitor, procs: AgentProcesses | None, run: RunState, now: float) -> None:
-    if procs is None or aid not in procs.procs:
-        raise ValueError(f"{what}: unknown agent '{aid}'")
-    if what in ("hang", "resume"):  # a hung process keeps its token: only heartbeats reveal it
-        procs.signal(aid, signal.SIGSTOP if what == "hang" else signal.SIGCONT)
-        if what == "resume":
-            run.awaiting[aid] = now
-    else:
-        procs.kill(aid)
-        if what == "kill":
-            monitor.forget(aid)
-        else:
-            procs.spawn(aid)
-            run.awaiting[aid] = now
-    run.events.append((now, what, aid))
 
 
 def _predictions(scn: Scenario) -> dict[str, float]:

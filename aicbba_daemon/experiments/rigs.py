@@ -19,9 +19,9 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from ..daemon.config import SwarmOptions
-from ..daemon.orchestrator import RunState
 from ..daemon.procs import AgentProcesses
 from ..daemon.router import loopback_router, start_router_process, stop_process
+from ..daemon.watch import RunState
 from .insider import DELAY_S
 
 
