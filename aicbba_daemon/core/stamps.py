@@ -68,12 +68,13 @@ class StampGuard:
         self.n, self.me, self.margin_ms, self.offset_ms = n, me, int(margin_ms), int(offset_ms)
         self.heard = np.full(n, -1, dtype=np.int64)  # newest stamp heard from each agent itself; -1 none
         self.since = np.zeros(n, dtype=np.float64)  # when (s, the caller's clock) that stamp was first heard
+        self.floor = np.zeros(n, dtype=np.int64)  # ``heard``, 0 for none: a stamp at most this is always adopted
 
     def hear(self, k: int, stamp: int, now_s: float) -> None:
         """Agent k itself said ``stamp`` (its own entry of a bid on its own key), heard at ``now_s``."""
         stamp = saturate(stamp)
         if stamp > self.heard[k]:
-            self.heard[k], self.since[k] = stamp, now_s
+            self.heard[k], self.since[k], self.floor[k] = stamp, now_s, stamp
 
     def bounds(self, now_s: float, own_stamp: int, own_clock_ms: int) -> tuple[np.ndarray, np.ndarray]:
         """The adopt and refuse bounds (ms) of every agent's stamp at ``now_s``.
@@ -94,7 +95,15 @@ class StampGuard:
 
     def check(self, sender: int, s: np.ndarray, now_s: float, own_stamp: int, own_clock_ms: int) -> StampCheck:
         """Check the clock vector ``s`` of a bid from ``sender`` (who has just been heard, see
-        :meth:`hear`); the sender's own entry is its own word and is not bounded here."""
+        :meth:`hear`); the sender's own entry is its own word and is not bounded here.
+
+        Most relayed stamps are at most what this receiver heard from their agent itself (its
+        beats are fresh), which every bound admits: that case is decided without the bounds."""
+        within = s <= self.floor
+        within[sender] = True
+        within[self.me] = s[self.me] <= own_stamp
+        if within.all():
+            return StampCheck(None, 0, 0, s)
         adopt, refuse = self.bounds(now_s, own_stamp, own_clock_ms)
         adopt[sender] = refuse[sender] = MAX_STAMP
         over = s > refuse

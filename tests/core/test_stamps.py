@@ -135,3 +135,38 @@ def test_any_stamps_give_bounds_in_range(heard, own, dt):
     g.hear(1, heard, 0.0)
     adopt, refuse = g.bounds(dt, own, own)
     assert (0 <= adopt).all() and (adopt <= refuse).all() and (refuse <= MAX_STAMP).all()
+
+
+def _by_bounds(g: StampGuard, sender: int, s: np.ndarray, now: float, own: int, clock: int) -> tuple:
+    """What :meth:`StampGuard.check` decides, computed from the bounds alone (no fast path)."""
+    adopt, refuse = g.bounds(now, own, clock)
+    adopt[sender] = refuse[sender] = MAX_STAMP
+    over = s > refuse
+    if over.any():
+        return ("refused", int(np.argmax(np.where(over, s - refuse, -1))))
+    return ("adopted", tuple(np.minimum(s, adopt)), int((s > adopt).sum()))
+
+
+stamp = st.integers(0, MAX_STAMP) | st.integers(T0 - 5000, T0 + 10_000)
+
+
+@given(
+    heard=st.lists(st.none() | stamp, min_size=4, max_size=4),
+    s=st.lists(stamp, min_size=4, max_size=4),
+    sender=st.integers(1, 3),
+    own=stamp,
+    dt=st.floats(0, 100),
+)
+def test_the_fast_path_decides_as_the_bounds_do(heard, s, sender, own, dt):
+    """``check`` skips the bounds when every relayed stamp is at most what the receiver heard
+    from that agent itself (and its own entry at most its own stamp): on any heard stamps, any
+    claims and any times, it refuses, clamps and adopts exactly as the bounds say."""
+    g = StampGuard(4, 0)
+    for k, h in enumerate(heard):
+        if h is not None and k:
+            g.hear(k, h, 1.0)
+    arr = np.array(s, dtype=np.int64)
+    res = g.check(sender, arr, 1.0 + dt, own, own)
+    want = _by_bounds(g, sender, arr, 1.0 + dt, own, own)
+    got = ("refused", res.culprit) if res.culprit is not None else ("adopted", tuple(res.s), res.clamped)
+    assert got == want
