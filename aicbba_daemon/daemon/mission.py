@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import logging
 from collections import Counter
 from dataclasses import replace
 from typing import Any
@@ -31,6 +32,8 @@ from ..transport.wire import (
 )
 from .refusals import ForgedSender
 from .schedule import Event, FaultSchedule, check_delays, parse_schedule, parse_skews
+
+log = logging.getLogger("aicbba.agent")
 
 #: Payload bytes a delivery heap may hold (messages delayed by the injected latency).
 MAX_HEAP_BYTES = 8 * 1024 * 1024
@@ -170,8 +173,11 @@ class MissionRun:
         """After the liveness rules: newcomers hold no base of ours (the greeting is a full
         state), nor does a neighbour not heard on this mission yet (it may drop our bids as early
         ones until it reads the mission): our bids are full states until every live neighbour was
-        heard, and once more then. Nothing is asked of a departed agent."""
+        heard, and once more then. Nothing is asked of a departed agent. A new incarnation
+        (``AgentSession.reincarnate``) is logged."""
         s = self.session
+        if swept.reincarnated:
+            log.warning("cut off from most of the swarm and back: a new incarnation, its earlier claims dropped")
         if swept.joined or self.greeting:
             self.outbox.request()
         if self.greeting:

@@ -11,6 +11,10 @@ last beat (a hung agent at 10 x 50: 1.5 s); one whose beats come late because it
 starved (gaps of 0.9 s instead of 0.5 s, measured at 50 x 200 on 2 cores: 2.7 s) gets up to
 three timeouts before its tasks are released, so a busy agent is not mistaken for a hung one.
 
+A sweep that leaves fewer than half of the most agents ever live at once sets :attr:`Membership.cut_off`:
+the observer lost sight of most of the swarm, so the others may well have released it (see
+``AgentSession.reincarnate``).
+
 Until an agent's first full message (a bid, or a status at the orchestrator) is heard, its beats
 keep it alive for :data:`FIRST_WORD` timeouts each, not one: its first step, its first bid and
 the others' first bids are a mission's heaviest moment, and on 2 cores with 50 agents a run of
@@ -51,6 +55,8 @@ class Membership:
     spoke: list[bool] = field(default_factory=list)
     gaps: list[deque[float]] = field(default_factory=list)
     timeout: list[float] = field(default_factory=list)
+    peak: int = 0  # the most agents live at once
+    cut_off: bool = False  # a sweep left fewer than half of :attr:`peak` live (the caller resets it)
 
     def __post_init__(self) -> None:
         self.token = self.token or [False] * self.n
@@ -89,4 +95,7 @@ class Membership:
         departed = sorted(self.live - now_live)
         joined = sorted(now_live - self.live)
         self.live = now_live
+        if departed and 2 * len(now_live) < self.peak:
+            self.cut_off = True
+        self.peak = max(self.peak, len(now_live))
         return departed, joined

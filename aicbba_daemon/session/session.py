@@ -17,7 +17,7 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
-from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest, step_all
+from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest
 from ..core.stamps import StampCheck, StampGuard
 from .carry import inherit
 from .membership import Membership
@@ -34,11 +34,13 @@ GATHER_PERIODS = 0.1
 @dataclass
 class Swept:
     """What one :meth:`AgentSession.sweep` found: the agents released (with why), the agents
-    that joined, and this agent's own silence when it found itself stalled (else None)."""
+    that joined, this agent's own silence when it found itself stalled (else None), and whether it
+    became a new incarnation (:meth:`AgentSession.reincarnate`)."""
 
     departed: list[tuple[int, str]] = field(default_factory=list)
     joined: list[int] = field(default_factory=list)
     stalled_s: float | None = None
+    reincarnated: bool = False  # it was cut off from most of the swarm and hears it again
 
 
 class AgentSession:
@@ -86,6 +88,7 @@ class AgentSession:
         self.last_full = -math.inf  # when the full bid was last sent
         self.dirty = True  # the view changed outside a step: step even on an empty inbox, at once
         self.settled = False
+        self.incarnation = 0  # how many times it came back as a new incarnation
         self._mine: tuple[AgentState | None, str] = (None, "")
         self._nb_version = 0  # bumped when a neighbour's digest changes (keys :meth:`disagrees`'s cache)
         self._disagree: tuple[object, object, bool] = (None, None, False)
@@ -159,6 +162,22 @@ class AgentSession:
         self.dirty, self.last_change = True, now
         self.hold_until = self.last_bid_at = now + self.timing.period_s
 
+    def reincarnate(self, now: float) -> None:
+        """It was cut off from most of the swarm (:attr:`~.membership.Membership.cut_off`: a relay
+        router between it and them died, or it hung past zenoh's lease) and hears them again.
+        They released it meanwhile (its executing tasks too, after the takeover delay), so it comes
+        back as a new incarnation, as a stalled agent does: its claims of before count for nothing,
+        its locks included, and it bids afresh after one period, from the view their greetings bring."""
+        if self.locked:
+            self.locked.clear()
+            rebuild_engine(self)
+        self.state = self.engine.release_own(self.state)
+        self.last_delivered.clear()
+        self.members.cut_off = False
+        self.incarnation += 1
+        self.dirty, self.last_change = True, now
+        self.hold_until = now + self.timing.period_s
+
     def take_over(self, now: float) -> list[int]:
         """The departed agents whose takeover delay ran out by ``now``: their executing tasks are
         released too (auctioned at the next step); returns them."""
@@ -173,6 +192,7 @@ class AgentSession:
         """A fresh life of this agent (a restarted host): initial state, ``departed`` masked."""
         self.state = self.engine.initial_state()
         self.departed, self.taking = set(departed), {}
+        self.members.cut_off = False
         self.last_delivered.clear()
         self.nb_digest.clear()
         self.nb_stamp.clear()
@@ -212,7 +232,11 @@ class AgentSession:
                 self.release(k, now)
                 silent = now - self.members.heard[k]
                 out.departed.append((k, f"silent {silent:.1f} s" if self.members.token[k] else "token gone"))
+        back = self.members.cut_off and any(k in self.departed for k in out.joined)
         self.join(out.joined)
+        if back:
+            self.reincarnate(now)
+            out.reincarnated = True
         self.take_over(now)
         if out.joined and self.state.steps:
             self.next_bid = self.last_change = now  # greet newcomers with our state at once
@@ -366,20 +390,3 @@ class AgentSession:
         if not self.settled:
             nxt = min(nxt, self.quiet_since() + self.timing.settle_s)
         return min(nxt, self.hold_until) if self.dirty else nxt
-
-
-def step_sessions(
-    sessions: Sequence[AgentSession], inboxes: Sequence[Sequence[BidMessage]], stamps: Sequence[int], now: float
-) -> list[tuple[bool, BidMessage]]:
-    """Step every session on its inbox at once (consensus vectorised across agents by
-    ``core.cbba.step_all``; equal to stepping each); per session whether it changed, and the
-    message to broadcast."""
-    stepped = step_all(
-        [s.engine for s in sessions],
-        [s.state for s in sessions],
-        inboxes,
-        stamps,
-        [frozenset(s.departed) for s in sessions],
-        [frozenset(s.taking) for s in sessions],
-    )
-    return [(s.adopt(new, now), msg) for s, (new, msg) in zip(sessions, stepped)]

@@ -28,8 +28,9 @@ import numpy as np
 
 from ..core.cbba import AgentState, BidMessage, CbbaEngine
 from ..core.model import Problem
+from ..session.batch import step_sessions
 from ..session.rules import Rules
-from ..session.session import AgentSession, step_sessions
+from ..session.session import AgentSession
 from ..transport.faults import FaultConfig, FaultInjector
 from ..transport.topology import adjacency, components, diameter
 from ..transport.wire import encode_bid

@@ -116,3 +116,46 @@ def test_the_stamp_bound_is_a_session_rule_and_the_simulator_admits_as_it_is():
     assert res is not None and res.culprit == 2
     msg, res = bare.admit(forged, 1.1, t0 + 100)
     assert res is None and msg is forged
+
+
+def test_an_agent_cut_off_from_most_of_the_swarm_comes_back_as_a_new_incarnation():
+    """Agent 0 loses every other token at once (its relay router died): it releases them all and,
+    alone, claims more. When they are back its claims of before count for nothing, the lock of
+    the task its robot executed included, and it bids afresh one period later. Agent 1, which
+    lost only agent 0 (one of five), keeps its claims when agent 0 returns."""
+    from aicbba_daemon.session.progress import start_task
+
+    sessions = _swarm(n=5, m=15, seed=3)
+    for t in (0.0, 0.1, 0.2, 0.3):
+        _exchange(sessions, t)
+        for s in sessions:
+            s.sent(t)
+            for k in range(5):
+                s.beat(k, t)
+            s.sweep(t)
+    a, b = sessions[0], sessions[1]
+    assert a.members.peak == 5 and a.state.path, "agent 0 holds tasks before it is cut off"
+    locked = a.state.path[0]
+    assert start_task(a, locked, 0.3) is None
+    for k in range(1, 5):
+        a.token(k, False, 0.35)
+    b.token(0, False, 0.35)
+    swept = a.sweep(0.35)
+    assert sorted(k for k, _ in swept.departed) == [1, 2, 3, 4] and a.members.cut_off
+    assert not b.sweep(0.35).reincarnated and not b.members.cut_off, "one of five gone is no cut-off"
+    a.sent(0.35)
+    a.step([], 400, 0.4)
+    alone = set(a.state.path)
+    assert len(alone) > 1, "alone, it claims more"
+    b_claims = b.state.z.copy()
+    for k in range(1, 5):
+        a.token(k, True, 0.45)
+        a.beat(k, 0.45)
+    b.token(0, True, 0.45)
+    b.beat(0, 0.45)
+    swept = a.sweep(0.45)
+    assert swept.reincarnated and a.incarnation == 1 and not a.members.cut_off
+    assert not (a.state.z == 0).any() and a.state.path == () and not a.locked
+    assert math.isclose(a.hold_until, 0.45 + TIMING.period_s) and not a.wants_step(True, 0.5)
+    assert not b.sweep(0.45).reincarnated and np.array_equal(b.state.z, b_claims)
+    assert not a.sweep(0.5).reincarnated, "one return, one new incarnation"
