@@ -194,8 +194,8 @@ def swarm_run(
     linger: Annotated[
         float | None,
         typer.Option(
-            help="Seconds to keep watching silent agents after the result, publishing superseding "
-            "revisions (default: 2 heartbeat timeouts)."
+            help="Seconds to keep watching silent agents, and departed ones not killed, after the "
+            "result, publishing superseding revisions (default: 2 heartbeat timeouts)."
         ),
     ] = None,
     settle_ms: Annotated[

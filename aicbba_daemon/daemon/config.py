@@ -221,8 +221,8 @@ class SwarmOptions:
     partitions, heals, network changes and clock skews of ``faults`` (see :mod:`.faultplan`). ``zenoh``: the
     orchestrator's own session (zenoh's flags; None = an embedded loopback router, or a client
     of ``connect``). ``linger_s``: how long to keep watching after a result that names silent
-    agents, publishing superseding revisions (default: two heartbeat timeouts, ``2 * dead_ms``;
-    no watching when no agent is silent)."""
+    agents, or departed ones the schedule did not kill, publishing superseding revisions
+    (default: two heartbeat timeouts, ``2 * dead_ms``; no watching when there are none)."""
 
     algorithm: str = "cbba"
     heuristic: str = "H1"

@@ -6,7 +6,8 @@ until all are alive, publishes the mission (and serves it to late joiners), appl
 schedule (kill, restart, hang, resume), watches agreement with a :class:`~.monitor.SwarmMonitor`,
 and publishes the assignment derived from the agreed state with its verdict. A state agreed only
 per component or with silent agents must hold for ``dead_ms`` before it is published; while
-agents stay silent the orchestrator lingers and publishes a superseding revision when the swarm
+agents stay silent, or departed without being killed, the orchestrator lingers and publishes a
+superseding revision when the swarm
 agrees again. It stops every process it started: on success, on timeout and on Ctrl-C.
 """
 
@@ -30,7 +31,7 @@ from .monitor import Snapshot, SwarmMonitor
 from .procs import AgentProcesses
 from .report import collect_result
 from .router import start_router_process, stop_process
-from .watch import RunState, faults_settle_by, linger, wait_alive, watch
+from .watch import RunState, awaited, faults_settle_by, killed, linger, wait_alive, watch
 
 #: At most how long (s) a result waits for the statuses it asks for (or three periods, if longer).
 REFRESH_S = 0.5
@@ -203,9 +204,10 @@ class Swarm:
             elif not converged or snap.state_key != run.published_key:
                 publish(snap, converged)
             assert run.last_result is not None
-            if run.last_result["verdict"]["silent"]:
+            gone = killed(run, scn.agent_index)
+            if awaited(run.snapshot or snap, gone):
                 wait = 2 * hold_s if opts.linger_s is None else opts.linger_s
-                linger(self.monitor, run, publish, time.monotonic() + wait, hold_s)
+                linger(self.monitor, run, publish, time.monotonic() + wait, hold_s, gone)
         except KeyboardInterrupt as exc:
             run.interrupted, run.interrupted_by = True, getattr(exc, "signal", "SIGINT")
             publish(run.snapshot or self.monitor.snapshot(), False)

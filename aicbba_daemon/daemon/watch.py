@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -120,15 +120,38 @@ def watch(
         time.sleep(POLL_S)
 
 
-def linger(monitor: SwarmMonitor, run: RunState, publish: Publish, until: float, hold_s: float) -> None:
-    """While agents are silent (until ``until``): publish a superseding revision whenever the
-    swarm settles on another agreed state; stop once nobody is silent and that state is out."""
+def killed(run: RunState, index: Mapping[str, int]) -> frozenset[int]:
+    """The agents the schedule killed and did not restart (they do not come back)."""
+    out: set[int] = set()
+    for _, what, aid in run.events:
+        if aid in index and what in ("kill", "restart"):
+            (out.add if what == "kill" else out.discard)(index[aid])
+    return frozenset(out)
+
+
+def awaited(snap: Snapshot, gone: frozenset[int]) -> set[int]:
+    """The agents that may still change the result: silent ones, and departed ones not in
+    ``gone`` (the killed): cut off behind a dead relay router or hung past zenoh's lease, they
+    may come back, as new incarnations."""
+    return snap.silent | (snap.departed - gone)
+
+
+def linger(
+    monitor: SwarmMonitor,
+    run: RunState,
+    publish: Publish,
+    until: float,
+    hold_s: float,
+    gone: frozenset[int] = frozenset(),
+) -> None:
+    """While agents are :func:`awaited` (until ``until``): publish a superseding revision whenever
+    the swarm settles on another agreed state; stop once none is awaited and that state is out."""
     while time.monotonic() < until:
         now = time.monotonic()
         run.snapshot = snap = monitor.snapshot()
         if final(snap, run, now, hold_s) and snap.state_key != run.published_key:
             publish(snap)
-        if not snap.silent and snap.state_key == run.published_key:
+        if not awaited(snap, gone) and snap.state_key == run.published_key:
             return
         time.sleep(POLL_S * 4)
 
