@@ -5,9 +5,10 @@
     python benchmarks/profile_swarm.py --raw out/profile.txt --json
 
 It writes the scenario of ``scenario generate --family FAMILY --agents N --tasks M --seed SEED``,
-runs ``swarm run`` on it under ``py-spy record --subprocesses --format raw`` (py-spy must be on
-PATH and allowed to trace children: root, or ``ptrace_scope`` 0), and sums the on-CPU samples
-(idle threads are not sampled) by process role (agent, router, orchestrator) and, within the
+runs ``swarm run`` on it under ``py-spy record --subprocesses --gil --format raw`` (py-spy must
+be on PATH and allowed to trace children: root, or ``ptrace_scope`` 0), and sums the samples of
+the thread holding each process's GIL (the Python work; a thread waiting for the GIL or for a CPU
+is not counted, nor are zenoh's own threads) by process role (agent, router, orchestrator) and, within the
 agents, by what the innermost known frame was doing (:data:`KINDS`, first match from the leaf
 up). Samples are CPU time at ``--rate`` per second: 100 samples at 25 Hz are 4 CPU-seconds.
 
@@ -29,6 +30,8 @@ from pathlib import Path
 
 #: What an agent's sample was doing, by the first frame from the leaf up whose text matches.
 KINDS: tuple[tuple[str, str], ...] = (
+    ("heartbeat thread (beacon)", r"beacon\.py"),
+    ("stamp bound (admission)", r"stamps\.py"),
     ("bundle building (SGA)", r"_sga|sga_numpy|build_bundle|bundle\.py|add_tasks|sga\.py"),
     ("consensus (decision table)", r"consensus|consensus_many|step_all"),
     ("engine step, other", r"cbba\.py"),
@@ -68,10 +71,11 @@ def summarize(raw: Path) -> dict:
         if not stack or not count.isdigit():
             continue
         frames = stack.split(";")
-        r = role(frames[0])
+        procs = [f for f in frames if f.startswith("process ")]  # the process and its ancestors first
+        r = role(procs[-1] if procs else "")
         roles[r] += int(count)
         if r == "agent":
-            kinds[kind(frames[1:])] += int(count)
+            kinds[kind(frames[len(procs) :])] += int(count)
     total = sum(kinds.values()) or 1
     return {
         "samples_by_role": dict(roles.most_common()),
@@ -98,10 +102,15 @@ def main() -> int:
         subprocess.run([*entry, *gen, "--seed", str(args.seed), "--out", str(scn)], check=True, capture_output=True)
         out = Path(tmp) / "result.json"
         run = [*entry, "swarm", "run", str(scn), "-H", args.heuristic, "--json", "--startup-timeout", "120"]
-        spy = ["py-spy", "record", "--subprocesses", "--format", "raw", "--rate", str(args.rate), "--output", str(raw)]
-        with out.open("w") as fh:
-            code = subprocess.run([*spy, "--", *run], stdout=fh, stderr=subprocess.DEVNULL, env=os.environ).returncode
-        result = json.loads(out.read_text() or "{}")
+        spy = ["py-spy", "record", "--subprocesses", "--gil", "--format", "raw", "--rate", str(args.rate)]
+        spy += ["--output", str(raw)]
+        err = Path(tmp) / "stderr.txt"
+        with out.open("w") as fh, err.open("w") as fe:
+            code = subprocess.run([*spy, "--", *run], stdout=fh, stderr=fe, env=os.environ).returncode
+        text = out.read_text()  # py-spy's own banner comes first
+        if "{" not in text:
+            sys.exit(f"swarm run printed no result (exit {code}): {err.read_text()[-400:]}")
+        result, _ = json.JSONDecoder().raw_decode(text[text.index("{") :])  # and its summary after
         summary = {
             "size": args.size,
             "family": args.family,

@@ -75,7 +75,7 @@ def faults_command(
         str | None,
         typer.Option(
             help="Comma-separated fault classes: drop, kill, kill-restart, hang-resume, partition-heal, "
-            "clock-skew, hang, partition, insider, relay-router (default: all)."
+            "clock-skew, hang, partition, insider, relay-router, relay-return, hang-lease (default: all)."
         ),
     ] = None,
     timeout: Annotated[float, typer.Option(help="Seconds each swarm may take to agree after its mission.")] = 40.0,

@@ -16,6 +16,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Sequence
 
 from ..transport.zenoh_transport import ZenohOptions, ZenohTransport, build_config
@@ -58,15 +59,16 @@ ROUTER_START_S = 30.0
 
 
 def start_router_process(
-    swarm: str, connect: Sequence[str] = (), timeout_s: float = ROUTER_START_S
+    swarm: str, connect: Sequence[str] = (), timeout_s: float = ROUTER_START_S, listen: str | None = None
 ) -> tuple[subprocess.Popen[str], str]:
     """A router process (``python -m aicbba_daemon.daemon.router``, multicast off) listening on a
-    free loopback port (a port taken meanwhile is retried), connected to ``connect``, labelled
-    ``--swarm swarm`` and ending with this process; the process and its endpoint, once it says it
-    listens. Stop it with :func:`stop_process`."""
+    free loopback port (a port taken meanwhile is retried) or on ``listen`` (a router started
+    again where its clients look for it), connected to ``connect``, labelled ``--swarm swarm``
+    and ending with this process; the process and its endpoint, once it says it listens. Stop it
+    with :func:`stop_process`."""
     env = child_env()
     for _ in range(LOOPBACK_ATTEMPTS):
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        endpoint = listen or f"tcp/127.0.0.1:{free_port()}"
         cmd = [sys.executable, "-m", "aicbba_daemon.daemon.router", "-l", endpoint]
         cmd += [a for e in connect for a in ("-e", e)]
         cmd += ["--swarm", swarm, "--exit-with-parent", str(os.getpid())]
@@ -83,6 +85,8 @@ def start_router_process(
         if line.startswith("listening "):
             return proc, endpoint
         stop_process(proc)
+        if listen:  # the port of a router just killed may take a moment to be free again
+            time.sleep(0.2)
     raise ConnectionError(f"router: did not start on {LOOPBACK_ATTEMPTS} loopback ports")
 
 

@@ -22,12 +22,20 @@ class                     faults (seconds after the mission)                    
                           other's) at or just under 2**53 in its first 5 bids
 ``relay-router``          a third of the agents reach the rest only through a    0, departed
                           relay router process, SIGKILLed at 0.1-0.5 s
+``relay-return``          the same relay, SIGKILLed once the swarm agreed and    exit 0, all
+                          two robots execute a task, started again 3 s later     back, after
+``hang-lease``            once agreed and two robots execute, SIGSTOP one        exit 0, all
+                          agent for 12 s (past zenoh's 10 s lease), SIGCONT      back, after
 ========================  =====================================================  ===========
 
-The last two are set up by :mod:`.rigs`: the insider is the real daemon run by :mod:`.insider`;
-the relay is a router process of its own. Agents behind a dead relay are cut off: their tokens
-vanish with the relay's session, so the swarm (and the verdict) counts them departed, and they
-must hold nothing (until issue 18 brings them back as new incarnations).
+``insider`` and the relays are set up by :mod:`.rigs`: the insider is the real daemon run by
+:mod:`.insider`; the relay is a router process of its own. Agents behind a dead relay are cut
+off: their tokens vanish with the relay's session, so the swarm (and the verdict) counts them
+departed, and they must hold nothing. The last two classes (:mod:`.zombies`) bring them back
+after the result without them was published: they return as new incarnations, the
+orchestrator lingers and publishes the next revision, and the live state read 2 s after the
+run must equal that revision, with the task of the robot that stayed live never moved
+("after" in the table).
 """
 
 from __future__ import annotations
@@ -52,6 +60,7 @@ from ..files.atomic import atomic_path, write_text
 from .campaign_check import Expected, check_result, check_verdict
 from .plot import pyplot, save_png
 from .rigs import Rig, check_rig, rigged
+from .zombies import LINGER_S, Zombies
 
 CLASSES = (
     "drop",
@@ -64,11 +73,15 @@ CLASSES = (
     "partition",
     "insider",
     "relay-router",
+    "relay-return",
+    "hang-lease",
 )
 #: The insider's forgeries (the ramp is left to tests/deploy: it may outlast a fast convergence).
 INSIDER_VARIANTS = ("one_max", "all_max", "one_under_max", "all_under_max")
 INSIDER_BIDS = 5
 TEN_MINUTES_MS = 600_000.0
+#: The classes whose agents come back after a result (:mod:`.zombies`).
+ZOMBIE_CLASSES = ("relay-return", "hang-lease")
 CSV_FIELDS = (
     "class",
     "seed",
@@ -99,6 +112,8 @@ def plan(cls: str, agent_ids: Sequence[str], seed: int) -> tuple[dict[str, Any],
     rng = np.random.default_rng([CLASSES.index(cls), seed])  # one generator per run, from the class and seed
     victim, other = (str(a) for a in rng.choice(ids, 2, replace=False))
     at = round(float(rng.uniform(0.1, 0.5)), 3)
+    if cls in ZOMBIE_CLASSES:
+        return _zombie(cls, ids, rng, victim)
     if cls in ("insider", "relay-router"):
         return _rigged(cls, ids, rng, victim, other, at)
     kwargs, expected = _plain(cls, ids, rng, victim, other, at)
@@ -117,6 +132,16 @@ def _rigged(
     rest = tuple(a for a in ids if a not in behind)
     expected = Expected(0, live=rest, gone=behind, departed=behind)
     return {}, expected, Rig(relay=behind, relay_kill_at=at)
+
+
+def _zombie(
+    cls: str, ids: tuple[str, ...], rng: np.random.Generator, victim: str
+) -> tuple[dict[str, Any], Expected, Rig]:
+    linger = {"linger_s": LINGER_S[cls]}
+    if cls == "relay-return":
+        behind = tuple(sorted(str(a) for a in rng.choice(ids, max(1, len(ids) // 3), replace=False)))
+        return linger, Expected(0, live=ids), Rig(relay=behind, zombie=cls)
+    return linger, Expected(0, live=ids), Rig(zombie=cls, hung=victim)
 
 
 def _plain(
@@ -182,8 +207,16 @@ def run_one(cls: str, *, agents: int, tasks: int, seed: int, timeout_s: float = 
     try:
         with rigged(rig, opts, opts.timing(scn.n_agents)[1] / 1000.0) as r:
             with Swarm(scn.agent_ids, r.opts, via=r.via, wrap=r.wrap) as swarm:
-                result, code = swarm.run(scn, r.opts, r.on_tick)
-                rig_problems = check_rig(rig, swarm.procs, result)
+                zombies = (
+                    Zombies(rig.zombie, swarm, scn, rig.relay or (rig.hung or "",), r.relay) if rig.zombie else None
+                )
+                try:
+                    result, code = swarm.run(scn, r.opts, zombies or r.on_tick)
+                    rig_problems = check_rig(rig, swarm.procs, result)
+                    rig_problems += zombies.check_after(result) if zombies is not None else []
+                finally:
+                    if zombies is not None:
+                        zombies.close()
         verdict_problems = check_verdict(result, code, expected)
         check_problems = check_result(scn.to_json(), result, expected) + rig_problems
     except (TimeoutError, RuntimeError, ConnectionError, OSError) as exc:

@@ -5,6 +5,9 @@ second router, its own process (``python -m aicbba_daemon.daemon.router``), conn
 the agents of :attr:`Rig.relay` connect only to that relay, so they reach everyone else through
 it alone. The relay is SIGKILLed :attr:`Rig.relay_kill_at` seconds after the mission.
 
+``relay-return`` (:mod:`.zombies`) sets the same relay up and leaves its death and return to its
+own hook (:attr:`Rig.relay_kill_at` None).
+
 ``insider``: agent :attr:`Rig.insider` is run by :mod:`.insider` (the real daemon whose first
 bids of each mission carry forged stamps, :attr:`Rig.forgery`) instead of the plain entry.
 """
@@ -33,6 +36,8 @@ class Rig:
     relay_kill_at: float | None = None
     insider: str | None = None
     forgery: tuple[str, ...] = ()  # the insider's VARIANT COUNT VICTIMS (agent indices, comma-separated)
+    zombie: str | None = None  # relay-return or hang-lease (:mod:`.zombies`)
+    hung: str | None = None  # hang-lease's victim
 
 
 @dataclass
@@ -43,6 +48,7 @@ class Rigged:
     via: Mapping[str, str]
     wrap: Mapping[str, Sequence[str]]
     on_tick: Callable[[RunState], None] | None = None
+    relay: tuple[subprocess.Popen[str], str, str] | None = None  # the relay, its endpoint, its upstream
 
 
 def _hook(proc: subprocess.Popen[str] | None, at: float, hold_s: float) -> Callable[[RunState], None]:
@@ -83,7 +89,8 @@ def rigged(rig: Rig, opts: SwarmOptions, period_s: float) -> Iterator[Rigged]:
         relay, endpoint = start_router_process(opts.swarm or "", connect=(upstream,))
         at = rig.relay_kill_at if rig.relay_kill_at is not None else opts.timeout_s + 1.0  # None: never
         on_tick = _hook(relay, at, at + 2 * period_s)
-        yield Rigged(replace(opts, connect=(upstream,)), dict.fromkeys(rig.relay, endpoint), wrap, on_tick)
+        via = dict.fromkeys(rig.relay, endpoint)
+        yield Rigged(replace(opts, connect=(upstream,)), via, wrap, on_tick, (relay, endpoint, upstream))
     finally:
         if relay is not None:
             stop_process(relay)

@@ -13,9 +13,10 @@ from aicbba_cli.main import app
 from aicbba_daemon.core.scoring import make_result
 from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.daemon.config import SwarmOptions
-from aicbba_daemon.experiments.campaign import CLASSES, INSIDER_VARIANTS, plan, summarize, write_outputs
+from aicbba_daemon.experiments.campaign import CLASSES, INSIDER_VARIANTS, ZOMBIE_CLASSES, plan, summarize, write_outputs
 from aicbba_daemon.experiments.campaign_check import Expected, check_result, check_verdict, recompute
 from aicbba_daemon.experiments.rigs import Rig
+from aicbba_daemon.experiments.zombies import LINGER_S
 
 DOC = {
     "version": 1,
@@ -185,6 +186,10 @@ def test_every_class_plans_valid_swarm_options(cls):
     elif cls == "relay-router":  # a third of the agents behind the relay, departed when it dies
         assert len(rig.relay) == 3 and expected.gone == expected.departed == rig.relay
         assert rig.relay_kill_at is not None and 0.1 <= rig.relay_kill_at <= 0.5
+    elif cls in ZOMBIE_CLASSES:  # they come back: every agent live at the end, after a linger
+        assert rig.zombie == cls and expected.live == ids and not expected.gone
+        assert opts.linger_s == LINGER_S[cls] and rig.relay_kill_at is None
+        assert len(rig.relay) == 3 if cls == "relay-return" else rig.hung in ids
     else:
         assert rig == Rig()
     with pytest.raises(ValueError, match="classes: unknown"):
@@ -293,3 +298,23 @@ def test_the_insider_and_relay_router_classes_on_real_swarms(tmp_path):
     insider, relay = doc["rows"]
     assert insider["warnings"].startswith("suspicious traffic: agents_forged_stamp ")
     assert [e["agent"] for e in relay["events"]] == ["relay-router"]
+
+
+@pytest.mark.zenoh
+def test_zombies_come_back_as_new_incarnations_and_the_last_revision_is_the_live_state(tmp_path):
+    """4 agents x 12 tasks, one seed each: after two robots started a task, the relay router is
+    killed (and started again 3 s later), or an agent hangs past zenoh's lease (12 s); the
+    result without them is published, they come back, the orchestrator lingers and publishes
+    the next revision, and the live state read 2 s after the run equals it (``check_after``:
+    every agent live on one digest, holding what the revision says, the robot that stayed live
+    still on its task)."""
+    res = CliRunner().invoke(
+        app,
+        ["experiment", "faults", "--out", str(tmp_path), "--runs", "1", "--agents", "4", "--tasks", "12"]
+        + ["--classes", "relay-return,hang-lease", "--seed", "2", "--json"],
+    )
+    doc = json.loads((tmp_path / "faults.json").read_text())
+    assert res.exit_code == 0 and doc["all_right"], doc["rows"]
+    relay, hang = doc["rows"]
+    assert [e["what"] for e in relay["events"]] == ["kill"] and [e["what"] for e in hang["events"]] == ["hang"]
+    assert len(relay["revisions"].split()) >= 2 and hang["revisions"].split()[-1] == "0"
