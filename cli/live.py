@@ -44,6 +44,8 @@ def status_table(view: dict[str, Any]) -> Any:
         lines.append("open: " + " ".join(open_tasks))
     if view["conflicts"]:
         lines.append("in two plans: " + " ".join(view["conflicts"]))
+    for aid, why in view.get("infeasible", {}).items():
+        lines.append(f"infeasible plan of {aid}: {'; '.join(why)}")
     return Group(table, Text("\n".join(lines)))
 
 

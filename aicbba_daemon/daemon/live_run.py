@@ -12,7 +12,9 @@ the energy left, then takes the next. After each event it waits until the swarm 
 Everything is judged from the agents' plans (``live_view.SwarmWatch``), never from what the
 orchestrator did: after each event, agreement (every live agent's plan of one mission, agreed,
 one digest) and the violations of docs/live.md's rules: a task in two plans, a retired task back
-in a plan, an executing task that moved while its robot's agent is live and did not fail it.
+in a plan, an executing task that moved while its robot's agent is live and did not fail it, a
+plan its robot cannot carry out from where it last reported itself (budget, capacity,
+capabilities).
 """
 
 from __future__ import annotations
@@ -109,6 +111,7 @@ class LiveRun:
     def judge(self, view: dict[str, Any]) -> list[str]:
         """The violations an agreed view shows (see the module doc)."""
         bad = [f"task {t} in two plans" for t in sorted(view["conflicts"])]
+        bad += [f"plan of {a} infeasible: {'; '.join(why)}" for a, why in sorted(view.get("infeasible", {}).items())]
         for aid, row in view["agents"].items():
             bad += [f"retired task {t} back in the plan of {aid}" for t in row["plan"] if t in self.retired]
         for t, aid in sorted(self.executing.items()):

@@ -25,7 +25,8 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from ..core.model import Scenario
+from ..core.model import Scenario, relocated
+from ..core.scoring import path_problems
 from ..core.validate import scenario_from_dict
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
@@ -161,6 +162,7 @@ class SwarmWatch:
             tasks[tid] = {"owner": held[0] if len(held) == 1 else None, "state": state, "holders": held}
         conflicts = sorted(t for t, held in owners.items() if len(held) > 1)
         live = [a for a in ids if agents[a]["state"] == "live"]
+        infeasible = {a: why for a in live if a in plans and scn and (why := plan_problems(scn, plans[a]))}
         digests = {plans[a].digest for a in live if a in plans and plans[a].agreed}
         partitioned = len(digests) > 1
         agreed = bool(live) and len(live) == len(ids) and not conflicts and len(digests) == 1
@@ -174,11 +176,30 @@ class SwarmWatch:
             "agreed": agreed,
             "partitioned": partitioned,
             "conflicts": conflicts,
+            "infeasible": infeasible,
             "agents": agents,
             "tasks": tasks,
             "refused": dict(self.refused),
-            "exit_code": 0 if agreed else (3 if troubled else 1),
+            "exit_code": 1 if infeasible else (0 if agreed else (3 if troubled else 1)),
         }
+
+
+def plan_problems(scn: Scenario, plan: Plan) -> list[str]:
+    """Why ``plan`` breaks its agent's budget, capacity or capabilities (empty: it does not),
+    judged as its agent plans (docs/live.md, "Robots execute"): from where its robot last
+    reported itself, with the energy it reported left and its done tasks lying there; without a
+    report, from the mission's start through its done tasks. Tasks the mission lacks are not
+    judged here (a retired task back is a violation of its own)."""
+    i = scn.agent_index.get(plan.agent)
+    if i is None:
+        return []
+    done = [scn.task_index[t] for t in plan.done if t in scn.task_index]
+    path = done + [scn.task_index[t.id] for t in plan.tasks if t.id in scn.task_index]
+    problem = scn.problem
+    if plan.at is not None:
+        energy = float(problem.energy[i]) if plan.energy is None else float(plan.energy)
+        problem = relocated(problem, i, plan.at, energy, passed=done)
+    return path_problems(problem, i, path)
 
 
 def read_swarm(transport: Transport, keys: SwarmKeys, listen_s: float = 1.5) -> dict[str, Any]:
