@@ -36,7 +36,7 @@ from ..transport.wire import encode_mission
 from .live_events import LiveEvent
 from .live_view import SwarmWatch
 from .procs import AgentProcesses
-from .tasks import REPUT_S, TaskError, child_mission
+from .tasks import REPUT_S, TaskError, child_mission, of_mission, took
 
 
 class SwarmLike(Protocol):
@@ -100,13 +100,9 @@ class LiveRun:
         return self.watch.held(view["mission"]) if view.get("mission") else None
 
     def agreed(self, view: dict[str, Any], mission: str | None = None) -> bool:
-        """Every live agent's plan of one mission (``mission`` if given), agreed, one digest, no
-        task in two plans."""
-        live = [a for a, v in view["agents"].items() if v["state"] == "live"]
-        if not live or view["conflicts"] or (mission is not None and view["mission"] != mission):
-            return False
-        rows = [view["agents"][a] for a in live]
-        return all(r["agreed"] for r in rows) and len({r["digest"] for r in rows}) == 1
+        """Every live agent's plan of one mission (``mission`` or its joined form, if given),
+        agreed, one digest, no task in two plans (``tasks.took``)."""
+        return took(view, mission)
 
     def judge(self, view: dict[str, Any]) -> list[str]:
         """The violations an agreed view shows (see the module doc)."""
@@ -144,7 +140,7 @@ class LiveRun:
 
         def reput(view: dict[str, Any]) -> bool:
             nonlocal last
-            if self.clock() - last >= REPUT_S and view["mission"] != child.mission_id:
+            if self.clock() - last >= REPUT_S and not of_mission(view, child.mission_id):
                 self.transport.put(self.keys.mission, encode_mission(child))
                 last = self.clock()
             return True

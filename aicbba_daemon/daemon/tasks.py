@@ -86,11 +86,20 @@ def child_mission(
     )
 
 
-def took(view: dict[str, Any], mission_id: str) -> bool:
-    """Whether the live agents of ``view`` agreed on mission ``mission_id``: each one's plan is of
-    it and says agreed, all carry one digest, no task is in two plans."""
+def of_mission(view: dict[str, Any], mission_id: str) -> bool:
+    """Whether the live agents of ``view`` run mission ``mission_id``, or the form of it that
+    newcomers joined meanwhile (its id ``<first 40 of mission_id>+<hash>``, ``mission_id`` its
+    parent: a task event and a join at once end on that mission, docs/live.md)."""
+    mission = view.get("mission") or ""
+    return mission == mission_id or (view.get("parent") == mission_id and mission.startswith(mission_id[:40] + "+"))
+
+
+def took(view: dict[str, Any], mission_id: str | None) -> bool:
+    """Whether the live agents of ``view`` agreed (on mission ``mission_id``, or its joined form,
+    when given): each one's plan is of it and says agreed, all carry one digest, no task is in
+    two plans."""
     live = [a for a, v in view["agents"].items() if v["state"] == "live"]
-    if view["mission"] != mission_id or not live or view["conflicts"]:
+    if not live or view["conflicts"] or (mission_id is not None and not of_mission(view, mission_id)):
         return False
     if not all(view["agents"][a]["agreed"] for a in live):
         return False
