@@ -12,6 +12,8 @@ action                                                      what the orchestrato
 ``report = {agent = "a1", position = [3, 4], energy = 90}`` the robot's report (``energy`` optional)
 ``join = {id = "r9", start = [50, 50], energy = 300}``      a new agent with that description
 ``leave = "a2"``                                            the agent's daemon stops (SIGTERM)
+``kill = "a2"``                                             the agent's process is SIGKILLed
+``restart = "a2"``                                          a stopped or killed agent starts again
 ==========================================================  =========================================
 
 Every problem raises ``ValueError("event[i].<field>: <problem>")`` before the swarm starts.
@@ -32,7 +34,7 @@ else:  # pragma: no cover - Python 3.10
 
 from ..transport.missions import check_replan
 
-ACTIONS = ("add", "cancel", "started", "done", "failed", "report", "join", "leave")
+ACTIONS = ("add", "cancel", "started", "done", "failed", "report", "join", "leave", "kill", "restart")
 #: At most this many events in one schedule.
 MAX_EVENTS = 1000
 
@@ -106,7 +108,7 @@ def _args(kind: str, raw: Any, where: str) -> Any:
         if not isinstance(raw, dict) or not isinstance(raw.get("id"), str) or "start" not in raw:
             raise ValueError(f"{where}: must be an agent table with an id and a start")
         return dict(raw)
-    if not isinstance(raw, str) or not raw:  # leave
+    if not isinstance(raw, str) or not raw:  # leave, kill, restart
         raise ValueError(f"{where}: must be an agent id")
     return raw
 

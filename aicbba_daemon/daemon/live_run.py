@@ -24,7 +24,6 @@ import math
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -36,6 +35,7 @@ from ..transport.wire import encode_mission
 from .live_events import LiveEvent
 from .live_view import SwarmWatch
 from .procs import AgentProcesses
+from .robots import Driver
 from .tasks import REPUT_S, TaskError, child_mission, of_mission, took
 
 
@@ -56,20 +56,9 @@ class SwarmLike(Protocol):
 
 
 TICK_S = 0.05
-
-
-@dataclass
-class RobotState:
-    """A driven robot: where it is, the energy it has left, what it drives to or waits on."""
-
-    pos: list[float]
-    energy: float
-    epd: float
-    target: str | None = None  # the executing task it drives to
-    waiting: str | None = None  # a task it said done, until its plan lists it done
-    asked: str | None = None  # a task it asked to start, until its plan shows it executing
-    last_put: float = -math.inf
-    moved_at: float | None = None  # when it last moved (its speed is per second of this clock)
+#: What :meth:`LiveRun.look` keeps of each agent's row of a view, and at most how many views.
+TRACED = ("state", "plan", "executing", "done", "agreed", "digest", "at", "energy")
+TRACE_MAX = 20_000
 
 
 class LiveRun:
@@ -89,13 +78,22 @@ class LiveRun:
         self.watch = SwarmWatch(self.transport, self.keys, clock=clock).start()
         self.retired: set[str] = set()
         self.executing: dict[str, str] = {}  # task -> the agent whose robot executes it
-        self.robots: dict[str, RobotState] = {}
         self.rows: list[dict[str, Any]] = []
         self.violations: list[str] = []
-        self.timeline: list[dict[str, Any]] = []
+        self.trace: list[dict[str, Any]] = []  # every distinct view of the plans (see :meth:`look`)
         self.t0 = clock()
+        self.driver = Driver(self.transport, self.keys, drive, self.executing, clock, self.t0)
 
     # ------------------------------------------------------------------ views
+    def look(self) -> dict[str, Any]:
+        """The live view now; kept in :attr:`trace` (at most :data:`TRACE_MAX`) when the plans,
+        states or agreement changed, for a checker of the live rules to read afterwards."""
+        view = self.watch.view()
+        rows = {a: {k: v[k] for k in TRACED} for a, v in view["agents"].items()}
+        if len(self.trace) < TRACE_MAX and (not self.trace or self.trace[-1]["agents"] != rows):
+            self.trace.append({"t_s": round(self.clock() - self.t0, 4), "mission": view["mission"], "agents": rows})
+        return view
+
     def _mission(self, view: dict[str, Any]) -> tuple[Mission, Any] | None:
         return self.watch.held(view["mission"]) if view.get("mission") else None
 
@@ -122,7 +120,7 @@ class LiveRun:
         """Drive on until the swarm agrees (on ``mission``) and ``until`` holds, or the timeout."""
         start = self.clock()
         while True:
-            view = self.watch.view()
+            view = self.look()
             ok = self.agreed(view, mission) and until(view)
             if ok or self.clock() - start > self.timeout_s:
                 return {"view": view, "agreed": ok, "elapsed_s": round(self.clock() - start, 4)}
@@ -163,7 +161,7 @@ class LiveRun:
 
     def apply(self, ev: LiveEvent) -> dict[str, Any]:
         """Carry out one event and wait for the swarm to agree again; its row."""
-        view = self.watch.view()
+        view = self.look()
         known = self._mission(view)
         row: dict[str, Any] = {"at_s": ev.at_s, "t_s": round(self.clock() - self.t0, 4), "event": ev.kind}
         if known is None:
@@ -178,8 +176,11 @@ class LiveRun:
                 out = self._announce(child)
                 self.retired |= set(cancel)
                 row["what"] = [t["id"] for t in add] or cancel
-            elif ev.kind == "leave":
-                out = self._leave(a, view)
+            elif ev.kind in ("leave", "kill"):
+                out = self._leave(a, view, hard=ev.kind == "kill")
+                row["what"] = a
+            elif ev.kind == "restart":
+                out = self._restart(a)
                 row["what"] = a
             elif ev.kind == "join":
                 out = self._join(a, mission.mission_id)
@@ -221,15 +222,19 @@ class LiveRun:
             self.executing.pop(task, None)
         return out
 
-    def _leave(self, aid: str, before: dict[str, Any]) -> dict[str, Any]:
-        """Stop agent ``aid``; agreed again once it is gone and, if it held tasks, every live
-        agent's digest moved on (they released it)."""
+    def _leave(self, aid: str, before: dict[str, Any], hard: bool = False) -> dict[str, Any]:
+        """Stop agent ``aid`` (``hard``: SIGKILL, else SIGTERM); agreed again once it is gone and,
+        if it held tasks, every live agent's digest moved on (they released it)."""
         procs = self.swarm.procs
+        what = "kill" if hard else "leave"
         if procs is None or aid not in procs.procs:
-            raise ValueError(f"leave: no agent '{aid}' this run started")
+            raise ValueError(f"{what}: no agent '{aid}' this run started")
         held = bool(before["agents"].get(aid, {}).get("plan"))
         digests = {a: r["digest"] for a, r in before["agents"].items()}
-        procs.signal(aid, signal.SIGTERM)
+        if hard:
+            procs.kill(aid)
+        else:
+            procs.signal(aid, signal.SIGTERM)
         for t in [t for t, a in self.executing.items() if a == aid]:
             del self.executing[t]  # gone past the takeover delay, it may move
 
@@ -240,6 +245,17 @@ class LiveRun:
             return not held or all(v["agents"][a]["digest"] != digests.get(a) for a in live)
 
         return self.wait_agreed(None, released)
+
+    def _restart(self, aid: str) -> dict[str, Any]:
+        """Start stopped agent ``aid`` again; agreed once it is live on the swarm's mission."""
+        procs = self.swarm.procs
+        if procs is None or aid not in procs.procs:
+            raise ValueError(f"restart: no agent '{aid}' this run started")
+        if procs.procs[aid].poll() is None:
+            raise ValueError(f"restart: agent '{aid}' is still running")
+        procs.spawn(aid)
+        self.driver.restarted(aid)
+        return self.wait_agreed(None, lambda v: v["agents"].get(aid, {}).get("state") == "live")
 
     def _join(self, desc: dict[str, Any], before: str) -> dict[str, Any]:
         procs = self.swarm.procs
@@ -254,76 +270,10 @@ class LiveRun:
             None, lambda v: v["mission"] != before and v["agents"].get(aid, {}).get("state") == "live"
         )
 
-    # ------------------------------------------------------------------ driving
     def _tick(self, view: dict[str, Any]) -> None:
-        if self.drive is None:
-            return
         known = self._mission(view)
-        if known is None:
-            return
-        mission, scn = known
-        now = self.clock()
-        for aid, row in view["agents"].items():
-            if row["state"] != "live":
-                continue
-            r = self.robots.get(aid)
-            if r is None and aid in scn.agent_index:
-                agent = scn.agents[scn.agent_index[aid]]
-                r = self.robots[aid] = RobotState(list(agent.start), agent.energy, agent.energy_per_distance)
-            if r is not None:
-                self._drive(aid, r, row, mission.mission_id, scn, now)
-        banked = sum(row.get("banked", 0.0) for row in view["agents"].values())
-        if not self.timeline or self.timeline[-1]["banked"] != banked:
-            self.timeline.append({"t_s": round(now - self.t0, 3), "banked": banked})
-
-    def _put(self, r: RobotState, p: Progress, now: float) -> None:
-        if now - r.last_put >= REPUT_S:
-            self.transport.put(self.keys.progress(p.agent), encode_progress(p))
-            r.last_put = now
-
-    def _drive(self, aid: str, r: RobotState, row: dict[str, Any], mission: str, scn: Any, now: float) -> None:
-        if r.waiting is not None:
-            if r.waiting in row["done"]:
-                r.waiting, r.last_put = None, -math.inf
-                left = max(0.0, r.energy) if math.isfinite(r.energy) else None
-                where = tuple(r.pos)
-                self._put(r, Progress(agent=aid, mission=mission, event="report", position=where, energy=left), now)
-            else:
-                self._put(r, Progress(agent=aid, mission=mission, event="done", task=r.waiting), now)
-            return
-        if r.target is None and row["executing"]:
-            r.target, r.asked = row["executing"], None
-            self.executing[r.target] = aid
-        if r.target is not None:
-            if r.target not in scn.task_index:  # cancelled under it
-                self.executing.pop(r.target, None)
-                r.target = None
-                return
-            goal = scn.tasks[scn.task_index[r.target]].position
-            gap = math.dist(r.pos, goal)
-            dt = min(1.0, now - (now if r.moved_at is None else r.moved_at))  # a stalled loop does not teleport
-            r.moved_at = now
-            step = min(gap, (self.drive or 0.0) * dt)
-            if gap > 0:
-                r.pos = [p + (g - p) * step / gap for p, g in zip(r.pos, goal)]
-            r.energy -= step * r.epd
-            if step >= gap:
-                self.executing.pop(r.target, None)
-                r.waiting, r.target, r.last_put, r.moved_at = r.target, None, -math.inf, None
-                self._put(r, Progress(agent=aid, mission=mission, event="done", task=r.waiting), now)
-            return
-        if row["plan"] and row["agreed"]:
-            first = row["plan"][0]
-            if r.asked != first:
-                r.asked, r.last_put = first, -math.inf
-            self._put(r, Progress(agent=aid, mission=mission, event="started", task=first), now)
-
-    def busy(self, view: dict[str, Any]) -> bool:
-        """Whether a driven robot still has work: a task to drive to, a done to confirm, a plan."""
-        if self.drive is None:
-            return False
-        live = [a for a, v in view["agents"].items() if v["state"] == "live"]
-        return any(view["agents"][a]["plan"] or (a in self.robots and self.robots[a].waiting is not None) for a in live)
+        if known is not None:
+            self.driver.tick(view, known[0].mission_id, known[1])
 
     # ------------------------------------------------------------------ the run
     def run(self) -> dict[str, Any]:
@@ -333,11 +283,11 @@ class LiveRun:
         horizon = (pending[-1].at_s if pending else 0.0) + self.timeout_s * (1 + len(pending))
         while True:
             now = self.clock() - self.t0
-            view = self.watch.view()
+            view = self.look()
             if pending and now >= pending[0].at_s:
                 self.rows.append(self.apply(pending.pop(0)))
                 continue
-            if not pending and not self.busy(view):
+            if not pending and not self.driver.busy(view):
                 break
             if now > horizon:
                 self.violations.append(f"the robots were not done within {horizon:.0f} s")
@@ -359,6 +309,6 @@ class LiveRun:
             "assignment": {a: list(v["plan"]) for a, v in view["agents"].items() if v["state"] == "live"},
             "done": {a: list(v["done"]) for a, v in view["agents"].items() if v["done"]},
             "banked": round(sum(v.get("banked", 0.0) for v in view["agents"].values()), 6),
-            "timeline": self.timeline,
+            "timeline": self.driver.timeline,
             "exit_code": 0 if ok else 1,
         }
