@@ -356,7 +356,7 @@ class AgentDaemon:
         if session.bid_due(now):
             self._broadcast(run, now)
         self._report(run, now)
-        self.plans.update(run.mission.mission_id, run.scn, session)
+        self.plans.update(run.mission.mission_id, run.scn, session, heard=not run.unheard(self.tokens))
         self.joiner.due(now, run.unheard(self.tokens), self.transport.put)
         self._beat(run)
 

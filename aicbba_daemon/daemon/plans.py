@@ -88,8 +88,13 @@ class PlanBoard:
         """The mission this agent now runs (its payload as received)."""
         self.mission = payload
 
-    def update(self, mission: str, scn: Scenario, session: AgentSession) -> bool:
-        """Publish the plan when what it says changed; whether it did."""
+    def update(self, mission: str, scn: Scenario, session: AgentSession, heard: bool = True) -> bool:
+        """Publish the plan when what it says changed; whether it did. No plan of a mission goes
+        out before the agent ``heard`` every live agent of it on it: until then its claims are
+        its own alone (a newcomer's or a restarted agent's first build holds tasks others finished
+        or execute, which their bids tell it), and the plan it would say is only that."""
+        if not heard and (self._said is None or self._said[0] != mission):
+            return False
         ok = agreed(session)
         locked = (tuple(sorted(session.locked)), tuple(sorted(session.done)), session.reported)  # news at once
         said = (mission, ok, tuple(session.state.path) if ok else None, session.own_digest() if ok else "", locked)
