@@ -70,6 +70,22 @@ class Heard:
     touched: bool  # consensus updated or reset an entry
     mismatches: int  # messages of another heuristic
     stale: int  # messages skipped as not newer about their sender
+    done: tuple[np.ndarray, np.ndarray] | None = None  # the finished-task claims heard (:func:`done_claims`)
+
+
+def done_claims(msgs: Sequence[BidMessage]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The finished-task claims (``y >= DONE_BID``) that ``msgs`` carry: per task the highest such
+    claim and its winner (0 and ``NONE`` where none does); None when no message carries one."""
+    best: tuple[np.ndarray, np.ndarray] | None = None
+    for msg in msgs:
+        mask = msg.y >= DONE_BID
+        if not mask.any():
+            continue
+        if best is None:
+            best = (np.zeros_like(msg.y), np.full_like(msg.z, NONE))
+        higher = mask & (msg.y > best[0])
+        best[0][higher], best[1][higher] = msg.y[higher], msg.z[higher]
+    return best
 
 
 def digest(state: AgentState | BidMessage) -> str:
@@ -155,7 +171,8 @@ class CbbaEngine:
                 stale += 1
                 continue
             touched |= apply_message(i, y, z, s, k, msg.y, msg.z, msg.s)
-        return self.finish(state, Heard(y, z, s, touched, mismatches, stale), now, departed, locks_kept)
+        view = Heard(y, z, s, touched, mismatches, stale, done_claims(heard))
+        return self.finish(state, view, now, departed, locks_kept)
 
     def heard(self, inbox: Sequence[BidMessage], departed: frozenset[int]) -> tuple[list[BidMessage], int]:
         """The messages consensus reads (not its own, not from departed agents, same heuristic) and
@@ -178,7 +195,7 @@ class CbbaEngine:
         """
         i = self.index
         y, z, s = view.y, view.z, view.s
-        touched = view.touched or state.needs_build
+        touched = keep_done(state, view) or view.touched or state.needs_build
         if departed:
             back = np.isin(z, np.fromiter(departed, dtype=np.int32, count=len(departed))) & (y < DONE_BID)
             if locks_kept:
@@ -260,6 +277,24 @@ class CbbaEngine:
         return replace(state, y=y, z=z, bundle=(), path=self.base_path, bids=(), needs_build=True)
 
 
+def keep_done(state: AgentState, view: Heard) -> bool:
+    """Finished tasks are facts: a claim of ``DONE_BID`` or more only ever rises (the table may
+    not lower one: a restarted agent's fresh bid on a task its earlier life finished must not
+    undo the finish), and one heard from any sender is taken (so such an agent learns it finished
+    the task). Among two, the higher claim wins everywhere. Whether an entry changed."""
+    y, z = view.y, view.z
+    lowered = (state.y >= DONE_BID) & (y < state.y)
+    changed = bool(lowered.any())
+    if changed:
+        y[lowered], z[lowered] = state.y[lowered], state.z[lowered]
+    if view.done is not None:
+        higher = (view.done[0] >= DONE_BID) & (view.done[0] > y)
+        if higher.any():
+            y[higher], z[higher] = view.done[0][higher], view.done[1][higher]
+            changed = True
+    return changed
+
+
 def step_all(
     engines: Sequence[CbbaEngine],
     states: Sequence[AgentState],
@@ -279,7 +314,11 @@ def step_all(
     kept = locks_kept or [frozenset()] * len(engines)
     return [
         e.finish(
-            st, Heard(y[r], z[r], s[r], bool(touched[r]), heard[r][1], int(stale[r])), nows[r], departed[r], kept[r]
+            st,
+            Heard(y[r], z[r], s[r], bool(touched[r]), heard[r][1], int(stale[r]), done_claims(heard[r][0])),
+            nows[r],
+            departed[r],
+            kept[r],
         )
         for r, (e, st) in enumerate(zip(engines, states))
     ]

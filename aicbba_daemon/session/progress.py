@@ -134,6 +134,28 @@ def fail_task(session: AgentSession, j: int, now: float) -> str | None:
     return None
 
 
+def learn_done(session: AgentSession, tasks: Sequence[int]) -> None:
+    """The swarm says this agent finished ``tasks`` (a claim of :data:`DONE_BID` naming it, from
+    an earlier life of it: it was restarted): they are its done tasks, at the head of its path
+    (the route passed them), never bid on again; it rebuilds at once."""
+    new = [j for j in tasks if j not in session.done]
+    session.done.update(new)
+    session.locked.difference_update(new)
+    st = session.state
+    rest = [t for t in st.path if t not in session.done]
+    kept = [t for t in st.path if t in session.done]
+    pairs = [(t, b) for t, b in zip(st.bundle, st.bids) if t not in session.done]
+    session.state = replace(
+        st,
+        path=(*kept, *new, *rest),
+        bundle=tuple(t for t, _ in pairs),
+        bids=tuple(b for _, b in pairs),
+        needs_build=True,
+    )
+    rebuild_engine(session)
+    session.dirty = True
+
+
 def lose_locks(session: AgentSession) -> None:
     """Locked tasks whose winner is now another agent (a later lock of another robot: this agent
     was a zombie whose tasks were taken over) leave the lock and the path; it rebuilds at once."""

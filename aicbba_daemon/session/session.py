@@ -17,11 +17,13 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
-from ..core.cbba import AgentState, BidMessage, CbbaEngine, changed, digest
+import numpy as np
+
+from ..core.cbba import DONE_BID, AgentState, BidMessage, CbbaEngine, changed, digest
 from ..core.stamps import StampCheck, StampGuard
 from .carry import inherit
 from .membership import Membership
-from .progress import lose_locks, rebuild_engine
+from .progress import learn_done, lose_locks, rebuild_engine
 from .rules import Rules, Timing
 
 #: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
@@ -337,6 +339,9 @@ class AgentSession:
         self.state, self.dirty = new, False
         if self.locked and any(new.z[j] != self.index for j in self.locked):
             lose_locks(self)  # a later lock of another robot won (this one was a zombie's)
+        mine = (new.z == self.index) & (new.y >= DONE_BID)
+        if mine.any() and not self.done.issuperset(np.flatnonzero(mine).tolist()):
+            learn_done(self, np.flatnonzero(mine).tolist())  # its earlier life finished them
         return moved
 
     def message(self) -> BidMessage:

@@ -159,3 +159,31 @@ def test_an_agent_cut_off_from_most_of_the_swarm_comes_back_as_a_new_incarnation
     assert math.isclose(a.hold_until, 0.45 + TIMING.period_s) and not a.wants_step(True, 0.5)
     assert not b.sweep(0.45).reincarnated and np.array_equal(b.state.z, b_claims)
     assert not a.sweep(0.5).reincarnated, "one return, one new incarnation"
+
+
+def test_a_finished_task_stays_finished_when_its_agent_restarts():
+    """Agent 0's robot finished a task, then agent 0 restarts with a fresh view and bids on it
+    again: the others keep the finish (a done claim only ever rises, the table may not lower it),
+    and agent 0 learns from their bids that it finished the task: done, at the head of its path,
+    in no bid of its own again."""
+    from aicbba_daemon.core.cbba import DONE_BID
+    from aicbba_daemon.session.progress import done_task, start_task
+
+    sessions = _swarm(n=3, m=9, seed=5)
+    for t in (0.0, 0.1, 0.2, 0.3):
+        _exchange(sessions, t)
+    a, b = sessions[0], sessions[1]
+    j = a.state.path[0]
+    assert start_task(a, j, 0.3) is None and done_task(a, j, 0.3) is None
+    for t in (0.4, 0.5, 0.6):
+        _exchange(sessions, t)
+    assert b.state.y[j] >= DONE_BID and b.state.z[j] == 0
+    fresh = AgentSession(CbbaEngine(a.problem, 0, "H2"), timing=TIMING, tokens=range(3))
+    fresh.step([], 700, 0.7)  # alone, it bids on everything it can, the finished task too
+    assert j in fresh.state.path and fresh.state.y[j] < DONE_BID
+    msg = fresh.message()
+    b.step([msg], 710, 0.71)
+    assert b.state.y[j] >= DONE_BID and b.state.z[j] == 0, "the finish is not undone by a fresh bid"
+    fresh.step([b.message()], 720, 0.72)
+    assert j in fresh.done and fresh.state.path[0] == j and fresh.state.y[j] >= DONE_BID
+    assert j not in fresh.state.bundle
