@@ -1,0 +1,102 @@
+"""The live campaign's independent checker on hand-made traces, and one small campaign on real swarms."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from aicbba_cli.main import app
+from aicbba_daemon.experiments.live_campaign import CLASSES, schedule
+from aicbba_daemon.experiments.live_check import check_live
+
+SCN = {
+    "agents": [
+        {"id": "a0", "start": [0, 0], "energy": 100.0, "capacity": 3},
+        {"id": "a1", "start": [10, 0], "energy": 100.0},
+    ],
+    "tasks": [{"id": f"t{k}", "position": [k, 0], "reward": 10.0} for k in range(5)],
+}
+
+
+def row(plan=(), state="live", agreed=True, digest="d", executing=None, done=(), at=None, energy=None) -> dict:
+    return {
+        "state": state,
+        "plan": list(plan),
+        "executing": executing,
+        "done": list(done),
+        "agreed": agreed,
+        "digest": digest,
+        "at": at,
+        "energy": energy,
+    }
+
+
+def view(t: float, **agents: dict) -> dict:
+    return {"t_s": t, "mission": "m", "agents": agents}
+
+
+GOOD = [
+    view(0.0, a0=row(["t0", "t1"]), a1=row(["t2"])),
+    view(0.5, a0=row(["t0", "t1"], executing="t0"), a1=row(["t2", "t3"])),
+    view(1.0, a0=row(["t1"], done=["t0"], at=[0, 0], energy=99.0), a1=row(["t2", "t3"])),
+]
+CANCEL = [{"event": "cancel", "what": ["t4"], "t_s": 0.1, "elapsed_s": 0.1, "agreed": True}]
+
+
+def test_a_run_that_keeps_the_rules_passes():
+    assert check_live(SCN, GOOD, CANCEL) == []
+
+
+@pytest.mark.parametrize(
+    ("trace", "rows", "found"),
+    [
+        ([view(0.0, a0=row(["t0"]), a1=row(["t0"]))], [], "task t0 in the plans of a0, a1"),
+        ([*GOOD, view(1.5, a0=row(["t1", "t4"]), a1=row(["t2"]))], CANCEL, "retired task t4 in a plan"),
+        ([*GOOD, view(1.5, a0=row(["t1"]), a1=row(["t2", "t0"]))], [], "done task t0 back in a plan"),
+        ([*GOOD, view(1.5, a0=row(["t1"]), a1=row(["t2"], done=["t0"]))], [], "task t0 done by a1 and by a0"),
+        ([GOOD[1], view(0.6, a0=row(["t1"]), a1=row(["t2", "t3", "t0"]))], [], "executing task t0 of a0 (live) moved"),
+        ([view(0.0, a0=row(["t0", "t1", "t2", "t3"]), a1=row([]))], [], "capacity 3"),
+        ([view(0.0, a0=row(["t4"], at=[-200, 0], energy=5.0), a1=row([]))], [], "needs 204.000 energy, it has 5.000"),
+        ([view(0.0, a0=row(["t0"], agreed=False), a1=row([]))], [], "the last view is not agreed"),
+        (GOOD, [{"event": "add", "what": ["n1"], "agreed": False, "at_s": 0.3, "why": "timeout"}], "not agreed"),
+    ],
+)
+def test_each_live_rule_is_checked(trace, rows, found):
+    problems = check_live(SCN, trace, rows)
+    assert any(found in p for p in problems), problems
+
+
+def test_a_gone_agents_last_plan_and_a_live_agents_given_up_task_are_no_violation():
+    """A killed agent's stale plan holds nothing any more; a task its agent gave up (it left the
+    plan undone) may go to another; an unagreed view may hold a task twice while it converges."""
+    trace = [
+        view(0.0, a0=row(["t0"], executing="t0"), a1=row(["t1"])),
+        view(0.2, a0=row([]), a1=row(["t1"])),
+        view(0.4, a0=row([], state="gone"), a1=row(["t1", "t0"], agreed=False, digest="e")),
+        view(0.6, a0=row(["t1"], state="gone"), a1=row(["t1", "t0"])),
+    ]
+    assert check_live(SCN, trace, []) == []
+
+
+def test_every_class_schedules_the_same_events_for_a_seed():
+    for cls in CLASSES:
+        opts, events = schedule(cls, SCN, 3)
+        assert (opts, events) == schedule(cls, SCN, 3)
+        kinds = [e.kind for e in events]
+        assert kinds[:2] == ["add", "cancel"] and kinds.count("add") == 2
+    with pytest.raises(ValueError, match="classes: unknown"):
+        schedule("meteor", SCN, 0)
+
+
+@pytest.mark.zenoh
+def test_a_small_live_campaign_keeps_every_rule(tmp_path):
+    """4 agents x 12 tasks, one seed, a kill and a join while robots drive: every event agreed and
+    the independent checker finds no violation in either trace."""
+    res = CliRunner().invoke(
+        app, ["experiment", "live-faults", "--out", str(tmp_path), "--runs", "1", "--classes", "kill,join", "--json"]
+    )
+    doc = json.loads((tmp_path / "live_faults.json").read_text())
+    assert res.exit_code == 0 and doc["all_ok"], doc["rows"]
+    assert [r["class"] for r in doc["rows"]] == ["kill", "join"] and all(r["done"] > 0 for r in doc["rows"])
