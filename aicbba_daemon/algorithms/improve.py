@@ -31,9 +31,11 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import evaluate, path_length, path_problems
+from .memo import BidMemo
+from .memo import bid as bid_of
 from .moves import Move, chain, cross, gather, release, relocation, replace, swap, tails
 from .route import resequence
-from .view import Scope, View, nearest, view
+from .view import Scope, View, detours, nearest, view
 
 #: Default least gain of a move (score units): a relocation must beat the holder by this much.
 MARGIN = 1e-6
@@ -88,14 +90,41 @@ def propose(
     if not problem.n_tasks:
         return None
     known = view(problem, paths) if known is None else known
-    near = nearest(problem, i, paths[i], NEAR)
-    kinds = BIDS
+    raw = detours(problem, i, paths[i])
+    near = nearest(problem, i, paths[i], NEAR, raw)
     if partners is None:
-        scope = Scope(near, np.ones(problem.n_agents, dtype=bool))
-    else:
-        held = known.owner >= 0
-        scope = Scope(near & held & partners[np.maximum(known.owner, 0)], partners)
-        kinds = PAIR_BIDS
+        scope = Scope(near, np.ones(problem.n_agents, dtype=bool), raw=raw)
+        return _best(problem, paths, i, known, margin, scope, BIDS)
+    held = known.owner >= 0
+    scope = Scope(near & held & partners[np.maximum(known.owner, 0)], partners, raw=raw)
+    return _best(problem, paths, i, known, margin, scope, PAIR_BIDS)
+
+
+def _full(
+    problem: Problem,
+    paths: Sequence[Sequence[int]],
+    i: int,
+    known: View,
+    margin: float,
+    near: np.ndarray,
+    seen: np.ndarray,
+) -> Move | None:
+    """:func:`propose` with the neighbourhood given, filling ``seen`` (:mod:`.memo`)."""
+    if not problem.n_tasks:
+        return None
+    scope = Scope(near, np.ones(problem.n_agents, dtype=bool), seen, detours(problem, i, paths[i]))
+    return _best(problem, paths, i, known, margin, scope, BIDS)
+
+
+def _best(
+    problem: Problem,
+    paths: Sequence[Sequence[int]],
+    i: int,
+    known: View,
+    margin: float,
+    scope: Scope,
+    kinds: Sequence[Bid],
+) -> Move | None:
     bids = [m for m in (bid(problem, paths, i, known, margin, scope) for bid in kinds) if m is not None]
     bids = [m for m in bids if _feasible(problem, m)]
     return max(bids, key=lambda m: m.gain) if bids else None
@@ -143,28 +172,6 @@ def resequence_all(
     return out, shorter
 
 
-def _bid(
-    problem: Problem,
-    paths: Sequence[Sequence[int]],
-    i: int,
-    known: View,
-    margin: float,
-    cache: Sequence[Move | None],
-    changed: np.ndarray,
-    pool_changed: bool,
-) -> Move | None:
-    """Agent ``i``'s best bid, recomputing only what the last round changed: an agent whose path,
-    pool and best partner are unchanged keeps its last bid unless one with a changed agent beats it."""
-    last = cache[i]
-    stale = last is not None and any(changed[a] for a, _ in last.changes())
-    if pool_changed or changed[i] or stale:
-        return propose(problem, paths, i, known, margin)
-    fresh = propose(problem, paths, i, known, margin, partners=changed) if changed.any() else None
-    if last is None or (fresh is not None and fresh.gain > last.gain):
-        return fresh
-    return last
-
-
 def improve_paths(
     problem: Problem,
     paths: Sequence[Sequence[int]],
@@ -186,9 +193,8 @@ def improve_paths(
     max_rounds : int, optional
         A cap on the rounds (default: none; the score rises every round, so the phase ends).
     incremental : bool
-        Recompute an unchanged agent's bids only against the agents the last round changed (the
-        same bids up to ties); False: every agent recomputes every bid, as
-        :class:`.phase.PhaseAgent` does.
+        Keep an agent's last bid while nothing it reads changed (:mod:`.memo`: the same rounds);
+        False: every agent recomputes every bid, as :class:`.phase.PhaseAgent` does.
 
     Returns
     -------
@@ -202,29 +208,24 @@ def improve_paths(
     current, shorter = resequence_all(problem, paths, range(n))
     out = Improvement(current, before, before)
     out.moves["resequence"] += shorter
-    cache: list[Move | None] = [None] * n
-    changed, pool_changed = np.ones(n, dtype=bool), True
+    memo = BidMemo()
     while max_rounds is None or out.rounds < max_rounds:
         out.rounds += 1
         out.messages += n * (n - 1)
-        known = view(problem, current)
+        known = view(problem, current, memo.view)
         if incremental:
-            bids = [_bid(problem, current, i, known, margin, cache, changed, pool_changed) for i in range(n)]
+            bids = [bid_of(memo, problem, current, i, known, margin, NEAR, _full) for i in range(n)]
         else:
             bids = [propose(problem, current, i, known, margin) for i in range(n)]
-        cache = bids
         accepted = resolve(bids)
         if not accepted:
             break
-        before_paths = current
         current = apply_moves(current, accepted)
         for move in accepted:
             out.moves[move.kind] += 1
         touched = sorted({a for m in accepted for a, _ in m.changes()})
         current, shorter = resequence_all(problem, current, touched)
         out.moves["resequence"] += shorter
-        changed = np.array([a != b for a, b in zip(before_paths, current)])
-        pool_changed = {t for p in before_paths for t in p} != {t for p in current for t in p}
     out.paths = current
     out.score_after = evaluate(problem, current).score
     return out

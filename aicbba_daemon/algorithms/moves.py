@@ -35,6 +35,10 @@ from .view import END, Scope, View, fits, insertion, leg, rows_of, stops
 
 #: Longest insertion chain one bid may carry.
 CHAIN_MAX = 10
+#: Whether an insertion chain's bid is re-sequenced before it is sent (its gain then counts the shorter order).
+RESEQUENCE_BIDS = False
+#: Whether a replacement's holder refills from the pool in the place of the task it loses.
+REFILL_REPLACE = True
 
 
 @dataclass(frozen=True)
@@ -58,7 +62,6 @@ class Move:
         return out + list(self.more)
 
 
-#: The last few problems' stop matrices (:func:`_stop_matrix`), by identity.
 def release(
     problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
 ) -> Move | None:
@@ -188,6 +191,8 @@ def replace(
     j = cand[:, None]
     d_i = leg(problem, i, pl, j) + leg(problem, i, j, nl) - leg(problem, i, pl, ll) - leg(problem, i, ll, nl)
     gain = problem.reward[j] - problem.reward[ll] - problem.epd[i] * d_i - known.value[j]
+    if REFILL_REPLACE:  # the holder of a taken task refills from the pool (0 for a pool task)
+        gain = gain + known.refill[j]
     gain = np.where(fits(problem, i, float(known.length[i]), d_i), gain, -np.inf)
     r, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
     if not gain[r, c] > margin:
@@ -197,8 +202,13 @@ def replace(
     new = tuple(take if t == give else t for t in path)
     if h < 0:
         return Move("replace", i, (take, give), float(gain[r, c]), new)
-    rest = tuple(t for t in paths[h] if t != take)
-    return Move("replace", i, (take, give), float(gain[r, c]), new, h, rest)
+    rest = [t for t in paths[h] if t != take]
+    tasks: tuple[int, ...] = (take, give)
+    if REFILL_REPLACE and known.refill[take] > 0:
+        extra = int(known.refill_with[take])
+        rest.insert(int(insertion(problem, h, rest)[1][extra]), extra)
+        tasks += (extra,)
+    return Move("replace", i, tasks, float(gain[r, c]), new, h, tuple(rest))
 
 
 def chain(
@@ -207,11 +217,15 @@ def chain(
     """Agent ``i``'s best insertion chain of unassigned tasks (re-sequenced), if it gains."""
     path, free = paths[i], known.owner < 0
     if not free.any():
+        if scope.seen is not None:
+            scope.seen[:] = True  # any task the pool gains could be inserted
         return None
     base = path_score(problem, i, path)
     current, best, best_gain, added = list(path), None, margin, []
-    for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current)
+    for step_no in range(CHAIN_MAX):
+        detour, pos = insertion(problem, i, current, None if step_no else scope.raw)
+        if scope.seen is not None:
+            np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         step = np.where(free, problem.reward - problem.epd[i] * detour, -np.inf)
         j = int(np.argmax(step))
         if not np.isfinite(step[j]):
@@ -224,7 +238,7 @@ def chain(
             best, best_gain = (list(current), tuple(added)), gain
     if best is None:
         return None
-    shorter = resequence(problem, i, best[0])
+    shorter = resequence(problem, i, best[0]) if RESEQUENCE_BIDS else best[0]
     return Move("insert", i, best[1], path_score(problem, i, shorter) - base, tuple(shorter))
 
 
@@ -237,16 +251,19 @@ def gather(
     path, owner = paths[i], known.owner
     base = path_score(problem, i, path)
     current, added, used = list(path), [], np.zeros(problem.n_tasks, dtype=bool)
-    used_by: set[int] = set()
+    takeable = (owner >= 0) & (owner != i) & scope.tasks  # held tasks of holders not yet used
+    pool = owner < 0
     theirs: dict[int, list[int]] = {}
+    delta = 0.0  # the holders' change of score so far
     best, best_gain = None, margin
-    for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current)
-        held = (owner >= 0) & (owner != i) & scope.tasks & ~used
-        held &= ~np.isin(owner, list(used_by)) if used_by else True
+    for step_no in range(CHAIN_MAX):
+        detour, pos = insertion(problem, i, current, None if step_no else scope.raw)
+        if scope.seen is not None:
+            np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
+        held = takeable & ~used
         refill_ok = (known.refill_with >= 0) & ~used[np.maximum(known.refill_with, 0)]
         other = np.where(held, np.where(refill_ok, known.refill, 0.0) - known.value, 0.0)
-        step = np.where(((owner < 0) & ~used) | held, problem.reward - problem.epd[i] * detour + other, -np.inf)
+        step = np.where((pool & ~used) | held, problem.reward - problem.epd[i] * detour + other, -np.inf)
         j = int(np.argmax(step))
         if not np.isfinite(step[j]):
             break
@@ -255,7 +272,7 @@ def gather(
         added.append(j)
         if owner[j] >= 0:
             h = int(owner[j])
-            used_by.add(h)
+            takeable &= owner != h
             rest = [t for t in paths[h] if t != j]
             if refill_ok[j]:
                 extra = int(known.refill_with[j])
@@ -263,13 +280,13 @@ def gather(
                 used[extra] = True
                 added.append(extra)
             theirs[h] = rest
-        gain = path_score(problem, i, current) - base
-        gain += sum(path_score(problem, h, p) - path_score(problem, h, paths[h]) for h, p in theirs.items())
+            delta += path_score(problem, h, rest) - path_score(problem, h, paths[h])
+        gain = path_score(problem, i, current) - base + delta
         if gain > best_gain:
             best, best_gain = (list(current), tuple(added), {h: tuple(p) for h, p in theirs.items()}), gain
     if best is None or not best[2]:
         return None  # no held task: the plain chain covers it
-    mine = resequence(problem, i, best[0])
+    mine = resequence(problem, i, best[0]) if RESEQUENCE_BIDS else best[0]
     gain = path_score(problem, i, mine) - base
     gain += sum(path_score(problem, h, p) - path_score(problem, h, paths[h]) for h, p in best[2].items())
     return Move("gather", i, best[1], gain, tuple(mine), more=tuple(sorted(best[2].items())))

@@ -50,26 +50,33 @@ def _length(d: np.ndarray, order: np.ndarray) -> float:
 
 
 @lru_cache(maxsize=EXACT_MAX + 1)
-def _perms(k: int) -> np.ndarray:
-    return np.array(list(itertools.permutations(range(1, k + 1))), dtype=np.int64).reshape(-1, k)
+def _orders(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every route of ``k`` tasks (``start, *order, end``), and each route's legs (from, to)."""
+    perms = np.array(list(itertools.permutations(range(1, k + 1))), dtype=np.int64).reshape(-1, k)
+    full = np.hstack([np.zeros((len(perms), 1), np.int64), perms, np.full((len(perms), 1), k + 1)])
+    return full, full[:, :-1].copy(), full[:, 1:].copy()
 
 
 def _exact(d: np.ndarray) -> np.ndarray:
     k = d.shape[0] - 2
-    perms = _perms(k)
-    full = np.hstack([np.zeros((len(perms), 1), np.int64), perms, np.full((len(perms), 1), k + 1)])
-    lengths = d[full[:, :-1], full[:, 1:]].sum(axis=1)
+    full, src, dst = _orders(k)
+    lengths = d[src, dst].sum(axis=1)
     best = int(np.argmin(lengths))
     ident = np.arange(k + 2)
     return full[best] if lengths[best] < _length(d, ident) - EPS else ident
 
 
+@lru_cache(maxsize=256)
+def _reversals(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The segment reversals of a route of ``n`` stops: reverse ``order[a+1 .. b]``."""
+    a, b = np.triu_indices(n - 1, k=1)  # edges a->a+1 and b->b+1 change
+    keep = (a + 1 < b) & (b < n - 1)
+    return a[keep], b[keep]
+
+
 def _two_opt_pass(d: np.ndarray, order: np.ndarray) -> bool:
     """Apply the best segment reversal of ``order`` (in place); whether one shortened it."""
-    n = len(order)
-    a, b = np.triu_indices(n - 1, k=1)  # reverse order[a+1 .. b] (edges a->a+1 and b->b+1 change)
-    keep = (a + 1 < b) & (b < n - 1)
-    a, b = a[keep], b[keep]
+    a, b = _reversals(len(order))
     if not len(a):
         return False
     oa, oa1, ob, ob1 = order[a], order[a + 1], order[b], order[b + 1]
@@ -83,26 +90,32 @@ def _two_opt_pass(d: np.ndarray, order: np.ndarray) -> bool:
     return True
 
 
+@lru_cache(maxsize=256)
+def _shifts(n: int, seg: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For segments of ``seg`` tasks of a route of ``n`` stops: their first stops ``s``, the edges
+    ``p`` they may move to, and which edges are their own (``inside``)."""
+    s = np.arange(1, n - seg)  # segment order[s .. s+seg-1], tasks only
+    p = np.arange(n - 1)  # insert between order[p] and order[p+1], for p outside [s-1, s+seg-1]
+    inside = (p[None, :] >= (s - 1)[:, None]) & (p[None, :] <= (s + seg - 1)[:, None])
+    return s, p, inside
+
+
 def _or_opt_pass(d: np.ndarray, order: np.ndarray) -> np.ndarray | None:
     """The route with the best segment move applied, or None when no move shortens it."""
     n = len(order)
     best_gain, best = EPS, None
+    u, v = order[:-1][None, :], order[1:][None, :]
+    base = d[u, v]
     for seg in range(1, min(OR_OPT_MAX, n - 2) + 1):
-        s = np.arange(1, n - seg)  # segment order[s .. s+seg-1], tasks only
-        first, last = order[s], order[s + seg - 1]
+        s, p, inside = _shifts(n, seg)
+        first, last = order[s][:, None], order[s + seg - 1][:, None]
         before, after = order[s - 1], order[s + seg]
-        removed = d[before, first] + d[last, after] - d[before, after]
-        # insert between order[p] and order[p+1], for p outside [s-1, s+seg-1]
-        p = np.arange(n - 1)
-        u, v = order[p][None, :], order[p + 1][None, :]
-        fwd = d[u, first[:, None]] + d[last[:, None], v] - d[u, v]
-        rev = d[u, last[:, None]] + d[first[:, None], v] - d[u, v]
-        inside = (p[None, :] >= (s - 1)[:, None]) & (p[None, :] <= (s + seg - 1)[:, None])
-        for cost, flip in ((fwd, False), (rev, True)):
-            gain = np.where(inside, -np.inf, removed[:, None] - cost)
+        removed = (d[before, first[:, 0]] + d[last[:, 0], after] - d[before, after])[:, None]
+        for cost, flip in ((d[u, first] + d[last, v] - base, False), (d[u, last] + d[first, v] - base, True)):
+            gain = np.where(inside, -np.inf, removed - cost)
             r, c = np.unravel_index(int(np.argmax(gain)), gain.shape)
             if gain[r, c] > best_gain:
-                best_gain, best = float(gain[r, c]), (int(s[r]), seg, int(c), flip)
+                best_gain, best = float(gain[r, c]), (int(s[r]), seg, int(p[c]), flip)
     if best is None:
         return None
     start, seg, at, flip = best

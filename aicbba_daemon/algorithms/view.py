@@ -6,13 +6,17 @@ distances for any agent (``END`` is zero distance from every task of an open pat
 its holder's path score drops without it), the holders' refills from the pool, the path lengths,
 and the tables of blocks (:class:`Segments`) and cut points (:class:`Cuts`) that the bids of
 ``moves.py`` evaluate at once; :func:`nearest` gives one bidder's granular neighbourhood.
+
+Everything but the refills is a function of one holder's path alone, and the refills of one
+holder's path and the pool tasks it may take: a :class:`ViewMemo` keeps each holder's last part,
+so a round recomputes only the parts of the paths (and pools) that changed.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -25,40 +29,45 @@ START, END = -1, -2
 SEGMENT_MAX = 4
 
 
-_MATRICES: OrderedDict[int, tuple[Problem, np.ndarray]] = OrderedDict()
+_MATRICES: OrderedDict[int, tuple[Problem, np.ndarray, np.ndarray]] = OrderedDict()
 
 
-def _stop_matrix(problem: Problem) -> np.ndarray:
+def _stop_matrix(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     """Distances between all stops of all agents, ``(M + 2N)^2``: tasks ``0..M-1``, agent ``i``'s
-    start ``M + i`` and end ``M + N + i`` (rows and columns that no route uses are 0)."""
+    start ``M + i`` and end ``M + N + i`` (rows and columns that no route uses are 0); and each
+    agent's column of every stop, ``(N, M + 2)``: ``col[i, j] = j`` for a task, and at ``-1``
+    (:data:`START`) and ``-2`` (:data:`END`, numpy's indices from the end) its start and end."""
     key = id(problem)
     if key in _MATRICES and _MATRICES[key][0] is problem:
         _MATRICES.move_to_end(key)
-        return _MATRICES[key][1]
+        return _MATRICES[key][1:]
     m, n = problem.n_tasks, problem.n_agents
     out = np.zeros((m + 2 * n, m + 2 * n))
     out[:m, :m] = problem.dist_tt
     out[m : m + n, :m] = problem.dist_st
     out[:m, m + n :] = problem.dist_te.T
     out[np.arange(m, m + n), np.arange(m + n, m + 2 * n)] = problem.dist_se
-    _MATRICES[key] = (problem, out)
+    col = np.empty((n, m + 2), dtype=np.int64)
+    col[:, :m] = np.arange(m)
+    col[:, START], col[:, END] = m + np.arange(n), m + n + np.arange(n)
+    _MATRICES[key] = (problem, out, col)
     while len(_MATRICES) > 4:
         _MATRICES.popitem(last=False)
-    return out
+    return out, col
 
 
 def leg(problem: Problem, i: np.ndarray | int, x: np.ndarray | int, y: np.ndarray | int) -> np.ndarray:
     """Distances from stops ``x`` to stops ``y`` of agent(s) ``i`` (all broadcast together)."""
-    m, n = problem.n_tasks, problem.n_agents
-    x, y = np.asarray(x, dtype=np.int64), np.asarray(y, dtype=np.int64)
-    cx = np.where(x >= 0, x, np.where(x == START, m + i, m + n + i))
-    cy = np.where(y >= 0, y, np.where(y == START, m + i, m + n + i))
-    return _stop_matrix(problem)[cx, cy]
+    out, col = _stop_matrix(problem)
+    return out[col[i, x], col[i, y]]
 
 
 def stops(path: Sequence[int]) -> np.ndarray:
     """``[START, *path, END]``."""
-    return np.concatenate([[START], np.asarray(path, dtype=np.int64), [END]]).astype(np.int64)
+    out = np.empty(len(path) + 2, dtype=np.int64)
+    out[0], out[-1] = START, END
+    out[1:-1] = path
+    return out
 
 
 def owners(problem: Problem, paths: Sequence[Sequence[int]]) -> np.ndarray:
@@ -69,30 +78,27 @@ def owners(problem: Problem, paths: Sequence[Sequence[int]]) -> np.ndarray:
     return owner
 
 
-def holding_values(problem: Problem, paths: Sequence[Sequence[int]]) -> np.ndarray:
-    """``value[j]``: how much task ``j``'s holder's path score drops without it (0 if unassigned)."""
-    value = np.zeros(problem.n_tasks)
-    for i, path in enumerate(paths):
-        if path:
-            s = stops(path)
-            prev, cur, nxt = s[:-2], s[1:-1], s[2:]
-            saved = leg(problem, i, prev, cur) + leg(problem, i, cur, nxt) - leg(problem, i, prev, nxt)
-            value[cur] = problem.reward[cur] - problem.epd[i] * saved
-    return value
-
-
 def fits(problem: Problem, i: int, length: float, extra: np.ndarray) -> np.ndarray:
     """Whether agent ``i``'s path of ``length`` still fits its budget ``extra`` longer."""
     return problem.epd[i] * (length + extra) <= problem.energy[i] * (1 + ENERGY_RTOL) + 1e-9
 
 
-def insertion(problem: Problem, i: int, path: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
-    """For every task, agent ``i``'s least extra distance to insert it into ``path`` and where
-    (the index it would take); ``inf`` where it may not (capability, capacity, budget, held)."""
+def detours(problem: Problem, i: int, path: Sequence[int]) -> np.ndarray:
+    """``(k + 1, M)``: agent ``i``'s extra distance to insert each task on each edge of ``path``."""
     s = stops(path)
-    tasks = np.arange(problem.n_tasks)
+    tasks = np.arange(problem.n_tasks)[None, :]
     u, v = s[:-1, None], s[1:, None]
-    detour = leg(problem, i, u, tasks[None, :]) + leg(problem, i, tasks[None, :], v) - leg(problem, i, u, v)
+    return leg(problem, i, u, tasks) + leg(problem, i, tasks, v) - leg(problem, i, u, v)
+
+
+def insertion(
+    problem: Problem, i: int, path: Sequence[int], raw: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """For every task, agent ``i``'s least extra distance to insert it into ``path`` and where
+    (the index it would take); ``inf`` where it may not (capability, capacity, budget, held).
+    ``raw``: the path's :func:`detours`, when known."""
+    detour = detours(problem, i, path) if raw is None else raw
+    tasks = np.arange(problem.n_tasks)
     pos = np.argmin(detour, axis=0)
     best = detour[pos, tasks]
     ok = problem.eligible[i] & (len(path) < problem.capacity[i]) & fits(problem, i, path_length(problem, i, path), best)
@@ -115,31 +121,104 @@ class Segments:
     blocked: np.ndarray  # (S, N): the block holds a task agent i cannot do
 
 
+@dataclass(frozen=True)
+class Cuts:
+    """Every place a path may be cut (before its task ``b``, ``0..k``), for tail exchanges: the
+    prefix's last stop and length, the tail's first stop and inner length, the path's last task."""
+
+    holder: np.ndarray
+    b: np.ndarray
+    k: np.ndarray
+    before: np.ndarray  # last stop of the prefix (START when b = 0)
+    head: np.ndarray  # first stop of the tail (END when b = k)
+    pre: np.ndarray  # distance START -> ... -> before
+    suf: np.ndarray  # distance head -> ... -> the path's last task
+    last: np.ndarray  # the path's last task (END for an empty path)
+    unable: np.ndarray  # (C, N): tasks of the tail agent n cannot do
+
+
+def _segment_rows(problem: Problem, h: int, path: Sequence[int]) -> list[np.ndarray]:
+    """Holder ``h``'s rows of :class:`Segments` (one array per field)."""
+    s, k = stops(path), len(path)
+    n = problem.n_agents
+    if not k:
+        none = np.zeros(0, dtype=np.int64)
+        return [none, none, none, none, none, np.zeros(0), np.zeros(0), np.zeros((0, n), bool)]
+    p = s[1:-1]
+    step = np.concatenate([[0.0], np.cumsum(problem.dist_tt[p[:-1], p[1:]])])
+    unable = np.hstack([np.zeros((n, 1)), np.cumsum(~problem.eligible[:, p], axis=1)])
+    sizes = np.concatenate([np.full(k - size + 1, size) for size in range(1, min(SEGMENT_MAX, k) + 1)])
+    a = np.concatenate([np.arange(k - size + 1) for size in range(1, min(SEGMENT_MAX, k) + 1)])
+    first, last, prev, nxt = p[a], p[a + sizes - 1], s[a], s[a + sizes + 1]
+    inner = step[a + sizes - 1] - step[a]
+    saved = leg(problem, h, prev, first) + inner + leg(problem, h, last, nxt) - leg(problem, h, prev, nxt)
+    blocked = (unable[:, a + sizes] - unable[:, a] > 0).T
+    return [np.full(len(a), h), a, sizes, first, last, inner, problem.epd[h] * saved, blocked]
+
+
+def _cut_rows(problem: Problem, h: int, path: Sequence[int]) -> list[np.ndarray]:
+    """Holder ``h``'s rows of :class:`Cuts` (one array per field)."""
+    s, k = stops(path), len(path)
+    legs = leg(problem, h, s[:-2], s[1:-1]) if k else np.zeros(0)
+    pre = np.concatenate([[0.0], np.cumsum(legs)])
+    inner = np.concatenate([np.cumsum(problem.dist_tt[s[2:-1], s[1:-2]][::-1])[::-1], [0.0, 0.0]]) if k else [0.0]
+    bad = np.cumsum(~problem.eligible[:, s[1:-1]][:, ::-1], axis=1)[:, ::-1]
+    unable = np.hstack([bad, np.zeros((problem.n_agents, 1))]).T
+    b = np.arange(k + 1)
+    last = s[-2] if k else END
+    return [
+        np.full(k + 1, h),
+        b,
+        np.full(k + 1, k),
+        s[b],
+        s[b + 1],
+        pre,
+        np.asarray(inner)[: k + 1],
+        np.full(k + 1, last),
+        unable,
+    ]
+
+
+@dataclass(frozen=True)
+class _Part:
+    """What one holder's path alone gives the :class:`View`."""
+
+    path: tuple[int, ...]
+    length: float
+    prev: np.ndarray  # per path task: the stop before it
+    next: np.ndarray
+    value: np.ndarray  # per path task: its holding value
+    seg: list[np.ndarray]
+    cut: list[np.ndarray]
+
+
+def _part(problem: Problem, h: int, path: tuple[int, ...]) -> _Part:
+    s = stops(path)
+    prev, cur, nxt = s[:-2], s[1:-1], s[2:]
+    saved = leg(problem, h, prev, cur) + leg(problem, h, cur, nxt) - leg(problem, h, prev, nxt)
+    value = problem.reward[cur] - problem.epd[h] * saved
+    length = path_length(problem, h, path)
+    return _Part(path, length, prev, nxt, value, _segment_rows(problem, h, path), _cut_rows(problem, h, path))
+
+
+@dataclass
+class ViewMemo:
+    """Each holder's last :class:`_Part` and refills, so :func:`view` recomputes only what changed."""
+
+    parts: dict[int, _Part] = field(default_factory=dict)
+    refills: dict[int, tuple[tuple[int, ...], bytes, np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
 def segments(problem: Problem, paths: Sequence[Sequence[int]]) -> Segments:
     """The :class:`Segments` of ``paths``."""
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("holder", "at", "size", "first", "last", "inner", "saved")}
-    bad: list[np.ndarray] = []
-    for h, path in enumerate(paths):
-        s, k = stops(path), len(path)
-        if not k:
-            continue
-        p = s[1:-1]
-        step = np.concatenate([[0.0], np.cumsum(problem.dist_tt[p[:-1], p[1:]])])
-        unable = np.hstack([np.zeros((problem.n_agents, 1)), np.cumsum(~problem.eligible[:, p], axis=1)])
-        for size in range(1, min(SEGMENT_MAX, k) + 1):
-            a = np.arange(k - size + 1)  # path index of the block's first task
-            first, last, prev, nxt = p[a], p[a + size - 1], s[a], s[a + size + 1]
-            inner = step[a + size - 1] - step[a]
-            saved = leg(problem, h, prev, first) + inner + leg(problem, h, last, nxt) - leg(problem, h, prev, nxt)
-            row = (np.full(len(a), h), a, np.full(len(a), size), first, last, inner, problem.epd[h] * saved)
-            for key, val in zip(cols, row):
-                cols[key].append(np.asarray(val))
-            bad.append((unable[:, a + size] - unable[:, a] > 0).T)
-    if not bad:
-        none = np.zeros(0, dtype=np.int64)
-        return Segments(none, none, none, none, none, np.zeros(0), np.zeros(0), np.zeros((0, problem.n_agents), bool))
-    arr = {k: np.concatenate(v) for k, v in cols.items()}
-    return Segments(**arr, blocked=np.vstack(bad))
+    rows = [_segment_rows(problem, h, p) for h, p in enumerate(paths)]
+    return Segments(*(np.concatenate([r[c] for r in rows]) for c in range(8)))
+
+
+def cuts(problem: Problem, paths: Sequence[Sequence[int]]) -> Cuts:
+    """The :class:`Cuts` of ``paths``."""
+    rows = [_cut_rows(problem, h, p) for h, p in enumerate(paths)]
+    return Cuts(*(np.concatenate([r[c] for r in rows]) for c in range(9)))
 
 
 def rows_of(table: Any, keep: np.ndarray) -> Any:
@@ -149,22 +228,22 @@ def rows_of(table: Any, keep: np.ndarray) -> Any:
 
 @dataclass(frozen=True)
 class Scope:
-    """What one bidder's bids consider: the tasks (a mask over tasks) and the partner agents."""
+    """What one bidder's bids consider: the tasks (a mask over tasks) and the partner agents.
+    ``seen``, when given, gathers the tasks the pool bids could have inserted (:mod:`.memo`)."""
 
     tasks: np.ndarray
     agents: np.ndarray
+    seen: np.ndarray | None = None
+    raw: np.ndarray | None = None  # the bidder's path's detours (:func:`detours`), when known
 
 
-def nearest(problem: Problem, i: int, path: Sequence[int], count: int) -> np.ndarray:
+def nearest(problem: Problem, i: int, path: Sequence[int], count: int, raw: np.ndarray | None = None) -> np.ndarray:
     """The ``count`` tasks nearest to agent ``i``'s route (least insertion detour), as a mask: the
     only ones its bids take from others or the pool (a granular neighbourhood, as in PyVRP's local
-    search)."""
+    search). ``raw``: the path's :func:`detours`, when known."""
     if problem.n_tasks <= count:
         return np.ones(problem.n_tasks, dtype=bool)
-    s = stops(path)
-    tasks = np.arange(problem.n_tasks)[None, :]
-    u, v = s[:-1, None], s[1:, None]
-    detour = (leg(problem, i, u, tasks) + leg(problem, i, tasks, v) - leg(problem, i, u, v)).min(axis=0)
+    detour = (detours(problem, i, path) if raw is None else raw).min(axis=0)
     near = np.zeros(problem.n_tasks, dtype=bool)
     near[np.argpartition(detour, count)[:count]] = True
     return near
@@ -185,97 +264,76 @@ class View:
     refill_with: np.ndarray  # (M,) that pool task (-1: none gains)
 
 
-def refills(problem: Problem, paths: Sequence[Sequence[int]], owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each task of ``h``'s path, the best gain of inserting one of ``cand`` (pool tasks) once
+    the task is gone, and that task; ``-inf`` and -1 where none fits."""
+    k = len(path)
+    s, c = stops(path), cand[None, :]
+    u, v = s[:-1, None], s[1:, None]
+    detour = leg(problem, h, u, c) + leg(problem, h, c, v) - leg(problem, h, u, v)  # (k + 1, P)
+    order = np.argsort(detour, axis=0, kind="stable")[:3]  # the three cheapest edges per task
+    t = np.arange(1, k + 1)[:, None]  # the removed task's stop; it touches edges t - 1 and t
+    best = np.full((k, len(cand)), np.inf)
+    for r in range(min(3, k + 1)):
+        e = order[r][None, :]
+        free = (e != t - 1) & (e != t) & np.isinf(best)
+        best = np.where(free, detour[order[r], np.arange(len(cand))][None, :], best)
+    prev, nxt = s[:-2][:, None], s[2:][:, None]
+    bridge = leg(problem, h, prev, c) + leg(problem, h, c, nxt) - leg(problem, h, prev, nxt)
+    best = np.minimum(best, bridge)
+    cur = s[1:-1]
+    saved = leg(problem, h, s[:-2], cur) + leg(problem, h, cur, s[2:]) - leg(problem, h, s[:-2], s[2:])
+    length = path_length(problem, h, path) - saved
+    ok = fits(problem, h, 0.0, length[:, None] + best)
+    score = np.where(ok, problem.reward[c] - problem.epd[h] * best, -np.inf)
+    col = np.argmax(score, axis=1)
+    return score[np.arange(k), col], cand[col]
+
+
+def refills(
+    problem: Problem, paths: Sequence[Sequence[int]], owner: np.ndarray, memo: ViewMemo | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """For every held task, the best gain of its holder inserting one unassigned task into its path
     once the task is gone (an ejection chain's second link), and that task; 0 and -1 where none."""
     gain, task = np.zeros(problem.n_tasks), np.full(problem.n_tasks, -1, dtype=np.int64)
     pool = np.flatnonzero(owner < 0)
-    if not len(pool):
-        return gain, task
     for h, path in enumerate(paths):
-        k = len(path)
         cand = pool[problem.eligible[h, pool]]
-        if not k or not len(cand):
+        if not len(path) or not len(cand):
             continue
-        s, c = stops(path), cand[None, :]
-        u, v = s[:-1, None], s[1:, None]
-        detour = leg(problem, h, u, c) + leg(problem, h, c, v) - leg(problem, h, u, v)  # (k + 1, P)
-        order = np.argsort(detour, axis=0, kind="stable")[:3]  # the three cheapest edges per task
-        t = np.arange(1, k + 1)[:, None]  # the removed task's stop; it touches edges t - 1 and t
-        best = np.full((k, len(cand)), np.inf)
-        for r in range(min(3, k + 1)):
-            e = order[r][None, :]
-            free = (e != t - 1) & (e != t) & np.isinf(best)
-            best = np.where(free, detour[order[r], np.arange(len(cand))][None, :], best)
-        prev, nxt = s[:-2][:, None], s[2:][:, None]
-        bridge = leg(problem, h, prev, c) + leg(problem, h, c, nxt) - leg(problem, h, prev, nxt)
-        best = np.minimum(best, bridge)
-        cur = s[1:-1]
-        saved = leg(problem, h, s[:-2], cur) + leg(problem, h, cur, s[2:]) - leg(problem, h, s[:-2], s[2:])
-        length = path_length(problem, h, path) - saved
-        ok = fits(problem, h, 0.0, length[:, None] + best)
-        score = np.where(ok, problem.reward[c] - problem.epd[h] * best, -np.inf)
-        col = np.argmax(score, axis=1)
-        top = score[np.arange(k), col]
-        win = top > 0
-        gain[cur[win]], task[cur[win]] = top[win], cand[col[win]]
+        key, last = (tuple(path), cand.tobytes()), memo.refills.get(h) if memo is not None else None
+        if last is not None and (last[0], last[1]) == key:
+            top, best = last[2], last[3]
+        else:
+            top, best = _refill(problem, h, path, cand)
+            if memo is not None:
+                memo.refills[h] = (*key, top, best)
+        win, cur = top > 0, np.asarray(path, dtype=np.int64)
+        gain[cur[win]], task[cur[win]] = top[win], best[win]
     return gain, task
 
 
-def view(problem: Problem, paths: Sequence[Sequence[int]]) -> View:
-    """The :class:`View` of ``paths``."""
+def view(problem: Problem, paths: Sequence[Sequence[int]], memo: ViewMemo | None = None) -> View:
+    """The :class:`View` of ``paths`` (with a ``memo``, recomputing only the changed holders' parts)."""
+    parts = []
+    for h, path in enumerate(paths):
+        key = tuple(path)
+        part = memo.parts.get(h) if memo is not None else None
+        if part is None or part.path != key:
+            part = _part(problem, h, key)
+            if memo is not None:
+                memo.parts[h] = part
+        parts.append(part)
     prev = np.full(problem.n_tasks, START, dtype=np.int64)
     nxt = np.full(problem.n_tasks, END, dtype=np.int64)
-    for path in paths:
-        if path:
-            s = stops(path)
-            prev[s[1:-1]], nxt[s[1:-1]] = s[:-2], s[2:]
-    length = np.array([path_length(problem, i, p) for i, p in enumerate(paths)])
-    owner = owners(problem, paths)
-    refill, refill_with = refills(problem, paths, owner)
-    value = holding_values(problem, paths)
-    return View(owner, value, prev, nxt, length, segments(problem, paths), cuts(problem, paths), refill, refill_with)
-
-
-@dataclass(frozen=True)
-class Cuts:
-    """Every place a path may be cut (before its task ``b``, ``0..k``), for tail exchanges: the
-    prefix's last stop and length, the tail's first stop and inner length, the path's last task."""
-
-    holder: np.ndarray
-    b: np.ndarray
-    k: np.ndarray
-    before: np.ndarray  # last stop of the prefix (START when b = 0)
-    head: np.ndarray  # first stop of the tail (END when b = k)
-    pre: np.ndarray  # distance START -> ... -> before
-    suf: np.ndarray  # distance head -> ... -> the path's last task
-    last: np.ndarray  # the path's last task (END for an empty path)
-    unable: np.ndarray  # (C, N): tasks of the tail agent n cannot do
-
-
-def cuts(problem: Problem, paths: Sequence[Sequence[int]]) -> Cuts:
-    """The :class:`Cuts` of ``paths``."""
-    rows: list[tuple[np.ndarray, ...]] = []
-    for h, path in enumerate(paths):
-        s, k = stops(path), len(path)
-        legs = leg(problem, h, s[:-2], s[1:-1]) if k else np.zeros(0)
-        pre = np.concatenate([[0.0], np.cumsum(legs)])
-        inner = np.concatenate([np.cumsum(problem.dist_tt[s[2:-1], s[1:-2]][::-1])[::-1], [0.0, 0.0]]) if k else [0.0]
-        bad = np.cumsum(~problem.eligible[:, s[1:-1]][:, ::-1], axis=1)[:, ::-1]
-        unable = np.hstack([bad, np.zeros((problem.n_agents, 1))]).T
-        b = np.arange(k + 1)
-        rows.append(
-            (
-                np.full(k + 1, h),
-                b,
-                np.full(k + 1, k),
-                s[b],
-                s[b + 1],
-                pre,
-                np.asarray(inner)[: k + 1],
-                np.full(k + 1, s[-2] if k else END),
-                unable,
-            )
-        )
-    cols = [np.concatenate([r[c] for r in rows]) for c in range(9)]
-    return Cuts(cols[0], cols[1], cols[2], cols[3], cols[4], cols[5], cols[6], cols[7], cols[8])
+    value = np.zeros(problem.n_tasks)
+    owner = np.full(problem.n_tasks, -1, dtype=np.int64)
+    for h, part in enumerate(parts):
+        if part.path:
+            cur = list(part.path)
+            prev[cur], nxt[cur], value[cur], owner[cur] = part.prev, part.next, part.value, h
+    length = np.array([part.length for part in parts])
+    refill, refill_with = refills(problem, paths, owner, memo)
+    seg = Segments(*(np.concatenate([p.seg[c] for p in parts]) for c in range(8)))
+    cut = Cuts(*(np.concatenate([p.cut[c] for p in parts]) for c in range(9)))
+    return View(owner, value, prev, nxt, length, seg, cut, refill, refill_with)

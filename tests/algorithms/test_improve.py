@@ -210,3 +210,27 @@ def test_a_bid_that_claims_more_than_it_gains_is_refused() -> None:
     assert not verify(p, agents[0].paths, inflated)
     stolen = Move("insert", 0, (0,), 5.0, (0,), more=((0, ()),))  # the same agent twice
     assert not verify(p, agents[0].paths, stolen)
+
+
+@SETTINGS
+@given(
+    family=st.sampled_from(FAMILIES),
+    n=st.integers(1, 6),
+    m=st.integers(0, 40),
+    seed=st.integers(0, 10_000),
+    start=st.sampled_from(["random", "cbba"]),
+)
+def test_the_memo_of_bids_makes_the_same_rounds_as_recomputing_every_bid(
+    family: str, n: int, m: int, seed: int, start: str
+) -> None:
+    """The in-process driver keeps an agent's last bid while nothing its bid reads changed
+    (algorithms/memo.py): the very rounds, moves and paths of recomputing every bid."""
+    scn = generate(family, n, m, seed=seed)
+    p = scn.problem
+    if start == "cbba":
+        paths = [[scn.task_index[t] for t in scn_path] for scn_path in solve(scn, "cbba", "H1").assignment.values()]
+    else:
+        paths = random_allocation(p, np.random.default_rng(seed))
+    memo = improve_paths(p, paths)
+    every = improve_paths(p, paths, incremental=False)
+    assert (memo.paths, memo.moves, memo.rounds) == (every.paths, every.moves, every.rounds)
