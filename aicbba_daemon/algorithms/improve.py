@@ -10,8 +10,8 @@ can run the same code (docs/algorithms.md, "The improvement phase"). Each round:
    **holding value** (how much its holder's path score drops without it; 0 when unassigned),
    the holders' refills from the pool, path lengths;
 3. every agent makes at most one bid (:func:`propose`), the best of the kinds in ``BIDS``
-   (``moves.py``: release, segment relocation, swap, replacement, tail exchange, insertion chain,
-   gathering), each carrying the exact new paths and its exact gain in team score;
+   (``moves.py``, ``exchange.py``: release, segment relocation, swap, replacement, tail exchange,
+   insertion chain, gathering), each carrying the exact new paths and its exact gain in team score;
 4. every agent resolves the broadcast bids by the same rule (:func:`resolve`): by gain (ties to
    the lower agent index), a bid is accepted unless an accepted one already involves one of its
    agents or its tasks. Accepted bids touch disjoint agents, so each raises the team score by
@@ -31,9 +31,10 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import evaluate, path_length, path_problems
+from .exchange import replace, swap
 from .memo import BidMemo
 from .memo import bid as bid_of
-from .moves import Move, chain, cross, gather, release, relocation, replace, swap, tails
+from .moves import Move, chain, cross, gather, release, relocation, tails
 from .route import resequence
 from .view import Scope, View, detours, nearest, view
 

@@ -8,10 +8,8 @@ the exact new paths and its exact gain in team score (docs/formats.md, "The prob
   path and insert them as a block (either way round) where they cost least. The holder saves
   ``epd_h * saved``, the bidder spends ``epd_i * extra``; the rewards move with the tasks; a
   single task's holder may refill from the pool in its place (an ejection chain);
-- **swap**: give one own task to another agent and take one of its tasks, each in the other's
-  place;
+- **swap** and **replacement**: in ``exchange.py``;
 - **cross exchange**: a block of 1-2 own tasks for a block of 1-2 of another agent's;
-- **replacement**: a pool or held task in the place of an own one, which returns to the pool;
 - **tail exchange** (2-opt*): swap the tails of two paths;
 - **insertion chain**: unassigned tasks, the best insertion first, then the best next one even
   where a single one alone loses (a depot's round trip), the prefix of best total gain kept;
@@ -37,8 +35,6 @@ from .view import END, Scope, View, fits, insertion, leg, rows_of, stops
 CHAIN_MAX = 10
 #: Whether an insertion chain's bid is re-sequenced before it is sent (its gain then counts the shorter order).
 RESEQUENCE_BIDS = False
-#: Whether a replacement's holder refills from the pool in the place of the task it loses.
-REFILL_REPLACE = True
 
 
 @dataclass(frozen=True)
@@ -114,33 +110,6 @@ def relocation(
     return Move("relocate", i, tasks, float(gain[r, e]), tuple(new), h, tuple(rest))
 
 
-def swap(
-    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
-) -> Move | None:
-    """Agent ``i``'s best swap: one own task for one of another agent, each in the other's place."""
-    path = paths[i]
-    held = np.flatnonzero((known.owner >= 0) & (known.owner != i) & scope.tasks)
-    if not path or not len(held):
-        return None
-    s = stops(path)
-    pl, ll, nl = s[:-2][None, :], s[1:-1][None, :], s[2:][None, :]
-    h = known.owner[held]
-    j, pj, nj, hh = held[:, None], known.prev[held][:, None], known.next[held][:, None], h[:, None]
-    d_i = leg(problem, i, pl, j) + leg(problem, i, j, nl) - leg(problem, i, pl, ll) - leg(problem, i, ll, nl)
-    d_h = leg(problem, hh, pj, ll) + leg(problem, hh, ll, nj) - leg(problem, hh, pj, j) - leg(problem, hh, j, nj)
-    ok = problem.eligible[i, held][:, None] & problem.eligible[hh, ll]
-    ok &= fits(problem, i, float(known.length[i]), d_i)
-    ok &= problem.epd[hh] * (known.length[hh] + d_h) <= problem.energy[hh] * (1 + ENERGY_RTOL) + 1e-9
-    gain = np.where(ok, -problem.epd[i] * d_i - problem.epd[hh] * d_h, -np.inf)
-    r, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
-    if not gain[r, c] > margin:
-        return None
-    take, give, other = int(held[r]), int(path[c]), int(h[r])
-    new = [take if t == give else t for t in path]
-    theirs = [give if t == take else t for t in paths[other]]
-    return Move("swap", i, (take, give), float(gain[r, c]), tuple(new), other, tuple(theirs))
-
-
 def cross(
     problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
 ) -> Move | None:
@@ -175,40 +144,6 @@ def cross(
     new = mine[:a_at] + block_b + mine[a_at + a_n :]
     rest = theirs[:b_at] + block_a + theirs[b_at + b_n :]
     return Move("cross", i, tuple(block_a + block_b), float(gain[r, c]), tuple(new), h, tuple(rest))
-
-
-def replace(
-    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
-) -> Move | None:
-    """Agent ``i``'s best replacement: a task of the pool or of another agent (who loses its
-    holding value) in the place of an own task, which returns to the pool (a full agent's trade)."""
-    path = paths[i]
-    cand = np.flatnonzero((known.owner != i) & problem.eligible[i] & scope.tasks)
-    if not path or not len(cand):
-        return None
-    s = stops(path)
-    pl, ll, nl = s[:-2][None, :], s[1:-1][None, :], s[2:][None, :]
-    j = cand[:, None]
-    d_i = leg(problem, i, pl, j) + leg(problem, i, j, nl) - leg(problem, i, pl, ll) - leg(problem, i, ll, nl)
-    gain = problem.reward[j] - problem.reward[ll] - problem.epd[i] * d_i - known.value[j]
-    if REFILL_REPLACE:  # the holder of a taken task refills from the pool (0 for a pool task)
-        gain = gain + known.refill[j]
-    gain = np.where(fits(problem, i, float(known.length[i]), d_i), gain, -np.inf)
-    r, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
-    if not gain[r, c] > margin:
-        return None
-    take, give = int(cand[r]), int(path[c])
-    h = int(known.owner[take])
-    new = tuple(take if t == give else t for t in path)
-    if h < 0:
-        return Move("replace", i, (take, give), float(gain[r, c]), new)
-    rest = [t for t in paths[h] if t != take]
-    tasks: tuple[int, ...] = (take, give)
-    if REFILL_REPLACE and known.refill[take] > 0:
-        extra = int(known.refill_with[take])
-        rest.insert(int(insertion(problem, h, rest)[1][extra]), extra)
-        tasks += (extra,)
-    return Move("replace", i, tasks, float(gain[r, c]), new, h, tuple(rest))
 
 
 def chain(

@@ -234,3 +234,13 @@ def test_the_memo_of_bids_makes_the_same_rounds_as_recomputing_every_bid(
     memo = improve_paths(p, paths)
     every = improve_paths(p, paths, incremental=False)
     assert (memo.paths, memo.moves, memo.rounds) == (every.paths, every.moves, every.rounds)
+
+
+def test_a_replacement_puts_the_new_task_where_it_fits_not_only_in_the_old_ones_place() -> None:
+    """a0 (capacity 2, budget 22) holds t0 and t1 along the x axis; t2 (reward 100) lies behind
+    its start. In t1's place the route is 25 long, over the budget; first in the route, 20."""
+    scn = hand([{"start": [0, 0], "capacity": 2, "energy": 22.0}], [(10, 0, 50.0), (12, 0, 40.0), (-5, 0, 100.0)])
+    out = improve_paths(scn.problem, [[0, 1]])
+    assert out.paths == [[2, 0]]
+    assert out.moves["replace"] == 1
+    assert out.score_after == pytest.approx(150 - 20)

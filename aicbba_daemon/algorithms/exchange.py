@@ -1,0 +1,144 @@
+"""The exchange bids of the improvement phase (``improve.py``, ``moves.py``): a task for a task,
+each inserted where it costs least once the other is gone, not only in the other's place.
+
+- **replacement**: a task of the pool or of another agent (who loses its holding value and may
+  refill from the pool, :data:`REFILL_REPLACE`) for an own task, which returns to the pool;
+- **swap** (SWAP*, after Vidal 2022, "Hybrid genetic search for the CVRP", as PyVRP's local
+  search has it): one own task for one of another agent's, each inserted at its best place in
+  the other's path without the task it leaves.
+
+The best place once a task is gone (:func:`without`) is one of the three cheapest edges of the
+whole path that the task does not touch, or the task's own place (the edge that bridges it):
+the removal of one task changes only the two edges it touches.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..core.model import Problem
+from .moves import Move
+from .view import Scope, View, detours, fits, insertion, leg, stops
+
+#: Whether a replacement's holder refills from the pool in the place of the task it loses.
+REFILL_REPLACE = True
+#: Whether an exchanged task may go anywhere in its new path (else only in the other's place).
+ANYWHERE = True
+
+
+def without(
+    problem: Problem, i: int, path: Sequence[int], d: np.ndarray, cand: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(k, C)``: agent ``i``'s least extra distance to insert each task of ``cand`` into
+    ``path`` once its ``t``-th task is gone, and the edge of ``path`` it takes there (``-1``: in
+    the gone task's place). ``d``: ``(k + 1, C)``, the candidates' detours on each edge of
+    ``path`` (:func:`.view.detours`)."""
+    k, s = len(path), stops(path)
+    best, edge = np.full((k, len(cand)), np.inf), np.full((k, len(cand)), -1)
+    if ANYWHERE:
+        order = np.argsort(d, axis=0, kind="stable")[:3]  # the three cheapest edges per candidate
+        t = np.arange(1, k + 1)[:, None]  # the gone task's stop; it touches edges t - 1 and t
+        for r in range(min(3, k + 1)):
+            e = order[r][None, :]
+            free = (e != t - 1) & (e != t) & np.isinf(best)
+            best = np.where(free, d[order[r], np.arange(len(cand))][None, :], best)
+            edge = np.where(free, e, edge)
+    prev, nxt = s[:-2][:, None], s[2:][:, None]
+    bridge = leg(problem, i, prev, cand[None, :]) + leg(problem, i, cand[None, :], nxt) - leg(problem, i, prev, nxt)
+    return np.minimum(best, bridge), np.where(bridge <= best, -1, edge)
+
+
+def _saved(problem: Problem, i: int, path: Sequence[int]) -> np.ndarray:
+    """``(k,)``: how much shorter agent ``i``'s path gets without each of its tasks."""
+    s = stops(path)
+    cur = s[1:-1]
+    return leg(problem, i, s[:-2], cur) + leg(problem, i, cur, s[2:]) - leg(problem, i, s[:-2], s[2:])
+
+
+def _exchanged(path: Sequence[int], give: int, take: int, at: int) -> tuple[int, ...]:
+    """``path`` with ``take`` on edge ``at`` (or in ``give``'s place, ``at < 0``) and without ``give``."""
+    new = list(path)
+    if at < 0:
+        new[new.index(give)] = take
+    else:
+        new.insert(at, take)
+        new.remove(give)
+    return tuple(new)
+
+
+def replace(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
+    """Agent ``i``'s best replacement: a task of the pool or of another agent for an own task,
+    which returns to the pool (a full agent's trade)."""
+    path = paths[i]
+    cand = np.flatnonzero((known.owner != i) & problem.eligible[i] & scope.tasks)
+    if not path or not len(cand):
+        return None
+    raw = detours(problem, i, path) if scope.raw is None else scope.raw
+    cost, edge = without(problem, i, path, raw[:, cand], cand)
+    extra = cost - _saved(problem, i, path)[:, None]  # (k, C): how much longer the path gets
+    gain = problem.reward[cand][None, :] - problem.reward[list(path)][:, None] - problem.epd[i] * extra
+    gain = gain - known.value[cand][None, :] + (known.refill[cand][None, :] if REFILL_REPLACE else 0.0)
+    gain = np.where(fits(problem, i, float(known.length[i]), extra), gain, -np.inf)
+    c, r = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
+    if not gain[c, r] > margin:
+        return None
+    take, give = int(cand[r]), int(path[c])
+    h, new = int(known.owner[take]), _exchanged(path, give, take, int(edge[c, r]))
+    if h < 0:
+        return Move("replace", i, (take, give), float(gain[c, r]), new)
+    rest = [t for t in paths[h] if t != take]
+    tasks: tuple[int, ...] = (take, give)
+    if REFILL_REPLACE and known.refill[take] > 0:
+        refill = int(known.refill_with[take])
+        rest.insert(int(insertion(problem, h, rest)[1][refill]), refill)
+        tasks += (refill,)
+    return Move("replace", i, tasks, float(gain[c, r]), new, h, tuple(rest))
+
+
+def swap(
+    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
+) -> Move | None:
+    """Agent ``i``'s best swap: one own task for one of another agent's (SWAP*)."""
+    path = paths[i]
+    held = np.flatnonzero((known.owner >= 0) & (known.owner != i) & scope.tasks & problem.eligible[i])
+    if not path or not len(held):
+        return None
+    own = np.asarray(path, dtype=np.int64)
+    raw = detours(problem, i, path) if scope.raw is None else scope.raw
+    cost_i, edge_i = without(problem, i, path, raw[:, held], held)
+    d_i = cost_i - _saved(problem, i, path)[:, None]  # (k, H): i gives its row's task, takes the column's
+    hh, pj, nj = known.owner[held], known.prev[held], known.next[held]
+    saved_h = leg(problem, hh, pj, held) + leg(problem, hh, held, nj) - leg(problem, hh, pj, nj)
+    # h's side costs at least -saved_h (an insertion costs >= 0): a bound on each holder's best gain
+    bound = np.max(-problem.epd[i] * d_i + (problem.epd[hh] * saved_h)[None, :], axis=0)
+    top = np.full(problem.n_agents, -np.inf)
+    np.maximum.at(top, hh, bound)
+    best: tuple[float, int, int, int, int] | None = None  # gain, h, own index, held index, h's edge
+    for h in (int(x) for x in np.argsort(-top, kind="stable")):
+        if not top[h] > max(margin, best[0] if best else margin):
+            break
+        cols = np.flatnonzero(hh == h)
+        theirs = paths[h]
+        at = np.array([list(theirs).index(int(j)) for j in held[cols]])
+        s = stops(theirs)
+        u, v = s[:-1, None], s[1:, None]
+        d_own = leg(problem, h, u, own[None, :]) + leg(problem, h, own[None, :], v) - leg(problem, h, u, v)
+        cost_h, edge_h = without(problem, h, theirs, d_own, own)
+        d_h = (cost_h[at] - saved_h[cols][:, None]).T  # (k, cols): h gives the column's task, takes the row's
+        ok = fits(problem, i, float(known.length[i]), d_i[:, cols]) & problem.eligible[h, own][:, None]
+        ok &= fits(problem, h, float(known.length[h]), d_h)
+        gain = np.where(ok, -problem.epd[i] * d_i[:, cols] - problem.epd[h] * d_h, -np.inf)
+        g, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
+        if gain[g, c] > margin and (best is None or (gain[g, c], -h) > (best[0], -best[1])):
+            best = (float(gain[g, c]), h, g, int(cols[c]), int(edge_h[at[c], g]))
+    if best is None:
+        return None
+    gain_, h, g, c, at_h = best
+    give, take = int(own[g]), int(held[c])
+    new = _exchanged(path, give, take, int(edge_i[g, c]))
+    theirs_new = _exchanged(paths[h], take, give, at_h)
+    return Move("swap", i, (take, give), gain_, new, h, theirs_new)
