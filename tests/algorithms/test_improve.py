@@ -244,3 +244,16 @@ def test_a_replacement_puts_the_new_task_where_it_fits_not_only_in_the_old_ones_
     assert out.paths == [[2, 0]]
     assert out.moves["replace"] == 1
     assert out.score_after == pytest.approx(150 - 20)
+
+
+def test_a_swap_puts_each_task_where_it_costs_least_in_the_other_path() -> None:
+    """Capacity 2 each. a0 (budget 18) holds t0 and t1, a1 holds t2 and t3; t1 is a1's way and
+    t3 lies behind a0's start. In t1's place t3 makes a0's route 23 long, over its budget; first
+    in the route, 16 (SWAP*); a1's route gets 17 shorter."""
+    agents = [{"start": [0, 0], "capacity": 2, "energy": 18.0}, {"start": [20, 0], "capacity": 2, "energy": 40.0}]
+    scn = hand(agents, [(10, 0, 40.0), (14, 0, 40.0), (25, 0, 40.0), (-3, 0, 40.0)])
+    out = improve_paths(scn.problem, [[0, 1], [2, 3]])
+    assert out.score_before == pytest.approx(160 - 14 - 33)
+    assert out.paths == [[3, 0], [2, 1]]
+    assert out.moves["swap"] == 1
+    assert out.score_after == pytest.approx(160 - 16 - 16)
