@@ -29,7 +29,7 @@ import numpy as np
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL, path_score
 from .route import resequence
-from .view import END, Scope, View, fits, insertion, leg, rows_of, stops
+from .view import END, Scope, View, detours, fits, grown, insertion, leg, rows_of, stops
 
 #: Longest insertion chain one bid may carry.
 CHAIN_MAX = 10
@@ -157,14 +157,16 @@ def chain(
         return None
     base = path_score(problem, i, path)
     current, best, best_gain, added = list(path), None, margin, []
-    for step_no in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current, None if step_no else scope.raw)
+    raw = detours(problem, i, path) if scope.raw is None else scope.raw
+    for _ in range(CHAIN_MAX):
+        detour, pos = insertion(problem, i, current, raw)
         if scope.seen is not None:
             np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         step = np.where(free, problem.reward - problem.epd[i] * detour, -np.inf)
         j = int(np.argmax(step))
         if not np.isfinite(step[j]):
             break
+        raw = grown(problem, i, current, raw, int(pos[j]), j)
         current.insert(int(pos[j]), j)
         free[j] = False
         added.append(j)
@@ -191,8 +193,9 @@ def gather(
     theirs: dict[int, list[int]] = {}
     delta = 0.0  # the holders' change of score so far
     best, best_gain = None, margin
-    for step_no in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current, None if step_no else scope.raw)
+    raw = detours(problem, i, path) if scope.raw is None else scope.raw
+    for _ in range(CHAIN_MAX):
+        detour, pos = insertion(problem, i, current, raw)
         if scope.seen is not None:
             np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         held = takeable & ~used
@@ -202,6 +205,7 @@ def gather(
         j = int(np.argmax(step))
         if not np.isfinite(step[j]):
             break
+        raw = grown(problem, i, current, raw, int(pos[j]), j)
         current.insert(int(pos[j]), j)
         used[j] = True
         added.append(j)

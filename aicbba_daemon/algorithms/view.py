@@ -91,6 +91,17 @@ def detours(problem: Problem, i: int, path: Sequence[int]) -> np.ndarray:
     return leg(problem, i, u, tasks) + leg(problem, i, tasks, v) - leg(problem, i, u, v)
 
 
+def grown(problem: Problem, i: int, path: Sequence[int], raw: np.ndarray, at: int, j: int) -> np.ndarray:
+    """The :func:`detours` of ``path`` with task ``j`` inserted at index ``at``, from ``path``'s
+    ``raw`` ones: only the edge ``j`` splits changes, into two."""
+    s = stops(path)
+    tasks = np.arange(problem.n_tasks)
+    u, v = s[at], s[at + 1]
+    into = leg(problem, i, u, tasks) + leg(problem, i, tasks, j) - leg(problem, i, u, j)
+    out = leg(problem, i, j, tasks) + leg(problem, i, tasks, v) - leg(problem, i, j, v)
+    return np.concatenate([raw[:at], into[None, :], out[None, :], raw[at + 1 :]])
+
+
 def insertion(
     problem: Problem, i: int, path: Sequence[int], raw: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
