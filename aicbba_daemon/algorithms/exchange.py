@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..core.model import Problem
+from ..core.scoring import ENERGY_RTOL
 from .moves import Move
 from .view import Scope, View, detours, fits, insertion, leg, stops
 
@@ -99,6 +100,40 @@ def replace(
     return Move("replace", i, tasks, float(gain[c, r]), new, h, tuple(rest))
 
 
+def _into_holders(
+    problem: Problem, paths: Sequence[Sequence[int]], known: View, held: np.ndarray, own: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(H, k)``: the least extra distance for the holder of each ``held`` task to insert each of
+    ``own`` into its path once that task is gone, and the edge of its path it takes there (``-1``:
+    in the task's place): :func:`without` for every holder at once."""
+    hh = known.owner[held]
+    holders = np.flatnonzero(np.bincount(hh, minlength=problem.n_agents))
+    routes = [stops(paths[int(h)]) for h in holders]
+    sizes = np.array([len(r) - 1 for r in routes])  # edges per holder
+    eh = np.repeat(holders, sizes)[:, None]
+    eu = np.concatenate([r[:-1] for r in routes])[:, None]
+    ev = np.concatenate([r[1:] for r in routes])[:, None]
+    g = own[None, :]
+    d = leg(problem, eh, eu, g) + leg(problem, eh, g, ev) - leg(problem, eh, eu, ev)  # (E, k)
+    where = np.searchsorted(holders, hh)
+    base, n_edges = (np.cumsum(sizes) - sizes)[where], sizes[where]
+    cols = np.arange(len(own))[None, :]
+    best, edge = np.full((len(held), len(own)), np.inf), np.full((len(held), len(own)), -1)
+    if ANYWHERE:
+        rank = np.repeat(np.arange(len(holders)), sizes)[:, None]
+        order = np.argsort(rank * (np.ptp(d) + 1.0) + (d - d.min()), axis=0, kind="stable")  # by holder, cost
+        at = np.array([list(paths[h]).index(int(j)) for h, j in zip(hh, held)])[:, None] + 1  # the task's stop
+        for r in range(3):
+            rows = order[np.minimum(base + r, len(d) - 1)[:, None], cols]
+            e = rows - base[:, None]
+            free = (r < n_edges)[:, None] & (e != at - 1) & (e != at) & np.isinf(best)
+            best = np.where(free, d[rows, cols], best)
+            edge = np.where(free, e, edge)
+    h, pj, nj = hh[:, None], known.prev[held][:, None], known.next[held][:, None]
+    bridge = leg(problem, h, pj, g) + leg(problem, h, g, nj) - leg(problem, h, pj, nj)
+    return np.minimum(best, bridge), np.where(bridge <= best, -1, edge)
+
+
 def swap(
     problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
 ) -> Move | None:
@@ -113,32 +148,20 @@ def swap(
     d_i = cost_i - _saved(problem, i, path)[:, None]  # (k, H): i gives its row's task, takes the column's
     hh, pj, nj = known.owner[held], known.prev[held], known.next[held]
     saved_h = leg(problem, hh, pj, held) + leg(problem, hh, held, nj) - leg(problem, hh, pj, nj)
-    # h's side costs at least -saved_h (an insertion costs >= 0): a bound on each holder's best gain
-    bound = np.max(-problem.epd[i] * d_i + (problem.epd[hh] * saved_h)[None, :], axis=0)
-    top = np.full(problem.n_agents, -np.inf)
-    np.maximum.at(top, hh, bound)
-    best: tuple[float, int, int, int, int] | None = None  # gain, h, own index, held index, h's edge
-    for h in (int(x) for x in np.argsort(-top, kind="stable")):
-        if not top[h] > max(margin, best[0] if best else margin):
-            break
-        cols = np.flatnonzero(hh == h)
-        theirs = paths[h]
-        at = np.array([list(theirs).index(int(j)) for j in held[cols]])
-        s = stops(theirs)
-        u, v = s[:-1, None], s[1:, None]
-        d_own = leg(problem, h, u, own[None, :]) + leg(problem, h, own[None, :], v) - leg(problem, h, u, v)
-        cost_h, edge_h = without(problem, h, theirs, d_own, own)
-        d_h = (cost_h[at] - saved_h[cols][:, None]).T  # (k, cols): h gives the column's task, takes the row's
-        ok = fits(problem, i, float(known.length[i]), d_i[:, cols]) & problem.eligible[h, own][:, None]
-        ok &= fits(problem, h, float(known.length[h]), d_h)
-        gain = np.where(ok, -problem.epd[i] * d_i[:, cols] - problem.epd[h] * d_h, -np.inf)
-        g, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
-        if gain[g, c] > margin and (best is None or (gain[g, c], -h) > (best[0], -best[1])):
-            best = (float(gain[g, c]), h, g, int(cols[c]), int(edge_h[at[c], g]))
-    if best is None:
+    # the holder's side costs at least -saved_h (an insertion costs >= 0): a bound on each column
+    keep = np.max(-problem.epd[i] * d_i, axis=0) + problem.epd[hh] * saved_h > margin
+    if not keep.any():
         return None
-    gain_, h, g, c, at_h = best
-    give, take = int(own[g]), int(held[c])
+    held, hh, saved_h, d_i, edge_i = held[keep], hh[keep], saved_h[keep], d_i[:, keep], edge_i[:, keep]
+    cost_h, edge_h = _into_holders(problem, paths, known, held, own)
+    d_h = (cost_h - saved_h[:, None]).T  # (k, H): the holder gives the column's task, takes the row's
+    ok = fits(problem, i, float(known.length[i]), d_i) & problem.eligible[hh][:, own].T
+    ok &= problem.epd[hh] * (known.length[hh] + d_h) <= problem.energy[hh] * (1 + ENERGY_RTOL) + 1e-9
+    gain = np.where(ok, -problem.epd[i] * d_i - problem.epd[hh] * d_h, -np.inf)
+    g, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
+    if not gain[g, c] > margin:
+        return None
+    give, take, h = int(own[g]), int(held[c]), int(hh[c])
     new = _exchanged(path, give, take, int(edge_i[g, c]))
-    theirs_new = _exchanged(paths[h], take, give, at_h)
-    return Move("swap", i, (take, give), gain_, new, h, theirs_new)
+    theirs = _exchanged(paths[h], take, give, int(edge_h[c, g]))
+    return Move("swap", i, (take, give), float(gain[g, c]), new, h, theirs)

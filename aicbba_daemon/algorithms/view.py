@@ -38,9 +38,9 @@ def _stop_matrix(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     agent's column of every stop, ``(N, M + 2)``: ``col[i, j] = j`` for a task, and at ``-1``
     (:data:`START`) and ``-2`` (:data:`END`, numpy's indices from the end) its start and end."""
     key = id(problem)
-    if key in _MATRICES and _MATRICES[key][0] is problem:
-        _MATRICES.move_to_end(key)
-        return _MATRICES[key][1:]
+    last = _MATRICES.get(key)
+    if last is not None and last[0] is problem:
+        return last[1], last[2]
     m, n = problem.n_tasks, problem.n_agents
     out = np.zeros((m + 2 * n, m + 2 * n))
     out[:m, :m] = problem.dist_tt
