@@ -158,8 +158,9 @@ def chain(
     base = path_score(problem, i, path)
     current, best, best_gain, added = list(path), None, margin, []
     raw = detours(problem, i, path) if scope.raw is None else scope.raw
+    length, gain = float(known.length[i]), 0.0
     for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current, raw)
+        detour, pos = insertion(problem, i, current, raw, length)
         if scope.seen is not None:
             np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         step = np.where(free, problem.reward - problem.epd[i] * detour, -np.inf)
@@ -170,7 +171,7 @@ def chain(
         current.insert(int(pos[j]), j)
         free[j] = False
         added.append(j)
-        gain = path_score(problem, i, current) - base
+        length, gain = length + float(detour[j]), gain + float(step[j])
         if gain > best_gain:
             best, best_gain = (list(current), tuple(added)), gain
     if best is None:
@@ -194,8 +195,9 @@ def gather(
     delta = 0.0  # the holders' change of score so far
     best, best_gain = None, margin
     raw = detours(problem, i, path) if scope.raw is None else scope.raw
+    length, mine = float(known.length[i]), 0.0  # the bidder's path length and change of score so far
     for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current, raw)
+        detour, pos = insertion(problem, i, current, raw, length)
         if scope.seen is not None:
             np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         held = takeable & ~used
@@ -209,6 +211,7 @@ def gather(
         current.insert(int(pos[j]), j)
         used[j] = True
         added.append(j)
+        length, mine = length + float(detour[j]), mine + float(problem.reward[j] - problem.epd[i] * detour[j])
         if owner[j] >= 0:
             h = int(owner[j])
             takeable &= owner != h
@@ -220,15 +223,15 @@ def gather(
                 added.append(extra)
             theirs[h] = rest
             delta += path_score(problem, h, rest) - path_score(problem, h, paths[h])
-        gain = path_score(problem, i, current) - base + delta
+        gain = mine + delta
         if gain > best_gain:
             best, best_gain = (list(current), tuple(added), {h: tuple(p) for h, p in theirs.items()}), gain
     if best is None or not best[2]:
         return None  # no held task: the plain chain covers it
-    mine = resequence(problem, i, best[0]) if RESEQUENCE_BIDS else best[0]
-    gain = path_score(problem, i, mine) - base
+    new = resequence(problem, i, best[0]) if RESEQUENCE_BIDS else best[0]
+    gain = path_score(problem, i, new) - base
     gain += sum(path_score(problem, h, p) - path_score(problem, h, paths[h]) for h, p in best[2].items())
-    return Move("gather", i, best[1], gain, tuple(mine), more=tuple(sorted(best[2].items())))
+    return Move("gather", i, best[1], gain, tuple(new), more=tuple(sorted(best[2].items())))
 
 
 def tails(

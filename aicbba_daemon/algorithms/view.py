@@ -103,16 +103,17 @@ def grown(problem: Problem, i: int, path: Sequence[int], raw: np.ndarray, at: in
 
 
 def insertion(
-    problem: Problem, i: int, path: Sequence[int], raw: np.ndarray | None = None
+    problem: Problem, i: int, path: Sequence[int], raw: np.ndarray | None = None, length: float | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """For every task, agent ``i``'s least extra distance to insert it into ``path`` and where
     (the index it would take); ``inf`` where it may not (capability, capacity, budget, held).
-    ``raw``: the path's :func:`detours`, when known."""
+    ``raw``: the path's :func:`detours`, ``length`` its length, when known."""
     detour = detours(problem, i, path) if raw is None else raw
     tasks = np.arange(problem.n_tasks)
     pos = np.argmin(detour, axis=0)
     best = detour[pos, tasks]
-    ok = problem.eligible[i] & (len(path) < problem.capacity[i]) & fits(problem, i, path_length(problem, i, path), best)
+    length = path_length(problem, i, path) if length is None else length
+    ok = problem.eligible[i] & (len(path) < problem.capacity[i]) & fits(problem, i, length, best)
     ok[list(path)] = False
     return np.where(ok, best, np.inf), pos
 
