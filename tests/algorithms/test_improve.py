@@ -16,7 +16,7 @@ from aicbba_daemon.algorithms.improve import apply_moves, improve_paths, propose
 from aicbba_daemon.algorithms.moves import Move
 from aicbba_daemon.algorithms.phase import PhaseAgent, from_wire, verify
 from aicbba_daemon.algorithms.route import resequence
-from aicbba_daemon.algorithms.view import view
+from aicbba_daemon.algorithms.view import detours, grown, view
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.model import Problem, Scenario
 from aicbba_daemon.core.scoring import evaluate, path_length, path_problems
@@ -257,3 +257,16 @@ def test_a_swap_puts_each_task_where_it_costs_least_in_the_other_path() -> None:
     assert out.paths == [[3, 0], [2, 1]]
     assert out.moves["swap"] == 1
     assert out.score_after == pytest.approx(160 - 16 - 16)
+
+
+@SETTINGS
+@given(family=st.sampled_from(FAMILIES), k=st.integers(0, 9), seed=st.integers(0, 10_000))
+def test_a_chain_updates_its_detours_by_the_edge_it_splits_to_those_of_the_longer_path(
+    family: str, k: int, seed: int
+) -> None:
+    p = generate(family, 2, 12, seed=seed).problem
+    rng = np.random.default_rng(seed)
+    order = [int(t) for t in rng.permutation(12)]
+    path, j, at = order[:k], order[k], int(rng.integers(0, k + 1))
+    longer = path[:at] + [j] + path[at:]
+    assert np.array_equal(grown(p, 1, path, detours(p, 1, path), at, j), detours(p, 1, longer))
