@@ -2,7 +2,7 @@
 
 From AI-CBBA's agreed allocation on held-out seeds of every family, runs the phase with every bid
 kind, then without each one, and prints the mean score lost against the full phase (per cent of
-the full phase's gain over plain AI-CBBA) and the phase's time. ``--try`` compares settings of
+the full phase's gain over plain AI-CBBA) and the phase's CPU time. ``--try`` compares settings of
 the phase's modules instead (each ``module.NAME=value``, against the defaults):
 
     python benchmarks/improve_ablation.py --size 10x50 --seeds 4
@@ -42,9 +42,9 @@ def run(cases: list, without: str | None, setting: str | None = None) -> tuple[l
         old = getattr(module, name)
         setattr(module, name, ast.literal_eval(value))
     try:
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # CPU time: steadier than wall time on a shared machine
         scores = [improve.improve_paths(p, paths).score_after for p, paths in cases]
-        return scores, time.perf_counter() - t0
+        return scores, time.process_time() - t0
     finally:
         improve.BIDS, improve.PAIR_BIDS = full_bids, full_pairs
         if module is not None:

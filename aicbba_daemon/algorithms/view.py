@@ -218,7 +218,7 @@ class ViewMemo:
     """Each holder's last :class:`_Part` and refills, so :func:`view` recomputes only what changed."""
 
     parts: dict[int, _Part] = field(default_factory=dict)
-    refills: dict[int, tuple[tuple[int, ...], bytes, np.ndarray, np.ndarray]] = field(default_factory=dict)
+    refills: dict[int, tuple[tuple[int, ...], np.ndarray, np.ndarray]] = field(default_factory=dict)
 
 
 def segments(problem: Problem, paths: Sequence[Sequence[int]]) -> Segments:
@@ -276,9 +276,9 @@ class View:
     refill_with: np.ndarray  # (M,) that pool task (-1: none gains)
 
 
-def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For each task of ``h``'s path, the best gain of inserting one of ``cand`` (pool tasks) once
-    the task is gone, and that task; ``-inf`` and -1 where none fits."""
+def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> np.ndarray:
+    """``(k, C)``: for each task of ``h``'s path, the gain of inserting each of ``cand`` (pool
+    tasks) once the task is gone; ``-inf`` where it does not fit. Each column on its own."""
     k = len(path)
     s, c = stops(path), cand[None, :]
     u, v = s[:-1, None], s[1:, None]
@@ -297,9 +297,7 @@ def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> 
     saved = leg(problem, h, s[:-2], cur) + leg(problem, h, cur, s[2:]) - leg(problem, h, s[:-2], s[2:])
     length = path_length(problem, h, path) - saved
     ok = fits(problem, h, 0.0, length[:, None] + best)
-    score = np.where(ok, problem.reward[c] - problem.epd[h] * best, -np.inf)
-    col = np.argmax(score, axis=1)
-    return score[np.arange(k), col], cand[col]
+    return np.where(ok, problem.reward[c] - problem.epd[h] * best, -np.inf)
 
 
 def refills(
@@ -313,13 +311,20 @@ def refills(
         cand = pool[problem.eligible[h, pool]]
         if not len(path) or not len(cand):
             continue
-        key, last = (tuple(path), cand.tobytes()), memo.refills.get(h) if memo is not None else None
-        if last is not None and (last[0], last[1]) == key:
-            top, best = last[2], last[3]
+        key, last = tuple(path), memo.refills.get(h) if memo is not None else None
+        if last is not None and last[0] == key:  # the same path: only the new pool tasks' columns
+            at = np.minimum(np.searchsorted(last[1], cand), len(last[1]) - 1)
+            known = last[1][at] == cand
+            score = np.empty((len(path), len(cand)))
+            score[:, known] = last[2][:, at[known]]
+            if not known.all():
+                score[:, ~known] = _refill(problem, h, path, cand[~known])
         else:
-            top, best = _refill(problem, h, path, cand)
-            if memo is not None:
-                memo.refills[h] = (*key, top, best)
+            score = _refill(problem, h, path, cand)
+        if memo is not None:
+            memo.refills[h] = (key, cand, score)
+        col = np.argmax(score, axis=1)
+        top, best = score[np.arange(len(path)), col], cand[col]
         win, cur = top > 0, np.asarray(path, dtype=np.int64)
         gain[cur[win]], task[cur[win]] = top[win], best[win]
     return gain, task
