@@ -83,22 +83,33 @@ def fits(problem: Problem, i: int, length: float, extra: np.ndarray) -> np.ndarr
     return problem.epd[i] * (length + extra) <= problem.energy[i] * (1 + ENERGY_RTOL) + 1e-9
 
 
+def _rows(problem: Problem, i: int, s: np.ndarray) -> np.ndarray:
+    """``(len(s), M)``: the distance between each stop ``s`` of agent ``i`` and every task (rows of
+    the task distances, which are symmetric, or the agent's start or end row): row reads, cheaper
+    than :func:`leg`'s gathers on large problems, and the same numbers."""
+    out = np.empty((len(s), problem.n_tasks))
+    task = s >= 0
+    out[task] = problem.dist_tt[s[task]]
+    out[s == START] = problem.dist_st[i]
+    out[s == END] = problem.dist_te[i]
+    return out
+
+
 def detours(problem: Problem, i: int, path: Sequence[int]) -> np.ndarray:
     """``(k + 1, M)``: agent ``i``'s extra distance to insert each task on each edge of ``path``."""
     s = stops(path)
-    tasks = np.arange(problem.n_tasks)[None, :]
-    u, v = s[:-1, None], s[1:, None]
-    return leg(problem, i, u, tasks) + leg(problem, i, tasks, v) - leg(problem, i, u, v)
+    rows = _rows(problem, i, s)
+    return rows[:-1] + rows[1:] - leg(problem, i, s[:-1], s[1:])[:, None]
 
 
 def grown(problem: Problem, i: int, path: Sequence[int], raw: np.ndarray, at: int, j: int) -> np.ndarray:
     """The :func:`detours` of ``path`` with task ``j`` inserted at index ``at``, from ``path``'s
     ``raw`` ones: only the edge ``j`` splits changes, into two."""
     s = stops(path)
-    tasks = np.arange(problem.n_tasks)
     u, v = s[at], s[at + 1]
-    into = leg(problem, i, u, tasks) + leg(problem, i, tasks, j) - leg(problem, i, u, j)
-    out = leg(problem, i, j, tasks) + leg(problem, i, tasks, v) - leg(problem, i, j, v)
+    ru, rj, rv = _rows(problem, i, np.array([u, j, v]))
+    into = ru + rj - leg(problem, i, u, j)
+    out = rj + rv - leg(problem, i, j, v)
     return np.concatenate([raw[:at], into[None, :], out[None, :], raw[at + 1 :]])
 
 
@@ -281,8 +292,8 @@ def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> 
     tasks) once the task is gone; ``-inf`` where it does not fit. Each column on its own."""
     k = len(path)
     s, c = stops(path), cand[None, :]
-    u, v = s[:-1, None], s[1:, None]
-    detour = leg(problem, h, u, c) + leg(problem, h, c, v) - leg(problem, h, u, v)  # (k + 1, P)
+    rows = _rows(problem, h, s)[:, cand]
+    detour = rows[:-1] + rows[1:] - leg(problem, h, s[:-1], s[1:])[:, None]  # (k + 1, P)
     order = np.argsort(detour, axis=0, kind="stable")[:3]  # the three cheapest edges per task
     t = np.arange(1, k + 1)[:, None]  # the removed task's stop; it touches edges t - 1 and t
     best = np.full((k, len(cand)), np.inf)
@@ -290,8 +301,7 @@ def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> 
         e = order[r][None, :]
         free = (e != t - 1) & (e != t) & np.isinf(best)
         best = np.where(free, detour[order[r], np.arange(len(cand))][None, :], best)
-    prev, nxt = s[:-2][:, None], s[2:][:, None]
-    bridge = leg(problem, h, prev, c) + leg(problem, h, c, nxt) - leg(problem, h, prev, nxt)
+    bridge = rows[:-2] + rows[2:] - leg(problem, h, s[:-2], s[2:])[:, None]
     best = np.minimum(best, bridge)
     cur = s[1:-1]
     saved = leg(problem, h, s[:-2], cur) + leg(problem, h, cur, s[2:]) - leg(problem, h, s[:-2], s[2:])
