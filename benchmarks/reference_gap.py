@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -34,6 +35,8 @@ COLUMNS = ("cbba H1", "ai-cbba", "ai-cbba+improve", "cbba H1+improve")
 
 
 def fraction(score: float, ref: float) -> float:
+    if math.isnan(ref):  # no reference
+        return ref
     return score / ref if ref > 0 else float(score >= ref - 1e-9)
 
 
@@ -91,12 +94,12 @@ def main() -> None:
     args = ap.parse_args()
     t0 = time.perf_counter()
     ref = None if args.no_reference else Reference(args.cache, "exact" if args.exact else "pyvrp", args.time_limit)
-    sizes = ["3x10"] if args.exact else args.sizes.split(",")
+    sizes = ["small"] if args.exact else args.sizes.split(",")
     print(f"{'size':>7} {'family':9} " + " ".join(f"{c:>17}" for c in COLUMNS) + "  phase/solve (max)  rounds  worst")
     every: dict[str, list[float]] = {c: [] for c in COLUMNS}
     ratios: list[float] = []
     for size in sizes:
-        n, m = (int(x) for x in size.split("x"))
+        n, m = (0, 0) if args.exact else (int(x) for x in size.split("x"))
         per_size: dict[str, list[float]] = {c: [] for c in COLUMNS}
         for family in args.families.split(","):
             seeds = range(args.first_seed, args.first_seed + args.seeds)

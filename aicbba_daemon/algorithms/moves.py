@@ -33,7 +33,8 @@ from .view import END, Scope, View, detours, fits, grown, insertion, leg, rows_o
 
 #: Longest insertion chain one bid may carry.
 CHAIN_MAX = 10
-#: Whether an insertion chain's bid is re-sequenced before it is sent (its gain then counts the shorter order).
+#: Whether an insertion chain's bid is re-sequenced before it is sent (its gain then counts the shorter
+#: order). Off: the same scores on held-out seeds, and the accepted path is re-sequenced anyway.
 RESEQUENCE_BIDS = False
 
 
@@ -149,7 +150,7 @@ def cross(
 def chain(
     problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
 ) -> Move | None:
-    """Agent ``i``'s best insertion chain of unassigned tasks (re-sequenced), if it gains."""
+    """Agent ``i``'s best insertion chain of unassigned tasks, if it gains."""
     path, free = paths[i], known.owner < 0
     if not free.any():
         if scope.seen is not None:
