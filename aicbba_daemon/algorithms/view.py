@@ -30,6 +30,7 @@ SEGMENT_MAX = 4
 
 
 _MATRICES: OrderedDict[int, tuple[Problem, np.ndarray, np.ndarray]] = OrderedDict()
+_SYMMETRIC: OrderedDict[int, tuple[Problem, bool]] = OrderedDict()
 
 
 def _stop_matrix(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -54,6 +55,18 @@ def _stop_matrix(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     while len(_MATRICES) > 4:
         _MATRICES.popitem(last=False)
     return out, col
+
+
+def _symmetric(problem: Problem) -> bool:
+    """Whether the task distances are symmetric (checked once per problem)."""
+    key = id(problem)
+    last = _SYMMETRIC.get(key)
+    if last is None or last[0] is not problem:
+        last = (problem, bool(np.array_equal(problem.dist_tt, problem.dist_tt.T)))
+        _SYMMETRIC[key] = last
+        while len(_SYMMETRIC) > 4:
+            _SYMMETRIC.popitem(last=False)
+    return last[1]
 
 
 def leg(problem: Problem, i: np.ndarray | int, x: np.ndarray | int, y: np.ndarray | int) -> np.ndarray:
@@ -83,23 +96,28 @@ def fits(problem: Problem, i: int, length: float, extra: np.ndarray) -> np.ndarr
     return problem.epd[i] * (length + extra) <= problem.energy[i] * (1 + ENERGY_RTOL) + 1e-9
 
 
-def _rows(problem: Problem, i: int, s: np.ndarray) -> np.ndarray:
-    """``(len(s), M)``: the distance between each stop ``s`` of agent ``i`` and every task (rows of
-    the task distances, which are symmetric, or the agent's start or end row): row reads, cheaper
-    than :func:`leg`'s gathers on large problems, and the same numbers."""
+def _rows(problem: Problem, i: int, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(len(s), M)`` twice: the distances from each stop ``s`` of agent ``i`` to every task, and
+    from every task to each stop (rows of the task distances, and the agent's start and end
+    rows): row reads, cheaper than :func:`leg`'s gathers on large problems, and the same numbers.
+    The two are one array when the task distances are symmetric (as positions make them)."""
     out = np.empty((len(s), problem.n_tasks))
     task = s >= 0
     out[task] = problem.dist_tt[s[task]]
     out[s == START] = problem.dist_st[i]
     out[s == END] = problem.dist_te[i]
-    return out
+    if _symmetric(problem):
+        return out, out
+    into = out.copy()
+    into[task] = problem.dist_tt[:, s[task]].T
+    return out, into
 
 
 def detours(problem: Problem, i: int, path: Sequence[int]) -> np.ndarray:
     """``(k + 1, M)``: agent ``i``'s extra distance to insert each task on each edge of ``path``."""
     s = stops(path)
-    rows = _rows(problem, i, s)
-    return rows[:-1] + rows[1:] - leg(problem, i, s[:-1], s[1:])[:, None]
+    out, into = _rows(problem, i, s)
+    return out[:-1] + into[1:] - leg(problem, i, s[:-1], s[1:])[:, None]
 
 
 def grown(problem: Problem, i: int, path: Sequence[int], raw: np.ndarray, at: int, j: int) -> np.ndarray:
@@ -107,10 +125,10 @@ def grown(problem: Problem, i: int, path: Sequence[int], raw: np.ndarray, at: in
     ``raw`` ones: only the edge ``j`` splits changes, into two."""
     s = stops(path)
     u, v = s[at], s[at + 1]
-    ru, rj, rv = _rows(problem, i, np.array([u, j, v]))
-    into = ru + rj - leg(problem, i, u, j)
-    out = rj + rv - leg(problem, i, j, v)
-    return np.concatenate([raw[:at], into[None, :], out[None, :], raw[at + 1 :]])
+    (ru, rj, _), (_, tj, tv) = _rows(problem, i, np.array([u, j, v]))
+    before = ru + tj - leg(problem, i, u, j)
+    after = rj + tv - leg(problem, i, j, v)
+    return np.concatenate([raw[:at], before[None, :], after[None, :], raw[at + 1 :]])
 
 
 def insertion(
@@ -292,8 +310,8 @@ def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> 
     tasks) once the task is gone; ``-inf`` where it does not fit. Each column on its own."""
     k = len(path)
     s, c = stops(path), cand[None, :]
-    rows = _rows(problem, h, s)[:, cand]
-    detour = rows[:-1] + rows[1:] - leg(problem, h, s[:-1], s[1:])[:, None]  # (k + 1, P)
+    out, into = (r[:, cand] for r in _rows(problem, h, s))
+    detour = out[:-1] + into[1:] - leg(problem, h, s[:-1], s[1:])[:, None]  # (k + 1, P)
     order = np.argsort(detour, axis=0, kind="stable")[:3]  # the three cheapest edges per task
     t = np.arange(1, k + 1)[:, None]  # the removed task's stop; it touches edges t - 1 and t
     best = np.full((k, len(cand)), np.inf)
@@ -301,7 +319,7 @@ def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> 
         e = order[r][None, :]
         free = (e != t - 1) & (e != t) & np.isinf(best)
         best = np.where(free, detour[order[r], np.arange(len(cand))][None, :], best)
-    bridge = rows[:-2] + rows[2:] - leg(problem, h, s[:-2], s[2:])[:, None]
+    bridge = out[:-2] + into[2:] - leg(problem, h, s[:-2], s[2:])[:, None]
     best = np.minimum(best, bridge)
     cur = s[1:-1]
     saved = leg(problem, h, s[:-2], cur) + leg(problem, h, cur, s[2:]) - leg(problem, h, s[:-2], s[2:])

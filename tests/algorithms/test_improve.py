@@ -4,6 +4,7 @@ input gives the same result; hand cases for the depot's insertion chain and each
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 
@@ -16,7 +17,7 @@ from aicbba_daemon.algorithms.improve import apply_moves, improve_paths, propose
 from aicbba_daemon.algorithms.moves import Move
 from aicbba_daemon.algorithms.phase import PhaseAgent, from_wire, verify
 from aicbba_daemon.algorithms.route import resequence
-from aicbba_daemon.algorithms.view import detours, grown, view
+from aicbba_daemon.algorithms.view import detours, grown, leg, view
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.model import Problem, Scenario
 from aicbba_daemon.core.scoring import evaluate, path_length, path_problems
@@ -270,3 +271,20 @@ def test_a_chain_updates_its_detours_by_the_edge_it_splits_to_those_of_the_longe
     path, j, at = order[:k], order[k], int(rng.integers(0, k + 1))
     longer = path[:at] + [j] + path[at:]
     assert np.array_equal(grown(p, 1, path, detours(p, 1, path), at, j), detours(p, 1, longer))
+
+
+@pytest.mark.parametrize("symmetric", [True, False])
+def test_detours_read_from_rows_equal_those_of_the_stop_legs(symmetric: bool) -> None:
+    """The detours come from rows of the task distances (view._rows); on asymmetric distances
+    (none that positions give) from their columns where a task is the destination."""
+    p = generate("uniform", 2, 12, seed=3).problem
+    if not symmetric:
+        skew = np.random.default_rng(0).uniform(0, 1, p.dist_tt.shape)
+        p = dataclasses.replace(p, dist_tt=p.dist_tt + skew * (1 - np.eye(12)))
+    path = [4, 1, 7]
+    s = np.array([-1, *path, -2])
+    tasks = np.arange(12)[None, :]
+    u, v = s[:-1, None], s[1:, None]
+    by_legs = leg(p, 1, u, tasks) + leg(p, 1, tasks, v) - leg(p, 1, u, v)
+    assert np.array_equal(detours(p, 1, path), by_legs)
+    assert np.array_equal(grown(p, 1, path, detours(p, 1, path), 2, 9), detours(p, 1, [4, 1, 9, 7]))
