@@ -8,10 +8,8 @@ the exact new paths and its exact gain in team score (docs/formats.md, "The prob
   path and insert them as a block (either way round) where they cost least. The holder saves
   ``epd_h * saved``, the bidder spends ``epd_i * extra``; the rewards move with the tasks; a
   single task's holder may refill from the pool in its place (an ejection chain);
-- **swap**: give one own task to another agent and take one of its tasks, each in the other's
-  place;
+- **swap** and **replacement**: in ``exchange.py``;
 - **cross exchange**: a block of 1-2 own tasks for a block of 1-2 of another agent's;
-- **replacement**: a pool or held task in the place of an own one, which returns to the pool;
 - **tail exchange** (2-opt*): swap the tails of two paths;
 - **insertion chain**: unassigned tasks, the best insertion first, then the best next one even
   where a single one alone loses (a depot's round trip), the prefix of best total gain kept;
@@ -31,10 +29,13 @@ import numpy as np
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL, path_score
 from .route import resequence
-from .view import END, Scope, View, fits, insertion, leg, rows_of, stops
+from .view import END, Scope, View, detours, fits, grown, insertion, leg, rows_of, stops
 
 #: Longest insertion chain one bid may carry.
 CHAIN_MAX = 10
+#: Whether an insertion chain's bid is re-sequenced before it is sent (its gain then counts the shorter
+#: order). Off: the same scores on held-out seeds, and the accepted path is re-sequenced anyway.
+RESEQUENCE_BIDS = False
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,6 @@ class Move:
         return out + list(self.more)
 
 
-#: The last few problems' stop matrices (:func:`_stop_matrix`), by identity.
 def release(
     problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
 ) -> Move | None:
@@ -111,33 +111,6 @@ def relocation(
     return Move("relocate", i, tasks, float(gain[r, e]), tuple(new), h, tuple(rest))
 
 
-def swap(
-    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
-) -> Move | None:
-    """Agent ``i``'s best swap: one own task for one of another agent, each in the other's place."""
-    path = paths[i]
-    held = np.flatnonzero((known.owner >= 0) & (known.owner != i) & scope.tasks)
-    if not path or not len(held):
-        return None
-    s = stops(path)
-    pl, ll, nl = s[:-2][None, :], s[1:-1][None, :], s[2:][None, :]
-    h = known.owner[held]
-    j, pj, nj, hh = held[:, None], known.prev[held][:, None], known.next[held][:, None], h[:, None]
-    d_i = leg(problem, i, pl, j) + leg(problem, i, j, nl) - leg(problem, i, pl, ll) - leg(problem, i, ll, nl)
-    d_h = leg(problem, hh, pj, ll) + leg(problem, hh, ll, nj) - leg(problem, hh, pj, j) - leg(problem, hh, j, nj)
-    ok = problem.eligible[i, held][:, None] & problem.eligible[hh, ll]
-    ok &= fits(problem, i, float(known.length[i]), d_i)
-    ok &= problem.epd[hh] * (known.length[hh] + d_h) <= problem.energy[hh] * (1 + ENERGY_RTOL) + 1e-9
-    gain = np.where(ok, -problem.epd[i] * d_i - problem.epd[hh] * d_h, -np.inf)
-    r, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
-    if not gain[r, c] > margin:
-        return None
-    take, give, other = int(held[r]), int(path[c]), int(h[r])
-    new = [take if t == give else t for t in path]
-    theirs = [give if t == take else t for t in paths[other]]
-    return Move("swap", i, (take, give), float(gain[r, c]), tuple(new), other, tuple(theirs))
-
-
 def cross(
     problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
 ) -> Move | None:
@@ -174,57 +147,37 @@ def cross(
     return Move("cross", i, tuple(block_a + block_b), float(gain[r, c]), tuple(new), h, tuple(rest))
 
 
-def replace(
-    problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
-) -> Move | None:
-    """Agent ``i``'s best replacement: a task of the pool or of another agent (who loses its
-    holding value) in the place of an own task, which returns to the pool (a full agent's trade)."""
-    path = paths[i]
-    cand = np.flatnonzero((known.owner != i) & problem.eligible[i] & scope.tasks)
-    if not path or not len(cand):
-        return None
-    s = stops(path)
-    pl, ll, nl = s[:-2][None, :], s[1:-1][None, :], s[2:][None, :]
-    j = cand[:, None]
-    d_i = leg(problem, i, pl, j) + leg(problem, i, j, nl) - leg(problem, i, pl, ll) - leg(problem, i, ll, nl)
-    gain = problem.reward[j] - problem.reward[ll] - problem.epd[i] * d_i - known.value[j]
-    gain = np.where(fits(problem, i, float(known.length[i]), d_i), gain, -np.inf)
-    r, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
-    if not gain[r, c] > margin:
-        return None
-    take, give = int(cand[r]), int(path[c])
-    h = int(known.owner[take])
-    new = tuple(take if t == give else t for t in path)
-    if h < 0:
-        return Move("replace", i, (take, give), float(gain[r, c]), new)
-    rest = tuple(t for t in paths[h] if t != take)
-    return Move("replace", i, (take, give), float(gain[r, c]), new, h, rest)
-
-
 def chain(
     problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
 ) -> Move | None:
-    """Agent ``i``'s best insertion chain of unassigned tasks (re-sequenced), if it gains."""
+    """Agent ``i``'s best insertion chain of unassigned tasks, if it gains."""
     path, free = paths[i], known.owner < 0
     if not free.any():
+        if scope.seen is not None:
+            scope.seen[:] = True  # any task the pool gains could be inserted
         return None
     base = path_score(problem, i, path)
     current, best, best_gain, added = list(path), None, margin, []
+    raw = detours(problem, i, path) if scope.raw is None else scope.raw
+    length, gain = float(known.length[i]), 0.0
     for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current)
+        detour, pos = insertion(problem, i, current, raw, length)
+        if scope.seen is not None:
+            np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         step = np.where(free, problem.reward - problem.epd[i] * detour, -np.inf)
         j = int(np.argmax(step))
         if not np.isfinite(step[j]):
             break
+        raw = grown(problem, i, current, raw, int(pos[j]), j)
         current.insert(int(pos[j]), j)
         free[j] = False
         added.append(j)
-        gain = path_score(problem, i, current) - base
+        length, gain = length + float(detour[j]), gain + float(step[j])
         if gain > best_gain:
             best, best_gain = (list(current), tuple(added)), gain
     if best is None:
         return None
-    shorter = resequence(problem, i, best[0])
+    shorter = resequence(problem, i, best[0]) if RESEQUENCE_BIDS else best[0]
     return Move("insert", i, best[1], path_score(problem, i, shorter) - base, tuple(shorter))
 
 
@@ -237,25 +190,32 @@ def gather(
     path, owner = paths[i], known.owner
     base = path_score(problem, i, path)
     current, added, used = list(path), [], np.zeros(problem.n_tasks, dtype=bool)
-    used_by: set[int] = set()
+    takeable = (owner >= 0) & (owner != i) & scope.tasks  # held tasks of holders not yet used
+    pool = owner < 0
     theirs: dict[int, list[int]] = {}
+    delta = 0.0  # the holders' change of score so far
     best, best_gain = None, margin
+    raw = detours(problem, i, path) if scope.raw is None else scope.raw
+    length, mine = float(known.length[i]), 0.0  # the bidder's path length and change of score so far
     for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current)
-        held = (owner >= 0) & (owner != i) & scope.tasks & ~used
-        held &= ~np.isin(owner, list(used_by)) if used_by else True
+        detour, pos = insertion(problem, i, current, raw, length)
+        if scope.seen is not None:
+            np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
+        held = takeable & ~used
         refill_ok = (known.refill_with >= 0) & ~used[np.maximum(known.refill_with, 0)]
         other = np.where(held, np.where(refill_ok, known.refill, 0.0) - known.value, 0.0)
-        step = np.where(((owner < 0) & ~used) | held, problem.reward - problem.epd[i] * detour + other, -np.inf)
+        step = np.where((pool & ~used) | held, problem.reward - problem.epd[i] * detour + other, -np.inf)
         j = int(np.argmax(step))
         if not np.isfinite(step[j]):
             break
+        raw = grown(problem, i, current, raw, int(pos[j]), j)
         current.insert(int(pos[j]), j)
         used[j] = True
         added.append(j)
+        length, mine = length + float(detour[j]), mine + float(problem.reward[j] - problem.epd[i] * detour[j])
         if owner[j] >= 0:
             h = int(owner[j])
-            used_by.add(h)
+            takeable &= owner != h
             rest = [t for t in paths[h] if t != j]
             if refill_ok[j]:
                 extra = int(known.refill_with[j])
@@ -263,16 +223,16 @@ def gather(
                 used[extra] = True
                 added.append(extra)
             theirs[h] = rest
-        gain = path_score(problem, i, current) - base
-        gain += sum(path_score(problem, h, p) - path_score(problem, h, paths[h]) for h, p in theirs.items())
+            delta += path_score(problem, h, rest) - path_score(problem, h, paths[h])
+        gain = mine + delta
         if gain > best_gain:
             best, best_gain = (list(current), tuple(added), {h: tuple(p) for h, p in theirs.items()}), gain
     if best is None or not best[2]:
         return None  # no held task: the plain chain covers it
-    mine = resequence(problem, i, best[0])
-    gain = path_score(problem, i, mine) - base
+    new = resequence(problem, i, best[0]) if RESEQUENCE_BIDS else best[0]
+    gain = path_score(problem, i, new) - base
     gain += sum(path_score(problem, h, p) - path_score(problem, h, paths[h]) for h, p in best[2].items())
-    return Move("gather", i, best[1], gain, tuple(mine), more=tuple(sorted(best[2].items())))
+    return Move("gather", i, best[1], gain, tuple(new), more=tuple(sorted(best[2].items())))
 
 
 def tails(

@@ -4,6 +4,7 @@ input gives the same result; hand cases for the depot's insertion chain and each
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 
@@ -16,7 +17,7 @@ from aicbba_daemon.algorithms.improve import apply_moves, improve_paths, propose
 from aicbba_daemon.algorithms.moves import Move
 from aicbba_daemon.algorithms.phase import PhaseAgent, from_wire, verify
 from aicbba_daemon.algorithms.route import resequence
-from aicbba_daemon.algorithms.view import view
+from aicbba_daemon.algorithms.view import detours, grown, leg, view
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.model import Problem, Scenario
 from aicbba_daemon.core.scoring import evaluate, path_length, path_problems
@@ -210,3 +211,80 @@ def test_a_bid_that_claims_more_than_it_gains_is_refused() -> None:
     assert not verify(p, agents[0].paths, inflated)
     stolen = Move("insert", 0, (0,), 5.0, (0,), more=((0, ()),))  # the same agent twice
     assert not verify(p, agents[0].paths, stolen)
+
+
+@SETTINGS
+@given(
+    family=st.sampled_from(FAMILIES),
+    n=st.integers(1, 6),
+    m=st.integers(0, 40),
+    seed=st.integers(0, 10_000),
+    start=st.sampled_from(["random", "cbba"]),
+)
+def test_the_memo_of_bids_makes_the_same_rounds_as_recomputing_every_bid(
+    family: str, n: int, m: int, seed: int, start: str
+) -> None:
+    """The in-process driver keeps an agent's last bid while nothing its bid reads changed
+    (algorithms/memo.py): the very rounds, moves and paths of recomputing every bid."""
+    scn = generate(family, n, m, seed=seed)
+    p = scn.problem
+    if start == "cbba":
+        paths = [[scn.task_index[t] for t in scn_path] for scn_path in solve(scn, "cbba", "H1").assignment.values()]
+    else:
+        paths = random_allocation(p, np.random.default_rng(seed))
+    memo = improve_paths(p, paths)
+    every = improve_paths(p, paths, incremental=False)
+    assert (memo.paths, memo.moves, memo.rounds) == (every.paths, every.moves, every.rounds)
+
+
+def test_a_replacement_puts_the_new_task_where_it_fits_not_only_in_the_old_ones_place() -> None:
+    """a0 (capacity 2, budget 22) holds t0 and t1 along the x axis; t2 (reward 100) lies behind
+    its start. In t1's place the route is 25 long, over the budget; first in the route, 20."""
+    scn = hand([{"start": [0, 0], "capacity": 2, "energy": 22.0}], [(10, 0, 50.0), (12, 0, 40.0), (-5, 0, 100.0)])
+    out = improve_paths(scn.problem, [[0, 1]])
+    assert out.paths == [[2, 0]]
+    assert out.moves["replace"] == 1
+    assert out.score_after == pytest.approx(150 - 20)
+
+
+def test_a_swap_puts_each_task_where_it_costs_least_in_the_other_path() -> None:
+    """Capacity 2 each. a0 (budget 18) holds t0 and t1, a1 holds t2 and t3; t1 is a1's way and
+    t3 lies behind a0's start. In t1's place t3 makes a0's route 23 long, over its budget; first
+    in the route, 16 (SWAP*); a1's route gets 17 shorter."""
+    agents = [{"start": [0, 0], "capacity": 2, "energy": 18.0}, {"start": [20, 0], "capacity": 2, "energy": 40.0}]
+    scn = hand(agents, [(10, 0, 40.0), (14, 0, 40.0), (25, 0, 40.0), (-3, 0, 40.0)])
+    out = improve_paths(scn.problem, [[0, 1], [2, 3]])
+    assert out.score_before == pytest.approx(160 - 14 - 33)
+    assert out.paths == [[3, 0], [2, 1]]
+    assert out.moves["swap"] == 1
+    assert out.score_after == pytest.approx(160 - 16 - 16)
+
+
+@SETTINGS
+@given(family=st.sampled_from(FAMILIES), k=st.integers(0, 9), seed=st.integers(0, 10_000))
+def test_a_chain_updates_its_detours_by_the_edge_it_splits_to_those_of_the_longer_path(
+    family: str, k: int, seed: int
+) -> None:
+    p = generate(family, 2, 12, seed=seed).problem
+    rng = np.random.default_rng(seed)
+    order = [int(t) for t in rng.permutation(12)]
+    path, j, at = order[:k], order[k], int(rng.integers(0, k + 1))
+    longer = path[:at] + [j] + path[at:]
+    assert np.array_equal(grown(p, 1, path, detours(p, 1, path), at, j), detours(p, 1, longer))
+
+
+@pytest.mark.parametrize("symmetric", [True, False])
+def test_detours_read_from_rows_equal_those_of_the_stop_legs(symmetric: bool) -> None:
+    """The detours come from rows of the task distances (view._rows); on asymmetric distances
+    (none that positions give) from their columns where a task is the destination."""
+    p = generate("uniform", 2, 12, seed=3).problem
+    if not symmetric:
+        skew = np.random.default_rng(0).uniform(0, 1, p.dist_tt.shape)
+        p = dataclasses.replace(p, dist_tt=p.dist_tt + skew * (1 - np.eye(12)))
+    path = [4, 1, 7]
+    s = np.array([-1, *path, -2])
+    tasks = np.arange(12)[None, :]
+    u, v = s[:-1, None], s[1:, None]
+    by_legs = leg(p, 1, u, tasks) + leg(p, 1, tasks, v) - leg(p, 1, u, v)
+    assert np.array_equal(detours(p, 1, path), by_legs)
+    assert np.array_equal(grown(p, 1, path, detours(p, 1, path), 2, 9), detours(p, 1, [4, 1, 9, 7]))
