@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from .common import die, err, make_out_dir, out, to_json, write_atomic
@@ -30,7 +31,7 @@ def _progress(row: dict[str, Any], done: int, total: int) -> None:
     line = f"live {done}/{total}: {row['class']} seed {row['seed']}: {mark}, {row['done']} done"
     line += f", wall {row['wall_s']:.1f} s"
     if row["problems"]:
-        line += f" [{row['problems']}]"
+        line += f" \\[{escape(row['problems'])}]"
     err.print(line, soft_wrap=True, markup=True, highlight=False)
 
 
