@@ -94,7 +94,7 @@ def run_one(cls: str, *, agents: int = 4, tasks: int = 12, seed: int = 0, timeou
             else:
                 run = LiveRun(swarm, tuple(events), SPEED, timeout_s)
                 live = run.run()
-                rows = [_with_tasks(r, events) for r in live["events"]]
+                rows = [_with_args(r, ev) for r, ev in zip(live["events"], events)]  # one row per event, in order
                 for ev in events:
                     if ev.kind == "join":
                         doc["agents"].append({**ev.args, "energy_per_distance": 1.0})
@@ -115,14 +115,14 @@ def run_one(cls: str, *, agents: int = 4, tasks: int = 12, seed: int = 0, timeou
     }
 
 
-def _with_tasks(row: dict[str, Any], events: Sequence[LiveEvent]) -> dict[str, Any]:
-    """A live run's row of an ``add`` with the task objects it added (the checker judges them)."""
-    if row.get("event") != "add":
-        return row
-    added: list[dict[str, Any]] = next(
-        (e.args for e in events if e.kind == "add" and [t["id"] for t in e.args] == row.get("what")), []
-    )
-    return {**row, "tasks": added}
+def _with_args(row: dict[str, Any], ev: LiveEvent) -> dict[str, Any]:
+    """A live run's row with what its event asked: the task objects an ``add`` added, the ids a
+    ``cancel`` retired (the checker judges them, a refused event's row names none)."""
+    if ev.kind == "add":
+        return {**row, "tasks": ev.args}
+    if ev.kind == "cancel":
+        return {**row, "what": list(ev.args)}
+    return row
 
 
 def run_campaign(

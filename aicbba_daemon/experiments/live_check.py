@@ -13,7 +13,8 @@ it applied, the scenario as JSON) and nothing of the project's engine, session o
 - **feasible at the end**: each live agent's final plan fits its energy (from where its robot
   last reported itself, with the energy it reported left, or from its start with its budget),
   capacity (done tasks count) and capabilities;
-- **agreed at the end**: the last view is agreed, and no event failed to agree.
+- **agreed at the end**: the last view is agreed, and no event failed to agree (a cancel refused
+  because its task was finished is right when the trace saw the task done by then).
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from .campaign_check import path_length
+
+#: How much later than a refused cancel the trace may first show its task done (s).
+REFUSAL_SLACK_S = 0.5
 
 
 def _agreed(view: Mapping[str, Any]) -> bool:
@@ -71,14 +75,33 @@ def _feasible(scenario: Mapping[str, Any], tasks: Mapping[str, Any], aid: str, r
     return out
 
 
-def _events(scenario: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> tuple[dict, dict[str, float], list[str]]:
-    """The mission's tasks with the added ones, each cancelled task's agreed time, failed events."""
+def _done_at(trace: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """When each task was first seen in an agent's ``done`` list."""
+    out: dict[str, float] = {}
+    for view in trace:
+        for r in view["agents"].values():
+            for t in r["done"]:
+                out.setdefault(t, float(view["t_s"]))
+    return out
+
+
+def _events(
+    scenario: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], done_at: Mapping[str, float]
+) -> tuple[dict, dict[str, float], list[str]]:
+    """The mission's tasks with the added ones, each cancelled task's agreed time, and the events
+    that failed; a cancel refused because its task was finished is right when the trace saw the
+    task done by then (:data:`REFUSAL_SLACK_S` later at most: views are sampled)."""
     tasks = {t["id"]: t for t in scenario["tasks"]}
     retired: dict[str, float] = {}
     out = []
     for r in rows:
         if r.get("event") == "add":
             tasks.update((t["id"], t) for t in r.get("tasks", []))
+        if r.get("event") == "cancel" and not r.get("agreed") and "is done" in str(r.get("why", "")):
+            late = [t for t in r.get("what", []) if done_at.get(t, math.inf) > float(r["t_s"]) + REFUSAL_SLACK_S]
+            if late:
+                out.append(f"cancel at {r.get('at_s')} s refused as done, but {late[0]} was not done then")
+            continue
         if not r.get("agreed"):
             out.append(f"event {r.get('event')} {r.get('what')} at {r.get('at_s')} s: not agreed ({r.get('why', '')})")
         elif r.get("event") == "cancel":
@@ -108,7 +131,7 @@ def check_live(
     with ``state``, ``plan``, ``executing``, ``done``, ``agreed``, ``digest``, ``at``, ``energy``)
     and its event ``rows`` (``event``, ``what``, ``t_s``, ``elapsed_s``, ``agreed``; an ``add``
     with its ``tasks``), for the mission of ``scenario``; empty when it kept every rule."""
-    tasks, retired, out = _events(scenario, rows)
+    tasks, retired, out = _events(scenario, rows, _done_at(trace))
     done_by: dict[str, str] = {}
     prev: Mapping[str, Any] | None = None
     for view in trace:

@@ -100,3 +100,11 @@ def test_a_small_live_campaign_keeps_every_rule(tmp_path):
     doc = json.loads((tmp_path / "live_faults.json").read_text())
     assert res.exit_code == 0 and doc["all_ok"], doc["rows"]
     assert [r["class"] for r in doc["rows"]] == ["kill", "join"] and all(r["done"] > 0 for r in doc["rows"])
+
+
+def test_a_cancel_refused_because_its_task_was_done_is_right_only_if_it_was():
+    why = "id: task 't0' is done (its reward is banked): it cannot be cancelled"
+    refused = [{"event": "cancel", "what": ["t0"], "t_s": 1.2, "at_s": 0.8, "agreed": False, "why": why}]
+    assert check_live(SCN, GOOD, refused) == [], "the trace saw t0 done at 1.0 s"
+    early = [{**refused[0], "t_s": 0.2}]
+    assert any("was not done then" in p for p in check_live(SCN, GOOD, early))
