@@ -23,7 +23,7 @@ from typing import Any
 from ..core.model import Scenario
 from ..core.validate import scenario_from_dict
 from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES, decode_ask
-from ..transport.deltas import decode_any, encode_next
+from ..transport.deltas import encode_next
 from ..transport.joins import MAX_JOIN_BYTES
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
@@ -41,6 +41,7 @@ from ..transport.wire import (
     encode_status,
 )
 from . import malloc
+from .admit import admit_bid
 from .beacon import Beacon
 from .config import AgentConfig, check_faults
 from .fence import DuplicateId, Fence, already_live
@@ -48,7 +49,6 @@ from .inbox import Inbox, Snapshot, UnknownMissions
 from .joins import Joiner
 from .mission import MissionRun, mission_heuristic
 from .plans import PlanBoard
-from .refusals import ForgedSender, ForgedStamp
 
 __all__ = ["AgentDaemon", "DuplicateId"]
 
@@ -259,39 +259,9 @@ class AgentDaemon:
             self.dispatch(kind, key, data)
 
     def _on_bid(self, key: str, payload: bytes) -> None:
-        """A bid arrived: on this side of a partition it is the sender's heartbeat; a repeat of
-        the last delivered one is skipped undecoded; others are decoded, checked against the key
-        (a forged sender is refused), held to the stamp bound (a bid claiming another agent's stamp past
-        it is refused, see :meth:`AgentSession.admit`), filtered by topology and passed to the
-        fault injector (a delta is applied to its sender's base first: :meth:`MissionRun.rebuild`)."""
-        run = self.run_
-        k = None if run is None else run.scn.agent_index.get(SwarmKeys.last_chunk(key))
-        if run is None or k is None or k == run.index:
-            return
-        if not run.session.hears(k):
-            self.loop_counters["partitioned"] += 1
-            return
-        now, session = self.clock(), run.session
-        if session.repeat(k, payload):
-            session.beat(k, now)
-            self.loop_counters["repeats"] += 1
-            return
-        got = decode_any(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents, n_tasks=run.scn.n_tasks)
-        if got.sender != k:
-            raise ForgedSender(f"sender: index {got.sender} does not match key '{key}'")
-        session.beat(k, now)
-        self.loop_counters["bids_received"] += 1
-        full, base = run.rebuild(got, self.loop_counters)
-        if full is None:
-            return
-        msg, res = session.admit(full, now, int((self.wall() + run.skew_s) * 1000))
-        if res is not None and res.culprit is not None:
-            who = run.scn.agent_ids[res.culprit]
-            raise ForgedStamp(f"s: stamp {res.claimed} of agent '{who}' is past its bound {res.bound}")
-        if k not in session.neighbors:
-            self.loop_counters["filtered"] += 1
-            return
-        run.enqueue(msg, payload, now, self.loop_counters, base=base)
+        """A bid arrived: see :func:`.admit.admit_bid`."""
+        if (run := self.run_) is not None:
+            admit_bid(run, key, payload, self.clock(), int((self.wall() + run.skew_s) * 1000), self.loop_counters)
 
     def _on_beat(self, key: str, payload: bytes) -> None:
         """A beat of another agent, arrived at :attr:`_arrived` (see :meth:`MissionRun.hear_beat`)."""
