@@ -30,7 +30,7 @@ from .common import (
 )
 from .live import status_command
 from .plotting import PlotFile, check_plot_file, report_map, write_map
-from .robot_flags import Capability, Capacity, Describe, Drive, End, Energy, Epd, Events, Start
+from .robot_flags import Capability, Capacity, Describe, Drive, End, Energy, Epd, Events, Improve, Start
 from .zenoh_flags import Cfg, Connect, Listen, Mode, NoScout, Verbose, ZConfig, zenoh_flags
 
 
@@ -161,6 +161,7 @@ def swarm_run(
     tasks: Annotated[int | None, typer.Option(help="Without FILE: ... and M tasks.")] = None,
     algorithm: Annotated[str, typer.Option("--algorithm", "-a", help="cbba or ai-cbba.")] = "cbba",
     heuristic: Annotated[str, typer.Option("--heuristic", "-H", help="H1..H4 or auto (= ai-cbba).")] = "H1",
+    improve: Improve = True,
     drop: Annotated[float, typer.Option(help="Drop probability of each bid on each link, in [0, 1).")] = 0.0,
     latency_ms: Annotated[float, typer.Option(help="Added latency per message (ms).")] = 0.0,
     jitter_ms: Annotated[float, typer.Option(help="Latency jitter, uniform +-J (ms).")] = 0.0,
@@ -273,6 +274,7 @@ def swarm_run(
             verbose=verbose,
             events=load_events(events) if events is not None else (),
             drive_speed=drive,
+            improve=improve,
         )
     except ValueError as exc:
         die(swarm_flag_error(exc))
@@ -306,6 +308,7 @@ def swarm_run(
 def _report(
     scn: Any, result: dict[str, Any], code: int, json_out: bool, out_file: Path | None, plot: Path | None = None
 ) -> None:
+    from .solve import improve_line
     from .swarm_view import live_lines, metrics_table
 
     text = to_json(result)
@@ -317,6 +320,7 @@ def _report(
         out.print(result_table(scn, result))
         out.print(summary_line(scn, result))
         out.print(metrics_table(result))
+        improve_line(result)
     for line in live_lines(result):  # a live run's: stdout with the table, stderr when it failed
         if not json_out or result["live"]["exit_code"]:
             (out if result["live"]["exit_code"] == 0 else err).print(line, soft_wrap=True)

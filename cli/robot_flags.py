@@ -37,3 +37,12 @@ Drive = Annotated[
         "--drive", help="Robots drive along their plans at SPEED units/s, finishing tasks as they reach them."
     ),
 ]
+
+#: ``swarm run --improve/--no-improve``.
+Improve = Annotated[
+    bool,
+    typer.Option(
+        "--improve/--no-improve",
+        help="Improvement phase once the swarm agrees (default on); --no-improve: the paper's plain CBBA.",
+    ),
+]

@@ -171,7 +171,7 @@ def solve_command(
         if "predictions" in result:
             preds = ", ".join(f"{h} {v:.1f}" for h, v in result["predictions"].items())
             out.print(f"ai-cbba chose {result['heuristic']} (predicted scores: {preds})")
-        _improve_line(result)
+        improve_line(result)
     _verdict_line(result)
     map_failed = report_map(plot, plot_problem)
     if problem is not None:
@@ -181,7 +181,7 @@ def solve_command(
     raise typer.Exit(exit_code(result))
 
 
-def _improve_line(result: dict[str, Any]) -> None:
+def improve_line(result: dict[str, Any]) -> None:
     phase = result["metrics"].get("improve")
     if phase is None:
         return

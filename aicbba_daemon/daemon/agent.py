@@ -27,6 +27,7 @@ from ..transport.deltas import encode_next
 from ..transport.joins import MAX_JOIN_BYTES
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
+from ..transport.phases import MAX_PHASE_BYTES
 from ..transport.plans import MAX_PROGRESS_BYTES, decode_progress
 from ..transport.wire import (
     MAX_ASSIGNMENT_BYTES,
@@ -48,6 +49,7 @@ from .fence import DuplicateId, Fence, already_live
 from .inbox import Inbox, Snapshot, UnknownMissions
 from .joins import Joiner
 from .mission import MissionRun, mission_heuristic
+from .phasing import PhaseBox, PhaseDriver
 from .plans import PlanBoard
 
 __all__ = ["AgentDaemon", "DuplicateId"]
@@ -96,6 +98,8 @@ class AgentDaemon:
         self.fence = Fence(transport, self.keys, config.id, self._fenced)
         self.plans = PlanBoard(transport, self.keys, config.id, wall)
         self.joiner = Joiner(config.id, self.keys, config.describe)
+        self.phase_box = PhaseBox(self.inbox.ready.set)  # improvement-phase messages (``phasing.py``)
+        self.phaser: PhaseDriver | None = None
 
     @property
     def counters(self) -> Counter[str]:
@@ -105,6 +109,7 @@ class AgentDaemon:
         b = self.beacon
         c["beats_sent"], c["beat_bytes"], c["beat_gap_max_ms"] = b.sent, b.bytes, int(b.gap_max * 1000)
         c["plans_sent"], c["plan_bytes"] = self.plans.sent, self.plans.bytes
+        c.update(self.phaser.figures if self.phaser is not None else {})
         return c
 
     # ------------------------------------------------------------------ wiring
@@ -124,9 +129,11 @@ class AgentDaemon:
         t.subscribe(k.ask, box.on_event("ask"), max_bytes=MAX_ASK_BYTES)
         t.subscribe(k.progress(self.config.id), box.on_event("progress"), max_bytes=MAX_PROGRESS_BYTES)
         t.subscribe(k.join(), box.on_event("join"), max_bytes=MAX_JOIN_BYTES)
+        t.subscribe(k.phase(), self.phase_box.on_phase, max_bytes=MAX_PHASE_BYTES)
         t.watch_tokens(k.alive(), box.on_token)
         self.fence.declare()
-        t.advertise(k.bid(self.config.id), k.beat(self.config.id), k.status(self.config.id), k.join(self.config.id))
+        own = (k.bid, k.beat, k.status, k.join, k.phase)
+        t.advertise(*(key(self.config.id) for key in own))
         self.plans.declare()
         t.declare_token(k.alive(self.config.id))
         self.fence.watch(self.stop)
@@ -157,6 +164,7 @@ class AgentDaemon:
         """Wait for input (at most until the next deadline), handle a bounded slice of it, then do
         the due work (always: membership, deliveries, step, broadcast, status)."""
         nxt = self.run_.next_deadline() if self.run_ is not None else self.clock() + max_wait
+        nxt = min(nxt, self.phaser.next_deadline()) if self.phaser is not None else nxt
         self.inbox.wait(min(max_wait, nxt - self.clock()))
         for kind, key, payload, base in self.inbox.take_events(MAX_EVENTS_PER_TICK):
             self._base = base  # a mission taken now counts from when it arrived
@@ -173,6 +181,8 @@ class AgentDaemon:
             self.dispatch("beat", self.keys.beat(aid), payload)
         for aid, payload in self.inbox.take_bids(MAX_BIDS_PER_TICK):
             self.dispatch("bid", self.keys.bid(aid), payload)
+        for aid, payload in self.phase_box.take():
+            self.dispatch("phase", self.keys.phase(aid), payload)
         own = self.inbox.take_own()
         if own is not None and self.run_ is not None:
             self._twin_bid(self.run_, own)
@@ -240,6 +250,9 @@ class AgentDaemon:
             self._base,
         )
         self.run_ = run
+        self.phase_box.set_mission(frozenset(scn.agent_ids) if run else frozenset())
+        put = self.transport.put
+        self.phaser = None if run is None else PhaseDriver(run, lambda data: put(self.keys.phase(self.config.id), data))
         self.beacon.reset()
         self.inbox.count_n("early", early)  # its bids came before it: not suspicious
         if run is None:
@@ -262,6 +275,11 @@ class AgentDaemon:
         """A bid arrived: see :func:`.admit.admit_bid`."""
         if (run := self.run_) is not None:
             admit_bid(run, key, payload, self.clock(), int((self.wall() + run.skew_s) * 1000), self.loop_counters)
+
+    def _on_phase(self, key: str, payload: bytes) -> None:
+        """An improvement-phase message of another agent (``phasing.py``)."""
+        if self.phaser is not None:
+            self.phaser.hear(SwarmKeys.last_chunk(key), payload, self.clock())
 
     def _on_beat(self, key: str, payload: bytes) -> None:
         """A beat of another agent, arrived at :attr:`_arrived` (see :meth:`MissionRun.hear_beat`)."""
@@ -321,8 +339,11 @@ class AgentDaemon:
             log.info("scheduled %s at %.2f s", ev.kind, ev.at_s)
         self._membership(run, now)
         inbox = run.due(now, self.loop_counters) if run.gather_until(now) <= now else []
-        if session.wants_step(bool(inbox), now):
-            session.step(inbox, int((self.wall() + run.skew_s) * 1000), now)  # the skewed wall-clock ms
+        phaser, stamp = self.phaser, int((self.wall() + run.skew_s) * 1000)  # the skewed wall-clock ms
+        if session.wants_step(bool(inbox), now) and not (phaser is not None and phaser.holds()):
+            session.step(inbox, stamp, now)
+        if phaser is not None:
+            phaser.work(now, stamp)
         if session.bid_due(now):
             self._broadcast(run, now)
         self._report(run, now)
@@ -360,7 +381,7 @@ class AgentDaemon:
     def _report(self, run: MissionRun, now: float) -> None:
         """Publish the status when settlement, the live set or (once settled) the digest changed,
         or when the orchestrator asked for it (docs/protocol.md, "status")."""
-        st = run.status(self.config.id, self.counters, now)
+        st = run.status(self.config.id, self.counters, now, busy=self.phaser is not None and self.phaser.pending())
         if st is None:
             return
         data = encode_status(st)

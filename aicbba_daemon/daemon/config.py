@@ -247,6 +247,7 @@ class SwarmOptions:
     verbose: bool = False
     events: tuple[Any, ...] = ()  # a live run's schedule (``live_events.LiveEvent``), after the first result
     drive_speed: float | None = None  # robots drive along their plans at this speed (units/s)
+    improve: bool = False  # the agents run the improvement phase once they agree (the CLI's default: on)
 
     def __post_init__(self) -> None:
         if self.drive_speed is not None:

@@ -305,11 +305,12 @@ class MissionRun:
             want=tuple(sorted(self.want)),
         )
 
-    def status(self, agent: str, counters: Counter[str], now: float) -> Status | None:
+    def status(self, agent: str, counters: Counter[str], now: float, busy: bool = False) -> Status | None:
         """The status to publish now, or None: one is due when settlement, the live set or (once
-        settled) the digest changed, or when the orchestrator asked (:attr:`asked`)."""
+        settled) the digest changed, or when the orchestrator asked (:attr:`asked`). ``busy``: an
+        improvement phase runs (``phasing.py``), so the state is not settled yet."""
         session = self.session
-        settled, state = session.settle(now), session.state
+        settled, state = session.settle(now) and not busy, session.state
         dig = session.own_digest()
         live = session.live()
         report = (dig if settled else "", settled, live)

@@ -48,11 +48,10 @@ def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
     skew = skew_list(scn.agent_ids, opts.faults.clock_skew)
     if skew is not None:
         fault["clock_skew_ms"] = skew
-    mission_id = f"{scn.name[:40]}-{secrets.token_hex(4)}"
     heuristic = "auto" if opts.algorithm == "ai-cbba" else opts.heuristic
     settle, period, dead = opts.timing(scn.n_agents)
     return Mission(
-        mission_id=mission_id,
+        mission_id=f"{scn.name[:40]}-{secrets.token_hex(4)}",
         scenario=scn.to_json(),
         algorithm=opts.algorithm,
         heuristic=heuristic,
@@ -61,6 +60,7 @@ def make_mission(scn: Scenario, opts: SwarmOptions) -> Mission:
         settle_ms=settle,
         period_ms=period,
         dead_ms=dead,
+        improve=opts.improve,
     )
 
 

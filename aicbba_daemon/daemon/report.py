@@ -18,9 +18,10 @@ from collections import Counter
 from typing import Any
 
 from ..core.model import Scenario
-from ..core.scoring import make_result, path_problems
+from ..core.scoring import evaluate, make_result, path_problems
 from ..core.verdict import make_verdict
 from .config import SwarmOptions
+from .phasing import KINDS, static_reason
 
 SUMMED = (
     "bids_sent",
@@ -182,6 +183,35 @@ def verdict_of(
     )
 
 
+def improve_metrics(scn: Scenario, opts: SwarmOptions, monitor: Any, snap: Any, paths: list[list[int]]) -> Any:
+    """``metrics.improve`` (docs/formats.md) from the live agents' statuses: the phase's rounds
+    (the most any agent took), messages (every agent's phase puts), moves and gain (of one agent
+    of the agreed state: all compute the same), the score after recomputed from ``paths`` and
+    the score before as that less the gain; None when the run had no phase, ``{"skipped": why}``
+    when none ran."""
+    if not opts.improve:
+        return None
+    why = static_reason(monitor.mission) if monitor.mission is not None else None
+    if why is not None:
+        return {"skipped": why}
+    ran = [monitor.statuses[i][0] for i in sorted(snap.live) if i in monitor.statuses]
+    ran = [st for st in ran if "phase_rounds" in st.counters]
+    if not ran:
+        return {"skipped": "the swarm did not agree on a state to improve"}
+    after = evaluate(scn.problem, paths).score
+    one = Counter(ran[0].counters)
+    return {
+        "score_before": after - one["phase_gain_micro"] / 1e6,
+        "score_after": after,
+        "rounds": max(int(st.counters.get("phase_rounds", 0)) for st in ran),
+        "messages_sent": sum(int(st.counters.get("phase_sent", 0)) for st in monitor.history.values()),
+        "moves": {k: int(one[f"phase_moves_{k}"]) for k in KINDS},
+        "wall_s": max(int(st.counters.get("phase_ms", 0)) for st in ran) / 1000.0,
+        "phases": max(int(st.counters.get("phases", 0)) for st in ran),
+        "timeouts": sum(int(st.counters.get("phase_timeouts", 0)) for st in ran),
+    }
+
+
 def collect_result(
     scn: Scenario, opts: SwarmOptions, monitor: Any, run: Any, converged: bool, now: float
 ) -> dict[str, Any]:
@@ -222,6 +252,9 @@ def collect_result(
         "revisions": list(run.revisions),
         "per_agent": rows,
     }
+    improved = improve_metrics(scn, opts, monitor, snap, paths)
+    if improved is not None:
+        metrics["improve"] = improved
     if run.events and done:
         metrics["reconverge_s"] = round(snap.converged_at - run.events[-1][0], 4)
         metrics["redetect_s"] = round(now - run.events[-1][0], 4)

@@ -12,7 +12,8 @@ the queryable, its reply the other way. An agent may:
   tokens, query ``mission`` (a late joiner fetches it from the orchestrator's queryable);
 - put and serve only its own ``plan/<id>`` and serve only its own ``held/<id>``; its robot, using
   the same identity files, reads only that plan and reports on ``progress/<id>`` only;
-- put only its own ``join/<id>`` (a newcomer's description) and hear every ``join/*``.
+- put only its own ``join/<id>`` (a newcomer's description) and hear every ``join/*``;
+- put only its own ``phase/<id>`` (its improvement-phase bids) and hear every ``phase/*``.
 
 Only ``orchestrator`` may put ``mission``, ``assignment`` and ``ask``, serve the ``mission``
 queryable, subscribe to ``status/*`` and ``beat/*``, and read every ``plan/*`` and ``held/*``
@@ -90,6 +91,9 @@ def agent_rules(aid: str, p: str) -> list[dict[str, Any]]:
         # a newcomer's join with its own description (docs/live.md, "Agents join")
         _rule(f"{aid}-puts-own-join", ["ingress"], ["put"], [f"{p}/join/{aid}"]),
         _rule(f"{aid}-learns-join-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/join/*"]),
+        # its improvement-phase bids (docs/protocol.md, "phase")
+        _rule(f"{aid}-puts-own-phase", ["ingress"], ["put"], [f"{p}/phase/{aid}"]),
+        _rule(f"{aid}-learns-phase-subscribers", ["egress"], ["declare_subscriber"], [f"{p}/phase/*"]),
     ]
 
 
@@ -115,6 +119,8 @@ def shared_agent_rules(p: str) -> list[dict[str, Any]]:
         _rule("agents-receive-held", ["egress"], ["reply", "declare_queryable"], [f"{p}/held/*"]),
         _rule("agents-hear-joins", ["ingress"], ["declare_subscriber"], [f"{p}/join/*"]),
         _rule("agents-receive-joins", ["egress"], ["put"], [f"{p}/join/*"]),
+        _rule("agents-hear-phase", ["ingress"], ["declare_subscriber"], [f"{p}/phase/*"]),
+        _rule("agents-receive-phase", ["egress"], ["put"], [f"{p}/phase/*"]),
     ]
 
 

@@ -14,6 +14,7 @@ key                          what                               who
 ``held/<agent>``             the mission it runs (queryable)    each agent
 ``progress/<agent>``         its robot's started / failed       the agent's robot
 ``join/<agent>``             a newcomer's own description       the joining agent
+``phase/<agent>``            improvement phase bids             each agent, after agreeing
 ===========================  =================================  ==========================
 """
 
@@ -87,6 +88,10 @@ class SwarmKeys:
     def join(self, agent: str = "*") -> str:
         """A daemon's request to join the live mission, with its robot's description (``transport/joins.py``)."""
         return f"{self.prefix}/join/{agent}"
+
+    def phase(self, agent: str = "*") -> str:
+        """An agent's improvement-phase messages (``transport/phases.py``, docs/protocol.md)."""
+        return f"{self.prefix}/phase/{agent}"
 
     @property
     def ask(self) -> str:

@@ -43,7 +43,8 @@ class Mission:
     mission, a ``revision`` one above the parent's, every task id ``retired`` over the mission's
     life (never used again) and the ``replan`` policy agents on the parent carry their state by.
     A mission agents derived when newcomers joined (docs/live.md, "Agents join") names the agents
-    ``joined`` since its ``parent``: the scenario's last agents, sorted by id.
+    ``joined`` since its ``parent``: the scenario's last agents, sorted by id. ``improve``: the
+    agents run the improvement phase once they agree (docs/protocol.md, "The improvement phase").
     """
 
     mission_id: str
@@ -60,6 +61,7 @@ class Mission:
     retired: tuple[str, ...] = ()
     replan: str = "keep"
     joined: tuple[str, ...] = ()
+    improve: bool = False
 
 
 #: Replan policies of a child mission (docs/live.md): ``keep``, ``last:N`` (N in 1..700), ``full``.
@@ -97,6 +99,8 @@ def encode_mission(m: Mission) -> bytes:
     }
     if m.joined:
         obj["joined"] = list(m.joined)
+    if m.improve:
+        obj["improve"] = True
     return _pack(obj, MAX_MISSION_BYTES)
 
 
@@ -140,6 +144,9 @@ def decode_mission(data: bytes) -> Mission:
         or [a.get("id") if isinstance(a, dict) else None for a in agents[-len(joined) :]] != joined
     ):
         raise WireError("joined: must name the scenario's last agents, in order")
+    improve = obj.get("improve", False)
+    if not isinstance(improve, bool):
+        raise WireError(f"improve: expected bool, got {type(improve).__name__}")
     try:
         replan = check_replan(_get_str(obj, "replan") if "replan" in obj else REPLAN_DEFAULT)
     except WireError:
@@ -161,4 +168,5 @@ def decode_mission(data: bytes) -> Mission:
         retired=tuple(retired),
         replan=replan,
         joined=tuple(joined),
+        improve=improve,
     )

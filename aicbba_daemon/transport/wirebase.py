@@ -21,9 +21,25 @@ MAX_MISSION_BYTES = 256 * 1024
 MAX_ASSIGNMENT_BYTES = 1024 * 1024
 #: Caps on the maps and lists one message may hold (a 256 x 700 scenario holds ~1 900): with
 #: the size cap they bound what unpacking can allocate.
-MAX_CONTAINERS = {"bid": 2, "status": 8, "mission": 16_384, "assignment": 16_384, "beat": 1, "ask": 2}
+MAX_CONTAINERS = {
+    "bid": 2,
+    "status": 8,
+    "mission": 16_384,
+    "assignment": 16_384,
+    "beat": 1,
+    "ask": 2,
+    "phase": 2_048,
+}
 #: Caps on the length of one list (refused at its header, before it is allocated) and one map.
-MAX_ARRAY_LEN = {"bid": 16, "status": 65_536, "mission": 16_384, "assignment": 16_384, "beat": 0, "ask": 256}
+MAX_ARRAY_LEN = {
+    "bid": 16,
+    "status": 65_536,
+    "mission": 16_384,
+    "assignment": 16_384,
+    "beat": 0,
+    "ask": 256,
+    "phase": 1_024,
+}
 MAX_MAP_LEN = 4096
 MAX_ID_LEN = 256
 HEURISTIC_NAMES = ("H1", "H2", "H3", "H4")

@@ -86,8 +86,8 @@ def test_configs_carry_the_memory_settings(made):
 
 
 def test_rules_give_each_agent_only_its_own_keys():
-    """One rule per key family; agent a1's puts cover bid/a1, beat/a1, status/a1, plan/a1, progress/a1
-    and join/a1 only; only the orchestrator's rules name mission, assignment and ask puts; only the
+    """One rule per key family; agent a1's puts cover bid/a1, beat/a1, status/a1, plan/a1, progress/a1,
+    join/a1 and phase/a1 only (a1's identity cannot put phase/a2); only the orchestrator's rules name mission, assignment and ask puts; only the
     routers' identity relays all."""
     acl = access_control(IDS, "fleet")
     rules = {r["id"]: r for r in acl["rules"]}
@@ -98,7 +98,10 @@ def test_rules_give_each_agent_only_its_own_keys():
         for k in rules[rid]["key_exprs"]
         if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]
     ]
-    assert sorted(a1_puts) == [f"aicbba/fleet/{f}/a1" for f in ("beat", "bid", "join", "plan", "progress", "status")]
+    assert sorted(a1_puts) == [
+        f"aicbba/fleet/{f}/a1" for f in ("beat", "bid", "join", "phase", "plan", "progress", "status")
+    ]
+    assert "aicbba/fleet/phase/a2" not in a1_puts
     assert policy["routers"]["subjects"] == ["router"] and policy["routers"]["rules"] == ["routers-relay"]
     ingress_puts = {
         k
@@ -113,7 +116,7 @@ def test_rules_give_each_agent_only_its_own_keys():
         if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]
     }
     assert orch == {"aicbba/fleet/mission", "aicbba/fleet/assignment", "aicbba/fleet/ask"}
-    own = ("bid", "beat", "status", "plan", "progress", "join")
+    own = ("bid", "beat", "status", "plan", "progress", "join", "phase")
     assert ingress_puts - orch == {f"aicbba/fleet/{f}/{a}" for a in IDS for f in own}
     replies = {k for r in acl["rules"] if "reply" in r["messages"] and "ingress" in r["flows"] for k in r["key_exprs"]}
     assert replies - {"aicbba/fleet/**", "aicbba/fleet/mission"} == {

@@ -1,0 +1,179 @@
+"""The improvement phase in the agent daemons (docs/protocol.md, "The improvement phase"): daemons
+on the in-memory bus with a fake clock, watched by the orchestrator's monitor, agree, run the
+phase over ``phase/<id>`` and end on the same improved paths, which the monitor's verdict holds;
+lost phase messages (the mission's drop) are re-sent; ``improve`` off keeps CBBA's allocation."""
+
+from __future__ import annotations
+
+import pytest
+
+from aicbba_daemon.algorithms.improve import improve_paths
+from aicbba_daemon.core.generate import generate
+from aicbba_daemon.core.scoring import evaluate
+from aicbba_daemon.daemon.agent import AgentDaemon
+from aicbba_daemon.daemon.config import AgentConfig, SwarmOptions
+from aicbba_daemon.daemon.monitor import SwarmMonitor
+from aicbba_daemon.daemon.phasing import static_reason
+from aicbba_daemon.daemon.report import derive_paths, improve_metrics, verdict_of
+from aicbba_daemon.transport.keys import SwarmKeys
+from aicbba_daemon.transport.memory import MemoryBus
+from aicbba_daemon.transport.phases import decode_phase, encode_phase
+from aicbba_daemon.transport.wire import Mission, WireError, decode_mission, encode_mission
+
+KEYS = SwarmKeys("phase")
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 10.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _swarm(n: int, m: int, seed: int, *, improve: bool = True, drop: float = 0.0, family: str = "uniform"):
+    scn = generate(family, n, m, seed=seed)
+    bus, clock = MemoryBus(), Clock()
+    daemons = [
+        AgentDaemon(AgentConfig(id=aid, swarm=KEYS.swarm), bus.open(), clock=clock, wall=lambda: clock.t)
+        for aid in scn.agent_ids
+    ]
+    orch = bus.open()
+    monitor = SwarmMonitor(orch, KEYS, scn.agent_ids, clock=clock)
+    for d in daemons:
+        d.start()
+    mission = Mission(
+        mission_id="m1",
+        scenario=scn.to_json(),
+        heuristic="H2",
+        settle_ms=200.0,
+        dead_ms=3000.0,
+        improve=improve,
+        fault={"drop": drop, "seed": seed},
+    )
+    monitor.begin(scn, mission)
+    orch.put(KEYS.mission, encode_mission(mission))
+    return scn, clock, daemons, monitor
+
+
+def _agree(clock: Clock, daemons: list[AgentDaemon], monitor: SwarmMonitor, seconds: float = 30.0):
+    """Tick until the monitor sees the swarm converged (every status settled on one digest)."""
+    end = clock.t + seconds
+    while clock.t < end:
+        for d in daemons:
+            d.tick(0)
+        clock.t += 0.01
+        snap = monitor.snapshot()
+        if snap.converged:
+            return snap
+    raise AssertionError("no agreement within the fake time")
+
+
+def _plain(n: int, m: int, seed: int, family: str = "uniform") -> list[list[int]]:
+    scn, clock, daemons, monitor = _swarm(n, m, seed, improve=False, family=family)
+    snap = _agree(clock, daemons, monitor)
+    assert all(d.phaser is not None and d.phaser.started == 0 for d in daemons)
+    return derive_paths(scn, monitor, snap)
+
+
+@pytest.mark.parametrize(("n", "m", "seed", "drop"), [(4, 16, 2, 0.0), (5, 25, 7, 0.3)])
+def test_the_swarm_agrees_on_the_improved_paths(n, m, seed, drop):
+    """Every agent ends on the paths the in-process rounds make from the agreed paths; the
+    monitor's verdict holds on them (converged, conflict-free, feasible); the score is at least
+    plain CBBA's; with 30 % of the messages dropped no round times out (bids are re-sent)."""
+    scn, clock, daemons, monitor = _swarm(n, m, seed, drop=drop)
+    snap = _agree(clock, daemons, monitor)
+    paths = derive_paths(scn, monitor, snap)
+    assert all(list(d.run_.state.path) == paths[i] for i, d in enumerate(daemons))
+    start = daemons[0].phaser.phase.start_paths
+    ref = improve_paths(scn.problem, start, incremental=False)
+    assert paths == ref.paths
+    verdict = verdict_of(scn, monitor, snap, paths, 0, timed_out=False)
+    assert verdict["ok"] and verdict["exit_code"] == 0
+    ev = evaluate(scn.problem, paths)
+    assert ev.conflicts == 0 and ev.feasible
+    assert ev.score >= evaluate(scn.problem, _plain(n, m, seed)).score - 1e-9
+    assert ev.score > ref.score_before  # these scenarios leave CBBA room to improve
+    opts = SwarmOptions(improve=True)
+    metrics = improve_metrics(scn, opts, monitor, snap, paths)
+    assert metrics["score_after"] == pytest.approx(ev.score)
+    assert metrics["score_before"] == pytest.approx(ref.score_before, abs=1e-5)
+    assert metrics["rounds"] == ref.rounds
+    assert sum(metrics["moves"].values()) > 0 and metrics["messages_sent"] >= n * ref.rounds
+    assert metrics["timeouts"] == 0
+    dropped = sum(d.phaser.injector.dropped for d in daemons)
+    assert (dropped > 0) == (drop > 0)
+
+
+def test_without_improve_the_swarm_keeps_plain_cbba():
+    scn, clock, daemons, monitor = _swarm(4, 16, 2, improve=False)
+    snap = _agree(clock, daemons, monitor)
+    assert all(d.phaser.started == 0 and not d.phaser.figures for d in daemons)
+    paths = derive_paths(scn, monitor, snap)
+    assert improve_metrics(scn, SwarmOptions(improve=False), monitor, snap, paths) is None
+    improved = improve_paths(scn.problem, paths)
+    assert improved.score_after > evaluate(scn.problem, paths).score  # the phase would have changed it
+
+
+def test_a_departure_during_the_phase_leaves_the_survivors_agreed():
+    """An agent that goes silent mid-phase: the survivors' round times out or its release ends
+    the phase; they go on (CBBA, then a new phase among themselves) and agree without it."""
+    scn, clock, daemons, monitor = _swarm(4, 16, 2)
+    end = clock.t + 20
+    while clock.t < end and not any(d.phaser is not None and d.phaser.phase is not None for d in daemons):
+        for d in daemons:
+            d.tick(0)
+        clock.t += 0.01
+    assert not all(d.phaser.phase is not None and d.phaser.phase.done for d in daemons)
+    survivors = daemons[:3]
+    daemons[3].transport.close()  # its token goes: the others release it
+    snap = _agree(clock, survivors, monitor)
+    paths = derive_paths(scn, monitor, snap)
+    assert paths[3] == [] and all(list(d.run_.state.path) == paths[i] for i, d in enumerate(survivors))
+    verdict = verdict_of(scn, monitor, snap, paths, 0, timed_out=False)
+    assert verdict["ok"] and evaluate(scn.problem, paths).conflicts == 0
+    assert sum(d.phaser.figures["phase_aborted"] for d in survivors) >= 1  # a phase had begun with a3
+    assert all(d.phaser.phase.live == (0, 1, 2) for d in survivors)  # the second phase, among the survivors
+
+
+def test_the_mission_carries_improve_and_live_missions_run_no_phase():
+    mission = Mission(mission_id="m", scenario={"agents": [{}, {}]}, improve=True)
+    assert decode_mission(encode_mission(mission)).improve
+    assert not decode_mission(encode_mission(Mission(mission_id="m", scenario={}))).improve
+    assert static_reason(mission) is None
+    assert "live" in static_reason(Mission(mission_id="m", scenario={}, parent="p"))
+    ring = {"neighbors": [[1], [0, 2], [1]]}
+    assert "topology" in static_reason(Mission(mission_id="m", scenario={"agents": [{}, {}, {}]}, fault=ring))
+
+
+def _msg(**kw):
+    base = {"key": "k", "agent": 1, "round": 2, "final": None, "path": [0, 3], "bids": []}
+    return {**base, **kw}
+
+
+def test_phase_messages_round_trip_and_bad_ones_are_refused():
+    bid = {"round": 2, "agent": 1, "bid": {"kind": "swap", "gain": 1.5, "tasks": [3], "changes": [[1, [3]], [0, [0]]]}}
+    msg = _msg(bids=[bid, {"round": 1, "agent": 1, "bid": None}])
+    assert decode_phase(encode_phase("m1", msg), mission="m1", n_agents=2, n_tasks=4) == msg
+    for bad, field in [
+        (_msg(agent=2), "agent"),
+        (_msg(path=[4]), "path"),
+        (_msg(final=3), "final"),
+        (_msg(bids=[{**bid, "agent": 0}]), "bids.agent"),
+        (_msg(bids=[{**bid, "bid": {**bid["bid"], "changes": [[5, []]]}}]), "bids.bid.changes"),
+        (_msg(bids=[{**bid, "bid": {**bid["bid"], "gain": float("nan")}}]), "bids.bid.gain"),
+        (_msg(bids=[bid, bid, bid]), "bids"),
+    ]:
+        with pytest.raises(WireError, match=f"^{field}:"):
+            decode_phase(encode_phase("m1", bad), mission="m1", n_agents=2, n_tasks=4)
+
+
+def test_a_forged_phase_message_counts_invalid_and_changes_nothing():
+    scn, clock, daemons, monitor = _swarm(3, 9, 2)
+    d = daemons[0]
+    for _ in range(5):
+        d.tick(0)
+    d.dispatch("phase", KEYS.phase("a1"), encode_phase("m1", _msg(agent=2, path=[])))  # a2's index on a1's key
+    d.dispatch("phase", KEYS.phase("a1"), b"\x00junk")
+    assert d.inbox.counters()["invalid_phase/a1"] == 2
+    assert d.phaser.heap == [] and not d.phaser.figures  # nothing queued for the phase
