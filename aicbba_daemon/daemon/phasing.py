@@ -111,8 +111,8 @@ class PhaseDriver:
         self.phase: PhaseRound | None = None
         self.origin: AgentState | None = None  # the agreed state the phase started from
         self.frozen: str | None = None  # the digest of the adopted phase result
+        self.frozen_live: tuple[int, ...] = ()  # and the live agents it was adopted among
         self.adopted: int | None = None  # the final round adopted
-        self.tried: set[str] = set()  # agreed digests a phase started from (never twice)
         self.started, self.done_at, self.t_start = 0, math.inf, 0.0
         self.early: dict[int, dict[str, Any]] = {}
         self.heap: list[tuple[float, int, dict[str, Any]]] = []
@@ -128,8 +128,20 @@ class PhaseDriver:
         return self.phase is not None or (self.frozen is not None and self.frozen == self.run.session.own_digest())
 
     def pending(self) -> bool:
-        """Whether a phase runs (statuses then say not settled)."""
-        return self.phase is not None and not self.phase.done
+        """Whether the state still awaits its phase: one runs, or will once this agent sees the
+        swarm agreed (statuses then say not settled, so the orchestrator never sees an agreement
+        on the state before the phase, even while this agent's view of a neighbour lags)."""
+        if self.phase is not None:
+            return not self.phase.done
+        return self._improvable()
+
+    def _improvable(self) -> bool:
+        """Whether a phase may start on the current state once it is agreed."""
+        s = self.run.session
+        if not self.enabled or self.started >= MAX_PHASES or s.locked or s.done or s.excluded or s.reported:
+            return False
+        held = s.state.z[s.state.z >= 0]
+        return s.own_digest() != self.frozen and bool(np.isin(held, s.live()).all())
 
     def hear(self, aid: str, payload: bytes, now: float) -> None:
         """A phase message on ``aid``'s key: decoded (a bad one raises :class:`WireError`), its
@@ -164,22 +176,16 @@ class PhaseDriver:
             self.figures["phase_refused"] += 1
         return ok
 
-    def _may_start(self) -> bool:
+    def _may_start(self, now: float) -> bool:
         s = self.run.session
-        if not self.enabled or self.started >= MAX_PHASES or not agreed(s):
-            return False
-        if s.locked or s.done or s.excluded or s.reported is not None:
-            return False
-        dig = s.own_digest()
-        held = s.state.z[s.state.z >= 0]
-        return dig not in self.tried and dig != self.frozen and bool(np.isin(held, s.live()).all())
+        s.settle(now)  # settled as of now (a release or a join just now unsettles it)
+        return agreed(s) and self._improvable()
 
     def _start(self, now: float) -> None:
         s, run = self.run.session, self.run
         problem, i = run.scn.problem, run.index
         self.origin, live, dig = s.state, s.live(), s.own_digest()
         self.origin_digest = dig
-        self.tried.add(dig)
         self.started += 1
         self.t_start, self.done_at, self.adopted = now, math.inf, None
         key = hashlib.blake2b(f"{dig}:{live}".encode(), digest_size=8).hexdigest()
@@ -216,11 +222,13 @@ class PhaseDriver:
             return
         self._deliver(now)
         s, phase = self.run.session, self.phase
-        if phase is not None and (s.live() != phase.live or s.own_digest() not in {self.frozen, self.origin_digest}):
-            self._end(now, "phase_aborted")  # the agreed state moved on (a departure, a stall): CBBA goes on
-        elif self.frozen is not None and phase is None and s.own_digest() != self.frozen:
-            self.frozen = None
-        if self.phase is None and self._may_start():
+        dig, live = s.own_digest(), s.live()
+        moved = phase is not None and phase.round == 0 and s.disagrees()  # a neighbour went on in CBBA
+        if phase is not None and not phase.done and (live != phase.live or dig != self.origin_digest or moved):
+            self._end("phase_aborted")  # the agreed state moved on (a departure, a stall): CBBA goes on
+        elif self.frozen is not None and (dig != self.frozen or live != self.frozen_live):
+            self._end("phase_released")  # a departure, a rejoin or a stall after it: CBBA goes on
+        if self.phase is None and self._may_start(now):
             self._start(now)
         phase = self.phase
         if phase is None:
@@ -232,9 +240,9 @@ class PhaseDriver:
             self.put(encode_phase(self.run.mission.mission_id, phase.message(now)))
             self.figures["phase_sent"] += 1
         if phase.done and now - self.done_at > s.timing.dead_s:
-            self._end(now, None)  # nobody lacks it any more, or nobody will hear it
+            self.phase = None  # nobody lacks it any more, or nobody will hear it
             if s.disagrees():
-                self.frozen = None  # the agents ended apart: CBBA resolves it
+                self._end("phase_apart")  # the agents ended apart: CBBA resolves it
 
     def _adopt(self, phase: PhaseRound, now: float, stamp: int) -> None:
         """Set the CBBA state from the phase's final paths (or back to the agreed state)."""
@@ -244,6 +252,7 @@ class PhaseDriver:
         new = self.origin if paths is None else phase_state(problem, s.state, paths, stamp)
         s.adopt(new, now)
         self.frozen, self.adopted, self.done_at = s.own_digest(), phase.final, now
+        self.frozen_live = phase.live
         f = self.figures
         after = evaluate(problem, paths).score if paths is not None else self.before
         f["phase_gain_micro"] = max(0, round((after - self.before) * 1e6))
@@ -256,11 +265,10 @@ class PhaseDriver:
             f[f"phase_moves_{kind}"] = moves.get(kind, 0)
         f["phase_moves_resequence"] = self.shorter if paths is not None else 0
 
-    def _end(self, now: float, why: str | None) -> None:
-        if why is not None:
-            self.figures[why] += 1
-            self.frozen = None
-        self.phase = None
+    def _end(self, why: str) -> None:
+        """Stop the phase, if one runs, and let the engine step again."""
+        self.figures[why] += 1
+        self.phase, self.frozen = None, None
 
     def next_deadline(self) -> float:
         """When the phase next has something to do (inf: nothing)."""

@@ -18,7 +18,7 @@ from aicbba_daemon.daemon.report import derive_paths, improve_metrics, verdict_o
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.memory import MemoryBus
 from aicbba_daemon.transport.phases import decode_phase, encode_phase
-from aicbba_daemon.transport.wire import Mission, WireError, decode_mission, encode_mission
+from aicbba_daemon.transport.wire import Mission, WireError, decode_mission, decode_status, encode_mission
 
 KEYS = SwarmKeys("phase")
 
@@ -52,8 +52,15 @@ def _swarm(n: int, m: int, seed: int, *, improve: bool = True, drop: float = 0.0
         fault={"drop": drop, "seed": seed},
     )
     monitor.begin(scn, mission)
+    settled: list[str] = []  # the digest of every status that says settled
+    orch.subscribe(KEYS.status(), lambda key, p: settled.extend([st.digest] if (st := _status(p, scn)).settled else []))
     orch.put(KEYS.mission, encode_mission(mission))
+    monitor.settled_digests = settled  # type: ignore[attr-defined]
     return scn, clock, daemons, monitor
+
+
+def _status(payload: bytes, scn):
+    return decode_status(payload, mission="m1", n_agents=scn.n_agents, n_tasks=scn.n_tasks)
 
 
 def _agree(clock: Clock, daemons: list[AgentDaemon], monitor: SwarmMonitor, seconds: float = 30.0):
@@ -101,6 +108,9 @@ def test_the_swarm_agrees_on_the_improved_paths(n, m, seed, drop):
     assert metrics["rounds"] == ref.rounds
     assert sum(metrics["moves"].values()) > 0 and metrics["messages_sent"] >= n * ref.rounds
     assert metrics["timeouts"] == 0
+    assert set(monitor.settled_digests) == {
+        snap.state_key[0][1]
+    }  # the state before the phase was never reported settled
     dropped = sum(d.phaser.injector.dropped for d in daemons)
     assert (dropped > 0) == (drop > 0)
 
@@ -177,3 +187,20 @@ def test_a_forged_phase_message_counts_invalid_and_changes_nothing():
     d.dispatch("phase", KEYS.phase("a1"), b"\x00junk")
     assert d.inbox.counters()["invalid_phase/a1"] == 2
     assert d.phaser.heap == [] and not d.phaser.figures  # nothing queued for the phase
+
+
+def test_a_restarted_agent_after_the_phase_is_agreed_with_again():
+    """After the phase, a3's daemon restarts afresh: the others' engines unfreeze (their live set
+    changed), CBBA takes a3 back in, and the swarm agrees on a conflict-free state again."""
+    scn, clock, daemons, monitor = _swarm(4, 16, 2)
+    _agree(clock, daemons, monitor)
+    daemons[3].transport.close()
+    _agree(clock, daemons[:3], monitor)
+    bus = daemons[0].transport.bus
+    daemons[3] = AgentDaemon(AgentConfig(id="a3", swarm=KEYS.swarm), bus.open(), clock=clock, wall=lambda: clock.t)
+    daemons[3].start()
+    snap = _agree(clock, daemons, monitor)
+    paths = derive_paths(scn, monitor, snap)
+    assert snap.live == {0, 1, 2, 3} and verdict_of(scn, monitor, snap, paths, 0, timed_out=False)["ok"]
+    assert evaluate(scn.problem, paths).conflicts == 0
+    assert all(list(d.run_.state.path) == paths[i] for i, d in enumerate(daemons))
