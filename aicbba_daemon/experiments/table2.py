@@ -6,6 +6,7 @@ daemons take each new mission as it is published); the allocation time of a run
 is its ``time_to_converge_s`` (mission published -> last state change). The paper's figures
 (Chekakta et al. 2024, Table II) stand beside ours; their setup (hardware, task counts) differs,
 so the comparison is of orders of magnitude and growth with swarm size, not of exact values.
+The swarms run the paper's plain CBBA: ``SwarmOptions.improve`` is off (no improvement phase).
 """
 
 from __future__ import annotations

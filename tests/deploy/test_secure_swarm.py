@@ -20,6 +20,7 @@ from aicbba_daemon.deploy import init
 from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.beats import Beat, encode_beat
 from aicbba_daemon.transport.keys import SwarmKeys
+from aicbba_daemon.transport.phases import encode_phase
 from aicbba_daemon.transport.wire import Status, encode_bid, encode_mission, encode_status
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
 
@@ -128,7 +129,8 @@ def test_certificate_of_another_ca_is_refused(secure, tmp_path):
 
 
 def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
-    """What a1's identity tries: a2 claiming every task, a2's settled status and beat, a mission of its own."""
+    """What a1's identity tries: a2 claiming every task, a2's settled status, beat and phase
+    message, a mission of its own."""
     m, n = SCN.n_tasks, SCN.n_agents
     now = int(time.time() * 1000)
     bid = encode_bid(
@@ -146,8 +148,10 @@ def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
     )
     own = make_mission(generate("uniform", 4, 12, seed=99), options())
     beat = encode_beat(Beat(mission_id=mission_id, sender=2, digest="0" * 16, rev=99, stamp=now))
+    phase = encode_phase(mission_id, {"key": "0" * 16, "agent": 2, "round": 0, "final": 0, "path": [], "bids": []})
     k = SwarmKeys(swarm)
-    return {k.bid("a2"): bid, k.status("a2"): status, k.beat("a2"): beat, k.mission: encode_mission(own)}
+    forged = {k.bid("a2"): bid, k.status("a2"): status, k.beat("a2"): beat, k.phase("a2"): phase}
+    return {**forged, k.mission: encode_mission(own)}
 
 
 def attack(
@@ -166,7 +170,7 @@ def attack(
     forgery the router had let through to it would have arrived before."""
     heard: list = []
     keys = SwarmKeys(next(iter(forged)).split("/")[1])
-    for expr in (keys.mission, keys.bid(), keys.status(), keys.beat()):
+    for expr in (keys.mission, keys.bid(), keys.status(), keys.beat(), keys.phase()):
         listener.subscribe(expr, lambda key, p: heard.append((key, p)))
     markers = heard
     if marker_listener is not None:
@@ -224,11 +228,13 @@ def test_a1_own_key_goes_through_to_an_agent(secure):
     try:
         forged = forgeries(swarm, "no-such-mission")
         heard = attack(attacker, listener, forged, rounds=5)
+        heard_after(attacker, heard, SwarmKeys(swarm).phase("a1"), lambda: None)  # its own phase key too
     finally:
         attacker.close()
         listener.close()
     assert (SwarmKeys(swarm).bid("a1"), b"marker-from-a1") in heard
-    assert not [p for _, p in heard if p in forged.values()]
+    assert (SwarmKeys(swarm).phase("a1"), b"marker-from-a1") in heard
+    assert not [p for _, p in heard if p in forged.values()]  # a2's phase key among them
 
 
 def test_without_access_control_the_forgeries_arrive():
