@@ -87,8 +87,8 @@ def test_configs_carry_the_memory_settings(made):
 
 def test_rules_give_each_agent_only_its_own_keys():
     """One rule per key family; agent a1's puts cover bid/a1, beat/a1, status/a1, plan/a1, progress/a1,
-    join/a1 and phase/a1 only (a1's identity cannot put phase/a2); only the orchestrator's rules name mission, assignment and ask puts; only the
-    routers' identity relays all."""
+    join/a1 and phase/a1 only (a1's identity cannot put phase/a2); only the orchestrator's rules name
+    mission, assignment and ask puts; only the routers' identity relays all."""
     acl = access_control(IDS, "fleet")
     rules = {r["id"]: r for r in acl["rules"]}
     policy = {p["id"]: p for p in acl["policies"]}
