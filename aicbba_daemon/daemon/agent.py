@@ -346,8 +346,10 @@ class AgentDaemon:
             phaser.work(now, stamp)
         if session.bid_due(now):
             self._broadcast(run, now)
-        self._report(run, now)
-        self.plans.update(run.mission.mission_id, run.scn, session, heard=not run.unheard(self.tokens))
+        busy = phaser is not None and phaser.pending()  # the state awaits its improvement phase
+        self._report(run, now, busy)
+        heard = not run.unheard(self.tokens)
+        self.plans.update(run.mission.mission_id, run.scn, session, heard=heard, busy=busy)
         self.joiner.due(now, run.unheard(self.tokens), self.transport.put)
         self._beat(run)
 
@@ -378,10 +380,10 @@ class AgentDaemon:
         self.loop_counters["bytes_sent"] += len(data)
         run.session.sent(now)
 
-    def _report(self, run: MissionRun, now: float) -> None:
+    def _report(self, run: MissionRun, now: float, busy: bool = False) -> None:
         """Publish the status when settlement, the live set or (once settled) the digest changed,
         or when the orchestrator asked for it (docs/protocol.md, "status")."""
-        st = run.status(self.config.id, self.counters, now, busy=self.phaser is not None and self.phaser.pending())
+        st = run.status(self.config.id, self.counters, now, busy)
         if st is None:
             return
         data = encode_status(st)

@@ -33,8 +33,9 @@ def agreed(session: AgentSession) -> bool:
     return session.settled and bool(session.state.steps) and not session.disagrees()
 
 
-def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revision: int) -> Plan:
-    """Agent ``agent``'s plan now: its path's tasks in execution order."""
+def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revision: int, busy: bool = False) -> Plan:
+    """Agent ``agent``'s plan now: its path's tasks in execution order (``busy``: the state awaits
+    its improvement phase, so it is not agreed yet)."""
     tasks = tuple(
         PlannedTask(
             scn.tasks[j].id,
@@ -53,7 +54,7 @@ def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revi
         agent=agent,
         mission=mission,
         revision=revision,
-        agreed=agreed(session),
+        agreed=agreed(session) and not busy,
         digest=session.own_digest(),
         tasks=tasks,
         done=tuple(scn.tasks[j].id for j in done),
@@ -88,21 +89,24 @@ class PlanBoard:
         """The mission this agent now runs (its payload as received)."""
         self.mission = payload
 
-    def update(self, mission: str, scn: Scenario, session: AgentSession, heard: bool = True) -> bool:
+    def update(
+        self, mission: str, scn: Scenario, session: AgentSession, heard: bool = True, busy: bool = False
+    ) -> bool:
         """Publish the plan when what it says changed; whether it did. No plan of a mission goes
         out before the agent ``heard`` every live agent of it on it: until then its claims are
         its own alone (a newcomer's or a restarted agent's first build holds tasks others finished
-        or execute, which their bids tell it), and the plan it would say is only that."""
+        or execute, which their bids tell it), and the plan it would say is only that. ``busy``:
+        see :func:`plan_of`."""
         if not heard and (self._said is None or self._said[0] != mission):
             return False
-        ok = agreed(session)
+        ok = agreed(session) and not busy
         locked = (tuple(sorted(session.locked)), tuple(sorted(session.done)), session.reported)  # news at once
         said = (mission, ok, tuple(session.state.path) if ok else None, session.own_digest() if ok else "", locked)
         if said == self._said:
             return False
         self._said = said
         self.revision = max(self.revision + 1, int(self.wall() * 1000))
-        self.plan = plan_of(self.agent, mission, scn, session, self.revision)
+        self.plan = plan_of(self.agent, mission, scn, session, self.revision, busy)
         self.payload = encode_plan(self.plan)
         self.transport.put(self.keys.plan(self.agent), self.payload)
         self.sent += 1

@@ -18,6 +18,7 @@ from aicbba_daemon.daemon.report import derive_paths, improve_metrics, verdict_o
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.memory import MemoryBus
 from aicbba_daemon.transport.phases import decode_phase, encode_phase
+from aicbba_daemon.transport.plans import decode_plan
 from aicbba_daemon.transport.wire import Mission, WireError, decode_mission, decode_status, encode_mission
 
 KEYS = SwarmKeys("phase")
@@ -54,9 +55,15 @@ def _swarm(n: int, m: int, seed: int, *, improve: bool = True, drop: float = 0.0
     monitor.begin(scn, mission)
     settled: list[str] = []  # the digest of every status that says settled
     orch.subscribe(KEYS.status(), lambda key, p: settled.extend([st.digest] if (st := _status(p, scn)).settled else []))
+    agreed: list[str] = []  # the digest of every plan that says agreed
+    orch.subscribe(KEYS.plan(), lambda key, p: agreed.extend([pl.digest] if (pl := _plan(key, p)).agreed else []))
     orch.put(KEYS.mission, encode_mission(mission))
-    monitor.settled_digests = settled  # type: ignore[attr-defined]
+    monitor.settled_digests, monitor.agreed_plans = settled, agreed  # type: ignore[attr-defined]
     return scn, clock, daemons, monitor
+
+
+def _plan(key: str, payload: bytes):
+    return decode_plan(payload, agent=SwarmKeys.last_chunk(key))
 
 
 def _status(payload: bytes, scn):
@@ -108,9 +115,9 @@ def test_the_swarm_agrees_on_the_improved_paths(n, m, seed, drop):
     assert metrics["rounds"] == ref.rounds
     assert sum(metrics["moves"].values()) > 0 and metrics["messages_sent"] >= n * ref.rounds
     assert metrics["timeouts"] == 0
-    assert set(monitor.settled_digests) == {
-        snap.state_key[0][1]
-    }  # the state before the phase was never reported settled
+    final = snap.state_key[0][1]
+    assert set(monitor.settled_digests) == {final}  # the state before the phase was never reported settled
+    assert set(monitor.agreed_plans) == {final}  # nor told a robot as agreed
     dropped = sum(d.phaser.injector.dropped for d in daemons)
     assert (dropped > 0) == (drop > 0)
 
