@@ -1,6 +1,6 @@
 """The improvement phase in an agent daemon (docs/protocol.md, "The improvement phase").
 
-Once this agent sees its swarm agreed on a static mission (``improve`` set, a full topology, no
+Once this agent sees its swarm agreed (every live digest its own) on a static mission (``improve`` set, a full topology, no
 scheduled network change, not a live mission's child), it freezes its engine and runs the
 phase's rounds (``session/phase.py``, with ``algorithms/phase.py``'s ``PhaseAgent``) over
 ``phase/<id>`` with every live agent; when the phase ends it sets its CBBA state from the final
@@ -36,10 +36,11 @@ from ..transport.keys import SwarmKeys
 from ..transport.phases import decode_phase, encode_phase
 from ..transport.wire import Mission, WireError
 from .mission import MissionRun
-from .plans import agreed
 
 #: Phases one mission runs at most (a new agreement after a departure starts another).
 MAX_PHASES = 3
+#: How much of the settle time the view must have been quiet before a phase starts.
+START_QUIET = 0.25
 #: The phase's own fault-injection stream (its drops do not shift the bids' stream).
 PHASE_STREAM = 1 << 20
 #: A phase's move kinds, as results report them (``algorithms/improve.py``'s ``KINDS``).
@@ -177,9 +178,12 @@ class PhaseDriver:
         return ok
 
     def _may_start(self, now: float) -> bool:
+        """Whether to start: every live neighbour's last digest is this agent's own, and the view
+        has been quiet for :data:`START_QUIET` of the settle time (equal digests everywhere are
+        CBBA's fixed point; one that was not, a neighbour that moves on, ends round 0 at once)."""
         s = self.run.session
-        s.settle(now)  # settled as of now (a release or a join just now unsettles it)
-        return agreed(s) and self._improvable()
+        quiet = now - s.quiet_since() >= START_QUIET * s.timing.settle_s
+        return bool(s.state.steps) and quiet and not s.disagrees() and self._improvable()
 
     def _start(self, now: float) -> None:
         s, run = self.run.session, self.run
