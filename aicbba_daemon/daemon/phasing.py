@@ -1,14 +1,15 @@
 """The improvement phase in an agent daemon (docs/protocol.md, "The improvement phase").
 
-Once this agent sees its swarm agreed (every live digest its own) on a static mission (``improve`` set, a full topology, no
-scheduled network change, not a live mission's child), it freezes its engine and runs the
-phase's rounds (``session/phase.py``, with ``algorithms/phase.py``'s ``PhaseAgent``) over
-``phase/<id>`` with every live agent; when the phase ends it sets its CBBA state from the final
-paths, the same on every agent (:func:`phase_state`), and keeps the engine frozen on it, so
-consensus cannot undo the phase. Statuses say ``settled`` only once the phase ended, so the
-orchestrator judges the improved allocation. A change of the agreed state (a departure, a
-stall, a rejoin) ends the phase, or unfreezes the engine, and CBBA goes on; a new agreement
-starts a new phase (at most :data:`MAX_PHASES` per mission).
+Once this agent sees its swarm agreed (every live digest its own) on a static mission
+(``improve`` set, a full topology, no scheduled network change, not a live mission's child), it
+freezes its engine and runs the phase's rounds (``session/phase.py``, with
+``algorithms/phase.py``'s ``PhaseAgent``) over ``phase/<id>`` with every live agent; when the
+phase ends it sets its CBBA state from the final paths, the same on every agent
+(:func:`phase_state`), and keeps the engine frozen on it, so consensus cannot undo the phase.
+Statuses say ``settled`` only once the phase ended, so the orchestrator judges the improved
+allocation. A change of the agreed state (a departure, a stall, a rejoin) ends the phase, or
+unfreezes the engine, and CBBA goes on; a new agreement starts a new phase (at most
+:data:`MAX_PHASES` per mission).
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ MAX_PHASES = 3
 START_QUIET = 0.25
 #: The phase's own fault-injection stream (its drops do not shift the bids' stream).
 PHASE_STREAM = 1 << 20
+#: Phase messages the delivery heap holds at most, per agent of the mission (delays emulated).
+HEAP_PER_AGENT = 8
 #: A phase's move kinds, as results report them (``algorithms/improve.py``'s ``KINDS``).
 KINDS = ("resequence", "release", "relocate", "swap", "cross", "replace", "tails", "insert", "gather")
 
@@ -156,6 +159,9 @@ class PhaseDriver:
             raise WireError(f"agent: index {msg['agent']} does not match key '{aid}'")
         self.figures["phase_received"] += 1
         for delay in self.injector.deliveries():
+            if len(self.heap) >= HEAP_PER_AGENT * run.scn.n_agents:  # delayed messages of a flood
+                self.figures["overflow"] += 1
+                continue
             heapq.heappush(self.heap, (now + delay / 1000.0, next(self.seq), msg))
 
     def _deliver(self, now: float) -> None:
