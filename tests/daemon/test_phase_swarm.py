@@ -211,3 +211,22 @@ def test_a_restarted_agent_after_the_phase_is_agreed_with_again():
     assert snap.live == {0, 1, 2, 3} and verdict_of(scn, monitor, snap, paths, 0, timed_out=False)["ok"]
     assert evaluate(scn.problem, paths).conflicts == 0
     assert all(list(d.run_.state.path) == paths[i] for i, d in enumerate(daemons))
+
+
+def test_the_phase_state_is_the_same_winners_and_bids_on_every_agent():
+    """Every agent's CBBA state from the same final paths: one (y, z), so one digest; each
+    agent's own path its bundle, exactly the tasks z gives it; every held task's bid positive."""
+    from aicbba_daemon.core.cbba import CbbaEngine, digest
+    from aicbba_daemon.daemon.phasing import phase_state
+
+    scn = generate("uniform", 3, 12, seed=1)
+    p = scn.problem
+    paths = improve_paths(p, [[], [], []]).paths
+    states = [phase_state(p, CbbaEngine(p, i, "H2").initial_state(), paths, 5) for i in range(3)]
+    assert len({digest(st) for st in states}) == 1
+    for i, st in enumerate(states):
+        assert list(st.path) == paths[i] == list(st.bundle)
+        assert sorted(st.path) == sorted(int(j) for j in (st.z == i).nonzero()[0])
+        assert all(st.y[j] > 0 for j in st.path) and st.s[i] == 5 and not st.needs_build
+    held = {j for path in paths for j in path}
+    assert all(states[0].y[j] == 0 and states[0].z[j] == -1 for j in range(p.n_tasks) if j not in held)
