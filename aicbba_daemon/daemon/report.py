@@ -50,6 +50,7 @@ SUSPICIOUS_AGENT = (
     "forged_stamp",
     "oversize",
     "foreign_mission",
+    "invalid_phase",
 )
 #: Suspicious agent counters whose per-key form names the culprit: the sender of the refused
 #: bids (``forged_stamp``, see docs/protocol.md "Stamp bound"), the id another daemon bids as
