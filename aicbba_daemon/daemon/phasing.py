@@ -218,7 +218,7 @@ class PhaseDriver:
             s.state.path,
             make,
             now,
-            resend_s=max(0.02, t.period_s / 2),
+            resend_s=t.period_s,
             round_timeout_s=t.dead_s,
         )
         for msg in [m for m in self.early.values() if m["key"] == key]:
