@@ -5,7 +5,7 @@
 
 For each seed (70000, 70001, ...; the families uniform, clustered, depot, tight, loose, hetero in
 turn) the script writes the scenario with ``aicbba scenario generate``, then runs ``aicbba swarm
-run FILE --json`` twice, interleaved: with the phase (the default) and ``--no-improve`` (plain
+run FILE --json -H H`` twice, interleaved: with the phase (the default) and ``--no-improve`` (plain
 CBBA), one swarm at a time. Each result is checked by the run's own verdict (exit 0, conflict-free,
 feasible) and, with ``--check PATH``, by an independent checker called as ``PATH SCENARIO RESULT``
 (exit 0 when the result's assignment and figures hold). It prints one line per seed and the
@@ -34,10 +34,10 @@ def _aicbba(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=os.environ.copy())
 
 
-def run_one(scn: Path, out: Path, improve: bool, check: str | None) -> dict:
+def run_one(scn: Path, out: Path, improve: bool, check: str | None, heuristic: str = "H1") -> dict:
     """One ``swarm run`` of ``scn``: its result's figures, and whether every check passed."""
     flags = [] if improve else ["--no-improve"]
-    proc = _aicbba("swarm", "run", str(scn), "--json", "-o", str(out), "--heuristic", "H2", *flags)
+    proc = _aicbba("swarm", "run", str(scn), "--json", "-o", str(out), "--heuristic", heuristic, *flags)
     row: dict = {"exit": proc.returncode}
     if not out.exists():
         row.update(ok=False, error=proc.stderr.strip().splitlines()[-1:] or ["no result"])
@@ -72,6 +72,7 @@ def main() -> None:
     ap.add_argument("--tasks", type=int, default=50)
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=70000)
+    ap.add_argument("--heuristic", default="H1", help="the agents' bids (swarm run's default H1; auto = ai-cbba)")
     ap.add_argument("--check", help="an independent checker, called as CHECK SCENARIO RESULT")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON too")
     args = ap.parse_args()
@@ -86,8 +87,8 @@ def main() -> None:
             )  # fmt: skip
             if gen.returncode:
                 sys.exit(f"scenario generate failed: {gen.stderr.strip()}")
-            phase = run_one(scn, Path(tmp) / f"phase-{seed}.json", True, args.check)
-            plain = run_one(scn, Path(tmp) / f"plain-{seed}.json", False, args.check)
+            phase = run_one(scn, Path(tmp) / f"phase-{seed}.json", True, args.check, args.heuristic)
+            plain = run_one(scn, Path(tmp) / f"plain-{seed}.json", False, args.check, args.heuristic)
             row = {"seed": seed, "family": family, "phase": phase, "plain": plain}
             if phase.get("score") is not None and plain.get("score"):
                 row["gain"] = (phase["score"] - plain["score"]) / abs(plain["score"])
