@@ -255,10 +255,11 @@ class PhaseDriver:
                 self._end("phase_apart")  # the agents ended apart: CBBA resolves it
 
     def _adopt(self, phase: PhaseRound, now: float, stamp: int) -> None:
-        """Set the CBBA state from the phase's final paths (or back to the agreed state)."""
+        """Set the CBBA state from the phase's final paths (or back to the agreed state: also when
+        they are the agreed paths, so a phase that found nothing changes nothing)."""
         s, problem = self.run.session, self.run.scn.problem
         assert self.origin is not None
-        paths = phase.paths
+        paths = None if phase.paths == phase.start_paths else phase.paths
         new = self.origin if paths is None else phase_state(problem, s.state, paths, stamp)
         s.adopt(new, now)
         self.frozen, self.adopted, self.done_at = s.own_digest(), phase.final, now
