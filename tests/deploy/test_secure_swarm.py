@@ -12,8 +12,10 @@ import time
 import numpy as np
 import pytest
 
+from aicbba_daemon.algorithms.improve import improve_paths
 from aicbba_daemon.core.cbba import BidMessage
 from aicbba_daemon.core.generate import generate
+from aicbba_daemon.core.scoring import assignment_from_paths, paths_from_assignment
 from aicbba_daemon.daemon.orchestrator import make_mission
 from aicbba_daemon.daemon.router import loopback_router
 from aicbba_daemon.deploy import init
@@ -286,13 +288,17 @@ def swarm_run_cli(scenario_file, *flags: str) -> tuple[int, dict, str]:
 
 def test_swarm_run_cli_with_the_orchestrator_identity(secure, open_swarm, tmp_path, record_property):
     """``aicbba swarm run FILE --no-spawn -c DIR/orchestrator.json5 --swarm NAME`` runs the mission on
-    the secured daemons, as ``-e tcp/...`` does on the open ones; both converge to the same result."""
+    the secured daemons, as ``-e tcp/...`` does on the open ones; both converge to the same result:
+    the improvement phase's (on by default, over each agent's own ``phase/<id>``) from plain CBBA's."""
     driver, d, _, swarm = secure
     f = tmp_path / "scn.json"
     f.write_text(SCN.dumps())
     code, result, err = swarm_run_cli(f, "-c", str(d / "orchestrator.json5"), "--swarm", swarm)
     assert code == 0, err[-2000:]
-    assert result["converged"] and result["assignment"] == solve(SCN, "cbba", "H2").assignment
+    plain = paths_from_assignment(SCN, solve(SCN, "cbba", "H2").assignment)
+    improved = assignment_from_paths(SCN, improve_paths(SCN.problem, plain, incremental=False).paths)
+    assert result["converged"] and result["assignment"] == improved
+    assert result["metrics"]["improve"]["messages_sent"] > 0
     open_code, open_result, err = swarm_run_cli(f, "-e", open_swarm.endpoint, "--swarm", open_swarm.keys.swarm)
     assert open_code == 0, err[-2000:]
     assert open_result["assignment"] == result["assignment"]
