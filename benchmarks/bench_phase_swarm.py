@@ -34,7 +34,9 @@ def _aicbba(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=os.environ.copy())
 
 
-def run_one(scn: Path, out: Path, improve: bool, check: str | None, heuristic: str = "H1") -> dict:
+def run_one(
+    scn: Path, out: Path, improve: bool, check: str | None, heuristic: str = "H1", keep: Path | None = None
+) -> dict:
     """One ``swarm run`` of ``scn``: its result's figures, and whether every check passed."""
     flags = [] if improve else ["--no-improve"]
     proc = _aicbba("swarm", "run", str(scn), "--json", "-o", str(out), "--heuristic", heuristic, *flags)
@@ -59,6 +61,10 @@ def run_one(scn: Path, out: Path, improve: bool, check: str | None, heuristic: s
         row["checked"] = judged.returncode == 0
         ok = ok and row["checked"]
     row["ok"] = ok
+    if not ok and keep is not None:  # a failing run's scenario and result, to look at later
+        keep.mkdir(parents=True, exist_ok=True)
+        for f in (scn, out):
+            (keep / f.name).write_bytes(f.read_bytes())
     return row
 
 
@@ -75,6 +81,7 @@ def main() -> None:
     ap.add_argument("--heuristic", default="H1", help="the agents' bids (swarm run's default H1; auto = ai-cbba)")
     ap.add_argument("--check", help="an independent checker, called as CHECK SCENARIO RESULT")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON too")
+    ap.add_argument("--keep", type=Path, help="copy the scenario and result of every failing run here")
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -87,8 +94,8 @@ def main() -> None:
             )  # fmt: skip
             if gen.returncode:
                 sys.exit(f"scenario generate failed: {gen.stderr.strip()}")
-            phase = run_one(scn, Path(tmp) / f"phase-{seed}.json", True, args.check, args.heuristic)
-            plain = run_one(scn, Path(tmp) / f"plain-{seed}.json", False, args.check, args.heuristic)
+            phase = run_one(scn, Path(tmp) / f"phase-{seed}.json", True, args.check, args.heuristic, args.keep)
+            plain = run_one(scn, Path(tmp) / f"plain-{seed}.json", False, args.check, args.heuristic, args.keep)
             row = {"seed": seed, "family": family, "phase": phase, "plain": plain}
             if phase.get("score") is not None and plain.get("score"):
                 row["gain"] = (phase["score"] - plain["score"]) / abs(plain["score"])

@@ -58,6 +58,20 @@ SUSPICIOUS_AGENT = (
 SUSPICIOUS_NAMED = ("forged_stamp", "twin_bid")
 
 
+#: The improvement-phase counters a per-agent row carries (docs/protocol.md, "Counters").
+PHASE_ROW = (
+    "phases",
+    "phase_rounds",
+    "phase_ms",
+    "phase_sent",
+    "phase_timeouts",
+    "phase_aborted",
+    "phase_released",
+    "phase_apart",
+    "phase_refused",
+)
+
+
 #: The reason when no agent ever reported on the mission although their tokens are live.
 NOT_ACCEPTED = (
     "mission not accepted: no agent reported on mission {mission} though their tokens are live "
@@ -83,6 +97,9 @@ def _per_agent(scn: Scenario, monitor: Any, snap: Any, now: float) -> dict[str, 
                 tasks=len(st.path),
                 **{k: int(st.counters.get(k, 0)) for k in (*SUMMED, "beat_gap_max_ms")},
             )
+            phase = {k: int(v) for k, v in st.counters.items() if k in PHASE_ROW}
+            if phase:
+                row["phase"] = phase
         if last is not None:
             row["last_report_s_ago"] = round(now - last[1], 4)
         out[aid] = row
