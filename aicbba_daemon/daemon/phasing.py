@@ -118,6 +118,7 @@ class PhaseDriver:
         self.frozen_live: tuple[int, ...] = ()  # and the live agents it was adopted among
         self.adopted: int | None = None  # the final round adopted
         self.started, self.done_at, self.t_start = 0, math.inf, 0.0
+        self.apart_since = math.inf  # since when a live neighbour says another digest than the adopted one
         self.early: dict[int, dict[str, Any]] = {}
         self.heap: list[tuple[float, int, dict[str, Any]]] = []
         self.seq = itertools.count()
@@ -238,6 +239,7 @@ class PhaseDriver:
             self._end("phase_aborted")  # the agreed state moved on (a departure, a stall): CBBA goes on
         elif self.frozen is not None and (dig != self.frozen or live != self.frozen_live):
             self._end("phase_released")  # a departure, a rejoin or a stall after it: CBBA goes on
+        self._apart(now)
         if self.phase is None and self._may_start(now):
             self._start(now)
         phase = self.phase
@@ -251,8 +253,18 @@ class PhaseDriver:
             self.figures["phase_sent"] += 1
         if phase.done and now - self.done_at > s.timing.dead_s:
             self.phase = None  # nobody lacks it any more, or nobody will hear it
-            if s.disagrees():
-                self._end("phase_apart")  # the agents ended apart: CBBA resolves it
+
+    def _apart(self, now: float) -> None:
+        """A result adopted while a live neighbour says another digest for longer than ``dead_ms``
+        (the agents ended apart, or it went on): unfreeze, and CBBA resolves it."""
+        s = self.run.session
+        if self.frozen is None or (self.phase is not None and not self.phase.done) or not s.disagrees():
+            self.apart_since = math.inf
+        elif self.apart_since == math.inf:
+            self.apart_since = now
+        elif now - self.apart_since > s.timing.dead_s:
+            self._end("phase_apart")
+            self.apart_since = math.inf
 
     def _adopt(self, phase: PhaseRound, now: float, stamp: int) -> None:
         """Set the CBBA state from the phase's final paths (or back to the agreed state: also when
@@ -286,4 +298,4 @@ class PhaseDriver:
         nxt = self.heap[0][0] if self.heap else math.inf
         if self.phase is not None:
             nxt = min(nxt, self.phase.next_deadline(), self.done_at + self.run.session.timing.dead_s)
-        return nxt
+        return min(nxt, self.apart_since + self.run.session.timing.dead_s)

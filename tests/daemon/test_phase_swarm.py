@@ -230,3 +230,27 @@ def test_the_phase_state_is_the_same_winners_and_bids_on_every_agent():
         assert all(st.y[j] > 0 for j in st.path) and st.s[i] == 5 and not st.needs_build
     held = {j for path in paths for j in path}
     assert all(states[0].y[j] == 0 and states[0].z[j] == -1 for j in range(p.n_tasks) if j not in held)
+
+
+def test_agents_that_ended_apart_unfreeze_and_agree_again():
+    """One agent holds another phase result than the others (as when its final round was not
+    heard): each frozen engine sees a live neighbour say another digest for longer than
+    ``dead_ms``, unfreezes, and CBBA (then a new phase) brings them to one state again."""
+    from aicbba_daemon.daemon.phasing import phase_state
+
+    scn, clock, daemons, monitor = _swarm(4, 16, 2)
+    snap = _agree(clock, daemons, monitor)
+    paths = derive_paths(scn, monitor, snap)
+    k = next(i for i, p in enumerate(paths) if p)
+    apart = [list(p) for p in paths]
+    apart[k] = apart[k][1:]  # one task fewer: another (worse) result, feasible
+    d = daemons[0]
+    s = d.run_.session
+    s.adopt(phase_state(scn.problem, s.state, apart, int(clock.t * 1000) + 1), clock.t)
+    d.phaser.frozen, d.phaser.phase = s.own_digest(), None
+    assert d.phaser.holds()
+    snap = _agree(clock, daemons, monitor, seconds=40)
+    again = derive_paths(scn, monitor, snap)
+    assert all(list(x.run_.state.path) == again[i] for i, x in enumerate(daemons))
+    assert evaluate(scn.problem, again).conflicts == 0 and verdict_of(scn, monitor, snap, again, 0, False)["ok"]
+    assert sum(x.phaser.figures["phase_apart"] for x in daemons) >= 1
