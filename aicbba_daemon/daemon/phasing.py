@@ -40,6 +40,9 @@ from .mission import MissionRun
 
 #: Phases one mission runs at most (a new agreement after a departure starts another).
 MAX_PHASES = 3
+#: How many heartbeat timeouts an ended phase still listens (and re-sends while a neighbour
+#: disagrees): a smaller final round heard meanwhile still moves this agent to it.
+LINGER = 2.0
 #: How much of the settle time the view must have been quiet before a phase starts.
 START_QUIET = 0.25
 #: The phase's own fault-injection stream (its drops do not shift the bids' stream).
@@ -251,7 +254,7 @@ class PhaseDriver:
         if phase.due(now, waiting=s.disagrees()):
             self.put(encode_phase(self.run.mission.mission_id, phase.message(now)))
             self.figures["phase_sent"] += 1
-        if phase.done and now - self.done_at > s.timing.dead_s:
+        if phase.done and now - self.done_at > LINGER * s.timing.dead_s:
             self.phase = None  # nobody lacks it any more, or nobody will hear it
 
     def _apart(self, now: float) -> None:
@@ -297,5 +300,5 @@ class PhaseDriver:
         """When the phase next has something to do (inf: nothing)."""
         nxt = self.heap[0][0] if self.heap else math.inf
         if self.phase is not None:
-            nxt = min(nxt, self.phase.next_deadline(), self.done_at + self.run.session.timing.dead_s)
+            nxt = min(nxt, self.phase.next_deadline(), self.done_at + LINGER * self.run.session.timing.dead_s)
         return min(nxt, self.apart_since + self.run.session.timing.dead_s)
