@@ -23,10 +23,11 @@ from typing import Any
 from ..core.model import Scenario
 from ..core.validate import scenario_from_dict
 from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES, decode_ask
-from ..transport.deltas import decode_any, encode_next
+from ..transport.deltas import encode_next
 from ..transport.joins import MAX_JOIN_BYTES
 from ..transport.keys import SwarmKeys
 from ..transport.memory import Transport
+from ..transport.phases import MAX_PHASE_BYTES
 from ..transport.plans import MAX_PROGRESS_BYTES, decode_progress
 from ..transport.wire import (
     MAX_ASSIGNMENT_BYTES,
@@ -41,14 +42,15 @@ from ..transport.wire import (
     encode_status,
 )
 from . import malloc
+from .admit import admit_bid
 from .beacon import Beacon
 from .config import AgentConfig, check_faults
 from .fence import DuplicateId, Fence, already_live
 from .inbox import Inbox, Snapshot, UnknownMissions
 from .joins import Joiner
 from .mission import MissionRun, mission_heuristic
+from .phasing import PhaseBox, PhaseDriver
 from .plans import PlanBoard
-from .refusals import ForgedSender, ForgedStamp
 
 __all__ = ["AgentDaemon", "DuplicateId"]
 
@@ -96,6 +98,8 @@ class AgentDaemon:
         self.fence = Fence(transport, self.keys, config.id, self._fenced)
         self.plans = PlanBoard(transport, self.keys, config.id, wall)
         self.joiner = Joiner(config.id, self.keys, config.describe)
+        self.phase_box = PhaseBox(self.inbox.ready.set)  # improvement-phase messages (``phasing.py``)
+        self.phaser: PhaseDriver | None = None
 
     @property
     def counters(self) -> Counter[str]:
@@ -105,6 +109,7 @@ class AgentDaemon:
         b = self.beacon
         c["beats_sent"], c["beat_bytes"], c["beat_gap_max_ms"] = b.sent, b.bytes, int(b.gap_max * 1000)
         c["plans_sent"], c["plan_bytes"] = self.plans.sent, self.plans.bytes
+        c.update(self.phaser.figures if self.phaser is not None else {})
         return c
 
     # ------------------------------------------------------------------ wiring
@@ -124,9 +129,11 @@ class AgentDaemon:
         t.subscribe(k.ask, box.on_event("ask"), max_bytes=MAX_ASK_BYTES)
         t.subscribe(k.progress(self.config.id), box.on_event("progress"), max_bytes=MAX_PROGRESS_BYTES)
         t.subscribe(k.join(), box.on_event("join"), max_bytes=MAX_JOIN_BYTES)
+        t.subscribe(k.phase(), self.phase_box.on_phase, max_bytes=MAX_PHASE_BYTES)
         t.watch_tokens(k.alive(), box.on_token)
         self.fence.declare()
-        t.advertise(k.bid(self.config.id), k.beat(self.config.id), k.status(self.config.id), k.join(self.config.id))
+        own = (k.bid, k.beat, k.status, k.join, k.phase)
+        t.advertise(*(key(self.config.id) for key in own))
         self.plans.declare()
         t.declare_token(k.alive(self.config.id))
         self.fence.watch(self.stop)
@@ -157,6 +164,7 @@ class AgentDaemon:
         """Wait for input (at most until the next deadline), handle a bounded slice of it, then do
         the due work (always: membership, deliveries, step, broadcast, status)."""
         nxt = self.run_.next_deadline() if self.run_ is not None else self.clock() + max_wait
+        nxt = min(nxt, self.phaser.next_deadline()) if self.phaser is not None else nxt
         self.inbox.wait(min(max_wait, nxt - self.clock()))
         for kind, key, payload, base in self.inbox.take_events(MAX_EVENTS_PER_TICK):
             self._base = base  # a mission taken now counts from when it arrived
@@ -173,6 +181,8 @@ class AgentDaemon:
             self.dispatch("beat", self.keys.beat(aid), payload)
         for aid, payload in self.inbox.take_bids(MAX_BIDS_PER_TICK):
             self.dispatch("bid", self.keys.bid(aid), payload)
+        for aid, payload in self.phase_box.take():
+            self.dispatch("phase", self.keys.phase(aid), payload)
         own = self.inbox.take_own()
         if own is not None and self.run_ is not None:
             self._twin_bid(self.run_, own)
@@ -240,6 +250,9 @@ class AgentDaemon:
             self._base,
         )
         self.run_ = run
+        self.phase_box.set_mission(frozenset(scn.agent_ids) if run else frozenset())
+        put = self.transport.put
+        self.phaser = None if run is None else PhaseDriver(run, lambda data: put(self.keys.phase(self.config.id), data))
         self.beacon.reset()
         self.inbox.count_n("early", early)  # its bids came before it: not suspicious
         if run is None:
@@ -259,39 +272,14 @@ class AgentDaemon:
             self.dispatch(kind, key, data)
 
     def _on_bid(self, key: str, payload: bytes) -> None:
-        """A bid arrived: on this side of a partition it is the sender's heartbeat; a repeat of
-        the last delivered one is skipped undecoded; others are decoded, checked against the key
-        (a forged sender is refused), held to the stamp bound (a bid claiming another agent's stamp past
-        it is refused, see :meth:`AgentSession.admit`), filtered by topology and passed to the
-        fault injector (a delta is applied to its sender's base first: :meth:`MissionRun.rebuild`)."""
-        run = self.run_
-        k = None if run is None else run.scn.agent_index.get(SwarmKeys.last_chunk(key))
-        if run is None or k is None or k == run.index:
-            return
-        if not run.session.hears(k):
-            self.loop_counters["partitioned"] += 1
-            return
-        now, session = self.clock(), run.session
-        if session.repeat(k, payload):
-            session.beat(k, now)
-            self.loop_counters["repeats"] += 1
-            return
-        got = decode_any(payload, mission=run.mission.mission_id, n_agents=run.scn.n_agents, n_tasks=run.scn.n_tasks)
-        if got.sender != k:
-            raise ForgedSender(f"sender: index {got.sender} does not match key '{key}'")
-        session.beat(k, now)
-        self.loop_counters["bids_received"] += 1
-        full, base = run.rebuild(got, self.loop_counters)
-        if full is None:
-            return
-        msg, res = session.admit(full, now, int((self.wall() + run.skew_s) * 1000))
-        if res is not None and res.culprit is not None:
-            who = run.scn.agent_ids[res.culprit]
-            raise ForgedStamp(f"s: stamp {res.claimed} of agent '{who}' is past its bound {res.bound}")
-        if k not in session.neighbors:
-            self.loop_counters["filtered"] += 1
-            return
-        run.enqueue(msg, payload, now, self.loop_counters, base=base)
+        """A bid arrived: see :func:`.admit.admit_bid`."""
+        if (run := self.run_) is not None:
+            admit_bid(run, key, payload, self.clock(), int((self.wall() + run.skew_s) * 1000), self.loop_counters)
+
+    def _on_phase(self, key: str, payload: bytes) -> None:
+        """An improvement-phase message of another agent (``phasing.py``)."""
+        if self.phaser is not None:
+            self.phaser.hear(SwarmKeys.last_chunk(key), payload, self.clock())
 
     def _on_beat(self, key: str, payload: bytes) -> None:
         """A beat of another agent, arrived at :attr:`_arrived` (see :meth:`MissionRun.hear_beat`)."""
@@ -351,12 +339,17 @@ class AgentDaemon:
             log.info("scheduled %s at %.2f s", ev.kind, ev.at_s)
         self._membership(run, now)
         inbox = run.due(now, self.loop_counters) if run.gather_until(now) <= now else []
-        if session.wants_step(bool(inbox), now):
-            session.step(inbox, int((self.wall() + run.skew_s) * 1000), now)  # the skewed wall-clock ms
+        phaser, stamp = self.phaser, int((self.wall() + run.skew_s) * 1000)  # the skewed wall-clock ms
+        if session.wants_step(bool(inbox), now) and not (phaser is not None and phaser.holds()):
+            session.step(inbox, stamp, now)
+        if phaser is not None:
+            phaser.work(now, stamp)
         if session.bid_due(now):
             self._broadcast(run, now)
-        self._report(run, now)
-        self.plans.update(run.mission.mission_id, run.scn, session, heard=not run.unheard(self.tokens))
+        busy = phaser is not None and phaser.pending()  # the state awaits its improvement phase
+        self._report(run, now, busy)
+        heard = not run.unheard(self.tokens)
+        self.plans.update(run.mission.mission_id, run.scn, session, heard=heard, busy=busy)
         self.joiner.due(now, run.unheard(self.tokens), self.transport.put)
         self._beat(run)
 
@@ -387,10 +380,10 @@ class AgentDaemon:
         self.loop_counters["bytes_sent"] += len(data)
         run.session.sent(now)
 
-    def _report(self, run: MissionRun, now: float) -> None:
+    def _report(self, run: MissionRun, now: float, busy: bool = False) -> None:
         """Publish the status when settlement, the live set or (once settled) the digest changed,
         or when the orchestrator asked for it (docs/protocol.md, "status")."""
-        st = run.status(self.config.id, self.counters, now)
+        st = run.status(self.config.id, self.counters, now, busy)
         if st is None:
             return
         data = encode_status(st)

@@ -12,14 +12,17 @@ import time
 import numpy as np
 import pytest
 
+from aicbba_daemon.algorithms.improve import improve_paths
 from aicbba_daemon.core.cbba import BidMessage
 from aicbba_daemon.core.generate import generate
+from aicbba_daemon.core.scoring import assignment_from_paths, paths_from_assignment
 from aicbba_daemon.daemon.orchestrator import make_mission
 from aicbba_daemon.daemon.router import loopback_router
 from aicbba_daemon.deploy import init
 from aicbba_daemon.solve import solve
 from aicbba_daemon.transport.beats import Beat, encode_beat
 from aicbba_daemon.transport.keys import SwarmKeys
+from aicbba_daemon.transport.phases import encode_phase
 from aicbba_daemon.transport.wire import Status, encode_bid, encode_mission, encode_status
 from aicbba_daemon.transport.zenoh_transport import ZenohOptions, ZenohTransport
 
@@ -128,7 +131,8 @@ def test_certificate_of_another_ca_is_refused(secure, tmp_path):
 
 
 def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
-    """What a1's identity tries: a2 claiming every task, a2's settled status and beat, a mission of its own."""
+    """What a1's identity tries: a2 claiming every task, a2's settled status, beat and phase
+    message, a mission of its own."""
     m, n = SCN.n_tasks, SCN.n_agents
     now = int(time.time() * 1000)
     bid = encode_bid(
@@ -146,8 +150,10 @@ def forgeries(swarm: str, mission_id: str) -> dict[str, bytes]:
     )
     own = make_mission(generate("uniform", 4, 12, seed=99), options())
     beat = encode_beat(Beat(mission_id=mission_id, sender=2, digest="0" * 16, rev=99, stamp=now))
+    phase = encode_phase(mission_id, {"key": "0" * 16, "agent": 2, "round": 0, "final": 0, "path": [], "bids": []})
     k = SwarmKeys(swarm)
-    return {k.bid("a2"): bid, k.status("a2"): status, k.beat("a2"): beat, k.mission: encode_mission(own)}
+    forged = {k.bid("a2"): bid, k.status("a2"): status, k.beat("a2"): beat, k.phase("a2"): phase}
+    return {**forged, k.mission: encode_mission(own)}
 
 
 def attack(
@@ -166,7 +172,7 @@ def attack(
     forgery the router had let through to it would have arrived before."""
     heard: list = []
     keys = SwarmKeys(next(iter(forged)).split("/")[1])
-    for expr in (keys.mission, keys.bid(), keys.status(), keys.beat()):
+    for expr in (keys.mission, keys.bid(), keys.status(), keys.beat(), keys.phase()):
         listener.subscribe(expr, lambda key, p: heard.append((key, p)))
     markers = heard
     if marker_listener is not None:
@@ -224,11 +230,13 @@ def test_a1_own_key_goes_through_to_an_agent(secure):
     try:
         forged = forgeries(swarm, "no-such-mission")
         heard = attack(attacker, listener, forged, rounds=5)
+        heard_after(attacker, heard, SwarmKeys(swarm).phase("a1"), lambda: None)  # its own phase key too
     finally:
         attacker.close()
         listener.close()
     assert (SwarmKeys(swarm).bid("a1"), b"marker-from-a1") in heard
-    assert not [p for _, p in heard if p in forged.values()]
+    assert (SwarmKeys(swarm).phase("a1"), b"marker-from-a1") in heard
+    assert not [p for _, p in heard if p in forged.values()]  # a2's phase key among them
 
 
 def test_without_access_control_the_forgeries_arrive():
@@ -280,13 +288,17 @@ def swarm_run_cli(scenario_file, *flags: str) -> tuple[int, dict, str]:
 
 def test_swarm_run_cli_with_the_orchestrator_identity(secure, open_swarm, tmp_path, record_property):
     """``aicbba swarm run FILE --no-spawn -c DIR/orchestrator.json5 --swarm NAME`` runs the mission on
-    the secured daemons, as ``-e tcp/...`` does on the open ones; both converge to the same result."""
+    the secured daemons, as ``-e tcp/...`` does on the open ones; both converge to the same result:
+    the improvement phase's (on by default, over each agent's own ``phase/<id>``) from plain CBBA's."""
     driver, d, _, swarm = secure
     f = tmp_path / "scn.json"
     f.write_text(SCN.dumps())
     code, result, err = swarm_run_cli(f, "-c", str(d / "orchestrator.json5"), "--swarm", swarm)
     assert code == 0, err[-2000:]
-    assert result["converged"] and result["assignment"] == solve(SCN, "cbba", "H2").assignment
+    plain = paths_from_assignment(SCN, solve(SCN, "cbba", "H2").assignment)
+    improved = assignment_from_paths(SCN, improve_paths(SCN.problem, plain, incremental=False).paths)
+    assert result["converged"] and result["assignment"] == improved
+    assert result["metrics"]["improve"]["messages_sent"] > 0
     open_code, open_result, err = swarm_run_cli(f, "-e", open_swarm.endpoint, "--swarm", open_swarm.keys.swarm)
     assert open_code == 0, err[-2000:]
     assert open_result["assignment"] == result["assignment"]
