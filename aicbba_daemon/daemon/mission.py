@@ -140,6 +140,12 @@ class MissionRun:
         self.session.inherit(parent.session, tasks, self.mission.replan, agents)
         return True
 
+    def unseen(self, tokens: set[str]) -> bool:
+        """Whether an agent of this mission with a liveliness token has no full bid of it
+        delivered here yet (its view, finished tasks and locks included, is unknown to us)."""
+        index, held = self.scn.agent_index, self.bases.held
+        return any(index[a] not in held for a in tokens if a in index and index[a] != self.index)
+
     def unheard(self, tokens: set[str]) -> bool:
         """Whether an agent of this mission with a liveliness token has not been heard on it yet."""
         index, said = self.scn.agent_index, self.session.nb_digest

@@ -93,10 +93,10 @@ class PlanBoard:
         self, mission: str, scn: Scenario, session: AgentSession, heard: bool = True, busy: bool = False
     ) -> bool:
         """Publish the plan when what it says changed; whether it did. No plan of a mission goes
-        out before the agent ``heard`` every live agent of it on it: until then its claims are
-        its own alone (a newcomer's or a restarted agent's first build holds tasks others finished
-        or execute, which their bids tell it), and the plan it would say is only that. ``busy``:
-        see :func:`plan_of`."""
+        out before the agent ``heard`` every live agent of it on it (a full bid of each delivered,
+        ``MissionRun.unseen``): until then its claims are its own alone (a newcomer's or a
+        restarted agent's first build holds tasks others finished or execute, which their bids
+        tell it), and the plan it would say is only that. ``busy``: see :func:`plan_of`."""
         if not heard and (self._said is None or self._said[0] != mission):
             return False
         ok = agreed(session) and not busy

@@ -6,8 +6,9 @@ it applied, the scenario as JSON) and nothing of the project's engine, session o
 - **one holder**: in every view where the live agents agreed (each plan agreed, one digest), no
   task is in two live agents' plans;
 - **retired stays retired**: a cancelled task is in no live agent's plan once its cancel was agreed;
-- **done once**: a task in an agent's ``done`` list never returns to a live agent's plan and is
-  never done by another agent;
+- **done once**: a task in an agent's ``done`` list is never again in a live agent's agreed plan
+  (the one a robot executes; an agent that has not heard of the finish yet may still list it in
+  a plan that says not agreed, which a robot waits on) and is never done by another agent;
 - **executing never moves**: a task executing in agent a's plan is next seen in another agent's
   plan only if a is not live then (or a gave it up first: the task left a's plan undone);
 - **feasible at the end**: each live agent's final plan fits its energy (from where its robot
@@ -146,7 +147,8 @@ def check_live(
                 for t in r["done"]
                 if done_by.setdefault(t, aid) != aid
             ]
-        out += [f"at {t_s} s: done task {t} back in a plan" for t in done_by if t in held]
+        planned = {t for r in view["agents"].values() if r["state"] == "live" and r["agreed"] for t in r["plan"]}
+        out += [f"at {t_s} s: done task {t} back in an agreed plan" for t in done_by if t in planned]
         if prev is not None:
             out += _moved(prev, view, held)
         prev = view

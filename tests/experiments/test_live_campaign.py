@@ -54,7 +54,7 @@ def test_a_run_that_keeps_the_rules_passes():
     [
         ([view(0.0, a0=row(["t0"]), a1=row(["t0"]))], [], "task t0 in the plans of a0, a1"),
         ([*GOOD, view(1.5, a0=row(["t1", "t4"]), a1=row(["t2"]))], CANCEL, "retired task t4 in a plan"),
-        ([*GOOD, view(1.5, a0=row(["t1"]), a1=row(["t2", "t0"]))], [], "done task t0 back in a plan"),
+        ([*GOOD, view(1.5, a0=row(["t1"]), a1=row(["t2", "t0"]))], [], "done task t0 back in an agreed plan"),
         ([*GOOD, view(1.5, a0=row(["t1"]), a1=row(["t2"], done=["t0"]))], [], "task t0 done by a1 and by a0"),
         ([GOOD[1], view(0.6, a0=row(["t1"]), a1=row(["t2", "t3", "t0"]))], [], "executing task t0 of a0 (live) moved"),
         ([view(0.0, a0=row(["t0", "t1", "t2", "t3"]), a1=row([]))], [], "capacity 3"),
@@ -78,6 +78,8 @@ def test_a_gone_agents_last_plan_and_a_live_agents_given_up_task_are_no_violatio
         view(0.6, a0=row(["t1"], state="gone"), a1=row(["t1", "t0"])),
     ]
     assert check_live(SCN, trace, []) == []
+    late = [*GOOD, view(1.2, a0=row(["t1"], done=["t0"]), a1=row(["t2", "t0"], agreed=False, digest="e")), GOOD[-1]]
+    assert check_live(SCN, late, []) == [], "an agent that has not heard of a finish yet, in an unagreed plan"
 
 
 def test_every_class_schedules_the_same_events_for_a_seed():
