@@ -41,7 +41,8 @@ class Recording(MemoryTransport):
 def test_a_daemon_advertises_its_bid_beat_and_status_keys_before_its_token():
     t = Recording(MemoryBus())
     AgentDaemon(AgentConfig(id="a3", swarm=KEYS.swarm), t).start()
-    advertised = ("advertise", (KEYS.bid("a3"), KEYS.beat("a3"), KEYS.status("a3"), KEYS.join("a3")))
+    keys = (KEYS.bid("a3"), KEYS.beat("a3"), KEYS.status("a3"), KEYS.join("a3"), KEYS.phase("a3"))
+    advertised = ("advertise", keys)
     assert advertised in t.calls
     assert t.calls.index(advertised) < t.calls.index(("token", (KEYS.alive("a3"),)))
     assert "put" not in [kind for kind, _ in t.calls[: t.calls.index(advertised)]]
