@@ -141,10 +141,21 @@ class MissionRun:
         return True
 
     def unseen(self, tokens: set[str]) -> bool:
-        """Whether an agent of this mission with a liveliness token has no full bid of it
-        delivered here yet (its view, finished tasks and locks included, is unknown to us)."""
-        index, held = self.scn.agent_index, self.bases.held
-        return any(index[a] not in held for a in tokens if a in index and index[a] != self.index)
+        """Whether an agent of this mission with a liveliness token is unknown to us: no full bid
+        of it delivered here yet (its view, finished tasks and locks included) and no digest of
+        it equal to ours heard (then its view is ours). A dropped full bid of a settled agent is
+        sent again while digests differ (``on_change``), so this ends."""
+        index, held, said, mine = (
+            self.scn.agent_index,
+            self.bases.held,
+            self.session.nb_digest,
+            self.session.own_digest(),
+        )
+        return any(
+            index[a] not in held and said.get(index[a], ("",))[0] != mine
+            for a in tokens
+            if a in index and index[a] != self.index
+        )
 
     def unheard(self, tokens: set[str]) -> bool:
         """Whether an agent of this mission with a liveliness token has not been heard on it yet."""
