@@ -73,11 +73,17 @@ class Heard:
     done: tuple[np.ndarray, np.ndarray] | None = None  # the finished-task claims heard (:func:`done_claims`)
 
 
-def done_claims(msgs: Sequence[BidMessage]) -> tuple[np.ndarray, np.ndarray] | None:
+def done_claims(
+    msgs: Sequence[BidMessage], carries: dict[int, bool] | None = None
+) -> tuple[np.ndarray, np.ndarray] | None:
     """The finished-task claims (``y >= DONE_BID``) that ``msgs`` carry: per task the highest such
-    claim and its winner (0 and ``NONE`` where none does); None when no message carries one."""
+    claim and its winner (0 and ``NONE`` where none does); None when no message carries one.
+    ``carries``: whether each message (by ``id``) carries one at all, worked out once for a
+    round in which many receivers read the same broadcasts (:func:`step_all`)."""
     best: tuple[np.ndarray, np.ndarray] | None = None
     for msg in msgs:
+        if carries is not None and not carries.get(id(msg), True):
+            continue
         mask = msg.y >= DONE_BID
         if not mask.any():
             continue
@@ -310,12 +316,15 @@ def step_all(
     z = np.stack([st.z for st in states])
     s = np.stack([st.s for st in states])
     who = np.fromiter((e.index for e in engines), dtype=np.intp, count=len(engines))
+    sent = {id(m): m for h in heard for m in h[0]}  # each broadcast once, however many read it
+    carries = {k: bool(np.max(m.y, initial=0.0) >= DONE_BID) for k, m in sent.items()}
+    done = [done_claims(h[0], carries) for h in heard] if any(carries.values()) else [None] * len(heard)
     touched, stale = apply_inboxes(who, y, z, s, [h[0] for h in heard])
     kept = locks_kept or [frozenset()] * len(engines)
     return [
         e.finish(
             st,
-            Heard(y[r], z[r], s[r], bool(touched[r]), heard[r][1], int(stale[r]), done_claims(heard[r][0])),
+            Heard(y[r], z[r], s[r], bool(touched[r]), heard[r][1], int(stale[r]), done[r]),
             nows[r],
             departed[r],
             kept[r],
