@@ -177,7 +177,8 @@ class CbbaEngine:
                 stale += 1
                 continue
             touched |= apply_message(i, y, z, s, k, msg.y, msg.z, msg.s)
-        view = Heard(y, z, s, touched, mismatches, stale, done_claims(heard))
+        facts = done_claims([m for m in inbox if m.sender != i])  # from any sender, a departed one too
+        view = Heard(y, z, s, touched, mismatches, stale, facts)
         return self.finish(state, view, now, departed, locks_kept)
 
     def heard(self, inbox: Sequence[BidMessage], departed: frozenset[int]) -> tuple[list[BidMessage], int]:
@@ -287,7 +288,8 @@ def keep_done(state: AgentState, view: Heard) -> bool:
     """Finished tasks are facts: a claim of ``DONE_BID`` or more only ever rises (the table may
     not lower one: a restarted agent's fresh bid on a task its earlier life finished must not
     undo the finish), and one heard from any sender is taken (so such an agent learns it finished
-    the task). Among two, the higher claim wins everywhere. Whether an entry changed."""
+    the task; from a departed sender's last bid too: a robot that finished a task just before its
+    agent left). Among two, the higher claim wins everywhere. Whether an entry changed."""
     y, z = view.y, view.z
     lowered = (state.y >= DONE_BID) & (y < state.y)
     changed = bool(lowered.any())
@@ -316,9 +318,10 @@ def step_all(
     z = np.stack([st.z for st in states])
     s = np.stack([st.s for st in states])
     who = np.fromiter((e.index for e in engines), dtype=np.intp, count=len(engines))
-    sent = {id(m): m for h in heard for m in h[0]}  # each broadcast once, however many read it
+    boxes = [[m for m in box if m.sender != e.index] for e, box in zip(engines, inboxes)]  # facts: any sender
+    sent = {id(m): m for box in boxes for m in box}  # each broadcast once, however many read it
     carries = {k: bool(np.max(m.y, initial=0.0) >= DONE_BID) for k, m in sent.items()}
-    done = [done_claims(h[0], carries) for h in heard] if any(carries.values()) else [None] * len(heard)
+    done = [done_claims(box, carries) for box in boxes] if any(carries.values()) else [None] * len(boxes)
     touched, stale = apply_inboxes(who, y, z, s, [h[0] for h in heard])
     kept = locks_kept or [frozenset()] * len(engines)
     return [

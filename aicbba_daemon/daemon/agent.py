@@ -158,7 +158,15 @@ class AgentDaemon:
                     malloc.trim()
                     next_trim = self.clock() + TRIM_PERIOD_S
         finally:
+            self._farewell()
             self.beacon.stop()
+
+    def _farewell(self) -> None:
+        """Stopping (a leave): the state once more, in full: the others learn what its robot finished last."""
+        run = self.run_
+        if run is not None and run.session.state.steps:
+            run.outbox.request()
+            self._broadcast(run, self.clock())
 
     def tick(self, max_wait: float = MAX_WAIT_S) -> None:
         """Wait for input (at most until the next deadline), handle a bounded slice of it, then do
