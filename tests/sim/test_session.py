@@ -187,3 +187,30 @@ def test_a_finished_task_stays_finished_when_its_agent_restarts():
     fresh.step([b.message()], 720, 0.72)
     assert j in fresh.done and fresh.state.path[0] == j and fresh.state.y[j] >= DONE_BID
     assert j not in fresh.state.bundle
+
+
+def test_a_finish_heard_from_a_departed_agent_is_taken():
+    """Agent 1 finished a task and departed before agent 0 read its bid: agent 0 released it
+    (the finish unknown to it) and still takes the finish from that last bid, whose other
+    claims it ignores as a departed agent's."""
+    from aicbba_daemon.core.cbba import DONE_BID
+    from aicbba_daemon.session.progress import done_task, start_task
+
+    sessions = _swarm(n=3, m=9, seed=6)
+    for t in (0.0, 0.1, 0.2, 0.3):
+        _exchange(sessions, t)
+        for s in sessions:
+            for k in range(3):
+                s.beat(k, t)
+            s.sweep(t)
+    a, b = sessions[0], sessions[1]
+    j = b.state.path[0]
+    assert start_task(b, j, 0.3) is None and done_task(b, j, 0.3) is None
+    last = b.message()  # b's last word, unread by a
+    b.step([], 310, 0.31)
+    a.token(1, False, 0.32)
+    a.sweep(0.32)
+    assert 1 in a.departed and a.state.y[j] < DONE_BID
+    a.step([last], 330, 0.33)
+    assert a.state.y[j] >= DONE_BID and a.state.z[j] == 1, "the finish is a fact"
+    assert not any(a.state.z[k] == 1 and a.state.y[k] < DONE_BID for k in range(len(a.state.z)))
