@@ -91,6 +91,8 @@ class Driver:
             self._put(r, Progress(agent=aid, mission=mission, event="report", position=tuple(r.pos), energy=left), now)
             r.report_due = row["at"] != list(r.pos)
             return
+        if r.waiting is not None and r.waiting not in row["done"] and r.waiting not in row["plan"]:
+            r.waiting = None  # its agent no longer holds the task (it was finished by another's earlier life)
         if r.waiting is not None:
             if r.waiting in row["done"]:
                 r.waiting, r.last_put = None, -math.inf
@@ -104,7 +106,7 @@ class Driver:
             r.target, r.asked = row["executing"], None
             self.executing[r.target] = aid
         if r.target is not None:
-            if r.target not in scn.task_index:  # cancelled under it
+            if r.target not in scn.task_index or r.target not in row["plan"]:  # cancelled or taken from it
                 self.executing.pop(r.target, None)
                 r.target = None
                 return

@@ -138,12 +138,12 @@ def learn_done(session: AgentSession, tasks: Sequence[int]) -> None:
     """The swarm says this agent finished ``tasks`` (a claim of :data:`DONE_BID` naming it, from
     an earlier life of it: it was restarted): they are its done tasks, at the head of its path
     (the route passed them), never bid on again; it rebuilds at once."""
-    new = [j for j in tasks if j not in session.done]
+    new = [j for j in dict.fromkeys(tasks) if j not in session.done]
+    st = session.state
+    kept = [t for t in st.path if t in session.done]  # finished before, already at the head
     session.done.update(new)
     session.locked.difference_update(new)
-    st = session.state
     rest = [t for t in st.path if t not in session.done]
-    kept = [t for t in st.path if t in session.done]
     pairs = [(t, b) for t, b in zip(st.bundle, st.bids) if t not in session.done]
     session.state = replace(
         st,

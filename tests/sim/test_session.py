@@ -186,6 +186,7 @@ def test_a_finished_task_stays_finished_when_its_agent_restarts():
     assert b.state.y[j] >= DONE_BID and b.state.z[j] == 0, "the finish is not undone by a fresh bid"
     fresh.step([b.message()], 720, 0.72)
     assert j in fresh.done and fresh.state.path[0] == j and fresh.state.y[j] >= DONE_BID
+    assert fresh.state.path.count(j) == 1, "once in the path (a restarted agent listed it twice)"
     assert j not in fresh.state.bundle
 
 
