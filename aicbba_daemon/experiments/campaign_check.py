@@ -54,6 +54,17 @@ def _close(a: float, b: float) -> bool:
     return math.isclose(float(a), float(b), rel_tol=TOL, abs_tol=TOL)
 
 
+def lacking(aid: str, agent: Mapping[str, Any], tasks: Mapping[str, Any], path: Sequence[str]) -> list[str]:
+    """One ``infeasible:`` line per task of ``path`` that needs a capability the agent lacks."""
+    caps = agent.get("capabilities")
+    out = []
+    for t in path:
+        need = tasks[t].get("requires")
+        if need is not None and caps is not None and need not in caps:
+            out.append(f"infeasible: {aid} lacks '{need}' for {t}")
+    return out
+
+
 def recompute(scenario: Mapping[str, Any], assignment: Mapping[str, Sequence[str]]) -> dict[str, Any]:
     """Score, distances, conflicts and per-agent problems of ``assignment`` under ``scenario``."""
     agents = {a["id"]: a for a in scenario["agents"]}
@@ -80,11 +91,7 @@ def recompute(scenario: Mapping[str, Any], assignment: Mapping[str, Sequence[str
         cap = agent.get("capacity")
         if cap is not None and len(path) > int(cap):
             problems.append(f"infeasible: {aid} holds {len(path)} tasks, capacity {cap}")
-        caps = agent.get("capabilities")
-        for t in path:
-            need = tasks[t].get("requires")
-            if need is not None and caps is not None and need not in caps:
-                problems.append(f"infeasible: {aid} lacks '{need}' for {t}")
+        problems += lacking(aid, agent, tasks, path)
         score += sum(float(tasks[t]["reward"]) for t in path) - used
         total += length
     for aid in agents:

@@ -24,7 +24,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .campaign_check import path_length
+from .campaign_check import lacking, path_length
 
 #: How much later than a refused cancel the trace may first show its task done (s).
 REFUSAL_SLACK_S = 0.5
@@ -57,11 +57,7 @@ def _feasible(scenario: Mapping[str, Any], tasks: Mapping[str, Any], aid: str, r
     cap = agent.get("capacity")
     if cap is not None and len(plan) + len(done) > int(cap):
         out.append(f"infeasible: {aid} holds {len(plan)} tasks and did {len(done)}, capacity {cap}")
-    caps = agent.get("capabilities")
-    for t in plan:
-        need = tasks[t].get("requires")
-        if need is not None and caps is not None and need not in caps:
-            out.append(f"infeasible: {aid} lacks '{need}' for {t}")
+    out += lacking(aid, agent, tasks, plan)
     if row.get("at") is not None:  # from its report: the done legs are behind it
         start, points = list(row["at"]), [tasks[t]["position"] for t in plan]
         energy = row.get("energy")
