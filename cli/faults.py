@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -12,17 +13,17 @@ from rich.table import Table
 from .common import die, err, make_out_dir, out, to_json
 
 
-def _classes(spec: str | None) -> list[str]:
-    from aicbba_daemon.experiments.campaign import CLASSES
-
+def pick_classes(spec: str | None, known: Sequence[str]) -> list[str]:
+    """The classes ``--classes`` names (all ``known`` ones without it), each once; one line, exit 2,
+    for an empty list or an unknown class."""
     if spec is None:
-        return list(CLASSES)
+        return list(known)
     names = [c.strip() for c in spec.split(",") if c.strip()]
     if not names:
         die("--classes: give at least one class")
     for c in names:
-        if c not in CLASSES:
-            die(f"--classes: unknown class '{c}' (known: {', '.join(CLASSES)})")
+        if c not in known:
+            die(f"--classes: unknown class '{c}' (known: {', '.join(known)})")
     return list(dict.fromkeys(names))
 
 
@@ -85,7 +86,9 @@ def faults_command(
     """Fault campaign: every fault class on real swarms for many seeds, each result checked
     independently (conflict-free, feasible, score recomputed, live agents agreed) and its verdict
     against the class's expected exit code; exit 1 if any verdict is wrong or any check fails."""
-    names = _classes(classes)
+    from aicbba_daemon.experiments.campaign import CLASSES
+
+    names = pick_classes(classes, CLASSES)
     if runs < 1 or tasks < 1:
         die("--runs/--tasks: must be >= 1")
     if agents < 2:

@@ -12,18 +12,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from .common import die, err, make_out_dir, out, to_json, write_atomic
-
-
-def _classes(spec: str | None) -> list[str]:
-    from aicbba_daemon.experiments.live_campaign import CLASSES
-
-    names = list(CLASSES) if spec is None else [c.strip() for c in spec.split(",") if c.strip()]
-    if not names:
-        die("--classes: give at least one class")
-    for c in names:
-        if c not in CLASSES:
-            die(f"--classes: unknown class '{c}' (known: {', '.join(CLASSES)})")
-    return list(dict.fromkeys(names))
+from .faults import pick_classes
 
 
 def _progress(row: dict[str, Any], done: int, total: int) -> None:
@@ -68,7 +57,9 @@ def live_faults_command(
     run's trace checked independently against the live rules (one holder, retired and done tasks
     never back, executing tasks never moved while their agent is live, final plans feasible from
     their reports); exit 1 if any run broke one."""
-    names = _classes(classes)
+    from aicbba_daemon.experiments.live_campaign import CLASSES
+
+    names = pick_classes(classes, CLASSES)
     if runs < 1 or tasks < 1:
         die("--runs/--tasks: must be >= 1")
     if agents < 2:
