@@ -22,7 +22,7 @@ from aicbba_daemon.core.cbba import digest
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.agent import AgentDaemon
 from aicbba_daemon.daemon.config import AgentConfig, SwarmOptions
-from aicbba_daemon.session import session as mission_mod
+from aicbba_daemon.session import gather as mission_mod
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.memory import MemoryBus
 from aicbba_daemon.transport.wire import Mission, encode_mission

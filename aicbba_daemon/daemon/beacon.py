@@ -53,9 +53,11 @@ class Beacon:
         self.due()
 
     def reset(self) -> None:
-        """A new mission: no beat until one is set, and the counts start again."""
+        """A new mission: no beat until one is set, and the counts start again. The interval
+        stays, so the thread is not woken (a wake costs a switch of threads on a busy core): the
+        mission's first beat is sent inline (:meth:`send`), and the thread beats on from it."""
         self._said = None
-        self.set(None, math.inf)
+        self.payload = None
         self.sent = self.bytes = 0
         self.gap_max = 0.0
 
@@ -91,8 +93,8 @@ class Beacon:
     def _run(self) -> None:
         while not self._stop.is_set():
             wait = self.last_sent + self.interval - self.clock()
-            if wait > 0:
-                self._wake.wait(min(wait, 1.0))
+            if wait > 0 or self.payload is None:  # nothing to send: look again an interval on
+                self._wake.wait(min(wait if wait > 0 else self.interval, 1.0))
                 self._wake.clear()
                 continue
             try:

@@ -28,9 +28,9 @@ from ..transport.plans import Plan, PlannedTask, encode_plan
 
 
 def agreed(session: AgentSession) -> bool:
-    """Whether the agent sees its swarm agreed: its view settled, a first step taken, and every
-    live neighbour on its side last said the agent's own digest."""
-    return session.settled and bool(session.state.steps) and not session.disagrees()
+    """Whether the agent sees its swarm agreed: a first step taken, and every live neighbour on
+    its side last said the agent's own digest (:meth:`AgentSession.agrees`; no quiet time)."""
+    return session.agrees()
 
 
 def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revision: int, busy: bool = False) -> Plan:

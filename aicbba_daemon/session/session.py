@@ -21,16 +21,11 @@ import numpy as np
 
 from ..core.cbba import DONE_BID, AgentState, BidMessage, CbbaEngine, changed, digest
 from ..core.stamps import StampCheck, StampGuard
+from . import gather
 from .carry import inherit
 from .membership import Membership
 from .progress import learn_done, lose_locks, rebuild_engine
 from .rules import Rules, Timing
-
-#: Gathering (docs/protocol.md, "Where the time goes"): a step waits until bids are due from at
-#: least this fraction of the live neighbours, or until the oldest due bid has waited
-#: :data:`GATHER_PERIODS` of a period; a first step, a release or a stall never waits.
-GATHER_FRACTION = 0.5
-GATHER_PERIODS = 0.1
 
 
 @dataclass
@@ -302,23 +297,24 @@ class AgentSession:
         self._disagree = (self.state, key, out)
         return out
 
+    def agrees(self) -> bool:
+        """Whether every live neighbour on this side last said this agent's own digest (after its
+        first step, each heard at least once): then every view it hears is its own, a fixed point
+        of the rules, and nothing changes until news arrives. No quiet time is waited for."""
+        mine = self._digest()
+        return bool(self.state.steps) and all(
+            self.nb_digest.get(j, ("",))[0] == mine
+            for j in self.neighbors & self.members.live
+            if j not in self.departed and self.hears(j)
+        )
+
     def gather_wait(self) -> float:
-        """How long (s) the oldest due bid may wait for others: none for a first step or after a
-        release or a stall (``dirty``), else :data:`GATHER_PERIODS` of a period."""
-        if self.dirty or not self.state.steps:
-            return 0.0
-        return GATHER_PERIODS * self.timing.period_s
+        """How long (s) the oldest due bid may wait for others (:func:`.gather.gather_wait`)."""
+        return gather.gather_wait(self)
 
     def gather_until(self, oldest_due: float | None, senders: Callable[[], set[int]], now: float) -> float:
-        """When the due bids should be stepped on: ``now`` once enough senders are due (or
-        nothing may wait), else when the oldest due bid (at ``oldest_due``; None: nothing is due)
-        has waited :meth:`gather_wait`."""
-        if oldest_due is None:
-            return math.inf
-        wait = self.gather_wait()
-        if not wait or len(senders()) >= GATHER_FRACTION * len(self.neighbors & self.members.live):
-            return now
-        return oldest_due + wait
+        """When the due bids should be stepped on (:func:`.gather.gather_until`)."""
+        return gather.gather_until(self, oldest_due, senders, now)
 
     def wants_step(self, has_inbox: bool, now: float) -> bool:
         """Whether to step now: something to read, or a view changed outside a step, and not held."""
