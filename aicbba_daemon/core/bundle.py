@@ -30,6 +30,7 @@ from .scoring import path_length
 NONE = -1
 #: Relative tolerance when checking that raw scores did not increase (DMG).
 DMG_RTOL = 1e-9
+REPLAN_MARGIN = 0.1  # a live mission's held tasks change hands only for a bid this much higher (docs/live.md)
 
 
 class Planner:
@@ -187,15 +188,16 @@ def build_bundle(
     z: np.ndarray,
     bundle: list[int],
     bids: list[float],
+    guard: np.ndarray | None = None,
 ) -> BuildStats:
     """Grow ``bundle`` (and the planner's path) greedily while a task can be won; mutates y, z, bids.
 
     Agent i outbids the holder of task j when its warped bid is higher, or equal and i has the
-    lower index (no holder ranks last).
+    lower index (no holder ranks last); ``guard``: see :func:`guarded`.
     """
     i = planner.i
     stats = BuildStats()
-    threshold = _win_threshold(i, y, z, planner.p.n_agents)
+    threshold = guarded(win_threshold(i, y, z, planner.p.n_agents), i, z, guard)
     tol = DMG_RTOL * max(1.0, float(planner.p.reward.max(initial=0.0)))
     prev_c: np.ndarray | None = None
     while len(planner.path) < planner.cap:
@@ -218,27 +220,51 @@ def build_bundle(
     return stats
 
 
-def greedy_cut(planner: Planner, heuristic: str, y: np.ndarray, z: np.ndarray, bundle: list[int]) -> int:
+def greedy_cut(
+    planner: Planner,
+    heuristic: str,
+    y: np.ndarray,
+    z: np.ndarray,
+    bundle: list[int],
+    threshold: np.ndarray | None = None,
+    kept: int = 0,
+    margin: float | None = None,
+) -> int:
     """The first bundle position where, with what the agent knows now, greedy would pick another task.
 
     ``planner`` must hold the path before the bundle (the base path). The bundle is replayed in
     the order it was built; at each position the raw score of the task taken is compared with the
     best raw score of any task the agent could win now. A task freed after the agent moved on
     (its holder was outbid elsewhere) shows up as such a rival. Used for DMG heuristics, whose
-    bids are not warped, so the replay's scores are the bids the agent would place.
+    bids are not warped, so the replay's scores are the bids the agent would place. ``threshold``:
+    :func:`win_threshold` with the bundle's tasks at inf (computed when not given). The first
+    ``kept`` positions (kept by a live mission's replan policy, ``AgentState.kept``) yield only to
+    a rival better by ``margin`` (default :data:`REPLAN_MARGIN`).
     """
-    threshold = _win_threshold(planner.i, y, z, planner.p.n_agents)
-    threshold[bundle] = np.inf  # the bundle's own tasks are not rivals
+    if threshold is None:
+        threshold = win_threshold(planner.i, y, z, planner.p.n_agents)
+        threshold[bundle] = np.inf  # the bundle's own tasks are not rivals
+    lift = 1.0 + (REPLAN_MARGIN if margin is None else margin)
     for n, j in enumerate(bundle):
         c = planner.raw_scores(heuristic)
         rival = np.where(c > threshold, c, -np.inf).max(initial=-np.inf)
-        if rival > c[j]:
+        if rival > c[j] * (lift if n < kept else 1.0):  # a kept task yields only to a margin
             return n
         planner.insert(j, planner.best_position(j))
     return len(bundle)
 
 
-def _win_threshold(i: int, y: np.ndarray, z: np.ndarray, n_agents: int) -> np.ndarray:
+def guarded(threshold: np.ndarray, i: int, z: np.ndarray, guard: np.ndarray | None) -> np.ndarray:
+    """``threshold`` raised by :data:`REPLAN_MARGIN` on the ``guard`` tasks another agent holds:
+    in a live mission, the tasks held when it began (``AgentState.guard``) change hands only for
+    a bid that much higher, so a new task does not set off a cascade of small gains."""
+    if guard is not None:
+        held = guard & (z != NONE) & (z != i)
+        threshold[held] *= 1.0 + REPLAN_MARGIN
+    return threshold
+
+
+def win_threshold(i: int, y: np.ndarray, z: np.ndarray, n_agents: int) -> np.ndarray:
     """A bid b wins task j iff ``b > threshold[j]``.
 
     Where agent i ranks before the holder (a lower index, or no holder) an equal bid wins, so the

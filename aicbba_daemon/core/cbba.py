@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .bundle import NONE, BuildStats, Planner, build_bundle, greedy_cut
+from .bundle import NONE, BuildStats, Planner, build_bundle, greedy_cut, guarded, win_threshold
 from .consensus import apply_message, release_outbid
 from .consensus_many import apply_inboxes
 from .heuristics import DMG_HEURISTICS, HEURISTICS, check_heuristic
@@ -58,6 +58,8 @@ class AgentState:
     heuristic_mismatches: int = 0
     stale_messages: int = 0
     needs_build: bool = True  # the view changed outside a step (initial state, a released agent)
+    kept: int = 0  # the bundle's first ``kept`` tasks were kept by a replan policy (bundle.greedy_cut)
+    guard: np.ndarray | None = None  # tasks held when the live mission began (bundle.guarded)
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +139,7 @@ class CbbaEngine:
         self._allowed = allowed
         self._fixed = len(self.base_path) if base_first else 0
         self._planner = Planner(problem, index, allowed, self._fixed)
+        self._no_rival: tuple[tuple[tuple[int, ...], int], np.ndarray] | None = None  # see _release_behind_rivals
 
     def initial_state(self) -> AgentState:
         """No bids, no winners, all clocks at zero."""
@@ -216,11 +219,11 @@ class CbbaEngine:
         if touched:  # an unchanged view cannot change the bundle: the last build found nothing to win
             cut = release_outbid(i, y, z, bundle)
             if self.heuristic in DMG_HEURISTICS:
-                cut = self._release_behind_rivals(y, z, bundle, cut)
+                cut = self._release_behind_rivals(y, z, bundle, cut, min(state.kept, cut), state.guard)
             kept = self._base_set.union(bundle[:cut])
             bundle, bids = bundle[:cut], bids[:cut]
             self._planner.set_path([j for j in state.path if j in kept])
-            stats = build_bundle(self._planner, self.heuristic, y, z, bundle, bids)
+            stats = build_bundle(self._planner, self.heuristic, y, z, bundle, bids, state.guard)
             path = tuple(self._planner.path)
         s[i] = saturate(max(int(s[i]) + 1, int(now)))  # never past the wire's range (docs/protocol.md)
         new = AgentState(
@@ -237,20 +240,37 @@ class CbbaEngine:
             state.heuristic_mismatches + view.mismatches,
             state.stale_messages + view.stale,
             False,
+            min(state.kept, len(bundle)),
+            state.guard,
         )
         return new, self.message(new)
 
-    def _release_behind_rivals(self, y: np.ndarray, z: np.ndarray, bundle: list[int], cut: int) -> int:
+    def _release_behind_rivals(
+        self, y: np.ndarray, z: np.ndarray, bundle: list[int], cut: int, kept: int = 0, guard: np.ndarray | None = None
+    ) -> int:
         """Release the bundle from the first position where a now-winnable task beats the one taken.
 
         With DMG scores the bundle should be the greedy sequence given the others' bids; a task
         that was held elsewhere when the agent moved on, and is free now, would otherwise stay out
         of reach behind cheaper ones, and the run could settle away from the sequential greedy
         assignment (Theorem 1). The released tasks are this agent's own, reset like outbid ones.
+
+        The replay depends on the bundle and on each task's win threshold only, and a rival needs
+        a threshold below its score: when the same bundle found no rival before and no threshold
+        fell since, it finds none now, and the replay is skipped. The first ``kept`` tasks (kept by
+        a live mission's replan policy, docs/live.md) yield only to a rival better by a margin,
+        and ``guard`` raises the others' tasks' thresholds as the bundle build does.
         """
+        held = tuple(bundle[:cut])
+        threshold = guarded(win_threshold(self.index, y, z, self.problem.n_agents), self.index, z, guard)
+        threshold[list(held)] = np.inf  # the bundle's own tasks are not rivals
+        last = self._no_rival
+        if last is not None and last[0] == (held, kept) and bool(np.all(threshold >= last[1])):
+            return cut  # the same bundle found no rival, and no task got easier to win since
         replay = Planner(self.problem, self.index, self._allowed, self._fixed)
         replay.set_path(list(self.base_path))
-        n = greedy_cut(replay, self.heuristic, y, z, bundle[:cut])
+        n = greedy_cut(replay, self.heuristic, y, z, list(held), threshold, kept)
+        self._no_rival = ((held, kept), threshold) if n == cut else None
         later = np.asarray(bundle[n:cut], dtype=np.int64)
         y[later], z[later] = 0.0, NONE
         return n

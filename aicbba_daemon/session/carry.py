@@ -85,6 +85,8 @@ def carry(
         s=state.s.copy(),
         bundle=bundle,
         bids=tuple(b for j, b in staying if j in keep),
+        kept=len(bundle),
+        guard=None if policy == "full" else z != NONE,
         path=tuple(new_of[j] for j in state.path if j in new_of and (j in keep or j in locked)),
         needs_build=True,
     )
