@@ -280,3 +280,27 @@ def partition_at(schedule: Sequence[Mapping[str, Any]], t: float) -> list[list[i
         elif ev.get("heal"):
             current = None
     return current
+
+
+def rebase_schedule(schedule: Sequence[Mapping[str, Any]], elapsed_s: float) -> list[dict[str, Any]]:
+    """A mission's ``fault.schedule`` as its child must carry it, ``elapsed_s`` seconds after the
+    parent was announced: each agent times a schedule from its own receipt of the mission
+    (docs/protocol.md), so the events that already happened are collapsed into what is in force
+    now (the network settings reached, the partition not healed since), at ``at_s`` 0, and the
+    later ones keep their moment (``at_s`` less ``elapsed_s``). Without this a child would play
+    its parent's whole schedule again from its own receipt."""
+    net: dict[str, Any] = {}
+    split: list[list[int]] | None = None
+    later: list[dict[str, Any]] = []
+    for ev in schedule:
+        if ev["at_s"] > elapsed_s:
+            later.append({**ev, "at_s": round(float(ev["at_s"]) - elapsed_s, 6)})
+        elif "partition" in ev:
+            split = ev["partition"]
+        elif ev.get("heal"):
+            split = None
+        else:
+            net.update((k, v) for k, v in ev.items() if k != "at_s")
+    now: list[dict[str, Any]] = [{"at_s": 0.0, **net}] if net else []
+    now += [{"at_s": 0.0, "partition": split}] if split is not None else []
+    return now + later

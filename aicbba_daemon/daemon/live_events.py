@@ -14,6 +14,9 @@ action                                                      what the orchestrato
 ``leave = "a2"``                                            the agent's daemon stops (SIGTERM)
 ``kill = "a2"``                                             the agent's process is SIGKILLed
 ``restart = "a2"``                                          a stopped or killed agent starts again
+``partition = "a0,a1|a2,a3"`` (or lists of ids)             a child mission whose agents hear only
+                                                            their own side (``fault.schedule``)
+``heal = true``                                             a child mission without the partition
 ==========================================================  =========================================
 
 Every problem raises ``ValueError("event[i].<field>: <problem>")`` before the swarm starts.
@@ -33,8 +36,22 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from ..transport.missions import check_replan
+from .faultplan import parse_groups
 
-ACTIONS = ("add", "cancel", "started", "done", "failed", "report", "join", "leave", "kill", "restart")
+ACTIONS = (
+    "add",
+    "cancel",
+    "started",
+    "done",
+    "failed",
+    "report",
+    "join",
+    "leave",
+    "kill",
+    "restart",
+    "partition",
+    "heal",
+)
 #: At most this many events in one schedule.
 MAX_EVENTS = 1000
 
@@ -104,6 +121,12 @@ def _args(kind: str, raw: Any, where: str) -> Any:
         return _agent_task(raw, where, kind == "failed")
     if kind == "report":
         return _report(raw, where)
+    if kind == "partition":
+        return parse_groups(raw, where)
+    if kind == "heal":
+        if raw is not True:
+            raise ValueError(f"{where}: must be true")
+        return True
     if kind == "join":
         if not isinstance(raw, dict) or not isinstance(raw.get("id"), str) or "start" not in raw:
             raise ValueError(f"{where}: must be an agent table with an id and a start")

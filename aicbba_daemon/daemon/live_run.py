@@ -32,11 +32,13 @@ from ..transport.memory import Transport
 from ..transport.missions import Mission
 from ..transport.plans import Progress, encode_progress
 from ..transport.wire import encode_mission
+from .faultplan import rebase_schedule
 from .live_events import LiveEvent
+from .live_sides import Sides, side_conflicts, sides_of, sides_took, split_schedule
 from .live_view import SwarmWatch
 from .procs import AgentProcesses
 from .robots import Driver
-from .tasks import REPUT_S, TaskError, child_mission, of_mission, took
+from .tasks import REPUT_S, TaskError, child_mission, of_mission
 
 
 class SwarmLike(Protocol):
@@ -44,6 +46,7 @@ class SwarmLike(Protocol):
     processes it started (None: hand-started agents) and the payload its ``mission`` queryable serves."""
 
     payload: bytes | None
+    published_at: float  # when its mission was first put (the clock of :class:`LiveRun`)
 
     @property
     def transport(self) -> Transport | None: ...
@@ -82,6 +85,8 @@ class LiveRun:
         self.violations: list[str] = []
         self.trace: list[dict[str, Any]] = []  # every distinct view of the plans (see :meth:`look`)
         self.t0 = clock()
+        self.sides: Sides | None = None  # each agent's side while a partition is in force
+        self.announced_at = getattr(swarm, "published_at", self.t0)  # of the mission the agents run
         self.driver = Driver(self.transport, self.keys, drive, self.executing, clock, self.t0)
 
     # ------------------------------------------------------------------ views
@@ -99,16 +104,24 @@ class LiveRun:
 
     def agreed(self, view: dict[str, Any], mission: str | None = None) -> bool:
         """Every live agent's plan of one mission (``mission`` or its joined form, if given),
-        agreed, one digest, no task in two plans (``tasks.took``)."""
-        return took(view, mission)
+        agreed, one digest, no task in two plans (``tasks.took``); each side on its own while a
+        partition is in force (``live_sides.sides_took``)."""
+        return sides_took(view, mission, self.sides)
 
     def judge(self, view: dict[str, Any]) -> list[str]:
-        """The violations an agreed view shows (see the module doc)."""
-        bad = [f"task {t} in two plans" for t in sorted(view["conflicts"])]
+        """The violations an agreed view shows (see the module doc; while a partition is in
+        force, a task in a plan on each side is none, and neither is an executing task held on
+        the other side too)."""
+        sides = self.sides
+        conflicts = view["conflicts"] if sides is None else side_conflicts(view, sides)
+        bad = [f"task {t} in two plans" for t in sorted(conflicts)]
         bad += [f"plan of {a} infeasible: {'; '.join(why)}" for a, why in sorted(view.get("infeasible", {}).items())]
         for aid, row in view["agents"].items():
             bad += [f"retired task {t} back in the plan of {aid}" for t in row["plan"] if t in self.retired]
         for t, aid in sorted(self.executing.items()):
+            holders = view["tasks"].get(t, {}).get("holders", [])
+            if sides is not None and aid in holders:
+                continue
             owner = view["tasks"].get(t, {}).get("owner")
             if view["agents"].get(aid, {}).get("state") == "live" and owner != aid:
                 bad.append(f"executing task {t} of {aid} moved to {owner}")
@@ -131,6 +144,7 @@ class LiveRun:
     def _put_mission(self, child: Mission) -> None:
         self.swarm.payload = payload = encode_mission(child)  # the orchestrator's queryable serves it
         self.transport.put(self.keys.mission, payload)
+        self.announced_at = self.clock()
 
     def _announce(self, child: Mission) -> dict[str, Any]:
         self._put_mission(child)
@@ -172,10 +186,15 @@ class LiveRun:
             if ev.kind in ("add", "cancel"):
                 add, cancel = (a, []) if ev.kind == "add" else ([], a)
                 done = {t for t, v in view["tasks"].items() if v["state"] == "done"}
-                child = child_mission(mission, add=add, cancel=cancel, replan=ev.replan, done=done)
+                schedule = rebase_schedule(mission.fault.get("schedule", ()), self.clock() - self.announced_at)
+                child = child_mission(mission, add=add, cancel=cancel, replan=ev.replan, done=done, schedule=schedule)
                 out = self._announce(child)
                 self.retired |= set(cancel)
                 row["what"] = [t["id"] for t in add] or cancel
+            elif ev.kind in ("partition", "heal"):
+                out = self._split(mission, a if ev.kind == "partition" else None)
+                row["what"] = [list(g) for g in a] if ev.kind == "partition" else "all"
+                row["takeover_s"] = 2 * mission.dead_ms / 1000.0  # silence timeout + takeover delay
             elif ev.kind in ("leave", "kill"):
                 out = self._leave(a, view, hard=ev.kind == "kill")
                 row["what"] = a
@@ -202,6 +221,18 @@ class LiveRun:
             "revision": known[0].revision if known else None,
             "violations": bad,
         }
+
+    def _split(self, mission: Mission, groups: Any) -> dict[str, Any]:
+        """Start a partition into ``groups`` (None: heal it) as a child mission with the same
+        tasks (``live_sides``); agreed once each side (the swarm, after a heal) agreed on it."""
+        ids = [a["id"] for a in mission.scenario["agents"]]
+        sides = None if groups is None else sides_of(groups, ids)
+        if sides is None and self.sides is None:
+            raise ValueError("heal: no partition is in force")
+        schedule = split_schedule(mission, self.clock() - self.announced_at, sides)
+        child = child_mission(mission, schedule=schedule)
+        self.sides = sides
+        return self._announce(child)
 
     def _robot_event(self, kind: str, a: dict[str, Any], mission: str) -> dict[str, Any]:
         aid, task = a["agent"], a.get("task", "")

@@ -126,6 +126,8 @@ class MissionRun:
         self.bases = Bases(n, scn.n_tasks)  # the others' last full bids delivered: what their deltas apply to
         self.want: set[int] = set()  # agents whose delta came without its base: asked for a full bid
         self.greeting = True  # some live neighbour not heard yet (see swept)
+        for ev in self.schedule.due(0.0):  # in force from receipt: before any bid of the mission is heard
+            self.apply(ev)
 
     def inherit(self, parent: MissionRun | None) -> bool:
         """Carry ``parent``'s state when this mission is a live mission's child (docs/live.md,
@@ -144,7 +146,8 @@ class MissionRun:
         """Whether an agent of this mission with a liveliness token is unknown to us: no full bid
         of it delivered here yet (its view, finished tasks and locks included) and no digest of
         it equal to ours heard (then its view is ours). A dropped full bid of a settled agent is
-        sent again while digests differ (``on_change``), so this ends."""
+        sent again while digests differ (``on_change``), so this ends. An agent on the other side of a
+        partition in force is not waited for: nothing of it can be heard until the heal."""
         index, held, said, mine = (
             self.scn.agent_index,
             self.bases.held,
@@ -154,7 +157,7 @@ class MissionRun:
         return any(
             index[a] not in held and said.get(index[a], ("",))[0] != mine
             for a in tokens
-            if a in index and index[a] != self.index
+            if a in index and index[a] != self.index and self.session.hears(index[a])
         )
 
     def unheard(self, tokens: set[str]) -> bool:

@@ -99,6 +99,7 @@ class Swarm:
         self.procs: AgentProcesses | None = None
         self.router: subprocess.Popen[str] | None = None  # the router process this swarm started
         self.payload: bytes | None = None
+        self.published_at = 0.0  # when the mission of the last run was first put (monotonic)
         self.t_spawn = self.t_alive = 0.0
 
     def __enter__(self) -> Swarm:
@@ -195,6 +196,7 @@ class Swarm:
         hold_s = mission.dead_ms / 1000.0
         publish = self._publisher(scn, opts, mission.mission_id, run, predictions)
         self.transport.put(self.keys.mission, self.payload)
+        self.published_at = time.monotonic()
         try:
             converged = watch(self.monitor, self.procs, run, opts, on_tick, hold_s)
             snap = self._fresh(run.snapshot or self.monitor.snapshot(), mission)

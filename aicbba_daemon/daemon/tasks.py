@@ -40,10 +40,13 @@ def child_mission(
     cancel: Sequence[str] = (),
     replan: str = "keep",
     done: Collection[str] = (),
+    schedule: Sequence[dict[str, Any]] | None = None,
 ) -> Mission:
     """The child of ``parent`` with the tasks ``add`` (section 2's task objects) added and the
     task ids ``cancel`` retired; TaskError (naming the field) when the event cannot apply
-    (``done``: the tasks robots finished, as the agents' plans say; those cannot be cancelled)."""
+    (``done``: the tasks robots finished, as the agents' plans say; those cannot be cancelled).
+    ``schedule``: the child's ``fault.schedule`` (timed from the child's receipt, as every
+    schedule is: ``faultplan.rebase_schedule``); None keeps the parent's as it is."""
     check_replan(replan, "--replan")
     tasks = list(parent.scenario.get("tasks", []))
     current = {t.get("id") for t in tasks if isinstance(t, dict)}
@@ -74,9 +77,14 @@ def child_mission(
     except ValueError as exc:  # name the added task by its place in the event, not in the mission
         kept = len(doc["tasks"]) - len(add)
         raise TaskError(re.sub(r"^tasks\[(\d+)\]", lambda mt: f"tasks[{int(mt[1]) - kept}]", str(exc))) from None
+    fault = dict(parent.fault)
+    if schedule is not None:
+        fault.pop("schedule", None)
+        fault.update({"schedule": list(schedule)} if schedule else {})
     return replace(
         parent,
         mission_id=f"{scn.name[:40]}-{secrets.token_hex(4)}",
+        fault=fault,
         scenario=doc,
         parent=parent.mission_id,
         revision=parent.revision + 1,

@@ -15,6 +15,8 @@ class        its fault
 ``restart``  one agent SIGKILLed at 1.2 s and started again at 2.4 s
 ``join``     a newcomer (its robot's description) joins at 1.2 s
 ``leave``    one agent stops (SIGTERM) at 1.2 s
+``partition``  two random halves at 0.6 s (the cancel and the third add happen
+             on both sides apart, robots drive on each), healed at 2.6 s
 ===========  ================================================================
 
 Positions, rewards and victims are drawn from the seed. A run passes when the live run agreed
@@ -39,7 +41,7 @@ from ..daemon.live_run import LiveRun
 from ..daemon.orchestrator import Swarm
 from .live_check import check_live
 
-CLASSES = ("drop", "latency", "kill", "restart", "join", "leave")
+CLASSES = ("drop", "latency", "kill", "restart", "join", "leave", "partition")
 #: How fast (units a second) the robots drive.
 SPEED = 40.0
 
@@ -70,6 +72,11 @@ def schedule(cls: str, scn_doc: dict[str, Any], seed: int) -> tuple[dict[str, An
         events.append(LiveEvent(1.2, cls, victim))
     elif cls == "restart":
         events += [LiveEvent(1.2, "kill", victim), LiveEvent(2.4, "restart", victim)]
+    elif cls == "partition":
+        order = [str(a) for a in rng.permutation(ids)]
+        half = len(order) // 2
+        groups = (tuple(sorted(order[:half])), tuple(sorted(order[half:])))
+        events += [LiveEvent(0.6, "partition", groups), LiveEvent(2.6, "heal", True)]
     else:  # join
         start = [round(float(x), 2) for x in rng.uniform(0, 100, dim)]
         events.append(LiveEvent(1.2, "join", {"id": "r9", "start": start, "energy": 400.0}))

@@ -16,12 +16,22 @@ it applied, the scenario as JSON) and nothing of the project's engine, session o
   capacity (done tasks count) and capabilities;
 - **agreed at the end**: the last view is agreed, and no event failed to agree (a cancel refused
   because its task was finished is right when the trace saw the task done by then).
+
+Under a partition (from its event's put until its heal was agreed; sides as its row names them,
+the agents it does not name forming one more) each side agrees on its own, so the rules hold
+per side: one holder within a side whose live agents agreed (one digest); a done task back in
+an agreed plan of its finisher's side; a task done by agents of two sides, or held on the other
+side while its agent executes it, is the partition's price and no violation, with one
+exception: a task its agent was seen executing before the partition may be taken on the other
+side only once the partition lasted the row's ``takeover_s`` (the silence timeout and the
+takeover delay: a lock holds that long whatever the network does).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 from .campaign_check import lacking, path_length
@@ -30,9 +40,44 @@ from .campaign_check import lacking, path_length
 REFUSAL_SLACK_S = 0.5
 
 
-def _agreed(view: Mapping[str, Any]) -> bool:
-    live = [r for r in view["agents"].values() if r["state"] == "live"]
+def _agreed(view: Mapping[str, Any], side: Sequence[str] | None = None) -> bool:
+    """Whether the live agents (of ``side``, if given) all agreed on one digest."""
+    live = [r for a, r in view["agents"].items() if r["state"] == "live" and (side is None or a in side)]
     return bool(live) and all(r["agreed"] for r in live) and len({r["digest"] for r in live}) == 1
+
+
+@dataclass(frozen=True)
+class Split:
+    """A partition as its rows say: put at ``start``, healed (agreed) by ``end``; ``sides``."""
+
+    start: float
+    end: float
+    sides: tuple[tuple[str, ...], ...]
+    takeover_s: float
+
+    def apart(self, t: float, a: str, b: str) -> bool:
+        """Whether ``a`` and ``b`` are on two sides of this partition at ``t``."""
+        if not self.start <= t <= self.end:
+            return False
+        return next(k for k, g in enumerate(self.sides) if a in g) != next(
+            k for k, g in enumerate(self.sides) if b in g
+        )
+
+
+def _splits(agents: Sequence[str], rows: Sequence[Mapping[str, Any]]) -> list[Split]:
+    out: list[Split] = []
+    for r in rows:
+        if r.get("event") == "partition":
+            groups = tuple(tuple(g) for g in r.get("what", []))
+            rest = tuple(a for a in agents if not any(a in g for g in groups))
+            out.append(Split(float(r["t_s"]), math.inf, groups + ((rest,) if rest else ()), float(r["takeover_s"])))
+        elif r.get("event") == "heal" and out and r.get("agreed"):
+            out[-1] = replace(out[-1], end=float(r["t_s"]) + float(r.get("elapsed_s") or 0.0))
+    return out
+
+
+def _sides_at(splits: Sequence[Split], t: float) -> Split | None:
+    return next((s for s in splits if s.start <= t <= s.end), None)
 
 
 def _holders(view: Mapping[str, Any]) -> dict[str, list[str]]:
@@ -106,18 +151,65 @@ def _events(
     return tasks, retired, out
 
 
-def _moved(prev: Mapping[str, Any], view: Mapping[str, Any], held: Mapping[str, list[str]]) -> list[str]:
+def _moved(
+    prev: Mapping[str, Any],
+    view: Mapping[str, Any],
+    held: Mapping[str, list[str]],
+    split: Split | None,
+    since: Mapping[tuple[str, str], float],
+) -> list[str]:
     """Executing tasks of ``prev`` that ``view`` shows in another agent's plan, their agent live
-    and not having given them up (they are neither in its plan nor done)."""
+    and not having given them up (they are neither in its plan nor done); across a partition
+    (``split``) only a task executing since before it (``since``: when each agent was first seen
+    executing each task), taken before the partition lasted its ``takeover_s``."""
     out = []
+    t_s = float(view["t_s"])
     for aid, r in prev["agents"].items():
         t = r.get("executing")
         now = view["agents"].get(aid, {})
-        if t is None or now.get("state") != "live" or t in now.get("plan", []) or t in now.get("done", []):
+        if t is None or now.get("state") != "live" or t in now.get("done", []):
             continue
-        others = [b for b in held.get(t, []) if b != aid]
-        if others:
-            out.append(f"at {view['t_s']} s: executing task {t} of {aid} (live) moved to {others[0]}")
+        kept = t in now.get("plan", [])
+        early = split is not None and since[(aid, t)] < split.start and t_s < split.start + split.takeover_s
+        bad = [
+            b
+            for b in held.get(t, [])
+            if b != aid and (early if split is not None and split.apart(t_s, aid, b) else not kept)
+        ]
+        if bad:
+            out.append(f"at {view['t_s']} s: executing task {t} of {aid} (live) moved to {bad[0]}")
+    return out
+
+
+def _one_holder(view: Mapping[str, Any], split: Split | None, held: Mapping[str, list[str]]) -> list[str]:
+    """Tasks in two live plans of an agreed view, or of a side that agreed on its own."""
+    out = []
+    for side in [None] if split is None or _agreed(view) else split.sides:
+        if _agreed(view, side):
+            out += [
+                f"at {view['t_s']} s: task {t} in the plans of {', '.join(h)}"
+                for t, all_ in held.items()
+                if len(h := [a for a in all_ if side is None or a in side]) > 1
+            ]
+    return out
+
+
+def _done_once(
+    view: Mapping[str, Any], split: Split | None, done_by: dict[str, str], twice: set[tuple[str, str]]
+) -> list[str]:
+    """Tasks done by a second agent (not on the other side of a partition in force when it was
+    first seen done: then it is kept in ``twice``); ``done_by``: each task's first finisher."""
+    out = []
+    t_s = float(view["t_s"])
+    for aid, r in view["agents"].items():
+        for t in r["done"]:
+            first = done_by.setdefault(t, aid)
+            if first == aid or (t, aid) in twice:
+                continue
+            if split is not None and split.apart(t_s, aid, first):
+                twice.add((t, aid))
+            else:
+                out.append(f"at {t_s} s: task {t} done by {aid} and by {first}")
     return out
 
 
@@ -129,29 +221,37 @@ def check_live(
     and its event ``rows`` (``event``, ``what``, ``t_s``, ``elapsed_s``, ``agreed``; an ``add``
     with its ``tasks``), for the mission of ``scenario``; empty when it kept every rule."""
     tasks, retired, out = _events(scenario, rows, _done_at(trace))
+    splits = _splits([a["id"] for a in scenario["agents"]], rows)
     done_by: dict[str, str] = {}
+    twice: set[tuple[str, str]] = set()  # (task, agent): done on the other side of a partition too
+    since: dict[tuple[str, str], float] = {}  # (agent, task): first seen executing
     prev: Mapping[str, Any] | None = None
     for view in trace:
         t_s = float(view["t_s"])
+        split = _sides_at(splits, t_s)
         held = _holders(view)
-        if _agreed(view):
-            out += [f"at {t_s} s: task {t} in the plans of {', '.join(h)}" for t, h in held.items() if len(h) > 1]
-        out += [f"at {t_s} s: retired task {t} in a plan" for t, since in retired.items() if t_s > since and t in held]
+        out += _one_holder(view, split, held)
+        out += [f"at {t_s} s: retired task {t} in a plan" for t, gone in retired.items() if t_s > gone and t in held]
         for aid, r in view["agents"].items():
+            if r.get("executing"):
+                since.setdefault((aid, r["executing"]), t_s)
+        out += _done_once(view, split, done_by, twice)
+        for aid, r in view["agents"].items():
+            if r["state"] != "live" or not r["agreed"]:
+                continue
             out += [
-                f"at {t_s} s: task {t} done by {aid} and by {done_by[t]}"
-                for t in r["done"]
-                if done_by.setdefault(t, aid) != aid
+                f"at {t_s} s: done task {t} back in an agreed plan"
+                for t in r["plan"]
+                if t in done_by and not (split is not None and split.apart(t_s, aid, done_by[t]))
             ]
-        planned = {t for r in view["agents"].values() if r["state"] == "live" and r["agreed"] for t in r["plan"]}
-        out += [f"at {t_s} s: done task {t} back in an agreed plan" for t in done_by if t in planned]
         if prev is not None:
-            out += _moved(prev, view, held)
+            out += _moved(prev, view, held, split, since)
         prev = view
     if not trace:
         return [*out, "no view was traced"]
     last = trace[-1]
-    if not _agreed(last):
+    split = _sides_at(splits, float(last["t_s"]))
+    if not _agreed(last) and not (split is not None and all(_agreed(last, g) for g in split.sides)):
         out.append("the last view is not agreed")
     for aid, r in last["agents"].items():
         if r["state"] == "live":
