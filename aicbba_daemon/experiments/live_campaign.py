@@ -6,18 +6,18 @@ their plans (``--drive``, :data:`SPEED` units a second) while the schedule runs 
 first agreed result): at 0.3 s two tasks are added, at 0.8 s the second is cancelled, at 1.2 s the
 class's own event, at 2.0 s a third task is added; then the robots drive until they are idle.
 
-===========  ================================================================
-class        its fault
-===========  ================================================================
-``drop``     every bid dropped with probability 0.3 on each link
-``latency``  50 ms latency, +- 20 ms jitter, on every message
-``kill``     one agent SIGKILLed at 1.2 s (it never comes back)
-``restart``  one agent SIGKILLed at 1.2 s and started again at 2.4 s
-``join``     a newcomer (its robot's description) joins at 1.2 s
-``leave``    one agent stops (SIGTERM) at 1.2 s
+=============  ================================================================
+class          its fault
+=============  ================================================================
+``drop``       every bid dropped with probability 0.3 on each link
+``latency``    50 ms latency, +- 20 ms jitter, on every message
+``kill``       one agent SIGKILLed at 1.2 s (it never comes back)
+``restart``    one agent SIGKILLed at 1.2 s and started again at 2.4 s
+``join``       a newcomer (its robot's description) joins at 1.2 s
+``leave``      one agent stops (SIGTERM) at 1.2 s
 ``partition``  two random halves at 0.6 s (the cancel and the third add happen
-             on both sides apart, robots drive on each), healed at 2.6 s
-===========  ================================================================
+               on the sides apart, robots drive on each), healed at 2.6 s
+=============  ================================================================
 
 Positions, rewards and victims are drawn from the seed. A run passes when the live run agreed
 after every event and :func:`.live_check.check_live` finds no violation in its trace: no task in
@@ -119,7 +119,30 @@ def run_one(cls: str, *, agents: int = 4, tasks: int = 12, seed: int = 0, timeou
         "banked": live.get("banked"),
         "wall_s": round(time.monotonic() - t0, 3),
         "agree_s": [r.get("elapsed_s") for r in live.get("events", [])],
+        **(_apart(run.trace, live.get("events", [])) if cls == "partition" and live else {}),
     }
+
+
+def _apart(trace: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """What showed of a partition: the views, from its put to its heal, whose live agents' agreed
+    plans carried two digests (``split_views``), and the tasks seen in plans on both sides at once
+    (``both_sides``)."""
+    start = next((r["t_s"] for r in rows if r["event"] == "partition"), None)
+    end = next((r["t_s"] + (r.get("elapsed_s") or 0.0) for r in rows if r["event"] == "heal"), float("inf"))
+    groups: list[list[str]] = next((r["what"] for r in rows if r["event"] == "partition"), [])
+    side = {a: k for k, g in enumerate(groups) for a in g}
+    views, both = 0, set[str]()
+    for v in trace:
+        if start is None or not start <= v["t_s"] <= end:
+            continue
+        live = {a: r for a, r in v["agents"].items() if r["state"] == "live"}
+        views += len({r["digest"] for r in live.values() if r["agreed"]}) > 1
+        held: dict[str, set[int]] = {}
+        for a, r in live.items():
+            for t in r["plan"]:
+                held.setdefault(t, set()).add(side.get(a, -1))
+        both |= {t for t, s in held.items() if len(s) > 1}
+    return {"split_views": views, "both_sides": len(both)}
 
 
 def _with_args(row: dict[str, Any], ev: LiveEvent) -> dict[str, Any]:

@@ -100,13 +100,16 @@ def inherit(
     """``child`` (a session of the child mission) takes ``parent``'s state: renumbered by agent id
     when ``agents`` (parent's ids, child's ids) differ (a newcomer joined, ``joins.py``), then
     carried by task (``tasks``: the parent's ids, the child's) under the replan ``policy``; its
-    released agents stay masked, and its robot's locks, failures, finished tasks and last report
-    go on."""
+    released agents stay masked, what it observed of each agent's liveness goes on
+    (``Membership.carry``), and its robot's locks, failures, finished tasks and last report go on."""
     old_tasks, new_tasks = tasks
     state, departed = parent.state, set(parent.departed)
     taking = dict(parent.taking)
+    n = len(parent.members.heard)
+    same = {k: k for k in range(n)}  # each agent's index in the parent -> in the child
     if agents is not None and list(agents[0]) != list(agents[1]):
         at = {a: i for i, a in enumerate(agents[1])}
+        same = {k: at[a] for k, a in enumerate(agents[0]) if a in at}
         state = remap_agents(state, agents[0], agents[1])
         departed = {at[agents[0][k]] for k in departed if agents[0][k] in at}
         taking = {at[agents[0][k]]: t for k, t in taking.items() if agents[0][k] in at}
@@ -117,5 +120,6 @@ def inherit(
 
     child.state = carry(state, old_tasks, new_tasks, policy, locked=parent.locked | parent.done)
     child.departed, child.taking = departed, taking
+    child.members.carry(parent.members, same)
     child.locked, child.excluded, child.done = moved(parent.locked), moved(parent.excluded), moved(parent.done)
     child.reported = parent.reported

@@ -24,6 +24,7 @@ one agent's beats reached the router together 2 s late, just then.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 #: How many heartbeat timeouts an agent with a token has to be heard for the first time, and
@@ -80,6 +81,19 @@ class Membership:
             self.timeout[i] = min(max(self.dead_s, GAP_FACTOR * max(gaps)), MAX_STRETCH * self.dead_s)
         self.heard[i] = max(self.heard[i], now)
         self.spoke[i] = self.spoke[i] or full
+
+    def carry(self, parent: Membership, moved: Mapping[int, int]) -> None:
+        """Go on from ``parent``'s observations (a live mission's child: liveness does not change
+        with the mission): each agent's last heartbeat, gaps and timeout, and who was live, for
+        the agents ``moved`` maps (parent index -> index here); the tokens stay as they are now.
+        A fresh start would count every silent agent live for :data:`FIRST_WORD` timeouts again
+        after each task event, so one that hung (or is across a partition) was never released
+        while task events came faster than that."""
+        for k, i in moved.items():
+            self.heard[i], self.spoke[i], self.timeout[i] = parent.heard[k], parent.spoke[k], parent.timeout[k]
+            self.gaps[i] = deque(parent.gaps[k], maxlen=GAPS_KEPT)
+        self.live = {moved[k] for k in parent.live if k in moved}
+        self.peak, self.cut_off = parent.peak, parent.cut_off
 
     def grace(self, now: float) -> None:
         """The observer itself was stalled: everyone counts as heard ``now`` (the silence was its own)."""

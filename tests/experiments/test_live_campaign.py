@@ -86,8 +86,10 @@ def test_every_class_schedules_the_same_events_for_a_seed():
     for cls in CLASSES:
         opts, events = schedule(cls, SCN, 3)
         assert (opts, events) == schedule(cls, SCN, 3)
-        kinds = [e.kind for e in events]
+        kinds = [e.kind for e in events if e.kind not in ("partition", "heal")]
         assert kinds[:2] == ["add", "cancel"] and kinds.count("add") == 2
+    kinds = [(e.kind, e.at_s) for e in schedule("partition", SCN, 3)[1]]
+    assert kinds == [("add", 0.3), ("partition", 0.6), ("cancel", 0.8), ("add", 2.0), ("heal", 2.6)]
     with pytest.raises(ValueError, match="classes: unknown"):
         schedule("meteor", SCN, 0)
 
@@ -110,3 +112,65 @@ def test_a_cancel_refused_because_its_task_was_done_is_right_only_if_it_was():
     assert check_live(SCN, GOOD, refused) == [], "the trace saw t0 done at 1.0 s"
     early = [{**refused[0], "t_s": 0.2}]
     assert any("was not done then" in p for p in check_live(SCN, GOOD, early))
+
+
+SCN3 = {**SCN, "agents": [*SCN["agents"], {"id": "a2", "start": [5, 0], "energy": 100.0}]}
+SPLIT = [
+    {
+        "event": "partition",
+        "what": [["a0", "a2"], ["a1"]],
+        "t_s": 1.0,
+        "elapsed_s": 0.1,
+        "agreed": True,
+        "takeover_s": 3.0,
+    },
+    {"event": "heal", "what": "all", "t_s": 6.0, "elapsed_s": 0.2, "agreed": True},
+]
+
+
+def test_under_a_partition_each_side_keeps_the_rules_on_its_own():
+    """While split (from the partition's put until its heal agreed), each side agrees on its own:
+    a task on both sides, done on both, or held on the other side while its agent executes it
+    (started during the partition) is no violation; after the heal the swarm's rules hold."""
+    trace = [
+        view(0.0, a0=row(["t0"]), a1=row(["t1"]), a2=row(["t2"])),
+        view(1.5, a0=row(["t0", "t3"]), a1=row(["t1", "t3"], digest="e"), a2=row(["t2"])),
+        view(2.0, a0=row(["t3"], executing="t3"), a1=row(["t1", "t3"], digest="e", executing="t3"), a2=row(["t2"])),
+        view(3.0, a0=row([], done=["t3"]), a1=row(["t1"], digest="e", done=["t3"]), a2=row(["t2"])),
+        view(4.0, a0=row(["t0"]), a1=row(["t1", "t0"], digest="e"), a2=row(["t2"])),
+        view(6.5, a0=row(["t0"], done=["t3"]), a1=row(["t1"], done=["t3"]), a2=row(["t2"])),
+    ]
+    assert check_live(SCN3, trace, SPLIT) == []
+    healed = [*trace, view(7.0, a0=row(["t0", "t1"]), a1=row(["t1"]), a2=row(["t2"]))]
+    assert any("task t1 in the plans of a0, a1" in p for p in check_live(SCN3, healed, SPLIT))
+    same_side = [*trace[:1], view(1.5, a0=row(["t0", "t2"]), a1=row(["t1"], digest="e"), a2=row(["t2"]))]
+    assert any("task t2 in the plans of a0, a2" in p for p in check_live(SCN3, same_side, SPLIT))
+    apart = [*trace, view(7.0, a0=row(["t0", "t1"]), a1=row(["t1"], digest="e"), a2=row(["t2"]))]
+    assert not any("in the plans" in p for p in check_live(SCN3, apart, SPLIT)), "healed, converging: no agreement"
+    unhealed = check_live(SCN3, apart, [*SPLIT[:1], {**SPLIT[1], "at_s": 6.0, "agreed": False}])
+    assert unhealed == ["event heal all at 6.0 s: not agreed ()"], "still split: only the heal failed"
+
+
+@pytest.mark.parametrize(
+    ("at", "bad"),
+    [(2.0, True), (4.5, False)],
+)
+def test_a_lock_from_before_the_partition_holds_across_it_for_the_takeover_delay(at, bad):
+    """a0 executes t0 from before the split: a1 (the other side) may take it only once the
+    partition lasted its takeover_s (silence timeout + takeover delay), as if a0 were gone."""
+    trace = [
+        view(0.5, a0=row(["t0"], executing="t0"), a1=row(["t1"]), a2=row(["t2"])),
+        view(at, a0=row(["t0"], executing="t0"), a1=row(["t1", "t0"], digest="e"), a2=row(["t2"])),
+    ]
+    problems = check_live(SCN3, trace, SPLIT)
+    assert any("executing task t0 of a0 (live) moved to a1" in p for p in problems) == bad, problems
+
+
+def test_a_finish_done_twice_on_one_side_or_known_on_the_finishers_side_is_still_a_violation():
+    trace = [
+        view(1.5, a0=row([], done=["t0"]), a1=row(["t1"], digest="e"), a2=row(["t2"], done=["t0"])),
+        view(2.0, a0=row([]), a1=row(["t1", "t0"], digest="e"), a2=row(["t2", "t0"])),
+    ]
+    problems = check_live(SCN3, trace, SPLIT)
+    assert any("task t0 done by a2 and by a0" in p for p in problems), problems
+    assert any("done task t0 back" in p for p in problems) and len([p for p in problems if "back" in p]) == 1
