@@ -37,6 +37,9 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "agree_median_s": agree[len(agree) // 2] if agree else None,
             "agree_max_s": agree[-1] if agree else None,
         }
+        if any("split_views" in r for r in mine):  # how the partition showed (live_campaign._apart)
+            out_[cls]["split_views"] = sum(r.get("split_views", 0) for r in mine)
+            out_[cls]["both_sides"] = sum(r.get("both_sides", 0) for r in mine)
     return out_
 
 
@@ -48,7 +51,9 @@ def live_faults_command(
     seed: Annotated[int, typer.Option(help="Seed of the first run.")] = 0,
     classes: Annotated[
         str | None,
-        typer.Option(help="Comma-separated classes: drop, latency, kill, restart, join, leave (default: all)."),
+        typer.Option(
+            help="Comma-separated classes: drop, latency, kill, restart, join, leave, partition (default: all)."
+        ),
     ] = None,
     timeout: Annotated[float, typer.Option(help="Seconds each event may take to agree.")] = 30.0,
     json_out: Annotated[bool, typer.Option("--json", help="Print the per-class summary as JSON.")] = False,
@@ -56,7 +61,7 @@ def live_faults_command(
     """Live campaign: task events while robots drive, under each fault class, on real swarms; every
     run's trace checked independently against the live rules (one holder, retired and done tasks
     never back, executing tasks never moved while their agent is live, final plans feasible from
-    their reports); exit 1 if any run broke one."""
+    their reports; under a partition, per side until the heal); exit 1 if any run broke one."""
     from aicbba_daemon.experiments.live_campaign import CLASSES
 
     names = pick_classes(classes, CLASSES)

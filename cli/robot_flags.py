@@ -28,7 +28,7 @@ Events = Annotated[
     typer.Option(
         "--events",
         help="TOML schedule of live events after the first result: add, cancel, started, done, "
-        "failed, report, join, leave, kill, restart (docs/live.md).",
+        "failed, report, join, leave, kill, restart, partition, heal (docs/live.md).",
     ),
 ]
 Drive = Annotated[

@@ -92,7 +92,7 @@ def _view(**agents):
 
 def test_violations_are_judged_from_the_plans():
     run = LiveRun.__new__(LiveRun)
-    run.retired, run.executing = {"t3"}, {"t5": "a0"}
+    run.retired, run.executing, run.sides = {"t3"}, {"t5": "a0"}, None
     assert run.judge(_view(a0=["t5"], a1=["t1"])) == []
     assert run.judge(_view(a0=["t5"], a1=["t3"])) == ["retired task t3 back in the plan of a1"]
     assert run.judge(_view(a0=[], a1=["t5"])) == ["executing task t5 of a0 moved to a1"]
@@ -100,6 +100,20 @@ def test_violations_are_judged_from_the_plans():
     view["conflicts"] = ["t1"]
     assert run.judge(view) == ["task t1 in two plans"]
     assert not run.agreed(view)
+
+
+def test_under_a_partition_a_live_run_judges_each_side_on_its_own():
+    """Split, a task in a plan on each side (its executing one too) is no violation and each side
+    agrees on its own digest; two holders on one side still are."""
+    run = LiveRun.__new__(LiveRun)
+    run.retired, run.executing, run.sides = set(), {"t5": "a0"}, {"a0": 0, "a1": 1}
+    view = _view(a0=["t5", "t1"], a1=["t1", "t5"])
+    view["agents"]["a1"]["digest"] = "e"
+    view["conflicts"] = ["t1", "t5"]
+    view["tasks"] = {t: {"owner": None, "holders": ["a0", "a1"]} for t in ("t1", "t5")}
+    assert run.judge(view) == [] and run.agreed(view, "m")
+    run.sides = {"a0": 0, "a1": 0}
+    assert run.judge(view) == ["task t1 in two plans", "task t5 in two plans"] and not run.agreed(view)
 
 
 @pytest.mark.zenoh

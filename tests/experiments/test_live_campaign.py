@@ -106,6 +106,21 @@ def test_a_small_live_campaign_keeps_every_rule(tmp_path):
     assert [r["class"] for r in doc["rows"]] == ["kill", "join"] and all(r["done"] > 0 for r in doc["rows"])
 
 
+@pytest.mark.zenoh
+@pytest.mark.timeout(120)
+def test_a_partition_while_robots_drive_keeps_every_rule_per_side(tmp_path):
+    """4 agents x 12 tasks, one seed: split into halves while a task is cancelled and one added,
+    then healed; the sides agreed apart (two agreed digests seen in the trace), every event
+    agreed, and the independent checker finds no violation."""
+    res = CliRunner().invoke(
+        app, ["experiment", "live-faults", "--out", str(tmp_path), "--runs", "1", "--classes", "partition", "--json"]
+    )
+    doc = json.loads((tmp_path / "live_faults.json").read_text())
+    (run,) = doc["rows"]
+    assert res.exit_code == 0 and doc["all_ok"], run
+    assert run["split_views"] > 0 and run["done"] > 0 and run["events"] == 5, run
+
+
 def test_a_cancel_refused_because_its_task_was_done_is_right_only_if_it_was():
     why = "id: task 't0' is done (its reward is banked): it cannot be cancelled"
     refused = [{"event": "cancel", "what": ["t0"], "t_s": 1.2, "at_s": 0.8, "agreed": False, "why": why}]
