@@ -4,7 +4,9 @@
 The orchestrator carries out each scheduled event (``live_events.py``) at its time: task events
 as child missions (put, and served by the orchestrator's ``mission`` queryable, until the swarm
 took them), a robot's progress on its ``progress/<id>`` key (put until its agent's plan confirms
-it), a join as a new agent process with the description, a leave as SIGTERM to the agent. With
+it), a join as a new agent process with the description, a leave as SIGTERM to the agent, a
+partition or a heal as a child mission with the same tasks that starts or ends it
+(``live_sides.py``: while split, agreement and judging are per side). With
 ``--drive SPEED`` every robot drives along its plan at SPEED units a second: it starts the
 first task of its agreed plan, drives to it, says done on arrival and reports its position and
 the energy left, then takes the next. After each event it waits until the swarm agrees again.
