@@ -251,7 +251,9 @@ def check_live(
         return [*out, "no view was traced"]
     last = trace[-1]
     split = _sides_at(splits, float(last["t_s"]))
-    if not _agreed(last) and not (split is not None and all(_agreed(last, g) for g in split.sides)):
+    live = {a for a, r in last["agents"].items() if r["state"] == "live"}
+    sides = [g for g in split.sides if live & set(g)] if split else []  # a side with nobody live agrees on nothing
+    if not _agreed(last) and not (sides and all(_agreed(last, g) for g in sides)):
         out.append("the last view is not agreed")
     for aid, r in last["agents"].items():
         if r["state"] == "live":
