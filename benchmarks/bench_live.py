@@ -12,8 +12,12 @@ the one the agents hold, put and served) from its own session, without the comma
 start-up. Each event is timed from its first put to the agreement (every live agent's plan of the
 child mission, agreed, one digest, no task in two plans). Events alternate: two adds (a task at a
 random place, reward 20-80), then one cancel of a random current task. Each agreed allocation is
-checked: the new task in at most one plan and the cancelled one in none. Reported: median, p95 and
-max of the time to agreement per kind, how many new tasks found an owner, failures.
+checked: the new task in at most one plan and the cancelled one in none. Then ``--done`` times a
+robot (``aicbba_daemon.client.Robot`` on the script's session) starts the first task of a live
+agent's plan and, once its plan says executing, reports it done: timed from the done's put to
+the task being in no agent's plan (``done_s``) and to the swarm's agreement again
+(``done_agreed_s``). Reported: median, p95 and max of the time per kind, how many new tasks found
+an owner, failures.
 """
 
 from __future__ import annotations
@@ -22,27 +26,68 @@ import argparse
 import json
 import statistics
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from aicbba_daemon.client import Robot  # noqa: E402
 from aicbba_daemon.core.generate import generate  # noqa: E402
 from aicbba_daemon.daemon.config import SwarmOptions  # noqa: E402
 from aicbba_daemon.daemon.live_view import SwarmWatch  # noqa: E402
 from aicbba_daemon.daemon.orchestrator import Swarm  # noqa: E402
-from aicbba_daemon.daemon.tasks import announce, child_mission  # noqa: E402
+from aicbba_daemon.daemon.tasks import announce, child_mission, took  # noqa: E402
+from aicbba_daemon.transport.plans import Progress, encode_progress  # noqa: E402
 
 
 def pct(xs: list[float], q: float) -> float:
     return round(float(np.percentile(xs, q)), 4) if xs else float("nan")
 
 
+def robot_done(sw: Swarm, watch: SwarmWatch, times: dict[str, list[float]]) -> None:
+    """One robot's started then done on the first task of a live agent's plan (see the module doc)."""
+    assert sw.transport is not None
+    view = watch.view()
+    aid, task = next(
+        ((a, v["plan"][0]) for a, v in sorted(view["agents"].items()) if v["state"] == "live" and v["plan"]),
+        (None, None),
+    )
+    if aid is None or task is None:
+        raise LookupError("no live agent has a task left in its plan")
+    robot = Robot(aid, swarm=sw.keys.swarm, transport=sw.transport)
+    robot.started(task)
+    t0 = time.monotonic()
+    robot.transport.put(sw.keys.progress(aid), done_message(robot, task))
+    out_at = None
+    while time.monotonic() - t0 < 10.0:
+        view = watch.view()
+        if (
+            out_at is None
+            and not any(task in v["plan"] for v in view["agents"].values())
+            and task in view["agents"][aid]["done"]
+        ):
+            out_at = time.monotonic() - t0
+        if out_at is not None and took(view, None):
+            times["done"].append(out_at)
+            times["done_agreed"].append(time.monotonic() - t0)
+            return
+        time.sleep(0.002)
+    raise TimeoutError(f"{task} of {aid}: not out of every plan and agreed within 10 s")
+
+
+def done_message(robot: Robot, task: str) -> bytes:
+    """The progress message ``Robot.done`` puts (put here once, so that the script times it)."""
+    plan = robot.plan()
+    return encode_progress(Progress(agent=robot.agent, mission=plan.mission, event="done", task=task))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", default="10x50")
     ap.add_argument("--events", type=int, default=30)
+    ap.add_argument("--done", type=int, default=10, help="robot done events after the task events")
     ap.add_argument("--drop", type=float, default=0.0)
     ap.add_argument("--latency-ms", type=float, default=0.0)
     ap.add_argument("--settle-ms", type=float, default=None, help="the mission's quiet period (default: the swarm's)")
@@ -62,7 +107,7 @@ def main() -> int:
         timeout_s=60.0,
         progress=False,
     )
-    times: dict[str, list[float]] = {"add": [], "cancel": []}
+    times: dict[str, list[float]] = {"add": [], "cancel": [], "done": [], "done_agreed": []}
     owned = failures = 0
     problems: list[str] = []
     with Swarm(scn.agent_ids, opts) as sw:
@@ -97,6 +142,12 @@ def main() -> int:
                     problems.append(f"{tid} in plans of {holders}")
             elif holders or tid in view["tasks"]:
                 problems.append(f"cancelled {tid} still in {holders or 'the task list'}")
+        for _ in range(args.done):
+            try:
+                robot_done(sw, watch, times)
+            except (TimeoutError, LookupError) as exc:
+                failures += 1
+                problems.append(f"done: {exc}")
     out = {
         "size": args.size,
         "drop": args.drop,

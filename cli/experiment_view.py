@@ -125,6 +125,7 @@ VIEWS: dict[str, Callable[[dict[str, Any]], Table]] = {
     "reference": lambda d: _reference(d["metrics"]),
     "live": lambda d: _live(d["metrics"]),
     "live_drive": lambda d: _live_drive(d["metrics"]),
+    "live_swarm": lambda d: _live_drive(d["metrics"]),
 }
 
 

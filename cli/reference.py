@@ -3,6 +3,7 @@ a fraction of the centralised reference (PyVRP), by family and size. Needs the `
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +69,17 @@ def live_command(
     ),
     rate: float = typer.Option(0.5, "--rate", help="With --drive: task events per second of simulated time."),
     heuristics: str = typer.Option("H1,auto", "--heuristics", help="With --drive: H1..H4 and auto (AI-CBBA), commas."),
+    policies: str | None = typer.Option(
+        None,
+        "--policies",
+        help="With --drive: replan policies, commas (default: keep,last:1,last:2,full; with --swarm keep,full).",
+    ),
+    swarm: bool = typer.Option(
+        False,
+        "--swarm",
+        help="With --drive: run each stream on a fresh swarm of spawned agent daemons over Zenoh on "
+        "loopback, in real time (slow: a stream takes its events' time plus the driving).",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
 ) -> None:
     """Replan policies (keep, last:N, full) on streams of task events, in process: churn and score.
@@ -94,16 +106,31 @@ def live_command(
     hs = [h.strip() for h in heuristics.split(",") if h.strip()]
     if not hs or any(h not in ("H1", "H2", "H3", "H4", "auto") for h in hs):
         fail("heuristics", f"must be H1..H4 or auto, separated by commas (got '{heuristics}')")
+    if drive is None and (swarm or policies is not None):
+        fail("swarm" if swarm else "policies", "only with --drive")
     if drive is not None:
         _positive_float(drive, "drive")
         _positive_float(rate, "rate")
+        pols = [p.strip() for p in (policies or ("keep,full" if swarm else ",".join(ex.POLICIES))).split(",")]
+        for pol in pols:
+            try:
+                check_replan(pol)
+            except ValueError as exc:
+                fail("policies", str(exc).partition(": ")[2])
         from aicbba_daemon.experiments import live_drive as dr
 
         _out_dir(out)
+        kw: dict[str, Any] = dict(speed=drive, rate=rate, seed=seed, family=family, heuristics=hs, policies=pols)
+        if swarm:
+            from aicbba_daemon.experiments import live_swarm as sw
+
+            with progress_bar("live --drive --swarm", streams * len(hs) * len(pols), as_json) as advance:
+                driven = sw.live_swarm_data(n, m, streams, events, progress=advance, **kw)
+            swarm_plot = functools.partial(dr.plot_live_drive, name="live_swarm", where="real swarms")
+            _experiment("live_swarm", out, as_json, driven, swarm_plot)
+            return
         with progress_bar("live --drive", streams * len(hs), as_json) as advance:
-            driven = dr.live_drive_data(
-                n, m, streams, events, speed=drive, rate=rate, seed=seed, family=family, heuristics=hs, progress=advance
-            )
+            driven = dr.live_drive_data(n, m, streams, events, progress=advance, **kw)
         _experiment("live_drive", out, as_json, driven, dr.plot_live_drive)
         return
     _out_dir(out)

@@ -211,10 +211,12 @@ class LiveRun:
                 row["what"] = f"{a['agent']} {a.get('task', '')}".strip()
         except (TaskError, ValueError) as exc:
             return {**row, "agreed": False, "why": str(exc)}
-        view = out["view"]
+        before, view = view, out["view"]
         bad = self.judge(view) if out["agreed"] else []
         self.violations += bad
         known = self._mission(view)
+        if ev.kind in ("add", "cancel"):
+            row["churn"] = churn(before, view, set(row["what"]))
         return {
             **row,
             "agreed": out["agreed"],
@@ -343,5 +345,20 @@ class LiveRun:
             "done": {a: list(v["done"]) for a, v in view["agents"].items() if v["done"]},
             "banked": round(sum(v.get("banked", 0.0) for v in view["agents"].values()), 6),
             "timeline": self.driver.timeline,
+            "done_at": self.driver.done_at,
             "exit_code": 0 if ok else 1,
         }
+
+
+def churn(before: dict[str, Any], after: dict[str, Any], event: set[str]) -> list[str]:
+    """The tasks of two live views (``swarm status`` objects) that changed hands: present in both,
+    owned before, owned by another agent or nobody after (the event's own tasks, and tasks done
+    meanwhile, aside)."""
+    was, now = before["tasks"], after["tasks"]
+    return sorted(
+        t
+        for t in set(was) & set(now) - event
+        if was[t].get("owner") is not None
+        and was[t].get("owner") != now[t].get("owner")
+        and now[t].get("state") != "done"  # finished meanwhile by its robot: not moved
+    )

@@ -4,8 +4,8 @@ A :class:`Driver` moves every live agent's robot at ``speed`` units a second: it
 first task of its agreed plan (``started`` on ``progress/<id>``, put again every
 :data:`~.tasks.REPUT_S` until the plan shows it executing), drives to it, says ``done`` on
 arrival (until the plan lists it done), reports its position and the energy left, then takes
-the next. It keeps ``executing`` (task -> agent) for the live run's judging, and the reward
-banked over time.
+the next. It keeps ``executing`` (task -> agent) for the live run's judging, the reward banked
+over time and when each task was confirmed done.
 """
 
 from __future__ import annotations
@@ -53,6 +53,7 @@ class Driver:
         self.clock, self.t0 = clock, t0
         self.robots: dict[str, RobotState] = {}
         self.timeline: list[dict[str, Any]] = []
+        self.done_at: dict[str, float] = {}  # task -> seconds from t0 when its robot's plan listed it done
 
     def tick(self, view: dict[str, Any], mission: str, scn: Scenario) -> None:
         """Move every live agent's robot on by the time since its last move (view: the live view)."""
@@ -95,6 +96,7 @@ class Driver:
             r.waiting = None  # its agent no longer holds the task (it was finished by another's earlier life)
         if r.waiting is not None:
             if r.waiting in row["done"]:
+                self.done_at.setdefault(r.waiting, round(now - self.t0, 3))
                 r.waiting, r.last_put = None, -math.inf
                 left = max(0.0, r.energy) if math.isfinite(r.energy) else None
                 where = tuple(r.pos)

@@ -123,20 +123,20 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def plot_live_drive(data: dict[str, Any], out: Path) -> list[Path]:
-    """``live_drive.png``: reward banked over simulated time, task waits and churn, per heuristic/policy."""
+def plot_live_drive(data: dict[str, Any], out: Path, name: str = "live_drive", where: str = "in process") -> list[Path]:
+    """``NAME.png``: reward banked over (simulated) time, task waits and churn, per heuristic/policy."""
     plt = pyplot()
     if plt is None:
         return []
     metrics, rows = data["metrics"], data["rows"]
     fig, (a, b, c) = plt.subplots(1, 3, figsize=(15, 4.2))
     x = np.linspace(0, max(r["t_end_s"] for r in rows), 4 * GRID)  # simulated seconds, every run on one axis
-    for name in metrics:
-        h, p = name.split("/", 1)
+    for key in metrics:
+        h, p = key.split("/", 1)
         runs = [r for r in rows if r["heuristic"] == h and r["policy"] == p]
         curves = [np.interp(x, np.linspace(0, r["t_end_s"], GRID), r["curve"]) for r in runs]
-        a.plot(x, np.mean(curves, axis=0), label=name)
-    a.set_xlabel("simulated time (s)")
+        a.plot(x, np.mean(curves, axis=0), label=key)
+    a.set_xlabel("simulated time (s)" if where == "in process" else "time (s)")
     a.set_ylabel("reward banked (mean over streams)")
     a.set_title("reward banked over time")
     a.legend(fontsize=7)
@@ -151,6 +151,6 @@ def plot_live_drive(data: dict[str, Any], out: Path) -> list[Path]:
     c.set_title("churn")
     for ax in (b, c):
         ax.tick_params(axis="x", rotation=45, labelsize=7)
-    fig.suptitle("robots drive while tasks arrive (in process)")
+    fig.suptitle(f"robots drive while tasks arrive ({where})")
     fig.tight_layout()
-    return [save_png(fig, out / "live_drive.png")]
+    return [save_png(fig, out / f"{name}.png")]

@@ -48,6 +48,9 @@ def test_the_command_writes_its_files_and_refuses_bad_flags(tmp_path):
         (["--drive", "0"], "drive"),
         (["--drive", "5", "--rate", "-1"], "rate"),
         (["--heuristics", "H9"], "heuristics"),
+        (["--drive", "5", "--policies", "keep,most"], "policies"),
+        (["--swarm"], "swarm"),
+        (["--policies", "keep"], "policies"),
     ):
         bad = _cli(tmp_path / field, *flags)
         assert bad.returncode == 2 and bad.stderr.strip().splitlines()[-1].startswith(f"error: --{field}"), bad.stderr
