@@ -30,7 +30,7 @@ from .scoring import path_length
 NONE = -1
 #: Relative tolerance when checking that raw scores did not increase (DMG).
 DMG_RTOL = 1e-9
-REPLAN_MARGIN = 0.1  # a live mission's held tasks change hands only for a bid this much higher (docs/live.md)
+REPLAN_MARGIN = 0.2  # a live mission's held tasks change hands only for a bid this much higher (docs/live.md)
 
 
 class Planner:
