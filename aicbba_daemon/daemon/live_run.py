@@ -121,6 +121,8 @@ class LiveRun:
         for aid, row in view["agents"].items():
             bad += [f"retired task {t} back in the plan of {aid}" for t in row["plan"] if t in self.retired]
         for t, aid in sorted(self.executing.items()):
+            if t in self.retired:  # cancelled while its robot drove to it: it leaves every plan
+                continue
             holders = view["tasks"].get(t, {}).get("holders", [])
             if sides is not None and aid in holders:
                 continue

@@ -51,6 +51,7 @@ class SwarmWatch:
         self.missions: dict[str, tuple[Mission, Scenario]] = {}
         self.refused: Counter[str] = Counter()
         self.since = clock()
+        self._news = threading.Event()  # a plan or a token changed since the last :meth:`wait`
 
     def start(self) -> SwarmWatch:
         """Subscribe and ask for the current plans."""
@@ -66,6 +67,7 @@ class SwarmWatch:
         aid = SwarmKeys.last_chunk(key)
         with self._lock:
             (self.tokens.add if alive else self.tokens.discard)(aid)
+        self._news.set()
 
     def _on_beat(self, key: str, payload: bytes) -> None:
         with self._lock:
@@ -82,6 +84,14 @@ class SwarmWatch:
             old = self.plans.get(plan.agent)
             if old is None or plan.revision > old.revision:
                 self.plans[plan.agent] = plan
+        self._news.set()
+
+    def wait(self, timeout_s: float) -> bool:
+        """Wait until a plan or a token changed (since the last call), at most ``timeout_s``;
+        whether one did. A caller that judges the view after each change needs no polling."""
+        news = self._news.wait(max(0.0, timeout_s))
+        self._news.clear()
+        return news
 
     def mission(self) -> str | None:
         """The mission most live agents' plans are of (None: no plan heard yet)."""

@@ -139,7 +139,7 @@ def announce(
             return True, clock() - t0, view
         if now - t0 > timeout_s:
             return False, now - t0, view
-        time.sleep(0.005)
+        watch.wait(min(next_put, t0 + timeout_s) - clock() + 0.001)  # until a plan or token changes
 
 
 def event_result(child: Mission, ok: bool, elapsed_s: float, view: dict[str, Any], **what: list[str]) -> dict[str, Any]:

@@ -124,6 +124,12 @@ def live_swarm_data(
     return {"rows": rows, "metrics": summarize(rows)}
 
 
+def _dropped(row: dict[str, Any]) -> bool:
+    """A cancel of a task its robot finished meanwhile: refused, as it must be (a done task cannot
+    be cancelled), and dropped from the stream as in process."""
+    return row["event"] == "cancel" and "is done" in str(row.get("why", ""))
+
+
 def _row(
     s: int, h: str, chosen: str, policy: str, task_ids: Sequence[str], evs: list[LiveEvent], out: dict[str, Any]
 ) -> dict[str, Any]:
@@ -131,8 +137,8 @@ def _row(
     ev_rows = live.get("events", [])
     arrived = dict.fromkeys(task_ids, 0.0)  # the mission's tasks are there from the start, as in process
     arrived |= {t["id"]: r.get("t_s", 0.0) for ev, r in zip(evs, ev_rows) if ev.kind == "add" for t in ev.args}
-    for ev in evs:
-        if ev.kind == "cancel":
+    for ev, r in zip(evs, ev_rows):
+        if ev.kind == "cancel" and r["agreed"]:  # a refused cancel (its task was done) leaves it
             for t in ev.args:
                 arrived.pop(t, None)
     done_at = live.get("done_at", {})
@@ -141,9 +147,9 @@ def _row(
     k = max(1, len(adds))
     timeline = live.get("timeline", [])
     t_end = timeline[-1]["t_s"] if timeline else 0.0
-    problems = list(out["problems"]) + [
-        f"event {r['event']} not agreed: {r.get('why', '')}" for r in ev_rows if not r["agreed"]
-    ]
+    unagreed = [r for r in ev_rows if not r["agreed"] and not _dropped(r)]
+    problems = list(out["problems"]) + [f"event {r['event']} not agreed: {r.get('why', '')}" for r in unagreed]
+    agree = [r["elapsed_s"] for r in adds if "elapsed_s" in r]
     return {
         "stream": s,
         "heuristic": h,
@@ -158,9 +164,7 @@ def _row(
         "rounds_per_event": None,
         "messages_per_event": round(sum(r.get("bids", 0) for r in ev_rows) / k, 1),
         "bytes_per_event": round(sum(r.get("bid_bytes", 0) for r in ev_rows) / k, 1),
-        "agree_s_median": round(statistics.median(r["elapsed_s"] for r in adds if "elapsed_s" in r), 4)
-        if adds
-        else None,
+        "agree_s_median": round(statistics.median(agree), 4) if agree else None,
         "t_end_s": round(float(t_end), 4),
         "ok": not problems and bool(live),
         "problems": problems[:3],

@@ -96,6 +96,10 @@ def test_violations_are_judged_from_the_plans():
     assert run.judge(_view(a0=["t5"], a1=["t1"])) == []
     assert run.judge(_view(a0=["t5"], a1=["t3"])) == ["retired task t3 back in the plan of a1"]
     assert run.judge(_view(a0=[], a1=["t5"])) == ["executing task t5 of a0 moved to a1"]
+    assert run.judge(_view(a0=[], a1=[])) == ["executing task t5 of a0 moved to None"]
+    run.retired.add("t5")  # cancelled while its robot drove to it: it leaves every plan, no violation
+    assert run.judge(_view(a0=[], a1=[])) == []
+    run.retired.discard("t5")
     view = _view(a0=["t5", "t1"], a1=["t1"])
     view["conflicts"] = ["t1"]
     assert run.judge(view) == ["task t1 in two plans"]

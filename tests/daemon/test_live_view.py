@@ -120,3 +120,22 @@ def test_status_of_an_empty_swarm_is_not_agreed_and_bad_flags_are_one_line() -> 
         assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "--wait" in proc.stderr
     finally:
         router.close()
+
+
+def test_the_watch_wakes_its_waiter_on_a_plan_and_not_otherwise():
+    import threading
+    import time as _time
+
+    from aicbba_daemon.daemon.live_view import SwarmWatch
+    from aicbba_daemon.transport.keys import SwarmKeys
+    from aicbba_daemon.transport.plans import Plan, encode_plan
+
+    watch = SwarmWatch(transport=None, keys=SwarmKeys("w"))  # type: ignore[arg-type]
+    t0 = _time.monotonic()
+    assert not watch.wait(0.05) and _time.monotonic() - t0 >= 0.04
+    plan = Plan(agent="a0", mission="m", revision=1, agreed=True, digest="d", tasks=())
+    threading.Timer(0.02, lambda: watch._on_plan("", encode_plan(plan))).start()
+    t0 = _time.monotonic()
+    assert watch.wait(2.0) and _time.monotonic() - t0 < 1.0
+    assert watch.plans["a0"].revision == 1
+    assert not watch.wait(0.01)  # the news was taken

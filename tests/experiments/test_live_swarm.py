@@ -34,3 +34,32 @@ def test_a_stream_on_a_real_swarm_under_two_policies():
         assert r["churn_per_event"] >= 0 and r["agree_s_median"] is not None
         assert r["curve"][-1] == pytest.approx(r["banked"], rel=1e-6) and r["banked"] > 0
     assert set(data["metrics"]) == {"H1/keep", "H1/full"}
+
+
+def test_a_cancel_of_a_task_done_meanwhile_is_dropped_not_a_failure():
+    from aicbba_daemon.daemon.live_events import LiveEvent
+    from aicbba_daemon.experiments.live_swarm import _row
+
+    evs = [LiveEvent(1.0, "add", [{"id": "e0", "position": [1, 1], "reward": 5}]), LiveEvent(1.0, "cancel", ["t0"])]
+    live = {
+        "events": [
+            {
+                "event": "add",
+                "t_s": 1.0,
+                "agreed": True,
+                "elapsed_s": 0.1,
+                "churn": ["t1"],
+                "bids": 4,
+                "bid_bytes": 400,
+            },
+            {"event": "cancel", "t_s": 1.1, "agreed": False, "why": "id: task 't0' is done (its reward is banked): x"},
+        ],
+        "done_at": {"t0": 0.5, "e0": 3.0},
+        "timeline": [{"t_s": 0.5, "banked": 10.0}, {"t_s": 3.0, "banked": 15.0}],
+        "banked": 15.0,
+    }
+    row = _row(0, "H1", "H1", "keep", ["t0", "t1"], evs, {"problems": [], "live": live})
+    assert row["ok"] and row["done"] == 2 and row["undone"] == 1  # t1 never done; t0's cancel dropped
+    assert row["mean_wait_s"] == 1.25 and row["churn_per_event"] == 1.0 and row["messages_per_event"] == 4
+    live["events"][1]["why"] = "not agreed within 10 s"
+    assert not _row(0, "H1", "H1", "keep", ["t0", "t1"], evs, {"problems": [], "live": live})["ok"]
