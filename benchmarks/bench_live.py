@@ -16,8 +16,11 @@ checked: the new task in at most one plan and the cancelled one in none. Then ``
 robot (``aicbba_daemon.client.Robot`` on the script's session) starts the first task of a live
 agent's plan and, once its plan says executing, reports it done: timed from the done's put to
 the task being in no agent's plan (``done_s``) and to the swarm's agreement again
-(``done_agreed_s``). Reported: median, p95 and max of the time per kind, how many new tasks found
-an owner, failures.
+(``done_agreed_s``). Last, ``--kill`` times a takeover: a robot starts the first task of a live
+agent's plan, the agent's process is SIGKILLed, and the time from the kill to another live agent
+holding the task in an agreed view is ``takeover_s``, next to the mission's takeover delay (one
+heartbeat timeout, ``takeover_delay_s``). Reported: median, p95 and max of the time per kind, how
+many new tasks found an owner, failures.
 """
 
 from __future__ import annotations
@@ -77,6 +80,29 @@ def robot_done(sw: Swarm, watch: SwarmWatch, times: dict[str, list[float]]) -> N
     raise TimeoutError(f"{task} of {aid}: not out of every plan and agreed within 10 s")
 
 
+def takeover(sw: Swarm, watch: SwarmWatch, times: dict[str, list[float]]) -> None:
+    """A robot starts a task, its agent is SIGKILLed: the time until another agent holds it, agreed."""
+    assert sw.procs is not None
+    view = watch.view()
+    aid, task = next(
+        ((a, v["plan"][0]) for a, v in sorted(view["agents"].items()) if v["state"] == "live" and v["plan"]),
+        (None, None),
+    )
+    if aid is None or task is None:
+        raise LookupError("no live agent has a task left in its plan")
+    Robot(aid, swarm=sw.keys.swarm, transport=sw.transport).started(task)
+    t0 = time.monotonic()
+    sw.procs.kill(aid)
+    while time.monotonic() - t0 < 30.0:
+        view = watch.view()
+        owner = view["tasks"].get(task, {}).get("owner")
+        if owner not in (None, aid) and view["agents"][aid]["state"] != "live" and took(view, None):
+            times["takeover"].append(time.monotonic() - t0)
+            return
+        watch.wait(0.05)
+    raise TimeoutError(f"{task} of the killed {aid}: not taken over within 30 s")
+
+
 def done_message(robot: Robot, task: str) -> bytes:
     """The progress message ``Robot.done`` puts (put here once, so that the script times it)."""
     plan = robot.plan()
@@ -88,6 +114,7 @@ def main() -> int:
     ap.add_argument("--size", default="10x50")
     ap.add_argument("--events", type=int, default=30)
     ap.add_argument("--done", type=int, default=10, help="robot done events after the task events")
+    ap.add_argument("--kill", type=int, default=3, help="takeovers of an executing task after the done events")
     ap.add_argument("--drop", type=float, default=0.0)
     ap.add_argument("--latency-ms", type=float, default=0.0)
     ap.add_argument("--settle-ms", type=float, default=None, help="the mission's quiet period (default: the swarm's)")
@@ -107,7 +134,7 @@ def main() -> int:
         timeout_s=60.0,
         progress=False,
     )
-    times: dict[str, list[float]] = {"add": [], "cancel": [], "done": [], "done_agreed": []}
+    times: dict[str, list[float]] = {"add": [], "cancel": [], "done": [], "done_agreed": [], "takeover": []}
     owned = failures = 0
     problems: list[str] = []
     with Swarm(scn.agent_ids, opts) as sw:
@@ -148,7 +175,16 @@ def main() -> int:
             except (TimeoutError, LookupError) as exc:
                 failures += 1
                 problems.append(f"done: {exc}")
+        for _ in range(args.kill):
+            try:
+                takeover(sw, watch, times)
+            except (TimeoutError, LookupError) as exc:
+                failures += 1
+                problems.append(f"takeover: {exc}")
+        held = watch.held(watch.mission() or "")
+        delay = held[0].dead_ms / 1000.0 if held else None
     out = {
+        "takeover_delay_s": delay,
         "size": args.size,
         "drop": args.drop,
         "latency_ms": args.latency_ms,
