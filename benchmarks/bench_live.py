@@ -19,7 +19,8 @@ the task being in no agent's plan (``done_s``) and to the swarm's agreement agai
 (``done_agreed_s``). Last, ``--kill`` times a takeover: a robot starts the first task of a live
 agent's plan, the agent's process is SIGKILLed, and the time from the kill to another live agent
 holding the task in an agreed view is ``takeover_s``, next to the mission's takeover delay (one
-heartbeat timeout, ``takeover_delay_s``). Reported: median, p95 and max of the time per kind, how
+heartbeat timeout, ``takeover_delay_s``); a task no survivor took and still open, agreed, 8 s on
+is ``left_open``. Reported: median, p95 and max of the time per kind, how
 many new tasks found an owner, failures.
 """
 
@@ -43,6 +44,10 @@ from aicbba_daemon.daemon.live_view import SwarmWatch  # noqa: E402
 from aicbba_daemon.daemon.orchestrator import Swarm  # noqa: E402
 from aicbba_daemon.daemon.tasks import announce, child_mission, took  # noqa: E402
 from aicbba_daemon.transport.plans import Progress, encode_progress  # noqa: E402
+
+#: A killed agent's executing task still open and agreed this long after the kill counts as left
+#: open (no survivor could take it within its budget), not as a failed takeover.
+OPEN_AFTER_S = 8.0
 
 
 def pct(xs: list[float], q: float) -> float:
@@ -99,6 +104,14 @@ def takeover(sw: Swarm, watch: SwarmWatch, times: dict[str, list[float]]) -> Non
         if owner not in (None, aid) and view["agents"][aid]["state"] != "live" and took(view, None):
             times["takeover"].append(time.monotonic() - t0)
             return
+        if (
+            time.monotonic() - t0 > OPEN_AFTER_S
+            and owner is None
+            and not view["tasks"][task]["holders"]
+            and took(view, None)
+        ):
+            times["left_open"].append(time.monotonic() - t0)  # agreed, and no survivor can take it
+            return
         watch.wait(0.05)
     raise TimeoutError(f"{task} of the killed {aid}: not taken over within 30 s")
 
@@ -134,7 +147,14 @@ def main() -> int:
         timeout_s=60.0,
         progress=False,
     )
-    times: dict[str, list[float]] = {"add": [], "cancel": [], "done": [], "done_agreed": [], "takeover": []}
+    times: dict[str, list[float]] = {
+        "add": [],
+        "cancel": [],
+        "done": [],
+        "done_agreed": [],
+        "takeover": [],
+        "left_open": [],
+    }
     owned = failures = 0
     problems: list[str] = []
     with Swarm(scn.agent_ids, opts) as sw:

@@ -171,7 +171,7 @@ class CbbaEngine:
         those of ``locks_kept`` (departed agents within their takeover delay) keep their locks.
         """
         i = self.index
-        heard, mismatches = self.heard(inbox, departed)
+        heard, mismatches = self.heard(inbox, departed, locks_kept)
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
         touched, stale = False, 0
         for msg in heard:
@@ -184,10 +184,15 @@ class CbbaEngine:
         view = Heard(y, z, s, touched, mismatches, stale, facts)
         return self.finish(state, view, now, departed, locks_kept)
 
-    def heard(self, inbox: Sequence[BidMessage], departed: frozenset[int]) -> tuple[list[BidMessage], int]:
+    def heard(
+        self, inbox: Sequence[BidMessage], departed: frozenset[int], locks_kept: frozenset[int] = frozenset()
+    ) -> tuple[list[BidMessage], int]:
         """The messages consensus reads (not its own, not from departed agents, same heuristic) and
-        how many were of another heuristic."""
-        others = [m for m in inbox if m.sender != self.index and m.sender not in departed]
+        how many were of another heuristic. A departed agent within its takeover delay
+        (``locks_kept``) is read too: its last bid may carry a lock taken just before it went
+        (sent before its token vanished, delivered after), and :meth:`finish` resets its other
+        claims while keeping its locks, as it does for the same claims relayed by a neighbour."""
+        others = [m for m in inbox if m.sender != self.index and (m.sender not in departed or m.sender in locks_kept)]
         kept = [m for m in others if m.heuristic == self.heuristic]
         return kept, len(others) - len(kept)
 
@@ -333,7 +338,8 @@ def step_all(
 ) -> list[tuple[AgentState, BidMessage]]:
     """``[engines[r].step(states[r], inboxes[r], nows[r], departed[r]) for r ...]``, with the consensus
     of all of them vectorised across agents (:func:`~.consensus_many.apply_inboxes`); the results are equal."""
-    heard = [e.heard(box, d) for e, box, d in zip(engines, inboxes, departed)]
+    kept = locks_kept or [frozenset()] * len(engines)
+    heard = [e.heard(box, d, k) for e, box, d, k in zip(engines, inboxes, departed, kept)]
     y = np.stack([st.y for st in states])
     z = np.stack([st.z for st in states])
     s = np.stack([st.s for st in states])
@@ -343,7 +349,6 @@ def step_all(
     carries = {k: bool(np.max(m.y, initial=0.0) >= DONE_BID) for k, m in sent.items()}
     done = [done_claims(box, carries) for box in boxes] if any(carries.values()) else [None] * len(boxes)
     touched, stale = apply_inboxes(who, y, z, s, [h[0] for h in heard])
-    kept = locks_kept or [frozenset()] * len(engines)
     return [
         e.finish(
             st,

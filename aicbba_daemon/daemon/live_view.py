@@ -9,7 +9,8 @@ queryables for their current plans, and learns the mission (its agents and tasks
   mission's heartbeat timeout, whichever is longer), ``silent`` (token, no beat) or ``gone`` (in
   the mission, no token);
 - a task's owner is the agent whose plan holds it (``done``: whose plan lists it finished); a
-  task in two plans is a conflict;
+  task in two plans is a conflict; the last plan of a ``gone`` agent holds nothing (the others
+  release its tasks: at once, its executing ones after the takeover delay);
 - the swarm is ``agreed`` when every agent of the mission is live, has a plan of the mission that
   says agreed, all these plans carry one digest and no task is in two plans. Live agents whose
   agreed plans carry different digests are ``partitioned`` (groups that settled apart).
@@ -158,6 +159,8 @@ class SwarmWatch:
             }
         owners: dict[str, list[str]] = {}
         for aid, plan in plans.items():
+            if agents.get(aid, {}).get("state") == "gone":  # its last plan is history: the others release it
+                continue
             for t in plan.tasks:
                 owners.setdefault(t.id, []).append(aid)
         finished = {t: a for plan in plans.values() for t, a in plan.finished.items()}

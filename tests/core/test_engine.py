@@ -126,6 +126,33 @@ def test_departed_claims_relayed_by_a_neighbour_stay_reset():
     assert not (direct.z == 2).any() and direct.s[2] == masked.s[2]
 
 
+def test_a_lock_in_the_last_bid_of_an_agent_released_meanwhile_is_kept_for_its_takeover_delay():
+    """Agent 2 locks a task (its robot started it) and broadcasts; agent 0 releases agent 2 (its
+    token vanished) before that bid is delivered. Within 2's takeover delay (``locks_kept``) the
+    bid is read: the lock is kept and 2's other claims stay reset; past the delay (no
+    ``locks_kept``) the bid is skipped as any departed agent's."""
+    from dataclasses import replace
+
+    from aicbba_daemon.core.cbba import LOCK_BID
+
+    p = generate("uniform", 3, 9, 4).problem
+    e0, e2 = CbbaEngine(p, 0, "H1"), CbbaEngine(p, 2, "H1")
+    s2, m2 = e2.step(e2.initial_state(), [], 100)
+    assert len(s2.bundle) >= 2
+    s0, _ = e0.step(e0.initial_state(), [m2], 100)
+    j, other = s2.bundle[0], s2.bundle[1]
+    y, z = s2.y.copy(), s2.z.copy()
+    y[j] = LOCK_BID
+    locked, lock_msg = e2.step(replace(s2, y=y, z=z), [], 200)
+    assert lock_msg.y[j] >= LOCK_BID and lock_msg.z[j] == 2
+    released = e0.release_agent(s0, 2, keep_locks=True)
+    kept, _ = e0.step(released, [lock_msg], 300, departed=frozenset({2}), locks_kept=frozenset({2}))
+    assert kept.z[j] == 2 and kept.y[j] >= LOCK_BID
+    assert kept.z[other] != 2  # its unlocked claims stay released
+    skipped, _ = e0.step(released, [lock_msg], 300, departed=frozenset({2}))
+    assert skipped.z[j] != 2
+
+
 def test_release_own_drops_the_bundle_and_rebids_with_newer_stamps():
     """Proves ``release_own``: the agent's claims, bundle and path are gone at once (its state
     then holds no task it claims), needs_build is set, and the next step re-bids from the current
