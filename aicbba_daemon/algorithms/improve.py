@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.model import Problem
-from ..core.scoring import evaluate, path_length, path_problems
+from ..core.scoring import ENERGY_RTOL, evaluate, path_length
 from .exchange import replace, swap
 from .memo import BidMemo
 from .memo import bid as bid_of
@@ -109,11 +109,13 @@ def _full(
     margin: float,
     near: np.ndarray,
     seen: np.ndarray,
+    raw: np.ndarray,
 ) -> Move | None:
-    """:func:`propose` with the neighbourhood given, filling ``seen`` (:mod:`.memo`)."""
+    """:func:`propose` with the neighbourhood and the path's detours given, filling ``seen``
+    (:mod:`.memo`)."""
     if not problem.n_tasks:
         return None
-    scope = Scope(near, np.ones(problem.n_agents, dtype=bool), seen, detours(problem, i, paths[i]))
+    scope = Scope(near, np.ones(problem.n_agents, dtype=bool), seen, raw)
     return _best(problem, paths, i, known, margin, scope, BIDS)
 
 
@@ -127,12 +129,20 @@ def _best(
     kinds: Sequence[Bid],
 ) -> Move | None:
     bids = [m for m in (bid(problem, paths, i, known, margin, scope) for bid in kinds) if m is not None]
-    bids = [m for m in bids if _feasible(problem, m)]
-    return max(bids, key=lambda m: m.gain) if bids else None
+    # the feasible bid of the highest gain, ties to the earlier kind: a stable sort by gain, and
+    # only the bids down to the first feasible one checked
+    return next((m for m in sorted(bids, key=lambda m: -m.gain) if _feasible(problem, m)), None)
 
 
 def _feasible(problem: Problem, move: Move) -> bool:
-    return not any(path_problems(problem, a, p) for a, p in move.changes())
+    """Whether every path of ``move`` is feasible: what ``path_problems`` finds empty."""
+    for a, path in move.changes():
+        p = np.asarray(path, dtype=np.int64)
+        if len(p) > problem.capacity[a] or not problem.eligible[a, p].all():
+            return False
+        if problem.epd[a] * path_length(problem, a, p) > problem.energy[a] * (1 + ENERGY_RTOL) + 1e-9:
+            return False
+    return True
 
 
 def resolve(bids: Sequence[Move | None]) -> list[Move]:

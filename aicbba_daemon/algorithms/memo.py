@@ -25,43 +25,60 @@ import numpy as np
 
 from ..core.model import Problem
 from .moves import Move
-from .view import View, ViewMemo, nearest
+from .view import View, ViewMemo, detours, nearest
 
 Key = tuple[object, ...]
-#: ``(problem, paths, i, view, margin, near, seen) -> bid``: :func:`.improve.propose` with the
-#: neighbourhood given and ``seen`` to fill.
-Proposer = Callable[[Problem, Sequence[Sequence[int]], int, View, float, np.ndarray, np.ndarray], "Move | None"]
+#: ``(problem, paths, i, view, margin, near, seen, raw) -> bid``: :func:`.improve.propose` with the
+#: neighbourhood and the path's detours (:func:`.view.detours`) given, and ``seen`` to fill.
+Proposer = Callable[
+    [Problem, Sequence[Sequence[int]], int, View, float, np.ndarray, np.ndarray, np.ndarray], "Move | None"
+]
 
 
 @dataclass
 class BidMemo:
-    """Each agent's neighbourhood (by path) and last bid (by key), and the :class:`.view.ViewMemo`."""
+    """Each agent's neighbourhood and its path's detours (by path), its last bid (by key), the
+    :class:`.view.ViewMemo`, and the round's paths as tuples (while ``paths`` is the same object)."""
 
     view: ViewMemo = field(default_factory=ViewMemo)
-    near: dict[int, tuple[tuple[int, ...], np.ndarray]] = field(default_factory=dict)
+    near: dict[int, tuple[tuple[int, ...], np.ndarray, np.ndarray]] = field(default_factory=dict)
     last: dict[int, tuple[Key, Move | None, np.ndarray]] = field(default_factory=dict)
     hits: int = 0
     misses: int = 0
+    paths: object = None
+    tuples: list[tuple[int, ...]] = field(default_factory=list)
+    idle: tuple[int, ...] = ()
 
 
-def neighbourhood(memo: BidMemo, problem: Problem, i: int, path: Sequence[int], count: int) -> np.ndarray:
-    """:func:`.view.nearest` of agent ``i``'s path, kept while the path is the same."""
+def neighbourhood(
+    memo: BidMemo, problem: Problem, i: int, path: Sequence[int], count: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`.view.nearest` of agent ``i``'s path and the path's :func:`.view.detours`, kept while
+    the path is the same."""
     key = tuple(path)
     last = memo.near.get(i)
     if last is None or last[0] != key:
-        last = (key, nearest(problem, i, key, count))
+        raw = detours(problem, i, key)
+        last = (key, nearest(problem, i, key, count, raw), raw)
         memo.near[i] = last
-    return last[1]
+    return last[1], last[2]
 
 
-def _key(paths: Sequence[Sequence[int]], i: int, known: View, near: np.ndarray, seen: np.ndarray) -> Key:
+def _shared(memo: BidMemo, paths: Sequence[Sequence[int]]) -> None:
+    """The round's paths as tuples and its idle agents, once per ``paths`` object."""
+    if memo.paths is not paths:
+        memo.paths, memo.tuples = paths, [tuple(p) for p in paths]
+        memo.idle = tuple(h for h, p in enumerate(memo.tuples) if not p)
+
+
+def _key(memo: BidMemo, i: int, known: View, near: np.ndarray, seen: np.ndarray) -> Key:
     held = known.owner[near]
-    holders = np.flatnonzero(np.bincount(held[held >= 0], minlength=len(paths)))
+    holders = np.flatnonzero(np.bincount(held[held >= 0], minlength=len(memo.tuples)))
     holders = holders[holders != i]
     return (
-        tuple(paths[i]),
-        tuple((int(h), tuple(paths[h])) for h in holders),
-        tuple(h for h, p in enumerate(paths) if not len(p)),
+        memo.tuples[i],
+        tuple((h, memo.tuples[h]) for h in holders.tolist()),
+        memo.idle,
         ((known.owner < 0) & (near | seen)).tobytes(),
         known.refill[near].tobytes(),
         known.refill_with[near].tobytes(),
@@ -79,13 +96,14 @@ def bid(
     propose: Proposer,
 ) -> Move | None:
     """Agent ``i``'s bid: the last one when nothing it reads changed, else ``propose``'s."""
-    near = neighbourhood(memo, problem, i, paths[i], count)
+    _shared(memo, paths)
+    near, raw = neighbourhood(memo, problem, i, paths[i], count)
     last = memo.last.get(i)
-    if last is not None and _key(paths, i, known, near, last[2]) == last[0]:
+    if last is not None and _key(memo, i, known, near, last[2]) == last[0]:
         memo.hits += 1
         return last[1]
     memo.misses += 1
     seen = np.zeros(problem.n_tasks, dtype=bool)
-    move = propose(problem, paths, i, known, margin, near, seen)
-    memo.last[i] = (_key(paths, i, known, near, seen), move, seen)
+    move = propose(problem, paths, i, known, margin, near, seen, raw)
+    memo.last[i] = (_key(memo, i, known, near, seen), move, seen)
     return move

@@ -72,6 +72,9 @@ def _symmetric(problem: Problem) -> bool:
 def leg(problem: Problem, i: np.ndarray | int, x: np.ndarray | int, y: np.ndarray | int) -> np.ndarray:
     """Distances from stops ``x`` to stops ``y`` of agent(s) ``i`` (all broadcast together)."""
     out, col = _stop_matrix(problem)
+    if isinstance(i, (int, np.integer)):  # one agent: its row of columns, then plain gathers
+        c = col[i]
+        return out[c[x], c[y]]
     return out[col[i, x], col[i, y]]
 
 
@@ -96,20 +99,22 @@ def fits(problem: Problem, i: int, length: float, extra: np.ndarray) -> np.ndarr
     return problem.epd[i] * (length + extra) <= problem.energy[i] * (1 + ENERGY_RTOL) + 1e-9
 
 
-def _rows(problem: Problem, i: int, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _rows(problem: Problem, i: int, s: np.ndarray, cols: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(len(s), M)`` twice: the distances from each stop ``s`` of agent ``i`` to every task, and
     from every task to each stop (rows of the task distances, and the agent's start and end
     rows): row reads, cheaper than :func:`leg`'s gathers on large problems, and the same numbers.
-    The two are one array when the task distances are symmetric (as positions make them)."""
-    out = np.empty((len(s), problem.n_tasks))
+    The two are one array when the task distances are symmetric (as positions make them).
+    ``cols``: only these tasks' columns, ``(len(s), len(cols))``."""
     task = s >= 0
-    out[task] = problem.dist_tt[s[task]]
-    out[s == START] = problem.dist_st[i]
-    out[s == END] = problem.dist_te[i]
+    c = slice(None) if cols is None else cols
+    out = np.empty((len(s), problem.n_tasks if cols is None else len(cols)))
+    out[task] = problem.dist_tt[s[task]] if cols is None else problem.dist_tt[np.ix_(s[task], cols)]
+    out[s == START] = problem.dist_st[i, c]
+    out[s == END] = problem.dist_te[i, c]
     if _symmetric(problem):
         return out, out
     into = out.copy()
-    into[task] = problem.dist_tt[:, s[task]].T
+    into[task] = problem.dist_tt[c, s[task]].T if cols is None else problem.dist_tt[np.ix_(cols, s[task])].T
     return out, into
 
 
@@ -138,9 +143,8 @@ def insertion(
     (the index it would take); ``inf`` where it may not (capability, capacity, budget, held).
     ``raw``: the path's :func:`detours`, ``length`` its length, when known."""
     detour = detours(problem, i, path) if raw is None else raw
-    tasks = np.arange(problem.n_tasks)
     pos = np.argmin(detour, axis=0)
-    best = detour[pos, tasks]
+    best = detour.min(axis=0)  # the same numbers as detour[pos, tasks]
     length = path_length(problem, i, path) if length is None else length
     ok = problem.eligible[i] & (len(path) < problem.capacity[i]) & fits(problem, i, length, best)
     ok[list(path)] = False
@@ -310,7 +314,7 @@ def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> 
     tasks) once the task is gone; ``-inf`` where it does not fit. Each column on its own."""
     k = len(path)
     s, c = stops(path), cand[None, :]
-    out, into = (r[:, cand] for r in _rows(problem, h, s))
+    out, into = _rows(problem, h, s, cand)
     detour = out[:-1] + into[1:] - leg(problem, h, s[:-1], s[1:])[:, None]  # (k + 1, P)
     order = np.argsort(detour, axis=0, kind="stable")[:3]  # the three cheapest edges per task
     t = np.arange(1, k + 1)[:, None]  # the removed task's stop; it touches edges t - 1 and t
