@@ -21,7 +21,7 @@ import numpy as np
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL
 from .moves import Move
-from .view import Scope, View, detours, fits, insertion, leg, stops
+from .view import Scope, View, detours, fits, leg, place, stops
 
 #: Whether a replacement's holder refills from the pool in the place of the task it loses.
 REFILL_REPLACE = True
@@ -95,7 +95,7 @@ def replace(
     tasks: tuple[int, ...] = (take, give)
     if REFILL_REPLACE and known.refill[take] > 0:
         refill = int(known.refill_with[take])
-        rest.insert(int(insertion(problem, h, rest)[1][refill]), refill)
+        rest.insert(place(problem, h, rest, refill), refill)
         tasks += (refill,)
     return Move("replace", i, tasks, float(gain[c, r]), new, h, tuple(rest))
 
@@ -122,7 +122,7 @@ def _into_holders(
     if ANYWHERE:
         rank = np.repeat(np.arange(len(holders)), sizes)[:, None]
         order = np.argsort(rank * (np.ptp(d) + 1.0) + (d - d.min()), axis=0, kind="stable")  # by holder, cost
-        at = np.array([list(paths[h]).index(int(j)) for h, j in zip(hh, held)])[:, None] + 1  # the task's stop
+        at = known.at[held][:, None] + 1  # the task's stop
         for r in range(3):
             rows = order[np.minimum(base + r, len(d) - 1)[:, None], cols]
             e = rows - base[:, None]

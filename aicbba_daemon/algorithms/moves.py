@@ -29,7 +29,7 @@ import numpy as np
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL, path_score
 from .route import resequence
-from .view import END, Scope, View, detours, fits, grown, insertion, leg, rows_of, stops
+from .view import END, Scope, View, detours, fits, grown, insertion, leg, place, rows_of, stops
 
 #: Longest insertion chain one bid may carry.
 CHAIN_MAX = 10
@@ -105,8 +105,7 @@ def relocation(
     tasks = tuple(block)
     if bonus[r, 0] > 0:
         extra_task = int(known.refill_with[block[0]])
-        detour, pos = insertion(problem, h, rest)
-        rest.insert(int(pos[extra_task]), extra_task)
+        rest.insert(place(problem, h, rest, extra_task), extra_task)
         tasks += (extra_task,)
     return Move("relocate", i, tasks, float(gain[r, e]), tuple(new), h, tuple(rest))
 
@@ -156,7 +155,7 @@ def chain(
         if scope.seen is not None:
             scope.seen[:] = True  # any task the pool gains could be inserted
         return None
-    base = path_score(problem, i, path)
+    base = float(known.score[i])
     current, best, best_gain, added = list(path), None, margin, []
     raw = detours(problem, i, path) if scope.raw is None else scope.raw
     length, gain = float(known.length[i]), 0.0
@@ -188,7 +187,7 @@ def gather(
     one per holder, each beating its holder's holding value (less what the holder refills from
     the pool in its place); the prefix of best total gain kept (a CBBA bundle against the table)."""
     path, owner = paths[i], known.owner
-    base = path_score(problem, i, path)
+    base = float(known.score[i])
     current, added, used = list(path), [], np.zeros(problem.n_tasks, dtype=bool)
     takeable = (owner >= 0) & (owner != i) & scope.tasks  # held tasks of holders not yet used
     pool = owner < 0
@@ -219,11 +218,11 @@ def gather(
             rest = [t for t in paths[h] if t != j]
             if refill_ok[j]:
                 extra = int(known.refill_with[j])
-                rest.insert(int(insertion(problem, h, rest)[1][extra]), extra)
+                rest.insert(place(problem, h, rest, extra), extra)
                 used[extra] = True
                 added.append(extra)
             theirs[h] = rest
-            delta += path_score(problem, h, rest) - path_score(problem, h, paths[h])
+            delta += path_score(problem, h, rest) - float(known.score[h])
         gain = mine + delta
         if gain > best_gain:
             best, best_gain = (list(current), tuple(added), {h: tuple(p) for h, p in theirs.items()}), gain
@@ -231,7 +230,7 @@ def gather(
         return None  # no held task: the plain chain covers it
     new = resequence(problem, i, best[0]) if RESEQUENCE_BIDS else best[0]
     gain = path_score(problem, i, new) - base
-    gain += sum(path_score(problem, h, p) - path_score(problem, h, paths[h]) for h, p in best[2].items())
+    gain += sum(path_score(problem, h, p) - float(known.score[h]) for h, p in best[2].items())
     return Move("gather", i, best[1], gain, tuple(new), more=tuple(sorted(best[2].items())))
 
 

@@ -151,6 +151,14 @@ def insertion(
     return np.where(ok, best, np.inf), pos
 
 
+def place(problem: Problem, i: int, path: Sequence[int], j: int) -> int:
+    """Where task ``j`` costs agent ``i`` least to insert into ``path``: :func:`insertion`'s index
+    for ``j``, from ``j``'s column of the detours alone (the same numbers)."""
+    s = stops(path)
+    out, into = _rows(problem, i, s, np.array([j]))
+    return int(np.argmin(out[:-1, 0] + into[1:, 0] - leg(problem, i, s[:-1], s[1:])))
+
+
 @dataclass(frozen=True)
 class Segments:
     """Every block of 1 to :data:`SEGMENT_MAX` consecutive tasks of every path, with what its
@@ -230,6 +238,7 @@ class _Part:
 
     path: tuple[int, ...]
     length: float
+    score: float  # path_score, from the same length
     prev: np.ndarray  # per path task: the stop before it
     next: np.ndarray
     value: np.ndarray  # per path task: its holding value
@@ -243,7 +252,9 @@ def _part(problem: Problem, h: int, path: tuple[int, ...]) -> _Part:
     saved = leg(problem, h, prev, cur) + leg(problem, h, cur, nxt) - leg(problem, h, prev, nxt)
     value = problem.reward[cur] - problem.epd[h] * saved
     length = path_length(problem, h, path)
-    return _Part(path, length, prev, nxt, value, _segment_rows(problem, h, path), _cut_rows(problem, h, path))
+    score = float(problem.reward[list(path)].sum()) - float(problem.epd[h]) * length  # path_score's numbers
+    segs, cut = _segment_rows(problem, h, path), _cut_rows(problem, h, path)
+    return _Part(path, length, score, prev, nxt, value, segs, cut)
 
 
 @dataclass
@@ -251,19 +262,9 @@ class ViewMemo:
     """Each holder's last :class:`_Part` and refills, so :func:`view` recomputes only what changed."""
 
     parts: dict[int, _Part] = field(default_factory=dict)
-    refills: dict[int, tuple[tuple[int, ...], np.ndarray, np.ndarray]] = field(default_factory=dict)
-
-
-def segments(problem: Problem, paths: Sequence[Sequence[int]]) -> Segments:
-    """The :class:`Segments` of ``paths``."""
-    rows = [_segment_rows(problem, h, p) for h, p in enumerate(paths)]
-    return Segments(*(np.concatenate([r[c] for r in rows]) for c in range(8)))
-
-
-def cuts(problem: Problem, paths: Sequence[Sequence[int]]) -> Cuts:
-    """The :class:`Cuts` of ``paths``."""
-    rows = [_cut_rows(problem, h, p) for h, p in enumerate(paths)]
-    return Cuts(*(np.concatenate([r[c] for r in rows]) for c in range(9)))
+    refills: dict[int, tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = field(
+        default_factory=dict
+    )
 
 
 def rows_of(table: Any, keep: np.ndarray) -> Any:
@@ -303,6 +304,8 @@ class View:
     prev: np.ndarray  # (M,) the stop before each held task in its holder's path
     next: np.ndarray  # (M,) the stop after it
     length: np.ndarray  # (N,) path lengths
+    score: np.ndarray  # (N,) path scores (path_score)
+    at: np.ndarray  # (M,) each held task's index in its holder's path (-1: unassigned)
     seg: Segments
     cut: Cuts
     refill: np.ndarray  # (M,) what the holder of a task gains by inserting a pool task in its place
@@ -344,6 +347,9 @@ def refills(
         if not len(path) or not len(cand):
             continue
         key, last = tuple(path), memo.refills.get(h) if memo is not None else None
+        if last is not None and last[0] == key and np.array_equal(last[1], cand):  # all the same
+            gain[last[3]], task[last[3]] = last[4], last[5]
+            continue
         if last is not None and last[0] == key:  # the same path: only the new pool tasks' columns
             at = np.minimum(np.searchsorted(last[1], cand), len(last[1]) - 1)
             known = last[1][at] == cand
@@ -353,12 +359,12 @@ def refills(
                 score[:, ~known] = _refill(problem, h, path, cand[~known])
         else:
             score = _refill(problem, h, path, cand)
-        if memo is not None:
-            memo.refills[h] = (key, cand, score)
         col = np.argmax(score, axis=1)
         top, best = score[np.arange(len(path)), col], cand[col]
         win, cur = top > 0, np.asarray(path, dtype=np.int64)
         gain[cur[win]], task[cur[win]] = top[win], best[win]
+        if memo is not None:
+            memo.refills[h] = (key, cand, score, cur[win], top[win], best[win])
     return gain, task
 
 
@@ -376,13 +382,14 @@ def view(problem: Problem, paths: Sequence[Sequence[int]], memo: ViewMemo | None
     prev = np.full(problem.n_tasks, START, dtype=np.int64)
     nxt = np.full(problem.n_tasks, END, dtype=np.int64)
     value = np.zeros(problem.n_tasks)
-    owner = np.full(problem.n_tasks, -1, dtype=np.int64)
+    owner, at = np.full(problem.n_tasks, -1, dtype=np.int64), np.full(problem.n_tasks, -1, dtype=np.int64)
     for h, part in enumerate(parts):
         if part.path:
             cur = list(part.path)
             prev[cur], nxt[cur], value[cur], owner[cur] = part.prev, part.next, part.value, h
-    length = np.array([part.length for part in parts])
+            at[cur] = np.arange(len(cur))
+    length, score = np.array([part.length for part in parts]), np.array([part.score for part in parts])
     refill, refill_with = refills(problem, paths, owner, memo)
     seg = Segments(*(np.concatenate([p.seg[c] for p in parts]) for c in range(8)))
     cut = Cuts(*(np.concatenate([p.cut[c] for p in parts]) for c in range(9)))
-    return View(owner, value, prev, nxt, length, seg, cut, refill, refill_with)
+    return View(owner, value, prev, nxt, length, score, at, seg, cut, refill, refill_with)
