@@ -20,8 +20,9 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL
+from .legs import detours, fits, leg, place, stops
 from .moves import Move
-from .view import Scope, View, detours, fits, leg, place, stops
+from .view import Scope, View
 
 #: Whether a replacement's holder refills from the pool in the place of the task it loses.
 REFILL_REPLACE = True

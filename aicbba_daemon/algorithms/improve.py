@@ -32,11 +32,12 @@ import numpy as np
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL, evaluate, path_length
 from .exchange import replace, swap
+from .legs import detours
 from .memo import BidMemo
 from .memo import bid as bid_of
 from .moves import Move, chain, cross, gather, release, relocation, tails
 from .route import resequence
-from .view import Scope, View, detours, nearest, view
+from .view import Scope, View, nearest, view
 
 #: Default least gain of a move (score units): a relocation must beat the holder by this much.
 MARGIN = 1e-6

@@ -24,8 +24,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.model import Problem
+from .legs import detours
 from .moves import Move
-from .view import View, ViewMemo, detours, nearest
+from .view import View, ViewMemo, nearest
 
 Key = tuple[object, ...]
 #: ``(problem, paths, i, view, margin, near, seen, raw) -> bid``: :func:`.improve.propose` with the

@@ -28,8 +28,9 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL, path_score
+from .legs import END, detours, fits, grown, insertion, leg, place, stops
 from .route import resequence
-from .view import END, Scope, View, detours, fits, grown, insertion, leg, place, rows_of, stops
+from .view import Scope, View, rows_of
 
 #: Longest insertion chain one bid may carry.
 CHAIN_MAX = 10

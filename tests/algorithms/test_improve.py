@@ -14,10 +14,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from aicbba_daemon.algorithms.improve import apply_moves, improve_paths, propose, resolve
+from aicbba_daemon.algorithms.legs import detours, grown, leg
 from aicbba_daemon.algorithms.moves import Move
 from aicbba_daemon.algorithms.phase import PhaseAgent, from_wire, verify
 from aicbba_daemon.algorithms.route import resequence
-from aicbba_daemon.algorithms.view import detours, grown, leg, view
+from aicbba_daemon.algorithms.view import view
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.model import Problem, Scenario
 from aicbba_daemon.core.scoring import evaluate, path_length, path_problems
@@ -275,7 +276,7 @@ def test_a_chain_updates_its_detours_by_the_edge_it_splits_to_those_of_the_longe
 
 @pytest.mark.parametrize("symmetric", [True, False])
 def test_detours_read_from_rows_equal_those_of_the_stop_legs(symmetric: bool) -> None:
-    """The detours come from rows of the task distances (view._rows); on asymmetric distances
+    """The detours come from rows of the task distances (legs.stop_rows); on asymmetric distances
     (none that positions give) from their columns where a task is the destination."""
     p = generate("uniform", 2, 12, seed=3).problem
     if not symmetric:
