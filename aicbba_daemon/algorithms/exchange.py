@@ -20,43 +20,13 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL
-from .legs import detours, fits, leg, place, stops
+from . import legs
+from .legs import Own, fits, leg, place, stops
 from .moves import Move
 from .view import Scope, View
 
 #: Whether a replacement's holder refills from the pool in the place of the task it loses.
 REFILL_REPLACE = True
-#: Whether an exchanged task may go anywhere in its new path (else only in the other's place).
-ANYWHERE = True
-
-
-def without(
-    problem: Problem, i: int, path: Sequence[int], d: np.ndarray, cand: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(k, C)``: agent ``i``'s least extra distance to insert each task of ``cand`` into
-    ``path`` once its ``t``-th task is gone, and the edge of ``path`` it takes there (``-1``: in
-    the gone task's place). ``d``: ``(k + 1, C)``, the candidates' detours on each edge of
-    ``path`` (:func:`.view.detours`)."""
-    k, s = len(path), stops(path)
-    best, edge = np.full((k, len(cand)), np.inf), np.full((k, len(cand)), -1)
-    if ANYWHERE:
-        order = np.argsort(d, axis=0, kind="stable")[:3]  # the three cheapest edges per candidate
-        t = np.arange(1, k + 1)[:, None]  # the gone task's stop; it touches edges t - 1 and t
-        for r in range(min(3, k + 1)):
-            e = order[r][None, :]
-            free = (e != t - 1) & (e != t) & np.isinf(best)
-            best = np.where(free, d[order[r], np.arange(len(cand))][None, :], best)
-            edge = np.where(free, e, edge)
-    prev, nxt = s[:-2][:, None], s[2:][:, None]
-    bridge = leg(problem, i, prev, cand[None, :]) + leg(problem, i, cand[None, :], nxt) - leg(problem, i, prev, nxt)
-    return np.minimum(best, bridge), np.where(bridge <= best, -1, edge)
-
-
-def _saved(problem: Problem, i: int, path: Sequence[int]) -> np.ndarray:
-    """``(k,)``: how much shorter agent ``i``'s path gets without each of its tasks."""
-    s = stops(path)
-    cur = s[1:-1]
-    return leg(problem, i, s[:-2], cur) + leg(problem, i, cur, s[2:]) - leg(problem, i, s[:-2], s[2:])
 
 
 def _exchanged(path: Sequence[int], give: int, take: int, at: int) -> tuple[int, ...]:
@@ -79,9 +49,9 @@ def replace(
     cand = np.flatnonzero((known.owner != i) & problem.eligible[i] & scope.tasks)
     if not path or not len(cand):
         return None
-    raw = detours(problem, i, path) if scope.raw is None else scope.raw
-    cost, edge = without(problem, i, path, raw[:, cand], cand)
-    extra = cost - _saved(problem, i, path)[:, None]  # (k, C): how much longer the path gets
+    own = scope.own if scope.own is not None else Own(problem, i, path, scope.raw)
+    cost, edge = own.without(cand)
+    extra = cost - own.saved()[:, None]  # (k, C): how much longer the path gets
     gain = problem.reward[cand][None, :] - problem.reward[list(path)][:, None] - problem.epd[i] * extra
     gain = gain - known.value[cand][None, :] + (known.refill[cand][None, :] if REFILL_REPLACE else 0.0)
     gain = np.where(fits(problem, i, float(known.length[i]), extra), gain, -np.inf)
@@ -120,7 +90,7 @@ def _into_holders(
     base, n_edges = (np.cumsum(sizes) - sizes)[where], sizes[where]
     cols = np.arange(len(own))[None, :]
     best, edge = np.full((len(held), len(own)), np.inf), np.full((len(held), len(own)), -1)
-    if ANYWHERE:
+    if legs.ANYWHERE:
         rank = np.repeat(np.arange(len(holders)), sizes)[:, None]
         order = np.argsort(rank * (np.ptp(d) + 1.0) + (d - d.min()), axis=0, kind="stable")  # by holder, cost
         at = known.at[held][:, None] + 1  # the task's stop
@@ -143,10 +113,10 @@ def swap(
     held = np.flatnonzero((known.owner >= 0) & (known.owner != i) & scope.tasks & problem.eligible[i])
     if not path or not len(held):
         return None
+    tables = scope.own if scope.own is not None else Own(problem, i, path, scope.raw)
     own = np.asarray(path, dtype=np.int64)
-    raw = detours(problem, i, path) if scope.raw is None else scope.raw
-    cost_i, edge_i = without(problem, i, path, raw[:, held], held)
-    d_i = cost_i - _saved(problem, i, path)[:, None]  # (k, H): i gives its row's task, takes the column's
+    cost_i, edge_i = tables.without(held)
+    d_i = cost_i - tables.saved()[:, None]  # (k, H): i gives its row's task, takes the column's
     hh, pj, nj = known.owner[held], known.prev[held], known.next[held]
     saved_h = leg(problem, hh, pj, held) + leg(problem, hh, held, nj) - leg(problem, hh, pj, nj)
     # the holder's side costs at least -saved_h (an insertion costs >= 0): a bound on each column

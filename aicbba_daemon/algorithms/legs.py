@@ -147,3 +147,74 @@ def place(problem: Problem, i: int, path: Sequence[int], j: int) -> int:
     s = stops(path)
     out, into = stop_rows(problem, i, s, np.array([j]))
     return int(np.argmin(out[:-1, 0] + into[1:, 0] - leg(problem, i, s[:-1], s[1:])))
+
+
+#: Whether an exchanged task may go anywhere in its new path (else only in the other's place).
+ANYWHERE = True
+
+
+def without(
+    problem: Problem, i: int, path: Sequence[int], d: np.ndarray, cand: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(k, C)``: agent ``i``'s least extra distance to insert each task of ``cand`` into
+    ``path`` once its ``t``-th task is gone, and the edge of ``path`` it takes there (``-1``: in
+    the gone task's place). ``d``: ``(k + 1, C)``, the candidates' detours on each edge of
+    ``path`` (:func:`detours`)."""
+    k, s = len(path), stops(path)
+    best, edge = np.full((k, len(cand)), np.inf), np.full((k, len(cand)), -1)
+    if ANYWHERE:
+        order = np.argsort(d, axis=0, kind="stable")[:3]  # the three cheapest edges per candidate
+        t = np.arange(1, k + 1)[:, None]  # the gone task's stop; it touches edges t - 1 and t
+        for r in range(min(3, k + 1)):
+            e = order[r][None, :]
+            free = (e != t - 1) & (e != t) & np.isinf(best)
+            best = np.where(free, d[order[r], np.arange(len(cand))][None, :], best)
+            edge = np.where(free, e, edge)
+    prev, nxt = s[:-2][:, None], s[2:][:, None]
+    bridge = leg(problem, i, prev, cand[None, :]) + leg(problem, i, cand[None, :], nxt) - leg(problem, i, prev, nxt)
+    return np.minimum(best, bridge), np.where(bridge <= best, -1, edge)
+
+
+def saved(problem: Problem, i: int, path: Sequence[int]) -> np.ndarray:
+    """``(k,)``: how much shorter agent ``i``'s path gets without each of its tasks."""
+    s = stops(path)
+    cur = s[1:-1]
+    return leg(problem, i, s[:-2], cur) + leg(problem, i, cur, s[2:]) - leg(problem, i, s[:-2], s[2:])
+
+
+class Own:
+    """Agent ``i``'s tables of its own ``path``, each computed when first asked for: its
+    :func:`detours` (``raw``) and length, its first :func:`insertion` step, :func:`saved`, and
+    :func:`without` by columns. One serves every bid kind of a bid; the memo (``memo.py``) keeps
+    it while the path is the same, so a later round computes only the columns new to it."""
+
+    def __init__(self, problem: Problem, i: int, path: Sequence[int], raw: np.ndarray | None = None) -> None:
+        self.problem, self.i, self.path = problem, i, tuple(int(t) for t in path)
+        self.raw = detours(problem, i, self.path) if raw is None else raw
+        self.length = path_length(problem, i, self.path)
+        self._first: tuple[np.ndarray, np.ndarray] | None = None
+        self._saved: np.ndarray | None = None
+        self._done = np.zeros(problem.n_tasks, dtype=bool)
+        self._cost = np.empty((len(self.path), problem.n_tasks))
+        self._edge = np.empty((len(self.path), problem.n_tasks), dtype=np.int64)
+
+    def first(self) -> tuple[np.ndarray, np.ndarray]:
+        """``insertion(problem, i, path, raw, length)``."""
+        if self._first is None:
+            self._first = insertion(self.problem, self.i, list(self.path), self.raw, self.length)
+        return self._first
+
+    def saved(self) -> np.ndarray:
+        """:func:`saved` of the path."""
+        if self._saved is None:
+            self._saved = saved(self.problem, self.i, self.path)
+        return self._saved
+
+    def without(self, cand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``without(problem, i, path, raw[:, cand], cand)``: each column on its own, so each is
+        computed once."""
+        miss = cand[~self._done[cand]]
+        if len(miss):
+            self._cost[:, miss], self._edge[:, miss] = without(self.problem, self.i, self.path, self.raw[:, miss], miss)
+            self._done[miss] = True
+        return self._cost[:, cand], self._edge[:, cand]

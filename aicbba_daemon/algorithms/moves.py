@@ -28,7 +28,7 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL, path_score
-from .legs import END, detours, fits, grown, insertion, leg, place, stops
+from .legs import END, Own, fits, grown, insertion, leg, place, stops
 from .route import resequence
 from .view import Scope, View, rows_of
 
@@ -158,10 +158,10 @@ def chain(
         return None
     base = float(known.score[i])
     current, best, best_gain, added = list(path), None, margin, []
-    raw = detours(problem, i, path) if scope.raw is None else scope.raw
-    length, gain = float(known.length[i]), 0.0
+    own = scope.own if scope.own is not None else Own(problem, i, path, scope.raw)
+    raw, length, gain = own.raw, float(known.length[i]), 0.0
     for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current, raw, length)
+        detour, pos = insertion(problem, i, current, raw, length) if added else own.first()
         if scope.seen is not None:
             np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         step = np.where(free, problem.reward - problem.epd[i] * detour, -np.inf)
@@ -195,10 +195,10 @@ def gather(
     theirs: dict[int, list[int]] = {}
     delta = 0.0  # the holders' change of score so far
     best, best_gain = None, margin
-    raw = detours(problem, i, path) if scope.raw is None else scope.raw
-    length, mine = float(known.length[i]), 0.0  # the bidder's path length and change of score so far
+    own = scope.own if scope.own is not None else Own(problem, i, path, scope.raw)
+    raw, length, mine = own.raw, float(known.length[i]), 0.0  # the bidder's length and change of score so far
     for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current, raw, length)
+        detour, pos = insertion(problem, i, current, raw, length) if added else own.first()
         if scope.seen is not None:
             np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         held = takeable & ~used
