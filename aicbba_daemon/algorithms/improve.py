@@ -141,7 +141,7 @@ def _feasible(problem: Problem, move: Move) -> bool:
         p = np.asarray(path, dtype=np.int64)
         if len(p) > problem.capacity[a] or not problem.eligible[a, p].all():
             return False
-        if problem.epd[a] * path_length(problem, a, p) > problem.energy[a] * (1 + ENERGY_RTOL) + 1e-9:
+        if problem.epd[a] * path_length(problem, a, path) > problem.energy[a] * (1 + ENERGY_RTOL) + 1e-9:
             return False
     return True
 

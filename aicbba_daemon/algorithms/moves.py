@@ -157,7 +157,8 @@ def chain(
             scope.seen[:] = True  # any task the pool gains could be inserted
         return None
     base = float(known.score[i])
-    current, best, best_gain, added = list(path), None, margin, []
+    current, best, best_gain = list(path), None, margin
+    added: list[int] = []
     own = scope.own if scope.own is not None else Own(problem, i, path, scope.raw)
     raw, length, gain = own.raw, float(known.length[i]), 0.0
     for _ in range(CHAIN_MAX):
@@ -189,7 +190,8 @@ def gather(
     the pool in its place); the prefix of best total gain kept (a CBBA bundle against the table)."""
     path, owner = paths[i], known.owner
     base = float(known.score[i])
-    current, added, used = list(path), [], np.zeros(problem.n_tasks, dtype=bool)
+    current, used = list(path), np.zeros(problem.n_tasks, dtype=bool)
+    added: list[int] = []
     takeable = (owner >= 0) & (owner != i) & scope.tasks  # held tasks of holders not yet used
     pool = owner < 0
     theirs: dict[int, list[int]] = {}
