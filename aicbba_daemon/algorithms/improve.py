@@ -120,6 +120,14 @@ def _full(
     return _best(problem, paths, i, known, margin, scope, BIDS)
 
 
+def memo_bid(
+    memo: BidMemo, problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float
+) -> Move | None:
+    """Agent ``i``'s bid, as :func:`propose` makes it, kept in ``memo`` while nothing it reads
+    changed (:mod:`.memo`); ``known``: the view of ``paths`` (with ``memo.view``)."""
+    return bid_of(memo, problem, paths, i, known, margin, NEAR, _full)
+
+
 def _best(
     problem: Problem,
     paths: Sequence[Sequence[int]],
@@ -226,7 +234,7 @@ def improve_paths(
         out.messages += n * (n - 1)
         known = view(problem, current, memo.view)
         if incremental:
-            bids = [bid_of(memo, problem, current, i, known, margin, NEAR, _full) for i in range(n)]
+            bids = [memo_bid(memo, problem, current, i, known, margin) for i in range(n)]
         else:
             bids = [propose(problem, current, i, known, margin) for i in range(n)]
         accepted = resolve(bids)

@@ -5,8 +5,9 @@ round it makes its bid (:meth:`PhaseAgent.bid`, a plain dict for the wire), take
 (:meth:`PhaseAgent.receive`, which verifies each against the shared paths) and, once it holds
 one bid (or none) from every agent, advances (:meth:`PhaseAgent.advance`): the same
 :func:`.improve.resolve` everywhere, so every agent computes the same next paths without a
-further exchange. The in-process driver :func:`.improve.improve_paths` with
-``incremental=False`` makes exactly the same rounds (a test holds this).
+further exchange. Its bid is the in-process driver's (:func:`.improve.memo_bid`: kept while
+nothing it reads changed), so :func:`.improve.improve_paths` makes exactly the same rounds, and
+with ``incremental=False`` (every bid recomputed) too (tests hold both).
 """
 
 from __future__ import annotations
@@ -16,8 +17,14 @@ from typing import Any
 
 from ..core.model import Problem
 from ..core.scoring import path_problems, path_score
-from .improve import MARGIN, apply_moves, propose, resequence_all, resolve
+from .improve import MARGIN, apply_moves, memo_bid, resequence_all, resolve
+from .memo import BidMemo
 from .moves import Move
+from .view import ViewMemo, view
+
+#: Up to this many agents x tasks an agent keeps every holder's refill table between rounds
+#: (``refill.py``: about ``8 k`` bytes per agent and task, for paths of ``k`` tasks).
+KEEP_REFILLS = 50_000
 
 
 def to_wire(move: Move | None) -> dict[str, Any] | None:
@@ -69,10 +76,14 @@ class PhaseAgent:
         self.round = 1
         self.done = False
         self.bids: dict[int, Move | None] = {}
+        keep = problem.n_agents * problem.n_tasks <= KEEP_REFILLS
+        self.memo = BidMemo(view=ViewMemo(keep_refills=keep))
 
     def bid(self) -> dict[str, Any]:
-        """This round's message: the round, the sender and its bid (or None)."""
-        move = propose(self.problem, self.paths, self.index, margin=self.margin)
+        """This round's message: the round, the sender and its bid (or None): :func:`.improve.propose`'s,
+        kept while nothing it reads changed (the in-process driver's :func:`.improve.memo_bid`)."""
+        known = view(self.problem, self.paths, self.memo.view)
+        move = memo_bid(self.memo, self.problem, self.paths, self.index, known, self.margin)
         self.bids[self.index] = move
         return {"round": self.round, "agent": self.index, "bid": to_wire(move)}
 

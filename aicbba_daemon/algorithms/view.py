@@ -133,6 +133,7 @@ class ViewMemo:
 
     parts: dict[int, _Part] = field(default_factory=dict)
     refills: dict[int, Refill] = field(default_factory=dict)
+    keep_refills: bool = True  # False: the refills are computed afresh each round (less memory)
 
 
 def rows_of(table: Any, keep: np.ndarray) -> Any:
@@ -202,7 +203,9 @@ def view(problem: Problem, paths: Sequence[Sequence[int]], memo: ViewMemo | None
             prev[cur], nxt[cur], value[cur], owner[cur] = part.prev, part.next, part.value, h
             at[cur] = np.arange(len(cur))
     length, score = np.array([part.length for part in parts]), np.array([part.score for part in parts])
-    refill, refill_with = refills(problem, paths, owner, memo.refills if memo is not None else None)
+    refill, refill_with = refills(
+        problem, paths, owner, memo.refills if memo is not None and memo.keep_refills else None
+    )
     seg = Segments(*(np.concatenate([p.seg[c] for p in parts]) for c in range(8)))
     cut = Cuts(*(np.concatenate([p.cut[c] for p in parts]) for c in range(9)))
     return View(owner, value, prev, nxt, length, score, at, seg, cut, refill, refill_with)
