@@ -20,7 +20,8 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL
-from .legs import Own, Tables, fits, leg, place
+from . import legs
+from .legs import Own, fits, leg, place, stops
 from .moves import Move
 from .view import Scope, View
 
@@ -71,19 +72,37 @@ def replace(
 
 
 def _into_holders(
-    problem: Problem, paths: Sequence[Sequence[int]], known: View, held: np.ndarray, own: np.ndarray, tables: Tables
+    problem: Problem, paths: Sequence[Sequence[int]], known: View, held: np.ndarray, own: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(H, k)``: the least extra distance for the holder of each ``held`` task to insert each of
     ``own`` into its path once that task is gone, and the edge of its path it takes there (``-1``:
-    in the task's place): the rows of :func:`.legs.without` of each holder's path (its
-    :class:`.legs.Own` tables, kept while the path is the same)."""
-    hh, at = known.owner[held], known.at[held]
-    cost, edge = np.empty((len(held), len(own))), np.empty((len(held), len(own)), dtype=np.int64)
-    for h in np.unique(hh).tolist():
-        rows = np.flatnonzero(hh == h)
-        c, e = tables.of(problem, h, paths[h]).without(own)
-        cost[rows], edge[rows] = c[at[rows]], e[at[rows]]
-    return cost, edge
+    in the task's place): :func:`without` for every holder at once."""
+    hh = known.owner[held]
+    holders = np.flatnonzero(np.bincount(hh, minlength=problem.n_agents))
+    routes = [stops(paths[int(h)]) for h in holders]
+    sizes = np.array([len(r) - 1 for r in routes])  # edges per holder
+    eh = np.repeat(holders, sizes)[:, None]
+    eu = np.concatenate([r[:-1] for r in routes])[:, None]
+    ev = np.concatenate([r[1:] for r in routes])[:, None]
+    g = own[None, :]
+    d = leg(problem, eh, eu, g) + leg(problem, eh, g, ev) - leg(problem, eh, eu, ev)  # (E, k)
+    where = np.searchsorted(holders, hh)
+    base, n_edges = (np.cumsum(sizes) - sizes)[where], sizes[where]
+    cols = np.arange(len(own))[None, :]
+    best, edge = np.full((len(held), len(own)), np.inf), np.full((len(held), len(own)), -1)
+    if legs.ANYWHERE:
+        rank = np.repeat(np.arange(len(holders)), sizes)[:, None]
+        order = np.argsort(rank * (np.ptp(d) + 1.0) + (d - d.min()), axis=0, kind="stable")  # by holder, cost
+        at = known.at[held][:, None] + 1  # the task's stop
+        for r in range(3):
+            rows = order[np.minimum(base + r, len(d) - 1)[:, None], cols]
+            e = rows - base[:, None]
+            free = (r < n_edges)[:, None] & (e != at - 1) & (e != at) & np.isinf(best)
+            best = np.where(free, d[rows, cols], best)
+            edge = np.where(free, e, edge)
+    h, pj, nj = hh[:, None], known.prev[held][:, None], known.next[held][:, None]
+    bridge = leg(problem, h, pj, g) + leg(problem, h, g, nj) - leg(problem, h, pj, nj)
+    return np.minimum(best, bridge), np.where(bridge <= best, -1, edge)
 
 
 def swap(
@@ -105,7 +124,7 @@ def swap(
     if not keep.any():
         return None
     held, hh, saved_h, d_i, edge_i = held[keep], hh[keep], saved_h[keep], d_i[:, keep], edge_i[:, keep]
-    cost_h, edge_h = _into_holders(problem, paths, known, held, own, scope.tables or Tables())
+    cost_h, edge_h = _into_holders(problem, paths, known, held, own)
     d_h = (cost_h - saved_h[:, None]).T  # (k, H): the holder gives the column's task, takes the row's
     ok = fits(problem, i, float(known.length[i]), d_i) & problem.eligible[hh][:, own].T
     ok &= problem.epd[hh] * (known.length[hh] + d_h) <= problem.energy[hh] * (1 + ENERGY_RTOL) + 1e-9

@@ -32,7 +32,7 @@ import numpy as np
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL, evaluate, path_length
 from .exchange import replace, swap
-from .legs import Tables
+from .legs import Own
 from .memo import BidMemo
 from .memo import bid as bid_of
 from .moves import Move, chain, cross, gather, release, relocation, tails
@@ -92,14 +92,13 @@ def propose(
     if not problem.n_tasks:
         return None
     known = view(problem, paths) if known is None else known
-    tables = Tables()
-    own = tables.of(problem, i, paths[i])
+    own = Own(problem, i, paths[i])
     near = nearest(problem, i, paths[i], NEAR, own.raw)
     if partners is None:
-        scope = Scope(near, np.ones(problem.n_agents, dtype=bool), raw=own.raw, own=own, tables=tables)
+        scope = Scope(near, np.ones(problem.n_agents, dtype=bool), raw=own.raw, own=own)
         return _best(problem, paths, i, known, margin, scope, BIDS)
     held = known.owner >= 0
-    scope = Scope(near & held & partners[np.maximum(known.owner, 0)], partners, raw=own.raw, own=own, tables=tables)
+    scope = Scope(near & held & partners[np.maximum(known.owner, 0)], partners, raw=own.raw, own=own)
     return _best(problem, paths, i, known, margin, scope, PAIR_BIDS)
 
 
@@ -111,14 +110,13 @@ def _full(
     margin: float,
     near: np.ndarray,
     seen: np.ndarray,
-    tables: Tables,
+    own: Own,
 ) -> Move | None:
-    """:func:`propose` with the neighbourhood and the paths' tables given, filling ``seen``
+    """:func:`propose` with the neighbourhood and the path's tables given, filling ``seen``
     (:mod:`.memo`)."""
     if not problem.n_tasks:
         return None
-    own = tables.of(problem, i, paths[i])
-    scope = Scope(near, np.ones(problem.n_agents, dtype=bool), seen, own.raw, own, tables)
+    scope = Scope(near, np.ones(problem.n_agents, dtype=bool), seen, own.raw, own)
     return _best(problem, paths, i, known, margin, scope, BIDS)
 
 

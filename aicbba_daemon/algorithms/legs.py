@@ -218,18 +218,3 @@ class Own:
             self._cost[:, miss], self._edge[:, miss] = without(self.problem, self.i, self.path, self.raw[:, miss], miss)
             self._done[miss] = True
         return self._cost[:, cand], self._edge[:, cand]
-
-
-class Tables:
-    """Each agent's :class:`Own` tables of its current path, made when first asked for and kept
-    while its path is the same: a bidder's own, and those of the holders its swaps insert into."""
-
-    def __init__(self) -> None:
-        self.owns: dict[int, Own] = {}
-
-    def of(self, problem: Problem, h: int, path: Sequence[int]) -> Own:
-        """Agent ``h``'s tables of ``path``."""
-        own = self.owns.get(h)
-        if own is None or own.problem is not problem or own.path != tuple(path):
-            own = self.owns[h] = Own(problem, h, path)
-        return own

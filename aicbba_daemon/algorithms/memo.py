@@ -24,24 +24,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.model import Problem
-from .legs import Tables
+from .legs import Own
 from .moves import Move
 from .view import View, ViewMemo, nearest
 
 Key = tuple[object, ...]
-#: ``(problem, paths, i, view, margin, near, seen, tables) -> bid``: :func:`.improve.propose` with the
-#: neighbourhood and the paths' tables (:class:`.legs.Tables`) given, and ``seen`` to fill.
-Proposer = Callable[[Problem, Sequence[Sequence[int]], int, View, float, np.ndarray, np.ndarray, Tables], "Move | None"]
+#: ``(problem, paths, i, view, margin, near, seen, own) -> bid``: :func:`.improve.propose` with the
+#: neighbourhood and the path's tables (:class:`.legs.Own`) given, and ``seen`` to fill.
+Proposer = Callable[[Problem, Sequence[Sequence[int]], int, View, float, np.ndarray, np.ndarray, Own], "Move | None"]
 
 
 @dataclass
 class BidMemo:
-    """Each agent's neighbourhood (by path), every path's tables, its last bid (by key), the
+    """Each agent's neighbourhood and its path's tables (by path), its last bid (by key), the
     :class:`.view.ViewMemo`, and the round's paths as tuples (while ``paths`` is the same object)."""
 
     view: ViewMemo = field(default_factory=ViewMemo)
-    near: dict[int, tuple[tuple[int, ...], np.ndarray]] = field(default_factory=dict)
-    tables: Tables = field(default_factory=Tables)
+    near: dict[int, tuple[tuple[int, ...], np.ndarray, Own]] = field(default_factory=dict)
     last: dict[int, tuple[Key, Move | None, np.ndarray]] = field(default_factory=dict)
     hits: int = 0
     misses: int = 0
@@ -50,14 +49,16 @@ class BidMemo:
     idle: tuple[int, ...] = ()
 
 
-def neighbourhood(memo: BidMemo, problem: Problem, i: int, path: Sequence[int], count: int) -> np.ndarray:
-    """:func:`.view.nearest` of agent ``i``'s path, kept while the path is the same."""
+def neighbourhood(memo: BidMemo, problem: Problem, i: int, path: Sequence[int], count: int) -> tuple[np.ndarray, Own]:
+    """:func:`.view.nearest` of agent ``i``'s path and the path's :class:`.legs.Own` tables, kept
+    while the path is the same."""
     key = tuple(path)
     last = memo.near.get(i)
     if last is None or last[0] != key:
-        last = (key, nearest(problem, i, key, count, memo.tables.of(problem, i, key).raw))
+        own = Own(problem, i, key)
+        last = (key, nearest(problem, i, key, count, own.raw), own)
         memo.near[i] = last
-    return last[1]
+    return last[1], last[2]
 
 
 def _shared(memo: BidMemo, paths: Sequence[Sequence[int]]) -> None:
@@ -93,13 +94,13 @@ def bid(
 ) -> Move | None:
     """Agent ``i``'s bid: the last one when nothing it reads changed, else ``propose``'s."""
     _shared(memo, paths)
-    near = neighbourhood(memo, problem, i, paths[i], count)
+    near, own = neighbourhood(memo, problem, i, paths[i], count)
     last = memo.last.get(i)
     if last is not None and _key(memo, i, known, near, last[2]) == last[0]:
         memo.hits += 1
         return last[1]
     memo.misses += 1
     seen = np.zeros(problem.n_tasks, dtype=bool)
-    move = propose(problem, paths, i, known, margin, near, seen, memo.tables)
+    move = propose(problem, paths, i, known, margin, near, seen, own)
     memo.last[i] = (_key(memo, i, known, near, seen), move, seen)
     return move

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import path_length
-from .legs import END, START, Own, Tables, detours, leg, stops
+from .legs import END, START, Own, detours, leg, stops
 from .refill import Refill, refills
 
 #: Longest block a segment relocation moves.
@@ -151,7 +151,6 @@ class Scope:
     seen: np.ndarray | None = None
     raw: np.ndarray | None = None  # the bidder's path's detours (:func:`detours`), when known
     own: Own | None = None  # the bidder's path's tables, when kept
-    tables: Tables | None = None  # every agent's, when kept
 
 
 def nearest(problem: Problem, i: int, path: Sequence[int], count: int, raw: np.ndarray | None = None) -> np.ndarray:
