@@ -40,13 +40,18 @@ def _exchanged(path: Sequence[int], give: int, take: int, at: int) -> tuple[int,
     return tuple(new)
 
 
+def _candidates(problem: Problem, i: int, known: View, scope: Scope) -> np.ndarray:
+    """The tasks a replacement of agent ``i`` may take: not its own, ones it may do, in scope."""
+    return np.flatnonzero((known.owner != i) & problem.eligible[i] & scope.tasks)
+
+
 def replace(
     problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float, scope: Scope
 ) -> Move | None:
     """Agent ``i``'s best replacement: a task of the pool or of another agent for an own task,
     which returns to the pool (a full agent's trade)."""
     path = paths[i]
-    cand = np.flatnonzero((known.owner != i) & problem.eligible[i] & scope.tasks)
+    cand = _candidates(problem, i, known, scope)
     if not path or not len(cand):
         return None
     own = scope.own if scope.own is not None else Own(problem, i, path, scope.raw)
@@ -114,6 +119,7 @@ def swap(
     if not path or not len(held):
         return None
     tables = scope.own if scope.own is not None else Own(problem, i, path, scope.raw)
+    tables.without(_candidates(problem, i, known, scope))  # a replacement's columns too, in one go
     own = np.asarray(path, dtype=np.int64)
     cost_i, edge_i = tables.without(held)
     d_i = cost_i - tables.saved()[:, None]  # (k, H): i gives its row's task, takes the column's

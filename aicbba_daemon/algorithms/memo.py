@@ -13,7 +13,9 @@ Agent ``i``'s bid (:func:`.improve.propose`) is a function of a few things only:
 
 :class:`BidMemo` keeps each agent's last bid with that key; :func:`bid` returns it when the key is
 the same, else proposes afresh. So the in-process driver makes exactly the rounds it makes
-without the memo (a property test holds this), at the cost of the agents whose inputs changed.
+without the memo (a property test holds this), at the cost of the agents whose inputs changed;
+a daemon's :class:`.phase.PhaseAgent` bids through the same memo. It also keeps each agent's
+own-path tables (:class:`.legs.Own`) while its path is the same.
 """
 
 from __future__ import annotations

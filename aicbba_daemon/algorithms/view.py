@@ -1,8 +1,7 @@
 """What every agent derives from the agreed paths before it bids in the improvement phase.
 
 The distances along routes are in ``legs.py``, the holders' refills from the pool in
-``refill.py``. The
-:class:`View` of a round (:func:`view`) holds each task's owner and **holding value** (how much
+``refill.py``. The :class:`View` of a round (:func:`view`) holds each task's owner and **holding value** (how much
 its holder's path score drops without it), the holders' refills from the pool, the path lengths,
 and the tables of blocks (:class:`Segments`) and cut points (:class:`Cuts`) that the bids of
 ``moves.py`` evaluate at once; :func:`nearest` gives one bidder's granular neighbourhood.
