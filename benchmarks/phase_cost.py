@@ -70,7 +70,8 @@ def main() -> None:
         out[size] = {}
         medians = []
         if not args.json:
-            print(f"{'size':>8} {'family':9} {'phase/solve':>11} {'(max)':>7} {'solve s':>8} {'phase s':>8} rounds  score")
+            head = f"{'size':>8} {'family':9} {'phase/solve':>11} {'(max)':>7} {'solve s':>8} {'phase s':>8}"
+            print(head + " rounds  score")
         for family in args.families.split(","):
             rows = [one(family, n, m, s, args.repeat) for s in range(args.first_seed, args.first_seed + args.seeds)]
             out[size][family] = rows
