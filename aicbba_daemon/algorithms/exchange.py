@@ -125,14 +125,15 @@ def swap(
     d_i = cost_i - tables.saved()[:, None]  # (k, H): i gives its row's task, takes the column's
     hh, pj, nj = known.owner[held], known.prev[held], known.next[held]
     saved_h = leg(problem, hh, pj, held) + leg(problem, hh, held, nj) - leg(problem, hh, pj, nj)
-    # the holder's side costs at least -saved_h (an insertion costs >= 0): a bound on each column
-    keep = np.max(-problem.epd[i] * d_i, axis=0) + problem.epd[hh] * saved_h > margin
+    ok = fits(problem, i, float(known.length[i]), d_i) & problem.eligible[hh][:, own].T  # i's side fits
+    # the holder's side costs at least -saved_h (an insertion costs >= 0): a bound on each column,
+    # over the rows whose own side fits
+    keep = np.max(np.where(ok, -problem.epd[i] * d_i, -np.inf), axis=0) + problem.epd[hh] * saved_h > margin
     if not keep.any():
         return None
-    held, hh, saved_h, d_i, edge_i = held[keep], hh[keep], saved_h[keep], d_i[:, keep], edge_i[:, keep]
+    held, hh, saved_h, d_i, edge_i, ok = held[keep], hh[keep], saved_h[keep], d_i[:, keep], edge_i[:, keep], ok[:, keep]
     cost_h, edge_h = _into_holders(problem, paths, known, held, own)
     d_h = (cost_h - saved_h[:, None]).T  # (k, H): the holder gives the column's task, takes the row's
-    ok = fits(problem, i, float(known.length[i]), d_i) & problem.eligible[hh][:, own].T
     ok &= problem.epd[hh] * (known.length[hh] + d_h) <= problem.energy[hh] * (1 + ENERGY_RTOL) + 1e-9
     gain = np.where(ok, -problem.epd[i] * d_i - problem.epd[hh] * d_h, -np.inf)
     g, c = (int(x) for x in np.unravel_index(int(np.argmax(gain)), gain.shape))
