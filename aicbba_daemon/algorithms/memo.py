@@ -39,7 +39,8 @@ Proposer = Callable[[Problem, Sequence[Sequence[int]], int, View, float, np.ndar
 @dataclass
 class BidMemo:
     """Each agent's neighbourhood and its path's tables (by path), its last bid (by key), the
-    :class:`.view.ViewMemo`, and the round's paths as tuples (while ``paths`` is the same object)."""
+    :class:`.view.ViewMemo`, and the round's paths as tuples (while ``paths`` is the same object),
+    each with a version: a number new whenever that agent's path changed."""
 
     view: ViewMemo = field(default_factory=ViewMemo)
     near: dict[int, tuple[tuple[int, ...], np.ndarray, Own]] = field(default_factory=dict)
@@ -48,6 +49,8 @@ class BidMemo:
     misses: int = 0
     paths: object = None
     tuples: list[tuple[int, ...]] = field(default_factory=list)
+    versions: list[int] = field(default_factory=list)
+    made: int = 0  # versions made so far
     idle: tuple[int, ...] = ()
 
 
@@ -66,7 +69,13 @@ def neighbourhood(memo: BidMemo, problem: Problem, i: int, path: Sequence[int], 
 def _shared(memo: BidMemo, paths: Sequence[Sequence[int]]) -> None:
     """The round's paths as tuples and its idle agents, once per ``paths`` object."""
     if memo.paths is not paths:
-        memo.paths, memo.tuples = paths, [tuple(p) for p in paths]
+        old, memo.paths, memo.tuples = memo.tuples, paths, [tuple(p) for p in paths]
+        for h, path in enumerate(memo.tuples):
+            if h >= len(old) or old[h] != path:
+                if h >= len(memo.versions):
+                    memo.versions.append(0)
+                memo.made += 1
+                memo.versions[h] = memo.made
         memo.idle = tuple(h for h, p in enumerate(memo.tuples) if not p)
 
 
@@ -75,8 +84,8 @@ def _key(memo: BidMemo, i: int, known: View, near: np.ndarray, seen: np.ndarray)
     holders = np.flatnonzero(np.bincount(held[held >= 0], minlength=len(memo.tuples)))
     holders = holders[holders != i]
     return (
-        memo.tuples[i],
-        tuple((h, memo.tuples[h]) for h in holders.tolist()),
+        memo.versions[i],
+        tuple(memo.versions[h] for h in holders.tolist()),  # a version names its agent and path
         memo.idle,
         ((known.owner < 0) & (near | seen)).tobytes(),
         known.refill[near].tobytes(),

@@ -30,6 +30,14 @@ class Refill:
     score: np.ndarray  # (k, M) per task of the path, the gain of each scored pool task
     best: np.ndarray  # (k,) the best score over ``pool``
     task: np.ndarray  # (k,) its task (the lowest index among equal scores)
+    wins: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # the path tasks that gain, theirs
+
+    def winners(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The path's tasks whose refill gains (best > 0), their gains and their refill tasks."""
+        if self.wins is None:
+            win = self.best > 0
+            self.wins = (np.asarray(self.path, dtype=np.int64)[win], self.best[win], self.task[win])
+        return self.wins
 
 
 def _refill(problem: Problem, hs: Sequence[int], paths: Sequence[Sequence[int]], cand: np.ndarray) -> list[np.ndarray]:
@@ -121,8 +129,7 @@ def refills(
     for h, pool in old:
         if not np.array_equal(pool, memo[h].pool):
             memo[h] = _update(memo[h], pool)
-    for h, path, _ in rows:
-        state, cur = memo[h], np.asarray(path, dtype=np.int64)
-        win = state.best > 0
-        gain[cur[win]], task[cur[win]] = state.best[win], state.task[win]
+    for h, _, _ in rows:
+        cur, top, best = memo[h].winners()
+        gain[cur], task[cur] = top, best
     return gain, task
