@@ -30,13 +30,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.model import Problem
-from ..core.scoring import evaluate, path_length, path_problems
+from ..core.scoring import ENERGY_RTOL, evaluate, path_length
 from .exchange import replace, swap
+from .legs import Own
 from .memo import BidMemo
 from .memo import bid as bid_of
 from .moves import Move, chain, cross, gather, release, relocation, tails
 from .route import resequence
-from .view import Scope, View, detours, nearest, view
+from .view import Scope, View, nearest, view
 
 #: Default least gain of a move (score units): a relocation must beat the holder by this much.
 MARGIN = 1e-6
@@ -91,13 +92,13 @@ def propose(
     if not problem.n_tasks:
         return None
     known = view(problem, paths) if known is None else known
-    raw = detours(problem, i, paths[i])
-    near = nearest(problem, i, paths[i], NEAR, raw)
+    own = Own(problem, i, paths[i])
+    near = nearest(problem, i, paths[i], NEAR, own.raw)
     if partners is None:
-        scope = Scope(near, np.ones(problem.n_agents, dtype=bool), raw=raw)
+        scope = Scope(near, np.ones(problem.n_agents, dtype=bool), raw=own.raw, own=own)
         return _best(problem, paths, i, known, margin, scope, BIDS)
     held = known.owner >= 0
-    scope = Scope(near & held & partners[np.maximum(known.owner, 0)], partners, raw=raw)
+    scope = Scope(near & held & partners[np.maximum(known.owner, 0)], partners, raw=own.raw, own=own)
     return _best(problem, paths, i, known, margin, scope, PAIR_BIDS)
 
 
@@ -109,12 +110,22 @@ def _full(
     margin: float,
     near: np.ndarray,
     seen: np.ndarray,
+    own: Own,
 ) -> Move | None:
-    """:func:`propose` with the neighbourhood given, filling ``seen`` (:mod:`.memo`)."""
+    """:func:`propose` with the neighbourhood and the path's tables given, filling ``seen``
+    (:mod:`.memo`)."""
     if not problem.n_tasks:
         return None
-    scope = Scope(near, np.ones(problem.n_agents, dtype=bool), seen, detours(problem, i, paths[i]))
+    scope = Scope(near, np.ones(problem.n_agents, dtype=bool), seen, own.raw, own)
     return _best(problem, paths, i, known, margin, scope, BIDS)
+
+
+def memo_bid(
+    memo: BidMemo, problem: Problem, paths: Sequence[Sequence[int]], i: int, known: View, margin: float
+) -> Move | None:
+    """Agent ``i``'s bid, as :func:`propose` makes it, kept in ``memo`` while nothing it reads
+    changed (:mod:`.memo`); ``known``: the view of ``paths`` (with ``memo.view``)."""
+    return bid_of(memo, problem, paths, i, known, margin, NEAR, _full)
 
 
 def _best(
@@ -127,12 +138,20 @@ def _best(
     kinds: Sequence[Bid],
 ) -> Move | None:
     bids = [m for m in (bid(problem, paths, i, known, margin, scope) for bid in kinds) if m is not None]
-    bids = [m for m in bids if _feasible(problem, m)]
-    return max(bids, key=lambda m: m.gain) if bids else None
+    # the feasible bid of the highest gain, ties to the earlier kind: a stable sort by gain, and
+    # only the bids down to the first feasible one checked
+    return next((m for m in sorted(bids, key=lambda m: -m.gain) if _feasible(problem, m)), None)
 
 
 def _feasible(problem: Problem, move: Move) -> bool:
-    return not any(path_problems(problem, a, p) for a, p in move.changes())
+    """Whether every path of ``move`` is feasible: what ``path_problems`` finds empty."""
+    for a, path in move.changes():
+        p = np.asarray(path, dtype=np.int64)
+        if len(p) > problem.capacity[a] or not problem.eligible[a, p].all():
+            return False
+        if problem.epd[a] * path_length(problem, a, path) > problem.energy[a] * (1 + ENERGY_RTOL) + 1e-9:
+            return False
+    return True
 
 
 def resolve(bids: Sequence[Move | None]) -> list[Move]:
@@ -215,7 +234,7 @@ def improve_paths(
         out.messages += n * (n - 1)
         known = view(problem, current, memo.view)
         if incremental:
-            bids = [bid_of(memo, problem, current, i, known, margin, NEAR, _full) for i in range(n)]
+            bids = [memo_bid(memo, problem, current, i, known, margin) for i in range(n)]
         else:
             bids = [propose(problem, current, i, known, margin) for i in range(n)]
         accepted = resolve(bids)

@@ -28,8 +28,9 @@ import numpy as np
 
 from ..core.model import Problem
 from ..core.scoring import ENERGY_RTOL, path_score
+from .legs import END, Own, fits, grown, insertion, leg, place, stops
 from .route import resequence
-from .view import END, Scope, View, detours, fits, grown, insertion, leg, rows_of, stops
+from .view import Scope, View, rows_of
 
 #: Longest insertion chain one bid may carry.
 CHAIN_MAX = 10
@@ -105,8 +106,7 @@ def relocation(
     tasks = tuple(block)
     if bonus[r, 0] > 0:
         extra_task = int(known.refill_with[block[0]])
-        detour, pos = insertion(problem, h, rest)
-        rest.insert(int(pos[extra_task]), extra_task)
+        rest.insert(place(problem, h, rest, extra_task), extra_task)
         tasks += (extra_task,)
     return Move("relocate", i, tasks, float(gain[r, e]), tuple(new), h, tuple(rest))
 
@@ -156,12 +156,13 @@ def chain(
         if scope.seen is not None:
             scope.seen[:] = True  # any task the pool gains could be inserted
         return None
-    base = path_score(problem, i, path)
-    current, best, best_gain, added = list(path), None, margin, []
-    raw = detours(problem, i, path) if scope.raw is None else scope.raw
-    length, gain = float(known.length[i]), 0.0
+    base = float(known.score[i])
+    current, best, best_gain = list(path), None, margin
+    added: list[int] = []
+    own = scope.own if scope.own is not None else Own(problem, i, path, scope.raw)
+    raw, length, gain = own.raw, float(known.length[i]), 0.0
     for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current, raw, length)
+        detour, pos = insertion(problem, i, current, raw, length) if added else own.first()
         if scope.seen is not None:
             np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         step = np.where(free, problem.reward - problem.epd[i] * detour, -np.inf)
@@ -188,17 +189,18 @@ def gather(
     one per holder, each beating its holder's holding value (less what the holder refills from
     the pool in its place); the prefix of best total gain kept (a CBBA bundle against the table)."""
     path, owner = paths[i], known.owner
-    base = path_score(problem, i, path)
-    current, added, used = list(path), [], np.zeros(problem.n_tasks, dtype=bool)
+    base = float(known.score[i])
+    current, used = list(path), np.zeros(problem.n_tasks, dtype=bool)
+    added: list[int] = []
     takeable = (owner >= 0) & (owner != i) & scope.tasks  # held tasks of holders not yet used
     pool = owner < 0
     theirs: dict[int, list[int]] = {}
     delta = 0.0  # the holders' change of score so far
     best, best_gain = None, margin
-    raw = detours(problem, i, path) if scope.raw is None else scope.raw
-    length, mine = float(known.length[i]), 0.0  # the bidder's path length and change of score so far
+    own = scope.own if scope.own is not None else Own(problem, i, path, scope.raw)
+    raw, length, mine = own.raw, float(known.length[i]), 0.0  # the bidder's length and change of score so far
     for _ in range(CHAIN_MAX):
-        detour, pos = insertion(problem, i, current, raw, length)
+        detour, pos = insertion(problem, i, current, raw, length) if added else own.first()
         if scope.seen is not None:
             np.logical_or(scope.seen, np.isfinite(detour), out=scope.seen)
         held = takeable & ~used
@@ -219,11 +221,11 @@ def gather(
             rest = [t for t in paths[h] if t != j]
             if refill_ok[j]:
                 extra = int(known.refill_with[j])
-                rest.insert(int(insertion(problem, h, rest)[1][extra]), extra)
+                rest.insert(place(problem, h, rest, extra), extra)
                 used[extra] = True
                 added.append(extra)
             theirs[h] = rest
-            delta += path_score(problem, h, rest) - path_score(problem, h, paths[h])
+            delta += path_score(problem, h, rest) - float(known.score[h])
         gain = mine + delta
         if gain > best_gain:
             best, best_gain = (list(current), tuple(added), {h: tuple(p) for h, p in theirs.items()}), gain
@@ -231,7 +233,7 @@ def gather(
         return None  # no held task: the plain chain covers it
     new = resequence(problem, i, best[0]) if RESEQUENCE_BIDS else best[0]
     gain = path_score(problem, i, new) - base
-    gain += sum(path_score(problem, h, p) - path_score(problem, h, paths[h]) for h, p in best[2].items())
+    gain += sum(path_score(problem, h, p) - float(known.score[h]) for h, p in best[2].items())
     return Move("gather", i, best[1], gain, tuple(new), more=tuple(sorted(best[2].items())))
 
 

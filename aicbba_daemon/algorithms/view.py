@@ -1,8 +1,7 @@
 """What every agent derives from the agreed paths before it bids in the improvement phase.
 
-A route's stops are task indices, :data:`START` and :data:`END`; :func:`leg` gives their
-distances for any agent (``END`` is zero distance from every task of an open path). The
-:class:`View` of a round (:func:`view`) holds each task's owner and **holding value** (how much
+The distances along routes are in ``legs.py``, the holders' refills from the pool in
+``refill.py``. The :class:`View` of a round (:func:`view`) holds each task's owner and **holding value** (how much
 its holder's path score drops without it), the holders' refills from the pool, the path lengths,
 and the tables of blocks (:class:`Segments`) and cut points (:class:`Cuts`) that the bids of
 ``moves.py`` evaluate at once; :func:`nearest` gives one bidder's granular neighbourhood.
@@ -14,7 +13,6 @@ so a round recomputes only the parts of the paths (and pools) that changed.
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -22,129 +20,12 @@ from typing import Any
 import numpy as np
 
 from ..core.model import Problem
-from ..core.scoring import ENERGY_RTOL, path_length
+from ..core.scoring import path_length
+from .legs import END, START, Own, detours, leg, stops
+from .refill import Refill, refills
 
-START, END = -1, -2
 #: Longest block a segment relocation moves.
 SEGMENT_MAX = 4
-
-
-_MATRICES: OrderedDict[int, tuple[Problem, np.ndarray, np.ndarray]] = OrderedDict()
-_SYMMETRIC: OrderedDict[int, tuple[Problem, bool]] = OrderedDict()
-
-
-def _stop_matrix(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """Distances between all stops of all agents, ``(M + 2N)^2``: tasks ``0..M-1``, agent ``i``'s
-    start ``M + i`` and end ``M + N + i`` (rows and columns that no route uses are 0); and each
-    agent's column of every stop, ``(N, M + 2)``: ``col[i, j] = j`` for a task, and at ``-1``
-    (:data:`START`) and ``-2`` (:data:`END`, numpy's indices from the end) its start and end."""
-    key = id(problem)
-    last = _MATRICES.get(key)
-    if last is not None and last[0] is problem:
-        return last[1], last[2]
-    m, n = problem.n_tasks, problem.n_agents
-    out = np.zeros((m + 2 * n, m + 2 * n))
-    out[:m, :m] = problem.dist_tt
-    out[m : m + n, :m] = problem.dist_st
-    out[:m, m + n :] = problem.dist_te.T
-    out[np.arange(m, m + n), np.arange(m + n, m + 2 * n)] = problem.dist_se
-    col = np.empty((n, m + 2), dtype=np.int64)
-    col[:, :m] = np.arange(m)
-    col[:, START], col[:, END] = m + np.arange(n), m + n + np.arange(n)
-    _MATRICES[key] = (problem, out, col)
-    while len(_MATRICES) > 4:
-        _MATRICES.popitem(last=False)
-    return out, col
-
-
-def _symmetric(problem: Problem) -> bool:
-    """Whether the task distances are symmetric (checked once per problem)."""
-    key = id(problem)
-    last = _SYMMETRIC.get(key)
-    if last is None or last[0] is not problem:
-        last = (problem, bool(np.array_equal(problem.dist_tt, problem.dist_tt.T)))
-        _SYMMETRIC[key] = last
-        while len(_SYMMETRIC) > 4:
-            _SYMMETRIC.popitem(last=False)
-    return last[1]
-
-
-def leg(problem: Problem, i: np.ndarray | int, x: np.ndarray | int, y: np.ndarray | int) -> np.ndarray:
-    """Distances from stops ``x`` to stops ``y`` of agent(s) ``i`` (all broadcast together)."""
-    out, col = _stop_matrix(problem)
-    return out[col[i, x], col[i, y]]
-
-
-def stops(path: Sequence[int]) -> np.ndarray:
-    """``[START, *path, END]``."""
-    out = np.empty(len(path) + 2, dtype=np.int64)
-    out[0], out[-1] = START, END
-    out[1:-1] = path
-    return out
-
-
-def owners(problem: Problem, paths: Sequence[Sequence[int]]) -> np.ndarray:
-    """``owner[j]``: the agent whose path holds task ``j``, or -1."""
-    owner = np.full(problem.n_tasks, -1, dtype=np.int64)
-    for i, path in enumerate(paths):
-        owner[list(path)] = i
-    return owner
-
-
-def fits(problem: Problem, i: int, length: float, extra: np.ndarray) -> np.ndarray:
-    """Whether agent ``i``'s path of ``length`` still fits its budget ``extra`` longer."""
-    return problem.epd[i] * (length + extra) <= problem.energy[i] * (1 + ENERGY_RTOL) + 1e-9
-
-
-def _rows(problem: Problem, i: int, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(len(s), M)`` twice: the distances from each stop ``s`` of agent ``i`` to every task, and
-    from every task to each stop (rows of the task distances, and the agent's start and end
-    rows): row reads, cheaper than :func:`leg`'s gathers on large problems, and the same numbers.
-    The two are one array when the task distances are symmetric (as positions make them)."""
-    out = np.empty((len(s), problem.n_tasks))
-    task = s >= 0
-    out[task] = problem.dist_tt[s[task]]
-    out[s == START] = problem.dist_st[i]
-    out[s == END] = problem.dist_te[i]
-    if _symmetric(problem):
-        return out, out
-    into = out.copy()
-    into[task] = problem.dist_tt[:, s[task]].T
-    return out, into
-
-
-def detours(problem: Problem, i: int, path: Sequence[int]) -> np.ndarray:
-    """``(k + 1, M)``: agent ``i``'s extra distance to insert each task on each edge of ``path``."""
-    s = stops(path)
-    out, into = _rows(problem, i, s)
-    return out[:-1] + into[1:] - leg(problem, i, s[:-1], s[1:])[:, None]
-
-
-def grown(problem: Problem, i: int, path: Sequence[int], raw: np.ndarray, at: int, j: int) -> np.ndarray:
-    """The :func:`detours` of ``path`` with task ``j`` inserted at index ``at``, from ``path``'s
-    ``raw`` ones: only the edge ``j`` splits changes, into two."""
-    s = stops(path)
-    u, v = s[at], s[at + 1]
-    (ru, rj, _), (_, tj, tv) = _rows(problem, i, np.array([u, j, v]))
-    before = ru + tj - leg(problem, i, u, j)
-    after = rj + tv - leg(problem, i, j, v)
-    return np.concatenate([raw[:at], before[None, :], after[None, :], raw[at + 1 :]])
-
-
-def insertion(
-    problem: Problem, i: int, path: Sequence[int], raw: np.ndarray | None = None, length: float | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """For every task, agent ``i``'s least extra distance to insert it into ``path`` and where
-    (the index it would take); ``inf`` where it may not (capability, capacity, budget, held).
-    ``raw``: the path's :func:`detours`, ``length`` its length, when known."""
-    detour = detours(problem, i, path) if raw is None else raw
-    tasks = np.arange(problem.n_tasks)
-    pos = np.argmin(detour, axis=0)
-    best = detour[pos, tasks]
-    length = path_length(problem, i, path) if length is None else length
-    ok = problem.eligible[i] & (len(path) < problem.capacity[i]) & fits(problem, i, length, best)
-    ok[list(path)] = False
-    return np.where(ok, best, np.inf), pos
 
 
 @dataclass(frozen=True)
@@ -226,6 +107,7 @@ class _Part:
 
     path: tuple[int, ...]
     length: float
+    score: float  # path_score, from the same length
     prev: np.ndarray  # per path task: the stop before it
     next: np.ndarray
     value: np.ndarray  # per path task: its holding value
@@ -239,7 +121,9 @@ def _part(problem: Problem, h: int, path: tuple[int, ...]) -> _Part:
     saved = leg(problem, h, prev, cur) + leg(problem, h, cur, nxt) - leg(problem, h, prev, nxt)
     value = problem.reward[cur] - problem.epd[h] * saved
     length = path_length(problem, h, path)
-    return _Part(path, length, prev, nxt, value, _segment_rows(problem, h, path), _cut_rows(problem, h, path))
+    score = float(problem.reward[list(path)].sum()) - float(problem.epd[h]) * length  # path_score's numbers
+    segs, cut = _segment_rows(problem, h, path), _cut_rows(problem, h, path)
+    return _Part(path, length, score, prev, nxt, value, segs, cut)
 
 
 @dataclass
@@ -247,19 +131,8 @@ class ViewMemo:
     """Each holder's last :class:`_Part` and refills, so :func:`view` recomputes only what changed."""
 
     parts: dict[int, _Part] = field(default_factory=dict)
-    refills: dict[int, tuple[tuple[int, ...], np.ndarray, np.ndarray]] = field(default_factory=dict)
-
-
-def segments(problem: Problem, paths: Sequence[Sequence[int]]) -> Segments:
-    """The :class:`Segments` of ``paths``."""
-    rows = [_segment_rows(problem, h, p) for h, p in enumerate(paths)]
-    return Segments(*(np.concatenate([r[c] for r in rows]) for c in range(8)))
-
-
-def cuts(problem: Problem, paths: Sequence[Sequence[int]]) -> Cuts:
-    """The :class:`Cuts` of ``paths``."""
-    rows = [_cut_rows(problem, h, p) for h, p in enumerate(paths)]
-    return Cuts(*(np.concatenate([r[c] for r in rows]) for c in range(9)))
+    refills: dict[int, Refill] = field(default_factory=dict)
+    keep_refills: bool = True  # False: the refills are computed afresh each round (less memory)
 
 
 def rows_of(table: Any, keep: np.ndarray) -> Any:
@@ -276,6 +149,7 @@ class Scope:
     agents: np.ndarray
     seen: np.ndarray | None = None
     raw: np.ndarray | None = None  # the bidder's path's detours (:func:`detours`), when known
+    own: Own | None = None  # the bidder's path's tables, when kept
 
 
 def nearest(problem: Problem, i: int, path: Sequence[int], count: int, raw: np.ndarray | None = None) -> np.ndarray:
@@ -299,63 +173,12 @@ class View:
     prev: np.ndarray  # (M,) the stop before each held task in its holder's path
     next: np.ndarray  # (M,) the stop after it
     length: np.ndarray  # (N,) path lengths
+    score: np.ndarray  # (N,) path scores (path_score)
+    at: np.ndarray  # (M,) each held task's index in its holder's path (-1: unassigned)
     seg: Segments
     cut: Cuts
     refill: np.ndarray  # (M,) what the holder of a task gains by inserting a pool task in its place
     refill_with: np.ndarray  # (M,) that pool task (-1: none gains)
-
-
-def _refill(problem: Problem, h: int, path: Sequence[int], cand: np.ndarray) -> np.ndarray:
-    """``(k, C)``: for each task of ``h``'s path, the gain of inserting each of ``cand`` (pool
-    tasks) once the task is gone; ``-inf`` where it does not fit. Each column on its own."""
-    k = len(path)
-    s, c = stops(path), cand[None, :]
-    out, into = (r[:, cand] for r in _rows(problem, h, s))
-    detour = out[:-1] + into[1:] - leg(problem, h, s[:-1], s[1:])[:, None]  # (k + 1, P)
-    order = np.argsort(detour, axis=0, kind="stable")[:3]  # the three cheapest edges per task
-    t = np.arange(1, k + 1)[:, None]  # the removed task's stop; it touches edges t - 1 and t
-    best = np.full((k, len(cand)), np.inf)
-    for r in range(min(3, k + 1)):
-        e = order[r][None, :]
-        free = (e != t - 1) & (e != t) & np.isinf(best)
-        best = np.where(free, detour[order[r], np.arange(len(cand))][None, :], best)
-    bridge = out[:-2] + into[2:] - leg(problem, h, s[:-2], s[2:])[:, None]
-    best = np.minimum(best, bridge)
-    cur = s[1:-1]
-    saved = leg(problem, h, s[:-2], cur) + leg(problem, h, cur, s[2:]) - leg(problem, h, s[:-2], s[2:])
-    length = path_length(problem, h, path) - saved
-    ok = fits(problem, h, 0.0, length[:, None] + best)
-    return np.where(ok, problem.reward[c] - problem.epd[h] * best, -np.inf)
-
-
-def refills(
-    problem: Problem, paths: Sequence[Sequence[int]], owner: np.ndarray, memo: ViewMemo | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """For every held task, the best gain of its holder inserting one unassigned task into its path
-    once the task is gone (an ejection chain's second link), and that task; 0 and -1 where none."""
-    gain, task = np.zeros(problem.n_tasks), np.full(problem.n_tasks, -1, dtype=np.int64)
-    pool = np.flatnonzero(owner < 0)
-    for h, path in enumerate(paths):
-        cand = pool[problem.eligible[h, pool]]
-        if not len(path) or not len(cand):
-            continue
-        key, last = tuple(path), memo.refills.get(h) if memo is not None else None
-        if last is not None and last[0] == key:  # the same path: only the new pool tasks' columns
-            at = np.minimum(np.searchsorted(last[1], cand), len(last[1]) - 1)
-            known = last[1][at] == cand
-            score = np.empty((len(path), len(cand)))
-            score[:, known] = last[2][:, at[known]]
-            if not known.all():
-                score[:, ~known] = _refill(problem, h, path, cand[~known])
-        else:
-            score = _refill(problem, h, path, cand)
-        if memo is not None:
-            memo.refills[h] = (key, cand, score)
-        col = np.argmax(score, axis=1)
-        top, best = score[np.arange(len(path)), col], cand[col]
-        win, cur = top > 0, np.asarray(path, dtype=np.int64)
-        gain[cur[win]], task[cur[win]] = top[win], best[win]
-    return gain, task
 
 
 def view(problem: Problem, paths: Sequence[Sequence[int]], memo: ViewMemo | None = None) -> View:
@@ -372,13 +195,16 @@ def view(problem: Problem, paths: Sequence[Sequence[int]], memo: ViewMemo | None
     prev = np.full(problem.n_tasks, START, dtype=np.int64)
     nxt = np.full(problem.n_tasks, END, dtype=np.int64)
     value = np.zeros(problem.n_tasks)
-    owner = np.full(problem.n_tasks, -1, dtype=np.int64)
+    owner, at = np.full(problem.n_tasks, -1, dtype=np.int64), np.full(problem.n_tasks, -1, dtype=np.int64)
     for h, part in enumerate(parts):
         if part.path:
             cur = list(part.path)
             prev[cur], nxt[cur], value[cur], owner[cur] = part.prev, part.next, part.value, h
-    length = np.array([part.length for part in parts])
-    refill, refill_with = refills(problem, paths, owner, memo)
+            at[cur] = np.arange(len(cur))
+    length, score = np.array([part.length for part in parts]), np.array([part.score for part in parts])
+    refill, refill_with = refills(
+        problem, paths, owner, memo.refills if memo is not None and memo.keep_refills else None
+    )
     seg = Segments(*(np.concatenate([p.seg[c] for p in parts]) for c in range(8)))
     cut = Cuts(*(np.concatenate([p.cut[c] for p in parts]) for c in range(9)))
-    return View(owner, value, prev, nxt, length, seg, cut, refill, refill_with)
+    return View(owner, value, prev, nxt, length, score, at, seg, cut, refill, refill_with)
