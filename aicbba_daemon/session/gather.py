@@ -6,30 +6,25 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from .session import AgentSession
 
 GATHER_FRACTION = 0.5
 GATHER_PERIODS = 0.1
 
 
-def gather_wait(session: AgentSession) -> float:
-    """How long (s) the oldest due bid may wait for others: none for a first step or after a
-    release or a stall (``dirty``), else :data:`GATHER_PERIODS` of a period."""
-    if session.dirty or not session.state.steps:
-        return 0.0
-    return GATHER_PERIODS * session.timing.period_s
+def gather_wait(at_once: bool, period_s: float) -> float:
+    """How long (s) the oldest due bid may wait for others: none when the step must come ``at_once``
+    (a first step, or after a release or a stall), else :data:`GATHER_PERIODS` of a period."""
+    return 0.0 if at_once else GATHER_PERIODS * period_s
 
 
-def gather_until(session: AgentSession, oldest_due: float | None, senders: Callable[[], set[int]], now: float) -> float:
-    """When the due bids should be stepped on: ``now`` once enough senders are due (or nothing
-    may wait), else when the oldest due bid (at ``oldest_due``; None: nothing is due) has waited
-    :func:`gather_wait`."""
+def gather_until(
+    wait: float, oldest_due: float | None, senders: Callable[[], set[int]], live_nb: int, now: float
+) -> float:
+    """When the due bids should be stepped on: ``now`` once enough of the ``live_nb`` live
+    neighbours are among the due bids' ``senders`` (or nothing may ``wait``), else when the oldest
+    due bid (at ``oldest_due``; None: nothing is due) has waited ``wait``."""
     if oldest_due is None:
         return math.inf
-    wait = gather_wait(session)
-    if not wait or len(senders()) >= GATHER_FRACTION * len(session.neighbors & session.members.live):
+    if not wait or len(senders()) >= GATHER_FRACTION * live_nb:
         return now
     return oldest_due + wait

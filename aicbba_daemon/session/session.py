@@ -310,11 +310,12 @@ class AgentSession:
 
     def gather_wait(self) -> float:
         """How long (s) the oldest due bid may wait for others (:func:`.gather.gather_wait`)."""
-        return gather.gather_wait(self)
+        return gather.gather_wait(self.dirty or not self.state.steps, self.timing.period_s)
 
     def gather_until(self, oldest_due: float | None, senders: Callable[[], set[int]], now: float) -> float:
         """When the due bids should be stepped on (:func:`.gather.gather_until`)."""
-        return gather.gather_until(self, oldest_due, senders, now)
+        live_nb = len(self.neighbors & self.members.live)
+        return gather.gather_until(self.gather_wait(), oldest_due, senders, live_nb, now)
 
     def wants_step(self, has_inbox: bool, now: float) -> bool:
         """Whether to step now: something to read, or a view changed outside a step, and not held."""
