@@ -95,9 +95,14 @@ def dataset_generate(
     count: int = typer.Option(DEFAULT_COUNT, "--count", "-n", help="Number of scenarios."),
     seed: int = typer.Option(DEFAULT_SEED, "--seed", help="Seed of the scenario distribution."),
     workers: int = typer.Option(0, "--workers", "-j", help="Processes (0 = all cores)."),
+    improve: bool = typer.Option(
+        False, "--improve", help="Score each heuristic after the improvement phase (what solve runs by default)."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the distribution statistics as JSON."),
 ) -> None:
     """Run CBBA with each heuristic on seeded scenarios; write the real scores to a file."""
+    from functools import partial
+
     from aicbba_daemon.learned.dataset import (
         distribution_stats,
         generate_records,
@@ -116,8 +121,10 @@ def dataset_generate(
         with progress_bar("dataset", count, as_json) as advance:
             write_dataset(
                 out,
-                generate_records(count, seed, workers or None, advance, solver=solve),
-                {"seed": seed, "count": count},
+                generate_records(
+                    count, seed, workers or None, advance, solver=partial(solve, improve=True) if improve else solve
+                ),
+                {"seed": seed, "count": count, "improve": improve},
             )
     except KeyboardInterrupt:
         typer.echo(f"interrupted: {out} not written (no partial file left)", err=True)
@@ -181,10 +188,11 @@ def train_command(
 
     target = DEFAULT_WEIGHTS if install else out
     cfg = TrainConfig(seed=seed, epochs=epochs, patience=patience)
-    from aicbba_daemon.learned.dataset import DESCRIPTION
+    from aicbba_daemon.learned.dataset import describe
 
     meta = {
-        "description": DESCRIPTION,
+        "description": describe(bool(header.get("improve"))),
+        "improve": bool(header.get("improve")),
         "file": data.name,
         "seed": header.get("seed"),
         "count": len(recs),

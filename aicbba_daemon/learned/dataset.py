@@ -37,6 +37,8 @@ DESCRIPTION = (
     "families, 2-10 agents, 5-60 tasks, 15% 3-D, rewards x0.25-x10 log-uniform with log-normal "
     "spread 0/0.5/1, finite budgets x0.25-x4, 20% unlimited, 20% imposed, 25% capacities redrawn"
 )
+#: What ``--improve`` datasets score instead: each heuristic's allocation after the improvement phase.
+IMPROVED = "CBBA then the improvement phase (solve(..., improve=True))"
 AGENTS = (2, 10)
 TASKS = (5, 60)
 
@@ -49,6 +51,13 @@ class Record:
     scores: tuple[float, ...]
     spec: dict[str, Any]
     tasks_assigned: tuple[int, ...] = ()
+
+
+def describe(improve: bool) -> str:
+    """The data description of a dataset scored plain (``DESCRIPTION``) or after the phase."""
+    if not improve:
+        return DESCRIPTION
+    return DESCRIPTION.replace("CBBA (full topology, no drops)", f"{IMPROVED} (full topology, no drops)", 1)
 
 
 def draw_spec(seed_seq: np.random.SeedSequence, index: int) -> dict[str, Any]:
