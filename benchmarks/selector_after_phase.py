@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from aicbba_daemon.learned import HEURISTICS, select_heuristic, shipped_weights
+from aicbba_daemon.learned import HEURISTICS, WeightsError, select_heuristic, shipped_weights
 from aicbba_daemon.learned.dataset import build_scenario, specs, ties
 from aicbba_daemon.learned.parallel import imap
 from aicbba_daemon.solve import solve
@@ -70,7 +70,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = ap.parse_args(argv)
     weights = tuple(str(w) for w in args.weights)
     for w in weights:
-        shipped_weights(w)  # fail here, naming the file, not in a worker
+        try:
+            shipped_weights(w)  # fail here, naming the file, not in a worker
+        except WeightsError as exc:
+            ap.error(f"--weights: {str(exc).split(': ', 1)[-1]}")
     work = partial(_one, weights=weights)
     rows = list(imap(work, specs(args.count, args.seed), args.workers or None, chunksize=1))
     plain = np.array([r["plain"] for r in rows])
