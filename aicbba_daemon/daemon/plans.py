@@ -28,13 +28,13 @@ from ..transport.plans import Plan, PlannedTask, encode_plan
 
 
 def agreed(session: AgentSession) -> bool:
-    """Whether the agent sees its swarm agreed: its view settled (quiet for ``settle_ms``), a first
-    step taken, and every live neighbour on its side heard with the agent's own digest
-    (:meth:`AgentSession.agrees`). Equal digests alone would do as a fixed point, but robots start
-    tasks on agreed plans: without the quiet time, under a 2 s partition both sides started more
-    of the same tasks and the heal moved an executing one (the live campaign's partition class,
-    4 of 20 runs; docs/live.md)."""
-    return session.settled and session.agrees()
+    """Whether the agent sees its swarm agreed: its view settled (quiet for ``settle_ms``, which
+    needs every live neighbour on its side heard), a first step taken, and every such neighbour
+    last said the agent's own digest. Equal digests alone would do as a fixed point, but robots
+    start tasks on agreed plans: without the quiet time, under a 2 s partition both sides started
+    more of the same tasks and the heal moved an executing one (the live campaign's partition
+    class, 4 of 20 runs; docs/live.md)."""
+    return session.settled and bool(session.state.steps) and not session.disagrees()
 
 
 def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revision: int, busy: bool = False) -> Plan:

@@ -297,17 +297,6 @@ class AgentSession:
         self._disagree = (self.state, key, out)
         return out
 
-    def agrees(self) -> bool:
-        """Whether every live neighbour on this side last said this agent's own digest (after its
-        first step, each heard at least once): then every view it hears is its own, a fixed point
-        of the rules, and nothing changes until news arrives. No quiet time is waited for."""
-        mine = self._digest()
-        return bool(self.state.steps) and all(
-            self.nb_digest.get(j, ("",))[0] == mine
-            for j in self.neighbors & self.members.live
-            if j not in self.departed and self.hears(j)
-        )
-
     def gather_wait(self) -> float:
         """How long (s) the oldest due bid may wait for others (:func:`.gather.gather_wait`)."""
         return gather.gather_wait(self.dirty or not self.state.steps, self.timing.period_s)
