@@ -54,16 +54,18 @@ def pct(xs: list[float], q: float) -> float:
     return round(float(np.percentile(xs, q)), 4) if xs else float("nan")
 
 
+def first_planned(view: dict) -> tuple[str, str]:
+    """The first live agent (by id) with a task in its plan, and that task; LookupError when none has one."""
+    for aid, row in sorted(view["agents"].items()):
+        if row["state"] == "live" and row["plan"]:
+            return aid, row["plan"][0]
+    raise LookupError("no live agent has a task left in its plan")
+
+
 def robot_done(sw: Swarm, watch: SwarmWatch, times: dict[str, list[float]]) -> None:
     """One robot's started then done on the first task of a live agent's plan (see the module doc)."""
     assert sw.transport is not None
-    view = watch.view()
-    aid, task = next(
-        ((a, v["plan"][0]) for a, v in sorted(view["agents"].items()) if v["state"] == "live" and v["plan"]),
-        (None, None),
-    )
-    if aid is None or task is None:
-        raise LookupError("no live agent has a task left in its plan")
+    aid, task = first_planned(watch.view())
     robot = Robot(aid, swarm=sw.keys.swarm, transport=sw.transport)
     robot.started(task)
     t0 = time.monotonic()
@@ -88,13 +90,7 @@ def robot_done(sw: Swarm, watch: SwarmWatch, times: dict[str, list[float]]) -> N
 def takeover(sw: Swarm, watch: SwarmWatch, times: dict[str, list[float]]) -> None:
     """A robot starts a task, its agent is SIGKILLed: the time until another agent holds it, agreed."""
     assert sw.procs is not None
-    view = watch.view()
-    aid, task = next(
-        ((a, v["plan"][0]) for a, v in sorted(view["agents"].items()) if v["state"] == "live" and v["plan"]),
-        (None, None),
-    )
-    if aid is None or task is None:
-        raise LookupError("no live agent has a task left in its plan")
+    aid, task = first_planned(watch.view())
     Robot(aid, swarm=sw.keys.swarm, transport=sw.transport).started(task)
     t0 = time.monotonic()
     sw.procs.kill(aid)

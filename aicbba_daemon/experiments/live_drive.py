@@ -14,13 +14,14 @@ feasible from the robots' reports. Per heuristic and policy: their means over th
 from __future__ import annotations
 
 import statistics
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..core.generate import generate
+from ..core.model import Scenario
 from ..sim.drive import drive
 from ..sim.live import LiveSimulation
 from ..sim.simulator import SimConfig
@@ -36,6 +37,25 @@ def _curve(banked: list[tuple[float, float]], t_end: float) -> list[float]:
     grid = np.linspace(0.0, max(t_end, 1e-9), GRID)
     idx = np.searchsorted(ts, grid, side="right") - 1
     return [round(vals[max(0, i)], 4) for i in idx]
+
+
+def pick(heuristic: str, scn: Scenario) -> str:
+    """The heuristic a run uses: ``heuristic``, or for ``auto`` (AI-CBBA) the learned selector's
+    pick for ``scn`` (numpy inference)."""
+    if heuristic != "auto":
+        return heuristic
+    from ..learned import select_heuristic
+
+    return select_heuristic(scn)[0]
+
+
+def wait_stats(waits: Iterable[float]) -> dict[str, float | None]:
+    """``mean_wait_s`` and ``p90_wait_s`` of the tasks' waits from arrival to done (None: none done)."""
+    ws = sorted(waits)
+    return {
+        "mean_wait_s": round(statistics.fmean(ws), 4) if ws else None,
+        "p90_wait_s": round(float(np.percentile(ws, 90)), 4) if ws else None,
+    }
 
 
 def live_drive_data(
@@ -60,14 +80,9 @@ def live_drive_data(
             ((k + 1) / rate, add, cancel) for k, (add, cancel) in enumerate(stream(seed + s, scn.task_ids, events))
         ]
         for h in heuristics:
-            chosen = h
-            if h == "auto":
-                from ..learned import select_heuristic
-
-                chosen = select_heuristic(scn)[0]
+            chosen = pick(h, scn)
             for policy in policies:
                 out = drive(LiveSimulation(scn, chosen, SimConfig(seed=seed + s), policy=policy), speed, arrivals)
-                waits = sorted(out.waits.values())
                 k = max(1, len(out.churn))
                 rows.append(
                     {
@@ -78,8 +93,7 @@ def live_drive_data(
                         "banked": round(out.banked[-1][1], 4),
                         "done": len(out.waits),
                         "undone": len(out.undone),
-                        "mean_wait_s": round(statistics.fmean(waits), 4) if waits else None,
-                        "p90_wait_s": round(float(np.percentile(waits, 90)), 4) if waits else None,
+                        **wait_stats(out.waits.values()),
                         "churn_per_event": round(sum(out.churn) / k, 4),
                         "rounds_per_event": round(out.rounds / k, 2),
                         "messages_per_event": round(out.messages / k, 1),

@@ -23,15 +23,13 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import numpy as np
-
 from ..core.generate import generate
 from ..daemon.config import SwarmOptions
 from ..daemon.live_events import LiveEvent
 from ..daemon.live_run import LiveRun
 from ..daemon.orchestrator import Swarm
 from .live import stream
-from .live_drive import _curve, summarize
+from .live_drive import _curve, pick, summarize, wait_stats
 
 
 class BidCounter:
@@ -110,11 +108,7 @@ def live_swarm_data(
     for s in range(streams):
         scn = generate(family, n, m, seed=seed + s)
         for h in heuristics:
-            chosen = h
-            if h == "auto":
-                from ..learned import select_heuristic
-
-                chosen = select_heuristic(scn)[0]
+            chosen = pick(h, scn)
             for policy in policies:
                 evs = _events(seed + s, scn.task_ids, events, rate, policy)
                 out = run_stream(scn, chosen, policy, evs, speed, seed + s, timeout_s)
@@ -142,7 +136,6 @@ def _row(
             for t in ev.args:
                 arrived.pop(t, None)
     done_at = live.get("done_at", {})
-    waits = sorted(done_at[t] - arrived[t] for t in arrived if t in done_at)
     adds = [r for ev, r in zip(evs, ev_rows) if ev.kind == "add"]
     k = max(1, len(adds))
     timeline = live.get("timeline", [])
@@ -158,8 +151,7 @@ def _row(
         "banked": round(float(live.get("banked") or 0.0), 4),
         "done": len(done_at),
         "undone": len([t for t in arrived if t not in done_at]),
-        "mean_wait_s": round(statistics.fmean(waits), 4) if waits else None,
-        "p90_wait_s": round(float(np.percentile(waits, 90)), 4) if waits else None,
+        **wait_stats(done_at[t] - arrived[t] for t in arrived if t in done_at),
         "churn_per_event": round(sum(len(r.get("churn", [])) for r in ev_rows) / k, 4),
         "rounds_per_event": None,
         "messages_per_event": round(sum(r.get("bids", 0) for r in ev_rows) / k, 1),
