@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 import pytest
+from allocations import random_allocation  # tests/algorithms is on sys.path (pytest prepend)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -21,26 +22,12 @@ from aicbba_daemon.algorithms.route import resequence
 from aicbba_daemon.algorithms.view import view
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.model import Problem, Scenario
-from aicbba_daemon.core.scoring import evaluate, path_length, path_problems
+from aicbba_daemon.core.scoring import evaluate, path_length
 from aicbba_daemon.core.validate import scenario_from_dict
 from aicbba_daemon.sim.simulator import SimConfig
 from aicbba_daemon.solve import solve
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-
-
-def random_allocation(problem: Problem, rng: np.random.Generator) -> list[list[int]]:
-    """A feasible, conflict-free allocation: tasks in random order, each appended to a random agent
-    whose path stays feasible (or left unassigned)."""
-    paths: list[list[int]] = [[] for _ in range(problem.n_agents)]
-    for j in rng.permutation(problem.n_tasks):
-        if rng.random() < 0.2:
-            continue
-        for i in rng.permutation(problem.n_agents):
-            if not path_problems(problem, int(i), [*paths[i], int(j)]):
-                paths[i].append(int(j))
-                break
-    return paths
 
 
 def check(problem: Problem, paths: list[list[int]]) -> float:

@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from allocations import random_allocation  # tests/algorithms is on sys.path (pytest prepend)
 
 from aicbba_daemon.algorithms.legs import Own, detours, insertion, owners, saved, without
 from aicbba_daemon.algorithms.refill import Refill, refills
@@ -22,18 +23,6 @@ def _skewed(problem: Problem, seed: int) -> Problem:
     m = problem.n_tasks
     skew = np.random.default_rng(seed).uniform(0, 1, (m, m))
     return dataclasses.replace(problem, dist_tt=problem.dist_tt + skew * (1 - np.eye(m)))
-
-
-def _allocation(problem: Problem, rng: np.random.Generator, keep: float) -> list[list[int]]:
-    paths: list[list[int]] = [[] for _ in range(problem.n_agents)]
-    for j in rng.permutation(problem.n_tasks):
-        if rng.random() > keep:
-            continue
-        for i in rng.permutation(problem.n_agents):
-            if not path_problems(problem, int(i), [*paths[i], int(j)]):
-                paths[i].append(int(j))
-                break
-    return paths
 
 
 def _brute(problem: Problem, paths: list[list[int]]) -> np.ndarray:
@@ -57,7 +46,7 @@ def _brute(problem: Problem, paths: list[list[int]]) -> np.ndarray:
 def test_refills_are_the_best_gain_of_any_place(family: str, symmetric: bool) -> None:
     p = generate(family, 3, 14, seed=5).problem
     p = p if symmetric else _skewed(p, 1)
-    paths = _allocation(p, np.random.default_rng(2), keep=0.6)
+    paths = random_allocation(p, np.random.default_rng(2), skip=0.4)
     gain, task = refills(p, paths, owners(p, paths))
     assert np.allclose(gain, _brute(p, paths), atol=1e-9)
     owner = owners(p, paths)
@@ -70,7 +59,7 @@ def test_refills_kept_as_the_pool_changes_equal_those_computed_afresh(symmetric:
     p = generate("hetero", 4, 30, seed=9).problem
     p = p if symmetric else _skewed(p, 3)
     rng = np.random.default_rng(4)
-    paths = _allocation(p, rng, keep=0.5)
+    paths = random_allocation(p, rng, skip=0.5)
     memo: dict[int, Refill] = {}
     for _ in range(12):  # tasks leave and join the pool, paths change
         kept = refills(p, paths, owners(p, paths), memo)
