@@ -61,7 +61,6 @@ MAX_EVENTS_PER_TICK = 2  # a mission may take milliseconds to decode and check
 MAX_TOKENS = 4096
 RECENT_MISSIONS = 64
 TRIM_PERIOD_S = 1.0
-TOKEN_QUERY_S = 1.0  # how long the start waits for a reply to "is alive/<id> held already?"
 
 
 class AgentDaemon:
@@ -115,12 +114,12 @@ class AgentDaemon:
     # ------------------------------------------------------------------ wiring
     def start(self) -> None:
         """Refuse to start when another daemon holds this id's liveliness token (:class:`DuplicateId`);
-        subscribe, declare the keys it puts on and the tokens, look for a twin started at the same
-        instant (:mod:`.fence`: the loser stops, :attr:`twin` says why), and fetch a mission
-        already announced: the orchestrator's, or else the one a live agent holds (a live mission
-        after its orchestrator exited, docs/live.md)."""
+        subscribe, declare the keys it puts on and its holder token, look for a twin started at the
+        same instant (:mod:`.fence`: the loser stops, :attr:`twin` says why), fetch a mission
+        already announced (the orchestrator's, or else the one a live agent holds: a live mission
+        after its orchestrator exited, docs/live.md), and declare ``alive/<id>`` last."""
         t, k, box = self.transport, self.keys, self.inbox
-        if t.token_live(k.alive(self.config.id), TOKEN_QUERY_S):  # asked first: see docs/protocol.md
+        if self.fence.taken():  # asked first: see docs/protocol.md
             raise already_live(self.config.id, self.config.swarm)
         t.subscribe(k.mission, box.on_event("mission"), max_bytes=MAX_MISSION_BYTES)
         t.subscribe(k.bid(), box.on_bid, max_bytes=MAX_MESSAGE_BYTES)
@@ -135,7 +134,6 @@ class AgentDaemon:
         own = (k.bid, k.beat, k.status, k.join, k.phase)
         t.advertise(*(key(self.config.id) for key in own))
         self.plans.declare()
-        t.declare_token(k.alive(self.config.id))
         self.fence.watch(self.stop)
         missions = t.fetch(k.mission, 2.0)
         peers = [] if missions else sorted({SwarmKeys.last_chunk(a) for a in t.live_tokens(k.alive(), 1.0)})
@@ -145,6 +143,8 @@ class AgentDaemon:
                 break
         for payload in missions:
             box.on_event("mission")(k.mission, payload)
+        # last: a token counts as live for two heartbeat timeouts before a first word is heard
+        t.declare_token(k.alive(self.config.id))
 
     def run(self, stop: threading.Event | None = None) -> None:
         """Loop until ``stop`` (or :attr:`stop`) is set."""

@@ -1,15 +1,16 @@
 """One daemon per id, including two started at the same instant (docs/protocol.md, "One daemon per id").
 
-A daemon asks whether ``alive/<id>`` is held before it declares its own token; two daemons that
-ask at the same instant both find nothing. Zenoh's answers cannot tell two holders of one key
-apart (measured, zenoh 1.10: a liveliness query of ``alive/<id>`` held by two sessions returns one
-reply to a third session and to the first holder, two to the second; replies carry no replier
-id), so each daemon also holds a token of its own, ``alive/<id>/<nonce>`` (a random 64-bit hex
-nonce), and asks for ``alive/<id>/*`` :data:`CHECKS_S` after declaring it. A daemon that finds a
-holder with a smaller nonce exits 2 (:class:`DuplicateId`); the smallest runs on. The rule is
-monotone (only a smaller nonce stops a daemon), so exactly one of the twins survives whatever
-each check sees, as long as the loser sees the winner once: two that both passed the first
-question declared their tokens within one query of each other, well inside the last check.
+A daemon asks whether ``alive/<id>`` (or a holder token, below) is held before it declares its
+own (:meth:`Fence.taken`); two daemons that ask at the same instant both find nothing. Zenoh's
+answers cannot tell two holders of one key apart (measured, zenoh 1.10: a liveliness query of
+``alive/<id>`` held by two sessions returns one reply to a third session and to the first
+holder, two to the second; replies carry no replier id), so each daemon also holds a token of
+its own, ``alive/<id>/<nonce>`` (a random 64-bit hex nonce), and asks for ``alive/<id>/*``
+:data:`CHECKS_S` after declaring it. A daemon that finds a holder with a smaller nonce exits 2
+(:class:`DuplicateId`); the smallest runs on. The rule is monotone (only a smaller nonce stops a
+daemon), so exactly one of the twins survives whatever each check sees, as long as the loser
+sees the winner once: two that both passed the first question declared their holder tokens
+within one query of each other, well inside the last check.
 A twin's exit leaves ``alive/<id>`` up (zenoh withdraws a key only when its last holder goes).
 """
 
@@ -49,6 +50,12 @@ class Fence:
     ) -> None:
         self.transport, self.keys, self.agent, self.on_twin = transport, keys, agent, on_twin
         self.nonce = secrets.token_hex(8)
+
+    def taken(self) -> bool:
+        """The question at the start, before this daemon holds anything: is ``alive/<id>`` held, or a
+        holder token of a daemon of this id still starting (it declares ``alive/<id>`` last)?"""
+        t, k = self.transport, self.keys
+        return t.token_live(k.alive(self.agent), QUERY_S) or bool(t.live_tokens(k.holder(self.agent), QUERY_S))
 
     def declare(self) -> None:
         """Hold ``alive/<id>/<nonce>`` (before ``alive/<id>`` itself)."""

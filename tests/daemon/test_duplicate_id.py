@@ -73,8 +73,8 @@ def lines_of(p: subprocess.Popen) -> list[str]:
 #: The daemon's entry with its start question forced to answer "not held" (as when two daemons
 #: ask at the same instant), so the twin checks must decide.
 RACED = (
-    "import sys; from aicbba_daemon.transport.zenoh_transport import ZenohTransport as Z; "
-    "Z.token_live = lambda self, key, timeout_s=1.0: False; "
+    "import sys; from aicbba_daemon.daemon.fence import Fence; "
+    "Fence.taken = lambda self: False; "
     "from aicbba_daemon.daemon.entry import main; sys.exit(main(sys.argv[1:]))"
 )
 
@@ -145,7 +145,7 @@ def test_twins_that_both_passed_the_start_question_are_fenced_by_nonce(swarm, fi
             d = daemons[label] = AgentDaemon(AgentConfig(id="a0", swarm=name), t)
             d.fence.nonce = nonce
             if label == "second":
-                t.token_live = lambda key, timeout_s=1.0: False  # type: ignore[method-assign]
+                d.fence.taken = lambda: False  # type: ignore[method-assign]
             d.start()
         assert wait_until(lambda: any(d.stop.is_set() for d in daemons.values()), 10), "nobody was fenced"
         assert [label for label, d in daemons.items() if d.stop.is_set()] == [fenced]

@@ -42,6 +42,32 @@ def test_a_second_daemon_of_a_live_id_refuses_to_start():
         twin.start()
 
 
+def test_a_daemon_still_starting_holds_the_id_and_goes_live_only_once_it_can_speak():
+    """A daemon declares ``alive/<id>`` last, after fetching the mission (the others count an agent
+    whose token appeared as live before its first word). While it is still starting, its holder
+    token alone refuses a second daemon of the id."""
+    sw = TickedSwarm(generate("uniform", 2, 4, seed=1))
+    t = sw.bus.open()
+    at_fetch: list[tuple[bool, bool]] = []
+    fetch = t.fetch
+
+    def spying_fetch(key_expr: str, timeout_s: float = 1.0) -> list[bytes]:
+        at_fetch.append((t.token_live(KEYS.alive("a2"), 1.0), bool(t.live_tokens(KEYS.holder("a2"), 1.0))))
+        return fetch(key_expr, timeout_s)
+
+    t.fetch = spying_fetch  # type: ignore[method-assign]
+    late = AgentDaemon(AgentConfig(id="a2", swarm=KEYS.swarm), t, clock=sw.clock, wall=lambda: EPOCH)
+    late.start()
+    assert at_fetch and at_fetch[0] == (False, True)  # holding its id, not yet live
+    assert t.token_live(KEYS.alive("a2"), 1.0)
+
+    holder = sw.bus.open()
+    holder.declare_token(KEYS.holder("a3", "1" * 16))  # a daemon of a3 between its two tokens
+    twin = AgentDaemon(AgentConfig(id="a3", swarm=KEYS.swarm), sw.bus.open(), clock=sw.clock, wall=lambda: EPOCH)
+    with pytest.raises(DuplicateId, match="'a3' is already live in swarm"):
+        twin.start()
+
+
 @pytest.mark.parametrize("first_larger", [True, False])
 def test_of_twins_that_both_started_the_larger_nonce_stops(first_larger):
     """Two daemons of a0 hold ``alive/a0`` (the second's start question answered "not held", as
@@ -49,7 +75,7 @@ def test_of_twins_that_both_started_the_larger_nonce_stops(first_larger):
     nonce stops, with the one-line refusal, whichever started first."""
     sw = TickedSwarm(generate("uniform", 2, 4, seed=1))
     twin = AgentDaemon(AgentConfig(id="a0", swarm=KEYS.swarm), sw.bus.open(), clock=sw.clock, wall=lambda: EPOCH)
-    twin.transport.token_live = lambda key, timeout_s=1.0: False  # type: ignore[method-assign]
+    twin.fence.taken = lambda: False  # type: ignore[method-assign]
     first = sw.daemons["a0"]  # started, with a random nonce
     twin.fence.nonce = "0" * 16 if first_larger else "f" * 16
     twin.start()

@@ -157,11 +157,14 @@ class Driver:
         return self.t_publish
 
     def wait(self, until: Callable[[Snapshot], bool] | None = None, timeout_s: float = 60.0) -> Mission:
-        """Poll until the snapshot converges (and ``until`` holds) or ``timeout_s`` passes."""
+        """Poll until the snapshot converges with every agent that holds a token live (and ``until``
+        holds) or ``timeout_s`` passes. A daemon slow to speak after its token appeared is silent
+        for a moment, and the others agree without it first: the tests compare with the whole
+        swarm's assignment."""
         deadline = time.monotonic() + timeout_s
         while True:
             snap = self.monitor.snapshot()
-            if snap.converged and (until is None or until(snap)):
+            if snap.converged and not snap.silent and (until is None or until(snap)):
                 break
             if time.monotonic() > deadline:
                 return Mission(False, None, self.assignment(snap), snap)

@@ -101,8 +101,9 @@ def test_an_insider_forging_stamps_is_refused_and_named(secure, variant, count):
     a1 is the only agent named (``forged_stamp/a1``), and no other traffic
     is refused or invalid."""
     result, sus = run_attack(secure, variant, count)
-    assert result.converged, (result.snapshot, sus)
-    assert result.assignment == solve(SCN, "cbba", "H2").assignment
+    snap = result.snapshot
+    assert result.converged, (snap, sus)
+    assert result.assignment == solve(SCN, "cbba", "H2").assignment, (snap.live, snap.silent, snap.departed)
     named = {k for kind in NAMED for k in sus.get(kind, {})}
     assert named - {"total"} == {"a1"}, sus
     assert not {k for k in sus if k not in (*NAMED, "stale_mission")}, sus  # a previous mission's: not a warning

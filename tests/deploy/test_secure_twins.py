@@ -39,7 +39,7 @@ def test_twins_are_fenced_through_the_access_control(tmp_path):
             d = AgentDaemon(AgentConfig(id="a1", swarm=swarm), t)
             d.fence.nonce = nonce
             if daemons:  # the race: the second's start question answers "not held"
-                t.token_live = lambda key, timeout_s=1.0: False  # type: ignore[method-assign]
+                d.fence.taken = lambda: False  # type: ignore[method-assign]
             d.start()
             daemons.append(d)
         deadline = time.monotonic() + 10
