@@ -154,15 +154,21 @@ def _feasible(problem: Problem, move: Move) -> bool:
     return True
 
 
-def resolve(bids: Sequence[Move | None]) -> list[Move]:
+def resolve(bids: Sequence[Move | None], check: Callable[[Move], bool] | None = None) -> list[Move]:
     """The bids every agent accepts, by the same rule everywhere: by gain (ties to the lower agent
-    index), each accepted unless an accepted bid already involves its bidder, holder or tasks."""
+    index), each accepted unless an accepted bid already involves its bidder, holder or tasks.
+
+    ``check`` (a received bid's verification) is asked only of a bid about to be accepted; one it
+    refuses counts as none. The same bids are accepted as when every refused bid was dropped
+    first: a bid that is not accepted changes nothing for the bids after it."""
     busy: set[int] = set()
     taken: set[int] = set()
     accepted = []
     for move in sorted((m for m in bids if m is not None), key=lambda m: (-m.gain, m.agent)):
         agents = {a for a, _ in move.changes()}
         if agents & busy or taken.intersection(move.tasks):
+            continue
+        if check is not None and not check(move):
             continue
         busy |= agents
         taken.update(move.tasks)

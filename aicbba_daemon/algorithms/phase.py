@@ -89,12 +89,12 @@ class PhaseAgent:
 
     def receive(self, msg: dict[str, Any]) -> bool:
         """Take another agent's message of this round; a bid that fails :func:`verify` counts as
-        none. Returns whether the message was for this round."""
+        none (verified in :meth:`advance`, only if it is about to be accepted). Returns whether
+        the message was for this round."""
         if msg["round"] != self.round or self.done:
             return False
         move = from_wire(msg["bid"])
-        ok = move is not None and move.agent == msg["agent"] and verify(self.problem, self.paths, move, self.margin)
-        self.bids[int(msg["agent"])] = move if ok else None
+        self.bids[int(msg["agent"])] = move if move is not None and move.agent == msg["agent"] else None
         return True
 
     def ready(self, live: Sequence[int] | None = None) -> bool:
@@ -103,7 +103,12 @@ class PhaseAgent:
 
     def advance(self) -> list[Move]:
         """Resolve this round's bids, apply them and move to the next round (or end the phase)."""
-        accepted = resolve(list(self.bids.values()))
+        own = self.bids.get(self.index)
+
+        def check(move: Move) -> bool:  # this agent's own bid needs no verifying
+            return move is own or verify(self.problem, self.paths, move, self.margin)
+
+        accepted = resolve(list(self.bids.values()), check)
         if accepted:
             self.paths = apply_moves(self.paths, accepted)
             touched = sorted({a for m in accepted for a, _ in m.changes()})

@@ -43,7 +43,12 @@ def encode_phase(mission: str, msg: dict[str, Any]) -> bytes:
 
 
 def _tasks(val: Any, n_tasks: int, field: str) -> list[int]:
-    if not isinstance(val, list) or len(val) > n_tasks or not all(_is_index(t, n_tasks) for t in val):
+    # every element an int (not a bool: ``type is int``) within 0..n_tasks-1, checked at C speed
+    if (
+        not isinstance(val, list)
+        or len(val) > n_tasks
+        or (val and (set(map(type, val)) != {int} or min(val) < 0 or max(val) >= n_tasks))
+    ):
         raise WireError(f"{field}: must be a list of at most {n_tasks} task indices")
     return val
 

@@ -202,6 +202,59 @@ def test_a_bid_that_claims_more_than_it_gains_is_refused() -> None:
 
 
 @SETTINGS
+@given(family=st.sampled_from(FAMILIES), n=st.integers(2, 6), m=st.integers(1, 30), seed=st.integers(0, 10_000))
+def test_checking_bids_only_when_the_resolution_reaches_them_accepts_the_same_bids(
+    family: str, n: int, m: int, seed: int
+) -> None:
+    """Some agents' bids are forged (gain inflated, a task stolen from a third agent, an agent
+    twice): resolving with ``verify`` asked lazily accepts exactly what dropping every refused bid
+    first accepts, and no refused bid."""
+    scn = generate(family, n, m, seed=seed)
+    p = scn.problem
+    rng = np.random.default_rng(seed)
+    paths = random_allocation(p, rng)
+    known = view(p, paths)
+    bids = [propose(p, paths, i, known, 1e-6) for i in range(n)]
+    for i in rng.permutation(n)[: rng.integers(1, n + 1)]:
+        move = bids[i]
+        how = rng.integers(3)
+        if move is not None and how == 0:
+            bids[i] = dataclasses.replace(move, gain=move.gain + float(rng.uniform(1, 500)))
+        elif how == 1 and any(paths[k] for k in range(n) if k != i):
+            k = int(rng.choice([k for k in range(n) if k != i and paths[k]]))
+            bids[i] = Move("insert", i, (paths[k][0],), 1e6, tuple(paths[i]) + (paths[k][0],))
+        elif how == 2:
+            bids[i] = Move("insert", i, (), 1e6, tuple(paths[i]), more=((i, tuple(paths[i])),))
+
+    def ok(move: Move) -> bool:
+        return verify(p, paths, move, 1e-6)
+
+    eager = resolve([b if b is not None and ok(b) else None for b in bids])
+    lazy = resolve(bids, ok)
+    assert lazy == eager and all(ok(b) for b in lazy)
+
+
+def test_a_phase_agent_refuses_a_received_bid_that_claims_more_than_it_gains() -> None:
+    """Two agents; a1's bid arrives with its gain inflated: a0 accepts nothing of it (its own bid,
+    or none), where an honest copy of the same bid would have been accepted."""
+    scn = hand(
+        [{"start": [0, 0], "end": [0, 0], "energy": 100.0}, {"start": [50, 0], "end": [50, 0], "energy": 100.0}],
+        [(10, 0, 15.0), (52, 0, 15.0)],
+    )
+    p = scn.problem
+    honest, forged = PhaseAgent(p, 0, [[], []]), PhaseAgent(p, 0, [[], []])
+    msg = PhaseAgent(p, 1, [[], []]).bid()
+    assert msg["bid"] is not None
+    inflated = json.loads(json.dumps(msg))
+    inflated["bid"]["gain"] += 1.0
+    for agent, m in ((honest, msg), (forged, inflated)):
+        agent.bid()
+        assert agent.receive(m) and agent.ready()
+    took = {mv.agent for mv in honest.advance()}
+    assert 1 in took and 1 not in {mv.agent for mv in forged.advance()}
+
+
+@SETTINGS
 @given(
     family=st.sampled_from(FAMILIES),
     n=st.integers(1, 6),
