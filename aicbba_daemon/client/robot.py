@@ -27,6 +27,12 @@ FETCH_S = 1.0
 RESEND_S = 0.5
 
 
+class StartsOnHold(RuntimeError):
+    """The agent's plan says ``hold``: an agent of the mission is silent and may be cut off, not
+    gone, so no robot starts a new task until the plan's hold clears (docs/live.md, "Starts on
+    hold"). Wait for the next plan (:meth:`Robot.plans`) and try again."""
+
+
 def _state(plan: Plan, task: str) -> str | None:
     """The state of ``task`` in ``plan`` (None: not in it)."""
     return next((t.state for t in plan.tasks if t.id == task), None)
@@ -103,7 +109,14 @@ class Robot:
     def started(self, task: str, timeout: float = 5.0) -> Plan:
         """Tell the agent its robot started ``task`` (in its latest plan): the task is locked to this
         robot until it fails it or its agent is gone past the takeover delay. Returns the first plan
-        that shows it ``executing``; TimeoutError when none came (the agent refused or is away)."""
+        that shows it ``executing``; TimeoutError when none came (the agent refused or is away);
+        :class:`StartsOnHold` when the latest plan says ``hold`` (the agent refuses it too)."""
+        plan = self.plan(timeout)
+        if plan.hold and _state(plan, task) != "executing":
+            raise StartsOnHold(
+                f"agent '{self.agent}' holds starts (plan revision {plan.revision}): an agent of the mission is"
+                " silent; start no new task until the plan's hold clears"
+            )
         return self._progress("started", task, "", timeout, lambda p: _state(p, task) == "executing")
 
     def done(self, task: str, timeout: float = 5.0) -> Plan:

@@ -357,7 +357,7 @@ class AgentDaemon:
         busy = phaser is not None and phaser.pending()  # the state awaits its improvement phase
         self._report(run, now, busy)
         heard = not run.unseen(self.tokens)  # no plan before every live agent's full bid came
-        self.plans.update(run.mission.mission_id, run.scn, session, heard=heard, busy=busy)
+        self.plans.update(run.mission.mission_id, run.scn, session, now, heard=heard, busy=busy)
         self.joiner.due(now, run.unheard(self.tokens), self.transport.put)
         self._beat(run)
 

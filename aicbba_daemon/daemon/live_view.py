@@ -151,6 +151,7 @@ class SwarmWatch:
                 "executing": executing,
                 "revision": plan.revision if plan else None,
                 "agreed": plan.agreed if plan else False,
+                "hold": plan.hold if plan else False,
                 "digest": plan.digest if plan else None,
                 "done": list(plan.done) if plan else [],
                 "banked": plan.banked if plan else 0.0,

@@ -28,18 +28,24 @@ from ..transport.plans import Plan, PlannedTask, encode_plan
 
 
 def agreed(session: AgentSession) -> bool:
-    """Whether the agent sees its swarm agreed: its view settled (quiet for ``settle_ms``, which
-    needs every live neighbour on its side heard), a first step taken, and every such neighbour
-    last said the agent's own digest. Equal digests alone would do as a fixed point, but robots
-    start tasks on agreed plans: without the quiet time, under a 2 s partition both sides started
-    more of the same tasks and the heal moved an executing one (the live campaign's partition
-    class, 4 of 20 runs; docs/live.md)."""
-    return session.settled and bool(session.state.steps) and not session.disagrees()
+    """Whether the agent sees its swarm agreed: a first step taken, and every live neighbour on its
+    side heard with the agent's own digest (a fixed point of the rules: nothing changes until news
+    comes). No quiet time is waited for; what kept a partition's sides from starting the same
+    tasks is the hold (``session/hold.py``), not a wait."""
+    return session.agrees()
 
 
-def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revision: int, busy: bool = False) -> Plan:
+def plan_of(
+    agent: str,
+    mission: str,
+    scn: Scenario,
+    session: AgentSession,
+    revision: int,
+    busy: bool = False,
+    hold: bool = False,
+) -> Plan:
     """Agent ``agent``'s plan now: its path's tasks in execution order (``busy``: the state awaits
-    its improvement phase, so it is not agreed yet)."""
+    its improvement phase, so it is not agreed yet; ``hold``: robots start no new task)."""
     tasks = tuple(
         PlannedTask(
             scn.tasks[j].id,
@@ -59,6 +65,7 @@ def plan_of(agent: str, mission: str, scn: Scenario, session: AgentSession, revi
         mission=mission,
         revision=revision,
         agreed=agreed(session) and not busy,
+        hold=hold,
         digest=session.own_digest(),
         tasks=tasks,
         done=tuple(scn.tasks[j].id for j in done),
@@ -94,23 +101,24 @@ class PlanBoard:
         self.mission = payload
 
     def update(
-        self, mission: str, scn: Scenario, session: AgentSession, heard: bool = True, busy: bool = False
+        self, mission: str, scn: Scenario, session: AgentSession, now: float, heard: bool = True, busy: bool = False
     ) -> bool:
         """Publish the plan when what it says changed; whether it did. No plan of a mission goes
         out before the agent ``heard`` every live agent of it on it (a full bid of each delivered,
         ``MissionRun.unseen``): until then its claims are its own alone (a newcomer's or a
         restarted agent's first build holds tasks others finished or execute, which their bids
-        tell it), and the plan it would say is only that. ``busy``: see :func:`plan_of`."""
+        tell it), and the plan it would say is only that. ``busy``: see :func:`plan_of`; ``now``:
+        the session's clock (whether starts are on hold)."""
         if not heard and (self._said is None or self._said[0] != mission):
             return False
-        ok = agreed(session) and not busy
-        locked = (tuple(sorted(session.locked)), tuple(sorted(session.done)), session.reported)  # news at once
+        ok, hold = agreed(session) and not busy, session.starts_on_hold(now)
+        locked = (tuple(sorted(session.locked)), tuple(sorted(session.done)), session.reported, hold)  # news at once
         said = (mission, ok, tuple(session.state.path) if ok else None, session.own_digest() if ok else "", locked)
         if said == self._said:
             return False
         self._said = said
         self.revision = max(self.revision + 1, int(self.wall() * 1000))
-        self.plan = plan_of(self.agent, mission, scn, session, self.revision, busy)
+        self.plan = plan_of(self.agent, mission, scn, session, self.revision, busy, hold)
         self.payload = encode_plan(self.plan)
         self.transport.put(self.keys.plan(self.agent), self.payload)
         self.sent += 1

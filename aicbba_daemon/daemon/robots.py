@@ -125,7 +125,7 @@ class Driver:
                 r.waiting, r.target, r.last_put, r.moved_at = r.target, None, -math.inf, None
                 self._put(r, Progress(agent=aid, mission=mission, event="done", task=r.waiting), now)
             return
-        if row["plan"] and row["agreed"]:
+        if row["plan"] and row["agreed"] and not row.get("hold"):  # starts on hold: a silent agent may be cut off
             first = row["plan"][0]
             if r.asked != first:
                 r.asked, r.last_put = first, -math.inf

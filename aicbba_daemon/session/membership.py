@@ -99,9 +99,13 @@ class Membership:
         """The observer itself was stalled: everyone counts as heard ``now`` (the silence was its own)."""
         self.heard = [max(h, now) for h in self.heard]
 
+    def deadline(self, i: int) -> float:
+        """When agent ``i`` counts as silent unless heard again (its timeout after its last beat)."""
+        return self.heard[i] + (self.timeout[i] if self.spoke[i] else FIRST_WORD * self.dead_s)
+
     def is_alive(self, i: int, now: float) -> bool:
         """Token present and heard within its timeout (no full message yet: :data:`FIRST_WORD` ``dead_s``)."""
-        return self.token[i] and now - self.heard[i] <= (self.timeout[i] if self.spoke[i] else FIRST_WORD * self.dead_s)
+        return self.token[i] and now <= self.deadline(i)
 
     def sweep(self, now: float) -> tuple[list[int], list[int]]:
         """Update :attr:`live`; return the agents that (departed, joined) since the last sweep."""

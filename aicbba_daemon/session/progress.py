@@ -81,6 +81,8 @@ def start_task(session: AgentSession, j: int, now: float, stamp_s: float = 0.0) 
         return None
     if j not in st.path or j in session.done:
         return "not in the agent's plan"
+    if session.starts_on_hold(now):
+        return "starts are on hold (an agent of the mission is silent)"
     i = session.index
     y, z = st.y.copy(), st.z.copy()
     y[j], z[j] = LOCK_BID + max(0.0, float(stamp_s)), i

@@ -23,6 +23,7 @@ from ..core.cbba import DONE_BID, AgentState, BidMessage, CbbaEngine, changed, d
 from ..core.stamps import StampCheck, StampGuard
 from . import gather
 from .carry import inherit
+from .hold import starts_held_until
 from .membership import Membership
 from .progress import learn_done, lose_locks, rebuild_engine
 from .rules import Rules, Timing
@@ -297,6 +298,15 @@ class AgentSession:
         self._disagree = (self.state, key, out)
         return out
 
+    def agrees(self) -> bool:
+        """Whether every live neighbour on this side was heard and last said this agent's own
+        digest (after its first step): a fixed point of the rules, without waiting a quiet time."""
+        mine = self._digest()
+        live = self.neighbors & self.members.live
+        return bool(self.state.steps) and all(
+            self.nb_digest.get(j, ("",))[0] == mine for j in live if j not in self.departed and self.hears(j)
+        )
+
     def gather_wait(self) -> float:
         """How long (s) the oldest due bid may wait for others (:func:`.gather.gather_wait`)."""
         return gather.gather_wait(self.dirty or not self.state.steps, self.timing.period_s)
@@ -372,6 +382,10 @@ class AgentSession:
         """The agents this one counts as alive, itself included, sorted."""
         return tuple(sorted(self.members.live | {self.index}))
 
+    def starts_on_hold(self, now: float) -> bool:
+        """Whether robots start no new task now (a silent agent may be cut off: ``hold.py``)."""
+        return starts_held_until(self.members, self.index, self.timing.takeover_s) > now
+
     def next_deadline(self, other: float) -> float:
         """The earliest time something is due: a rebroadcast, settlement, or ``other`` (the
         caller's own: a status, a delivery, a scheduled event); no sooner than a hold."""
@@ -380,4 +394,6 @@ class AgentSession:
             nxt = min(nxt, self.last_full + self.timing.period_s)
         if not self.settled:
             nxt = min(nxt, self.quiet_since() + self.timing.settle_s)
+        if (end := starts_held_until(self.members, self.index, self.timing.takeover_s)) > self.last_tick:
+            nxt = min(nxt, end)  # the plans say when the hold ends
         return min(nxt, self.hold_until) if self.dirty else nxt

@@ -2,9 +2,10 @@
 its robot's progress (``progress/<agent>``: a task started or failed).
 
 A plan is what a robot executes: the agent's mission, a ``revision`` that rises with every change
-of what the plan says, whether the agent sees its swarm ``agreed`` (its view settled and every live
-neighbour's digest equal to its own), the ``digest`` of its (y, z), and its tasks in execution
-order with their positions, rewards and states. JSON rather than the swarm's msgpack so that a
+of what the plan says, whether the agent sees its swarm ``agreed`` (every live neighbour's digest
+equal to its own), whether starts are on ``hold`` (start no new task: an agent of the mission is
+silent), the ``digest`` of its (y, z), and its tasks in execution order with their positions,
+rewards and states. JSON rather than the swarm's msgpack so that a
 robot's stack (zenoh-c, zenoh-pico, a ROS bridge) reads it with any JSON parser. Decoding checks
 everything (size cap first, types, ranges) and raises :class:`~.wirebase.WireError`.
 """
@@ -45,6 +46,7 @@ class Plan:
     agreed: bool
     digest: str
     tasks: tuple[PlannedTask, ...]
+    hold: bool = False  # start no new task: an agent of the mission is silent, maybe cut off
     done: tuple[str, ...] = ()
     banked: float = 0.0
     finished: dict[str, str] = field(default_factory=dict)  # every finished task it knows: its agent
@@ -60,6 +62,7 @@ class Plan:
             "mission": self.mission,
             "revision": self.revision,
             "agreed": self.agreed,
+            "hold": self.hold,
             "digest": self.digest,
             "tasks": [
                 {"id": t.id, "position": list(t.position), "reward": t.reward, "state": t.state} for t in self.tasks
@@ -146,6 +149,9 @@ def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
         raise WireError(f"revision: must be an integer in 1..{MAX_REVISION}")
     if not isinstance(agreed, bool):
         raise WireError("agreed: must be true or false")
+    hold = obj.get("hold", False)
+    if not isinstance(hold, bool):
+        raise WireError("hold: must be true or false")
     if not isinstance(tasks, list) or len(tasks) > MAX_MISSION_TASKS:
         raise WireError(f"tasks: must be a list of at most {MAX_MISSION_TASKS}")
     done = obj.get("done", [])
@@ -169,6 +175,7 @@ def decode_plan(data: bytes, *, agent: str | None = None) -> Plan:
         mission=_str(obj, "mission"),
         revision=rev,
         agreed=agreed,
+        hold=hold,
         digest=_str(obj, "digest"),
         tasks=tuple(_task(t, j) for j, t in enumerate(tasks)),
     )
