@@ -11,9 +11,9 @@ from __future__ import annotations
 import difflib
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from .errors import ScenarioError
 from .ids import chunk_problem
@@ -138,8 +138,41 @@ def _parse_task(raw: Any, where: str, seen: set[str]) -> Task:
     )
 
 
-def scenario_from_dict(raw: Any) -> Scenario:
-    """Validate a decoded scenario document; raise :class:`ScenarioError` naming the bad field."""
+T = TypeVar("T")
+
+
+class ParseMemo:
+    """The agents and tasks of the last scenario document parsed, by id, with their raw objects: a
+    live mission's child repeats most of its parent's (docs/live.md), and an item equal to one
+    already checked is that item again (its id is still checked unique, the whole scenario's
+    checks still run). An agent daemon keeps one across its missions."""
+
+    def __init__(self) -> None:
+        self.agents: dict[str, tuple[dict[str, Any], Agent]] = {}
+        self.tasks: dict[str, tuple[dict[str, Any], Task]] = {}
+
+
+def _item(
+    parse: Callable[[Any, str, set[str]], T],
+    check_id: Callable[[Any, str, set[str]], str],
+    known: dict[str, tuple[dict[str, Any], T]],
+    raw: Any,
+    where: str,
+    seen: set[str],
+) -> T:
+    """``parse(raw, where, seen)``, or the item parsed before from an object equal to ``raw``
+    (its id checked unique by ``check_id``)."""
+    key = raw.get("id") if isinstance(raw, dict) else None
+    hit = known.get(key) if isinstance(key, str) else None
+    if hit is None or hit[0] != raw:
+        return parse(raw, where, seen)
+    check_id(raw["id"], f"{where}.id", seen)
+    return hit[1]
+
+
+def scenario_from_dict(raw: Any, memo: ParseMemo | None = None) -> Scenario:
+    """Validate a decoded scenario document; raise :class:`ScenarioError` naming the bad field
+    (``memo``: items checked before need no second check, see :class:`ParseMemo`)."""
     if not isinstance(raw, dict):
         raise ScenarioError("scenario", "must be a JSON object")
     _check_fields(raw, SCENARIO_FIELDS, "")
@@ -160,8 +193,11 @@ def scenario_from_dict(raw: Any) -> Scenario:
             raise ScenarioError(key, f"{len(raw[key])} {key}: more than {cap}, the most a scenario may hold")
     agent_seen: set[str] = set()
     task_seen: set[str] = set()
-    agents = tuple(_parse_agent(a, f"agents[{i}]", agent_seen) for i, a in enumerate(raw["agents"]))
-    tasks = tuple(_parse_task(t, f"tasks[{j}]", task_seen) for j, t in enumerate(raw["tasks"]))
+    memo_a, memo_t = (memo.agents, memo.tasks) if memo is not None else ({}, {})
+    agents = tuple(
+        _item(_parse_agent, _agent_id, memo_a, a, f"agents[{i}]", agent_seen) for i, a in enumerate(raw["agents"])
+    )
+    tasks = tuple(_item(_parse_task, _ident, memo_t, t, f"tasks[{j}]", task_seen) for j, t in enumerate(raw["tasks"]))
     for j, t in enumerate(tasks):
         if t.id in agent_seen:
             raise ScenarioError(
@@ -169,6 +205,9 @@ def scenario_from_dict(raw: Any) -> Scenario:
             )
     _check_dims(agents, tasks)
     _check_reachable_end(agents)
+    if memo is not None:
+        memo.agents = {a.id: (r, a) for r, a in zip(raw["agents"], agents)}
+        memo.tasks = {t.id: (r, t) for r, t in zip(raw["tasks"], tasks)}
     return Scenario(name=name, agents=agents, tasks=tasks, meta=raw.get("meta"))
 
 

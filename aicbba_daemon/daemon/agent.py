@@ -21,7 +21,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..core.model import Scenario
-from ..core.validate import scenario_from_dict
+from ..core.validate import ParseMemo, scenario_from_dict
 from ..transport.beats import MAX_ASK_BYTES, MAX_BEAT_BYTES, decode_ask
 from ..transport.deltas import encode_next
 from ..transport.joins import MAX_JOIN_BYTES
@@ -65,9 +65,7 @@ TRIM_PERIOD_S = 1.0
 
 class AgentDaemon:
     """One agent daemon on ``transport``; call :meth:`start` then :meth:`run` (or :meth:`tick`).
-
-    ``clock`` (monotonic seconds) schedules everything; ``wall`` (seconds) stamps the engine.
-    """
+    ``clock`` (monotonic seconds) schedules everything; ``wall`` (seconds) stamps the engine."""
 
     def __init__(
         self,
@@ -98,6 +96,7 @@ class AgentDaemon:
         self.plans = PlanBoard(transport, self.keys, config.id, wall)
         self.joiner = Joiner(config.id, self.keys, config.describe)
         self.phase_box = PhaseBox(self.inbox.ready.set)  # improvement-phase messages (``phasing.py``)
+        self.parsed = ParseMemo()
         self.phaser: PhaseDriver | None = None
 
     @property
@@ -241,7 +240,7 @@ class AgentDaemon:
         if mission.mission_id in self.mission_ids:
             return
         early, replay = self.unknown.arrived(mission.mission_id)
-        scn = scenario_from_dict(mission.scenario)
+        scn = scenario_from_dict(mission.scenario, self.parsed)  # a child repeats most of its parent
         fault = check_faults({**mission.fault, **self.config.faults}, "fault")
         index = scn.agent_index.get(self.config.id)
         run = None
