@@ -4,6 +4,7 @@ cancelled task's absence (docs/live.md).
     python benchmarks/bench_live.py                            # 10 x 50, 20 adds and 10 cancels
     python benchmarks/bench_live.py --events 40 --drop 0.3     # at 30 % drop
     python benchmarks/bench_live.py --settle-ms 30 --json
+    python benchmarks/bench_live.py --heuristic H1             # the bids of swarm run's default
 
 A real swarm over Zenoh on loopback (the agents ``swarm run`` spawns: the daemon of a hand-started
 ``aicbba agent``) runs one mission to agreement; then this script applies task events one at a
@@ -128,6 +129,7 @@ def main() -> int:
     ap.add_argument("--latency-ms", type=float, default=0.0)
     ap.add_argument("--settle-ms", type=float, default=None, help="the mission's quiet period (default: the swarm's)")
     ap.add_argument("--replan", default="keep")
+    ap.add_argument("--heuristic", default="H2", help="the agents' bids (H2: every new task finds an owner)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--timeout", type=float, default=20.0)
     ap.add_argument("--json", action="store_true")
@@ -136,7 +138,7 @@ def main() -> int:
     scn = generate("uniform", n, m, seed=args.seed)
     rng = np.random.default_rng(args.seed)
     opts = SwarmOptions(
-        heuristic="H2",
+        heuristic=args.heuristic,
         drop=args.drop,
         latency_ms=args.latency_ms,
         settle_ms=args.settle_ms,
@@ -202,6 +204,7 @@ def main() -> int:
     out = {
         "takeover_delay_s": delay,
         "size": args.size,
+        "heuristic": args.heuristic,
         "drop": args.drop,
         "latency_ms": args.latency_ms,
         "settle_ms": opts.timing(n)[0],

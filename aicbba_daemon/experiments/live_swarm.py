@@ -70,22 +70,21 @@ def run_stream(
             return {"problems": [f"the first result exited {code}"], "live": {}, "bids": bids}
         assert swarm.transport is not None
         swarm.transport.subscribe(swarm.keys.bid("*"), bids)
-        run = LiveRun(swarm, tuple(events), speed, timeout_s)
-        live = _counted(run, bids)
+        live = CountedRun(bids, swarm, tuple(events), speed, timeout_s).run()
     return {"problems": list(live["violations"]), "live": live, "bids": bids}
 
 
-def _counted(run: LiveRun, bids: BidCounter) -> dict[str, Any]:
-    """``run.run()``, each event's row given the bids put from its start to its agreement."""
-    apply = run.apply
+class CountedRun(LiveRun):
+    """A live run whose event rows also give the bids put from each event's start to its agreement."""
 
-    def counted(ev: LiveEvent) -> dict[str, Any]:
-        m0, b0 = bids.messages, bids.bytes
-        row = apply(ev)
-        return {**row, "bids": bids.messages - m0, "bid_bytes": bids.bytes - b0}
+    def __init__(self, bids: BidCounter, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.bids = bids
 
-    run.apply = counted  # type: ignore[method-assign]
-    return run.run()
+    def apply(self, ev: LiveEvent) -> dict[str, Any]:
+        m0, b0 = self.bids.messages, self.bids.bytes
+        row = super().apply(ev)
+        return {**row, "bids": self.bids.messages - m0, "bid_bytes": self.bids.bytes - b0}
 
 
 def live_swarm_data(
