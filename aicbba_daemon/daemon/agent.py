@@ -390,7 +390,7 @@ class AgentDaemon:
     def _report(self, run: MissionRun, now: float, busy: bool = False) -> None:
         """Publish the status when settlement, the live set or (once settled) the digest changed,
         or when the orchestrator asked for it (docs/protocol.md, "status")."""
-        st = run.status(self.config.id, self.counters, now, busy)
+        st = run.status(self.config.id, lambda: self.counters, now, busy)
         if st is None:
             return
         data = encode_status(st)

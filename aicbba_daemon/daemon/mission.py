@@ -8,6 +8,7 @@ import heapq
 import itertools
 import logging
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -325,10 +326,11 @@ class MissionRun:
             want=tuple(sorted(self.want)),
         )
 
-    def status(self, agent: str, counters: Counter[str], now: float, busy: bool = False) -> Status | None:
+    def status(self, agent: str, counters: Callable[[], Counter[str]], now: float, busy: bool = False) -> Status | None:
         """The status to publish now, or None: one is due when settlement, the live set or (once
         settled) the digest changed, or when the orchestrator asked (:attr:`asked`). ``busy``: an
-        improvement phase runs (``phasing.py``), so the state is not settled yet."""
+        improvement phase runs (``phasing.py``), so the state is not settled yet; ``counters``:
+        called only when a status is due."""
         session = self.session
         settled, state = session.settle(now) and not busy, session.state
         dig = session.own_digest()
@@ -347,7 +349,7 @@ class MissionRun:
             settled=settled,
             heuristic=self.heuristic,
             path=state.path,
-            counters=self.status_counters(counters),
+            counters=self.status_counters(counters()),
             quiet_ms=min(max(0, int((now - session.last_change) * 1000)), MAX_QUIET_MS),
             live=live,
             rev=self.rev,
