@@ -238,18 +238,18 @@ def greedy_cut(
     (its holder was outbid elsewhere) shows up as such a rival. Used for DMG heuristics, whose
     bids are not warped, so the replay's scores are the bids the agent would place. ``threshold``:
     :func:`win_threshold` with the bundle's tasks at inf (computed when not given). The first
-    ``kept`` positions (kept by a live mission's replan policy, ``AgentState.kept``) yield only to
-    a rival better by ``margin`` (default :data:`REPLAN_MARGIN`).
+    ``kept`` positions (kept by a live mission's replan policy, ``AgentState.kept``) are not
+    auctioned again: they yield to no rival (``margin``: only to one better by that much).
     """
     if threshold is None:
         threshold = win_threshold(planner.i, y, z, planner.p.n_agents)
         threshold[bundle] = np.inf  # the bundle's own tasks are not rivals
-    lift = 1.0 + (REPLAN_MARGIN if margin is None else margin)
     for n, j in enumerate(bundle):
         c = planner.raw_scores(heuristic)
         rival = np.where(c > threshold, c, -np.inf).max(initial=-np.inf)
-        if rival > c[j] * (lift if n < kept else 1.0):  # a kept task yields only to a margin
-            return n
+        kept_task = n < kept
+        if (rival > c[j]) if not kept_task else (margin is not None and rival > c[j] * (1.0 + margin)):
+            return n  # greedy would pick the rival here: release from n (a kept task stays)
         planner.insert(j, planner.best_position(j))
     return len(bundle)
 

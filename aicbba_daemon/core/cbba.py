@@ -263,8 +263,8 @@ class CbbaEngine:
         The replay depends on the bundle and on each task's win threshold only, and a rival needs
         a threshold below its score: when the same bundle found no rival before and no threshold
         fell since, it finds none now, and the replay is skipped. The first ``kept`` tasks (kept by
-        a live mission's replan policy, docs/live.md) yield only to a rival better by a margin,
-        and ``guard`` raises the others' tasks' thresholds as the bundle build does.
+        a live mission's replan policy, docs/live.md) yield to no rival, and ``guard`` raises the
+        others' tasks' thresholds as the bundle build does.
         """
         held = tuple(bundle[:cut])
         threshold = guarded(win_threshold(self.index, y, z, self.problem.n_agents), self.index, z, guard)

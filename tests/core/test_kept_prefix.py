@@ -1,6 +1,6 @@
-"""A replan policy's kept tasks (``AgentState.kept``) yield to the H2 rival rule only for a rival
-better by the replan margin, and the tasks held when a live mission began (``AgentState.guard``)
-change hands only for a bid better by it (``core/bundle.py``, docs/live.md)."""
+"""A replan policy's kept tasks (``AgentState.kept``) are not auctioned again: the H2 rival rule
+releases none of them, and the tasks held when a live mission began (``AgentState.guard``)
+change hands only for a bid better by the replan margin (``core/bundle.py``, docs/live.md)."""
 
 from dataclasses import replace
 
@@ -35,12 +35,28 @@ def test_a_new_task_never_releases_a_kept_one(family, seed, m):
     eng = CbbaEngine(child.problem, 0, "H2")
     after, _ = eng.step(carried, [], 2)
     loose, _ = CbbaEngine(child.problem, 0, "H2").step(replace(carried, kept=0, guard=None), [], 2)
+    assert set(carried.bundle) <= set(after.bundle)  # every kept task stays
     assert len(set(carried.bundle) & set(after.bundle)) >= len(set(carried.bundle) & set(loose.bundle))
-    # with an unbounded margin no rival ever releases a kept task
     replay = Planner(child.problem, 0)
     assert greedy_cut(
-        replay, "H2", after.y.copy(), after.z.copy(), list(carried.bundle), kept=len(carried.bundle), margin=np.inf
+        replay, "H2", after.y.copy(), after.z.copy(), list(carried.bundle), kept=len(carried.bundle)
     ) == len(carried.bundle)
+
+
+def test_a_kept_task_yields_only_when_a_margin_is_asked_for():
+    """One agent holds t0 (reward 10); t1 (reward 100) lies the other way, and the budget (25)
+    takes one of them: the replay keeps t0 when it is kept, and cuts it when it is not, or when
+    a margin the rival beats is asked for."""
+    agent = replace(generate("uniform", 1, 1, seed=0).agents[0], start=(0.0, 0.0), end=None, energy=25.0)
+    tasks = (Task(id="t0", position=(10.0, 0.0), reward=10.0), Task(id="t1", position=(-10.0, 0.0), reward=100.0))
+    p = Scenario(name="k", agents=(agent,), tasks=tasks).problem
+    y, z = np.zeros(2), np.full(2, NONE, dtype=np.int32)
+    y[0], z[0] = 10.0, 0
+    cuts = {
+        (kept, margin): greedy_cut(Planner(p, 0), "H2", y.copy(), z.copy(), [0], kept=kept, margin=margin)
+        for kept, margin in ((1, None), (0, None), (1, 0.2), (1, 20.0))
+    }
+    assert cuts == {(1, None): 1, (0, None): 0, (1, 0.2): 0, (1, 20.0): 1}
 
 
 def test_a_guarded_task_changes_hands_only_for_the_margin():
