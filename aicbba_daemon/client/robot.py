@@ -111,12 +111,6 @@ class Robot:
         robot until it fails it or its agent is gone past the takeover delay. Returns the first plan
         that shows it ``executing``; TimeoutError when none came (the agent refused or is away);
         :class:`StartsOnHold` when the latest plan says ``hold`` (the agent refuses it too)."""
-        plan = self.plan(timeout)
-        if plan.hold and _state(plan, task) != "executing":
-            raise StartsOnHold(
-                f"agent '{self.agent}' holds starts (plan revision {plan.revision}): an agent of the mission is"
-                " silent; start no new task until the plan's hold clears"
-            )
         return self._progress("started", task, "", timeout, lambda p: _state(p, task) == "executing")
 
     def done(self, task: str, timeout: float = 5.0) -> Plan:
@@ -155,6 +149,11 @@ class Robot:
         plan = self.plan(timeout)
         if _state(plan, task) is None and event != "failed" and task not in plan.done:
             raise ValueError(f"task: '{task}' is not in the plan of agent '{self.agent}' (revision {plan.revision})")
+        if event == "started" and plan.hold and _state(plan, task) != "executing":
+            raise StartsOnHold(
+                f"agent '{self.agent}' holds starts (plan revision {plan.revision}): an agent of the mission is"
+                " silent; start no new task until the plan's hold clears"
+            )
         msg = encode_progress(Progress(agent=self.agent, mission=plan.mission, event=event, task=task, reason=reason))
         return self._send(msg, f"{event} {task}", timeout, done)
 
