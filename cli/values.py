@@ -133,12 +133,12 @@ class PlainValue(Parameter):
             value = () if self.multiple or self.nargs == -1 else None
         elif self.multiple or self.nargs == -1:
             if isinstance(value, str):
-                raise BadParameter("Value must be an iterable.", ctx=ctx, param=self)
+                raise BadParameter("Value must be an iterable.", ctx=ctx, param=typing.cast(Any, self))
             value = tuple(convert_item(self.plain_item, v, self, ctx) for v in value)
         else:
             value = convert_item(self.plain_item, value, self, ctx)
         if self.required and self.value_is_missing(value):
-            raise MissingParameter(ctx=ctx, param=self)
+            raise MissingParameter(ctx=ctx, param=typing.cast(Any, self))
         if self.callback is not None:
             value = self.callback(ctx, self, value)
         return value
@@ -156,8 +156,9 @@ def _plain_class(base: type) -> type:
     return _CLASSES[base]
 
 
-def convert_item(item: type, value: Any, param: Parameter | None = None, ctx: Context | None = None) -> Any:
-    """One value as ``item``, as click's BOOL, STRING, INT, FLOAT and Path (default settings) convert it."""
+def convert_item(item: type, value: Any, param: Any = None, ctx: Context | None = None) -> Any:
+    """One value as ``item``, as click's BOOL, STRING, INT, FLOAT and Path (default settings) convert it.
+    ``param`` is typed ``Any``: typer 0.29.4 types its exceptions' ``param`` as its private parameter class."""
     if item is bool:
         return _bool(value, param, ctx)
     if item is str:
@@ -173,7 +174,7 @@ def convert_item(item: type, value: Any, param: Parameter | None = None, ctx: Co
         raise BadParameter(f"{value!r} is not a valid {item.__name__}.", ctx=ctx, param=param) from None
 
 
-def _bool(value: Any, param: Parameter | None, ctx: Context | None) -> bool:
+def _bool(value: Any, param: Any, ctx: Context | None) -> bool:
     """click's BOOL: a flag's True/False, or one of the words an environment variable may hold."""
     if value in (False, True):
         return bool(value)
