@@ -229,6 +229,7 @@ def greedy_cut(
     threshold: np.ndarray | None = None,
     kept: int = 0,
     margin: float | None = None,
+    freed: np.ndarray | None = None,
 ) -> int:
     """The first bundle position where, with what the agent knows now, greedy would pick another task.
 
@@ -239,17 +240,24 @@ def greedy_cut(
     bids are not warped, so the replay's scores are the bids the agent would place. ``threshold``:
     :func:`win_threshold` with the bundle's tasks at inf (computed when not given). The first
     ``kept`` positions (kept by a live mission's replan policy, ``AgentState.kept``) are not
-    auctioned again: they yield to no rival (``margin``: only to one better by that much).
+    auctioned again: they yield to no rival (``margin``: only to one better by that much), except
+    to a better task of ``freed`` (the tasks a departure freed, ``AgentState.freed``): a departed
+    robot's tasks, its executing ones among them, are auctioned against the kept ones too.
     """
     if threshold is None:
         threshold = win_threshold(planner.i, y, z, planner.p.n_agents)
         threshold[bundle] = np.inf  # the bundle's own tasks are not rivals
     for n, j in enumerate(bundle):
         c = planner.raw_scores(heuristic)
-        rival = np.where(c > threshold, c, -np.inf).max(initial=-np.inf)
-        kept_task = n < kept
-        if (rival > c[j]) if not kept_task else (margin is not None and rival > c[j] * (1.0 + margin)):
-            return n  # greedy would pick the rival here: release from n (a kept task stays)
+        winnable = c > threshold
+        rival = np.where(winnable, c, -np.inf).max(initial=-np.inf)
+        if n >= kept:
+            if rival > c[j]:
+                return n  # greedy would pick the rival here: release from n
+        elif margin is not None and rival > c[j] * (1.0 + margin):
+            return n  # a kept task yields to a rival better by the margin asked for
+        elif freed is not None and np.where(winnable & freed, c, -np.inf).max(initial=-np.inf) > c[j]:
+            return n  # a kept task yields to a better task a departure freed
         planner.insert(j, planner.best_position(j))
     return len(bundle)
 

@@ -60,6 +60,7 @@ class AgentState:
     needs_build: bool = True  # the view changed outside a step (initial state, a released agent)
     kept: int = 0  # the bundle's first ``kept`` tasks were kept by a replan policy (bundle.greedy_cut)
     guard: np.ndarray | None = None  # tasks held when the live mission began (bundle.guarded)
+    freed: np.ndarray | None = None  # tasks a departure freed (release_agent): rivals of kept ones too
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,7 +140,7 @@ class CbbaEngine:
         self._allowed = allowed
         self._fixed = len(self.base_path) if base_first else 0
         self._planner = Planner(problem, index, allowed, self._fixed)
-        self._no_rival: tuple[tuple[tuple[int, ...], int], np.ndarray] | None = None  # see _release_behind_rivals
+        self._no_rival: tuple[tuple[tuple[int, ...], int, bytes | None], np.ndarray] | None = None  # see _release_behind_rivals
 
     def initial_state(self) -> AgentState:
         """No bids, no winners, all clocks at zero."""
@@ -224,7 +225,9 @@ class CbbaEngine:
         if touched:  # an unchanged view cannot change the bundle: the last build found nothing to win
             cut = release_outbid(i, y, z, bundle)
             if self.heuristic in DMG_HEURISTICS:
-                cut = self._release_behind_rivals(y, z, bundle, cut, min(state.kept, cut), state.guard)
+                cut = self._release_behind_rivals(y, z, bundle, cut, min(state.kept, cut), state.guard, state.freed)
+            elif state.freed is not None and state.freed.any():  # other bids: yield to freed tasks alone
+                cut = self._release_behind_rivals(y, z, bundle, cut, cut, state.guard, state.freed)
             kept = self._base_set.union(bundle[:cut])
             bundle, bids = bundle[:cut], bids[:cut]
             self._planner.set_path([j for j in state.path if j in kept])
@@ -247,11 +250,19 @@ class CbbaEngine:
             False,
             min(state.kept, len(bundle)),
             state.guard,
+            state.freed,
         )
         return new, self.message(new)
 
     def _release_behind_rivals(
-        self, y: np.ndarray, z: np.ndarray, bundle: list[int], cut: int, kept: int = 0, guard: np.ndarray | None = None
+        self,
+        y: np.ndarray,
+        z: np.ndarray,
+        bundle: list[int],
+        cut: int,
+        kept: int = 0,
+        guard: np.ndarray | None = None,
+        freed: np.ndarray | None = None,
     ) -> int:
         """Release the bundle from the first position where a now-winnable task beats the one taken.
 
@@ -263,19 +274,21 @@ class CbbaEngine:
         The replay depends on the bundle and on each task's win threshold only, and a rival needs
         a threshold below its score: when the same bundle found no rival before and no threshold
         fell since, it finds none now, and the replay is skipped. The first ``kept`` tasks (kept by
-        a live mission's replan policy, docs/live.md) yield to no rival, and ``guard`` raises the
-        others' tasks' thresholds as the bundle build does.
+        a live mission's replan policy, docs/live.md) yield to no rival but a task of ``freed``
+        (a departure freed it), and ``guard`` raises the others' tasks' thresholds as the bundle
+        build does.
         """
         held = tuple(bundle[:cut])
         threshold = guarded(win_threshold(self.index, y, z, self.problem.n_agents), self.index, z, guard)
         threshold[list(held)] = np.inf  # the bundle's own tasks are not rivals
+        key = (held, kept, None if freed is None else freed.tobytes())
         last = self._no_rival
-        if last is not None and last[0] == (held, kept) and bool(np.all(threshold >= last[1])):
+        if last is not None and last[0] == key and bool(np.all(threshold >= last[1])):
             return cut  # the same bundle found no rival, and no task got easier to win since
         replay = Planner(self.problem, self.index, self._allowed, self._fixed)
         replay.set_path(list(self.base_path))
-        n = greedy_cut(replay, self.heuristic, y, z, list(held), threshold, kept)
-        self._no_rival = ((held, kept), threshold) if n == cut else None
+        n = greedy_cut(replay, self.heuristic, y, z, list(held), threshold, kept, freed=freed)
+        self._no_rival = (key, threshold) if n == cut else None
         later = np.asarray(bundle[n:cut], dtype=np.int64)
         y[later], z[later] = 0.0, NONE
         return n
@@ -288,15 +301,17 @@ class CbbaEngine:
         older one) is adopted again, while a rejoining k is heard at its first message, whatever
         the offset between its clock and this agent's (no releaser wall clock is involved). Newer
         claims of k relayed by others are masked by :meth:`step`'s ``departed`` while k stays
-        departed. The freed tasks are re-auctioned at the next :meth:`step`. ``keep_locks``: k's
-        executing tasks (claims of ``LOCK_BID`` and more) stay k's, for its takeover delay.
+        departed. The freed tasks are re-auctioned at the next :meth:`step`, against the tasks a
+        replan policy kept too (``AgentState.freed``, :func:`~.bundle.greedy_cut`). ``keep_locks``:
+        k's executing tasks (claims of ``LOCK_BID`` and more) stay k's, for its takeover delay.
         """
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
         gone = (z == k) & (y < (LOCK_BID if keep_locks else DONE_BID))  # a finished task stays finished
         y[gone] = 0.0
         z[gone] = NONE
         s[k] = saturate(int(s[k]) + 1)
-        return replace(state, y=y, z=z, s=s, needs_build=True)
+        freed = gone if state.freed is None else state.freed | gone
+        return replace(state, y=y, z=z, s=s, needs_build=True, freed=freed)
 
     def release_own(self, state: AgentState) -> AgentState:
         """This agent learns it was released by the others (it was stalled, hung or cut off longer

@@ -11,8 +11,10 @@ ones are gone, clock stamps are kept. What the agent keeps of its own bundle is 
   partial replanning): those are released in its view and re-auctioned;
 - ``full``: nothing; every view starts unclaimed and every task is auctioned again.
 
-A bundle that loses tasks keeps its path order: for metric travel costs a sub-path of a feasible
-path is feasible. The carried state is rebuilt at the next step (``needs_build``).
+Under every policy, the tasks a departure freed (``AgentState.freed``) that are still open compete
+with kept tasks too (``bundle.greedy_cut``): a kept task yields to a better one of them. A bundle
+that loses tasks keeps its path order: for metric travel costs a sub-path of a feasible path is
+feasible. The carried state is rebuilt at the next step (``needs_build``).
 """
 
 from __future__ import annotations
@@ -78,6 +80,11 @@ def carry(
         if mine[jn] and jo not in keep and jo not in locked:
             y[jn], z[jn] = 0.0, NONE
     bundle = tuple(new_of[j] for j, _ in staying if j in keep)
+    freed = None  # the tasks a departure freed that are still open: still rivals of kept ones
+    if state.freed is not None:
+        freed = np.zeros(len(new_tasks), dtype=bool)
+        for jo, jn in new_of.items():
+            freed[jn] = bool(state.freed[jo]) and z[jn] == NONE
     return replace(
         state,
         y=y,
@@ -89,6 +96,7 @@ def carry(
         guard=None if policy == "full" else z != NONE,
         path=tuple(new_of[j] for j in state.path if j in new_of and (j in keep or j in locked)),
         needs_build=True,
+        freed=freed,
     )
 
 

@@ -5,6 +5,7 @@ change hands only for a bid better by the replan margin (``core/bundle.py``, doc
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -77,3 +78,48 @@ def test_a_guarded_task_changes_hands_only_for_the_margin():
         other = replace(st0, y=y, z=z, guard=(z != NONE) if guard else None)
         out, _ = eng.step(other, [], 2)
         assert (j in out.bundle) == wins, (held_bid, guard)
+
+
+@pytest.mark.parametrize("heuristic", ["H1", "H2"])
+@pytest.mark.parametrize("policy", ["keep", "last:0", "full"])
+def test_a_task_a_departure_freed_is_auctioned_against_kept_ones(heuristic, policy):
+    """a0 (budget 25) keeps t0 (reward 20); t1 (reward 100, the other way) is a1's, and the budget
+    takes one of them. When a1 departs, t1 is freed: a0 drops its kept t0 for it, under every
+    policy and both kinds of bid; without the freed mark (the rule off) a kept t0 stays."""
+    base = generate("uniform", 1, 1, seed=0).agents[0]
+    agents = (
+        replace(base, id="a0", start=(0.0, 0.0), end=None, energy=25.0),
+        replace(base, id="a1", start=(-60.0, 0.0), end=None, energy=200.0),
+    )
+    tasks = (Task(id="t0", position=(10.0, 0.0), reward=20.0), Task(id="t1", position=(-10.0, 0.0), reward=100.0))
+    scn = Scenario(name="freed", agents=agents, tasks=tasks)
+    eng = CbbaEngine(scn.problem, 0, heuristic)
+    st0 = eng.initial_state()
+    y, z = np.zeros(2), np.full(2, NONE, dtype=np.int32)
+    y[1], z[1] = 1000.0, 1  # a1 holds t1 out of a0's reach
+    held, _ = eng.step(replace(st0, y=y, z=z), [], 1)
+    assert held.bundle == (0,)
+    carried = carry(held, ["t0", "t1"], ["t0", "t1"], policy)
+    carried.y[1], carried.z[1] = 1000.0, 1  # a1's claim heard again in the child
+    eng = CbbaEngine(scn.problem, 0, heuristic)
+    child, _ = eng.step(carried, [], 2)
+    assert child.bundle == (0,)
+    freed = eng.release_agent(child, 1)
+    assert freed.freed is not None and freed.freed.tolist() == [False, True]
+    after, _ = eng.step(freed, [], 3)
+    assert after.bundle == (1,)
+    if policy == "keep":  # the rule off: the kept task is not auctioned again
+        unmarked, _ = CbbaEngine(scn.problem, 0, heuristic).step(replace(freed, freed=None), [], 3)
+        assert unmarked.bundle == (0,)
+    again = carry(after, ["t0", "t1"], ["t0", "t1", "t2"], policy)
+    assert again.freed is not None and again.freed.tolist() == [False, policy == "full", False]  # kept: not open
+
+
+def test_an_open_freed_task_stays_freed_in_the_child():
+    scn = generate("uniform", 2, 4, seed=3)
+    eng = CbbaEngine(scn.problem, 0, "H2")
+    st = replace(eng.initial_state(), freed=np.array([True, False, True, False]))
+    st.z[2], st.y[2] = 1, 5.0  # t2 taken since it was freed
+    ids = [t.id for t in scn.tasks]
+    child = carry(st, ids, [ids[0], ids[2], ids[3], "new"], "keep")
+    assert child.freed is not None and child.freed.tolist() == [True, False, False, False]

@@ -1,7 +1,8 @@
 """The H2 engine's rival check skips its replay when the same bundle found no rival before and no
 task got easier to win since (``CbbaEngine._release_behind_rivals``): on random scenarios and
-random message orders (and random kept prefixes and guards, as a live mission's carry sets them)
-the skipped calls decide what a fresh replay decides."""
+random message orders (and random kept prefixes and guards, as a live mission's carry sets them,
+and random freed tasks, as a departure sets them) the skipped calls decide what a fresh replay
+decides."""
 
 from dataclasses import replace
 
@@ -14,12 +15,12 @@ from aicbba_daemon.core.cbba import CbbaEngine
 from aicbba_daemon.core.generate import FAMILIES, generate
 
 
-def fresh_cut(engine: CbbaEngine, y, z, bundle: list[int], cut: int, kept: int, guard) -> int:
+def fresh_cut(engine: CbbaEngine, y, z, bundle: list[int], cut: int, kept: int, guard, freed) -> int:
     replay = Planner(engine.problem, engine.index, engine._allowed, engine._fixed)
     replay.set_path(list(engine.base_path))
     threshold = guarded(win_threshold(engine.index, y, z, engine.problem.n_agents), engine.index, z, guard)
     threshold[bundle[:cut]] = np.inf
-    return greedy_cut(replay, engine.heuristic, y, z, bundle[:cut], threshold, kept)
+    return greedy_cut(replay, engine.heuristic, y, z, bundle[:cut], threshold, kept, freed=freed)
 
 
 def run_checked(family: str, seed: int, n: int, m: int, order_seed: int) -> dict[str, int]:
@@ -31,10 +32,10 @@ def run_checked(family: str, seed: int, n: int, m: int, order_seed: int) -> dict
     for eng in engines:
         original = eng._release_behind_rivals
 
-        def checked(y, z, bundle, cut, kept=0, guard=None, eng=eng, original=original):
-            want = fresh_cut(eng, y.copy(), z.copy(), bundle, cut, kept, guard)
+        def checked(y, z, bundle, cut, kept=0, guard=None, freed=None, eng=eng, original=original):
+            want = fresh_cut(eng, y.copy(), z.copy(), bundle, cut, kept, guard, freed)
             before = eng._no_rival
-            got = original(y, z, bundle, cut, kept, guard)
+            got = original(y, z, bundle, cut, kept, guard, freed)
             calls["all"] += 1
             calls["skipped"] += before is not None and got == cut and eng._no_rival is before
             assert got == want
@@ -50,6 +51,8 @@ def run_checked(family: str, seed: int, n: int, m: int, order_seed: int) -> dict
         if rng.random() < 0.2:  # as a replan policy's carry: the first tasks are kept
             kept = int(rng.integers(len(states[i].bundle) + 1))
             states[i] = replace(states[i], kept=kept, guard=rng.random(m) < 0.5)
+        if rng.random() < 0.1:  # as a departure: tasks it freed compete with kept ones
+            states[i] = replace(states[i], freed=rng.random(m) < 0.3)
         states[i], msgs[i] = engines[i].step(states[i], inbox, t)
     return calls
 
