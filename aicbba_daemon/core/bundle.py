@@ -241,8 +241,8 @@ def greedy_cut(
     :func:`win_threshold` with the bundle's tasks at inf (computed when not given). The first
     ``kept`` positions (kept by a live mission's replan policy, ``AgentState.kept``) are not
     auctioned again: they yield to no rival (``margin``: only to one better by that much), except
-    to a better task of ``freed`` (the tasks a departure freed, ``AgentState.freed``): a departed
-    robot's tasks, its executing ones among them, are auctioned against the kept ones too.
+    to a better task of ``freed`` (``AgentState.freed``: a departed robot was executing it, and the
+    others freed it after the takeover delay): it is auctioned against the kept ones too.
     """
     if threshold is None:
         threshold = win_threshold(planner.i, y, z, planner.p.n_agents)

@@ -41,6 +41,10 @@ class BidMessage:
     heuristic: str
 
 
+#: What a rival replay depends on besides the thresholds: the bundle, the kept count, the freed tasks.
+RivalKey = tuple[tuple[int, ...], int, bytes | None]
+
+
 @dataclass(frozen=True, eq=False)
 class AgentState:
     """An agent's CBBA state. ``bundle`` is in the order tasks were added, ``path`` in execution order."""
@@ -60,7 +64,7 @@ class AgentState:
     needs_build: bool = True  # the view changed outside a step (initial state, a released agent)
     kept: int = 0  # the bundle's first ``kept`` tasks were kept by a replan policy (bundle.greedy_cut)
     guard: np.ndarray | None = None  # tasks held when the live mission began (bundle.guarded)
-    freed: np.ndarray | None = None  # tasks a departure freed (release_agent): rivals of kept ones too
+    freed: np.ndarray | None = None  # executing tasks a departure freed (release_agent): rivals of kept ones
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,7 +144,7 @@ class CbbaEngine:
         self._allowed = allowed
         self._fixed = len(self.base_path) if base_first else 0
         self._planner = Planner(problem, index, allowed, self._fixed)
-        self._no_rival: tuple[tuple[tuple[int, ...], int, bytes | None], np.ndarray] | None = None  # see _release_behind_rivals
+        self._no_rival: tuple[RivalKey, np.ndarray] | None = None  # see _release_behind_rivals
 
     def initial_state(self) -> AgentState:
         """No bids, no winners, all clocks at zero."""
@@ -226,7 +230,7 @@ class CbbaEngine:
             cut = release_outbid(i, y, z, bundle)
             if self.heuristic in DMG_HEURISTICS:
                 cut = self._release_behind_rivals(y, z, bundle, cut, min(state.kept, cut), state.guard, state.freed)
-            elif state.freed is not None and state.freed.any():  # other bids: yield to freed tasks alone
+            elif state.freed is not None:  # other bids: yield to freed executing tasks alone
                 cut = self._release_behind_rivals(y, z, bundle, cut, cut, state.guard, state.freed)
             kept = self._base_set.union(bundle[:cut])
             bundle, bids = bundle[:cut], bids[:cut]
@@ -275,7 +279,7 @@ class CbbaEngine:
         a threshold below its score: when the same bundle found no rival before and no threshold
         fell since, it finds none now, and the replay is skipped. The first ``kept`` tasks (kept by
         a live mission's replan policy, docs/live.md) yield to no rival but a task of ``freed``
-        (a departure freed it), and ``guard`` raises the others' tasks' thresholds as the bundle
+        (a departed robot was executing it), and ``guard`` raises the others' tasks' thresholds as the bundle
         build does.
         """
         held = tuple(bundle[:cut])
@@ -301,16 +305,20 @@ class CbbaEngine:
         older one) is adopted again, while a rejoining k is heard at its first message, whatever
         the offset between its clock and this agent's (no releaser wall clock is involved). Newer
         claims of k relayed by others are masked by :meth:`step`'s ``departed`` while k stays
-        departed. The freed tasks are re-auctioned at the next :meth:`step`, against the tasks a
-        replan policy kept too (``AgentState.freed``, :func:`~.bundle.greedy_cut`). ``keep_locks``:
-        k's executing tasks (claims of ``LOCK_BID`` and more) stay k's, for its takeover delay.
+        departed. The freed tasks are re-auctioned at the next :meth:`step`; its robot's executing
+        ones (claims of ``LOCK_BID`` and more) against the tasks a replan policy kept too
+        (``AgentState.freed``, :func:`~.bundle.greedy_cut`). ``keep_locks``: those stay k's, for
+        its takeover delay.
         """
         y, z, s = state.y.copy(), state.z.copy(), state.s.copy()
         gone = (z == k) & (y < (LOCK_BID if keep_locks else DONE_BID))  # a finished task stays finished
+        executing = gone & (y >= LOCK_BID)  # its robot's executing tasks: owed to the mission
         y[gone] = 0.0
         z[gone] = NONE
         s[k] = saturate(int(s[k]) + 1)
-        freed = gone if state.freed is None else state.freed | gone
+        freed = state.freed
+        if executing.any():
+            freed = executing if freed is None else freed | executing
         return replace(state, y=y, z=z, s=s, needs_build=True, freed=freed)
 
     def release_own(self, state: AgentState) -> AgentState:

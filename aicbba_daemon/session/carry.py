@@ -11,8 +11,9 @@ ones are gone, clock stamps are kept. What the agent keeps of its own bundle is 
   partial replanning): those are released in its view and re-auctioned;
 - ``full``: nothing; every view starts unclaimed and every task is auctioned again.
 
-Under every policy, the tasks a departure freed (``AgentState.freed``) that are still open compete
-with kept tasks too (``bundle.greedy_cut``): a kept task yields to a better one of them. A bundle
+Under every policy, a departed robot's executing tasks that the others freed (``AgentState.freed``)
+and are still open compete with kept tasks too (``bundle.greedy_cut``): a kept task yields to a
+better one of them. A bundle
 that loses tasks keeps its path order: for metric travel costs a sub-path of a feasible path is
 feasible. The carried state is rebuilt at the next step (``needs_build``).
 """
@@ -80,11 +81,12 @@ def carry(
         if mine[jn] and jo not in keep and jo not in locked:
             y[jn], z[jn] = 0.0, NONE
     bundle = tuple(new_of[j] for j, _ in staying if j in keep)
-    freed = None  # the tasks a departure freed that are still open: still rivals of kept ones
+    freed = None  # a departed robot's freed executing tasks still open: still rivals of kept ones
     if state.freed is not None:
         freed = np.zeros(len(new_tasks), dtype=bool)
         for jo, jn in new_of.items():
             freed[jn] = bool(state.freed[jo]) and z[jn] == NONE
+        freed = freed if freed.any() else None
     return replace(
         state,
         y=y,

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aicbba_daemon.core.bundle import NONE, REPLAN_MARGIN, Planner, greedy_cut
-from aicbba_daemon.core.cbba import CbbaEngine
+from aicbba_daemon.core.cbba import LOCK_BID, CbbaEngine
 from aicbba_daemon.core.generate import FAMILIES, generate
 from aicbba_daemon.core.model import Scenario, Task
 from aicbba_daemon.session.carry import carry
@@ -83,9 +83,10 @@ def test_a_guarded_task_changes_hands_only_for_the_margin():
 @pytest.mark.parametrize("heuristic", ["H1", "H2"])
 @pytest.mark.parametrize("policy", ["keep", "last:0", "full"])
 def test_a_task_a_departure_freed_is_auctioned_against_kept_ones(heuristic, policy):
-    """a0 (budget 25) keeps t0 (reward 20); t1 (reward 100, the other way) is a1's, and the budget
-    takes one of them. When a1 departs, t1 is freed: a0 drops its kept t0 for it, under every
-    policy and both kinds of bid; without the freed mark (the rule off) a kept t0 stays."""
+    """a0 (budget 25) keeps t0 (reward 20); t1 (reward 100, the other way) is a1's robot's
+    executing task, and the budget takes one of them. When a1 departs, t1 is freed: a0 drops its
+    kept t0 for it, under every policy and both kinds of bid; without the freed mark (the rule
+    off) a kept t0 stays."""
     base = generate("uniform", 1, 1, seed=0).agents[0]
     agents = (
         replace(base, id="a0", start=(0.0, 0.0), end=None, energy=25.0),
@@ -96,11 +97,11 @@ def test_a_task_a_departure_freed_is_auctioned_against_kept_ones(heuristic, poli
     eng = CbbaEngine(scn.problem, 0, heuristic)
     st0 = eng.initial_state()
     y, z = np.zeros(2), np.full(2, NONE, dtype=np.int32)
-    y[1], z[1] = 1000.0, 1  # a1 holds t1 out of a0's reach
+    y[1], z[1] = LOCK_BID, 1  # a1's robot executes t1
     held, _ = eng.step(replace(st0, y=y, z=z), [], 1)
     assert held.bundle == (0,)
     carried = carry(held, ["t0", "t1"], ["t0", "t1"], policy)
-    carried.y[1], carried.z[1] = 1000.0, 1  # a1's claim heard again in the child
+    carried.y[1], carried.z[1] = LOCK_BID, 1  # a1's lock, as every policy carries it
     eng = CbbaEngine(scn.problem, 0, heuristic)
     child, _ = eng.step(carried, [], 2)
     assert child.bundle == (0,)
@@ -112,7 +113,23 @@ def test_a_task_a_departure_freed_is_auctioned_against_kept_ones(heuristic, poli
         unmarked, _ = CbbaEngine(scn.problem, 0, heuristic).step(replace(freed, freed=None), [], 3)
         assert unmarked.bundle == (0,)
     again = carry(after, ["t0", "t1"], ["t0", "t1", "t2"], policy)
-    assert again.freed is not None and again.freed.tolist() == [False, policy == "full", False]  # kept: not open
+    if policy == "full":  # a0's claim released by the carry: t1 open, still owed
+        assert again.freed is not None and again.freed.tolist() == [False, True, False]
+    else:  # kept: not open, no longer marked
+        assert again.freed is None
+
+
+def test_a_departure_marks_only_its_robots_executing_tasks():
+    """Static missions stay plain CBBA: a departed agent's claims that are not locks are freed
+    unmarked (auctioned where there is room, as any open task)."""
+    scn = generate("uniform", 3, 6, seed=2)
+    eng = CbbaEngine(scn.problem, 0, "H1")
+    st = eng.initial_state()
+    st.y[[1, 2, 4]], st.z[[1, 2, 4]] = (5.0, LOCK_BID, 7.0), (1, 1, 2)
+    assert eng.release_agent(st, 2).freed is None
+    kept_lock = eng.release_agent(st, 1, keep_locks=True)
+    assert kept_lock.freed is None and kept_lock.z[2] == 1  # the lock stays a1's for the takeover delay
+    assert eng.release_agent(kept_lock, 1).freed.tolist() == [False, False, True, False, False, False]
 
 
 def test_an_open_freed_task_stays_freed_in_the_child():
