@@ -65,8 +65,8 @@ def component_problems(
     if len(out.components) == 1:
         own = sum(path_score(seen[i], i, out.states[i].path) for i in out.components[0])
         reported = evaluate(problem, out.paths).score
-        if reports:
-            reported = sum(path_score(seen[i], i, path) for i, path in enumerate(out.paths))
+        if reports:  # the live agents' (an agent that left reports no route home from where it was)
+            reported = sum(path_score(seen[i], i, out.paths[i]) for i in out.components[0])
         if not np.isclose(own, reported, rtol=1e-9, atol=1e-9):
             bad.append(f"score: agents' own paths score {own:.6g}, the reported paths {reported:.6g}")
     return bad

@@ -13,6 +13,7 @@ lost or changed their owner).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -84,6 +85,8 @@ class LiveSimulation:
         self, agent: str, apply: Callable[[AgentSession], str | None], what: str, task: str | None = None
     ) -> EventOutcome:
         i = self.scn.agent_index[agent]
+        if not self.sim.live[i]:
+            raise ValueError(f"{what}: agent '{agent}' has left")
         before = owners(self.scn, self.outcome)
         why = apply(self.sim.sessions[i])
         if why is not None:
@@ -113,6 +116,35 @@ class LiveSimulation:
         child = scenario_from_dict({**self.scn.to_json(), "agents": agents})
         return self._child(child, (), (), joined, "keep")  # a join auctions only what the newcomer bids for
 
+    def leave(self, agent: str) -> EventOutcome:
+        """Agent ``agent`` leaves (its daemon stopped or was killed): every other agent releases it
+        as the daemons do (``AgentSession.release``): its unlocked tasks at once, and, once the
+        swarm converged without them, its executing ones (``AgentSession.take_over``, the takeover
+        delay); then rounds to convergence. It stays gone for the mission's life here."""
+        k = self.scn.agent_index[agent]
+        if not self.sim.live[k]:
+            raise ValueError(f"leave: agent '{agent}' has left")
+        if sum(self.sim.live) < 2:
+            raise ValueError("leave: the last agent cannot leave")
+        before = owners(self.scn, self.outcome)
+        self.sim.live[k] = False
+        self.sim.refresh()
+        up = [s for i, s in enumerate(self.sim.sessions) if self.sim.live[i]]
+        for s in up:
+            s.timing = replace(s.timing, takeover_s=1.0)
+            s.release(k, float(self.sim.tally.rounds))
+        self.sim.resume()
+        self.sim.run()
+        for s in up:
+            s.take_over(math.inf)
+        self.sim.resume()
+        out = self.outcome = self.sim.run()
+        after = owners(self.scn, out)
+        churn = sorted(t for t in after if before[t] is not None and before[t] != agent and before[t] != after[t])
+        result = EventOutcome(self.scn, out, before, after, churn)
+        self.events.append(result)
+        return result
+
     def apply(self, add: Sequence[Task] = (), cancel: Sequence[str] = ()) -> EventOutcome:
         """One event: add and cancel tasks, carry every session into the child, run it to convergence."""
         if {t.id for t in add} & self.retired:
@@ -127,6 +159,9 @@ class LiveSimulation:
     ) -> EventOutcome:
         sim = Simulation(child.problem, self.heuristic, self.config)
         old_at = self.scn.agent_index
+        for k, aid in enumerate(child.agent_ids):  # who left stays gone
+            sim.live[k] = aid not in old_at or self.sim.live[old_at[aid]]
+        sim.refresh()
         for k, aid in enumerate(child.agent_ids):  # stamps go on; a newcomer's from the latest round
             sim.clock[k] = self.sim.tally.rounds + (self.sim.clock[old_at[aid]] if aid in old_at else 0)
             if aid in old_at:

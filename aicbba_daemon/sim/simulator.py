@@ -227,8 +227,7 @@ class Simulation:
         inboxes = self.inboxes = self.pending.pop(rnd, [[] for _ in range(self.n)])
         any_change = self._events(rounds)
         if any_change:
-            self.comps = live_components(self.adj, self.live)
-            self.diam = _diameter(self.adj, self.comps)
+            self.refresh()
         up = [i for i in range(self.n) if self.live[i]]
         sessions = [self.sessions[i] for i in up]
         boxes = [inboxes[i] for i in up]
@@ -241,6 +240,12 @@ class Simulation:
         if rounds > self.schedule.last_event and tally.quiet >= self.diam + 1 and self.agreed():
             tally.converged_at = time.perf_counter() - self.t0
         return not self.done
+
+    def refresh(self) -> None:
+        """After :attr:`live` changed from outside the rounds (a live mission's leave): the live
+        components and their diameter afresh."""
+        self.comps = live_components(self.adj, self.live)
+        self.diam = _diameter(self.adj, self.comps)
 
     def resume(self, rounds: int | None = None) -> None:
         """Go on after a change from outside the rounds (a robot's progress): convergence is
