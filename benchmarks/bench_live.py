@@ -21,8 +21,10 @@ the task being in no agent's plan (``done_s``) and to the swarm's agreement agai
 agent's plan, the agent's process is SIGKILLed, and the time from the kill to another live agent
 holding the task in an agreed view is ``takeover_s``, next to the mission's takeover delay (one
 heartbeat timeout, ``takeover_delay_s``); a task no survivor took and still open, agreed, 8 s on
-is ``left_open``. Reported: median, p95 and max of the time per kind, how
-many new tasks found an owner, failures.
+is ``left_open``, and ``left_open_with_room`` counts those a survivor's path had room for as it
+was (a survivor bids for a freed task against its own tasks too, so a task is left open when it
+fits nowhere and is worth less to every survivor than what it would displace). Reported:
+median, p95 and max of the time per kind, how many new tasks found an owner, failures.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aicbba_daemon.client import Robot  # noqa: E402
 from aicbba_daemon.core.generate import generate  # noqa: E402
+from aicbba_daemon.core.model import Scenario  # noqa: E402
+from aicbba_daemon.core.scoring import path_problems  # noqa: E402
 from aicbba_daemon.daemon.config import SwarmOptions  # noqa: E402
 from aicbba_daemon.daemon.live_view import SwarmWatch  # noqa: E402
 from aicbba_daemon.daemon.orchestrator import Swarm  # noqa: E402
@@ -47,7 +51,8 @@ from aicbba_daemon.daemon.tasks import announce, child_mission, took  # noqa: E4
 from aicbba_daemon.transport.plans import Progress, encode_progress  # noqa: E402
 
 #: A killed agent's executing task still open and agreed this long after the kill counts as left
-#: open (no survivor could take it within its budget), not as a failed takeover.
+#: open, not as a failed takeover; ``left_open_with_room`` counts those that a survivor's path could
+#: have taken as it is (judged from the scenario alone, :func:`with_room`): none should.
 OPEN_AFTER_S = 8.0
 
 
@@ -107,10 +112,29 @@ def takeover(sw: Swarm, watch: SwarmWatch, times: dict[str, list[float]]) -> Non
             and not view["tasks"][task]["holders"]
             and took(view, None)
         ):
-            times["left_open"].append(time.monotonic() - t0)  # agreed, and no survivor can take it
+            times["left_open"].append(time.monotonic() - t0)  # agreed, and no survivor took it
+            held = watch.held(watch.mission() or "")
+            if held is not None and (room := with_room(held[1], view, task)):
+                times["left_open_with_room"].append(len(room))  # a survivor could have taken it as it is
             return
         watch.wait(0.05)
     raise TimeoutError(f"{task} of the killed {aid}: not taken over within 30 s")
+
+
+def with_room(scn: Scenario, view: dict, task: str) -> list[str]:
+    """The live agents whose path (their finished tasks first, then their plan) could take
+    ``task`` at some position within their budget and capacity, judged from the scenario alone."""
+    p, j = scn.problem, scn.task_index[task]
+    room = []
+    for aid, row in view["agents"].items():
+        if row["state"] != "live" or aid not in scn.agent_index:
+            continue
+        i = scn.agent_index[aid]
+        done = [scn.task_index[t] for t in row["done"] if t in scn.task_index]
+        plan = [scn.task_index[t] for t in row["plan"] if t in scn.task_index]
+        if any(not path_problems(p, i, done + plan[:at] + [j] + plan[at:]) for at in range(len(plan) + 1)):
+            room.append(aid)
+    return room
 
 
 def done_message(robot: Robot, task: str) -> bytes:
@@ -152,6 +176,7 @@ def main() -> int:
         "done_agreed": [],
         "takeover": [],
         "left_open": [],
+        "left_open_with_room": [],
     }
     owned = failures = 0
     problems: list[str] = []
