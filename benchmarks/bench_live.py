@@ -24,13 +24,17 @@ heartbeat timeout, ``takeover_delay_s``); a task no survivor took and still open
 is ``left_open``, and ``left_open_with_room`` counts those a survivor's path had room for as it
 was (a survivor bids for a freed task against its own tasks too, so a task is left open when it
 fits nowhere and is worth less to every survivor than what it would displace). Reported:
-median, p95 and max of the time per kind, how many new tasks found an owner, failures.
+median, p95 and max of the time per kind, how many new tasks found an owner, failures, and
+for adds and cancels the CPU each event cost between its first put and the agreement, summed
+over the agent processes (``/proc``, clock ticks of 10 ms per process, averaged over the events)
+and the script's own: wall time per CPU time, comparable from one machine to another.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -121,6 +125,19 @@ def takeover(sw: Swarm, watch: SwarmWatch, times: dict[str, list[float]]) -> Non
     raise TimeoutError(f"{task} of the killed {aid}: not taken over within 30 s")
 
 
+def agents_cpu_s(sw: Swarm) -> float:
+    """The CPU seconds (user and system) the swarm's live agent processes used so far (Linux's
+    ``/proc/PID/stat``; a process that exited counts no more)."""
+    total = 0
+    for proc in sw.procs.procs.values() if sw.procs is not None else ():
+        try:
+            fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += int(fields[11]) + int(fields[12])  # utime, stime
+        except (OSError, IndexError, ValueError):
+            continue
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 def with_room(scn: Scenario, view: dict, task: str) -> list[str]:
     """The live agents whose path (their finished tasks first, then their plan) could take
     ``task`` at some position within their budget and capacity, judged from the scenario alone."""
@@ -178,6 +195,7 @@ def main() -> int:
         "left_open": [],
         "left_open_with_room": [],
     }
+    cpu: dict[str, list[float]] = {"add": [], "cancel": []}  # agents' CPU s per event, the script's
     owned = failures = 0
     problems: list[str] = []
     with Swarm(scn.agent_ids, opts) as sw:
@@ -200,7 +218,9 @@ def main() -> int:
                 pos = [float(x) for x in rng.uniform(0, 100, 2)]
                 task = {"id": tid, "position": pos, "reward": float(rng.uniform(20, 80))}
                 child, kind = child_mission(parent, add=[task], replan=args.replan), "add"
+            c0, s0 = agents_cpu_s(sw), time.process_time()
             ok, elapsed, view = announce(sw.transport, sw.keys, watch, child, args.timeout)
+            cpu[kind] += [agents_cpu_s(sw) - c0, time.process_time() - s0]
             if not ok:
                 failures += 1
                 continue
@@ -243,6 +263,14 @@ def main() -> int:
             for kind, xs in times.items()
         },
         "mean_add_s": round(statistics.fmean(times["add"]), 4) if times["add"] else None,
+        **{
+            f"{kind}_cpu_ms": {
+                "agents": round(1000 * statistics.fmean(xs[0::2]), 1),
+                "script": round(1000 * statistics.fmean(xs[1::2]), 1),
+            }
+            for kind, xs in cpu.items()
+            if xs
+        },
     }
     if args.json:
         print(json.dumps(out, indent=2))
