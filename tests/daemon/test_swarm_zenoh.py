@@ -173,7 +173,9 @@ def test_fifty_agents_on_two_cores_converge_without_false_departures():
     scn = generate("uniform", 50, 200, seed=1)
     result, code = swarm(scn, timeout_s=60.0)
     assert code == 0, result["verdict"]
-    assert result["conflicts"] == 0 and result["metrics"]["departures_seen"] <= 5
+    m = result["metrics"]  # on failure: who starved (its largest gap between beats, its stalls), and when
+    gaps = sorted(((r.get("beat_gap_max_ms", 0), a, r.get("stalls", 0)) for a, r in m["per_agent"].items()))
+    assert result["conflicts"] == 0 and m["departures_seen"] <= 5, (gaps[-3:], m["events"][:8], m["startup_s"])
     assert result["metrics"]["live_agents"] == 50
 
 
