@@ -13,9 +13,9 @@ ones are gone, clock stamps are kept. What the agent keeps of its own bundle is 
 
 Under every policy, a departed robot's executing tasks that the others freed (``AgentState.freed``)
 and are still open compete with kept tasks too (``bundle.greedy_cut``): a kept task yields to a
-better one of them. A bundle
-that loses tasks keeps its path order: for metric travel costs a sub-path of a feasible path is
-feasible. The carried state is rebuilt at the next step (``needs_build``).
+better one of them. A bundle that loses tasks keeps its path order: for metric travel costs a
+sub-path of a feasible path is feasible. The carried state is rebuilt at the next step
+(``needs_build``).
 """
 
 from __future__ import annotations
