@@ -46,7 +46,7 @@ from .admit import admit_bid
 from .beacon import Beacon
 from .config import AgentConfig, check_faults
 from .fence import DuplicateId, Fence, already_live
-from .inbox import Inbox, Snapshot, UnknownMissions
+from .inbox import WAITING, Inbox, Snapshot, UnknownMissions
 from .joins import Joiner
 from .mission import MissionRun, mission_heuristic
 from .phasing import PhaseBox, PhaseDriver
@@ -120,13 +120,13 @@ class AgentDaemon:
         t, k, box = self.transport, self.keys, self.inbox
         if self.fence.taken():  # asked first: see docs/protocol.md
             raise already_live(self.config.id, self.config.swarm)
-        t.subscribe(k.mission, box.on_event("mission"), max_bytes=MAX_MISSION_BYTES)
+        t.subscribe(k.mission, box.on_event("mission"), max_bytes=MAX_MISSION_BYTES, keep=WAITING)
         t.subscribe(k.bid(), box.on_bid, max_bytes=MAX_MESSAGE_BYTES)
-        t.subscribe(k.assignment, box.on_event("assignment"), max_bytes=MAX_ASSIGNMENT_BYTES)
+        t.subscribe(k.assignment, box.on_event("assignment"), max_bytes=MAX_ASSIGNMENT_BYTES, keep=WAITING)
         t.subscribe(k.beat(), box.on_beat, max_bytes=MAX_BEAT_BYTES)
-        t.subscribe(k.ask, box.on_event("ask"), max_bytes=MAX_ASK_BYTES)
-        t.subscribe(k.progress(self.config.id), box.on_event("progress"), max_bytes=MAX_PROGRESS_BYTES)
-        t.subscribe(k.join(), box.on_event("join"), max_bytes=MAX_JOIN_BYTES)
+        t.subscribe(k.ask, box.on_event("ask"), max_bytes=MAX_ASK_BYTES, keep=WAITING)
+        t.subscribe(k.progress(self.config.id), box.on_event("progress"), max_bytes=MAX_PROGRESS_BYTES, keep=WAITING)
+        t.subscribe(k.join(), box.on_event("join"), max_bytes=MAX_JOIN_BYTES, keep=WAITING)
         t.subscribe(k.phase(), self.phase_box.on_phase, max_bytes=MAX_PHASE_BYTES)
         t.watch_tokens(k.alive(), box.on_token)
         self.fence.declare()

@@ -10,8 +10,8 @@ bounded whatever arrives:
   (``rate_limited_bid``), both before anything is stored or decoded; bids on keys of agents
   outside the mission are counted (``early`` while a mission waits in the queue,
   ``stale_mission`` for agents of the previous mission, else ``invalid_bid``), not stored;
-* missions and assignments: a queue of :data:`MAX_EVENTS` each (the oldest is dropped,
-  ``overflow``; a payload already queued is not queued again);
+* missions and assignments: a queue of :data:`MAX_EVENTS` each (the oldest is dropped, ``overflow``;
+  a payload already queued is not queued again), and :data:`WAITING` before it in the transport;
 * liveliness changes: per agent id the last two states (a vanish and reappear between two ticks
   is kept), at most :data:`MAX_TOKEN_KEYS` ids pending.
 
@@ -37,6 +37,7 @@ from ..transport.wire import MAX_ASSIGNMENT_BYTES, MAX_MESSAGE_BYTES, MAX_MISSIO
 from .buckets import TokenBuckets
 
 MAX_EVENTS = 4
+WAITING = 4 * MAX_EVENTS  # samples of one event key waiting in the transport (the oldest dropped there)
 MAX_TOKEN_KEYS = 4096
 MAX_KEYED = 32
 #: Bytes of early bids and beats an agent keeps for missions it has not read yet.
@@ -97,13 +98,9 @@ class Inbox:
         self.buckets = TokenBuckets(bid_rate, bid_burst)
         self.beats: dict[str, tuple[bytes, float]] = {}  # the newest beat per sender, and when it arrived
         self.beat_buckets = TokenBuckets(BEAT_RATE_PER_S, BEAT_BURST)
-        self.events: dict[str, deque[tuple[str, bytes, Snapshot]]] = {
-            "mission": deque(),
-            "assignment": deque(),
-            "ask": deque(),
-            "progress": deque(),  # its robot's (JSON: docs/live.md)
-            "join": deque(),  # newcomers' descriptions (JSON: docs/live.md)
-        }
+        # progress: its robot's; join: newcomers' descriptions (both JSON: docs/live.md)
+        kinds = ("mission", "assignment", "ask", "progress", "join")
+        self.events: dict[str, deque[tuple[str, bytes, Snapshot]]] = {kind: deque() for kind in kinds}
         self.tokens: dict[str, list[bool]] = {}
         self.counts: Counter[str] = Counter()
         self.keyed: Counter[str] = Counter()

@@ -21,14 +21,18 @@ class Transport(Protocol):
     """What the daemon and the orchestrator need from the network.
 
     Callbacks may run on transport threads: they must be quick and thread-safe (the daemon only
-    enqueues). ``watch_tokens`` reports the tokens already present, then every change.
+    enqueues). A subscription with ``keep`` lets at most that many samples wait for its callback:
+    under a flood the oldest are dropped inside the transport (a bound on the memory a flood holds).
+    ``watch_tokens`` reports the tokens already present, then every change.
     ``advertise`` declares ahead the keys a process will put on, so that its first put of each
     is a plain send (see :meth:`~.zenoh_transport.ZenohTransport.advertise`).
     """
 
     def advertise(self, *keys: str) -> None: ...
     def put(self, key: str, payload: bytes) -> None: ...
-    def subscribe(self, key_expr: str, callback: Callback, max_bytes: int | None = None) -> None: ...
+    def subscribe(
+        self, key_expr: str, callback: Callback, max_bytes: int | None = None, keep: int | None = None
+    ) -> None: ...
     def declare_token(self, key: str) -> None: ...
     def watch_tokens(self, key_expr: str, callback: TokenCallback) -> None: ...
     def token_live(self, key: str, timeout_s: float) -> bool: ...
@@ -115,7 +119,10 @@ class MemoryTransport:
         if not self.closed:
             self.bus.deliver(key, bytes(payload))
 
-    def subscribe(self, key_expr: str, callback: Callback, max_bytes: int | None = None) -> None:
+    def subscribe(
+        self, key_expr: str, callback: Callback, max_bytes: int | None = None, keep: int | None = None
+    ) -> None:
+        """Delivery is synchronous here: nothing waits, so ``keep`` changes nothing."""
         if max_bytes is not None:
             marker, inner = oversize_marker(max_bytes), callback
 

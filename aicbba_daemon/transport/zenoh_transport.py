@@ -15,12 +15,16 @@ constant and docs/daemon.md, "Memory"); ``--cfg`` overrides everything.
 from __future__ import annotations
 
 import json
+import logging
 import os
+import threading
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from .memory import Callback, Handler, TokenCallback, oversize_marker
 from .zenoh_errors import missing_files, one_line, tls_refusal
+
+log = logging.getLogger("aicbba.transport")
 
 if TYPE_CHECKING:
     import zenoh
@@ -232,9 +236,14 @@ class ZenohTransport:
             pub = self._publishers[key]
         pub.put(payload)
 
-    def subscribe(self, key_expr: str, callback: Callback, max_bytes: int | None = None) -> None:
+    def subscribe(
+        self, key_expr: str, callback: Callback, max_bytes: int | None = None, keep: int | None = None
+    ) -> None:
         """Deliver each sample's payload; one over ``max_bytes`` is never copied out of zenoh: the
-        callback gets the shared :func:`~.memory.oversize_marker` instead."""
+        callback gets the shared :func:`~.memory.oversize_marker` instead. Without ``keep``, zenoh
+        queues the samples for the callback's thread without a bound (a flood that arrives faster
+        than the callback takes it stays resident meanwhile); with it, they wait in zenoh's
+        ``RingChannel(keep)`` (the oldest dropped when full) and a thread of ours drains it."""
         marker = None if max_bytes is None else oversize_marker(max_bytes)
 
         def on_sample(sample: Any) -> None:
@@ -244,7 +253,20 @@ class ZenohTransport:
             else:
                 callback(str(sample.key_expr), payload.to_bytes())
 
-        self._entities.append(self.session.declare_subscriber(key_expr, on_sample))
+        if keep is None:
+            self._entities.append(self.session.declare_subscriber(key_expr, on_sample))
+            return
+        sub = self.session.declare_subscriber(key_expr, self._zenoh.handlers.RingChannel(keep))
+
+        def drain() -> None:  # ends when the subscriber is undeclared or the session closed
+            for sample in sub:
+                try:
+                    on_sample(sample)
+                except Exception:  # one bad sample must not end the subscription
+                    log.exception("subscriber %s: callback failed", key_expr)
+
+        threading.Thread(target=drain, name=f"ring {key_expr}", daemon=True).start()
+        self._entities.append(sub)
 
     def declare_token(self, key: str) -> None:
         self._entities.append(self.session.liveliness().declare_token(key))

@@ -33,9 +33,10 @@ IDS = list(SCNS[0].agent_ids)
 #: What a settled agent may keep over its baseline after the flood and two more missions (measured:
 #: under 1 MB; zenoh's shared-memory pools are 16 MB each, a reassembled 32 MiB junk put 32 MB).
 GROWTH_KB = 6 * 1024
-#: The most an agent may hold meanwhile, its baseline included (measured over TCP: baselines of
-#: 56-58 MB, peaks up to 16 MB above them on Python 3.11 and up to 37 MB on 3.10; zenoh's defaults gave
-#: 145 MB before the flood).
+#: The most an agent may hold meanwhile, its baseline included (measured on Python 3.10: baselines
+#: of 57-60 MB, peaks 5-16 MB above them with the event keys read through a ring of 16 samples,
+#: 12-69 MB with zenoh's unbounded queue, once 98 MB in CI; zenoh's defaults gave 145 MB before the
+#: flood).
 PEAK_KB = 100 * 1024
 
 
