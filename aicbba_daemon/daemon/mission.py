@@ -246,7 +246,7 @@ class MissionRun:
         """When the due bids should be stepped on (the session's gathering rule; inf when
         nothing is due)."""
         oldest = self.heap[0][0] if self.heap and self.heap[0][0] <= now else None
-        return self.session.gather_until(oldest, lambda: {msg.sender for at, _, msg, _ in self.heap if at <= now}, now)
+        return self.session.gather_until(oldest, lambda: [msg for at, _, msg, _ in self.heap if at <= now], now)
 
     def due(self, now: float, counters: Counter[str]) -> list[BidMessage]:
         """Pop the deliveries that are due; those the session skips (repeats, agreeing) are counted."""

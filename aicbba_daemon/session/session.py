@@ -311,10 +311,11 @@ class AgentSession:
         """How long (s) the oldest due bid may wait for others (:func:`.gather.gather_wait`)."""
         return gather.gather_wait(self.dirty or not self.state.steps, self.timing.period_s)
 
-    def gather_until(self, oldest_due: float | None, senders: Callable[[], set[int]], now: float) -> float:
-        """When the due bids should be stepped on (:func:`.gather.gather_until`)."""
+    def gather_until(self, oldest_due: float | None, due: Callable[[], Sequence[BidMessage]], now: float) -> float:
+        """When the ``due`` bids should be stepped on (:func:`.gather.gather_until`)."""
+        mine = self._digest() if self.rules.skip_agreeing and self.state.steps else None  # as accept skips
         live_nb = len(self.neighbors & self.members.live)
-        return gather.gather_until(self.gather_wait(), oldest_due, senders, live_nb, now)
+        return gather.gather_until(self.gather_wait(), oldest_due, due, live_nb, now, mine)
 
     def wants_step(self, has_inbox: bool, now: float) -> bool:
         """Whether to step now: something to read, or a view changed outside a step, and not held."""

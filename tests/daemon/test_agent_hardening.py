@@ -424,3 +424,43 @@ def test_a_step_gathers_bids_from_half_the_live_neighbours_or_waits_a_tenth_of_a
     session.dirty = True
     run.heap = run.heap[:1]
     assert run.gather_until(1.0) == 1.0
+
+
+def test_due_bids_that_all_say_the_agents_own_state_are_not_gathered():
+    """A due bid whose (y, z) is the agent's own is skipped by the step (``agreeing``): it does not
+    wait for others, so agreement is heard at once; one that differs still waits; with
+    ``skip_agreeing`` off (the step reads it) it waits too."""
+    from collections import Counter
+    from dataclasses import replace
+
+    from aicbba_daemon.core.cbba import digest
+    from aicbba_daemon.daemon.mission import MissionRun
+
+    scn = generate("uniform", 5, 10, seed=1)
+    mission = Mission(
+        mission_id="m1",
+        scenario=scn.to_json(),
+        algorithm="cbba",
+        heuristic="H1",
+        seed=0,
+        fault={},
+        settle_ms=100.0,
+        period_ms=200.0,
+        dead_ms=1000.0,
+    )
+    run = MissionRun(mission, scn, 0, "H1", {}, set(scn.agent_ids), now=0.0)
+    session = run.session
+    session.members.sweep(0.0)
+    session.state, session.dirty = run.engine.step(session.state, [], 10)[0], False
+    other = run.engine.__class__(scn.problem, 2, "H1")
+    differs = other.message(other.step(other.initial_state(), [], 5)[0])
+    assert digest(differs) != session.own_digest()
+    run.enqueue(differs, b"2", 1.0, Counter())
+    assert run.gather_until(1.0) == pytest.approx(1.02)  # one bid of 4 neighbours, news: gathered
+    run.heap = []
+    same = replace(run.engine.message(session.state), sender=1)
+    assert digest(same) == session.own_digest()
+    run.enqueue(same, b"1", 1.0, Counter())
+    assert run.gather_until(1.0) == 1.0  # agreeing: at once
+    session.rules = replace(session.rules, skip_agreeing=False)
+    assert run.gather_until(1.0) == pytest.approx(1.02)  # the step would read it: gathered
