@@ -181,6 +181,18 @@ def _masks(raw: bytes, n_tasks: int, n_agents: int) -> tuple[np.ndarray, np.ndar
     return bits[:n_tasks], bits[8 * lt : 8 * lt + n_agents]
 
 
+#: Up to this many entries, a range check compares in Python (numpy's reductions cost more on a
+#: delta's few changed entries); more, numpy's ``min`` and ``max``.
+SMALL = 64
+
+
+def _within(a: np.ndarray, lo: float, hi: float) -> bool:
+    """Whether every entry of ``a`` lies in ``[lo, hi)`` (NaN does not)."""
+    if len(a) <= SMALL:
+        return all(lo <= v < hi for v in a.tolist())
+    return bool(a.min() >= lo and a.max() < hi)  # NaN fails both
+
+
 def _decode_delta(obj: dict[str, Any], *, mission: str, n_agents: int, n_tasks: int) -> Delta:
     _check_mission(obj, mission)
     sender = _index(obj, "sender", n_agents)
@@ -201,11 +213,11 @@ def _decode_delta(obj: dict[str, Any], *, mission: str, n_agents: int, n_tasks: 
     y = np.frombuffer(raw, dtype="<f8", count=ct, offset=at)
     z = np.frombuffer(raw, dtype="<i2", count=ct, offset=at + 8 * ct)
     s = np.frombuffer(raw, dtype="<i8", count=ca, offset=at + 10 * ct)
-    if ct and not (y.min() >= 0.0 and y.max() < math.inf):  # NaN fails both
+    if not _within(y, 0.0, math.inf):
         raise WireError("x: bids must be finite and non-negative")
-    if ct and not (z.min() >= -1 and z.max() < n_agents):
+    if not _within(z, -1, n_agents):
         raise WireError(f"x: winners must lie in -1..{n_agents - 1}")
-    if ca and not (s.min() >= 0 and s.max() <= MAX_STAMP):
+    if not _within(s, 0, MAX_STAMP + 1):
         raise WireError(f"x: timestamps must lie in 0..{MAX_STAMP}")
     return Delta(sender=sender, heuristic=h, base=base, tasks=tasks, y=y, z=z, agents=agents, s=s)
 

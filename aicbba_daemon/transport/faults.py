@@ -43,9 +43,18 @@ class FaultInjector:
 
     def __init__(self, config: FaultConfig, seed: int = 0, *, stream: int = 0) -> None:
         self.config = config
-        self.rng = np.random.default_rng([seed, stream])
+        self._seed = (seed, stream)
+        self._rng: np.random.Generator | None = None
         self.dropped = 0
         self.duplicated = 0
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The seeded RNG, made at its first draw (an injector without faults never draws: a
+        live mission's every child makes two per agent)."""
+        if self._rng is None:
+            self._rng = np.random.default_rng(list(self._seed))
+        return self._rng
 
     def _delay(self) -> float:
         c = self.config

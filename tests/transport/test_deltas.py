@@ -4,6 +4,7 @@ rules, and decoding is as strict as the full bid's: anything wrong raises WireEr
 
 from __future__ import annotations
 
+import math
 import zlib
 
 import msgpack
@@ -16,9 +17,11 @@ from aicbba_daemon.core.cbba import BidMessage, digest
 from aicbba_daemon.transport.beats import Beat, decode_beat, encode_beat
 from aicbba_daemon.transport.deltas import (
     NULL_ID,
+    SMALL,
     Bases,
     Delta,
     Outbox,
+    _within,
     base_id,
     decode_any,
     encode_delta,
@@ -280,3 +283,18 @@ def test_a_beat_asks_for_full_states_by_a_bitmap():
     obj = {**msgpack.unpackb(encode_beat(plain), raw=False), "w": b"\x01\x00\x00"}
     with pytest.raises(WireError, match="^w"):
         decode_beat(msgpack.packb(obj, use_bin_type=True), mission="m1", n_agents=10)
+
+
+@pytest.mark.parametrize("n", [1, 5, SMALL, SMALL + 1, 500])
+def test_the_range_check_refuses_nan_and_out_of_range_entries_at_every_length(n):
+    """``_within`` compares in Python up to ``SMALL`` entries and with numpy past it: the same
+    verdicts either way, NaN at any place refused."""
+    ok = np.linspace(0.0, 9.0, n)
+    assert _within(ok, 0.0, math.inf) and _within(ok.astype(np.int64), 0, 10)
+    assert _within(ok[:0], 0.0, 1.0)  # nothing changed
+    for at in {0, n // 2, n - 1}:
+        for bad in (np.nan, -1e-9, np.inf):
+            a = ok.copy()
+            a[at] = bad
+            assert not _within(a, 0.0, math.inf), (at, bad)
+    assert not _within(ok.astype(np.int64), 0, 9) or n == 1  # 9 is past [0, 9) (n=1 holds only 0)
