@@ -118,6 +118,10 @@ class SwarmWatch:
                     self.refused["invalid_mission"] += 1
         return None
 
+    def knows(self, mission: Mission) -> None:
+        """``mission`` is one this process announces: held without asking an agent for it."""
+        self.missions[mission.mission_id] = (mission, scenario_from_dict(mission.scenario))
+
     def settled_in(self, timeout_s: float) -> None:
         """Wait until every agent with a token has a plan and was heard, or ``timeout_s`` passed."""
         end = self.clock() + timeout_s
@@ -127,8 +131,10 @@ class SwarmWatch:
                     return
             time.sleep(0.05)
 
-    def view(self) -> dict[str, Any]:
-        """The contract's ``swarm status`` object (docs/cli.md), with ``exit_code`` and counts."""
+    def view(self, judge: bool = True) -> dict[str, Any]:
+        """The contract's ``swarm status`` object (docs/cli.md), with ``exit_code`` and counts;
+        ``judge=False`` leaves the plans' feasibility unjudged (``infeasible`` empty), for a caller
+        that asks only whether the swarm agreed (:func:`.tasks.took`), as often as plans come."""
         mission = self.mission()
         known = self.held(mission) if mission else None
         now = self.clock()
@@ -176,7 +182,7 @@ class SwarmWatch:
             tasks[tid] = {"owner": held[0] if len(held) == 1 else None, "state": state, "holders": held}
         conflicts = sorted(t for t, held in owners.items() if len(held) > 1)
         live = [a for a in ids if agents[a]["state"] == "live"]
-        infeasible = {a: why for a in live if a in plans and scn and (why := plan_problems(scn, plans[a]))}
+        infeasible = {a: why for a in live if judge and a in plans and scn and (why := plan_problems(scn, plans[a]))}
         digests = {plans[a].digest for a in live if a in plans and plans[a].agreed}
         partitioned = len(digests) > 1
         agreed = bool(live) and len(live) == len(ids) and not conflicts and len(digests) == 1

@@ -123,8 +123,10 @@ def announce(
     clock: Callable[[], float] = time.monotonic,
 ) -> tuple[bool, float, dict[str, Any]]:
     """Serve and put ``child`` until the live agents agreed on it (:func:`took`) or ``timeout_s``
-    passed; whether they did, the seconds from the first put, and the last view."""
+    passed; whether they did, the seconds from the first put, and the last view (judged in full:
+    the views looked at meanwhile leave feasibility out)."""
     payload = encode_mission(child)
+    watch.knows(child)
     transport.serve(keys.mission, lambda: payload)
     transport.advertise(keys.mission)
     t0 = clock()
@@ -134,11 +136,11 @@ def announce(
         if now >= next_put:
             transport.put(keys.mission, payload)
             next_put = now + REPUT_S
-        view = watch.view()
+        view = watch.view(judge=False)
         if took(view, child.mission_id):
-            return True, clock() - t0, view
+            return True, clock() - t0, watch.view()
         if now - t0 > timeout_s:
-            return False, now - t0, view
+            return False, now - t0, watch.view()
         watch.wait(min(next_put, t0 + timeout_s) - clock() + 0.001)  # until a plan or token changes
 
 

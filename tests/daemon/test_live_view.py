@@ -139,3 +139,33 @@ def test_the_watch_wakes_its_waiter_on_a_plan_and_not_otherwise():
     assert watch.wait(2.0) and _time.monotonic() - t0 < 1.0
     assert watch.plans["a0"].revision == 1
     assert not watch.wait(0.01)  # the news was taken
+
+
+def test_a_view_that_leaves_feasibility_unjudged_gives_the_same_agreement_and_a_known_mission_is_not_fetched():
+    """``announce`` looks at ``view(judge=False)`` after every plan: the same agreement verdict
+    as the full view, no feasibility judged; the mission it announces is held as it knows it
+    (``knows``: no agent is asked for it; this watch has no transport to ask with)."""
+    import time as _time
+
+    from aicbba_daemon.daemon.live_view import SwarmWatch
+    from aicbba_daemon.daemon.tasks import took
+    from aicbba_daemon.transport.keys import SwarmKeys
+    from aicbba_daemon.transport.plans import Plan, PlannedTask
+    from aicbba_daemon.transport.wire import Mission
+
+    scn = generate("tight", 2, 8, seed=3)
+    mission = Mission(mission_id="m7", scenario=scn.to_json(), algorithm="cbba", heuristic="H1", seed=0, fault={})
+    watch = SwarmWatch(transport=None, keys=SwarmKeys("w"))  # type: ignore[arg-type]
+    watch.knows(mission)
+    every = tuple(PlannedTask(id=t.id, position=tuple(t.position), reward=t.reward) for t in scn.tasks)
+    now = _time.monotonic()
+    watch.tokens = set(scn.agent_ids)
+    watch.beats = dict.fromkeys(scn.agent_ids, now)
+    for aid, tasks in zip(scn.agent_ids, (every, ())):  # a0 holds every task: past its budget
+        watch.plans[aid] = Plan(agent=aid, mission="m7", revision=1, agreed=True, digest="d", tasks=tasks)
+    full, quick = watch.view(), watch.view(judge=False)
+    assert full["infeasible"] and "a0" in full["infeasible"] and full["exit_code"] == 1
+    assert quick["infeasible"] == {}
+    assert took(full, "m7") == took(quick, "m7") is True
+    watch.plans["a1"] = Plan(agent="a1", mission="m7", revision=2, agreed=False, digest="e", tasks=())
+    assert took(watch.view(), "m7") == took(watch.view(judge=False), "m7") is False
