@@ -387,11 +387,8 @@ def test_mission_with_a_bad_schedule_is_refused():
     assert all(d.run_ is None and d.counters["invalid_mission"] == 1 for d in sw.daemons.values())
 
 
-def test_a_step_gathers_bids_from_half_the_live_neighbours_or_waits_a_tenth_of_a_period():
-    """Gathering (docs/protocol.md): one due bid of 4 live neighbours waits 0.1 period; bids of 2
-    are stepped on at once; a first step or a pending release never waits; nothing due is inf."""
-    from collections import Counter
-
+def _gathering_run():
+    """Agent 0's run of a 5 x 10 mission (period 200 ms: a gather waits 20 ms), every agent live."""
     from aicbba_daemon.daemon.mission import MissionRun
 
     scn = generate("uniform", 5, 10, seed=1)
@@ -407,8 +404,16 @@ def test_a_step_gathers_bids_from_half_the_live_neighbours_or_waits_a_tenth_of_a
         dead_ms=1000.0,
     )
     run = MissionRun(mission, scn, 0, "H1", {}, set(scn.agent_ids), now=0.0)
-    session = run.session
-    session.members.sweep(0.0)
+    run.session.members.sweep(0.0)
+    return scn, run, run.session
+
+
+def test_a_step_gathers_bids_from_half_the_live_neighbours_or_waits_a_tenth_of_a_period():
+    """Gathering (docs/protocol.md): one due bid of 4 live neighbours waits 0.1 period; bids of 2
+    are stepped on at once; a first step or a pending release never waits; nothing due is inf."""
+    from collections import Counter
+
+    scn, run, session = _gathering_run()
     assert session.neighbors & session.members.live == {1, 2, 3, 4}
     engines = [run.engine.__class__(scn.problem, k, "H1") for k in range(5)]
     bids = [e.message(e.step(e.initial_state(), [], 5)[0]) for e in engines]
@@ -434,23 +439,8 @@ def test_due_bids_that_all_say_the_agents_own_state_are_not_gathered():
     from dataclasses import replace
 
     from aicbba_daemon.core.cbba import digest
-    from aicbba_daemon.daemon.mission import MissionRun
 
-    scn = generate("uniform", 5, 10, seed=1)
-    mission = Mission(
-        mission_id="m1",
-        scenario=scn.to_json(),
-        algorithm="cbba",
-        heuristic="H1",
-        seed=0,
-        fault={},
-        settle_ms=100.0,
-        period_ms=200.0,
-        dead_ms=1000.0,
-    )
-    run = MissionRun(mission, scn, 0, "H1", {}, set(scn.agent_ids), now=0.0)
-    session = run.session
-    session.members.sweep(0.0)
+    scn, run, session = _gathering_run()
     session.state, session.dirty = run.engine.step(session.state, [], 10)[0], False
     other = run.engine.__class__(scn.problem, 2, "H1")
     differs = other.message(other.step(other.initial_state(), [], 5)[0])
