@@ -22,7 +22,7 @@ def flood_a_busy_callback(keep: int | None) -> list[int]:
     router, endpoint = loopback_router()
     opts = ZenohOptions(mode="client", connect=(endpoint,), no_multicast_scouting=True)
     sender, receiver = ZenohTransport.open(opts), ZenohTransport.open(opts)
-    release, got = threading.Event(), []
+    release, got, seen = threading.Event(), [], []
 
     def on(key: str, payload: bytes) -> None:
         got.append(int(payload))
@@ -31,6 +31,7 @@ def flood_a_busy_callback(keep: int | None) -> list[int]:
 
     try:
         receiver.subscribe(KEY, on, keep=keep)
+        receiver.subscribe(KEY, lambda key, payload: seen.append(int(payload)))  # what reached the session
         deadline = time.monotonic() + 10
         while not got:  # until the subscription reached the sender (and blocked on its first)
             assert time.monotonic() < deadline, "never heard the first put"
@@ -38,13 +39,15 @@ def flood_a_busy_callback(keep: int | None) -> list[int]:
             time.sleep(0.05)
         for i in range(1, PUTS + 1):
             sender.put(KEY, str(i).encode())
-        time.sleep(0.5)  # every put has reached the receiving session meanwhile
+        deadline = time.monotonic() + 10
+        while not seen or seen[-1] != PUTS:  # every put reached the receiving session (and so the ring)
+            assert time.monotonic() < deadline, "the puts never all arrived"
+            time.sleep(0.02)
         release.set()
         deadline = time.monotonic() + 10
         while (not got or got[-1] != PUTS) and time.monotonic() < deadline:
             time.sleep(0.02)
-        time.sleep(0.1)
-        return got[1:]
+        return got[1:]  # delivered in order: nothing comes after the last put
     finally:
         release.set()
         for t in (sender, receiver, router):
