@@ -18,6 +18,7 @@ Each pass evaluates all its candidate moves as one numpy expression and applies 
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from functools import lru_cache
 
@@ -52,9 +53,18 @@ def _length(d: np.ndarray, order: np.ndarray) -> float:
 @lru_cache(maxsize=EXACT_MAX + 1)
 def _orders(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every route of ``k`` tasks (``start, *order, end``), and each route's legs (from, to)."""
-    perms = np.array(list(itertools.permutations(range(1, k + 1))), dtype=np.int64).reshape(-1, k)
+    flat = itertools.chain.from_iterable(itertools.permutations(range(1, k + 1)))
+    perms = np.fromiter(flat, dtype=np.int64, count=math.factorial(k) * k).reshape(-1, k)
     full = np.hstack([np.zeros((len(perms), 1), np.int64), perms, np.full((len(perms), 1), k + 1)])
     return full, full[:, :-1].copy(), full[:, 1:].copy()
+
+
+def warm() -> None:
+    """Build the exact orders' tables now (every route of up to :data:`EXACT_MAX` tasks, 2-4 ms
+    at 7), so that a daemon's first improvement phase does not pay them while every agent of the
+    swarm waits for its first bid."""
+    for k in range(1, EXACT_MAX + 1):
+        _orders(k)
 
 
 def _exact(d: np.ndarray) -> np.ndarray:

@@ -190,6 +190,7 @@ def serve(
 def run_agent(conf: AgentConfig, json_out: bool = False) -> int:
     """Open the session and run the daemon until SIGTERM/SIGINT (or ``--once``); the exit code.
     Each final assignment prints this agent's own path on stdout (a JSON line with ``json_out``)."""
+    from ..algorithms import route
     from ..transport.zenoh_transport import ZenohTransport
     from .agent import DuplicateId
 
@@ -209,6 +210,7 @@ def run_agent(conf: AgentConfig, json_out: bool = False) -> int:
     except ConnectionError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    route.warm()  # the phase's route tables, built before any mission rather than in its first round
     time.sleep(random.uniform(0.0, START_JITTER_S))  # two started at once ask for the id at different times
     try:
         serve(conf, transport, stop, on_final=plan_printer(conf.id, json_out))

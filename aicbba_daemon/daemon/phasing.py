@@ -297,8 +297,13 @@ class PhaseDriver:
         self.phase, self.frozen = None, None
 
     def next_deadline(self) -> float:
-        """When the phase next has something to do (inf: nothing)."""
+        """When the phase next has something to do (inf: nothing): also when a phase is to start
+        (the view quiet for :data:`START_QUIET` of the settle time), so an agreed swarm does not
+        wait for its next heartbeat to wake and start."""
+        s = self.run.session
         nxt = self.heap[0][0] if self.heap else math.inf
         if self.phase is not None:
-            nxt = min(nxt, self.phase.next_deadline(), self.done_at + LINGER * self.run.session.timing.dead_s)
-        return min(nxt, self.apart_since + self.run.session.timing.dead_s)
+            nxt = min(nxt, self.phase.next_deadline(), self.done_at + LINGER * s.timing.dead_s)
+        elif self.enabled and s.state.steps and not s.disagrees() and self._improvable():
+            nxt = min(nxt, s.quiet_since() + START_QUIET * s.timing.settle_s)
+        return min(nxt, self.apart_since + s.timing.dead_s)

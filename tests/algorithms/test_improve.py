@@ -102,6 +102,22 @@ def test_short_paths_are_ordered_exactly(k: int, seed: int, family: str) -> None
     assert path_length(p, 0, got) == pytest.approx(best)
 
 
+def test_warm_builds_every_exact_order_table_once() -> None:
+    """``route.warm`` (a daemon's start) builds the tables the exact ordering reads: every order
+    of 1..EXACT_MAX tasks exactly once, between the start (0) and the end (k + 1)."""
+    from aicbba_daemon.algorithms import route
+
+    route._orders.cache_clear()
+    route.warm()
+    assert route._orders.cache_info().currsize == route.EXACT_MAX
+    for k in range(1, route.EXACT_MAX + 1):
+        full, src, dst = route._orders(k)
+        assert {tuple(r) for r in full[:, 1:-1]} == set(itertools.permutations(range(1, k + 1)))
+        assert len(full) == len(set(map(tuple, full))) and (full[:, 0] == 0).all() and (full[:, -1] == k + 1).all()
+        assert (src == full[:, :-1]).all() and (dst == full[:, 1:]).all()
+    assert route._orders.cache_info().misses == route.EXACT_MAX  # the loop above built nothing again
+
+
 def hand(agents: list[dict], tasks: list[tuple[float, float, float]]) -> Scenario:
     docs = [{"id": f"a{i}", **a} for i, a in enumerate(agents)]
     tdocs = [{"id": f"t{j}", "position": [x, y], "reward": r} for j, (x, y, r) in enumerate(tasks)]

@@ -254,3 +254,27 @@ def test_agents_that_ended_apart_unfreeze_and_agree_again():
     assert all(list(x.run_.state.path) == again[i] for i, x in enumerate(daemons))
     assert evaluate(scn.problem, again).conflicts == 0 and verdict_of(scn, monitor, snap, again, 0, False)["ok"]
     assert sum(x.phaser.figures["phase_apart"] for x in daemons) >= 1
+
+
+def test_an_agreed_swarm_wakes_to_start_its_phase():
+    """The clock jumps from deadline to deadline (what each daemon's tick would sleep until): every
+    agent starts its phase ``START_QUIET`` of the settle time after its view went quiet, because
+    the phase's start is one of its deadlines, not at whatever wakes it next (here the view's
+    settlement, a whole settle time after it went quiet)."""
+    from aicbba_daemon.daemon.phasing import START_QUIET
+
+    scn, clock, daemons, monitor = _swarm(4, 16, 2)
+    waited: dict[int, float] = {}  # agent -> how long its view had been quiet when its phase started
+    end = clock.t + 10.0
+    while len(waited) < len(daemons) and clock.t < end:
+        for i, d in enumerate(daemons):
+            quiet = d.run_.session.quiet_since() if d.run_ is not None else None
+            d.tick(0)
+            if i not in waited and d.phaser is not None and d.phaser.started:
+                waited[i] = clock.t - quiet
+        if not any(d.inbox.ready.is_set() for d in daemons):  # nothing delivered: sleep to the next deadline
+            due = [min(d.run_.next_deadline(), d.phaser.next_deadline()) for d in daemons if d.run_ is not None]
+            clock.t = max(clock.t, min(due, default=clock.t + 0.01))
+    settle_s = daemons[0].run_.session.timing.settle_s
+    assert len(waited) == len(daemons)
+    assert all(w == pytest.approx(START_QUIET * settle_s, abs=1e-6) for w in waited.values()), waited
