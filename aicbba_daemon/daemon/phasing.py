@@ -117,6 +117,7 @@ class PhaseDriver:
         self.enabled = run.mission.improve and static_reason(run.mission) is None
         self.phase: PhaseRound | None = None
         self.origin: AgentState | None = None  # the agreed state the phase started from
+        self.paths_ok: dict[int, list[int]] = {}  # each sender's agreed path, once checked against it
         self.frozen: str | None = None  # the digest of the adopted phase result
         self.frozen_live: tuple[int, ...] = ()  # and the live agents it was adopted among
         self.adopted: int | None = None  # the final round adopted
@@ -178,12 +179,17 @@ class PhaseDriver:
                 self.early[msg["agent"]] = msg
 
     def _path_ok(self, msg: dict[str, Any]) -> bool:
-        """Whether the sender's agreed path holds exactly the tasks the agreed winners give it, in a feasible order."""
+        """Whether the sender's agreed path holds exactly the tasks the agreed winners give it, in
+        a feasible order (checked once per sender and path: every resend carries it again)."""
         assert self.origin is not None
         k, path = msg["agent"], msg["path"]
+        if self.paths_ok.get(k) == path:
+            return True
         held = {int(j) for j in np.flatnonzero(self.origin.z == k)}
         ok = len(path) == len(held) and set(path) == held and not path_problems(self.run.scn.problem, k, path)
-        if not ok:
+        if ok:
+            self.paths_ok[k] = list(path)
+        else:
             self.figures["phase_refused"] += 1
         return ok
 
@@ -199,6 +205,7 @@ class PhaseDriver:
         s, run = self.run.session, self.run
         problem, i = run.scn.problem, run.index
         self.origin, live, dig = s.state, s.live(), s.own_digest()
+        self.paths_ok = {}
         self.origin_digest = dig
         self.started += 1
         self.t_start, self.done_at, self.adopted = now, math.inf, None

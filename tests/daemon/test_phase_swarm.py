@@ -5,6 +5,7 @@ lost phase messages (the mission's drop) are re-sent; ``improve`` off keeps CBBA
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from aicbba_daemon.algorithms.improve import improve_paths
@@ -278,3 +279,30 @@ def test_an_agreed_swarm_wakes_to_start_its_phase():
     settle_s = daemons[0].run_.session.timing.settle_s
     assert len(waited) == len(daemons)
     assert all(w == pytest.approx(START_QUIET * settle_s, abs=1e-6) for w in waited.values()), waited
+
+
+def test_a_senders_agreed_path_is_checked_once_and_a_different_one_again(monkeypatch):
+    """Every resend of a phase message carries the sender's agreed path: the receiver checks it
+    against the agreed winners once; a different path from the same sender is checked (and a
+    wrong one refused) all the same."""
+    import aicbba_daemon.daemon.phasing as phasing
+
+    scn, clock, daemons, monitor = _swarm(4, 16, 2)
+    d = daemons[0]
+    while (d.phaser is None or d.phaser.phase is None) and clock.t < 40.0:
+        for x in daemons:
+            x.tick(0)
+        clock.t += 0.01
+    held = d.phaser.origin.z
+    k = next(a for a in range(1, 4) if (held == a).any())
+    path = [int(j) for j in np.flatnonzero(held == k)]  # its tasks, in an order the check accepts
+    calls = []
+    monkeypatch.setattr(phasing, "path_problems", lambda p, a, q: calls.append(a) or [])
+    d.phaser.paths_ok.clear()
+    assert all(d.phaser._path_ok({"agent": k, "path": list(path)}) for _ in range(5))
+    assert calls == [k]  # checked once
+    wrong = path[:-1] + [int(np.flatnonzero(held != k)[0])]  # one task it does not hold
+    refused = d.phaser.figures["phase_refused"]
+    assert not d.phaser._path_ok({"agent": k, "path": wrong})
+    assert d.phaser.figures["phase_refused"] == refused + 1
+    assert d.phaser._path_ok({"agent": k, "path": path[::-1]}) and calls == [k, k]  # another order: checked
