@@ -60,9 +60,9 @@ def _orders(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def warm() -> None:
-    """Build the exact orders' tables now (every route of up to :data:`EXACT_MAX` tasks, 2-4 ms
-    at 7), so that a daemon's first improvement phase does not pay them while every agent of the
-    swarm waits for its first bid."""
+    """Build the exact orders' tables now (every route of 1 to :data:`EXACT_MAX` tasks: 2.2 ms in
+    all, measured here), so that a daemon's first improvement phase does not pay them while every
+    agent of the swarm waits for its first bid."""
     for k in range(1, EXACT_MAX + 1):
         _orders(k)
 

@@ -305,8 +305,8 @@ class PhaseDriver:
 
     def next_deadline(self) -> float:
         """When the phase next has something to do (inf: nothing): also when a phase is to start
-        (the view quiet for :data:`START_QUIET` of the settle time), so an agreed swarm does not
-        wait for its next heartbeat to wake and start."""
+        (the view quiet for :data:`START_QUIET` of the settle time), so an agreed agent does not
+        wait for whatever wakes it next (its settlement, a whole settle time later, or a beat)."""
         s = self.run.session
         nxt = self.heap[0][0] if self.heap else math.inf
         if self.phase is not None:

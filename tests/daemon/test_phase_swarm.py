@@ -266,8 +266,9 @@ def test_an_agreed_swarm_wakes_to_start_its_phase():
 
     scn, clock, daemons, monitor = _swarm(4, 16, 2)
     waited: dict[int, float] = {}  # agent -> how long its view had been quiet when its phase started
-    end = clock.t + 10.0
-    while len(waited) < len(daemons) and clock.t < end:
+    for _ in range(20_000):  # bounded: a deadline that is due but never consumed cannot spin forever
+        if len(waited) == len(daemons) or clock.t > 20.0:
+            break
         for i, d in enumerate(daemons):
             quiet = d.run_.session.quiet_since() if d.run_ is not None else None
             d.tick(0)
