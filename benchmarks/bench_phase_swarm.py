@@ -12,7 +12,7 @@ feasible) and, with ``--check PATH``, by an independent checker called as ``PATH
 medians: the score gain as a fraction of plain CBBA's, the time to agree
 (``time_to_converge_s``: mission published -> last state change, the phase included) and the
 time the orchestrator detected it (``time_to_detect_s``) with and without, their ratio, the
-phase's rounds, messages and time.
+phase's rounds, messages, time and CPU (the agents' CPU time in their phases, summed).
 """
 
 from __future__ import annotations
@@ -106,7 +106,7 @@ def main() -> None:
                 f"phase {phase.get('score', float('nan')):8.2f}  gain {row.get('gain', float('nan')):+.3f}  "
                 f"agree {plain.get('converge_s')} -> {phase.get('converge_s')} s  "
                 f"detect {plain.get('detect_s')} -> {phase.get('detect_s')} s  rounds {imp.get('rounds')} "
-                f"msgs {imp.get('messages_sent')} phase {imp.get('wall_s')} s  "
+                f"msgs {imp.get('messages_sent')} phase {imp.get('wall_s')} s cpu {imp.get('cpu_s')} s  "
                 f"ok {plain.get('ok')}/{phase.get('ok')}",
                 flush=True,
             )
@@ -131,6 +131,9 @@ def main() -> None:
         ),
         "phase_wall_s_median": _median(
             [r["phase"]["improve"]["wall_s"] for r in good if "rounds" in r["phase"]["improve"]]
+        ),
+        "phase_cpu_s_median": _median(  # the agents' CPU in the phase, summed: over the cores, about its wall time
+            [r["phase"]["improve"]["cpu_s"] for r in good if "cpu_s" in r["phase"]["improve"]]
         ),
         "checked": args.check is not None,
     }

@@ -19,6 +19,7 @@ import heapq
 import itertools
 import math
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import replace
@@ -122,6 +123,7 @@ class PhaseDriver:
         self.frozen_live: tuple[int, ...] = ()  # and the live agents it was adopted among
         self.adopted: int | None = None  # the final round adopted
         self.started, self.done_at, self.t_start = 0, math.inf, 0.0
+        self.cpu_start = 0.0  # the process's CPU time (all its threads) when the phase started
         self.apart_since = math.inf  # since when a live neighbour says another digest than the adopted one
         self.early: dict[int, dict[str, Any]] = {}
         self.heap: list[tuple[float, int, dict[str, Any]]] = []
@@ -209,6 +211,7 @@ class PhaseDriver:
         self.origin_digest = dig
         self.started += 1
         self.t_start, self.done_at, self.adopted = now, math.inf, None
+        self.cpu_start = time.process_time()
         key = hashlib.blake2b(f"{dig}:{live}".encode(), digest_size=8).hexdigest()
 
         def make(paths: list[list[int]]) -> PhaseAgent:
@@ -291,6 +294,7 @@ class PhaseDriver:
         f["phase_gain_micro"] = max(0, round((after - self.before) * 1e6))
         f["phase_rounds"] = int(phase.final or 0)
         f["phase_ms"] = int((now - self.t_start) * 1000)
+        f["phase_cpu_ms"] += int((time.process_time() - self.cpu_start) * 1000)  # reported only: no rule reads it
         f["phase_timeouts"] += int(phase.timed_out)
         f["phases"] = self.started
         moves = phase.final_moves

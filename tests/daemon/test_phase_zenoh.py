@@ -61,3 +61,7 @@ def test_the_swarm_agrees_on_the_improved_allocation(scn, plain, drop):
     assert result["score"] > plain[0]["score"] and evaluate(scn.problem, got).conflicts == 0
     assert phase["rounds"] == ref.rounds and phase["timeouts"] == 0
     assert phase["messages_sent"] >= scn.n_agents * ref.rounds and sum(phase["moves"].values()) > 0
+    # the agents' CPU in the phase, summed: every agent built an improver and bid in each round
+    rows = [a["phase"] for a in m["per_agent"].values() if a["alive"]]
+    assert phase["cpu_s"] > 0 and all("phase_cpu_ms" in a for a in rows)
+    assert phase["cpu_s"] == pytest.approx(sum(a["phase_cpu_ms"] for a in rows) / 1000.0)
