@@ -195,13 +195,15 @@ class PhaseDriver:
             self.figures["phase_refused"] += 1
         return ok
 
-    def _may_start(self, now: float) -> bool:
-        """Whether to start: every live neighbour's last digest is this agent's own, and the view
-        has been quiet for :data:`START_QUIET` of the settle time (equal digests everywhere are
-        CBBA's fixed point; one that was not, a neighbour that moves on, ends round 0 at once)."""
+    def _start_at(self) -> float:
+        """When to start (inf: not while the view stays as it is): every live neighbour's last
+        digest is this agent's own, and then once the view has been quiet for :data:`START_QUIET`
+        of the settle time (equal digests everywhere are CBBA's fixed point; one that was not, a
+        neighbour that moves on, ends round 0 at once)."""
         s = self.run.session
-        quiet = now - s.quiet_since() >= START_QUIET * s.timing.settle_s
-        return bool(s.state.steps) and quiet and not s.disagrees() and self._improvable()
+        if not (s.state.steps and not s.disagrees() and self._improvable()):
+            return math.inf
+        return s.quiet_since() + START_QUIET * s.timing.settle_s
 
     def _start(self, now: float) -> None:
         s, run = self.run.session, self.run
@@ -253,7 +255,7 @@ class PhaseDriver:
         elif self.frozen is not None and (dig != self.frozen or live != self.frozen_live):
             self._end("phase_released")  # a departure, a rejoin or a stall after it: CBBA goes on
         self._apart(now)
-        if self.phase is None and self._may_start(now):
+        if self.phase is None and now >= self._start_at():
             self._start(now)
         phase = self.phase
         if phase is None:
@@ -315,6 +317,6 @@ class PhaseDriver:
         nxt = self.heap[0][0] if self.heap else math.inf
         if self.phase is not None:
             nxt = min(nxt, self.phase.next_deadline(), self.done_at + LINGER * s.timing.dead_s)
-        elif self.enabled and s.state.steps and not s.disagrees() and self._improvable():
-            nxt = min(nxt, s.quiet_since() + START_QUIET * s.timing.settle_s)
+        elif self.enabled:
+            nxt = min(nxt, self._start_at())  # the deadline and the start read the same rule
         return min(nxt, self.apart_since + s.timing.dead_s)
