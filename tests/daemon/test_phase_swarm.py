@@ -294,6 +294,7 @@ def test_a_senders_agreed_path_is_checked_once_and_a_different_one_again(monkeyp
         for x in daemons:
             x.tick(0)
         clock.t += 0.01
+    assert d.phaser is not None and d.phaser.phase is not None, "no phase started within the fake time"
     held = d.phaser.origin.z
     k = next(a for a in range(1, 4) if (held == a).any())
     path = [int(j) for j in np.flatnonzero(held == k)]  # its tasks, in an order the check accepts
