@@ -46,6 +46,7 @@ from .admit import admit_bid
 from .beacon import Beacon
 from .config import AgentConfig, check_faults
 from .fence import DuplicateId, Fence, already_live
+from .fetch import ASK_AGAIN_S, find_mission
 from .inbox import WAITING, Inbox, Snapshot, UnknownMissions
 from .joins import Joiner
 from .mission import MissionRun, mission_heuristic
@@ -85,7 +86,7 @@ class AgentDaemon:
         self.loop_counters: Counter[str] = Counter()
         self.assignments = 0
         self.stop = threading.Event()
-        self._last_warning = -1e9
+        self._last_warning, self._ask_at = -1e9, float("inf")  # _ask_at: fetch.py, asked again then
         self._base: Snapshot | None = None
         self.unknown = UnknownMissions(clock)
         self.beacon = Beacon(lambda data: transport.put(self.keys.beat(config.id), data), clock)
@@ -114,9 +115,8 @@ class AgentDaemon:
     def start(self) -> None:
         """Refuse to start when another daemon holds this id's liveliness token (:class:`DuplicateId`);
         subscribe, declare the keys it puts on and its holder token, look for a twin started at the
-        same instant (:mod:`.fence`: the loser stops, :attr:`twin` says why), fetch a mission
-        already announced (the orchestrator's, or else the one a live agent holds: a live mission
-        after its orchestrator exited, docs/live.md), and declare ``alive/<id>`` last."""
+        same instant (:mod:`.fence`: the loser stops, :attr:`twin` says why), ask the swarm for
+        its mission (:mod:`.fetch`), and declare ``alive/<id>`` last."""
         t, k, box = self.transport, self.keys, self.inbox
         if self.fence.taken():  # asked first: see docs/protocol.md
             raise already_live(self.config.id, self.config.swarm)
@@ -134,14 +134,7 @@ class AgentDaemon:
         t.advertise(*(key(self.config.id) for key in own))
         self.plans.declare()
         self.fence.watch(self.stop)
-        missions = t.fetch(k.mission, 2.0)
-        peers = [] if missions else sorted({SwarmKeys.last_chunk(a) for a in t.live_tokens(k.alive(), 1.0)})
-        for aid in [a for a in peers if a != self.config.id][:3]:  # from the swarm itself, when it holds one
-            missions = t.fetch(k.held(aid), 1.0)
-            if missions:
-                break
-        for payload in missions:
-            box.on_event("mission")(k.mission, payload)
+        self._ask_for_mission()
         # last: a token counts as live for two heartbeat timeouts before a first word is heard
         t.declare_token(k.alive(self.config.id))
 
@@ -177,6 +170,8 @@ class AgentDaemon:
             self._base = base  # a mission taken now counts from when it arrived
             self.dispatch(kind, key, payload)
         self._base = None
+        if not self.mission_ids and self.clock() >= self._ask_at:  # none read yet: ask again (fetch.py)
+            self._ask_for_mission()
         self.inbox.read()
         self.inbox.judge_oversize()
         for key in self.unknown.expired():
@@ -195,6 +190,12 @@ class AgentDaemon:
             self._twin_bid(self.run_, own)
         if self.run_ is not None:
             self._work(self.run_, self.clock())
+
+    def _ask_for_mission(self) -> None:
+        """Queue what the swarm answers for its mission now (:func:`.fetch.find_mission`)."""
+        for payload in find_mission(self.transport, self.keys, self.config.id):
+            self.inbox.on_event("mission")(self.keys.mission, payload)
+        self._ask_at = self.clock() + ASK_AGAIN_S
 
     # ------------------------------------------------------------------ input
     def dispatch(self, kind: str, key: str, payload: bytes) -> None:

@@ -161,7 +161,16 @@ def test_a_robot_locks_its_task_through_a_full_replan_and_a_failed_task_goes_els
     assert final["agents"][bid]["done"] == [nxt] and final["agents"][bid]["banked"] == finished.banked
 
 
-def test_a_daemon_restarted_after_the_orchestrator_exited_takes_the_live_mission_from_the_swarm(swarm):
+def logged_agent(tmp_path, aid: str, swarm, *extra: str) -> tuple[subprocess.Popen, object]:
+    """``start_agent`` with ``--verbose``, its log in a file: a failure message can quote it."""
+    _, name, endpoint, _ = swarm
+    path = tmp_path / f"{aid}.log"
+    with path.open("w") as f:
+        proc = start_agent(aid, name, endpoint, *extra, "--verbose", stderr=f)
+    return proc, lambda: f"exit {proc.poll()}; log: " + " | ".join(path.read_text().splitlines()[-12:])
+
+
+def test_a_daemon_restarted_after_the_orchestrator_exited_takes_the_live_mission_from_the_swarm(swarm, tmp_path):
     """The mission lives in the agents: an agent killed and started again, long after ``swarm
     run --no-spawn`` exited and after task events, fetches the current (child) mission from a
     live agent's ``held/<id>`` and the swarm agrees with it on that mission again."""
@@ -174,20 +183,20 @@ def test_a_daemon_restarted_after_the_orchestrator_exited_takes_the_live_mission
     deadline = time.monotonic() + 20
     while view(swarm)["agents"][victim]["state"] != "gone":
         assert time.monotonic() < deadline
-    again = start_agent(victim, name, endpoint)
+    again, told = logged_agent(tmp_path, victim, swarm)
     try:
         deadline = time.monotonic() + 30
         while True:
             v = view(swarm)
             if v["agreed"] and v["agents"][victim]["state"] == "live":
                 break
-            assert time.monotonic() < deadline, v["agents"][victim]
+            assert time.monotonic() < deadline, (v["agents"], told())
         assert v["mission"] == current and v["agents"][victim]["revision"] is not None
     finally:
         stop_agents([again])
 
 
-def test_a_newcomer_with_its_robots_description_joins_the_live_mission(swarm):
+def test_a_newcomer_with_its_robots_description_joins_the_live_mission(swarm, tmp_path):
     """A daemon whose id is not in the mission, started with its robot's flags, joins: every agent
     derives the same mission with it (one mission in every plan, agreed, no task in two plans), and
     the live view lists it live; stopped, it is gone and the others go on agreed."""
@@ -199,7 +208,7 @@ def test_a_newcomer_with_its_robots_description_joins_the_live_mission(swarm):
         live = [s for s in v["agents"].values() if s["state"] == "live"]
         return not v["conflicts"] and all(s["agreed"] for s in live) and len({s["digest"] for s in live}) == 1
 
-    newcomer = start_agent("r0", name, endpoint, "--start", "50,50", "--energy", "400")
+    newcomer, told = logged_agent(tmp_path, "r0", swarm, "--start", "50,50", "--energy", "400")
     try:
         deadline = time.monotonic() + 60
         while True:
@@ -210,7 +219,7 @@ def test_a_newcomer_with_its_robots_description_joins_the_live_mission(swarm):
                 and v["agents"].get("r0", {}).get("state") == "live"
             ):
                 break
-            assert time.monotonic() < deadline, v
+            assert time.monotonic() < deadline, (v["mission"], before["mission"], v["agents"], told())
         assert v["mission"].startswith(before["mission"][:40] + "+")
         assert set(v["agents"]) == {*before["agents"], "r0"}
         assert {a for a, s in v["agents"].items() if s["state"] == "live"} == was_live | {"r0"}
