@@ -25,6 +25,8 @@ from .memory import Callback, Handler, TokenCallback, oversize_marker
 from .zenoh_errors import missing_files, one_line, tls_refusal
 
 log = logging.getLogger("aicbba.transport")
+#: How long :meth:`ZenohTransport.close` waits for each subscription thread to end (seconds).
+DRAIN_JOIN_S = 2.0
 
 if TYPE_CHECKING:
     import zenoh
@@ -211,6 +213,7 @@ class ZenohTransport:
         self.session = session
         self._entities: list[Any] = []
         self._publishers: dict[str, Any] = {}
+        self._drains: list[threading.Thread] = []  # the ring subscriptions' threads, joined at close
         self.closed = False
 
     @classmethod
@@ -265,7 +268,9 @@ class ZenohTransport:
                 except Exception:  # one bad sample must not end the subscription
                     log.exception("subscriber %s: callback failed", key_expr)
 
-        threading.Thread(target=drain, name=f"ring {key_expr}", daemon=True).start()
+        thread = threading.Thread(target=drain, name=f"ring {key_expr}", daemon=True)
+        thread.start()
+        self._drains.append(thread)
         self._entities.append(sub)
 
     def declare_token(self, key: str) -> None:
@@ -309,7 +314,11 @@ class ZenohTransport:
         return out
 
     def close(self) -> None:
-        """Undeclare everything and close the session (a live subscriber would block exit)."""
+        """Undeclare everything, close the session (a live subscriber would block exit), and wait
+        (up to :data:`DRAIN_JOIN_S` each) for the ring subscriptions' threads to end. Their
+        receive wakes in zenoh's code with the GIL released; one still waking while the
+        interpreter finalizes is ended inside that code, and the process aborts ("FATAL:
+        exception not rethrown", SIGABRT) instead of exiting with its code."""
         if self.closed:
             return
         self.closed = True
@@ -321,3 +330,7 @@ class ZenohTransport:
         self._entities.clear()
         self._publishers.clear()
         self.session.close()
+        for thread in self._drains:
+            if thread is not threading.current_thread():
+                thread.join(DRAIN_JOIN_S)
+        self._drains.clear()

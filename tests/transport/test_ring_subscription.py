@@ -65,3 +65,32 @@ def test_a_ring_subscription_keeps_only_the_newest_samples_for_a_busy_callback()
 def test_without_keep_zenoh_queues_every_sample_for_a_busy_callback():
     got = [i for i in flood_a_busy_callback(keep=None) if i > 0]
     assert got == list(range(1, PUTS + 1))
+
+
+def test_close_waits_for_a_ring_subscriptions_thread_to_end():
+    """A ring subscription's thread still in its callback when the transport closes has ended when
+    ``close`` returns: a thread left waking in zenoh's code while the interpreter finalizes
+    aborts the process (SIGABRT) instead of letting it exit with its code."""
+    router, endpoint = loopback_router()
+    opts = ZenohOptions(mode="client", connect=(endpoint,), no_multicast_scouting=True)
+    sender, receiver = ZenohTransport.open(opts), ZenohTransport.open(opts)
+    entered = threading.Event()
+
+    def on(key: str, payload: bytes) -> None:
+        entered.set()
+        time.sleep(0.5)
+
+    try:
+        receiver.subscribe(KEY, on, keep=4)
+        rings = [t for t in threading.enumerate() if t.name == f"ring {KEY}"]
+        assert len(rings) == 1
+        deadline = time.monotonic() + 10
+        while not entered.is_set():
+            assert time.monotonic() < deadline, "never heard the put"
+            sender.put(KEY, b"0")
+            time.sleep(0.05)
+        receiver.close()
+        assert not rings[0].is_alive()
+    finally:
+        for t in (sender, receiver, router):
+            t.close()
