@@ -76,3 +76,54 @@ def test_a_daemon_whose_first_ask_went_unanswered_asks_again_and_runs_the_live_m
     finally:
         for t in (*[d.transport for d in first], late_t, reader):
             t.close()
+
+
+def test_a_daemon_restarted_after_task_events_takes_the_child_mission_from_held_and_agrees() -> None:
+    """The in-memory twin of the Zenoh restart test (tests/daemon/test_task_events.py): after a
+    task event and a robot's ``done``, with no orchestrator serving any mission, an agent's daemon
+    is killed (its transport closed: its token vanishes) and a fresh daemon of its id starts. It
+    reads the child mission from a live agent's ``held/<id>``, publishes an agreed plan of it, and
+    every agent agrees on one digest with no task in two paths."""
+    from dataclasses import replace
+
+    from test_agent_hardening import EPOCH, TickedSwarm
+    from test_agent_hardening import KEYS as KEYS_H
+
+    from aicbba_daemon.daemon.tasks import child_mission
+    from aicbba_daemon.transport.plans import Progress, encode_progress
+
+    sw = TickedSwarm(generate("uniform", 4, 12, seed=8))
+    sw.converge()
+    sw.payload = None  # the orchestrator exited: its queryable answers nothing
+    task = {"id": "n1", "position": [50.0, 50.0], "reward": 80.0}
+    sw.publish(replace(child_mission(sw.mission, add=[task], replan="full"), mission_id="m2"))
+    sw.payload = None
+    sw.run(0.1)
+    assert all(x.run_.mission.mission_id == "m2" for x in sw.daemons.values())
+    sw.converge()
+    aid, d = next((a, d) for a, d in sw.daemons.items() if d.run_.state.path)
+    tid = d.run_.scn.task_ids[d.run_.state.path[0]]
+    for event in ("started", "done"):
+        sw.orch.put(KEYS_H.progress(aid), encode_progress(Progress(agent=aid, mission="m2", event=event, task=tid)))
+        sw.run(0.05)
+    sw.converge()
+    victim = next(a for a in reversed(sw.scn.agent_ids) if a != aid)
+    sw.daemons.pop(victim).transport.close()
+    sw.run(2.0)  # the others release it
+    fresh = AgentDaemon(
+        AgentConfig(id=victim, swarm=KEYS_H.swarm), sw.bus.open(), clock=sw.clock, wall=lambda: EPOCH + sw.clock.t
+    )
+    fresh.start()
+    sw.daemons[victim] = fresh
+    sw.converge()
+    assert fresh.run_.mission.mission_id == "m2"
+    sw.run(0.5)
+    plan = fresh.plans.plan
+    assert plan is not None and plan.mission == "m2" and plan.agreed
+    digests = {x.run_.session.own_digest() for x in sw.daemons.values()}
+    assert len(digests) == 1 and plan.digest in digests
+    paths = [x.run_.scn.task_ids[j] for x in sw.daemons.values() for j in x.run_.state.path]
+    assert len(paths) == len(set(paths))  # no task in two paths
+    mine = sw.daemons[aid].plans.plan
+    assert mine is not None and tid in mine.done and mine.finished[tid] == aid  # the done task stays its doer's
+    assert plan.finished.get(tid) == aid  # and the restarted agent learnt it from the others' bids
