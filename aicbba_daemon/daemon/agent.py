@@ -46,7 +46,7 @@ from .admit import admit_bid
 from .beacon import Beacon
 from .config import AgentConfig, check_faults
 from .fence import DuplicateId, Fence, already_live
-from .fetch import ASK_AGAIN_S, find_mission
+from .fetch import AskSchedule, find_mission
 from .inbox import WAITING, Inbox, Snapshot, UnknownMissions
 from .joins import Joiner
 from .mission import MissionRun, mission_heuristic
@@ -86,7 +86,7 @@ class AgentDaemon:
         self.loop_counters: Counter[str] = Counter()
         self.assignments = 0
         self.stop = threading.Event()
-        self._last_warning, self._ask_at = -1e9, float("inf")  # _ask_at: fetch.py, asked again then
+        self._last_warning, self.asks = -1e9, AskSchedule()  # asks: when one with no mission asks again
         self._base: Snapshot | None = None
         self.unknown = UnknownMissions(clock)
         self.beacon = Beacon(lambda data: transport.put(self.keys.beat(config.id), data), clock)
@@ -170,7 +170,7 @@ class AgentDaemon:
             self._base = base  # a mission taken now counts from when it arrived
             self.dispatch(kind, key, payload)
         self._base = None
-        if not self.mission_ids and self.clock() >= self._ask_at:  # none read yet: ask again (fetch.py)
+        if not self.mission_ids and self.clock() >= self.asks.at:  # none read yet: ask again (fetch.py)
             self._ask_for_mission()
         self.inbox.read()
         self.inbox.judge_oversize()
@@ -193,9 +193,9 @@ class AgentDaemon:
 
     def _ask_for_mission(self) -> None:
         """Queue what the swarm answers for its mission now (:func:`.fetch.find_mission`)."""
-        for payload in find_mission(self.transport, self.keys, self.config.id):
+        for payload in find_mission(self.transport, self.keys, self.config.id, set(self.tokens)):
             self.inbox.on_event("mission")(self.keys.mission, payload)
-        self._ask_at = self.clock() + ASK_AGAIN_S
+        self.asks.asked(self.clock())
 
     # ------------------------------------------------------------------ input
     def dispatch(self, kind: str, key: str, payload: bytes) -> None:

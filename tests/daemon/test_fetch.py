@@ -1,14 +1,17 @@
-"""A daemon that holds no mission asks the swarm for it at its start and again every
-``ASK_AGAIN_S`` until it has read one (``daemon/fetch.py``, docs/live.md): an unanswered first
-ask (the replies lost, or later than the query's timeout) does not leave it idle. Daemons on the
+"""A daemon that holds no mission asks the swarm for it at its start and again until it has read
+one (``daemon/fetch.py``, docs/live.md): after ``FIRST_GAP_S``, the gap doubling up to
+``ASK_AGAIN_S``. An unanswered first ask (the replies lost or late, or a liveliness query that
+names no agent, as one just after a session opened can) does not leave it idle. Daemons on the
 in-memory bus with a fake clock; the mission lives only in the agents' ``held/<id>``."""
 
 from __future__ import annotations
 
+import pytest
+
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.agent import AgentDaemon
 from aicbba_daemon.daemon.config import AgentConfig
-from aicbba_daemon.daemon.fetch import ASK_AGAIN_S, find_mission
+from aicbba_daemon.daemon.fetch import ASK_AGAIN_S, FIRST_GAP_S, find_mission
 from aicbba_daemon.transport.keys import SwarmKeys
 from aicbba_daemon.transport.memory import MemoryBus
 from aicbba_daemon.transport.wire import Mission, decode_mission, encode_mission
@@ -25,14 +28,19 @@ class Clock:
 
 
 class Unanswered:
-    """A transport whose queries get no reply while :attr:`deaf` (every other call passes through)."""
+    """A transport whose queries get no reply while :attr:`deaf`, and whose liveliness queries
+    name no token while :attr:`blind` (every other call passes through); it records each query
+    with the time it was made."""
 
-    def __init__(self, inner) -> None:
-        self.inner, self.deaf, self.fetches = inner, True, []
+    def __init__(self, inner, clock: Clock) -> None:
+        self.inner, self.clock, self.deaf, self.blind, self.fetches = inner, clock, True, True, []
 
     def fetch(self, key_expr: str, timeout_s: float = 1.0) -> list[bytes]:
-        self.fetches.append(key_expr)
+        self.fetches.append((self.clock.t, key_expr))
         return [] if self.deaf else self.inner.fetch(key_expr, timeout_s)
+
+    def live_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        return [] if self.blind else self.inner.live_tokens(key_expr, timeout_s)
 
     def __getattr__(self, name: str):
         return getattr(self.inner, name)
@@ -46,13 +54,13 @@ def _run(clock: Clock, daemons: list[AgentDaemon], seconds: float) -> None:
         clock.t += 0.01
 
 
-def test_a_daemon_whose_first_ask_went_unanswered_asks_again_and_runs_the_live_mission() -> None:
+def test_a_daemon_whose_asks_went_unanswered_asks_again_and_runs_the_live_mission() -> None:
     scn = generate("uniform", 3, 9, seed=4)
     bus, clock = MemoryBus(), Clock()
     mk = lambda aid, t: AgentDaemon(AgentConfig(id=aid, swarm=KEYS.swarm), t, clock=clock, wall=lambda: clock.t)  # noqa: E731
     first = [mk(aid, bus.open()) for aid in scn.agent_ids[:2]]
     reader = bus.open()
-    late_t = Unanswered(bus.open())
+    late_t = Unanswered(bus.open(), clock)
     try:
         for d in first:
             d.start()
@@ -61,15 +69,23 @@ def test_a_daemon_whose_first_ask_went_unanswered_asks_again_and_runs_the_live_m
         _run(clock, first, 1.0)
         assert [decode_mission(p).mission_id for p in find_mission(reader, KEYS, "x")] == ["m1"]
         late = mk(scn.agent_ids[2], late_t)
+        t0 = clock.t
         late.start()
-        asked = len(late_t.fetches)
-        assert asked == 3 and late_t.fetches[1:] == [KEYS.held("a0"), KEYS.held("a1")]  # mission, then two agents
-        late_t.deaf = False
-        _run(clock, [*first, late], ASK_AGAIN_S - 0.05)
-        assert late.run_ is None and len(late_t.fetches) == asked  # not asked again before ASK_AGAIN_S
-        _run(clock, [*first, late], 2.0)
+        assert [k for _, k in late_t.fetches] == [KEYS.mission]  # the query named no agent to ask
+        _run(clock, [*first, late], 3.9)  # deaf: every ask goes unanswered
+        assert late.run_ is None
+        asks = [t - t0 for t, k in late_t.fetches if k == KEYS.mission]
+        gaps = [b - a for a, b in zip(asks, asks[1:])]
+        want = [FIRST_GAP_S, 2 * FIRST_GAP_S, 4 * FIRST_GAP_S, ASK_AGAIN_S]
+        assert gaps == pytest.approx(want, abs=0.021), asks
+        held = {k for _, k in late_t.fetches if k != KEYS.mission}
+        assert held == {KEYS.held("a0"), KEYS.held("a1")}  # the agents its own token watch saw
+        late_t.deaf = False  # still blind: the agents to ask come from its token watch
+        _run(clock, [*first, late], ASK_AGAIN_S)
         assert late.run_ is not None and late.run_.mission.mission_id == "m1"
-        assert len(late_t.fetches) == asked + 2  # asked once more (mission, held/a0), then never again
+        count = len(late_t.fetches)
+        _run(clock, [*first, late], 2 * ASK_AGAIN_S)
+        assert len(late_t.fetches) == count  # a daemon that read a mission asks no more
         digests = {d.run_.session.own_digest() for d in [*first, late]}
         assert all(d.run_.settled for d in [*first, late]) and len(digests) == 1
         assert late.plans.plan is not None and late.plans.plan.agreed and late.plans.plan.mission == "m1"
