@@ -193,7 +193,7 @@ class AgentDaemon:
 
     def _ask_for_mission(self) -> None:
         """Queue what the swarm answers for its mission now (:func:`.fetch.find_mission`)."""
-        for payload in find_mission(self.transport, self.keys, self.config.id, set(self.tokens)):
+        for payload in find_mission(self.transport, self.keys, self.config.id, self.tokens):
             self.inbox.on_event("mission")(self.keys.mission, payload)
         self.asks.asked(self.clock())
 

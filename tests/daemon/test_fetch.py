@@ -7,6 +7,7 @@ in-memory bus with a fake clock; the mission lives only in the agents' ``held/<i
 from __future__ import annotations
 
 import pytest
+from test_plans import Clock, _run  # the fake clock and the ticking loop of the plan tests
 
 from aicbba_daemon.core.generate import generate
 from aicbba_daemon.daemon.agent import AgentDaemon
@@ -17,14 +18,6 @@ from aicbba_daemon.transport.memory import MemoryBus
 from aicbba_daemon.transport.wire import Mission, decode_mission, encode_mission
 
 KEYS = SwarmKeys("asks")
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.t = 10.0
-
-    def __call__(self) -> float:
-        return self.t
 
 
 class Unanswered:
@@ -44,14 +37,6 @@ class Unanswered:
 
     def __getattr__(self, name: str):
         return getattr(self.inner, name)
-
-
-def _run(clock: Clock, daemons: list[AgentDaemon], seconds: float) -> None:
-    end = clock.t + seconds
-    while clock.t < end:
-        for d in daemons:
-            d.tick(0)
-        clock.t += 0.01
 
 
 def test_a_daemon_whose_asks_went_unanswered_asks_again_and_runs_the_live_mission() -> None:
